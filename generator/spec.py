@@ -1,0 +1,172 @@
+"""What to solve: a gait specification (frozen, hashable, stored with every gait).
+
+Every default of the planner lives here, in ``Weights`` and ``Limits`` and the
+``GaitSpec`` fields, each with a line saying what it is for.  ``GaitSpec.from_dict``
+validates a spec read from TOML/JSON and names the field and the valid range when
+something is wrong.  ``EXPERIMENTS`` are the paper's three cases (and stairs down).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any
+
+from generator.terrain import Flat, Piles, Stairs, Terrain, TerrainError, terrain_from_dict
+
+
+class SpecError(ValueError):
+    """A gait spec is invalid; the message names the field and the valid range."""
+
+
+@dataclass(frozen=True)
+class Weights:
+    """Cost weights (eq. 14), on scaled variables."""
+
+    effort: float = 1.0  # h * sum (u / u_max)^2
+    smooth: float = 0.02  # sum over adjacent knots of squared differences of q, v, u/u_max
+    slack: float = 20.0  # K_high (s - c (e1 - e0))^2, the slack induction term
+    final: float = 0.0  # squared final base velocity deviation from the start (periodicity is a constraint)
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Gait-shaping constraints: what makes a gait realistic, not just feasible."""
+
+    apex_clearance: float = 0.04  # m: swing foot at mid-swing above the higher of its two treads
+    edge_margin: float = 0.01  # m: d* = riser top + this (the slacked safe height)
+    slack_c: float = 0.5  # c of eqs. 10-13 (the paper's 0.5)
+    pitch_band: float = 0.15  # rad: |torso pitch| at every knot
+    knee_min: float = 0.15  # rad: knees stay bent (no locked-knee walking)
+    speed_margin: float = 0.95  # joint speeds bounded by this fraction of the limit at knots and midpoints
+    torque_margin: float = 1.0  # inputs bounded by this fraction of the rated torque
+    force_max: float = 3.0  # contact normal force per point, in units of m g
+
+
+@dataclass(frozen=True)
+class GaitSpec:
+    """One gait to solve: terrain, speed, the LSP-RSP-LSP mode sequence, weights."""
+
+    terrain: Terrain = field(default_factory=Flat)
+    speed: float = 0.5  # m/s, average forward speed
+    speed_mode: str = "equal"  # "equal" or "min" (speed is a lower bound, as on piles)
+    knots: tuple[int, int, int] = (10, 20, 10)  # knots per mode, virtual knots included
+    duration: tuple[float, float] = (1.0, 1.0)  # bounds on the total gait duration (s)
+    solver: str = "snopt"  # "snopt" or "ipopt"
+    max_iterations: int = 3000  # SNOPT major iterations
+    tolerance: float = 1e-6  # major feasibility / optimality tolerance
+    weights: Weights = field(default_factory=Weights)
+    limits: Limits = field(default_factory=Limits)
+
+    def __post_init__(self) -> None:
+        _validate(self)
+
+    # ------------------------------------------------------------ serialization
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["terrain"] = self.terrain.to_dict()
+        d["knots"] = list(self.knots)
+        d["duration"] = list(self.duration)
+        return d
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), sort_keys=True)
+
+    def key(self) -> str:
+        """A short stable hash of the spec (gait ids, caches)."""
+        return hashlib.sha256(self.to_json().encode()).hexdigest()[:16]
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "GaitSpec":
+        if not isinstance(d, dict):
+            raise SpecError(f"a gait spec must be a table, got {type(d).__name__}")
+        d = dict(d)
+        valid = {f.name for f in fields(cls)}
+        unknown = set(d) - valid
+        if unknown:
+            raise SpecError(f"unknown spec field(s) {sorted(unknown)}; valid: {sorted(valid)}")
+        try:
+            if "terrain" in d:
+                d["terrain"] = terrain_from_dict(d["terrain"])
+        except TerrainError as e:
+            raise SpecError(str(e)) from None
+        for name, sub in (("weights", Weights), ("limits", Limits)):
+            if name in d:
+                if not isinstance(d[name], dict):
+                    raise SpecError(f"{name} must be a table")
+                bad = set(d[name]) - {f.name for f in fields(sub)}
+                if bad:
+                    raise SpecError(f"unknown {name} field(s) {sorted(bad)}; valid: {[f.name for f in fields(sub)]}")
+                d[name] = sub(**d[name])
+        for name in ("knots", "duration"):
+            if name in d:
+                if not isinstance(d[name], (list, tuple)):
+                    raise SpecError(f"{name} must be a list, got {d[name]!r}")
+                d[name] = tuple(d[name])
+        return cls(**d)
+
+    def with_(self, **changes: Any) -> "GaitSpec":
+        return replace(self, **changes)
+
+
+def _num(name: str, value: Any, lo: float, hi: float) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise SpecError(f"{name} must be a finite number, got {value!r}")
+    if not lo <= value <= hi:
+        raise SpecError(f"{name} = {value:g} is outside the valid range [{lo:g}, {hi:g}]")
+
+
+def _validate(s: GaitSpec) -> None:
+    if not isinstance(s.terrain, (Flat, Stairs, Piles)):
+        raise SpecError(f"terrain must be Flat, Stairs or Piles, got {type(s.terrain).__name__}")
+    _num("speed", s.speed, 0.05, 2.0)
+    if s.speed_mode not in ("equal", "min"):
+        raise SpecError(f"speed_mode = {s.speed_mode!r} must be 'equal' or 'min'")
+    if len(s.knots) != 3 or any(isinstance(k, bool) or not isinstance(k, int) for k in s.knots):
+        raise SpecError(f"knots must be three integers (LSP, RSP, LSP), got {s.knots!r}")
+    for i, k in enumerate(s.knots):
+        if not 3 <= k <= 100:
+            raise SpecError(f"knots[{i}] = {k} is outside the valid range [3, 100]")
+    if len(s.duration) != 2:
+        raise SpecError(f"duration must be [min, max] seconds, got {s.duration!r}")
+    _num("duration[0]", s.duration[0], 0.2, 5.0)
+    _num("duration[1]", s.duration[1], 0.2, 5.0)
+    if s.duration[0] > s.duration[1]:
+        raise SpecError(f"duration = {list(s.duration)}: min must not exceed max")
+    if s.solver not in ("snopt", "ipopt"):
+        raise SpecError(f"solver = {s.solver!r} must be 'snopt' or 'ipopt'")
+    if isinstance(s.max_iterations, bool) or not isinstance(s.max_iterations, int) or not 1 <= s.max_iterations <= 100000:
+        raise SpecError(f"max_iterations = {s.max_iterations!r} must be an integer in [1, 100000]")
+    _num("tolerance", s.tolerance, 1e-10, 1e-2)
+    for f in fields(Weights):
+        _num(f"weights.{f.name}", getattr(s.weights, f.name), 0.0, 1e6)
+    lim = s.limits
+    _num("limits.apex_clearance", lim.apex_clearance, 0.0, 0.3)
+    _num("limits.edge_margin", lim.edge_margin, 0.0, 0.1)
+    _num("limits.slack_c", lim.slack_c, 0.01, 0.99)
+    _num("limits.pitch_band", lim.pitch_band, 0.01, 1.5)
+    _num("limits.knee_min", lim.knee_min, 0.0, 1.5)
+    _num("limits.speed_margin", lim.speed_margin, 0.1, 1.0)
+    _num("limits.torque_margin", lim.torque_margin, 0.1, 1.0)
+    _num("limits.force_max", lim.force_max, 0.5, 20.0)
+
+
+EXPERIMENTS: dict[str, GaitSpec] = {
+    # Paper, Sec. 4.2: flat, 0.5 m/s, 10+20+10 knots, 1.0 s.
+    "flat": GaitSpec(),
+    # Sec. 4.3: treads 22 cm, 3 cm rise, 0.5 m/s.  A step per tread fixes the stride at
+    # 2 x 0.22 m, so 0.5 m/s needs 0.88 s: the total duration is free in [0.6, 1.0] s.
+    "stairs": GaitSpec(terrain=Stairs(rise=0.03, run=0.22), duration=(0.6, 1.0)),
+    "stairs_down": GaitSpec(terrain=Stairs(rise=-0.03, run=0.22), duration=(0.6, 1.0)),
+    # Sec. 4.4: piles 25 cm long, 11 cm gaps, speed >= 0.5 m/s.
+    "piles": GaitSpec(terrain=Piles(length=0.25, gap=0.11), speed_mode="min", duration=(0.6, 1.2)),
+}
+
+
+def experiment(name: str) -> GaitSpec:
+    try:
+        return EXPERIMENTS[name]
+    except KeyError:
+        raise SpecError(f"unknown experiment {name!r}; valid: {sorted(EXPERIMENTS)}") from None

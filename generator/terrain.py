@@ -1,0 +1,246 @@
+"""Terrain as data: treads (flat top segments) with heights, and what the planner derives.
+
+A terrain is periodic in x: tread ``i`` of a staircase spans ``[i*run - run/2, i*run + run/2]``
+at height ``i*rise``; pile ``i`` spans ``[i*pitch - length/2, i*pitch + length/2]`` at height 0
+with gaps down to ``-height`` between piles.  Mode ``m`` of a gait stands on tread ``m``.
+
+From a terrain the planner takes (METHOD.md, Sec. 3.2):
+  * the safe foothold interval of a tread, shrunk by half a foot (eq. 8);
+  * the risers bounding a tread, each with its direction and heights, which define
+    the slacked complementarity swing-foot constraints (eqs. 10-13);
+and the checker takes the real height profile ``height_at(x)`` and the edge corners.
+
+Nothing here has silent defaults: every terrain validates its fields on construction
+and names the field and the valid range when one is wrong.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Literal, Union
+
+INFINITE = 1.0e3  # half-width used for the flat "tread" (m)
+
+
+class TerrainError(ValueError):
+    """A terrain description is invalid; the message names the field and the range."""
+
+
+def _check(name: str, value: float, lo: float, hi: float, lo_open: bool = False) -> float:
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise TerrainError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(value):
+        raise TerrainError(f"{name} must be finite, got {value!r}")
+    bad_lo = value <= lo if lo_open else value < lo
+    if bad_lo or value > hi:
+        lb = "(" if lo_open else "["
+        raise TerrainError(f"{name} = {value:g} is outside the valid range {lb}{lo:g}, {hi:g}]")
+    return value
+
+
+@dataclass(frozen=True)
+class Tread:
+    """A flat supporting segment ``[x0, x1]`` at height ``z``."""
+
+    x0: float
+    x1: float
+    z: float
+
+    def safe_interval(self, foot_length: float) -> tuple[float, float]:
+        """Where the foot centre may stand: the tread shrunk by half a foot each end (eq. 8)."""
+        lo, hi = self.x0 + foot_length / 2, self.x1 - foot_length / 2
+        if hi < lo:
+            raise TerrainError(
+                f"the tread [{self.x0:g}, {self.x1:g}] is {self.x1 - self.x0:g} m long, "
+                f"shorter than the foot ({foot_length:g} m): no safe foothold"
+            )
+        return lo, hi
+
+
+@dataclass(frozen=True)
+class Riser:
+    """A vertical edge at ``x`` between the tread behind (``z_behind``) and ahead (``z_ahead``).
+
+    ``width_low`` is the length of the lower tread next to the edge (the room the
+    slack of the complementarity constraint may use).
+    """
+
+    x: float
+    z_behind: float
+    z_ahead: float
+    width_low: float
+
+    @property
+    def up(self) -> bool:
+        return self.z_ahead > self.z_behind
+
+    @property
+    def z_top(self) -> float:
+        return max(self.z_behind, self.z_ahead)
+
+
+@dataclass(frozen=True)
+class Flat:
+    """Level ground at height 0."""
+
+    kind: Literal["flat"] = "flat"
+
+    def tread(self, i: int) -> Tread:
+        return Tread(-INFINITE, INFINITE, 0.0)
+
+    def period(self) -> tuple[float, float] | None:
+        """(dx, dz) between tread i and i+1, or None when the footholds are free (flat)."""
+        return None
+
+    def risers_around(self, i: int) -> list[Riser]:
+        return []
+
+    def height_at(self, x: float) -> float:
+        return 0.0
+
+    def edges(self, x0: float, x1: float) -> list[tuple[float, float]]:
+        return []
+
+    def validate_foot(self, foot_length: float) -> None:
+        return None
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class Stairs:
+    """A staircase: every tread ``run`` deep, each ``rise`` higher (negative: stairs down)."""
+
+    rise: float
+    run: float
+    steps: int = 12
+    kind: Literal["stairs"] = "stairs"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "rise", _check("stairs.rise", self.rise, -0.15, 0.15))
+        object.__setattr__(self, "run", _check("stairs.run", self.run, 0.1, 1.0))
+        if not isinstance(self.steps, int) or isinstance(self.steps, bool) or not 3 <= self.steps <= 200:
+            raise TerrainError(f"stairs.steps = {self.steps!r} must be an integer in [3, 200]")
+
+    def tread(self, i: int) -> Tread:
+        c = i * self.run
+        return Tread(c - self.run / 2, c + self.run / 2, i * self.rise)
+
+    def period(self) -> tuple[float, float]:
+        return (self.run, self.rise)
+
+    def risers_around(self, i: int) -> list[Riser]:
+        t = self.tread(i)
+        zb, za = t.z - self.rise, t.z + self.rise
+        return [
+            Riser(t.x0, zb, t.z, self.run),
+            Riser(t.x1, t.z, za, self.run),
+        ]
+
+    def height_at(self, x: float) -> float:
+        i = math.floor((x + self.run / 2) / self.run)
+        return i * self.rise
+
+    def edges(self, x0: float, x1: float) -> list[tuple[float, float]]:
+        """Corners (x, z_top) of the risers in [x0, x1]."""
+        out = []
+        i0 = math.floor((x0 + self.run / 2) / self.run)
+        i1 = math.ceil((x1 + self.run / 2) / self.run)
+        for i in range(i0, i1 + 1):
+            xe = i * self.run - self.run / 2
+            if x0 <= xe <= x1:
+                out.append((xe, max(i * self.rise, (i - 1) * self.rise)))
+        return out
+
+    def validate_foot(self, foot_length: float) -> None:
+        if self.run <= foot_length:
+            raise TerrainError(
+                f"stairs.run = {self.run:g} m leaves no safe foothold for a {foot_length:g} m foot: "
+                f"valid range is ({foot_length:g}, 1]"
+            )
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class Piles:
+    """Stepping piles: each ``length`` long, ``gap`` apart, tops at 0, ground at ``-height``."""
+
+    length: float
+    gap: float
+    height: float = 0.3
+    count: int = 12
+    kind: Literal["piles"] = "piles"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "length", _check("piles.length", self.length, 0.05, 1.0))
+        object.__setattr__(self, "gap", _check("piles.gap", self.gap, 0.0, 0.5))
+        object.__setattr__(self, "height", _check("piles.height", self.height, 0.0, 2.0, lo_open=True))
+        if not isinstance(self.count, int) or isinstance(self.count, bool) or not 3 <= self.count <= 200:
+            raise TerrainError(f"piles.count = {self.count!r} must be an integer in [3, 200]")
+
+    @property
+    def pitch(self) -> float:
+        return self.length + self.gap
+
+    def tread(self, i: int) -> Tread:
+        c = i * self.pitch
+        return Tread(c - self.length / 2, c + self.length / 2, 0.0)
+
+    def period(self) -> tuple[float, float]:
+        return (self.pitch, 0.0)
+
+    def risers_around(self, i: int) -> list[Riser]:
+        # All pile tops are level: the swing constraint reduces to "stay above the tops"
+        # (METHOD.md, equal heights), so no complementarity rows are needed.
+        return []
+
+    def height_at(self, x: float) -> float:
+        i = round(x / self.pitch)
+        return 0.0 if abs(x - i * self.pitch) <= self.length / 2 else -self.height
+
+    def edges(self, x0: float, x1: float) -> list[tuple[float, float]]:
+        out = []
+        for i in range(math.floor(x0 / self.pitch) - 1, math.ceil(x1 / self.pitch) + 2):
+            for xe in (i * self.pitch - self.length / 2, i * self.pitch + self.length / 2):
+                if x0 <= xe <= x1:
+                    out.append((xe, 0.0))
+        return out
+
+    def validate_foot(self, foot_length: float) -> None:
+        if self.length <= foot_length:
+            raise TerrainError(
+                f"piles.length = {self.length:g} m leaves no safe foothold for a {foot_length:g} m foot: "
+                f"valid range is ({foot_length:g}, 1]"
+            )
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+Terrain = Union[Flat, Stairs, Piles]
+KINDS = {"flat": Flat, "stairs": Stairs, "piles": Piles}
+
+
+def terrain_from_dict(d: dict) -> Terrain:
+    """Build a terrain from its dict (as stored with every gait); names bad fields."""
+    if not isinstance(d, dict):
+        raise TerrainError(f"terrain must be a table/dict, got {type(d).__name__}")
+    d = dict(d)
+    kind = d.pop("kind", None)
+    if kind not in KINDS:
+        raise TerrainError(f"terrain.kind = {kind!r} is not one of {sorted(KINDS)}")
+    cls = KINDS[kind]
+    fields = set(cls.__dataclass_fields__) - {"kind"}
+    unknown = set(d) - fields
+    if unknown:
+        raise TerrainError(f"unknown terrain field(s) {sorted(unknown)} for {kind}; valid: {sorted(fields)}")
+    try:
+        return cls(**d)
+    except TypeError as e:
+        raise TerrainError(f"terrain {kind}: {e}") from None
