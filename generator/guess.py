@@ -1,0 +1,149 @@
+"""The default initial guess: a kinematic walk through the footholds, made consistent.
+
+The base moves at the target speed at a constant hip height; the stance foot stands
+flat on the centre of its tread; the swing foot follows a smooth arc between its
+footholds, clearing the higher tread by the apex height; both legs are solved by
+planar two-link inverse kinematics with the foot kept level.  Velocities come from
+finite differences, then inputs and stance forces from a least-squares fit of the
+dynamics at every knot, and impulses from the impact equation, so the solver starts
+close to feasible.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from generator.transcription import IMPULSE_SCALE, N_ROWS, Dircon
+
+HIP_HEIGHT = 0.70  # m above the stance tread (legs are 0.75 m: knees bent)
+SWING_APEX = 0.07  # m above the higher of the two treads of a swing
+
+
+def _leg_ik(robot, hip: np.ndarray, ankle: np.ndarray, pitch: float) -> tuple[float, float, float]:
+    """Joint angles (hip, knee, ankle) putting the ankle at ``ankle`` with the foot level."""
+    l1, l2, _ = robot.leg_lengths
+    d = ankle - hip
+    r = np.clip(np.hypot(*d), 0.2, l1 + l2 - 1e-3)
+    knee = np.arccos(np.clip((r**2 - l1**2 - l2**2) / (2 * l1 * l2), -1.0, 1.0))
+    phi = np.arctan2(-d[0], -d[1])  # leg direction from straight down, positive backwards
+    beta = np.arctan2(l2 * np.sin(knee), l1 + l2 * np.cos(knee))
+    th1 = phi - beta
+    return th1 - pitch, knee, -(th1 + knee)
+
+
+def _smooth(s: np.ndarray) -> np.ndarray:
+    return s - np.sin(2 * np.pi * s) / (2 * np.pi)
+
+
+def default_guess(d: Dircon) -> dict[str, np.ndarray]:
+    """Values for every decision variable group of ``d`` (see ``set_guess``)."""
+    r, spec = d.robot, d.spec
+    n = np.array([p.knots - 1 for p in d.plans], dtype=float)
+    period = spec.terrain.period()
+    lo, hi = spec.duration
+    if period is None:
+        T = float(np.clip(1.0, lo, hi)) if lo <= 1.0 <= hi else 0.5 * (lo + hi)
+        stride = spec.speed * T
+        xf = np.array([0.0, stride / 2, stride])
+        zf = np.zeros(3)
+        step = stride / 2
+        z_step = 0.0
+    else:
+        stride = 2 * period[0]
+        T = float(np.clip(stride / spec.speed, lo, hi))
+        xf = np.array([np.clip(np.mean(p.safe), *p.safe) for p in d.plans])
+        zf = np.array([p.tread_z for p in d.plans])
+        step, z_step = period
+    T_modes = np.array([T / 4, T / 2, T / 4])
+    h = T_modes / n
+    # Knot times.
+    t = np.concatenate([np.linspace(0, T_modes[m], d.plans[m].knots) + T_modes[:m].sum() for m in range(3)])
+    ankle_off = np.mean([r.foot_geometry["length"] / 2 + (-0.06)])  # ankle to foot centre offset
+    toe_x = float(np.array(r.f_points(np.zeros(r.nq))).ravel()[0])
+    centre_from_ankle = toe_x - r.foot_geometry["length"] / 2
+    ankle_z = -float(np.array(r.f_points(np.zeros(r.nq))).ravel()[1]) - r.leg_lengths[0] - r.leg_lengths[1]
+    del ankle_off
+    # Footholds of every foot over time: tread index i at x_i, z_i (extend periodically).
+    def foothold(i: int) -> tuple[float, float]:
+        if 0 <= i <= 2:
+            return xf[i], zf[i]
+        j = i % 2 + (0 if i % 2 == 0 else 0)
+        base_i = j if j in (0, 1) else 0
+        shift = (i - base_i) // 2
+        return xf[base_i] + shift * stride, zf[base_i] + shift * 2 * z_step
+    q = np.zeros((d.K, r.nq))
+    for k in range(d.K):
+        tk, m = t[k], d.mode_of[k]
+        pitch = 0.0
+        xb = xf[0] - centre_from_ankle + stride * tk / T
+        zb = zf[0] + HIP_HEIGHT + 2 * z_step * tk / T
+        q[k, :3] = (xb, zb, pitch)
+        # Which tread each foot is on / swinging between at time tk (left stands on even treads).
+        for side in ("left", "right"):
+            stance_now = d.plans[m].stance == side
+            if stance_now:
+                fx, fz = foothold(m)
+            else:
+                # Swing from tread m-1 to m+1 between the touchdowns at the ends of its swing.
+                t0 = -T / 4 if m == 0 else (T / 4 if m == 1 else 3 * T / 4)
+                s = np.clip((tk - t0) / (T / 2), 0.0, 1.0)
+                (x0, z0), (x1, z1) = foothold(m - 1), foothold(m + 1)
+                fx = x0 + (x1 - x0) * _smooth(np.array(s))
+                apex = max(z0, z1) + SWING_APEX - 0.5 * (z0 + z1)
+                fz = z0 + (z1 - z0) * _smooth(np.array(s)) + apex * np.sin(np.pi * s)
+            ankle = np.array([fx - centre_from_ankle, fz + ankle_z])
+            ih = r.q_index(f"{side}_hip")
+            q[k, ih : ih + 3] = _leg_ik(r, np.array([xb, zb]), ankle, pitch)
+    # Velocities and accelerations by finite differences within each mode.
+    v = np.zeros_like(q)
+    vd = np.zeros_like(q)
+    for m, p in enumerate(d.plans):
+        sl = slice(d.first[m], d.first[m] + p.knots)
+        v[sl] = np.gradient(q[sl], t[sl], axis=0)
+        vd[sl] = np.gradient(v[sl], t[sl], axis=0)
+    v[-1] = v[0]
+    # Inputs and forces: least squares of B u + J^T lam mg = ID(q, v, vd).
+    u = np.zeros((d.K, r.nu))
+    lam = np.zeros((d.K, N_ROWS))
+    for k in range(d.K):
+        side = d.plans[d.mode_of[k]].stance
+        _, J = d.rows.stance_fun[side](q[k])
+        tau = np.array(r.f_inverse_dynamics(q[k], v[k], vd[k])).ravel()
+        A = np.hstack([r.B, np.asarray(J).T * r.mg])
+        sol = np.linalg.lstsq(A, tau, rcond=None)[0]
+        u[k] = np.clip(sol[: r.nu], -0.9 * r.u_max, 0.9 * r.u_max)
+        lam[k] = sol[r.nu :]
+        lam[k, 1:] = np.clip(lam[k, 1:], 0.0, 2.0)
+        lam[k, 0] = np.clip(lam[k, 0], -0.5 * r.friction * lam[k, 1:].sum(), 0.5 * r.friction * lam[k, 1:].sum())
+    u[-1] = u[0]
+    lam_c = np.array([(lam[a] + lam[b]) / 2 for a, b in d.intervals])
+    Lam = np.zeros((len(d.impacts), N_ROWS))
+    for i, k in enumerate(d.impacts):
+        side = d.plans[d.mode_of[k + 1]].stance
+        _, J = d.rows.stance_fun[side](q[k])
+        M = np.asarray(r.f_mass_matrix(q[k]))
+        Lam[i] = np.linalg.lstsq(np.asarray(J).T * r.mg * IMPULSE_SCALE, M @ (v[k + 1] - v[k]), rcond=None)[0]
+        Lam[i, 1:] = np.clip(Lam[i, 1:], 0.0, None)
+    slack = [np.array([row.s_target if row.s_target is not None else 0.5 * (row.s_lo + row.s_hi) for row in p.rows])
+             for p in d.plans]
+    return dict(q=q, v=v, vd=vd, u=u, lam=lam, lam_c=lam_c, gam=np.zeros_like(lam_c), h=h, xf=xf, Lam=Lam,
+                stride=np.array([stride]), slack=slack)
+
+
+def set_guess(d: Dircon, g: dict[str, np.ndarray]) -> np.ndarray:
+    """An initial-guess vector for ``d.prog`` from a dict of variable groups."""
+    x0 = np.zeros(d.prog.num_vars())
+    def put(vars_, vals):
+        vars_ = np.asarray(vars_).ravel()
+        if vars_.size:
+            x0[d.prog.FindDecisionVariableIndices(vars_)] = np.asarray(vals, dtype=float).ravel()
+    for k in range(d.K):
+        put(d.q[k], g["q"][k])
+    for name in ("v", "vd", "u", "lam", "lam_c", "gam", "Lam"):
+        put(getattr(d, name), g[name])
+    put(d.h, g["h"])
+    put(d.xf, g["xf"])
+    put([d.stride], g["stride"])
+    for s, val in zip(d.slack, g["slack"]):
+        put(s, val)
+    return x0

@@ -1,0 +1,136 @@
+"""Solve one gait: build the program, set the guess, run SNOPT (or IPOPT), extract.
+
+``solve(spec)`` returns a ``GaitResult`` whose status is the solver's verdict only
+until the independent check (``generator.check``) has run; ``solve_and_check`` runs
+both, and a gait counts as solved only when the check passes.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
+
+from generator.guess import default_guess, set_guess
+from generator.result import GaitResult
+from generator.robot import Robot
+from generator.spec import GaitSpec
+from generator.transcription import IMPULSE_SCALE, Dircon
+
+_ROBOT: Robot | None = None
+
+
+def robot() -> Robot:
+    """The (cached) planar biped model."""
+    global _ROBOT
+    if _ROBOT is None:
+        _ROBOT = Robot()
+    return _ROBOT
+
+
+def _split(rows: np.ndarray, scale: float, side: str) -> np.ndarray:
+    """Stance rows (t, n_toe, n_heel) -> per-point (tangential, normal) for the 4 points."""
+    out = np.zeros((4, 2))
+    t, ntoe, nheel = rows * scale
+    total = ntoe + nheel
+    wt = 0.5 if total <= 1e-12 else ntoe / total
+    i = 0 if side == "left" else 2
+    out[i] = (t * wt, ntoe)
+    out[i + 1] = (t * (1 - wt), nheel)
+    return out
+
+
+def snopt_options(spec: GaitSpec) -> SolverOptions:
+    opts = SolverOptions()
+    sid = SnoptSolver().solver_id()
+    for k, v in {
+        "Major feasibility tolerance": spec.tolerance,
+        "Major optimality tolerance": max(spec.tolerance, 1e-5),
+        "Major iterations limit": spec.max_iterations,
+        "Iterations limit": 200000,
+        "Superbasics limit": 4000,
+        "Scale option": 0,
+    }.items():
+        opts.SetOption(sid, k, v)
+    return opts
+
+
+def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default") -> GaitResult:
+    """Solve the hybrid DIRCON program of ``spec`` from ``guess`` (default guess if None)."""
+    r = robot()
+    t0 = time.perf_counter()
+    d = Dircon(spec, r)
+    g = guess if guess is not None else default_guess(d)
+    x0 = set_guess(d, g)
+    if spec.solver == "snopt":
+        solver, opts = SnoptSolver(), snopt_options(spec)
+    else:
+        solver, opts = IpoptSolver(), SolverOptions()
+        sid = solver.solver_id()
+        opts.SetOption(sid, "tol", spec.tolerance)
+        opts.SetOption(sid, "max_iter", spec.max_iterations)
+        opts.SetOption(sid, "hessian_approximation", "limited-memory")
+    t_build = time.perf_counter() - t0
+    res = solver.Solve(d.prog, x0, opts)
+    t_solve = time.perf_counter() - t0 - t_build
+    details = res.get_solver_details()
+    info = int(getattr(details, "info", getattr(details, "status", -1)))
+    iterations = _iterations(details)
+    ok = res.is_success()
+    X = res.GetSolution
+    t = np.zeros(d.K)
+    h = X(d.h)
+    for k in range(1, d.K):
+        t[k] = t[k - 1] + (0.0 if d.virtual[k] else h[d.mode_of[k - 1]])
+    stance = [p.stance for p in d.plans]
+    forces = np.array([_split(X(d.lam[k]), r.mg, stance[d.mode_of[k]]) for k in range(d.K)])
+    forces_c = np.array([_split(X(d.lam_c[c]), r.mg, stance[d.mode_of[k0]]) for c, (k0, _) in enumerate(d.intervals)])
+    impulses = np.array(
+        [_split(X(d.Lam[i]), r.mg * IMPULSE_SCALE, stance[d.mode_of[k + 1]]) for i, k in enumerate(d.impacts)]
+    )
+    footholds = np.array([[X(d.xf[p.index]), p.tread_z] for p in d.plans])
+    slacks = {f"mode{p.index}_riser{j}": float(X(d.slack[p.index][j])) for p in d.plans for j in range(len(p.rows))}
+    status = "solved" if ok else ("infeasible" if info in (11, 12, 13, 14, 15, 16) else "failed")
+    reason = "" if ok else f"{res.get_solution_result().name} (solver info {info})"
+    return GaitResult(
+        spec=spec,
+        status=status,
+        reason=reason,
+        q_names=list(r.q_names),
+        u_names=list(r.u_names),
+        stance=stance,
+        t=t,
+        mode=d.mode_of.copy(),
+        virtual=d.virtual.copy(),
+        q=np.array([X(d.q[k]) for k in range(d.K)]),
+        v=X(d.v),
+        vdot=X(d.vd),
+        u=X(d.u),
+        forces=forces,
+        interval_knot=np.array([k0 for k0, _ in d.intervals]),
+        forces_c=forces_c,
+        gamma_c=X(d.gam),
+        impact_knot=np.array(d.impacts),
+        impulses=impulses,
+        footholds=footholds,
+        stride=(float(X(d.stride)), float(d.dz)),
+        solver={
+            "name": spec.solver,
+            "time_s": t_solve,
+            "build_s": t_build,
+            "iterations": iterations,
+            "cost": float(res.get_optimal_cost()),
+            "info": info,
+            "result": res.get_solution_result().name,
+        },
+        slacks=slacks,
+        warm_start=warm_start,
+    )
+
+
+def _iterations(details) -> int | None:
+    for name in ("iterations", "iter_count", "num_iterations"):
+        if hasattr(details, name):
+            return int(getattr(details, name))
+    return None

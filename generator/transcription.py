@@ -1,0 +1,416 @@
+"""Hybrid DIRCON as one MathematicalProgram: modes, virtual knots, constraints, costs.
+
+The program (METHOD.md) for the LSP-RSP-LSP sequence of a ``GaitSpec``:
+
+* per knot k: q, v, vdot, u and the stance force rows lambda (scaled by m g); the
+  dynamics hold implicitly, ``M vdot + C = B u + J^T lambda``, with
+  ``phi(q) = foothold``, ``J v = 0`` and ``J vdot + Jdot v = 0``;
+* per interval: Hermite-Simpson collocation with the collocation force lambda_c and
+  DIRCON's velocity slack gamma (``qdot_c = v_c + J^T gamma``);
+* per touchdown: the virtual knot shares q with the last knot of the mode before and
+  carries v_post; ``M (v_post - v_pre) = J_new^T Lambda``, ``J_new v_post = 0``;
+* per mode: a time step h, the stance foot's foothold x (in its safe tread, eq. 8),
+  the slacks of the swing-foot constraints (eqs. 10-13);
+* friction cones (linear), torque, joint and speed limits (also at collocation
+  points, where the restored trajectory would otherwise overshoot), the gait-shaping
+  limits of ``spec.limits`` and periodicity (end = start shifted by the stride).
+
+Nonlinear rows are CasADi functions (exact Jacobians) wrapped as Drake constraints,
+one per knot and one per interval; linear rows and quadratic costs are Drake's own.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
+from pydrake.solvers import MathematicalProgram
+
+from generator.robot import Robot
+from generator.spec import GaitSpec
+from generator.terrain import Riser
+
+IMPULSE_SCALE = 0.05  # s: impulses are decision variables in units of m g x this
+N_ROWS = 3  # stance rows per foot: toe x, toe z, heel z
+
+
+def stance_sequence() -> list[str]:
+    return ["left", "right", "left"]
+
+
+@dataclass
+class SwingRow:
+    """One riser's slacked complementarity constraint for the swing foot of a mode."""
+
+    riser: Riser
+    up: bool
+    s_lo: float
+    s_hi: float
+    s_target: float | None  # slack induction target (K_high term), or None
+
+
+@dataclass
+class ModePlan:
+    """What a mode needs to know about its terrain."""
+
+    index: int
+    stance: str
+    swing: str
+    knots: int
+    tread_z: float
+    safe: tuple[float, float]  # foothold interval of the stance foot centre
+    z_low: float  # lowest terrain the swing foot can meet (simple lower bound)
+    z_apex: float  # higher of the swing foot's two treads (apex clearance reference)
+    rows: list[SwingRow] = field(default_factory=list)
+
+
+def plan_modes(spec: GaitSpec, robot: Robot) -> list[ModePlan]:
+    """Tread, foothold interval and swing-foot constraint parameters for every mode."""
+    foot = robot.foot_geometry["length"]
+    terrain = spec.terrain
+    terrain.validate_foot(foot)
+    lim = spec.limits
+    plans = []
+    for m, (stance, n) in enumerate(zip(stance_sequence(), spec.knots)):
+        swing = "right" if stance == "left" else "left"
+        tread = terrain.tread(m)
+        before, after = terrain.tread(m - 1), terrain.tread(m + 1)
+        plan = ModePlan(
+            index=m,
+            stance=stance,
+            swing=swing,
+            knots=n,
+            tread_z=tread.z,
+            safe=tread.safe_interval(foot),
+            z_low=min(before.z, tread.z, after.z),
+            z_apex=max(before.z, after.z),
+        )
+        for r in terrain.risers_around(m):
+            w = r.width_low
+            if r.up:  # eq. 10: rise above d* once past e1 - s0, s0 in [c w, w)
+                target = r.x == tread.x1
+                if target:
+                    plan.rows.append(SwingRow(r, True, lim.slack_c * w, 0.95 * w, lim.slack_c * w))
+                else:  # the riser the foot crosses right after lift-off
+                    plan.rows.append(SwingRow(r, True, 0.0, lim.slack_c * w, None))
+            else:  # eqs. 11-13: stay above d* until past b0 + s, then go below
+                plan.rows.append(SwingRow(r, False, lim.slack_c * foot / 2, w - foot / 2, None))
+        plans.append(plan)
+    return plans
+
+
+# --------------------------------------------------------------------------- CasADi rows
+class RowBuilder:
+    """Builds (and caches) the CasADi functions of the knot and interval constraints."""
+
+    def __init__(self, robot: Robot, spec: GaitSpec):
+        self.r = robot
+        self.spec = spec
+        self.cache: dict = {}
+        nq = robot.nq
+        q = ca.SX.sym("q", nq)
+        self.stance_fun = {}
+        self.swing_fun = {}
+        for side in ("left", "right"):
+            rows = robot.stance_rows(side, q)
+            self.stance_fun[side] = ca.Function(f"stance_{side}", [q], [rows, ca.jacobian(rows, q)])
+            toe, heel = (robot.point_expr(f, q) for f in robot.contact_frames[side])
+            self.swing_fun[side] = ca.Function(f"swing_{side}", [q], [ca.vertcat(toe, heel)])
+        self.id_fun = robot.f_inverse_dynamics
+        self.B = ca.DM(robot.B)
+        self.mg = robot.mg
+        self.half_foot = robot.foot_geometry["length"] / 2
+
+    def _dyn(self, side, q, v, vd, u, lam):
+        _, J = self.stance_fun[side](q)
+        return (self.id_fun(q, v, vd) - ca.mtimes(self.B, u) - ca.mtimes(J.T, lam) * self.mg) / self.mg
+
+    def _swing_rows(self, plan: ModePlan, q, slacks, interior: bool, apex: bool):
+        """Rows >= 0 on the swing foot's toe and heel."""
+        lim = self.spec.limits
+        pts = self.swing_fun[plan.swing](q)
+        out = []
+        for p in range(2):
+            x, z = pts[2 * p], pts[2 * p + 1]
+            out.append(z - plan.z_low)
+            if interior:
+                for j, row in enumerate(plan.rows):
+                    e, dstar = row.riser.x, row.riser.z_top + lim.edge_margin
+                    s = slacks[j]
+                    if row.up:
+                        out.append((x - e + s) * (z - dstar))
+                    else:
+                        out.append(-(x - (e + s)) * (z - dstar))
+            if apex:
+                out.append(z - (plan.z_apex + lim.apex_clearance))
+        return out
+
+    def knot(self, plan: ModePlan, virtual: bool, interior: bool, apex: bool):
+        """f(z) -> rows, jac for z = [q, v, vd, u, lam, foothold_x, slacks]; with bounds."""
+        key = ("knot", plan.index, virtual, interior, apex)
+        if key in self.cache:
+            return self.cache[key]
+        r = self.r
+        nq, nu, ns = r.nq, r.nu, len(plan.rows)
+        q, v, vd = ca.SX.sym("q", nq), ca.SX.sym("v", nq), ca.SX.sym("vd", nq)
+        u, lam, xf, s = ca.SX.sym("u", nu), ca.SX.sym("lam", N_ROWS), ca.SX.sym("xf"), ca.SX.sym("s", ns)
+        rows_eq = [self._dyn(plan.stance, q, v, vd, u, lam)]
+        phi, J = self.stance_fun[plan.stance](q)
+        rows_eq.append(phi - ca.vertcat(xf + self.half_foot, plan.tread_z, plan.tread_z))
+        if not virtual:  # at a virtual knot J v_post = 0 is part of the impact map
+            rows_eq.append(ca.mtimes(J, v))
+        Jv = ca.mtimes(J, v)
+        rows_eq.append(ca.mtimes(J, vd) + ca.jtimes(Jv, q, v))
+        eq = ca.vertcat(*rows_eq)
+        ineq = ca.vertcat(*self._swing_rows(plan, q, s, interior, apex))
+        z = ca.vertcat(q, v, vd, u, lam, xf, s)
+        g = ca.vertcat(eq, ineq)
+        f = ca.Function("knot", [z], [g, ca.jacobian(g, z)])
+        lb = np.r_[np.zeros(eq.shape[0]), np.zeros(ineq.shape[0])]
+        ub = np.r_[np.zeros(eq.shape[0]), np.full(ineq.shape[0], np.inf)]
+        self.cache[key] = (f, lb, ub)
+        return self.cache[key]
+
+    def interval(self, plan: ModePlan, interior: bool):
+        """f(z) for z = [q0, v0, vd0, q1, v1, vd1, u0, u1, lam_c, gamma, h, slacks]."""
+        key = ("interval", plan.index, interior)
+        if key in self.cache:
+            return self.cache[key]
+        r, lim = self.r, self.spec.limits
+        nq, nu, ns = r.nq, r.nu, len(plan.rows)
+        q0, v0, a0 = (ca.SX.sym(n, nq) for n in ("q0", "v0", "a0"))
+        q1, v1, a1 = (ca.SX.sym(n, nq) for n in ("q1", "v1", "a1"))
+        u0, u1 = ca.SX.sym("u0", nu), ca.SX.sym("u1", nu)
+        lam, gam, h, s = ca.SX.sym("lam", N_ROWS), ca.SX.sym("gam", N_ROWS), ca.SX.sym("h"), ca.SX.sym("s", ns)
+        # Hermite-Simpson (eq. 4) on x = (q, v), xdot = (v, vdot).
+        qc = (q0 + q1) / 2 + h / 8 * (v0 - v1)
+        vc = (v0 + v1) / 2 + h / 8 * (a0 - a1)
+        qdc = 3 / (2 * h) * (q1 - q0) - (v0 + v1) / 4
+        adc = 3 / (2 * h) * (v1 - v0) - (a0 + a1) / 4
+        uc = (u0 + u1) / 2
+        _, J = self.stance_fun[plan.stance](qc)
+        eq = ca.vertcat(qdc - vc - ca.mtimes(J.T, gam), self._dyn(plan.stance, qc, vc, adc, uc, lam))
+        joints = list(range(3, nq))
+        vmax = r.v_max[joints] * lim.speed_margin
+        box = ca.vertcat(vc[joints], qc[joints], qc[2])
+        box_lb = np.r_[-vmax, _q_lower(r, lim)[joints], -lim.pitch_band]
+        box_ub = np.r_[vmax, r.q_upper[joints], lim.pitch_band]
+        ineq = ca.vertcat(*self._swing_rows(plan, qc, s, interior, apex=False))
+        z = ca.vertcat(q0, v0, a0, q1, v1, a1, u0, u1, lam, gam, h, s)
+        g = ca.vertcat(eq, box, ineq)
+        f = ca.Function("interval", [z], [g, ca.jacobian(g, z)])
+        lb = np.r_[np.zeros(eq.shape[0]), box_lb, np.zeros(ineq.shape[0])]
+        ub = np.r_[np.zeros(eq.shape[0]), box_ub, np.full(ineq.shape[0], np.inf)]
+        self.cache[key] = (f, lb, ub)
+        return self.cache[key]
+
+    def impact(self, new_stance: str):
+        """f(z) for z = [q, v_pre, v_post, Lambda]: M (v_post - v_pre) = J^T Lambda, J v_post = 0."""
+        key = ("impact", new_stance)
+        if key in self.cache:
+            return self.cache[key]
+        nq = self.r.nq
+        q, vm, vp, L = ca.SX.sym("q", nq), ca.SX.sym("vm", nq), ca.SX.sym("vp", nq), ca.SX.sym("L", N_ROWS)
+        _, J = self.stance_fun[new_stance](q)
+        M = self.r.f_mass_matrix(q)
+        scale = self.mg * IMPULSE_SCALE
+        g = ca.vertcat((ca.mtimes(M, vp - vm) - ca.mtimes(J.T, L) * scale) / scale, ca.mtimes(J, vp))
+        z = ca.vertcat(q, vm, vp, L)
+        f = ca.Function("impact", [z], [g, ca.jacobian(g, z)])
+        n = g.shape[0]
+        self.cache[key] = (f, np.zeros(n), np.zeros(n))
+        return self.cache[key]
+
+
+def _q_lower(robot: Robot, lim) -> np.ndarray:
+    lo = robot.q_lower.copy()
+    for side in ("left", "right"):
+        i = robot.q_index(f"{side}_knee")
+        lo[i] = max(lo[i], lim.knee_min)
+    return lo
+
+
+def wrap(f: ca.Function):
+    """A Drake constraint evaluator from a CasADi function returning (value, jacobian)."""
+
+    def evaluate(z):
+        if z.dtype == object:
+            zv = ExtractValue(z).ravel()
+            g, J = f(zv)
+            return InitializeAutoDiff(np.asarray(g).ravel(), np.asarray(J) @ ExtractGradient(z))
+        g, _ = f(z)
+        return np.asarray(g).ravel()
+
+    return evaluate
+
+
+# --------------------------------------------------------------------------- the program
+@dataclass
+class Dircon:
+    """The decision variables and the program of one gait; ``build`` fills them."""
+
+    spec: GaitSpec
+    robot: Robot
+    prog: MathematicalProgram = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.plans = plan_modes(self.spec, self.robot)
+        self.rows = RowBuilder(self.robot, self.spec)
+        self._build()
+
+    # -- variable layout
+    def _build(self) -> None:
+        r, spec, lim = self.robot, self.spec, self.spec.limits
+        prog = self.prog = MathematicalProgram()
+        nq, nu = r.nq, r.nu
+        K = sum(p.knots for p in self.plans)
+        self.K = K
+        self.mode_of = np.concatenate([[p.index] * p.knots for p in self.plans])
+        self.first = np.cumsum([0] + [p.knots for p in self.plans])[:-1]
+        self.virtual = np.zeros(K, dtype=bool)
+        self.virtual[self.first[1:]] = True
+        q = []
+        for k in range(K):
+            q.append(q[k - 1] if self.virtual[k] else prog.NewContinuousVariables(nq, f"q{k}"))
+        self.q = np.array(q)
+        self.v = np.array([prog.NewContinuousVariables(nq, f"v{k}") for k in range(K)])
+        self.vd = np.array([prog.NewContinuousVariables(nq, f"vd{k}") for k in range(K)])
+        self.u = np.array([prog.NewContinuousVariables(nu, f"u{k}") for k in range(K)])
+        self.lam = np.array([prog.NewContinuousVariables(N_ROWS, f"lam{k}") for k in range(K)])
+        self.intervals = [(k, k + 1) for k in range(K - 1) if self.mode_of[k] == self.mode_of[k + 1]]
+        C = len(self.intervals)
+        self.lam_c = np.array([prog.NewContinuousVariables(N_ROWS, f"lamc{c}") for c in range(C)])
+        self.gam = np.array([prog.NewContinuousVariables(N_ROWS, f"gam{c}") for c in range(C)])
+        self.h = prog.NewContinuousVariables(len(self.plans), "h")
+        self.xf = prog.NewContinuousVariables(len(self.plans), "xf")
+        self.slack = [prog.NewContinuousVariables(len(p.rows), f"s{p.index}") for p in self.plans]
+        self.impacts = [self.first[m] - 1 for m in range(1, len(self.plans))]
+        self.Lam = np.array([prog.NewContinuousVariables(N_ROWS, f"Lam{i}") for i in range(len(self.impacts))])
+        self.stride = prog.NewContinuousVariables(1, "stride")[0]
+
+        # -- bounds
+        joints = np.arange(3, nq)
+        qlo, qhi = _q_lower(r, lim), r.q_upper.copy()
+        qlo[2], qhi[2] = -lim.pitch_band, lim.pitch_band
+        vmax = np.where(np.isfinite(r.v_max), r.v_max * lim.speed_margin, 10.0)
+        umax = r.u_max * lim.torque_margin
+        for k in range(K):
+            if not self.virtual[k]:
+                prog.AddBoundingBoxConstraint(qlo[2:], qhi[2:], self.q[k, 2:])
+                prog.AddBoundingBoxConstraint(0.3, 1.2, self.q[k, 1])
+            prog.AddBoundingBoxConstraint(-vmax[joints], vmax[joints], self.v[k, joints])
+            prog.AddBoundingBoxConstraint(-5.0, 5.0, self.v[k, :3])
+            prog.AddBoundingBoxConstraint(-200.0, 200.0, self.vd[k])
+            prog.AddBoundingBoxConstraint(-umax, umax, self.u[k])
+        for lam in list(self.lam) + list(self.lam_c):
+            self._friction(lam, lim.force_max)
+        for L in self.Lam:
+            self._friction(L, lim.force_max * 10)
+        prog.AddBoundingBoxConstraint(-0.05, 0.05, self.gam.ravel())
+        # Durations: T0 + T2 = T1, total in spec.duration.
+        n = np.array([p.knots - 1 for p in self.plans], dtype=float)
+        prog.AddBoundingBoxConstraint(0.005, 0.1, self.h)
+        prog.AddLinearEqualityConstraint(np.array([[n[0], -n[1], n[2]]]), [0.0], self.h)
+        prog.AddLinearConstraint(n.reshape(1, -1), [spec.duration[0]], [spec.duration[1]], self.h)
+        # Speed: stride = speed x T (equal) or >= (min).
+        a = np.r_[1.0, -spec.speed * n].reshape(1, -1)
+        hi = 0.0 if spec.speed_mode == "equal" else np.inf
+        prog.AddLinearConstraint(a, [0.0], [hi], np.r_[self.stride, self.h])
+        # Footholds and stride.
+        period = spec.terrain.period()
+        dz = 0.0
+        if period is None:
+            prog.AddBoundingBoxConstraint(0.0, 0.0, self.xf[0])
+            prog.AddBoundingBoxConstraint(0.05, 2.0, self.stride)
+            prog.AddLinearEqualityConstraint(np.array([[1.0, -2.0, 1.0]]), [0.0], self.xf)  # equal steps
+        else:
+            prog.AddBoundingBoxConstraint(2 * period[0], 2 * period[0], self.stride)
+            dz = 2 * period[1]
+            for p in self.plans:
+                prog.AddBoundingBoxConstraint(p.safe[0], p.safe[1], self.xf[p.index])
+        prog.AddLinearEqualityConstraint(np.array([[1.0, -1.0, -1.0]]), [0.0], [self.xf[2], self.xf[0], self.stride])
+        self.dz = dz
+        # Periodicity: end = start shifted by the stride (x) and 2 rises (z); v and u repeat.
+        qs, qe = self.q[0], self.q[-1]
+        prog.AddLinearEqualityConstraint(np.array([[1.0, -1.0, -1.0]]), [0.0], [qe[0], qs[0], self.stride])
+        A = np.hstack([np.eye(nq - 1), -np.eye(nq - 1)])
+        prog.AddLinearEqualityConstraint(A, np.r_[dz, np.zeros(nq - 2)], np.r_[qe[1:], qs[1:]])
+        A = np.hstack([np.eye(nq), -np.eye(nq)])
+        prog.AddLinearEqualityConstraint(A, np.zeros(nq), np.r_[self.v[-1], self.v[0]])
+        A = np.hstack([np.eye(nu), -np.eye(nu)])
+        prog.AddLinearEqualityConstraint(A, np.zeros(nu), np.r_[self.u[-1], self.u[0]])
+        # Slack bounds.
+        for p, s in zip(self.plans, self.slack):
+            for j, row in enumerate(p.rows):
+                prog.AddBoundingBoxConstraint(row.s_lo, row.s_hi, s[j])
+
+        # -- nonlinear rows
+        self.bindings = []
+        swing_knots = self._swing_interior()
+        for k in range(K):
+            p = self.plans[self.mode_of[k]]
+            interior, apex = swing_knots[k]
+            f, lb, ub = self.rows.knot(p, bool(self.virtual[k]), interior, apex)
+            z = np.r_[self.q[k], self.v[k], self.vd[k], self.u[k], self.lam[k], self.xf[p.index], self.slack[p.index]]
+            self.bindings.append(prog.AddConstraint(wrap(f), lb, ub, z, description=f"knot{k}"))
+        for c, (k0, k1) in enumerate(self.intervals):
+            p = self.plans[self.mode_of[k0]]
+            interior = swing_knots[k0][0] and swing_knots[k1][0]
+            f, lb, ub = self.rows.interval(p, interior)
+            z = np.r_[
+                self.q[k0], self.v[k0], self.vd[k0], self.q[k1], self.v[k1], self.vd[k1],
+                self.u[k0], self.u[k1], self.lam_c[c], self.gam[c], self.h[p.index], self.slack[p.index],
+            ]
+            self.bindings.append(prog.AddConstraint(wrap(f), lb, ub, z, description=f"interval{c}"))
+        for i, k in enumerate(self.impacts):
+            new = self.plans[self.mode_of[k + 1]].stance
+            f, lb, ub = self.rows.impact(new)
+            z = np.r_[self.q[k], self.v[k], self.v[k + 1], self.Lam[i]]
+            self.bindings.append(prog.AddConstraint(wrap(f), lb, ub, z, description=f"impact{i}"))
+        self._costs()
+
+    def _friction(self, lam, fmax: float) -> None:
+        mu = self.robot.friction
+        # lam = (tangential, toe normal, heel normal): |t| <= mu (n_toe + n_heel), n >= 0.
+        A = np.array([[1.0, -mu, -mu], [-1.0, -mu, -mu]])
+        self.prog.AddLinearConstraint(A, [-np.inf, -np.inf], [0.0, 0.0], lam)
+        self.prog.AddBoundingBoxConstraint([-np.inf, 0.0, 0.0], [np.inf, fmax, fmax], lam)
+
+    def _swing_interior(self) -> list[tuple[bool, bool]]:
+        """(interior, apex) per knot: complementarity rows skip lift-off and touch-down knots."""
+        out = []
+        for k in range(self.K):
+            m = self.mode_of[k]
+            p = self.plans[m]
+            j = k - self.first[m]
+            liftoff = m > 0 and j == 0
+            touchdown = m < len(self.plans) - 1 and j == p.knots - 1
+            apex = (m == 0 and j == 0) or (m == 1 and j == (p.knots - 1) // 2)
+            out.append((not liftoff and not touchdown, apex))
+        return out
+
+    def _costs(self) -> None:
+        r, w = self.robot, self.spec.weights
+        prog = self.prog
+        n = np.array([p.knots - 1 for p in self.plans], dtype=float)
+        T = np.mean(self.spec.duration)
+        h_nom = T / (n[0] + n[1] + n[2]) * np.ones(3)
+        inv_u = 1.0 / r.u_max
+        for k in range(self.K):
+            m = self.mode_of[k]
+            Q = 2 * w.effort * h_nom[m] * np.diag(inv_u**2)
+            prog.AddQuadraticCost(Q, np.zeros(r.nu), self.u[k], is_convex=True)
+        if w.smooth > 0:
+            for k0, k1 in self.intervals:
+                for a, scale in ((self.q, 1.0), (self.v, 0.1), (self.u, inv_u)):
+                    x0, x1 = a[k0], a[k1]
+                    nx = len(x0)
+                    s = np.broadcast_to(scale, (nx,))
+                    D = np.hstack([np.diag(s), -np.diag(s)])
+                    prog.AddQuadraticCost(2 * w.smooth * D.T @ D, np.zeros(2 * nx), np.r_[x0, x1], is_convex=True)
+        for p, s in zip(self.plans, self.slack):
+            for j, row in enumerate(p.rows):
+                if row.s_target is not None and w.slack > 0:
+                    prog.AddQuadraticErrorCost(np.array([[w.slack]]), [row.s_target], [s[j]])
