@@ -7,6 +7,7 @@ both, and a gait counts as solved only when the check passes.
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -46,11 +47,12 @@ def snopt_options(spec: GaitSpec) -> SolverOptions:
     sid = SnoptSolver().solver_id()
     for k, v in {
         "Major feasibility tolerance": spec.tolerance,
-        "Major optimality tolerance": max(spec.tolerance, 1e-5),
+        "Major optimality tolerance": float(os.environ.get("GAITLIB_OPT", max(spec.tolerance, 1e-5))),
         "Major iterations limit": spec.max_iterations,
         "Iterations limit": 200000,
         "Superbasics limit": 4000,
-        "Scale option": 0,
+        "Scale option": int(os.environ.get("GAITLIB_SCALE", "0")),
+        "Hessian updates": int(os.environ.get("GAITLIB_HUPD", "10")),
     }.items():
         opts.SetOption(sid, k, v)
     return opts
@@ -76,7 +78,7 @@ def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default"
     t_solve = time.perf_counter() - t0 - t_build
     details = res.get_solver_details()
     info = int(getattr(details, "info", getattr(details, "status", -1)))
-    iterations = _iterations(details)
+    evaluations = d.evaluations[0]
     ok = res.is_success()
     X = res.GetSolution
     t = np.zeros(d.K)
@@ -92,7 +94,7 @@ def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default"
     footholds = np.array([[X(d.xf[p.index]), p.tread_z] for p in d.plans])
     slacks = {f"mode{p.index}_riser{j}": float(X(d.slack[p.index][j])) for p in d.plans for j in range(len(p.rows))}
     status = "solved" if ok else ("infeasible" if info in (11, 12, 13, 14, 15, 16) else "failed")
-    reason = "" if ok else f"{res.get_solution_result().name} (solver info {info})"
+    reason = "" if ok else f"{res.get_solution_result().name} (solver info {info}); {worst_violations(d, res)}"
     return GaitResult(
         spec=spec,
         status=status,
@@ -119,7 +121,9 @@ def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default"
             "name": spec.solver,
             "time_s": t_solve,
             "build_s": t_build,
-            "iterations": iterations,
+            # Drake's bundled SNOPT reports no iteration count: this is the number of
+            # SNOPT function-and-gradient evaluations (>= major iterations).
+            "iterations": evaluations,
             "cost": float(res.get_optimal_cost()),
             "info": info,
             "result": res.get_solution_result().name,
@@ -129,8 +133,16 @@ def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default"
     )
 
 
-def _iterations(details) -> int | None:
-    for name in ("iterations", "iter_count", "num_iterations"):
-        if hasattr(details, name):
-            return int(getattr(details, name))
-    return None
+def worst_violations(d: Dircon, res, top: int = 3) -> str:
+    """The most violated constraints at the solver's last point, by description and row."""
+    x = res.get_x_val()
+    worst = []
+    for b in d.prog.GetAllConstraints():
+        e = b.evaluator()
+        val = d.prog.EvalBinding(b, x)
+        viol = np.maximum(e.lower_bound() - val, 0) + np.maximum(val - e.upper_bound(), 0)
+        if viol.size and viol.max() > 1e-6:
+            i = int(np.argmax(viol))
+            worst.append((float(viol[i]), f"{e.get_description() or type(e).__name__}[{i}]"))
+    worst.sort(reverse=True)
+    return "worst violations: " + (", ".join(f"{n}={v:.2g}" for v, n in worst[:top]) or "none")

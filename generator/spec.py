@@ -39,7 +39,8 @@ class Limits:
     edge_margin: float = 0.01  # m: d* = riser top + this (the slacked safe height)
     slack_c: float = 0.5  # c of eqs. 10-13 (the paper's 0.5)
     pitch_band: float = 0.15  # rad: |torso pitch| at every knot
-    knee_min: float = 0.15  # rad: knees stay bent (no locked-knee walking)
+    knee_min: float = 0.35  # rad: knees stay bent (no locked-knee walking)
+    swing_clearance: float = 0.01  # m: swing foot above the lowest nearby tread between lift-off and touch-down
     speed_margin: float = 0.95  # joint speeds bounded by this fraction of the limit at knots and midpoints
     torque_margin: float = 1.0  # inputs bounded by this fraction of the rated torque
     force_max: float = 3.0  # contact normal force per point, in units of m g
@@ -148,6 +149,7 @@ def _validate(s: GaitSpec) -> None:
     _num("limits.slack_c", lim.slack_c, 0.01, 0.99)
     _num("limits.pitch_band", lim.pitch_band, 0.01, 1.5)
     _num("limits.knee_min", lim.knee_min, 0.0, 1.5)
+    _num("limits.swing_clearance", lim.swing_clearance, 0.0, 0.2)
     _num("limits.speed_margin", lim.speed_margin, 0.1, 1.0)
     _num("limits.torque_margin", lim.torque_margin, 0.1, 1.0)
     _num("limits.force_max", lim.force_max, 0.5, 20.0)

@@ -32,8 +32,12 @@ from generator.robot import Robot
 from generator.spec import GaitSpec
 from generator.terrain import Riser
 
+COMPLEMENTARITY_SCALE = 100.0  # 1/m^2
 IMPULSE_SCALE = 0.05  # s: impulses are decision variables in units of m g x this
 N_ROWS = 3  # stance rows per foot: toe x, toe z, heel z
+import os
+
+VARIABLE_SCALING = os.environ.get("GAITLIB_VARSCALE", "1") == "1"
 
 
 def stance_sequence() -> list[str]:
@@ -127,29 +131,35 @@ class RowBuilder:
         _, J = self.stance_fun[side](q)
         return (self.id_fun(q, v, vd) - ca.mtimes(self.B, u) - ca.mtimes(J.T, lam) * self.mg) / self.mg
 
-    def _swing_rows(self, plan: ModePlan, q, slacks, interior: bool, apex: bool):
-        """Rows >= 0 on the swing foot's toe and heel."""
+    def _swing_rows(self, plan: ModePlan, q, slacks, interior: bool, apex: bool, clear: bool = False):
+        """Rows >= 0 on the swing foot's toe and heel.
+
+        ``interior``: not a lift-off or touch-down knot (complementarity rows apply);
+        ``clear``: at least two knots from both (the swing clearance applies);
+        ``apex``: the mid-swing knot (apex clearance applies).
+        """
         lim = self.spec.limits
         pts = self.swing_fun[plan.swing](q)
         out = []
         for p in range(2):
             x, z = pts[2 * p], pts[2 * p + 1]
-            out.append(z - plan.z_low)
+            out.append(z - plan.z_low - (lim.swing_clearance if clear else 0.0))
             if interior:
                 for j, row in enumerate(plan.rows):
                     e, dstar = row.riser.x, row.riser.z_top + lim.edge_margin
                     s = slacks[j]
+                    # Products of two lengths (~1e-3 m^2): scaled to ~1 (dm^2) for SNOPT.
                     if row.up:
-                        out.append((x - e + s) * (z - dstar))
+                        out.append(COMPLEMENTARITY_SCALE * (x - e + s) * (z - dstar))
                     else:
-                        out.append(-(x - (e + s)) * (z - dstar))
+                        out.append(-COMPLEMENTARITY_SCALE * (x - (e + s)) * (z - dstar))
             if apex:
                 out.append(z - (plan.z_apex + lim.apex_clearance))
         return out
 
-    def knot(self, plan: ModePlan, virtual: bool, interior: bool, apex: bool):
+    def knot(self, plan: ModePlan, virtual: bool, interior: bool, apex: bool, clear: bool):
         """f(z) -> rows, jac for z = [q, v, vd, u, lam, foothold_x, slacks]; with bounds."""
-        key = ("knot", plan.index, virtual, interior, apex)
+        key = ("knot", plan.index, virtual, interior, apex, clear)
         if key in self.cache:
             return self.cache[key]
         r = self.r
@@ -164,7 +174,7 @@ class RowBuilder:
         Jv = ca.mtimes(J, v)
         rows_eq.append(ca.mtimes(J, vd) + ca.jtimes(Jv, q, v))
         eq = ca.vertcat(*rows_eq)
-        ineq = ca.vertcat(*self._swing_rows(plan, q, s, interior, apex))
+        ineq = ca.vertcat(*self._swing_rows(plan, q, s, interior, apex, clear))
         z = ca.vertcat(q, v, vd, u, lam, xf, s)
         g = ca.vertcat(eq, ineq)
         f = ca.Function("knot", [z], [g, ca.jacobian(g, z)])
@@ -173,9 +183,9 @@ class RowBuilder:
         self.cache[key] = (f, lb, ub)
         return self.cache[key]
 
-    def interval(self, plan: ModePlan, interior: bool):
+    def interval(self, plan: ModePlan, interior: bool, clear: bool):
         """f(z) for z = [q0, v0, vd0, q1, v1, vd1, u0, u1, lam_c, gamma, h, slacks]."""
-        key = ("interval", plan.index, interior)
+        key = ("interval", plan.index, interior, clear)
         if key in self.cache:
             return self.cache[key]
         r, lim = self.r, self.spec.limits
@@ -197,7 +207,7 @@ class RowBuilder:
         box = ca.vertcat(vc[joints], qc[joints], qc[2])
         box_lb = np.r_[-vmax, _q_lower(r, lim)[joints], -lim.pitch_band]
         box_ub = np.r_[vmax, r.q_upper[joints], lim.pitch_band]
-        ineq = ca.vertcat(*self._swing_rows(plan, qc, s, interior, apex=False))
+        ineq = ca.vertcat(*self._swing_rows(plan, qc, s, interior, apex=False, clear=clear))
         z = ca.vertcat(q0, v0, a0, q1, v1, a1, u0, u1, lam, gam, h, s)
         g = ca.vertcat(eq, box, ineq)
         f = ca.Function("interval", [z], [g, ca.jacobian(g, z)])
@@ -232,11 +242,17 @@ def _q_lower(robot: Robot, lim) -> np.ndarray:
     return lo
 
 
-def wrap(f: ca.Function):
-    """A Drake constraint evaluator from a CasADi function returning (value, jacobian)."""
+def wrap(f: ca.Function, counter: list[int] | None = None):
+    """A Drake constraint evaluator from a CasADi function returning (value, jacobian).
+
+    ``counter[0]`` (if given) counts gradient evaluations: one per SNOPT function call
+    when attached to a single binding.
+    """
 
     def evaluate(z):
         if z.dtype == object:
+            if counter is not None:
+                counter[0] += 1
             zv = ExtractValue(z).ravel()
             g, J = f(zv)
             return InitializeAutoDiff(np.asarray(g).ravel(), np.asarray(J) @ ExtractGradient(z))
@@ -346,19 +362,28 @@ class Dircon:
             for j, row in enumerate(p.rows):
                 prog.AddBoundingBoxConstraint(row.s_lo, row.s_hi, s[j])
 
+        # Variable scaling (SNOPT works on x / scale): typical magnitudes of each group.
+        if VARIABLE_SCALING:
+            for var, sc in ((self.vd, 20.0), (self.u, 20.0), (self.h, 0.03), (self.v, 2.0)):
+                for x in np.asarray(var).ravel():
+                    prog.SetVariableScaling(x, sc)
+
         # -- nonlinear rows
         self.bindings = []
+        self.evaluations = [0]
         swing_knots = self._swing_interior()
         for k in range(K):
             p = self.plans[self.mode_of[k]]
-            interior, apex = swing_knots[k]
-            f, lb, ub = self.rows.knot(p, bool(self.virtual[k]), interior, apex)
+            interior, apex, clear = swing_knots[k]
+            f, lb, ub = self.rows.knot(p, bool(self.virtual[k]), interior, apex, clear)
             z = np.r_[self.q[k], self.v[k], self.vd[k], self.u[k], self.lam[k], self.xf[p.index], self.slack[p.index]]
-            self.bindings.append(prog.AddConstraint(wrap(f), lb, ub, z, description=f"knot{k}"))
+            counter = self.evaluations if k == 0 else None
+            self.bindings.append(prog.AddConstraint(wrap(f, counter), lb, ub, z, description=f"knot{k}"))
         for c, (k0, k1) in enumerate(self.intervals):
             p = self.plans[self.mode_of[k0]]
             interior = swing_knots[k0][0] and swing_knots[k1][0]
-            f, lb, ub = self.rows.interval(p, interior)
+            clear = swing_knots[k0][2] and swing_knots[k1][2]
+            f, lb, ub = self.rows.interval(p, interior, clear)
             z = np.r_[
                 self.q[k0], self.v[k0], self.vd[k0], self.q[k1], self.v[k1], self.vd[k1],
                 self.u[k0], self.u[k1], self.lam_c[c], self.gam[c], self.h[p.index], self.slack[p.index],
@@ -378,17 +403,19 @@ class Dircon:
         self.prog.AddLinearConstraint(A, [-np.inf, -np.inf], [0.0, 0.0], lam)
         self.prog.AddBoundingBoxConstraint([-np.inf, 0.0, 0.0], [np.inf, fmax, fmax], lam)
 
-    def _swing_interior(self) -> list[tuple[bool, bool]]:
-        """(interior, apex) per knot: complementarity rows skip lift-off and touch-down knots."""
+    def _swing_interior(self) -> list[tuple[bool, bool, bool]]:
+        """(interior, apex, clear) per knot of the swing foot (see RowBuilder._swing_rows)."""
         out = []
         for k in range(self.K):
             m = self.mode_of[k]
             p = self.plans[m]
             j = k - self.first[m]
-            liftoff = m > 0 and j == 0
-            touchdown = m < len(self.plans) - 1 and j == p.knots - 1
+            since_liftoff = j if m > 0 else np.inf
+            to_touchdown = p.knots - 1 - j if m < len(self.plans) - 1 else np.inf
             apex = (m == 0 and j == 0) or (m == 1 and j == (p.knots - 1) // 2)
-            out.append((not liftoff and not touchdown, apex))
+            interior = since_liftoff > 0 and to_touchdown > 0
+            clear = since_liftoff > 1 and to_touchdown > 1
+            out.append((interior, apex, clear))
         return out
 
     def _costs(self) -> None:

@@ -1,0 +1,29 @@
+"""The HDF5 gait library: schema, writer, reader and interpolated lookups.
+
+Imports only numpy, h5py and the standard library (never ``generator/`` or the web
+stack), so controllers and the server can read libraries without the solver installed.
+The file layout is documented in ``library/SCHEMA.md``.
+"""
+
+from library.interpolate import Blend, QueryError, query
+from library.reader import Axis, Gait, GaitInfo, GaitNotFound, Library, LibraryError, Samples
+from library.schema import SCHEMA_VERSION
+from library.writer import LibraryWriter, provenance, write_gait, write_single_gait_file
+
+__all__ = [
+    "SCHEMA_VERSION",
+    "Axis",
+    "Blend",
+    "Gait",
+    "GaitInfo",
+    "GaitNotFound",
+    "Library",
+    "LibraryError",
+    "LibraryWriter",
+    "QueryError",
+    "Samples",
+    "provenance",
+    "query",
+    "write_gait",
+    "write_single_gait_file",
+]

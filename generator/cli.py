@@ -1,0 +1,165 @@
+"""The ``gaitlib`` command: solve, simulate, build, info, query, serve.
+
+Every subcommand validates its options and exits with status 2 and a message naming
+the bad option and the valid values; a failed solve exits 1 and leaves no file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+EXIT_FAILED = 1
+EXIT_USAGE = 2
+
+
+class UsageError(Exception):
+    """Bad command-line input; the message names the option and the valid values."""
+
+
+def _floats(text: str, n: int, name: str) -> tuple[float, ...]:
+    parts = [p for p in text.split(",") if p.strip()]
+    try:
+        vals = tuple(float(p) for p in parts)
+    except ValueError:
+        raise UsageError(f"{name} must be {n} comma-separated numbers, got {text!r}") from None
+    if len(vals) != n or not all(math.isfinite(v) for v in vals):
+        raise UsageError(f"{name} must be {n} comma-separated finite numbers, got {text!r}")
+    return vals
+
+
+def spec_from_args(args) -> "GaitSpec":  # noqa: F821
+    from generator.spec import EXPERIMENTS, GaitSpec, SpecError
+    from generator.terrain import TerrainError
+
+    try:
+        if args.experiment:
+            if args.experiment not in EXPERIMENTS:
+                raise UsageError(f"--experiment {args.experiment!r} is not one of {sorted(EXPERIMENTS)}")
+            base = EXPERIMENTS[args.experiment].to_dict()
+        else:
+            base = GaitSpec().to_dict()
+        if args.terrain:
+            t = {"kind": args.terrain}
+            if args.terrain == "stairs":
+                t.update(rise=args.rise if args.rise is not None else 0.03, run=args.run if args.run is not None else 0.22)
+            elif args.terrain == "piles":
+                t.update(
+                    length=args.pile_length if args.pile_length is not None else 0.25,
+                    gap=args.gap if args.gap is not None else 0.11,
+                )
+            base["terrain"] = t
+            if args.terrain != "flat" and not args.duration:
+                base["duration"] = [0.6, 1.2]
+        if args.speed is not None:
+            base["speed"] = args.speed
+        if args.speed_mode:
+            base["speed_mode"] = args.speed_mode
+        if args.knots:
+            parts = _floats(args.knots, 3, "--knots")
+            if not all(p.is_integer() for p in parts):
+                raise UsageError(f"--knots must be three integers, got {args.knots!r}")
+            base["knots"] = [int(p) for p in parts]
+        if args.duration:
+            base["duration"] = list(_floats(args.duration, 2, "--duration"))
+        if args.solver:
+            base["solver"] = args.solver
+        if args.max_iterations is not None:
+            base["max_iterations"] = args.max_iterations
+        return GaitSpec.from_dict(base)
+    except (SpecError, TerrainError) as e:
+        raise UsageError(str(e)) from None
+
+
+def cmd_solve(args) -> int:
+    spec = spec_from_args(args)
+    if not math.isfinite(args.rate) or not 1 <= args.rate <= 10000:
+        raise UsageError(f"--rate {args.rate} is outside the valid range [1, 10000] Hz")
+    out = Path(args.out) if args.out else None
+    if out is not None and not out.parent.exists():
+        out.parent.mkdir(parents=True, exist_ok=True)
+    from generator.pipeline import solve_gait
+
+    result, samples = solve_gait(spec, rate_hz=args.rate, simulate=args.simulate)
+    summary = result.summary()
+    if result.solved and out is not None:
+        from library.writer import write_single_gait_file
+
+        write_single_gait_file(out, result, samples, gait_provenance())
+        summary["out"] = str(out)
+    if args.json:
+        print(json.dumps(summary, default=_jsonable))
+    else:
+        print(_human(summary))
+    if not result.solved:
+        print(f"gaitlib solve: {result.status}: {result.reason}", file=sys.stderr)
+        return EXIT_FAILED
+    return 0
+
+
+def gait_provenance(sweep_text: str = "") -> dict:
+    """Root attributes for a file this generator writes: versions, git, robot URDF."""
+    from library.writer import provenance
+
+    from generator import __version__
+    from models import robot_config
+
+    return provenance(robot_config()["urdf_text"], sweep_text, generator_version=__version__)
+
+
+def _jsonable(x):
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        return str(x)
+
+
+def _human(summary: dict) -> str:
+    lines = [f"{k:>28}: {v}" for k, v in summary.items()]
+    return "\n".join(lines)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="gaitlib", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    s = sub.add_parser("solve", help="solve one gait (a paper experiment or explicit terrain and speed)")
+    s.add_argument("--experiment", help="a preset: flat, stairs, stairs_down, piles")
+    s.add_argument("--terrain", choices=["flat", "stairs", "piles"], help="explicit terrain kind")
+    s.add_argument("--rise", type=float, help="stairs rise, m (negative: down), in [-0.15, 0.15]")
+    s.add_argument("--run", type=float, help="stairs tread depth, m")
+    s.add_argument("--pile-length", type=float, help="pile length, m")
+    s.add_argument("--gap", type=float, help="gap between piles, m")
+    s.add_argument("--speed", type=float, help="forward speed, m/s, in [0.05, 2]")
+    s.add_argument("--speed-mode", choices=["equal", "min"], help="speed as equality or lower bound")
+    s.add_argument("--knots", help="knots per mode, e.g. 10,20,10")
+    s.add_argument("--duration", help="total duration bounds, s, e.g. 0.6,1.0")
+    s.add_argument("--solver", choices=["snopt", "ipopt"])
+    s.add_argument("--max-iterations", type=int)
+    s.add_argument("--rate", type=float, default=100.0, help="sample rate of the stored gait, Hz")
+    s.add_argument("--simulate", action="store_true", help="also run the closed-loop simulation check")
+    s.add_argument("--out", help="write the gait to this HDF5 file (library layout, one gait)")
+    s.add_argument("--json", action="store_true", help="print one JSON object")
+    s.set_defaults(func=cmd_solve)
+    return p
+
+
+class _Parser(argparse.ArgumentParser):
+    pass
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except UsageError as e:
+        print(f"gaitlib {args.command}: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+
+
+if __name__ == "__main__":
+    sys.exit(main())

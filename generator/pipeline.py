@@ -1,0 +1,29 @@
+"""One gait, end to end: solve, restore and sample, check independently, simulate.
+
+A gait counts as solved only when the independent check passes; the closed-loop
+simulation, when asked for, adds its figures to the result (``result.simulation``).
+"""
+
+from __future__ import annotations
+
+from generator.check import apply_check
+from generator.restore import DEFAULT_RATE_HZ, sample
+from generator.result import GaitResult
+from generator.solve import solve
+from generator.spec import GaitSpec
+
+
+def solve_gait(
+    spec: GaitSpec, guess: dict | None = None, warm_start: str = "default", rate_hz: float = DEFAULT_RATE_HZ,
+    simulate: bool = False,
+) -> tuple[GaitResult, dict | None]:
+    result = solve(spec, guess=guess, warm_start=warm_start)
+    samples = None
+    if result.status == "solved":
+        samples = sample(result, rate_hz)
+        apply_check(result)
+        if simulate and result.status == "solved":
+            from generator.simulate import simulate_result
+
+            result.simulation = simulate_result(result, samples).to_dict()
+    return result, samples

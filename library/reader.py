@@ -1,0 +1,441 @@
+"""Read a gait library: validate it on open, list and summarize it, fetch one gait.
+
+``Library(path)`` opens the file read-only and checks it is an HDF5 file of this
+schema version with every required root attribute; otherwise it raises
+``LibraryError`` saying what is wrong (missing, empty, not HDF5, truncated or corrupt,
+not a gait library, wrong schema version).  Opening reads only the root and family
+attributes; the per-gait index (family, grid, status, reason) is read on first use.
+The file handle stays open, so a library replaced on disk (``os.replace``) keeps
+serving the old contents until it is re-opened.
+
+Imports only numpy, h5py and the standard library.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import threading
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from library import schema as S
+
+__all__ = ["Axis", "Gait", "GaitInfo", "GaitNotFound", "Library", "LibraryError", "Samples"]
+
+
+class LibraryError(Exception):
+    """The library file is unusable (or a stored gait is unreadable); the message says why."""
+
+
+class GaitNotFound(LibraryError, KeyError):
+    """No gait with that id is stored."""
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return str(self.args[0]) if self.args else ""
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One grid axis of a family: its name and ascending values."""
+
+    name: str
+    values: tuple[float, ...]
+
+    @property
+    def range(self) -> tuple[float, float]:
+        return self.values[0], self.values[-1]
+
+    @property
+    def tol(self) -> float:
+        """How close a value must be to a grid value to count as on it."""
+        return 1e-9 * max(1.0, max(abs(v) for v in self.values))
+
+    def index_of(self, value: float) -> int | None:
+        """Index of the grid value equal to ``value`` (within ``tol``), else None."""
+        i = int(np.argmin([abs(value - v) for v in self.values]))
+        return i if abs(value - self.values[i]) <= self.tol else None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "values": list(self.values)}
+
+
+@dataclass(frozen=True)
+class GaitInfo:
+    """The index entry of one gait (cheap: attributes only)."""
+
+    gait_id: str
+    family: str
+    grid: dict[str, float]
+    status: str
+    reason: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"gait_id": self.gait_id, "family": self.family, "grid": dict(self.grid),
+                "status": self.status, "reason": self.reason}
+
+
+@dataclass
+class Samples:
+    """The gait sampled uniformly at ``rate_hz`` over its whole duration (both ends included)."""
+
+    t: np.ndarray  # (N,) s
+    q: np.ndarray  # (N, nq)
+    v: np.ndarray  # (N, nq)
+    vdot: np.ndarray  # (N, nq)
+    u: np.ndarray  # (N, nu) N m
+    forces: np.ndarray  # (N, 4, 2) N
+    rate_hz: float
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"t": self.t, "q": self.q, "v": self.v, "vdot": self.vdot, "u": self.u,
+                "forces": self.forces, "rate_hz": self.rate_hz}
+
+
+@dataclass
+class Gait:
+    """One stored gait: metadata, names and (when it has them) its arrays.
+
+    Field names match ``generator.result.GaitResult`` so a ``Gait`` can be written back
+    with ``write_gait``.  For a gait stored without arrays (typically a failed one) the
+    array fields are None.
+    """
+
+    gait_id: str
+    family: str
+    grid: dict[str, float]
+    status: str
+    reason: str
+    spec: dict[str, Any]
+    warm_start: str
+    solver: dict[str, Any]
+    check: dict[str, Any]
+    simulation: dict[str, Any] | None
+    slacks: dict[str, Any] = field(default_factory=dict)
+    q_names: list[str] = field(default_factory=list)
+    u_names: list[str] = field(default_factory=list)
+    contact_names: list[str] = field(default_factory=list)
+    force_components: list[str] = field(default_factory=list)
+    stance: list[str] = field(default_factory=list)
+    t: np.ndarray | None = None  # (K,) s
+    mode: np.ndarray | None = None  # (K,) int
+    virtual: np.ndarray | None = None  # (K,) bool
+    q: np.ndarray | None = None  # (K, nq)
+    v: np.ndarray | None = None  # (K, nq)
+    vdot: np.ndarray | None = None  # (K, nq)
+    u: np.ndarray | None = None  # (K, nu)
+    forces: np.ndarray | None = None  # (K, 4, 2)
+    interval_knot: np.ndarray | None = None  # (C,)
+    forces_c: np.ndarray | None = None  # (C, 4, 2)
+    gamma_c: np.ndarray | None = None  # (C, 3)
+    impact_knot: np.ndarray | None = None  # (I,)
+    impulses: np.ndarray | None = None  # (I, 4, 2)
+    footholds: np.ndarray | None = None  # (M, 2)
+    stride: np.ndarray | None = None  # (2,)
+    samples: Samples | None = None
+
+    @property
+    def has_arrays(self) -> bool:
+        return self.t is not None
+
+    @property
+    def solved(self) -> bool:
+        return self.status == "solved"
+
+    @property
+    def duration(self) -> float | None:
+        return float(self.t[-1] - self.t[0]) if self.has_arrays else None
+
+    @property
+    def speed(self) -> float | None:
+        d = self.duration
+        return float(self.stride[0] / d) if d else None
+
+    def info(self) -> GaitInfo:
+        return GaitInfo(self.gait_id, self.family, dict(self.grid), self.status, self.reason)
+
+
+# ------------------------------------------------------------------ helpers
+def _loads(text: Any, what: str) -> Any:
+    try:
+        return json.loads(text)
+    except (TypeError, ValueError) as e:
+        raise LibraryError(f"{what} is not valid JSON: {e}") from None
+
+
+def _strings(ds: h5py.Dataset) -> list[str]:
+    return [str(s) for s in ds.asstr()[()]]
+
+
+def _freeze(gait: Gait) -> None:
+    """Make every array of a gait read-only (it is shared through the cache)."""
+    holders = [gait] + ([gait.samples] if gait.samples is not None else [])
+    for h in holders:
+        for v in vars(h).values():
+            if isinstance(v, np.ndarray):
+                v.flags.writeable = False
+
+
+class Library:
+    """A gait library file opened read-only (see the module docstring)."""
+
+    CACHE_SIZE = 64  # gaits kept by get_shared()
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        self.path = Path(path)
+        self._f = self._open(self.path)
+        try:
+            self.provenance = self._root_attrs()
+            self._axes = self._read_families()
+        except BaseException:
+            self._f.close()
+            raise
+        self.schema_version = int(self.provenance["schema_version"])
+        self._index: dict[str, GaitInfo] | None = None
+        self._grid_index: dict[str, dict[tuple[int, ...], list[str]]] | None = None
+        self._off_grid: dict[str, list[str]] = {}
+        self._cache: OrderedDict[str, Gait] = OrderedDict()
+        self._lock = threading.Lock()
+
+    # -------------------------------------------------------------- opening
+    @staticmethod
+    def _open(path: Path) -> h5py.File:
+        where = str(path)
+        try:
+            size = path.stat().st_size
+        except FileNotFoundError:
+            raise LibraryError(f"{where}: no such file") from None
+        except OSError as e:
+            raise LibraryError(f"{where}: cannot stat: {e}") from None
+        if path.is_dir():
+            raise LibraryError(f"{where} is a directory, not a library file")
+        if size == 0:
+            raise LibraryError(f"{where} is empty (0 bytes): not an HDF5 gait library")
+        if not h5py.is_hdf5(where):
+            raise LibraryError(f"{where} is not an HDF5 file (no HDF5 signature): not a gait library")
+        try:
+            return h5py.File(where, "r")
+        except OSError as e:
+            raise LibraryError(f"{where} is a corrupt or truncated HDF5 file: {e}") from None
+
+    def _root_attrs(self) -> dict[str, Any]:
+        where = str(self.path)
+        a = self._f.attrs
+        try:
+            if "schema_version" not in a:
+                raise LibraryError(f"{where} is not a gait library: root attribute 'schema_version' is missing")
+            sv = a["schema_version"]
+            if not isinstance(sv, (int, np.integer)) or int(sv) != S.SCHEMA_VERSION:
+                shown = int(sv) if isinstance(sv, (int, np.integer)) else (sv.tolist() if hasattr(sv, "tolist") else sv)
+                raise LibraryError(
+                    f"{where} has schema_version {shown!r}; this reader reads schema_version {S.SCHEMA_VERSION}"
+                )
+            missing = [k for k in S.ROOT_ATTRS if k not in a]
+            if missing:
+                raise LibraryError(f"{where} lacks required root attribute(s) {missing}")
+            for grp in (S.FAMILIES, S.GAITS):
+                if not isinstance(self._f.get(grp), h5py.Group):
+                    raise LibraryError(f"{where} lacks the /{grp} group")
+            out: dict[str, Any] = {k: (int(a[k]) if k == "schema_version" else str(a[k])) for k in S.ROOT_ATTRS}
+        except LibraryError:
+            raise
+        except Exception as e:  # damaged metadata surfaces here, not at open
+            raise LibraryError(f"{where}: cannot read the root attributes (corrupt file?): {e}") from None
+        out["library_versions"] = _loads(out["library_versions"], f"{where}: root attribute 'library_versions'")
+        return out
+
+    def _read_families(self) -> dict[str, list[Axis]]:
+        out = {}
+        try:
+            for name, g in self._f[S.FAMILIES].items():
+                if S.AXES not in g.attrs:
+                    raise LibraryError(f"{self.path}: family {name!r} has no 'axes' attribute")
+                axes = _loads(g.attrs[S.AXES], f"{self.path}: /families/{name} attribute 'axes'")
+                try:
+                    out[name] = [Axis(str(a["name"]), tuple(float(v) for v in a["values"])) for a in axes]
+                except (TypeError, KeyError, ValueError) as e:
+                    raise LibraryError(f"{self.path}: /families/{name} 'axes' is malformed: {e}") from None
+        except LibraryError:
+            raise
+        except Exception as e:
+            raise LibraryError(f"{self.path}: cannot read /families (corrupt file?): {e}") from None
+        return out
+
+    # -------------------------------------------------------------- lifetime
+    def close(self) -> None:
+        self._f.close()
+
+    def __enter__(self) -> Library:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __len__(self) -> int:
+        return len(self._f[S.GAITS])
+
+    def __contains__(self, gait_id: object) -> bool:
+        return isinstance(gait_id, str) and gait_id in self._gait_index()
+
+    # -------------------------------------------------------------- index
+    def _gait_index(self) -> dict[str, GaitInfo]:
+        if self._index is None:
+            index = {}
+            try:
+                for gid, g in self._f[S.GAITS].items():
+                    a = g.attrs
+                    grid = _loads(a["grid"], f"gait {gid!r} attribute 'grid'")
+                    index[gid] = GaitInfo(gid, str(a["family"]), {k: float(v) for k, v in grid.items()},
+                                          str(a["status"]), str(a["reason"]))
+            except LibraryError:
+                raise
+            except Exception as e:
+                raise LibraryError(f"{self.path}: cannot read the gait index (corrupt file?): {e}") from None
+            self._index = index
+        return self._index
+
+    def _grid(self) -> dict[str, dict[tuple[int, ...], list[str]]]:
+        """family -> {grid index tuple: [gait ids]} (gaits off their family's axes are set aside)."""
+        if self._grid_index is None:
+            gi: dict[str, dict[tuple[int, ...], list[str]]] = {f: {} for f in self._axes}
+            off: dict[str, list[str]] = {}
+            for info in self._gait_index().values():
+                axes = self._axes.get(info.family)
+                idx = None
+                if axes is not None and set(info.grid) == {a.name for a in axes}:
+                    idx = tuple(a.index_of(info.grid[a.name]) for a in axes)
+                if idx is None or None in idx:
+                    off.setdefault(info.family, []).append(info.gait_id)
+                else:
+                    gi[info.family].setdefault(idx, []).append(info.gait_id)
+            self._grid_index, self._off_grid = gi, off
+        return self._grid_index
+
+    # -------------------------------------------------------------- public
+    def families(self) -> list[str]:
+        """Names of the declared families."""
+        return sorted(self._axes)
+
+    def axes(self, family: str) -> list[Axis]:
+        """The grid axes of ``family`` (ValueError naming the valid families if unknown)."""
+        try:
+            return list(self._axes[family])
+        except KeyError:
+            raise ValueError(f"unknown family {family!r}; valid: {self.families()}") from None
+
+    def list(self, family: str | None = None, status: str | None = None) -> list[GaitInfo]:
+        """Index entries, optionally of one family and/or status, sorted by gait id."""
+        if family is not None and family not in self._axes:
+            raise ValueError(f"unknown family {family!r}; valid: {self.families()}")
+        if status is not None and status not in S.STATUSES:
+            raise ValueError(f"unknown status {status!r}; valid: {list(S.STATUSES)}")
+        return [i for _, i in sorted(self._gait_index().items())
+                if (family is None or i.family == family) and (status is None or i.status == status)]
+
+    def at(self, family: str, index: tuple[int, ...]) -> GaitInfo | None:
+        """The gait at a grid point (by axis indices): the solved one if several, else the first by id."""
+        ids = self._grid().get(family, {}).get(tuple(index), [])
+        if not ids:
+            return None
+        infos = [self._gait_index()[g] for g in sorted(ids)]
+        return next((i for i in infos if i.status == "solved"), infos[0])
+
+    def summary(self) -> dict[str, Any]:
+        """Provenance (without the URDF text), counts per family and status, and coverage grids.
+
+        ``coverage`` per family: ``axes``, ``shape`` and nested lists ``status`` and
+        ``gait_id`` indexed by axis indices ("missing" / None where no gait is stored);
+        ``off_grid``: gaits whose grid does not lie on the family's axes.
+        """
+        self._grid()  # builds the grid index and the off-grid lists
+        index = self._gait_index()
+        fams: dict[str, Any] = {}
+        for fam in sorted(set(self._axes) | {i.family for i in index.values()}):
+            counts = {s: 0 for s in S.STATUSES}
+            for i in index.values():
+                if i.family == fam:
+                    counts[i.status] = counts.get(i.status, 0) + 1
+            entry: dict[str, Any] = {"counts": counts, "total": sum(counts.values())}
+            axes = self._axes.get(fam)
+            if axes is not None:
+                shape = tuple(len(a.values) for a in axes)
+                status = np.full(shape, "missing", dtype=object)
+                ids = np.full(shape, None, dtype=object)
+                for idx in np.ndindex(*shape):
+                    info = self.at(fam, idx)
+                    if info is not None:
+                        status[idx], ids[idx] = info.status, info.gait_id
+                entry["axes"] = [a.to_dict() for a in axes]
+                entry["coverage"] = {"axes": [a.name for a in axes], "shape": list(shape),
+                                     "status": status.tolist(), "gait_id": ids.tolist()}
+            entry["off_grid"] = sorted(self._off_grid.get(fam, []))
+            fams[fam] = entry
+        prov = {k: v for k, v in self.provenance.items() if k not in ("robot_urdf", "sweep")}
+        totals = {s: sum(f["counts"].get(s, 0) for f in fams.values()) for s in S.STATUSES}
+        return {"path": str(self.path), **prov, "n_gaits": len(index), "counts": totals, "families": fams}
+
+    def get(self, gait_id: str) -> Gait:
+        """One gait in full (GaitNotFound if absent; LibraryError if its data are unreadable)."""
+        g = self._f[S.GAITS].get(gait_id) if isinstance(gait_id, str) and gait_id else None
+        if not isinstance(g, h5py.Group):
+            raise GaitNotFound(f"no gait {gait_id!r} in {self.path}")
+        try:
+            return self._read_gait(gait_id, g)
+        except LibraryError:
+            raise
+        except Exception as e:
+            raise LibraryError(f"gait {gait_id!r} in {self.path} is unreadable: {type(e).__name__}: {e}") from None
+
+    def get_shared(self, gait_id: str) -> Gait:
+        """Like ``get`` but cached (the last ``CACHE_SIZE`` gaits) and with read-only arrays.
+
+        For hot paths that only read (interpolated queries); do not modify the result.
+        """
+        with self._lock:
+            gait = self._cache.get(gait_id)
+            if gait is not None:
+                self._cache.move_to_end(gait_id)
+                return gait
+        gait = self.get(gait_id)
+        _freeze(gait)
+        with self._lock:
+            self._cache[gait_id] = gait
+            while len(self._cache) > self.CACHE_SIZE:
+                self._cache.popitem(last=False)
+        return gait
+
+    def _read_gait(self, gait_id: str, g: h5py.Group) -> Gait:
+        a = g.attrs
+        missing = [k for k in S.GAIT_ATTRS if k not in a]
+        if missing:
+            raise LibraryError(f"gait {gait_id!r} lacks attribute(s) {missing}")
+        js = {k: _loads(a[k], f"gait {gait_id!r} attribute {k!r}") for k in S.JSON_GAIT_ATTRS}
+        gait = Gait(
+            gait_id=gait_id, family=str(a["family"]), grid={k: float(v) for k, v in js["grid"].items()},
+            status=str(a["status"]), reason=str(a["reason"]), spec=js["spec"], warm_start=str(a["warm_start"]),
+            solver=js["solver"], check=js["check"], simulation=js["simulation"], slacks=js["slacks"],
+        )
+        if S.NAMES in g:
+            names = g[S.NAMES]
+            for ds, attr in S.NAME_DATASETS:
+                if ds in names:
+                    setattr(gait, attr or "force_components", _strings(names[ds]))
+        if "knots" in g:
+            for path, attr, _, _ in S.KNOT_DATASETS:
+                setattr(gait, attr, g[path][()])
+            gait.virtual = gait.virtual.astype(bool)
+            gait.stance = _strings(g[S.STANCE])
+        if S.SAMPLES in g:
+            s = g[S.SAMPLES]
+            arrays = {name: s[name][()] for name, *_ in S.SAMPLE_DATASETS}
+            gait.samples = Samples(rate_hz=float(s.attrs[S.RATE_HZ]), **arrays)
+        return gait
+
+    def __repr__(self) -> str:
+        return f"Library({str(self.path)!r}, {len(self)} gaits, families={self.families()})"
+

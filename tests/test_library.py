@@ -1,0 +1,466 @@
+"""The gait library: round trip, failed gaits, atomic replace, refusal of bad files, lookups.
+
+Synthetic records (numpy only): K=12 knots, nq=9, nu=6, samples at 100 Hz.  Each test
+gait is a smooth function of phase whose shape depends on its grid point, so blends
+can be checked against simple expectations.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from library import (
+    SCHEMA_VERSION,
+    GaitNotFound,
+    Library,
+    LibraryError,
+    LibraryWriter,
+    QueryError,
+    provenance,
+    query,
+    write_single_gait_file,
+)
+from library.interpolate import cell_weights
+
+K, NQ, NU, RATE = 12, 9, 6, 100.0
+Q_NAMES = ["base_x", "base_z", "base_pitch", "left_hip", "left_knee", "left_ankle",
+           "right_hip", "right_knee", "right_ankle"]
+U_NAMES = Q_NAMES[3:]
+CONTACTS = ["left_toe", "left_heel", "right_toe", "right_heel"]
+STRIDE = 0.44
+PROV = {"generator_version": "0.1.0-test", "git_commit": "unknown", "git_dirty": "unknown",
+        "library_versions": {"numpy": np.__version__}, "robot_urdf": "<robot name='biped'/>",
+        "sweep": "[stairs]\nrise = [0.0, 0.03]\n"}
+
+
+class Spec:
+    """Stands in for GaitSpec (only .to_json() and .key() are used)."""
+
+    def __init__(self, **d):
+        self.d = d
+
+    def to_json(self):
+        return json.dumps(self.d, sort_keys=True)
+
+    def key(self):
+        return "k" + str(abs(hash(self.to_json())) % 10**8)
+
+
+class Record:
+    """Duck-typed like generator.result.GaitResult."""
+
+    def __init__(self, **kw):
+        self.__dict__.update(kw)
+
+
+def shape_fn(phi: np.ndarray, a: float, b: float) -> np.ndarray:
+    """(len(phi), NQ): a smooth periodic-looking trajectory depending on (a, b)."""
+    j = np.arange(NQ)
+    return np.sin(2 * np.pi * phi[:, None] + 0.3 * j) * (1 + a) + b * (j + 1) * phi[:, None]
+
+
+def make(rise: float = 0.0, speed: float = 0.5, status: str = "solved", reason: str = "",
+         arrays: bool = True) -> tuple[Record, dict | None]:
+    T = STRIDE / speed
+    spec = Spec(terrain={"kind": "stairs", "rise": rise, "run": 0.22}, speed=speed)
+    common = dict(spec=spec, status=status, reason=reason, q_names=Q_NAMES, u_names=U_NAMES,
+                  contact_names=tuple(CONTACTS), solver={"time_s": 1.5, "iterations": 42, "cost": 3.25,
+                                                         "exit": "optimal"},
+                  check={"max_dynamics_residual": 1e-7, "passed": status == "solved", "bad": float("nan")},
+                  simulation=None if status != "solved" else {"fell": False, "max_tracking_error": 0.01},
+                  slacks={"s0": 0.1}, warm_start="neighbour:x")
+    if not arrays:
+        return Record(**common, stance=[], t=np.zeros(0)), None
+    t = np.linspace(0.0, T, K)
+    phi = t / T
+    q = shape_fn(phi, rise, speed)
+    rng = np.random.default_rng(int(rise * 1000 + speed * 100))
+    rec = Record(
+        **common, stance=["left", "right", "left"], t=t, mode=np.repeat([0, 1, 2], 4),
+        virtual=np.isin(np.arange(K), [4, 8]), q=q, v=np.cos(q), vdot=np.sin(q), u=q[:, 3:] * 10,
+        forces=rng.normal(size=(K, 4, 2)), interval_knot=np.array([0, 1, 2, 4, 5, 6, 8, 9, 10]),
+        forces_c=rng.normal(size=(9, 4, 2)), gamma_c=rng.normal(size=(9, 3)), impact_knot=np.array([3, 7]),
+        impulses=rng.normal(size=(2, 4, 2)), footholds=np.array([[0.0, 0.0], [0.22, rise], [0.44, 2 * rise]]),
+        stride=(STRIDE, 2 * rise),
+    )
+    n = math.floor(T * RATE + 1e-9)
+    ts = np.minimum(np.arange(n + 1) / RATE, T)
+    if T - ts[-1] > 1e-9:
+        ts = np.append(ts, T)
+    ts[-1] = T
+    ph = ts / T
+    qs = shape_fn(ph, rise, speed)
+    # v and vdot consistent with q(t) = f(t / T): v = f'(phi) / T, vdot = f''(phi) / T^2
+    j = np.arange(NQ)
+    dq = (2 * np.pi * np.cos(2 * np.pi * ph[:, None] + 0.3 * j) * (1 + rise) + speed * (j + 1)) / T
+    ddq = -(2 * np.pi) ** 2 * np.sin(2 * np.pi * ph[:, None] + 0.3 * j) * (1 + rise) / T**2
+    samples = {"t": ts, "q": qs, "v": dq, "vdot": ddq, "u": qs[:, 3:] * 10,
+               "forces": np.broadcast_to(qs[:, :4, None], (len(ts), 4, 2)) * [1.0, 2.0], "rate_hz": RATE}
+    return rec, samples
+
+
+RISES = [0.0, 0.03, 0.06]
+SPEEDS = [0.3, 0.5, 0.7]
+
+
+def gid(rise: float, speed: float) -> str:
+    return f"stairs-r{rise:.3f}-v{speed:.2f}"
+
+
+def build(path: Path, failed: set[tuple[float, float]] = frozenset(), prov: dict = PROV) -> Path:
+    with LibraryWriter(path, prov) as w:
+        w.add_family("stairs", {"rise": RISES, "speed": SPEEDS})
+        w.add_family("flat", [{"name": "speed", "values": SPEEDS}])
+        for r in RISES:
+            for s in SPEEDS:
+                if (r, s) in failed:
+                    rec, smp = make(r, s, status="infeasible", reason="friction cone violated at knot 5",
+                                    arrays=False)
+                else:
+                    rec, smp = make(r, s)
+                w.add_gait(gid(r, s), rec, smp, "stairs", {"rise": r, "speed": s})
+        for s in SPEEDS:
+            rec, smp = make(0.0, s)
+            w.add_gait(f"flat-v{s:.2f}", rec, smp, "flat", {"speed": s})
+    return path
+
+
+@pytest.fixture(scope="module")
+def lib_path(tmp_path_factory) -> Path:
+    return build(tmp_path_factory.mktemp("lib") / "lib.h5", failed={(0.06, 0.7)})
+
+
+@pytest.fixture(scope="module")
+def lib(lib_path):
+    with Library(lib_path) as L:
+        yield L
+
+
+# ------------------------------------------------------------------ round trip
+def test_round_trip_every_field(lib):
+    rec, smp = make(0.03, 0.5)
+    g = lib.get(gid(0.03, 0.5))
+    assert g.family == "stairs" and g.grid == {"rise": 0.03, "speed": 0.5}
+    assert g.status == "solved" and g.reason == "" and g.warm_start == "neighbour:x"
+    assert g.spec == json.loads(rec.spec.to_json())
+    assert g.solver == rec.solver and g.slacks == rec.slacks and g.simulation == rec.simulation
+    assert g.check["max_dynamics_residual"] == 1e-7 and g.check["bad"] is None  # NaN -> null (valid JSON)
+    assert g.q_names == Q_NAMES and g.u_names == U_NAMES and g.contact_names == CONTACTS
+    assert g.force_components == ["x", "z"] and g.stance == rec.stance
+    for attr in ("t", "mode", "virtual", "q", "v", "vdot", "u", "forces", "interval_knot", "forces_c",
+                 "gamma_c", "impact_knot", "impulses", "footholds", "stride"):
+        np.testing.assert_array_equal(getattr(g, attr), np.asarray(getattr(rec, attr)), err_msg=attr)
+    assert g.virtual.dtype == bool and g.mode.dtype == np.int32 and g.forces.shape == (K, 4, 2)
+    assert g.samples.rate_hz == RATE
+    for k in ("t", "q", "v", "vdot", "u", "forces"):
+        np.testing.assert_array_equal(getattr(g.samples, k), smp[k], err_msg=k)
+    assert g.duration == pytest.approx(STRIDE / 0.5) and g.speed == pytest.approx(0.5)
+
+
+def test_root_attributes_and_plain_h5py_layout(lib_path):
+    with h5py.File(lib_path, "r") as f:
+        assert f.attrs["schema_version"] == SCHEMA_VERSION
+        assert f.attrs["robot_urdf"] == PROV["robot_urdf"]
+        import hashlib
+
+        assert f.attrs["robot_urdf_sha256"] == hashlib.sha256(PROV["robot_urdf"].encode()).hexdigest()
+        assert f.attrs["created"].endswith("Z")
+        assert json.loads(f.attrs["library_versions"]) == PROV["library_versions"]
+        assert json.loads(f["families/stairs"].attrs["axes"]) == [{"name": "rise", "values": RISES},
+                                                                   {"name": "speed", "values": SPEEDS}]
+        g = f["gaits"][gid(0.0, 0.3)]
+        assert g["knots/q"].shape == (K, NQ) and g["knots/forces"].shape == (K, 4, 2)
+        assert list(g["names/q"].asstr()[()]) == Q_NAMES
+        assert g["samples"].attrs["rate_hz"] == RATE
+        assert g["knots/virtual"].dtype == np.uint8
+
+
+def test_accepts_plain_dict_record(tmp_path):
+    rec, smp = make(0.0, 0.5)
+    d = dict(rec.__dict__, spec=json.loads(rec.spec.to_json()))
+    p = write_single_gait_file(tmp_path / "one.h5", d, smp, PROV, gait_id="one")
+    with Library(p) as L:
+        g = L.get("one")
+        assert g.family == "stairs" and g.grid == {"speed": 0.5}  # defaults: terrain kind, spec speed
+        np.testing.assert_array_equal(g.q, rec.q)
+        assert [a.name for a in L.axes("stairs")] == ["speed"]
+    assert os.listdir(tmp_path) == ["one.h5"]
+
+
+def test_summary_list_and_families(lib):
+    assert lib.families() == ["flat", "stairs"]
+    assert [(a.name, a.values) for a in lib.axes("stairs")] == [("rise", tuple(RISES)), ("speed", tuple(SPEEDS))]
+    s = lib.summary()
+    assert s["n_gaits"] == 12 and s["schema_version"] == SCHEMA_VERSION
+    st = s["families"]["stairs"]
+    assert st["counts"] == {"solved": 8, "failed": 0, "infeasible": 1, "timeout": 0}
+    assert st["coverage"]["shape"] == [3, 3]
+    assert st["coverage"]["status"][2][2] == "infeasible" and st["coverage"]["gait_id"][0][0] == gid(0.0, 0.3)
+    json.dumps(s)  # JSON-ready
+    assert len(lib.list(family="flat")) == 3 and len(lib.list(status="solved")) == 11
+    with pytest.raises(ValueError, match="valid"):
+        lib.list(family="moon")
+    with pytest.raises(ValueError, match="valid"):
+        lib.list(status="great")
+    with pytest.raises(GaitNotFound, match="no gait"):
+        lib.get("nope")
+
+
+def test_failed_gait_stored_and_listed_with_reason(lib):
+    (info,) = lib.list(status="infeasible")
+    assert info.gait_id == gid(0.06, 0.7) and info.reason == "friction cone violated at knot 5"
+    g = lib.get(info.gait_id)
+    assert not g.has_arrays and g.samples is None and g.status == "infeasible"
+    assert g.solver["iterations"] == 42 and g.spec["speed"] == 0.7
+
+
+def test_writer_validates_before_writing(tmp_path):
+    rec, smp = make()
+    with pytest.raises(ValueError, match="not declared"):
+        with LibraryWriter(tmp_path / "a.h5", PROV) as w:
+            w.add_gait("x", rec, smp, "stairs", {"rise": 0.0, "speed": 0.5})
+    with pytest.raises(ValueError, match=r"grid\['rise'\] = 0.01 is not a value"):
+        with LibraryWriter(tmp_path / "a.h5", PROV) as w:
+            w.add_family("stairs", {"rise": RISES, "speed": SPEEDS})
+            w.add_gait("x", rec, smp, "stairs", {"rise": 0.01, "speed": 0.5})
+    with pytest.raises(ValueError, match="already holds gait 'x'"):
+        with LibraryWriter(tmp_path / "a.h5", PROV) as w:
+            w.add_family("flat", {"speed": SPEEDS})
+            w.add_gait("x", rec, smp, "flat", {"speed": 0.5})
+            w.add_gait("y", rec, smp, "flat", {"speed": 0.5})
+    bad = dict(smp, q=smp["q"][:, :5])
+    with pytest.raises(ValueError, match=r"samples\['q'\] has shape"):
+        write_single_gait_file(tmp_path / "a.h5", rec, bad, PROV)
+    short = {k: (v[:-3] if isinstance(v, np.ndarray) else v) for k, v in smp.items()}
+    with pytest.raises(ValueError, match="must include both ends"):
+        write_single_gait_file(tmp_path / "a.h5", rec, short, PROV)
+    with pytest.raises(ValueError, match="solved but has no samples"):
+        write_single_gait_file(tmp_path / "a.h5", rec, None, PROV)
+    with pytest.raises(ValueError, match="gait id"):
+        write_single_gait_file(tmp_path / "a.h5", rec, smp, PROV, gait_id="../etc")
+    assert os.listdir(tmp_path) == []  # nothing left behind
+
+
+# ------------------------------------------------------------------ atomic replace
+def test_atomic_replace_keeps_old_file_readable(tmp_path):
+    path = build(tmp_path / "lib.h5")
+    old = Library(path)
+    w = LibraryWriter(path, dict(PROV, generator_version="0.2.0"))
+    w.add_family("flat", {"speed": [0.5]})
+    rec, smp = make(0.0, 0.5)
+    w.add_gait("only", rec, smp, "flat", {"speed": 0.5})
+    assert w.tmp_path.parent == path.parent and w.tmp_path.exists()
+    with Library(path) as during:  # the served file is the old, complete one while assembling
+        assert len(during) == 12 and during.provenance["generator_version"] == "0.1.0-test"
+    w.commit()
+    assert not w.tmp_path.exists()
+    with Library(path) as new:
+        assert len(new) == 1 and new.provenance["generator_version"] == "0.2.0"
+    assert len(old) == 12 and old.get(gid(0.0, 0.3)).q.shape == (K, NQ)  # an open reader keeps the old data
+    old.close()
+    assert sorted(os.listdir(tmp_path)) == ["lib.h5"]
+
+
+def test_exception_removes_tmp_and_keeps_target(tmp_path):
+    path = build(tmp_path / "lib.h5")
+    before = path.read_bytes()
+    with pytest.raises(RuntimeError):
+        with LibraryWriter(path, PROV) as w:
+            w.add_family("flat", {"speed": [0.5]})
+            raise RuntimeError("killed")
+    assert path.read_bytes() == before and os.listdir(tmp_path) == ["lib.h5"]
+    rec, smp = make(0.0, 0.5)
+    bad = dict(smp, u=np.full_like(smp["u"], np.nan))
+    with pytest.raises(ValueError, match="NaN"):
+        write_single_gait_file(path, rec, bad, PROV)
+    assert path.read_bytes() == before and os.listdir(tmp_path) == ["lib.h5"]
+
+
+def test_merge_checkpoint_files(tmp_path):
+    parts = []
+    for s in SPEEDS:
+        rec, smp = make(0.0, s)
+        parts.append(write_single_gait_file(tmp_path / f"part{s}.h5", rec, smp, PROV, gait_id=f"flat-{s}",
+                                            family="flat", grid={"speed": s}))
+    with LibraryWriter(tmp_path / "lib.h5", PROV) as w:
+        w.add_family("flat", {"speed": SPEEDS})
+        for p in parts:
+            w.add_from_file(p)
+    with Library(tmp_path / "lib.h5") as L:
+        assert [i.gait_id for i in L.list()] == ["flat-0.3", "flat-0.5", "flat-0.7"]
+        assert L.get("flat-0.5").samples.q.shape[1] == NQ
+
+
+def test_provenance_without_git():
+    p = provenance("<robot/>", "", repo=None, packages=("numpy", "no-such-package-xyz"))
+    assert p["git_commit"] == "unknown" and p["git_dirty"] == "unknown"
+    assert p["library_versions"]["numpy"] == np.__version__ and "no-such-package-xyz" not in p["library_versions"]
+    assert len(p["robot_urdf_sha256"]) == 64 and p["created"].endswith("Z")
+
+
+# ------------------------------------------------------------------ refusing bad files
+def test_refuses_missing_empty_garbage_truncated(tmp_path, lib_path):
+    with pytest.raises(LibraryError, match="no such file"):
+        Library(tmp_path / "missing.h5")
+    (tmp_path / "empty.h5").write_bytes(b"")
+    with pytest.raises(LibraryError, match="empty"):
+        Library(tmp_path / "empty.h5")
+    (tmp_path / "garbage.h5").write_bytes(os.urandom(5000))
+    with pytest.raises(LibraryError, match="not an HDF5 file"):
+        Library(tmp_path / "garbage.h5")
+    data = lib_path.read_bytes()
+    (tmp_path / "trunc.h5").write_bytes(data[: len(data) // 2])
+    with pytest.raises(LibraryError, match="corrupt or truncated"):
+        Library(tmp_path / "trunc.h5")
+
+
+def test_corrupt_data_detected_on_read(tmp_path, lib_path):
+    bad = tmp_path / "bad.h5"
+    bad.write_bytes(lib_path.read_bytes())
+    with h5py.File(bad, "r") as f:
+        off = f["gaits"][gid(0.03, 0.5)]["samples/q"].id.get_chunk_info(0).byte_offset
+    with open(bad, "r+b") as fh:  # flip bytes inside one gait's data: the checksum catches it
+        fh.seek(off + 16)
+        fh.write(b"\xff" * 64)
+    with Library(bad) as L:
+        with pytest.raises(LibraryError, match=r"gait 'stairs-r0.030-v0.50' .* is unreadable"):
+            L.get(gid(0.03, 0.5))
+        assert L.get(gid(0.0, 0.5)).samples is not None  # the rest still reads
+
+
+def test_shared_gaits_are_read_only(lib):
+    g = lib.get_shared(gid(0.0, 0.5))
+    assert lib.get_shared(gid(0.0, 0.5)) is g
+    with pytest.raises(ValueError):
+        g.samples.q[0, 0] = 1.0
+    lib.get(gid(0.0, 0.5)).q[0, 0] = 1.0  # get() returns a private copy
+
+
+def test_refuses_wrong_schema_and_foreign_hdf5(tmp_path, lib_path):
+    with h5py.File(tmp_path / "foreign.h5", "w") as f:
+        f["x"] = np.arange(3)
+    with pytest.raises(LibraryError, match="'schema_version' is missing"):
+        Library(tmp_path / "foreign.h5")
+    wrong = tmp_path / "wrong.h5"
+    wrong.write_bytes(lib_path.read_bytes())
+    with h5py.File(wrong, "a") as f:
+        f.attrs["schema_version"] = 99
+    with pytest.raises(LibraryError, match="schema_version 99; this reader reads schema_version 1"):
+        Library(wrong)
+    with h5py.File(wrong, "a") as f:
+        f.attrs["schema_version"] = SCHEMA_VERSION
+        del f.attrs["robot_urdf"]
+    with pytest.raises(LibraryError, match=r"lacks required root attribute\(s\) \['robot_urdf'\]"):
+        Library(wrong)
+
+
+# ------------------------------------------------------------------ interpolation
+def test_exact_at_grid_points(lib):
+    for r in RISES:
+        for s in SPEEDS:
+            if (r, s) == (0.06, 0.7):
+                continue
+            b = query(lib, "stairs", {"rise": r}, s, RATE)
+            g = lib.get(gid(r, s))
+            assert b.exact and b.sources == [(gid(r, s), 1.0)]
+            for k in ("t", "q", "v", "vdot", "u", "forces"):
+                np.testing.assert_array_equal(getattr(b, k), getattr(g.samples, k))
+            assert b.duration == pytest.approx(g.duration) and b.q_names == Q_NAMES
+    # at another rate: the same gait, resampled
+    b = query(lib, "stairs", {"rise": 0.03, "speed": 0.5}, rate_hz=250.0)
+    g = lib.get(gid(0.03, 0.5))
+    assert b.exact and b.t[-1] == pytest.approx(g.duration) and np.allclose(np.diff(b.t)[:-1], 1 / 250)
+    for k in ("q", "u", "forces"):
+        ref = np.stack([np.interp(b.t, g.samples.t, c) for c in getattr(g.samples, k).reshape(len(g.samples.t), -1).T],
+                       axis=1)
+        np.testing.assert_allclose(getattr(b, k).reshape(len(b.t), -1), ref, atol=1e-12)
+
+
+def test_weights_sum_to_one_and_blend_is_multilinear(lib):
+    b = query(lib, "stairs", {"rise": 0.01}, 0.45, RATE)
+    w = dict(b.sources)
+    assert len(w) == 4 and sum(w.values()) == pytest.approx(1.0) and not b.exact
+    fr, fs = 1 / 3, 0.75
+    assert w[gid(0.0, 0.3)] == pytest.approx((1 - fr) * (1 - fs))
+    assert w[gid(0.03, 0.5)] == pytest.approx(fr * fs)
+    T = {k: STRIDE / s for k, s in ((gid(r, s), s) for r in (0.0, 0.03) for s in (0.3, 0.5))}
+    assert b.duration == pytest.approx(sum(w[k] * T[k] for k in w))
+    assert b.t[0] == 0.0 and b.t[-1] == pytest.approx(b.duration)
+    # q blends in phase: at every output phase it is the weighted sum of the corners' shapes
+    phi = (b.t - b.t[0]) / b.duration
+    expect = sum(wk * shape_fn(phi, r, s) for (r, s), wk in
+                 (((r, s), w[gid(r, s)]) for r in (0.0, 0.03) for s in (0.3, 0.5)))
+    np.testing.assert_allclose(b.q, expect, atol=5e-3)  # 100 Hz linear resampling error only
+    # v is the time derivative of the blended q
+    np.testing.assert_allclose(np.gradient(b.q, b.t, axis=0)[5:-5], b.v[5:-5], atol=0.05)
+    axes = lib.axes("stairs")
+    for rise, speed in np.random.default_rng(0).uniform([0, 0.3], [0.06, 0.7], size=(50, 2)):
+        ws = cell_weights(axes, {"rise": rise, "speed": speed})
+        assert sum(x for _, x in ws) == pytest.approx(1.0) and all(x > 0 for _, x in ws)
+
+@pytest.mark.parametrize("axis", ["rise", "speed"])
+def test_continuous_across_cell_boundary(lib, axis):
+    eps = 1e-7
+    base = {"rise": 0.03, "speed": 0.4} if axis == "rise" else {"rise": 0.015, "speed": 0.5}
+    left = query(lib, "stairs", {**base, axis: base[axis] - eps}, rate_hz=RATE)
+    on = query(lib, "stairs", base, rate_hz=RATE)
+    right = query(lib, "stairs", {**base, axis: base[axis] + eps}, rate_hz=RATE)
+    assert {s for s, _ in left.sources} != {s for s, _ in right.sources}  # different cells
+    for b in (left, right):
+        assert abs(b.duration - on.duration) < 1e-5
+        n = min(len(b.t), len(on.t))
+        for k in ("q", "v", "u", "forces"):
+            assert np.max(np.abs(getattr(b, k)[:n] - getattr(on, k)[:n])) < 1e-4, k
+
+
+def test_out_of_grid_names_axis_and_range(lib):
+    with pytest.raises(QueryError, match=r"rise = 0.1 is outside the grid: valid range \[0, 0.06\]"):
+        query(lib, "stairs", {"rise": 0.1}, 0.5)
+    with pytest.raises(QueryError, match=r"speed = 0.1 is outside the grid: valid range \[0.3, 0.7\]"):
+        query(lib, "stairs", {"rise": 0.0}, 0.1)
+
+
+def test_failed_corner_is_reported(lib):
+    with pytest.raises(QueryError, match=r"stairs-r0.060-v0.70.*infeasible: friction cone violated at knot 5"):
+        query(lib, "stairs", {"rise": 0.05}, 0.65)
+    # the same cell's other edges are fine where the failed corner has zero weight
+    assert query(lib, "stairs", {"rise": 0.05}, 0.5).sources
+
+
+def test_bad_inputs(lib):
+    cases = [
+        (("moon", {}, 0.5, RATE), r"family 'moon' is unknown; valid: \['flat', 'stairs'\]"),
+        (("stairs", {"rise": float("nan")}, 0.5, RATE), r"rise must be a finite number.*valid range \[0, 0.06\]"),
+        (("stairs", {"rise": 0.0, "height": 1}, 0.5, RATE), r"unknown parameter 'height'.*\['rise', 'speed'\]"),
+        (("stairs", {}, 0.5, RATE), r"rise is required.*\[0, 0.06\]"),
+        (("stairs", {"rise": 0.0}, None, RATE), r"speed is required.*\[0.3, 0.7\]"),
+        (("stairs", {"rise": 0.0}, 0.5, 0.5), r"rate_hz = 0.5 is outside the valid range \[1, 2000\] Hz"),
+        (("stairs", {"rise": 0.0}, 0.5, 5000), r"rate_hz = 5000 is outside the valid range \[1, 2000\] Hz"),
+        (("stairs", {"rise": 0.0}, 0.5, float("nan")), r"rate_hz must be a finite number"),
+        (("stairs", {"rise": "low"}, 0.5, RATE), r"rise must be a finite number"),
+        (("stairs", {"rise": 0.0, "speed": 0.3}, 0.5, RATE), r"speed is given twice"),
+    ]
+    for args, msg in cases:
+        with pytest.raises(QueryError, match=msg):
+            query(lib, *args)
+    assert issubclass(QueryError, ValueError)
+
+
+def test_flat_one_axis_and_library_imports_no_generator(lib):
+    b = query(lib, "flat", {}, 0.4, 50.0)
+    assert [w for _, w in b.sources] == pytest.approx([0.5, 0.5]) and b.speed == pytest.approx(STRIDE / b.duration)
+    assert np.allclose(np.diff(b.t)[:-1], 0.02)
+    import subprocess
+
+    code = ("import sys, library, library.interpolate; "
+            "bad=[m for m in sys.modules if m.split('.')[0] in ('generator','fastapi','viser','uvicorn')]; "
+            "assert not bad, bad")
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=Path(__file__).resolve().parents[1])

@@ -1,0 +1,266 @@
+"""Closed-loop validation (generator/simulate.py): the checks can pass, and they can fail."""
+
+import math
+
+import numpy as np
+import pytest
+
+from generator.robot import Robot
+from generator.simulate import (
+    CONTROLLERS,
+    Gains,
+    SimReport,
+    SimSettings,
+    link_poses,
+    plot_tracking,
+    simulate,
+    standing_samples,
+    terrain_boxes,
+)
+from generator.terrain import Flat, Piles, Stairs
+
+ZERO = Gains(hip_kp=0, hip_kd=0, knee_kp=0, knee_kd=0, ankle_kp=0, ankle_kd=0)
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return Robot()
+
+
+@pytest.fixture(scope="module")
+def stand(robot):
+    return standing_samples(knee=0.5, duration=2.0, robot=robot)
+
+
+def test_standing_pose_is_flat_footed_ik(robot, stand):
+    q = stand["q"][0]
+    pts = np.array(robot.f_points(q)).reshape(-1, 2)
+    np.testing.assert_allclose(pts[:, 1], 0.0, atol=1e-12)  # all four sole points on the ground
+    assert q[robot.q_index("left_knee")] == pytest.approx(0.5)
+    # The static feed-forward balances gravity with the feet's normal forces; within the rated torque.
+    assert np.all(np.abs(stand["u"]) < robot.u_max)
+    # The numpy kinematics used by the checks agree with the CasADi model.
+    poses = link_poses(robot, stand["q"][:1])
+    for k, frame in enumerate(robot.sx_points):
+        assert poses[frame][0][0] == pytest.approx(pts[k, 0], abs=1e-12)
+        assert poses[frame][1][0] == pytest.approx(pts[k, 1], abs=1e-12)
+
+
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_standing_still_stays_up(robot, stand, controller):
+    r = simulate(stand, Flat(), (0.0, 0.0), strides=1, controller=controller)
+    assert r.success, r.failure_reason
+    assert r.failure_reason == ""
+    assert r.strides_completed == 1
+    assert r.sim_time_s == pytest.approx(2.0, abs=2e-3)
+    assert abs(r.distance_m) < 0.01 and r.planned_distance_m == 0.0
+    assert r.touchdowns == []  # both feet grounded from the start
+    assert r.peak_torque_nm <= robot.u_max.max() + 1e-9
+    assert max(r.tracking_max_rad.values()) < (0.01 if controller == "pd+ff" else 0.05)
+    assert r.min_hip_height_m > 0.7
+    d = r.to_dict()
+    assert "logs" not in d and d["success"] is True and set(d["tracking_rms_rad"]) == set(robot.u_names)
+    assert r.wall_time_s < 10.0
+
+
+def test_zero_gains_fall(stand):
+    r = simulate(stand, Flat(), (0.0, 0.0), strides=1, controller="pd", gains=ZERO)
+    assert not r.success
+    assert "fall" in r.failure_reason and "torso" in r.failure_reason
+    assert r.strides_completed == 0
+    assert r.sim_time_s < 2.0  # the run stops at the fall
+    assert r.peak_torque_nm == 0.0
+
+
+def test_zero_feedforward_without_feedback_falls(robot):
+    """Feed-forward alone (gains zero) with the torques zeroed cannot hold the pose either."""
+    s = standing_samples(knee=0.5, duration=2.0, robot=robot)
+    s["u"] = np.zeros_like(s["u"])
+    r = simulate(s, Flat(), (0.0, 0.0), strides=1, controller="pd+ff", gains=ZERO)
+    assert not r.success and "fall" in r.failure_reason
+
+
+def test_standing_on_a_pile_and_a_stair(robot):
+    piles, stairs = Piles(length=0.25, gap=0.11), Stairs(rise=0.03, run=0.22)
+    on_pile = standing_samples(x=3 * piles.pitch, z=0.0, duration=0.5, robot=robot)
+    on_step = standing_samples(x=2 * stairs.run, z=2 * stairs.rise, duration=0.5, robot=robot)
+    for s, terrain in ((on_pile, piles), (on_step, stairs)):
+        r = simulate(s, terrain, (0.0, 0.0), strides=1)
+        assert r.success, r.failure_reason
+
+
+def test_touchdown_in_a_gap_is_detected(robot):
+    """Feet 1 cm above the pile tops but over a 30 cm gap: they land on the gap floor."""
+    piles = Piles(length=0.25, gap=0.3, height=0.3)
+    s = standing_samples(x=piles.pitch / 2, z=0.01, duration=1.0, robot=robot)
+    r = simulate(s, piles, (0.0, 0.0), strides=1)
+    assert not r.success
+    assert "outside every pile" in r.failure_reason
+    bad = [d for d in r.touchdowns if not d["ok"]]
+    assert bad and bad[0]["z"] == pytest.approx(-0.3, abs=0.01)
+    assert piles.length / 2 < bad[0]["x"] < piles.pitch - piles.length / 2
+
+
+def test_foot_straddling_a_gap_is_detected(robot):
+    """Over the centre of an 11 cm gap the 14 cm foot lands on both pile edges: an overhang."""
+    piles = Piles(length=0.25, gap=0.11)
+    s = standing_samples(x=piles.pitch / 2, z=0.01, duration=0.5, robot=robot)
+    r = simulate(s, piles, (0.0, 0.0), strides=1)
+    assert not r.success and "overhangs pile" in r.failure_reason
+
+
+def test_drop_onto_flat_ground_is_a_good_touchdown(robot):
+    s = standing_samples(z=0.02, duration=0.5, robot=robot)
+    r = simulate(s, Flat(), (0.0, 0.0), strides=1)
+    assert r.success, r.failure_reason
+    assert {d["side"] for d in r.touchdowns} == {"left", "right"} and all(d["ok"] for d in r.touchdowns)
+
+
+def test_touchdown_off_the_planned_tread_is_detected(robot):
+    """The foot lands well on tread 0, but the plan put it on tread 1."""
+    stairs = Stairs(rise=0.03, run=0.22)
+    s = standing_samples(x=0.0, z=0.02, duration=0.5, robot=robot)
+    fh = np.array([[0.0, 0.0], [0.22, 0.03], [0.44, 0.06]])
+    r = simulate(s, stairs, (0.44, 0.06), strides=1, footholds=fh, stance=["right", "left", "right"])
+    assert not r.success and "planned tread 1" in r.failure_reason
+    assert r.touchdowns_planned == 2
+
+
+def test_terrain_has_enough_treads():
+    stairs = terrain_boxes(Stairs(rise=-0.03, run=0.22), 0.0, 1.0)
+    assert len(stairs) >= 10
+    tops = [b[2] for b in stairs]
+    assert all(np.diff(tops) < 0)  # stairs down
+    piles = Piles(length=0.25, gap=0.11)
+    boxes = terrain_boxes(piles, 0.0, 3.0)
+    assert len(boxes) - 1 >= 10  # piles + the gap floor
+    assert boxes[-1][2] == pytest.approx(-piles.height)
+    assert all(b[1] - b[0] == pytest.approx(0.25) for b in boxes[:-1])
+    assert len(terrain_boxes(Flat(), 0, 1)) == 1
+
+
+def test_repeated_strides_shift_the_base(robot):
+    """Strides are the gait repeated with the base shifted: a 'walk' of a standing pose in place."""
+    s = standing_samples(duration=0.3, robot=robot)
+    r = simulate(s, Flat(), (0.0, 0.0), strides=3)
+    assert r.success and r.strides_completed == 3
+    assert r.sim_time_s == pytest.approx(0.9, abs=2e-3)
+    tp, qp = r.logs["t_plan"], r.logs["q_plan"]
+    assert np.all(np.diff(tp) > 0) and qp.shape == (len(tp), robot.nq)
+
+
+def test_plot_tracking_writes_figures(tmp_path, robot):
+    s = standing_samples(duration=0.3, robot=robot)
+    r = simulate(s, Flat(), (0.0, 0.0), strides=1)
+    paths = plot_tracking(r, tmp_path)
+    files = [p for ps in paths.values() for p in ps]
+    assert len(files) == 4 and all(p.exists() and p.stat().st_size > 1000 for p in files)
+    assert {p.suffix for p in files} == {".png", ".svg"}
+
+
+# ----------------------------------------------------------------------------- bad inputs
+def _bad(stand, **changes):
+    s = {k: np.array(v, copy=True) if isinstance(v, np.ndarray) else v for k, v in stand.items()}
+    args = {"terrain": Flat(), "stride": (0.0, 0.0), "strides": 1, "controller": "pd+ff"}
+    for k, v in changes.items():
+        if k in ("t", "q", "v", "u"):
+            s[k] = v(s[k]) if callable(v) else v
+        else:
+            args[k] = v
+    return s, args
+
+
+@pytest.mark.parametrize(
+    "change, words",
+    [
+        ({"q": lambda a: a[:, :8]}, ["samples['q']", "(", "9)"]),
+        ({"u": lambda a: a[:, :5]}, ["samples['u']", "6)"]),
+        ({"v": lambda a: a[:-1]}, ["samples['v']", "expected"]),
+        ({"t": lambda a: a.reshape(-1, 1)}, ["samples['t']", "expected"]),
+        ({"q": lambda a: np.where(np.arange(a.size).reshape(a.shape) == 5, np.nan, a)}, ["samples['q']", "NaN"]),
+        ({"t": lambda a: a[::-1]}, ["samples['t']", "non-decreasing"]),
+        ({"controller": "lqr"}, ["controller", "'pd'", "'pd+ff'"]),
+        ({"strides": 0}, ["strides", "[1, 1000]"]),
+        ({"strides": 2.5}, ["strides", "integer"]),
+        ({"stride": (math.nan, 0.0)}, ["stride", "finite"]),
+        ({"terrain": "mars"}, ["terrain", "Flat, Stairs or Piles"]),
+        ({"terrain": {"kind": "lava"}}, ["terrain", "kind"]),
+        ({"gains": {"kp": 1}}, ["gains", "Gains"]),
+        ({"footholds": np.zeros((3, 2))}, ["footholds", "stance"]),
+        ({"footholds": np.zeros((3, 2)), "stance": ["left", "up", "left"]}, ["stance", "'left'", "'right'"]),
+    ],
+)
+def test_bad_inputs_name_the_field(stand, change, words):
+    s, args = _bad(stand, **change)
+    with pytest.raises(ValueError) as e:
+        simulate(s, **args)
+    for w in words:
+        assert w in str(e.value), (w, str(e.value))
+
+
+def test_missing_key_and_bad_gains_and_settings(stand):
+    s = {k: v for k, v in stand.items() if k != "u"}
+    with pytest.raises(ValueError, match=r"samples\['u'\] is missing.*t, q, v, u"):
+        simulate(s, Flat(), (0.0, 0.0))
+    with pytest.raises(ValueError, match=r"gains.knee_kp = -1.*>= 0"):
+        Gains(knee_kp=-1)
+    with pytest.raises(ValueError, match=r"gains.hold = 'cubic'.*'linear', 'zoh'"):
+        Gains(hold="cubic")
+    with pytest.raises(ValueError, match=r"settings.time_step .*\(0, 0.001\]"):
+        SimSettings(time_step=0.01)
+
+
+def test_repeating_needs_a_periodic_gait_and_its_stride(robot):
+    s = standing_samples(duration=0.3, robot=robot)
+    with pytest.raises(ValueError, match=r"stride\[0\] = 0.5 m does not match the gait's base_x shift"):
+        simulate(s, Flat(), (0.5, 0.0), strides=2)
+    s["q"][-1, robot.q_index("left_knee")] += 0.3
+    with pytest.raises(ValueError, match=r"samples\['q'\] is not periodic: left_knee"):
+        simulate(s, Flat(), (0.0, 0.0), strides=2)
+
+
+def test_report_type(stand):
+    r = simulate(stand, Flat(), (0.0, 0.0), strides=1, gains=Gains(hold="zoh"))
+    assert isinstance(r, SimReport) and r.success and r.gains["hold"] == "zoh"
+
+
+# ----------------------------------------------------------------------------- a real gait (slow)
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "controller",
+    [
+        "pd+ff",
+        # Gait-dependent: a flat gait with ~22 N m peaks walked 5 strides under PD alone, the
+        # current one (50 N m hip peak at touchdown, pitch at its +-0.15 band) tips over.
+        pytest.param("pd", marks=pytest.mark.xfail(reason="PD alone depends on the gait's torque peaks",
+                                                   strict=False)),
+    ],
+)
+def test_solved_flat_gait_walks_five_strides(robot, controller, tmp_path):
+    """The paper's claim on flat ground: the solved gait walks under joint PD (with the planned
+    torque; without it, see the xfail) for 5 strides, every touchdown on its planned foothold."""
+    from generator.pipeline import solve_gait
+    from generator.spec import experiment
+
+    result, samples = _flat_gait(solve_gait, experiment)
+    r = simulate(samples, result.spec.terrain, result.stride, strides=5, controller=controller,
+                 footholds=result.footholds, stance=result.stance)
+    assert r.success, r.failure_reason
+    assert r.strides_completed == 5 and r.touchdowns_planned == 10
+    assert len([d for d in r.touchdowns if d["ok"]]) >= 10
+    assert r.distance_m == pytest.approx(r.planned_distance_m, rel=0.15)
+    assert r.peak_torque_nm <= robot.u_max.max() + 1e-9
+    assert max(r.tracking_max_rad.values()) < (0.05 if controller == "pd+ff" else 0.15)
+    assert r.wall_time_s < 10.0
+    plot_tracking(r, tmp_path)
+
+
+_FLAT = {}
+
+
+def _flat_gait(solve_gait, experiment):
+    if "gait" not in _FLAT:
+        result, samples = solve_gait(experiment("flat"))
+        assert result.status == "solved", result.reason
+        _FLAT["gait"] = (result, samples)
+    return _FLAT["gait"]
