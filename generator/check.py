@@ -169,6 +169,9 @@ def check(result, terrain=None) -> dict:
     dense = evaluate(splines, times)
     res_d, drift, clear_all, clear_mid, apex = [], [], [], [], []
     touch = np.r_[result.t[result.impact_knot], T0, T1]
+    # "Mid-swing" clearance: more than two knot intervals from any lift-off/touch-down.
+    dts = np.diff(result.t)
+    window = 2.0 * float(np.max(dts[dts > 0])) + 1e-9
     for i, tt in enumerate(times):
         q, v, m = dense["q"][i], dense["v"][i], int(dense["mode"][i])
         res_d.append(np.max(np.abs(ev.residual(q, v, dense["vdot"][i], dense["u"][i], dense["forces"][i]))) / mg)
@@ -180,7 +183,7 @@ def check(result, terrain=None) -> dict:
         toe, heel = (ev.point(n) for n in ev.names if n.startswith(swing))
         c = swing_clearance(terrain, toe, heel)
         clear_all.append(c)
-        if np.min(np.abs(touch - tt)) > 0.03:
+        if np.min(np.abs(touch - tt)) > window:
             clear_mid.append(c)
         apex.append(min(toe[1], heel[1]))
     fig["max_dense_dynamics_residual"] = float(max(res_d))

@@ -100,6 +100,71 @@ def cmd_solve(args) -> int:
     return 0
 
 
+def _open_gait(path: str, gait_id: str | None):
+    from library.reader import Library, LibraryError
+
+    p = Path(path)
+    if not p.is_file():
+        raise UsageError(f"GAIT_FILE {path!r} does not exist or is not a file")
+    try:
+        lib = Library(p)
+    except LibraryError as e:
+        raise UsageError(f"GAIT_FILE {path!r}: {e}") from None
+    infos = lib.list()
+    ids = [i.gait_id for i in infos]
+    if gait_id is None:
+        solved = [i.gait_id for i in infos if i.status == "solved"]
+        if len(solved) != 1:
+            raise UsageError(f"{path} holds {len(solved)} solved gaits: name one with --gait (valid: {ids})")
+        gait_id = solved[0]
+    if gait_id not in ids:
+        raise UsageError(f"--gait {gait_id!r} is not in {path}; valid: {ids}")
+    g = lib.get(gait_id)
+    if g.status != "solved" or not g.has_arrays:
+        raise UsageError(f"gait {gait_id} is {g.status} ({g.reason}): nothing to simulate")
+    return g
+
+
+def cmd_simulate(args) -> int:
+    from generator.simulate import CONTROLLERS, SimulationError, plot_tracking, simulate
+    from generator.terrain import terrain_from_dict
+
+    if args.controller not in CONTROLLERS:
+        raise UsageError(f"--controller {args.controller!r} is not one of {list(CONTROLLERS)}")
+    if args.strides < 1 or args.strides > 100:
+        raise UsageError(f"--strides {args.strides} is outside the valid range [1, 100]")
+    g = _open_gait(args.gait_file, args.gait)
+    s = g.samples
+    samples = {"t": s.t, "q": s.q, "v": s.v, "u": s.u}
+    try:
+        rep = simulate(
+            samples, terrain_from_dict(g.spec["terrain"]), tuple(g.stride), strides=args.strides,
+            controller=args.controller, footholds=g.footholds, stance=g.stance,
+        )
+    except SimulationError as e:
+        raise UsageError(str(e)) from None
+    out = rep.to_dict()
+    summary = {
+        "gait_id": g.gait_id,
+        "success": out["success"],
+        "strides": out["strides"],
+        "strides_completed": out["strides_completed"],
+        "distance_m": out["distance_m"],
+        "planned_distance_m": out["planned_distance_m"],
+        "tracking_rms_rad": out["tracking_rms_rad"],
+        "max_tracking_error_rad": max(out["tracking_max_rad"].values()) if out["tracking_max_rad"] else None,
+        "peak_torque_nm": out["peak_torque_nm"],
+        "failure_reason": out["failure_reason"],
+        "controller": out["controller"],
+        "wall_time_s": out["wall_time_s"],
+    }
+    if args.plot:
+        files = plot_tracking(rep, args.plot, stem=f"{g.gait_id}_{args.controller.replace('+', '')}")
+        summary["plots"] = [str(f) for fs in files.values() for f in fs]
+    print(json.dumps(summary, default=_jsonable) if args.json else _human(summary))
+    return 0 if rep.success else EXIT_FAILED
+
+
 def gait_provenance(sweep_text: str = "") -> dict:
     """Root attributes for a file this generator writes: versions, git, robot URDF."""
     from library.writer import provenance
@@ -144,11 +209,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", help="write the gait to this HDF5 file (library layout, one gait)")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.set_defaults(func=cmd_solve)
+
+    m = sub.add_parser("simulate", help="walk a gait file in a Drake physics simulation under PD tracking")
+    m.add_argument("gait_file", metavar="GAIT_FILE")
+    m.add_argument("--gait", help="gait id (when the file holds more than one)")
+    m.add_argument("--strides", type=int, default=5, help="strides to walk, in [1, 100]")
+    m.add_argument("--controller", default="pd+ff", help="pd or pd+ff (PD plus planned torque)")
+    m.add_argument("--plot", metavar="DIR", help="write the tracking plots (PNG and SVG) here")
+    m.add_argument("--json", action="store_true", help="print one JSON object")
+    m.set_defaults(func=cmd_simulate)
     return p
-
-
-class _Parser(argparse.ArgumentParser):
-    pass
 
 
 def main(argv: list[str] | None = None) -> int:

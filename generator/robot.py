@@ -239,3 +239,14 @@ class Robot:
             ia, ib = self.q_index(a), self.q_index(b)
             out[..., ia], out[..., ib] = q[..., ib], q[..., ia]
         return out
+
+
+_DEFAULT: Robot | None = None
+
+
+def default_robot() -> Robot:
+    """The planar biped of ``models/`` (built once per process)."""
+    global _DEFAULT
+    if _DEFAULT is None:
+        _DEFAULT = Robot()
+    return _DEFAULT

@@ -15,20 +15,11 @@ from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
 
 from generator.guess import default_guess, set_guess
 from generator.result import GaitResult
-from generator.robot import Robot
+from generator.robot import default_robot
 from generator.spec import GaitSpec
 from generator.transcription import IMPULSE_SCALE, Dircon
 
-_ROBOT: Robot | None = None
-
-
-def robot() -> Robot:
-    """The (cached) planar biped model."""
-    global _ROBOT
-    if _ROBOT is None:
-        _ROBOT = Robot()
-    return _ROBOT
-
+robot = default_robot
 
 def _split(rows: np.ndarray, scale: float, side: str) -> np.ndarray:
     """Stance rows (t, n_toe, n_heel) -> per-point (tangential, normal) for the 4 points."""
@@ -51,10 +42,12 @@ def snopt_options(spec: GaitSpec) -> SolverOptions:
         "Major iterations limit": spec.max_iterations,
         "Iterations limit": 200000,
         "Superbasics limit": 4000,
-        "Scale option": int(os.environ.get("GAITLIB_SCALE", "0")),
+        "Scale option": int(os.environ.get("GAITLIB_SCALE", "1")),
         "Hessian updates": int(os.environ.get("GAITLIB_HUPD", "10")),
     }.items():
         opts.SetOption(sid, k, v)
+    if os.environ.get("GAITLIB_HFULL") == "1":
+        opts.SetOption(sid, "Hessian full memory", 1)
     return opts
 
 

@@ -28,7 +28,7 @@ class Weights:
     effort: float = 1.0  # h * sum (u / u_max)^2
     smooth: float = 0.02  # sum over adjacent knots of squared differences of q, v, u/u_max
     slack: float = 20.0  # K_high (s - c (e1 - e0))^2, the slack induction term
-    final: float = 0.0  # squared final base velocity deviation from the start (periodicity is a constraint)
+    impact: float = 0.5  # sum of squared touchdown impulses (units of m g x 0.05 s): soft landings
 
 
 @dataclass(frozen=True)
@@ -40,8 +40,9 @@ class Limits:
     slack_c: float = 0.5  # c of eqs. 10-13 (the paper's 0.5)
     pitch_band: float = 0.15  # rad: |torso pitch| at every knot
     knee_min: float = 0.35  # rad: knees stay bent (no locked-knee walking)
+    foothold_margin: float = 0.01  # m: safe tread (eq. 8) shrunk by this much more at each end
     swing_clearance: float = 0.01  # m: swing foot above the lowest nearby tread between lift-off and touch-down
-    speed_margin: float = 0.95  # joint speeds bounded by this fraction of the limit at knots and midpoints
+    speed_margin: float = 0.9  # joint speeds bounded by this fraction of the limit at knots and midpoints
     torque_margin: float = 1.0  # inputs bounded by this fraction of the rated torque
     force_max: float = 3.0  # contact normal force per point, in units of m g
 
@@ -122,6 +123,12 @@ def _num(name: str, value: Any, lo: float, hi: float) -> None:
 def _validate(s: GaitSpec) -> None:
     if not isinstance(s.terrain, (Flat, Stairs, Piles)):
         raise SpecError(f"terrain must be Flat, Stairs or Piles, got {type(s.terrain).__name__}")
+    from generator.robot import default_robot
+
+    try:
+        s.terrain.validate_foot(default_robot().foot_geometry["length"])
+    except TerrainError as e:
+        raise SpecError(str(e)) from None
     _num("speed", s.speed, 0.05, 2.0)
     if s.speed_mode not in ("equal", "min"):
         raise SpecError(f"speed_mode = {s.speed_mode!r} must be 'equal' or 'min'")
@@ -150,6 +157,7 @@ def _validate(s: GaitSpec) -> None:
     _num("limits.pitch_band", lim.pitch_band, 0.01, 1.5)
     _num("limits.knee_min", lim.knee_min, 0.0, 1.5)
     _num("limits.swing_clearance", lim.swing_clearance, 0.0, 0.2)
+    _num("limits.foothold_margin", lim.foothold_margin, 0.0, 0.2)
     _num("limits.speed_margin", lim.speed_margin, 0.1, 1.0)
     _num("limits.torque_margin", lim.torque_margin, 0.1, 1.0)
     _num("limits.force_max", lim.force_max, 0.5, 20.0)

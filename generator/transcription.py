@@ -66,7 +66,8 @@ class ModePlan:
     tread_z: float
     safe: tuple[float, float]  # foothold interval of the stance foot centre
     z_low: float  # lowest terrain the swing foot can meet (simple lower bound)
-    z_apex: float  # higher of the swing foot's two treads (apex clearance reference)
+    z_apex: float  # higher of the tread under mid-swing (stance) and the landing tread
+    x_span: tuple[float, float] | None = None  # the swing foot stays over [lift-off tread start, landing tread end]
     rows: list[SwingRow] = field(default_factory=list)
 
 
@@ -81,16 +82,21 @@ def plan_modes(spec: GaitSpec, robot: Robot) -> list[ModePlan]:
         swing = "right" if stance == "left" else "left"
         tread = terrain.tread(m)
         before, after = terrain.tread(m - 1), terrain.tread(m + 1)
+        lo, hi = tread.safe_interval(foot)
+        if hi - lo > 2 * lim.foothold_margin:
+            lo, hi = lo + lim.foothold_margin, hi - lim.foothold_margin
         plan = ModePlan(
             index=m,
             stance=stance,
             swing=swing,
             knots=n,
             tread_z=tread.z,
-            safe=tread.safe_interval(foot),
+            safe=(lo, hi),
             z_low=min(before.z, tread.z, after.z),
-            z_apex=max(before.z, after.z),
+            z_apex=max(tread.z, after.z),  # mid-swing is over the stance tread, heading for the next
         )
+        if terrain.risers_around(m):  # stairs: do not overshoot past the treads it moves between
+            plan.x_span = (before.x0, after.x1)
         for r in terrain.risers_around(m):
             w = r.width_low
             if r.up:  # eq. 10: rise above d* once past e1 - s0, s0 in [c w, w)
@@ -155,6 +161,8 @@ class RowBuilder:
                         out.append(-COMPLEMENTARITY_SCALE * (x - (e + s)) * (z - dstar))
             if apex:
                 out.append(z - (plan.z_apex + lim.apex_clearance))
+            if plan.x_span is not None:
+                out += [x - plan.x_span[0], plan.x_span[1] - x]
         return out
 
     def knot(self, plan: ModePlan, virtual: bool, interior: bool, apex: bool, clear: bool):
@@ -430,13 +438,18 @@ class Dircon:
             Q = 2 * w.effort * h_nom[m] * np.diag(inv_u**2)
             prog.AddQuadraticCost(Q, np.zeros(r.nu), self.u[k], is_convex=True)
         if w.smooth > 0:
-            for k0, k1 in self.intervals:
+            # Adjacent knots, including across each touchdown (pre-impact and virtual knot).
+            pairs = list(self.intervals) + [(k, k + 1) for k in self.impacts]
+            for k0, k1 in pairs:
                 for a, scale in ((self.q, 1.0), (self.v, 0.1), (self.u, inv_u)):
                     x0, x1 = a[k0], a[k1]
                     nx = len(x0)
                     s = np.broadcast_to(scale, (nx,))
                     D = np.hstack([np.diag(s), -np.diag(s)])
                     prog.AddQuadraticCost(2 * w.smooth * D.T @ D, np.zeros(2 * nx), np.r_[x0, x1], is_convex=True)
+        if w.impact > 0:
+            for L in self.Lam:
+                prog.AddQuadraticCost(2 * w.impact * np.eye(N_ROWS), np.zeros(N_ROWS), L, is_convex=True)
         for p, s in zip(self.plans, self.slack):
             for j, row in enumerate(p.rows):
                 if row.s_target is not None and w.slack > 0:
