@@ -147,3 +147,82 @@ def set_guess(d: Dircon, g: dict[str, np.ndarray]) -> np.ndarray:
     for s, val in zip(d.slack, g["slack"]):
         put(s, val)
     return x0
+
+
+def guess_from_result(d: Dircon, result) -> dict[str, np.ndarray]:
+    """A warm start for ``d`` from a solved neighbour (a GaitResult or a stored Gait).
+
+    Knot arrays are copied when the mode knot counts match and resampled per mode in
+    normalized time otherwise; footholds and the base are shifted onto ``d``'s treads
+    (same mode sequence), durations rescaled to ``d``'s bounds, slacks clipped.
+    """
+    r = d.robot
+    mode = np.asarray(result.mode)
+    tt = np.asarray(result.t, dtype=float)
+    out: dict[str, np.ndarray] = {}
+
+    def per_mode(arr: np.ndarray) -> np.ndarray:
+        rows = []
+        for m, p in enumerate(d.plans):
+            idx = np.flatnonzero(mode == m)
+            src = np.asarray(arr)[idx]
+            if len(idx) == p.knots:
+                rows.append(src)
+                continue
+            s_src = (tt[idx] - tt[idx[0]]) / max(tt[idx[-1]] - tt[idx[0]], 1e-9)
+            s_dst = np.linspace(0.0, 1.0, p.knots)
+            flat = src.reshape(len(idx), -1)
+            res = np.column_stack([np.interp(s_dst, s_src, flat[:, j]) for j in range(flat.shape[1])])
+            rows.append(res.reshape((p.knots,) + src.shape[1:]))
+        return np.concatenate(rows)
+
+    q = per_mode(result.q)
+    v = per_mode(result.v)
+    vd = per_mode(result.vdot)
+    u = per_mode(result.u)
+    forces = per_mode(result.forces)  # (K, 4, 2) N
+    # Shift onto this program's footholds: same tread indices, new terrain geometry.
+    g0 = default_guess(d)
+    src_xf = np.asarray(result.footholds)[:, 0]
+    dx = g0["xf"][0] - src_xf[0] if d.spec.terrain.period() is not None else 0.0
+    q[:, 0] += dx
+    dz = np.array([p.tread_z for p in d.plans]) - np.asarray(result.footholds)[:, 1]
+    for m in range(len(d.plans)):
+        sl = slice(d.first[m], d.first[m] + d.plans[m].knots)
+        q[sl, 1] += dz[m]
+    xf = np.array([np.clip(x + dx, *p.safe) if d.spec.terrain.period() is not None else x for x, p in zip(src_xf, d.plans)])
+    lam = np.zeros((d.K, N_ROWS))
+    for k in range(d.K):
+        side = d.plans[d.mode_of[k]].stance
+        i = 0 if side == "left" else 2
+        f = forces[k]
+        lam[k] = np.array([f[i, 0] + f[i + 1, 0], f[i, 1], f[i + 1, 1]]) / r.mg
+    lam_c = np.array([(lam[a] + lam[b]) / 2 for a, b in d.intervals])
+    Lam = np.zeros((len(d.impacts), N_ROWS))
+    for i, imp in enumerate(np.asarray(result.impulses)[: len(d.impacts)]):
+        side = d.plans[d.mode_of[d.impacts[i] + 1]].stance
+        j = 0 if side == "left" else 2
+        Lam[i] = np.array([imp[j, 0] + imp[j + 1, 0], imp[j, 1], imp[j + 1, 1]]) / (r.mg * IMPULSE_SCALE)
+    n = np.array([p.knots - 1 for p in d.plans], dtype=float)
+    T_src = float(tt[-1] - tt[0])
+    lo, hi = d.spec.duration
+    stride = float(g0["stride"][0]) if d.spec.terrain.period() is not None else float(result.stride[0])
+    T = float(np.clip(stride / d.spec.speed if d.spec.speed_mode == "equal" else T_src, lo, hi))
+    if d.spec.terrain.period() is None:
+        stride = d.spec.speed * T if d.spec.speed_mode == "equal" else stride
+        xf = np.array([0.0, stride / 2, stride])
+    scale_t = T / T_src
+    v = v / scale_t
+    v[:, 0] = v[:, 0]  # base speed follows the same rescaling
+    vd = vd / scale_t**2
+    h = np.array([T / 4, T / 2, T / 4]) / n
+    slack = []
+    for p, s_default in zip(d.plans, g0["slack"]):
+        vals = []
+        for j, row in enumerate(p.rows):
+            key = f"mode{p.index}_riser{j}"
+            val = getattr(result, "slacks", {}).get(key, s_default[j]) if hasattr(result, "slacks") else s_default[j]
+            vals.append(float(np.clip(val, row.s_lo, row.s_hi)))
+        slack.append(np.array(vals))
+    return dict(q=q, v=v, vd=vd, u=u, lam=lam, lam_c=lam_c, gam=np.zeros_like(lam_c), h=h, xf=xf, Lam=Lam,
+                stride=np.array([stride]), slack=slack)

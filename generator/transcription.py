@@ -21,6 +21,7 @@ one per knot and one per interval; linear rows and quadratic costs are Drake's o
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -33,10 +34,9 @@ from generator.spec import GaitSpec
 from generator.terrain import Riser
 
 COMPLEMENTARITY_SCALE = 100.0  # 1/m^2
+EDGE_LEAD = float(os.environ.get("GAITLIB_EDGE", "0.0"))  # m: a step-up riser is crossed above d* from at least this far before its edge
 IMPULSE_SCALE = 0.05  # s: impulses are decision variables in units of m g x this
 N_ROWS = 3  # stance rows per foot: toe x, toe z, heel z
-import os
-
 VARIABLE_SCALING = os.environ.get("GAITLIB_VARSCALE", "1") == "1"
 
 
@@ -103,8 +103,9 @@ def plan_modes(spec: GaitSpec, robot: Robot) -> list[ModePlan]:
                 target = r.x == tread.x1
                 if target:
                     plan.rows.append(SwingRow(r, True, lim.slack_c * w, 0.95 * w, lim.slack_c * w))
-                else:  # the riser the foot crosses right after lift-off
-                    plan.rows.append(SwingRow(r, True, 0.0, lim.slack_c * w, None))
+                else:  # the riser the foot crosses right after lift-off: rise before its edge,
+                    # with a margin so the path between knots cannot cut the corner
+                    plan.rows.append(SwingRow(r, True, EDGE_LEAD, lim.slack_c * w, None))
             else:  # eqs. 11-13: stay above d* until past b0 + s, then go below
                 plan.rows.append(SwingRow(r, False, lim.slack_c * foot / 2, w - foot / 2, None))
         plans.append(plan)

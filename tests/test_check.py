@@ -1,0 +1,70 @@
+"""The independent check passes on a solved gait and fails on corrupted ones."""
+
+import copy
+
+import numpy as np
+import pytest
+
+from generator.check import TOLERANCES, check, swing_clearance
+from generator.restore import sample
+from generator.terrain import Flat, Piles, Stairs
+
+
+def test_solved_gait_passes(small_flat):
+    result, _ = small_flat
+    fig = result.check
+    assert fig["passed"], fig["failures"]
+    assert fig["max_dynamics_residual"] < TOLERANCES["dynamics_residual"]
+    assert fig["max_stance_drift_m"] < 1e-3
+    assert fig["min_knee_angle_rad"] >= result.spec.limits.knee_min - 0.01  # bound at knots and midpoints; dense may dip
+    assert fig["max_swing_height_m"] >= result.spec.limits.apex_clearance - 1e-6
+
+
+def test_impact_map(small_flat):
+    """After each touchdown the new stance foot is at rest and M dv = J^T Lambda holds."""
+    result, _ = small_flat
+    assert len(result.impact_knot) == 2
+    assert result.check["max_impact_velocity"] < 1e-4
+    assert result.check["max_impact_residual"] < 1e-4
+    for i, k in enumerate(result.impact_knot):
+        assert result.virtual[k + 1] and not result.virtual[k]
+        np.testing.assert_array_equal(result.q[k], result.q[k + 1])  # q_post = q_pre
+        assert np.all(result.impulses[i, :, 1] >= -1e-9)  # unilateral
+
+
+@pytest.mark.parametrize(
+    "corrupt, failure",
+    [
+        (lambda r: r.u.__setitem__(slice(None), 0.0), "max_dynamics_residual"),
+        (lambda r: r.t.__imul__(1.3), "max_dynamics_residual"),
+        (lambda r: r.forces.__imul__(0.5), "max_dynamics_residual"),
+        (lambda r: r.footholds.__setitem__((1, 0), r.footholds[1, 0] + 0.02), "max_stance_drift_m"),
+        (lambda r: r.impulses.__imul__(2.0), "max_impact_residual"),
+    ],
+)
+def test_corrupted_gait_fails(small_flat, corrupt, failure):
+    result = copy.deepcopy(small_flat[0])
+    corrupt(result)
+    fig = check(result)
+    assert not fig["passed"]
+    assert failure in fig["failures"]
+
+
+def test_sampling_includes_end_and_rate(small_flat):
+    result, samples = small_flat
+    assert samples["t"][0] == result.t[0] and abs(samples["t"][-1] - result.t[-1]) < 1e-9
+    s = sample(result, 250.0)
+    assert np.allclose(np.diff(s["t"])[:-1], 1 / 250.0)
+    with pytest.raises(ValueError, match="rate_hz"):
+        sample(result, 0.0)
+
+
+def test_swing_clearance_geometry():
+    stairs = Stairs(rise=0.05, run=0.3)
+    # Foot straddling the riser at x = 0.15 (top 0.05): sole at 0.04 cuts the corner.
+    assert swing_clearance(stairs, np.array([0.2, 0.04]), np.array([0.06, 0.04])) == pytest.approx(-0.01)
+    assert swing_clearance(Flat(), np.array([0.1, 0.02]), np.array([-0.04, 0.03])) == pytest.approx(0.02)
+    piles = Piles(length=0.25, gap=0.11)
+    # Down in a gap the foot clears the gap floor; straddling a pile edge, the sole hits its corner.
+    assert swing_clearance(piles, np.array([0.18, -0.01]), np.array([0.17, -0.01])) == pytest.approx(0.29)
+    assert swing_clearance(piles, np.array([0.19, -0.01]), np.array([0.05, -0.01])) == pytest.approx(-0.01)

@@ -1,0 +1,74 @@
+"""Terrain descriptions: safe footholds, risers, validation with named errors."""
+
+import math
+
+import pytest
+
+from generator.spec import EXPERIMENTS, GaitSpec, SpecError
+from generator.terrain import Flat, Piles, Stairs, TerrainError, terrain_from_dict
+from generator.transcription import plan_modes
+from generator.robot import default_robot
+
+
+def test_stairs_treads_and_risers():
+    s = Stairs(rise=0.03, run=0.22)
+    t = s.tread(1)
+    assert (t.x0, t.x1, t.z) == pytest.approx((0.11, 0.33, 0.03))
+    assert t.safe_interval(0.14) == pytest.approx((0.18, 0.26))
+    r0, r1 = s.risers_around(1)
+    assert r0.up and r1.up and r0.x == pytest.approx(0.11) and r1.z_top == pytest.approx(0.06)
+    down = Stairs(rise=-0.03, run=0.22)
+    assert not any(r.up for r in down.risers_around(1))
+    assert s.height_at(0.12) == pytest.approx(0.03) and s.height_at(0.1) == pytest.approx(0.0)
+
+
+def test_piles():
+    p = Piles(length=0.25, gap=0.11)
+    assert p.pitch == pytest.approx(0.36)
+    assert p.height_at(0.0) == 0.0 and p.height_at(0.18) == -p.height
+    assert p.tread(2).safe_interval(0.14) == pytest.approx((0.72 - 0.055, 0.72 + 0.055))
+
+
+@pytest.mark.parametrize(
+    "make, words",
+    [
+        (lambda: Stairs(rise=math.nan, run=0.22), ["stairs.rise", "finite"]),
+        (lambda: Stairs(rise=0.3, run=0.22), ["stairs.rise", "[-0.15, 0.15]"]),
+        (lambda: Piles(length=0.25, gap=-0.01), ["piles.gap", "[0, 0.5]"]),
+        (lambda: Piles(length=0.25, gap=0.1, height=0.0), ["piles.height"]),
+        (lambda: terrain_from_dict({"kind": "ramp"}), ["terrain.kind", "flat"]),
+        (lambda: terrain_from_dict({"kind": "stairs", "rise": 0.1, "run": 0.2, "width": 1}), ["width", "valid"]),
+    ],
+)
+def test_bad_terrain_named(make, words):
+    with pytest.raises(TerrainError) as e:
+        make()
+    for w in words:
+        assert w in str(e.value)
+
+
+def test_foot_longer_than_pile_rejected():
+    with pytest.raises(SpecError, match="piles.length"):
+        GaitSpec(terrain=Piles(length=0.12, gap=0.1))
+
+
+def test_plans_of_the_paper_cases():
+    r = default_robot()
+    flat = plan_modes(EXPERIMENTS["flat"], r)
+    assert [p.stance for p in flat] == ["left", "right", "left"] and all(not p.rows for p in flat)
+    stairs = plan_modes(EXPERIMENTS["stairs"], r)
+    assert [p.tread_z for p in stairs] == pytest.approx([0.0, 0.03, 0.06])
+    assert all(len(p.rows) == 2 for p in stairs)
+    target = [row for row in stairs[1].rows if row.s_target is not None]
+    assert len(target) == 1 and target[0].s_lo == pytest.approx(0.5 * 0.22)
+    piles = plan_modes(EXPERIMENTS["piles"], r)
+    assert all(p.safe[1] - p.safe[0] > 0 for p in piles)
+
+
+def test_spec_roundtrip_and_errors():
+    for s in EXPERIMENTS.values():
+        assert GaitSpec.from_dict(s.to_dict()) == s
+    with pytest.raises(SpecError, match="unknown spec field"):
+        GaitSpec.from_dict({"sped": 1})
+    with pytest.raises(SpecError, match=r"limits.knee_min"):
+        GaitSpec.from_dict({"limits": {"knee_min": 3}})
