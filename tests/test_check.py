@@ -68,3 +68,16 @@ def test_swing_clearance_geometry():
     # Down in a gap the foot clears the gap floor; straddling a pile edge, the sole hits its corner.
     assert swing_clearance(piles, np.array([0.18, -0.01]), np.array([0.17, -0.01])) == pytest.approx(0.29)
     assert swing_clearance(piles, np.array([0.19, -0.01]), np.array([0.05, -0.01])) == pytest.approx(-0.01)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["flat", "stairs", "stairs_down", "piles"])
+def test_paper_experiment_solves_and_passes_check(name):
+    from generator.pipeline import solve_gait
+    from generator.spec import EXPERIMENTS
+
+    result, _ = solve_gait(EXPERIMENTS[name])
+    assert result.status == "solved", result.reason
+    assert result.check["passed"]
+    assert np.max(np.abs(result.u)) <= 50.0 + 1e-6
+    assert result.speed >= 0.5 - 1e-6
