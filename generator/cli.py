@@ -165,6 +165,169 @@ def cmd_simulate(args) -> int:
     return 0 if rep.success else EXIT_FAILED
 
 
+# ------------------------------------------------------------------ build / info / query
+def cmd_build(args) -> int:
+    from generator.sweep import SweepError, build, load_preset, load_sweep
+
+    if (args.sweep is None) == (args.preset is None):
+        raise UsageError("give a SWEEP.toml file or --preset NAME (exactly one)")
+    if args.workers is not None and not 1 <= args.workers <= 256:
+        raise UsageError(f"--workers {args.workers} is outside the valid range [1, 256]")
+    out = Path(args.out)
+    if out.exists() and out.is_dir():
+        raise UsageError(f"--out {args.out!r} is a directory; give a file name such as lib.h5")
+    try:
+        sweep = load_preset(args.preset) if args.preset else load_sweep(args.sweep)
+    except SweepError as e:
+        raise UsageError(f"{'--preset' if args.preset else 'SWEEP'}: {e}") from None
+    try:
+        rep = build(sweep, out, workers=args.workers or 1, scheduler=args.scheduler, resume=args.resume,
+                    progress=not args.no_progress)
+    except SweepError as e:
+        raise UsageError(str(e)) from None
+    if args.json:
+        print(json.dumps(rep.to_dict(), default=_jsonable))
+    else:
+        print(rep.table())
+        print(f"library: {rep.out}")
+    return 0
+
+
+def _open_library(path: str):
+    from library.reader import Library, LibraryError
+
+    p = Path(path)
+    if not p.is_file():
+        raise UsageError(f"LIB {path!r} does not exist or is not a file")
+    try:
+        return Library(p)
+    except LibraryError as e:
+        raise UsageError(f"LIB {path!r}: {e}") from None
+
+
+def library_info(lib) -> dict:
+    """Counts (total, solved, failed = not solved) overall and per family, failures, figures."""
+    import statistics
+
+    summ = lib.summary()
+    fams = {}
+    for fam, entry in summ["families"].items():
+        infos = lib.list(family=fam)
+        solved = [i for i in infos if i.status == "solved"]
+        times, resid, torque, warm = [], [], [], 0
+        for i in solved:
+            g = lib.get(i.gait_id)
+            if (g.solver or {}).get("time_s") is not None:
+                times.append(float(g.solver["time_s"]))
+            if (g.check or {}).get("max_dynamics_residual") is not None:
+                resid.append(float(g.check["max_dynamics_residual"]))
+            if g.u is not None and getattr(g.u, "size", 0):
+                torque.append(float(abs(g.u).max()))
+            warm += g.warm_start not in ("", "default")
+        fams[fam] = {
+            "total": len(infos), "solved": len(solved), "failed": len(infos) - len(solved),
+            "counts": entry["counts"], "axes": entry.get("axes"), "coverage": entry.get("coverage"),
+            "failures": [i.to_dict() for i in infos if i.status != "solved"],
+            "warm_started": warm,
+            "median_solve_time_s": statistics.median(times) if times else None,
+            "max_dynamics_residual": max(resid) if resid else None,
+            "peak_torque_nm": max(torque) if torque else None,
+        }
+    total = sum(f["total"] for f in fams.values())
+    solved = sum(f["solved"] for f in fams.values())
+    prov = {k: summ.get(k) for k in ("created", "generator_version", "git_commit", "git_dirty", "schema_version")
+            if k in summ}
+    return {"path": str(lib.path), "total": total, "solved": solved, "failed": total - solved,
+            "counts": summ["counts"], **prov, "families": fams}
+
+
+def cmd_info(args) -> int:
+    with _open_library(args.library) as lib:
+        info = library_info(lib)
+    if args.json:
+        print(json.dumps(info, default=_jsonable))
+        return 0
+    print(f"{info['path']}: {info['solved']}/{info['total']} solved, {info['failed']} not solved "
+          f"(generator {info.get('generator_version')}, commit {info.get('git_commit')}, created {info.get('created')})")
+    fmt = lambda x, f: "-" if x is None else format(x, f)  # noqa: E731
+    for fam, f in info["families"].items():
+        axes = ", ".join(f"{a['name']} {a['values'][0]:g}..{a['values'][-1]:g} ({len(a['values'])})"
+                         for a in (f["axes"] or []))
+        print(f"  {fam}: {f['solved']}/{f['total']} solved; axes {axes}; warm-started {f['warm_started']}; "
+              f"median solve {fmt(f['median_solve_time_s'], '.2f')} s; max residual "
+              f"{fmt(f['max_dynamics_residual'], '.2e')}; peak torque {fmt(f['peak_torque_nm'], '.1f')} N m")
+        for x in f["failures"]:
+            print(f"    {x['status']:<10} {x['gait_id']}: {x['reason'][:160]}")
+    return 0
+
+
+def cmd_query(args) -> int:
+    from library.interpolate import QueryError, query
+
+    params = {}
+    if args.rise is not None:
+        params["rise"] = args.rise
+    if args.gap is not None:
+        params["gap"] = args.gap
+    with _open_library(args.library) as lib:
+        if args.family not in lib.families():
+            raise UsageError(f"--family {args.family!r} is not in {args.library}; valid: {lib.families()}")
+        names = [a.name for a in lib.axes(args.family)]
+        for opt, name in (("--rise", "rise"), ("--gap", "gap")):
+            if name in params and name not in names:
+                raise UsageError(f"{opt} does not apply to family {args.family!r} (its axes: {names})")
+        for name in names:
+            if name != "speed" and name not in params:
+                raise UsageError(f"--{name} is required for family {args.family!r} (its axes: {names})")
+        try:
+            b = query(lib, args.family, params, args.speed, args.rate)
+        except QueryError as e:
+            raise UsageError(str(e)) from None
+    out = {"family": b.family, "point": b.point, "exact": b.exact, "rate_hz": b.rate_hz, "samples": len(b.t),
+           "duration_s": b.duration, "speed_mps": b.speed, "sources": [{"gait_id": g, "weight": w} for g, w in b.sources]}
+    if args.csv:
+        import numpy as np
+
+        cols = (["t"] + [f"q_{n}" for n in b.q_names] + [f"v_{n}" for n in b.q_names] + [f"u_{n}" for n in b.u_names]
+                + [f"f_{c}_{k}" for c in b.contact_names for k in ("x", "z")])
+        data = np.column_stack([b.t, b.q, b.v, b.u, b.forces.reshape(len(b.t), -1)])
+        p = Path(args.csv)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        np.savetxt(p, data, delimiter=",", header=",".join(cols), comments="", fmt="%.9g")
+        out["csv"] = str(p)
+    print(json.dumps(out, default=_jsonable) if args.json else _human(out))
+    return 0
+
+
+def _add_library_commands(sub) -> None:
+    b = sub.add_parser("build", help="solve a sweep (TOML file or preset) into a gait library")
+    b.add_argument("sweep", nargs="?", metavar="SWEEP.toml", help="the sweep definition")
+    b.add_argument("--preset", help="a shipped sweep: quick or nightly")
+    b.add_argument("--out", required=True, help="the library file to write (replaced atomically)")
+    b.add_argument("--workers", type=int, help="local worker processes (default 1)")
+    b.add_argument("--scheduler", help="Dask scheduler address, or 'local' for a LocalCluster")
+    b.add_argument("--resume", action="store_true", help="resume from <out>.parts/ (automatic when it exists)")
+    b.add_argument("--no-progress", action="store_true", help="no progress bar")
+    b.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    b.set_defaults(func=cmd_build)
+
+    i = sub.add_parser("info", help="coverage, failures and figures of a library")
+    i.add_argument("library", metavar="LIB.h5")
+    i.add_argument("--json", action="store_true", help="print one JSON object")
+    i.set_defaults(func=cmd_info)
+
+    q = sub.add_parser("query", help="an interpolated gait from a library")
+    q.add_argument("library", metavar="LIB.h5")
+    q.add_argument("--family", required=True)
+    q.add_argument("--rise", type=float, help="stairs rise, m")
+    q.add_argument("--gap", type=float, help="pile gap, m")
+    q.add_argument("--speed", type=float, required=True, help="m/s")
+    q.add_argument("--rate", type=float, default=100.0, help="output rate, Hz")
+    q.add_argument("--csv", help="write the trajectory here (t, q, v, u, forces)")
+    q.add_argument("--json", action="store_true", help="print one JSON object")
+    q.set_defaults(func=cmd_query)
+
+
 def gait_provenance(sweep_text: str = "") -> dict:
     """Root attributes for a file this generator writes: versions, git, robot URDF."""
     from library.writer import provenance
@@ -218,6 +381,7 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--plot", metavar="DIR", help="write the tracking plots (PNG and SVG) here")
     m.add_argument("--json", action="store_true", help="print one JSON object")
     m.set_defaults(func=cmd_simulate)
+    _add_library_commands(sub)
     return p
 
 

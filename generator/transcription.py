@@ -448,6 +448,10 @@ class Dircon:
                     s = np.broadcast_to(scale, (nx,))
                     D = np.hstack([np.diag(s), -np.diag(s)])
                     prog.AddQuadraticCost(2 * w.smooth * D.T @ D, np.zeros(2 * nx), np.r_[x0, x1], is_convex=True)
+        if w.centre > 0 and self.spec.terrain.period() is not None:
+            for p in self.plans:
+                c = 0.5 * (p.safe[0] + p.safe[1])
+                prog.AddQuadraticErrorCost(np.array([[w.centre]]), [c], [self.xf[p.index]])
         if w.impact > 0:
             for L in self.Lam:
                 prog.AddQuadraticCost(2 * w.impact * np.eye(N_ROWS), np.zeros(N_ROWS), L, is_convex=True)

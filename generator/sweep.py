@@ -1,0 +1,773 @@
+"""Sweeps: many GaitSpecs on a grid, solved with continuation into one library file.
+
+* ``load_sweep(path_or_text)`` / ``load_preset(name)`` read a TOML sweep and validate it
+  into frozen dataclasses (``Sweep``, ``FamilySweep``); errors name the field and the
+  valid range (``SweepError``).
+* ``Sweep.points()`` expands the grid into ``GridPoint``s (gait id, family, grid, spec).
+* ``continuation_order(points)`` is the order a one-worker build solves them in: each
+  point after the first of its family warm-starts from the nearest already-solved point
+  (normalized axis distance).  With a pool, ``build`` dispatches the same way as a
+  wavefront: a point is dispatched once a neighbour is solved.
+* ``build(sweep, out, workers=N | scheduler=ADDR)`` solves the grid on a local process
+  pool or on Dask distributed (the same ``submit`` / ``wait_any`` code path); workers
+  return results, only the driver writes.  Each finished gait (solved or not) is written
+  at once to ``<out>.parts/<gait_id>.h5`` (atomic tmp + rename), so a build killed at any
+  moment resumes without re-solving; at the end the library is assembled beside ``out``
+  and replaced atomically (``library.writer.LibraryWriter``).
+
+TOML layout (every key but the families optional)::
+
+    name = "quick"
+    knots = [6, 11, 6]          # per mode; default: GaitSpec's
+    time_limit_s = 120          # wall-clock limit per gait
+    [families.flat]
+    speed = [0.4, 0.5, 0.6]     # or {start = 0.3, stop = 0.8, step = 0.05} / {start, stop, num}
+    [families.stairs]
+    rise = [-0.03, 0.03]        # negative: down
+    run = 0.22
+    speed = [0.5]
+    [families.piles]
+    gap = {start = 0.05, stop = 0.20, step = 0.01}
+    length = 0.25
+    speed = [0.5]
+
+Per family, ``knots``, ``duration`` and ``time_limit_s`` override the sweep-wide values.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import hashlib
+import json
+import math
+import os
+import signal
+import statistics
+import sys
+import time
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from generator.spec import GaitSpec, SpecError
+from generator.terrain import Flat, Piles, Stairs, TerrainError
+
+PRESET_DIR = Path(__file__).resolve().parent.parent / "library" / "presets"
+
+FAMILIES = {  # family -> (terrain axis or None, fixed terrain parameter, its range, default)
+    "flat": (None, None, None, None),
+    "stairs": ("rise", "run", (0.1, 1.0), 0.22),
+    "piles": ("gap", "length", (0.1, 1.0), 0.25),
+}
+AXIS_RANGE = {"speed": (0.05, 2.0), "rise": (-0.15, 0.15), "gap": (0.0, 0.5)}
+TIME_LIMIT_RANGE = (1.0, 36000.0)
+MAX_POINTS = 100000
+DEFAULT_TIME_LIMIT_S = 600.0
+
+
+class SweepError(ValueError):
+    """A sweep definition is invalid; the message names the field and the valid range."""
+
+
+# ------------------------------------------------------------------ definitions
+@dataclass(frozen=True)
+class FamilySweep:
+    family: str
+    axes: tuple[tuple[str, tuple[float, ...]], ...]  # ((name, values), ...), speed last
+    fixed: float | None  # stairs run / pile length, m
+    knots: tuple[int, int, int]
+    duration: tuple[float, float] | None  # None: derived per point (see _duration)
+    time_limit_s: float
+    speed_mode: str
+
+    def axes_dict(self) -> dict[str, list[float]]:
+        return {n: list(v) for n, v in self.axes}
+
+
+@dataclass(frozen=True)
+class GridPoint:
+    gait_id: str
+    family: str
+    index: tuple[int, ...]
+    grid: tuple[tuple[str, float], ...]
+    spec: GaitSpec
+    time_limit_s: float
+
+    def grid_dict(self) -> dict[str, float]:
+        return dict(self.grid)
+
+
+@dataclass(frozen=True)
+class Sweep:
+    name: str
+    families: tuple[FamilySweep, ...]
+    text: str = field(repr=False)  # the TOML it was read from (stored in the library)
+
+    @property
+    def hash(self) -> str:
+        """Hash of what is solved (the expanded specs), not of the TOML's formatting."""
+        h = hashlib.sha256()
+        for p in self.points():
+            h.update(f"{p.gait_id}:{p.spec.key()};".encode())
+        return h.hexdigest()[:16]
+
+    def points(self) -> list[GridPoint]:
+        out = []
+        for fam in self.families:
+            names = [n for n, _ in fam.axes]
+            import itertools
+
+            for idx in itertools.product(*[range(len(v)) for _, v in fam.axes]):
+                grid = tuple((n, fam.axes[i][1][j]) for i, (n, j) in enumerate(zip(names, idx)))
+                out.append(GridPoint(_gait_id(fam.family, dict(grid)), fam.family, idx, grid,
+                                     _spec_for(fam, dict(grid)), fam.time_limit_s))
+        return out
+
+
+def _gait_id(family: str, grid: dict[str, float]) -> str:
+    parts = [family]
+    for k, v in grid.items():
+        parts.append(f"{k}{v:+.3f}" if k == "rise" else f"{k}{v:.3f}")
+    return "-".join(parts)
+
+
+def _duration(fam: FamilySweep, grid: dict[str, float]) -> tuple[float, float]:
+    if fam.duration is not None:
+        return fam.duration
+    if fam.family == "flat":
+        return GaitSpec().duration
+    if fam.family == "stairs":  # one step per tread: T = 2 run / speed; the paper's (0.6, 1.0) widened to hold it
+        T = 2 * fam.fixed / grid["speed"]
+        return (max(0.2, min(0.6, 0.9 * T)), min(5.0, max(1.0, 1.1 * T)))
+    return (0.6, 1.2)  # piles, as the paper preset (speed is a lower bound)
+
+
+def _spec_for(fam: FamilySweep, grid: dict[str, float]) -> GaitSpec:
+    if fam.family == "flat":
+        terrain = Flat()
+    elif fam.family == "stairs":
+        terrain = Stairs(rise=grid["rise"], run=fam.fixed)
+    else:
+        terrain = Piles(length=fam.fixed, gap=grid["gap"])
+    try:
+        return GaitSpec(terrain=terrain, speed=grid["speed"], speed_mode=fam.speed_mode, knots=fam.knots,
+                        duration=_duration(fam, grid))
+    except (SpecError, TerrainError) as e:
+        raise SweepError(f"families.{fam.family} at {grid}: {e}") from None
+
+
+def _number(where: str, x: Any, lo: float, hi: float) -> float:
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+        raise SweepError(f"{where}: must be a finite number, got {x!r}")
+    if not lo <= x <= hi:
+        raise SweepError(f"{where}: value {x:g} outside [{lo:g}, {hi:g}]")
+    return float(x)
+
+
+def _axis(where: str, x: Any, lo: float, hi: float) -> tuple[float, ...]:
+    if isinstance(x, dict):
+        bad = set(x) - {"start", "stop", "step", "num"}
+        if bad or "start" not in x or "stop" not in x or ("step" in x) == ("num" in x):
+            raise SweepError(f"{where}: a range table needs start, stop and one of step or num; got {sorted(x)}")
+        a = _number(f"{where}.start", x["start"], lo, hi)
+        b = _number(f"{where}.stop", x["stop"], lo, hi)
+        if b < a:
+            raise SweepError(f"{where}: stop {b:g} is below start {a:g}")
+        if "num" in x:
+            n = x["num"]
+            if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= 1000:
+                raise SweepError(f"{where}.num: value {n!r} outside [1, 1000]")
+            vals = [a] if n == 1 else [a + (b - a) * i / (n - 1) for i in range(n)]
+        else:
+            s = _number(f"{where}.step", x["step"], 1e-6, hi - lo if hi > lo else 1.0)
+            n = int(math.floor((b - a) / s + 1e-9)) + 1
+            if n > 1000:
+                raise SweepError(f"{where}: {n} values, more than 1000")
+            vals = [a + i * s for i in range(n)]
+        vals = [round(v, 9) for v in vals]
+    elif isinstance(x, list):
+        if not x:
+            raise SweepError(f"{where}: must hold at least one value")
+        vals = [_number(f"{where}[{i}]", v, lo, hi) for i, v in enumerate(x)]
+    else:
+        vals = [_number(where, x, lo, hi)]
+    if any(b <= a for a, b in zip(vals, vals[1:])):
+        raise SweepError(f"{where}: values must be strictly ascending, got {vals}")
+    return tuple(vals)
+
+
+def _knots(where: str, x: Any) -> tuple[int, int, int]:
+    if not isinstance(x, list) or len(x) != 3 or any(isinstance(k, bool) or not isinstance(k, int) for k in x):
+        raise SweepError(f"{where}: must be three integers (LSP, RSP, LSP), got {x!r}")
+    for i, k in enumerate(x):
+        if not 3 <= k <= 100:
+            raise SweepError(f"{where}[{i}]: value {k} outside [3, 100]")
+    return tuple(x)
+
+
+def _dur(where: str, x: Any) -> tuple[float, float]:
+    if not isinstance(x, list) or len(x) != 2:
+        raise SweepError(f"{where}: must be [min, max] seconds, got {x!r}")
+    a, b = (_number(f"{where}[{i}]", v, 0.2, 5.0) for i, v in enumerate(x))
+    if a > b:
+        raise SweepError(f"{where}: min {a:g} exceeds max {b:g}")
+    return (a, b)
+
+
+def parse_sweep(text: str, name: str = "sweep") -> Sweep:
+    try:
+        d = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise SweepError(f"not valid TOML: {e}") from None
+    top = {"name", "knots", "duration", "time_limit_s", "families"}
+    bad = set(d) - top
+    if bad:
+        raise SweepError(f"unknown field(s) {sorted(bad)}; valid: {sorted(top)}")
+    name = d.get("name", name)
+    if not isinstance(name, str) or not name:
+        raise SweepError(f"name: must be a non-empty string, got {name!r}")
+    knots = _knots("knots", d["knots"]) if "knots" in d else GaitSpec().knots
+    duration = _dur("duration", d["duration"]) if "duration" in d else None
+    tl = _number("time_limit_s", d["time_limit_s"], *TIME_LIMIT_RANGE) if "time_limit_s" in d else DEFAULT_TIME_LIMIT_S
+    fams_d = d.get("families")
+    if not isinstance(fams_d, dict) or not fams_d:
+        raise SweepError(f"families: must be a table with at least one of {sorted(FAMILIES)}")
+    fams = []
+    for fam, body in fams_d.items():
+        where = f"families.{fam}"
+        if fam not in FAMILIES:
+            raise SweepError(f"{where}: unknown family; valid: {sorted(FAMILIES)}")
+        if not isinstance(body, dict):
+            raise SweepError(f"{where}: must be a table")
+        axis, fixed_name, fixed_range, fixed_default = FAMILIES[fam]
+        valid = {"speed", "knots", "duration", "time_limit_s", "speed_mode"} | ({axis, fixed_name} - {None})
+        bad = set(body) - valid
+        if bad:
+            raise SweepError(f"{where}: unknown field(s) {sorted(bad)}; valid: {sorted(valid)}")
+        if "speed" not in body:
+            raise SweepError(f"{where}.speed: missing (a list of speeds in [0.05, 2] m/s)")
+        axes = []
+        fixed = None
+        if axis is not None:
+            if axis not in body:
+                lo, hi = AXIS_RANGE[axis]
+                raise SweepError(f"{where}.{axis}: missing (values in [{lo:g}, {hi:g}])")
+            axes.append((axis, _axis(f"{where}.{axis}", body[axis], *AXIS_RANGE[axis])))
+            fixed = _number(f"{where}.{fixed_name}", body.get(fixed_name, fixed_default), *fixed_range)
+        axes.append(("speed", _axis(f"{where}.speed", body["speed"], *AXIS_RANGE["speed"])))
+        mode = body.get("speed_mode", "min" if fam == "piles" else "equal")
+        if mode not in ("equal", "min"):
+            raise SweepError(f"{where}.speed_mode: {mode!r} must be 'equal' or 'min'")
+        fams.append(FamilySweep(
+            family=fam, axes=tuple(axes), fixed=fixed,
+            knots=_knots(f"{where}.knots", body["knots"]) if "knots" in body else knots,
+            duration=_dur(f"{where}.duration", body["duration"]) if "duration" in body else duration,
+            time_limit_s=(_number(f"{where}.time_limit_s", body["time_limit_s"], *TIME_LIMIT_RANGE)
+                          if "time_limit_s" in body else tl),
+            speed_mode=mode,
+        ))
+    sw = Sweep(name=name, families=tuple(fams), text=text)
+    n = 0
+    for fam in sw.families:
+        n += math.prod(len(v) for _, v in fam.axes)
+    if n > MAX_POINTS:
+        raise SweepError(f"families: {n} grid points, more than {MAX_POINTS}")
+    sw.points()  # every spec validates
+    return sw
+
+
+def load_sweep(path: str | os.PathLike) -> Sweep:
+    p = Path(path)
+    if not p.is_file():
+        raise SweepError(f"sweep file {str(p)!r} does not exist")
+    return parse_sweep(p.read_text(), name=p.stem)
+
+
+def presets() -> list[str]:
+    return sorted(p.stem for p in PRESET_DIR.glob("*.toml"))
+
+
+def load_preset(name: str) -> Sweep:
+    p = PRESET_DIR / f"{name}.toml"
+    if not p.is_file():
+        raise SweepError(f"unknown preset {name!r}; valid: {presets()}")
+    return parse_sweep(p.read_text(), name=name)
+
+
+# ------------------------------------------------------------------ continuation
+def _norm(fam_axes: dict[str, tuple[float, ...]], grid: dict[str, float]) -> tuple[float, ...]:
+    out = []
+    for n, vals in fam_axes.items():
+        span = vals[-1] - vals[0]
+        out.append((grid[n] - vals[0]) / span if span > 0 else 0.0)
+    return tuple(out)
+
+
+def _dist(a: tuple[float, ...], b: tuple[float, ...]) -> float:
+    return math.sqrt(sum((x - y) ** 2 for x, y in zip(a, b)))
+
+
+class Planner:
+    """Chooses the next point and its warm start: nearest pending point to a solved one.
+
+    ``ready()`` lists pending points that have a solved neighbour in their family
+    (closest first) plus, for a family where nothing is solved or in flight, its seed
+    (the point nearest the centre of the grid).
+    """
+
+    def __init__(self, points: list[GridPoint]):
+        self.points = {p.gait_id: p for p in points}
+        self.axes: dict[str, dict[str, tuple[float, ...]]] = {}
+        for p in points:
+            ax = self.axes.setdefault(p.family, {})
+            for n, v in p.grid:
+                ax.setdefault(n, set()).add(v)
+        self.axes = {f: {n: tuple(sorted(v)) for n, v in ax.items()} for f, ax in self.axes.items()}
+        self.x = {p.gait_id: _norm(self.axes[p.family], p.grid_dict()) for p in points}
+        self.pending = set(self.points)
+        self.running: set[str] = set()
+        self.solved: set[str] = set()
+        self.done: set[str] = set()
+
+    def neighbour(self, gid: str) -> str | None:
+        fam = self.points[gid].family
+        cands = [s for s in self.solved if self.points[s].family == fam]
+        if not cands:
+            return None
+        return min(cands, key=lambda s: (_dist(self.x[gid], self.x[s]), s))
+
+    def next(self, allow_cold: bool) -> tuple[str, str | None] | None:
+        """The next point to dispatch and its neighbour (None: default guess), or None."""
+        best = None
+        for gid in self.pending:
+            nb = self.neighbour(gid)
+            if nb is None:
+                continue
+            key = (_dist(self.x[gid], self.x[nb]), gid)
+            if best is None or key < best[0]:
+                best = (key, gid, nb)
+        if best is not None:
+            return best[1], best[2]
+        # a family with nothing solved and nothing running: start it at its seed
+        busy = {self.points[g].family for g in self.running | self.solved}
+        fams = sorted({self.points[g].family for g in self.pending} - busy)
+        if not fams and allow_cold and self.pending:
+            fams = sorted({self.points[g].family for g in self.pending})
+        if not fams:
+            return None
+        fam = fams[0]
+        cands = [g for g in self.pending if self.points[g].family == fam]
+        centre = tuple(0.5 for _ in self.axes[fam])
+        gid = min(cands, key=lambda g: (_dist(self.x[g], centre), g))
+        return gid, None
+
+    def start(self, gid: str) -> None:
+        self.pending.discard(gid)
+        self.running.add(gid)
+
+    def finish(self, gid: str, solved: bool) -> None:
+        self.running.discard(gid)
+        self.pending.discard(gid)
+        self.done.add(gid)
+        if solved:
+            self.solved.add(gid)
+
+    def requeue(self, gid: str) -> None:
+        self.running.discard(gid)
+        self.pending.add(gid)
+
+
+def continuation_order(points: list[GridPoint]) -> list[tuple[GridPoint, GridPoint | None]]:
+    """The one-worker order (assuming every gait solves): (point, warm-start neighbour or None)."""
+    pl = Planner(points)
+    out = []
+    while pl.pending:
+        gid, nb = pl.next(allow_cold=True)
+        pl.start(gid)
+        pl.finish(gid, True)
+        out.append((pl.points[gid], pl.points[nb] if nb else None))
+    return out
+
+
+# ------------------------------------------------------------------ the worker
+def solve_task(spec_dict: dict, gait_id: str, neighbour: Any, neighbour_id: str | None,
+               rate_hz: float = 100.0, pid_dir: str | None = None) -> dict:
+    """Solve one grid point (runs in a worker): warm from ``neighbour`` if given, and cold
+    once more if the warm solve fails.  Returns a picklable dict (result, samples, figures)."""
+    if pid_dir:
+        try:
+            Path(pid_dir, f"{gait_id}.pid").write_text(str(os.getpid()))
+        except OSError:
+            pass
+    from generator.pipeline import solve_gait
+
+    spec = GaitSpec.from_dict(spec_dict)
+    t0 = time.perf_counter()
+    attempts = []
+    result = samples = None
+    if neighbour is not None:
+        try:
+            from generator.guess import guess_from_result
+            from generator.robot import default_robot
+            from generator.transcription import Dircon
+
+            guess = guess_from_result(Dircon(spec, default_robot()), neighbour)
+            result, samples = solve_gait(spec, guess=guess, warm_start=neighbour_id, rate_hz=rate_hz)
+            attempts.append({"warm_start": neighbour_id, "status": result.status,
+                             "time_s": result.solver.get("time_s"), "reason": result.reason})
+        except Exception as e:  # a bad warm start must not lose the point: go cold
+            attempts.append({"warm_start": neighbour_id, "status": "failed", "reason": f"{type(e).__name__}: {e}"})
+            result = None
+    if result is None or result.status != "solved":
+        result, samples = solve_gait(spec, rate_hz=rate_hz)
+        attempts.append({"warm_start": "default", "status": result.status,
+                         "time_s": result.solver.get("time_s"), "reason": result.reason})
+    result.solver["attempts"] = attempts
+    result.solver["wall_s"] = time.perf_counter() - t0
+    return {"gait_id": gait_id, "result": result, "samples": samples}
+
+
+# ------------------------------------------------------------------ executors
+class PoolExecutor:
+    """A local process pool (spawn); a worker over its time limit is killed and the pool rebuilt."""
+
+    kind = "pool"
+
+    def __init__(self, workers: int):
+        import multiprocessing as mp
+
+        self.workers = workers
+        self._ctx = mp.get_context("spawn")
+        self._pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=self._ctx)
+
+    def submit(self, fn, *args):
+        return self._pool.submit(fn, *args)
+
+    def wait_any(self, futures, timeout: float):
+        done, _ = cf.wait(list(futures), timeout=timeout, return_when=cf.FIRST_COMPLETED)
+        return done
+
+    @staticmethod
+    def outcome(fut):
+        """("ok", value) | ("lost", message): the worker died (requeue) | ("error", message)."""
+        try:
+            return "ok", fut.result()
+        except cf.process.BrokenProcessPool as e:
+            return "lost", f"worker process died: {e}"
+        except Exception as e:
+            return "error", f"{type(e).__name__}: {e}"
+
+    def kill(self, fut, pid: int | None) -> None:
+        if pid:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:
+                pass
+        fut.cancel()
+
+    def recover(self) -> None:
+        """After a kill the pool is broken: make a fresh one."""
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        self._pool = cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=self._ctx)
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+class DaskExecutor:
+    """Dask distributed: an existing scheduler (address) or a LocalCluster ("local")."""
+
+    kind = "dask"
+
+    def __init__(self, scheduler: str, workers: int):
+        from dask.distributed import Client, LocalCluster
+
+        self._cluster = None
+        root = str(Path(__file__).resolve().parent.parent)
+        os.environ["PYTHONPATH"] = root + (os.pathsep + os.environ["PYTHONPATH"] if os.environ.get("PYTHONPATH") else "")
+        if scheduler == "local":
+            self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                         dashboard_address=None)
+            self.client = Client(self._cluster)
+        else:
+            self.client = Client(scheduler)
+        self.workers = max(1, sum(w.get("nthreads", 1) for w in self.client.scheduler_info()["workers"].values()))
+
+    def submit(self, fn, *args):
+        return self.client.submit(fn, *args, pure=False)
+
+    def wait_any(self, futures, timeout: float):
+        from dask.distributed import wait
+        from distributed.utils import TimeoutError as DTimeout
+
+        futures = list(futures)
+        try:
+            done, _ = wait(futures, timeout=timeout, return_when="FIRST_COMPLETED")
+        except (DTimeout, TimeoutError):
+            return set()
+        return set(done)
+
+    @staticmethod
+    def outcome(fut):
+        try:
+            return "ok", fut.result()
+        except Exception as e:
+            name = type(e).__name__
+            return ("lost" if name == "KilledWorker" else "error"), f"{name}: {e}"
+
+    def kill(self, fut, pid: int | None) -> None:
+        fut.cancel()  # a running task cannot be stopped: its worker finishes it and the result is dropped
+
+    def recover(self) -> None:
+        pass
+
+    def close(self) -> None:
+        self.client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+
+
+def make_executor(workers: int = 1, scheduler: str | None = None):
+    return DaskExecutor(scheduler, workers) if scheduler else PoolExecutor(workers)
+
+
+# ------------------------------------------------------------------ the build
+def parts_dir(out: str | os.PathLike) -> Path:
+    out = Path(out)
+    return out.parent / f"{out.name}.parts"
+
+
+def _failure_record(p: GridPoint, status: str, reason: str, warm: str, wall: float) -> dict:
+    return {"spec": p.spec, "status": status, "reason": reason, "warm_start": warm,
+            "solver": {"time_s": wall, "wall_s": wall}}
+
+
+@dataclass
+class BuildReport:
+    out: Path
+    total: int
+    solved: int
+    failed: int
+    resumed: int
+    solved_now: int
+    wall_s: float
+    families: dict[str, dict[str, Any]]
+
+    def table(self) -> str:
+        head = f"{'family':<8} {'gaits':>5} {'solved':>6} {'failed':>6} {'median s':>8} {'warm':>5} {'cold':>5} " \
+               f"{'warm med s':>10} {'cold med s':>10}"
+        rows = [head, "-" * len(head)]
+        f = lambda x: "-" if x is None else f"{x:.2f}"  # noqa: E731
+        for fam, r in self.families.items():
+            rows.append(f"{fam:<8} {r['total']:>5} {r['solved']:>6} {r['failed']:>6} {f(r['median_solve_s']):>8} "
+                        f"{r['warm']:>5} {r['cold']:>5} {f(r['median_warm_s']):>10} {f(r['median_cold_s']):>10}")
+        rows.append(f"{self.solved}/{self.total} solved, {self.failed} not solved; {self.resumed} from checkpoints; "
+                    f"{self.wall_s:.1f} s wall")
+        return "\n".join(rows)
+
+    def to_dict(self) -> dict:
+        return {"out": str(self.out), "total": self.total, "solved": self.solved, "failed": self.failed,
+                "resumed": self.resumed, "solved_now": self.solved_now, "wall_s": self.wall_s,
+                "families": self.families}
+
+
+def _summarize(points: list[GridPoint], records: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    out: dict[str, dict[str, Any]] = {}
+    med = lambda xs: statistics.median(xs) if xs else None  # noqa: E731
+    for fam in dict.fromkeys(p.family for p in points):
+        ids = [p.gait_id for p in points if p.family == fam]
+        recs = [records[i] for i in ids if i in records]
+        st = [_attr(r, "status") for r in recs]
+        solved = [r for r in recs if _attr(r, "status") == "solved"]
+        t = lambda r: (_attr(r, "solver") or {}).get("time_s")  # noqa: E731
+        warm = [r for r in solved if _attr(r, "warm_start") not in ("default", "", None)]
+        cold = [r for r in solved if _attr(r, "warm_start") in ("default", "", None)]
+        out[fam] = {
+            "total": len(ids), "solved": len(solved), "failed": len(recs) - len(solved),
+            "missing": len(ids) - len(recs),
+            "by_status": {s: st.count(s) for s in ("solved", "failed", "infeasible", "timeout")},
+            "median_solve_s": med([t(r) for r in solved if t(r) is not None]),
+            "warm": len(warm), "cold": len(cold),
+            "median_warm_s": med([t(r) for r in warm if t(r) is not None]),
+            "median_cold_s": med([t(r) for r in cold if t(r) is not None]),
+        }
+    return out
+
+
+def _attr(r: Any, name: str) -> Any:
+    return r.get(name) if isinstance(r, dict) else getattr(r, name, None)
+
+
+def _load_parts(pdir: Path, points: dict[str, GridPoint]) -> dict[str, Any]:
+    """Gaits already finished in ``pdir`` (library Gait objects), by id; stale temporaries removed."""
+    from library.reader import Library, LibraryError
+
+    out = {}
+    for f in sorted(pdir.glob(".*.tmp.*")):
+        f.unlink(missing_ok=True)
+    for f in sorted(pdir.glob("*.h5")):
+        gid = f.stem
+        if gid not in points:
+            continue
+        try:
+            with Library(f) as lib:
+                out[gid] = lib.get(gid)
+        except (LibraryError, OSError, KeyError):
+            f.unlink(missing_ok=True)  # unreadable: solve it again
+    return out
+
+
+def build(
+    sweep: Sweep, out: str | os.PathLike, *, workers: int = 1, scheduler: str | None = None,
+    resume: bool = False, progress: bool = True, rate_hz: float = 100.0, log=None,
+) -> BuildReport:
+    """Solve ``sweep`` into the library ``out`` (see the module docstring)."""
+    from library.writer import LibraryWriter, write_single_gait_file
+
+    from generator.cli import gait_provenance
+
+    log = log or (lambda msg: print(msg, file=sys.stderr))
+    t_start = time.perf_counter()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    points = sweep.points()
+    by_id = {p.gait_id: p for p in points}
+    pdir = parts_dir(out)
+    manifest = pdir / "sweep.json"
+    if pdir.exists() and manifest.exists():
+        old = json.loads(manifest.read_text()).get("hash")
+        if old != sweep.hash:
+            raise SweepError(f"{pdir} holds checkpoints of another sweep (hash {old}, this one {sweep.hash}); "
+                             "delete it or choose another --out")
+        log(f"resuming from {pdir}")
+    elif resume:
+        log(f"--resume: no checkpoints in {pdir}, starting afresh")
+    pdir.mkdir(parents=True, exist_ok=True)
+    if not manifest.exists():
+        tmp = pdir / ".sweep.json.tmp"
+        tmp.write_text(json.dumps({"hash": sweep.hash, "name": sweep.name, "n": len(points)}))
+        os.replace(tmp, manifest)
+    piddir = pdir / ".running"
+    piddir.mkdir(exist_ok=True)
+    prov = gait_provenance(sweep.text)
+
+    records: dict[str, Any] = _load_parts(pdir, by_id)
+    resumed = len(records)
+    planner = Planner(points)
+    for gid, r in records.items():
+        planner.finish(gid, _attr(r, "status") == "solved")
+    solved_now = 0
+
+    def persist(p: GridPoint, record: Any, samples: Any) -> None:
+        try:
+            write_single_gait_file(pdir / f"{p.gait_id}.h5", record, samples, prov, gait_id=p.gait_id,
+                                   family=p.family, grid=p.grid_dict())
+        except ValueError as e:  # a record the writer refuses is stored as failed, with why
+            record = _failure_record(p, "failed", f"could not store the result: {e}", _attr(record, "warm_start")
+                                     or "default", (_attr(record, "solver") or {}).get("time_s") or 0.0)
+            write_single_gait_file(pdir / f"{p.gait_id}.h5", record, None, prov, gait_id=p.gait_id,
+                                   family=p.family, grid=p.grid_dict())
+        records[p.gait_id] = record
+
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(points), initial=resumed, unit="gait", dynamic_ncols=True, file=sys.stderr)
+
+    def counts() -> None:
+        if bar is not None:
+            s = sum(1 for r in records.values() if _attr(r, "status") == "solved")
+            bar.set_postfix(solved=s, failed=len(records) - s, running=len(planner.running))
+
+    counts()
+    ex = make_executor(workers, scheduler) if planner.pending else None
+    inflight: dict[Any, tuple[str, str | None, float]] = {}  # future -> (gait id, neighbour, start)
+    try:
+        while planner.pending or inflight:
+            while len(inflight) < (ex.workers if ex else 0):
+                nxt = planner.next(allow_cold=not inflight)
+                if nxt is None:
+                    break
+                gid, nb = nxt
+                p = by_id[gid]
+                (piddir / f"{gid}.pid").unlink(missing_ok=True)
+                fut = ex.submit(solve_task, p.spec.to_dict(), gid, records.get(nb) if nb else None, nb, rate_hz,
+                                str(piddir))
+                planner.start(gid)
+                inflight[fut] = (gid, nb, time.monotonic())
+            if not inflight:
+                break
+            now = time.monotonic()
+            # warm + cold attempt each get the limit; the worker needs a few seconds to start
+            deadline = min(st + 2 * by_id[g].time_limit_s + 30 for g, _, st in inflight.values())
+            done = ex.wait_any(inflight, timeout=max(0.1, min(deadline - now, 5.0)))
+            lost = False
+            for fut in done:
+                gid, nb, st = inflight.pop(fut)
+                p = by_id[gid]
+                kind, val = ex.outcome(fut)
+                if kind == "ok":
+                    rec, samples = val["result"], val["samples"]
+                    persist(p, rec, samples)
+                    solved = rec.status == "solved"
+                    solved_now += solved
+                elif kind == "lost":
+                    planner.requeue(gid)
+                    lost = True
+                    continue
+                else:
+                    persist(p, _failure_record(p, "failed", f"worker error: {val}", nb or "default",
+                                               time.monotonic() - st), None)
+                    solved = False
+                planner.finish(gid, solved)
+                if bar is not None:
+                    bar.update(1)
+                counts()
+            now = time.monotonic()
+            for fut, (gid, nb, st) in list(inflight.items()):
+                p = by_id[gid]
+                limit = 2 * p.time_limit_s + 30
+                if now - st <= limit or fut.done():
+                    continue
+                pidf = piddir / f"{gid}.pid"
+                pid = int(pidf.read_text()) if pidf.exists() else None
+                ex.kill(fut, pid)
+                inflight.pop(fut)
+                persist(p, _failure_record(p, "timeout", f"no result within the wall-clock limit of {limit:.0f} s "
+                                           f"(time_limit_s = {p.time_limit_s:g} per attempt)", nb or "default",
+                                           now - st), None)
+                planner.finish(gid, False)
+                if bar is not None:
+                    bar.update(1)
+                counts()
+                lost = lost or ex.kind == "pool"
+            if lost and ex.kind == "pool":
+                # a killed worker breaks the pool: every other running gait is requeued on a fresh one
+                for fut, (gid, _, _) in list(inflight.items()):
+                    planner.requeue(gid)
+                    inflight.pop(fut)
+                ex.recover()
+    finally:
+        if bar is not None:
+            bar.close()
+        if ex is not None:
+            ex.close()
+
+    # assemble: the whole library beside ``out``, then replaced atomically
+    with LibraryWriter(out, prov) as w:
+        for fam in sweep.families:
+            w.add_family(fam.family, fam.axes_dict())
+        for p in points:
+            f = pdir / f"{p.gait_id}.h5"
+            if f.exists():
+                w.add_from_file(f, [p.gait_id])
+    if all(p.gait_id in records for p in points):
+        import shutil
+
+        shutil.rmtree(pdir, ignore_errors=True)  # the library holds every gait now
+    fams = _summarize(points, records)
+    solved = sum(f["solved"] for f in fams.values())
+    return BuildReport(out=out, total=len(points), solved=solved, failed=len(records) - solved, resumed=resumed,
+                       solved_now=solved_now, wall_s=time.perf_counter() - t_start, families=fams)

@@ -1,0 +1,215 @@
+"""Sweeps: TOML validation, continuation order, builds end to end, kill -9 and resume, Dask."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from generator.sweep import (
+    SweepError,
+    continuation_order,
+    load_preset,
+    parse_sweep,
+    parts_dir,
+    presets,
+)
+
+ROOT = Path(__file__).resolve().parent.parent
+TINY = """
+knots = [6, 11, 6]
+time_limit_s = 120
+[families.flat]
+speed = [0.5, 0.55]
+"""
+
+
+def _cli(*args, timeout=300):
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.run([sys.executable, "-m", "generator.cli", *args], capture_output=True, text=True,
+                          timeout=timeout, cwd=ROOT, env=env)
+
+
+def _popen(*args):
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.Popen([sys.executable, "-m", "generator.cli", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, cwd=ROOT, env=env)
+
+
+def _sha(p: Path) -> str:
+    return hashlib.sha256(p.read_bytes()).hexdigest()
+
+
+# ------------------------------------------------------------------ validation
+@pytest.mark.parametrize("text, field", [
+    ("[families.stairs]\nrise = [0.5]\nspeed = [0.5]", "families.stairs.rise[0]: value 0.5 outside [-0.15, 0.15]"),
+    ("[families.flat]\nspeed = [3.0]", "families.flat.speed[0]: value 3 outside [0.05, 2]"),
+    ("[families.piles]\ngap = [0.1]\nlength = 5.0\nspeed = [0.5]", "families.piles.length: value 5 outside"),
+    ("[families.flat]\nspeed = [0.5, 0.4]", "families.flat.speed: values must be strictly ascending"),
+    ("[families.stairs]\nspeed = [0.5]", "families.stairs.rise: missing"),
+    ("[families.hills]\nspeed = [0.5]", "families.hills: unknown family; valid: ['flat', 'piles', 'stairs']"),
+    ("knots = [6, 2, 6]\n[families.flat]\nspeed = [0.5]", "knots[1]: value 2 outside [3, 100]"),
+    ("time_limit_s = 0\n[families.flat]\nspeed = [0.5]", "time_limit_s: value 0 outside [1, 36000]"),
+    ("[families.flat]\nspeed = {start = 0.3, stop = 0.8}", "families.flat.speed: a range table needs"),
+    ("[families.flat]\nspeed = [0.5]\nbogus = 1", "families.flat: unknown field(s) ['bogus']"),
+    ("[families.flat\n", "not valid TOML"),
+])
+def test_validation_names_field_and_range(text, field):
+    with pytest.raises(SweepError) as e:
+        parse_sweep(text)
+    assert field in str(e.value)
+
+
+def test_presets_expand():
+    assert {"quick", "nightly"} <= set(presets())
+    quick, nightly = load_preset("quick"), load_preset("nightly")
+    assert 3 <= len(quick.points()) <= 10
+    pts = nightly.points()
+    assert len(pts) >= 300
+    assert len({p.gait_id for p in pts}) == len(pts)
+    fams = {f.family: f.axes_dict() for f in nightly.families}
+    assert fams["stairs"]["rise"][0] == pytest.approx(-0.10) and fams["stairs"]["rise"][-1] == pytest.approx(0.10)
+    assert fams["piles"]["gap"][0] == pytest.approx(0.05) and fams["piles"]["gap"][-1] == pytest.approx(0.20)
+    for p in pts:  # stairs durations must hold one step per tread at the grid speed
+        if p.family == "stairs":
+            T = 2 * p.spec.terrain.run / p.spec.speed
+            assert p.spec.duration[0] <= T <= p.spec.duration[1]
+    with pytest.raises(SweepError, match=r"unknown preset 'nope'; valid: \[.*'nightly'.*'quick'"):
+        load_preset("nope")
+
+
+def test_continuation_order():
+    pts = load_preset("nightly").points()
+    order = continuation_order(pts)
+    assert sorted(p.gait_id for p, _ in order) == sorted(p.gait_id for p in pts)
+    seen: set[str] = set()
+    first: set[str] = set()
+    for p, nb in order:
+        if p.family not in first:
+            first.add(p.family)
+            assert nb is None
+        else:
+            assert nb is not None and nb.gait_id in seen and nb.family == p.family
+            # a grid neighbour: one step along one axis
+            steps = [abs(a - b) for a, b in zip(p.index, nb.index)]
+            assert sorted(steps)[-1] == 1 and sum(steps) == 1, (p.gait_id, nb.gait_id)
+        seen.add(p.gait_id)
+
+
+# ------------------------------------------------------------------ CLI input
+def test_cli_bad_input_exits_2(tmp_path):
+    r = _cli("build", "--preset", "nope", "--out", str(tmp_path / "x.h5"))
+    assert r.returncode == 2 and "--preset" in r.stderr and "quick" in r.stderr and "nightly" in r.stderr
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[families.stairs]\nrise = [0.5]\nspeed = [0.5]\n")
+    r = _cli("build", str(bad), "--out", str(tmp_path / "x.h5"))
+    assert r.returncode == 2 and "families.stairs.rise[0]: value 0.5 outside [-0.15, 0.15]" in r.stderr
+    r = _cli("info", str(tmp_path / "missing.h5"))
+    assert r.returncode == 2 and "missing.h5" in r.stderr
+    assert not (tmp_path / "x.h5").exists()
+
+
+# ------------------------------------------------------------------ end to end
+def test_tiny_build_end_to_end_old_file_intact(tmp_path):
+    from library.reader import Library
+    from library.writer import write_single_gait_file
+
+    from generator.spec import GaitSpec
+
+    sweep = tmp_path / "tiny.toml"
+    sweep.write_text(TINY)
+    out = tmp_path / "lib.h5"
+    old = {"spec": GaitSpec(), "status": "failed", "reason": "the old library", "warm_start": "default"}
+    write_single_gait_file(out, old, None, {}, gait_id="old", family="flat", grid={"speed": 0.5})
+    sha = _sha(out)
+
+    proc = _popen("build", str(sweep), "--out", str(out), "--workers", "1", "--no-progress", "--json")
+    checks = 0
+    while proc.poll() is None:  # while the build runs, the served file is the old one, whole
+        with Library(out) as lib:
+            if [g.gait_id for g in lib.list()] == ["old"]:
+                assert _sha(out) == sha
+                checks += 1
+        time.sleep(0.5)
+    stdout, stderr = proc.communicate()
+    assert proc.returncode == 0, stderr
+    assert checks > 0
+    rep = json.loads(stdout)
+    assert rep["total"] == 2 and rep["solved"] + rep["failed"] == 2
+
+    with Library(out) as lib:
+        ids = sorted(g.gait_id for g in lib.list())
+        assert ids == ["flat-speed0.500", "flat-speed0.550"]
+        assert [a.values for a in lib.axes("flat")] == [(0.5, 0.55)]
+        solved = [g for g in lib.list() if g.status == "solved"]
+        assert solved, [g.reason for g in lib.list()]
+        warm = [lib.get(g.gait_id).warm_start for g in lib.list()]
+        assert "flat-speed0.500" in warm or "flat-speed0.550" in warm or rep["failed"] > 0
+    assert not parts_dir(out).exists()
+
+    r = _cli("info", str(out), "--json")
+    assert r.returncode == 0, r.stderr
+    info = json.loads(r.stdout)
+    assert info["total"] == 2 and info["solved"] == rep["solved"] and info["failed"] == rep["failed"]
+    assert info["families"]["flat"]["total"] == 2 and info["families"]["flat"]["solved"] == rep["solved"]
+
+    r = _cli("query", str(out), "--family", "flat", "--speed", "0.9")
+    assert r.returncode == 2 and "0.5" in r.stderr and "0.55" in r.stderr
+    if rep["solved"] == 2:
+        csv = tmp_path / "q.csv"
+        r = _cli("query", str(out), "--family", "flat", "--speed", "0.52", "--json", "--csv", str(csv))
+        assert r.returncode == 0, r.stderr
+        q = json.loads(r.stdout)
+        assert len(q["sources"]) == 2 and csv.read_text().startswith("t,")
+
+
+@pytest.mark.slow
+def test_kill9_then_resume(tmp_path):
+    from library.reader import Library
+
+    sweep = tmp_path / "s.toml"
+    sweep.write_text("knots = [6, 11, 6]\ntime_limit_s = 120\n[families.flat]\nspeed = [0.45, 0.5, 0.55, 0.6]\n")
+    out = tmp_path / "lib.h5"
+    pdir = parts_dir(out)
+    proc = _popen("build", str(sweep), "--out", str(out), "--no-progress")
+    t0 = time.time()
+    while not list(pdir.glob("*.h5")) and time.time() - t0 < 300:
+        time.sleep(0.2)
+    assert list(pdir.glob("*.h5")), "no gait finished"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not out.exists()
+    before = {}
+    for f in pdir.glob("*.h5"):
+        with Library(f) as lib:
+            g = lib.get(f.stem)
+            before[f.stem] = (g.status, json.dumps(g.solver, sort_keys=True))
+    r = _cli("build", str(sweep), "--out", str(out), "--resume", "--no-progress", "--json", timeout=600)
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(r.stdout)
+    assert rep["resumed"] == len(before) and rep["total"] == 4
+    with Library(out) as lib:
+        assert len(lib.list()) == 4
+        for gid, (status, solver) in before.items():  # not solved again: the very same record
+            g = lib.get(gid)
+            assert (g.status, json.dumps(g.solver, sort_keys=True)) == (status, solver)
+
+
+@pytest.mark.slow
+def test_dask_local_cluster(tmp_path):
+    from library.reader import Library
+
+    from generator.sweep import build, parse_sweep
+
+    sw = parse_sweep(TINY)
+    rep = build(sw, tmp_path / "lib.h5", workers=2, scheduler="local", progress=False)
+    assert rep.total == 2 and rep.solved + rep.failed == 2
+    with Library(tmp_path / "lib.h5") as lib:
+        assert len(lib.list()) == 2
