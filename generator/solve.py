@@ -48,6 +48,10 @@ def snopt_options(spec: GaitSpec) -> SolverOptions:
         opts.SetOption(sid, k, v)
     if os.environ.get("GAITLIB_HFULL") == "1":
         opts.SetOption(sid, "Hessian full memory", 1)
+    if os.environ.get("GAITLIB_MINOR"):
+        opts.SetOption(sid, "Minor iterations limit", int(os.environ["GAITLIB_MINOR"]))
+    if os.environ.get("GAITLIB_NEWSB"):
+        opts.SetOption(sid, "New superbasics limit", int(os.environ["GAITLIB_NEWSB"]))
     return opts
 
 

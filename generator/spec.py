@@ -28,7 +28,7 @@ class Weights:
     effort: float = 1.0  # h * sum (u / u_max)^2
     smooth: float = 0.02  # sum over adjacent knots of squared differences of q, v, u/u_max
     slack: float = 20.0  # K_high (s - c (e1 - e0))^2, the slack induction term
-    centre: float = 50.0  # squared foothold offset from the tread centre (m^2): margin for tracking drift
+    centre: float = 0.0  # squared foothold offset from the tread centre (m^2): margin for tracking drift
     impact: float = 0.5  # sum of squared touchdown impulses (units of m g x 0.05 s): soft landings
 
 
