@@ -216,8 +216,7 @@ def check(result, terrain=None) -> dict:
         ft, fn = arr[..., 0], arr[..., 1]
         worst = max(worst, float(np.max(np.abs(ft) - ev.mu * fn)) / mg, float(np.max(-fn)) / mg)
     fig["max_friction_violation"] = worst
-    min_normal = [float(np.min(arr[..., 1].sum(axis=-1) if arr.ndim == 3 else arr)) for arr in (result.forces,)]
-    fig["min_total_normal_force_n"] = min(min_normal)
+    fig["min_total_normal_force_n"] = float(np.min(result.forces[..., 1].sum(axis=-1)))
     # 6. Limits.
     joints = [i for i, n in enumerate(result.q_names) if n in result.u_names]
     fig["peak_torque_nm"] = float(np.max(np.abs(dense["u"])))
@@ -229,7 +228,6 @@ def check(result, terrain=None) -> dict:
     fig["min_knee_angle_rad"] = float(np.min(dense["q"][:, knees]))
     fig["max_torso_pitch_rad"] = float(np.max(np.abs(dense["q"][:, result.q_names.index("base_pitch")])))
     # 7. Footholds inside their safe treads.
-    foot = float(np.linalg.norm(result.footholds[0] * 0)) or None
     fh_viol = 0.0
     for m in range(len(result.stance)):
         tread = terrain.tread(m)
@@ -237,7 +235,6 @@ def check(result, terrain=None) -> dict:
         lo, hi = tread.x0 + L / 2, tread.x1 - L / 2
         x = result.footholds[m, 0]
         fh_viol = max(fh_viol, lo - x, x - hi, abs(result.footholds[m, 1] - tread.z))
-    del foot
     fig["max_foothold_violation_m"] = float(max(fh_viol, 0.0))
     fig["achieved_speed_mps"] = float(result.stride[0] / (T1 - T0))
     # Verdict.

@@ -58,17 +58,14 @@ def default_guess(d: Dircon) -> dict[str, np.ndarray]:
     h = T_modes / n
     # Knot times.
     t = np.concatenate([np.linspace(0, T_modes[m], d.plans[m].knots) + T_modes[:m].sum() for m in range(3)])
-    ankle_off = np.mean([r.foot_geometry["length"] / 2 + (-0.06)])  # ankle to foot centre offset
     toe_x = float(np.array(r.f_points(np.zeros(r.nq))).ravel()[0])
     centre_from_ankle = toe_x - r.foot_geometry["length"] / 2
     ankle_z = -float(np.array(r.f_points(np.zeros(r.nq))).ravel()[1]) - r.leg_lengths[0] - r.leg_lengths[1]
-    del ankle_off
     # Footholds of every foot over time: tread index i at x_i, z_i (extend periodically).
     def foothold(i: int) -> tuple[float, float]:
         if 0 <= i <= 2:
             return xf[i], zf[i]
-        j = i % 2 + (0 if i % 2 == 0 else 0)
-        base_i = j if j in (0, 1) else 0
+        base_i = i % 2  # treads repeat every two steps (one stride)
         shift = (i - base_i) // 2
         return xf[base_i] + shift * stride, zf[base_i] + shift * 2 * z_step
     q = np.zeros((d.K, r.nq))
@@ -159,7 +156,6 @@ def guess_from_result(d: Dircon, result) -> dict[str, np.ndarray]:
     r = d.robot
     mode = np.asarray(result.mode)
     tt = np.asarray(result.t, dtype=float)
-    out: dict[str, np.ndarray] = {}
 
     def per_mode(arr: np.ndarray) -> np.ndarray:
         rows = []
@@ -213,7 +209,6 @@ def guess_from_result(d: Dircon, result) -> dict[str, np.ndarray]:
         xf = np.array([0.0, stride / 2, stride])
     scale_t = T / T_src
     v = v / scale_t
-    v[:, 0] = v[:, 0]  # base speed follows the same rescaling
     vd = vd / scale_t**2
     h = np.array([T / 4, T / 2, T / 4]) / n
     slack = []

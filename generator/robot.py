@@ -94,9 +94,9 @@ def _parse(urdf_text: str) -> tuple[dict[str, _Link], list[_Joint]]:
     return links, joints
 
 
-def _rot(theta, x, z):
+def _rot(theta, x, z, cos=ca.cos, sin=ca.sin):
     """Rotate the sagittal vector (x, z) by theta about +y."""
-    c, s = ca.cos(theta), ca.sin(theta)
+    c, s = cos(theta), sin(theta)
     return c * x + s * z, -s * x + c * z
 
 
@@ -135,24 +135,34 @@ class Robot:
         self._build()
 
     # ----------------------------------------------------------------- symbolic model
-    def _poses(self, q):
-        """World pose (x, z, theta) of every link, as CasADi expressions of q."""
-        pose = {"world": (0.0, 0.0, 0.0)}
+    def _poses(self, q, numeric: bool = False):
+        """World pose (x, z, theta) of every link: CasADi expressions of q, or (``numeric``)
+        numpy arrays for a batch of configurations q of shape (N, nq)."""
+        if numeric:
+            q = np.atleast_2d(q)
+            zero = np.zeros(q.shape[0])
+            pose = {"world": (zero, zero, zero)}
+            col = lambda i: q[:, i]  # noqa: E731
+            rot = lambda th, x, z: _rot(th, x, z, np.cos, np.sin)  # noqa: E731
+        else:
+            pose = {"world": (0.0, 0.0, 0.0)}
+            col = lambda i: q[i]  # noqa: E731
+            rot = _rot
         pending = list(self.joints)
         while pending:
             for j in list(pending):
                 if j.parent not in pose:
                     continue
                 px, pz, pt = pose[j.parent]
-                ox, oz = _rot(pt, *j.origin)
+                ox, oz = rot(pt, *j.origin)
                 x, z, t = px + ox, pz + oz, pt
                 if j.kind != "fixed":
-                    qi = q[self.q_names.index(j.name)]
+                    qi = col(self.q_names.index(j.name))
                     if j.axis == "x":
-                        dx, dz = _rot(pt, qi, 0.0)
+                        dx, dz = rot(pt, qi, 0.0)
                         x, z = x + dx, z + dz
                     elif j.axis == "z":
-                        dx, dz = _rot(pt, 0.0, qi)
+                        dx, dz = rot(pt, 0.0, qi)
                         x, z = x + dx, z + dz
                     else:
                         t = t + qi

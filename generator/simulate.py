@@ -334,37 +334,9 @@ def terrain_boxes(terrain: Terrain, x_lo: float, x_hi: float, min_count: int = M
 
 
 # --------------------------------------------------------------------------- kinematics (numpy, from the URDF)
-def _rot(th, x, z):
-    c, s = np.cos(th), np.sin(th)
-    return c * x + s * z, -s * x + c * z
-
-
 def link_poses(robot: Robot, q: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """World (x, z, pitch) of every link frame for a batch of configurations q (N, nq)."""
-    q = np.atleast_2d(q)
-    zero = np.zeros(q.shape[0])
-    pose = {"world": (zero, zero, zero)}
-    pending = list(robot.joints)
-    while pending:
-        for j in list(pending):
-            if j.parent not in pose:
-                continue
-            px, pz, pt = pose[j.parent]
-            ox, oz = _rot(pt, *j.origin)
-            x, z, th = px + ox, pz + oz, pt
-            if j.kind != "fixed":
-                qi = q[:, robot.q_index(j.name)]
-                if j.axis == "x":
-                    dx, dz = _rot(pt, qi, 0.0)
-                    x, z = x + dx, z + dz
-                elif j.axis == "z":
-                    dx, dz = _rot(pt, 0.0, qi)
-                    x, z = x + dx, z + dz
-                else:
-                    th = th + qi
-            pose[j.child] = (x, z, th)
-            pending.remove(j)
-    return pose
+    return robot._poses(q, numeric=True)
 
 
 def _leg_chain(robot: Robot, side: str) -> tuple[str, str, str, str]:

@@ -61,6 +61,7 @@ FAMILIES = {  # family -> (terrain axis or None, fixed terrain parameter, its ra
     "piles": ("gap", "length", (0.1, 1.0), 0.25),
 }
 AXIS_RANGE = {"speed": (0.05, 2.0), "rise": (-0.15, 0.15), "gap": (0.0, 0.5)}
+SEED = {"speed": 0.5, "rise": 0.03, "gap": 0.11}  # the paper's cases (generator.spec.EXPERIMENTS)
 TIME_LIMIT_RANGE = (1.0, 36000.0)
 MAX_POINTS = 100000
 DEFAULT_TIME_LIMIT_S = 600.0
@@ -358,8 +359,9 @@ class Planner:
             return None
         fam = fams[0]
         cands = [g for g in self.pending if self.points[g].family == fam]
-        centre = tuple(0.5 for _ in self.axes[fam])
-        gid = min(cands, key=lambda g: (_dist(self.x[g], centre), g))
+        # seed: the point nearest the paper's preset (which is known to solve cold)
+        anchor = _norm(self.axes[fam], {n: SEED.get(n, (v[0] + v[-1]) / 2) for n, v in self.axes[fam].items()})
+        gid = min(cands, key=lambda g: (_dist(self.x[g], anchor), g))
         return gid, None
 
     def start(self, gid: str) -> None:
@@ -538,6 +540,11 @@ def parts_dir(out: str | os.PathLike) -> Path:
     return out.parent / f"{out.name}.parts"
 
 
+def _wall_limit(p: GridPoint, neighbour: str | None) -> float:
+    """Wall-clock limit of one task: ``time_limit_s`` per attempt (warm, then cold) plus worker start-up."""
+    return (2 if neighbour else 1) * p.time_limit_s + 15.0
+
+
 def _failure_record(p: GridPoint, status: str, reason: str, warm: str, wall: float) -> dict:
     return {"spec": p.spec, "status": status, "reason": reason, "warm_start": warm,
             "solver": {"time_s": wall, "wall_s": wall}}
@@ -701,7 +708,7 @@ def build(
                 break
             now = time.monotonic()
             # warm + cold attempt each get the limit; the worker needs a few seconds to start
-            deadline = min(st + 2 * by_id[g].time_limit_s + 30 for g, _, st in inflight.values())
+            deadline = min(st + _wall_limit(by_id[g], nb) for g, nb, st in inflight.values())
             done = ex.wait_any(inflight, timeout=max(0.1, min(deadline - now, 5.0)))
             lost = False
             for fut in done:
@@ -728,7 +735,7 @@ def build(
             now = time.monotonic()
             for fut, (gid, nb, st) in list(inflight.items()):
                 p = by_id[gid]
-                limit = 2 * p.time_limit_s + 30
+                limit = _wall_limit(p, nb)
                 if now - st <= limit or fut.done():
                     continue
                 pidf = piddir / f"{gid}.pid"

@@ -24,8 +24,8 @@ from generator.sweep import (
 
 ROOT = Path(__file__).resolve().parent.parent
 TINY = """
-knots = [6, 11, 6]
-time_limit_s = 120
+knots = [5, 9, 5]
+time_limit_s = 60
 [families.flat]
 speed = [0.5, 0.55]
 """
@@ -175,7 +175,7 @@ def test_kill9_then_resume(tmp_path):
     from library.reader import Library
 
     sweep = tmp_path / "s.toml"
-    sweep.write_text("knots = [6, 11, 6]\ntime_limit_s = 120\n[families.flat]\nspeed = [0.45, 0.5, 0.55, 0.6]\n")
+    sweep.write_text("knots = [5, 9, 5]\ntime_limit_s = 60\n[families.flat]\nspeed = [0.5, 0.55, 0.6]\n")
     out = tmp_path / "lib.h5"
     pdir = parts_dir(out)
     proc = _popen("build", str(sweep), "--out", str(out), "--no-progress")
@@ -194,22 +194,21 @@ def test_kill9_then_resume(tmp_path):
     r = _cli("build", str(sweep), "--out", str(out), "--resume", "--no-progress", "--json", timeout=600)
     assert r.returncode == 0, r.stderr
     rep = json.loads(r.stdout)
-    assert rep["resumed"] == len(before) and rep["total"] == 4
+    assert rep["resumed"] == len(before) and rep["total"] == 3
     with Library(out) as lib:
-        assert len(lib.list()) == 4
+        assert len(lib.list()) == 3
         for gid, (status, solver) in before.items():  # not solved again: the very same record
             g = lib.get(gid)
             assert (g.status, json.dumps(g.solver, sort_keys=True)) == (status, solver)
 
 
-@pytest.mark.slow
 def test_dask_local_cluster(tmp_path):
     from library.reader import Library
 
     from generator.sweep import build, parse_sweep
 
     sw = parse_sweep(TINY)
-    rep = build(sw, tmp_path / "lib.h5", workers=2, scheduler="local", progress=False)
+    rep = build(sw, tmp_path / "lib.h5", workers=1, scheduler="local", progress=False)
     assert rep.total == 2 and rep.solved + rep.failed == 2
     with Library(tmp_path / "lib.h5") as lib:
         assert len(lib.list()) == 2

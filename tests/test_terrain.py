@@ -5,7 +5,7 @@ import math
 import pytest
 
 from generator.spec import EXPERIMENTS, GaitSpec, SpecError
-from generator.terrain import Flat, Piles, Stairs, TerrainError, terrain_from_dict
+from generator.terrain import Piles, Stairs, TerrainError, terrain_from_dict
 from generator.transcription import plan_modes
 from generator.robot import default_robot
 
