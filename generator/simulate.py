@@ -60,15 +60,17 @@ class Gains:
     actuators), so the gains may be stiffer than an explicit 1 ms loop would allow.  Units:
     kp in N m/rad, kd in N m s/rad.  Both zero on a joint leaves it unactuated (torque 0 for
     ``"pd"``).  The values are a stiff-but-not-rigid choice for a 13.5 kg robot with 50 N m
-    motors: with ``"pd"`` alone a 20 N m gravity load costs the hip/knee ~0.07 rad.
+    motors: with ``"pd"`` alone a 20 N m gravity load costs the hip/knee ~0.02 rad.  Chosen
+    by a sweep on the four paper gaits (BENCHMARKS.md): kp 300 let the pile gait drift off
+    its piles by stride 2; kp 1000 walks all four under ``"pd+ff"``.
     """
 
-    hip_kp: float = 300.0
-    hip_kd: float = 8.0
-    knee_kp: float = 300.0
-    knee_kd: float = 8.0
-    ankle_kp: float = 150.0
-    ankle_kd: float = 4.0
+    hip_kp: float = 1000.0
+    hip_kd: float = 20.0
+    knee_kp: float = 1000.0
+    knee_kd: float = 20.0
+    ankle_kp: float = 500.0
+    ankle_kd: float = 10.0
     hold: str = "linear"  # one of HOLDS: linear interpolation or zero-order hold of the 100 Hz samples
 
     def __post_init__(self) -> None:
