@@ -45,10 +45,11 @@ import signal
 import statistics
 import sys
 import time
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+import tomllib
 
 from generator.spec import GaitSpec, SpecError
 from generator.terrain import Flat, Piles, Stairs, TerrainError
@@ -565,7 +566,7 @@ class BuildReport:
         head = f"{'family':<8} {'gaits':>5} {'solved':>6} {'failed':>6} {'median s':>8} {'warm':>5} {'cold':>5} " \
                f"{'warm med s':>10} {'cold med s':>10}"
         rows = [head, "-" * len(head)]
-        f = lambda x: "-" if x is None else f"{x:.2f}"  # noqa: E731
+        f = lambda x: "-" if x is None else f"{x:.2f}"
         for fam, r in self.families.items():
             rows.append(f"{fam:<8} {r['total']:>5} {r['solved']:>6} {r['failed']:>6} {f(r['median_solve_s']):>8} "
                         f"{r['warm']:>5} {r['cold']:>5} {f(r['median_warm_s']):>10} {f(r['median_cold_s']):>10}")
@@ -581,13 +582,13 @@ class BuildReport:
 
 def _summarize(points: list[GridPoint], records: dict[str, Any]) -> dict[str, dict[str, Any]]:
     out: dict[str, dict[str, Any]] = {}
-    med = lambda xs: statistics.median(xs) if xs else None  # noqa: E731
+    med = lambda xs: statistics.median(xs) if xs else None
     for fam in dict.fromkeys(p.family for p in points):
         ids = [p.gait_id for p in points if p.family == fam]
         recs = [records[i] for i in ids if i in records]
         st = [_attr(r, "status") for r in recs]
         solved = [r for r in recs if _attr(r, "status") == "solved"]
-        t = lambda r: (_attr(r, "solver") or {}).get("time_s")  # noqa: E731
+        t = lambda r: (_attr(r, "solver") or {}).get("time_s")
         warm = [r for r in solved if _attr(r, "warm_start") not in ("default", "", None)]
         cold = [r for r in solved if _attr(r, "warm_start") in ("default", "", None)]
         out[fam] = {
@@ -630,9 +631,8 @@ def build(
     resume: bool = False, progress: bool = True, rate_hz: float = 100.0, log=None,
 ) -> BuildReport:
     """Solve ``sweep`` into the library ``out`` (see the module docstring)."""
-    from library.writer import LibraryWriter, write_single_gait_file
-
     from generator.cli import gait_provenance
+    from library.writer import LibraryWriter, write_single_gait_file
 
     log = log or (lambda msg: print(msg, file=sys.stderr))
     t_start = time.perf_counter()

@@ -118,10 +118,9 @@ def test_cli_bad_input_exits_2(tmp_path):
 
 # ------------------------------------------------------------------ end to end
 def test_tiny_build_end_to_end_old_file_intact(tmp_path):
+    from generator.spec import GaitSpec
     from library.reader import Library
     from library.writer import write_single_gait_file
-
-    from generator.spec import GaitSpec
 
     sweep = tmp_path / "tiny.toml"
     sweep.write_text(TINY)
@@ -203,9 +202,8 @@ def test_kill9_then_resume(tmp_path):
 
 
 def test_dask_local_cluster(tmp_path):
-    from library.reader import Library
-
     from generator.sweep import build, parse_sweep
+    from library.reader import Library
 
     sw = parse_sweep(TINY)
     rep = build(sw, tmp_path / "lib.h5", workers=1, scheduler="local", progress=False)
