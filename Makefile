@@ -12,7 +12,8 @@ $(VENV)/.installed: pyproject.toml
 install: $(VENV)/.installed
 
 demo: $(VENV)/.installed
-	$(VENV)/bin/gaitlib solve --experiment flat --out out/flat.h5
+	$(VENV)/bin/gaitlib build --preset quick --out out/quick.h5 --workers 2
+	$(VENV)/bin/gaitlib info out/quick.h5
 
 test: $(VENV)/.installed
 	$(PY) -m pytest -q

@@ -31,7 +31,7 @@ def _floats(text: str, n: int, name: str) -> tuple[float, ...]:
     return vals
 
 
-def spec_from_args(args) -> "GaitSpec":  # noqa: F821
+def spec_from_args(args) -> GaitSpec:  # noqa: F821
     from generator.spec import EXPERIMENTS, GaitSpec, SpecError
     from generator.terrain import TerrainError
 
@@ -249,7 +249,7 @@ def cmd_info(args) -> int:
         return 0
     print(f"{info['path']}: {info['solved']}/{info['total']} solved, {info['failed']} not solved "
           f"(generator {info.get('generator_version')}, commit {info.get('git_commit')}, created {info.get('created')})")
-    fmt = lambda x, f: "-" if x is None else format(x, f)  # noqa: E731
+    fmt = lambda x, f: "-" if x is None else format(x, f)
     for fam, f in info["families"].items():
         axes = ", ".join(f"{a['name']} {a['values'][0]:g}..{a['values'][-1]:g} ({len(a['values'])})"
                          for a in (f["axes"] or []))
@@ -330,9 +330,8 @@ def _add_library_commands(sub) -> None:
 
 def gait_provenance(sweep_text: str = "") -> dict:
     """Root attributes for a file this generator writes: versions, git, robot URDF."""
-    from library.writer import provenance
-
     from generator import __version__
+    from library.writer import provenance
     from models import robot_config
 
     return provenance(robot_config()["urdf_text"], sweep_text, generator_version=__version__)

@@ -142,11 +142,11 @@ class Robot:
             q = np.atleast_2d(q)
             zero = np.zeros(q.shape[0])
             pose = {"world": (zero, zero, zero)}
-            col = lambda i: q[:, i]  # noqa: E731
-            rot = lambda th, x, z: _rot(th, x, z, np.cos, np.sin)  # noqa: E731
+            col = lambda i: q[:, i]
+            rot = lambda th, x, z: _rot(th, x, z, np.cos, np.sin)
         else:
             pose = {"world": (0.0, 0.0, 0.0)}
-            col = lambda i: q[i]  # noqa: E731
+            col = lambda i: q[i]
             rot = _rot
         pending = list(self.joints)
         while pending:

@@ -82,7 +82,7 @@ class GaitSpec:
         return hashlib.sha256(self.to_json().encode()).hexdigest()[:16]
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "GaitSpec":
+    def from_dict(cls, d: dict[str, Any]) -> GaitSpec:
         if not isinstance(d, dict):
             raise SpecError(f"a gait spec must be a table, got {type(d).__name__}")
         d = dict(d)
@@ -110,7 +110,7 @@ class GaitSpec:
                 d[name] = tuple(d[name])
         return cls(**d)
 
-    def with_(self, **changes: Any) -> "GaitSpec":
+    def with_(self, **changes: Any) -> GaitSpec:
         return replace(self, **changes)
 
 

@@ -306,6 +306,10 @@ def _norm(fam_axes: dict[str, tuple[float, ...]], grid: dict[str, float]) -> tup
     return tuple(out)
 
 
+def _sign(x: float) -> int:
+    return (x > 0) - (x < 0)
+
+
 def _dist(a: tuple[float, ...], b: tuple[float, ...]) -> float:
     return math.sqrt(sum((x - y) ** 2 for x, y in zip(a, b)))
 
@@ -314,8 +318,8 @@ class Planner:
     """Chooses the next point and its warm start: nearest pending point to a solved one.
 
     ``ready()`` lists pending points that have a solved neighbour in their family
-    (closest first) plus, for a family where nothing is solved or in flight, its seed
-    (the point nearest the centre of the grid).
+    (closest first) plus, for a regime (family, and for stairs the direction: up, level,
+    down) where nothing is solved or in flight, its seed (the point nearest the paper's case).
     """
 
     def __init__(self, points: list[GridPoint]):
@@ -327,14 +331,17 @@ class Planner:
                 ax.setdefault(n, set()).add(v)
         self.axes = {f: {n: tuple(sorted(v)) for n, v in ax.items()} for f, ax in self.axes.items()}
         self.x = {p.gait_id: _norm(self.axes[p.family], p.grid_dict()) for p in points}
+        # Continuation stays within a regime: stairs up, level and down have different
+        # swing-foot constraints, and a warm start across them was seen to cost minutes.
+        self.regime = {p.gait_id: (p.family, _sign(p.grid_dict().get("rise", 0.0))) for p in points}
         self.pending = set(self.points)
         self.running: set[str] = set()
         self.solved: set[str] = set()
         self.done: set[str] = set()
 
     def neighbour(self, gid: str) -> str | None:
-        fam = self.points[gid].family
-        cands = [s for s in self.solved if self.points[s].family == fam]
+        reg = self.regime[gid]
+        cands = [s for s in self.solved if self.regime[s] == reg]
         if not cands:
             return None
         return min(cands, key=lambda s: (_dist(self.x[gid], self.x[s]), s))
@@ -352,14 +359,15 @@ class Planner:
         if best is not None:
             return best[1], best[2]
         # a family with nothing solved and nothing running: start it at its seed
-        busy = {self.points[g].family for g in self.running | self.solved}
-        fams = sorted({self.points[g].family for g in self.pending} - busy)
-        if not fams and allow_cold and self.pending:
-            fams = sorted({self.points[g].family for g in self.pending})
-        if not fams:
+        busy = {self.regime[g] for g in self.running | self.solved}
+        regs = sorted({self.regime[g] for g in self.pending} - busy)
+        if not regs and allow_cold and self.pending:
+            regs = sorted({self.regime[g] for g in self.pending})
+        if not regs:
             return None
-        fam = fams[0]
-        cands = [g for g in self.pending if self.points[g].family == fam]
+        reg = regs[0]
+        fam = reg[0]
+        cands = [g for g in self.pending if self.regime[g] == reg]
         # seed: the point nearest the paper's preset (which is known to solve cold)
         anchor = _norm(self.axes[fam], {n: SEED.get(n, (v[0] + v[-1]) / 2) for n, v in self.axes[fam].items()})
         gid = min(cands, key=lambda g: (_dist(self.x[g], anchor), g))

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import hashlib
-import tomllib
 from pathlib import Path
+
+import tomllib
 
 MODELS_DIR = Path(__file__).resolve().parent
 ROBOTS = {"planar_biped": MODELS_DIR / "biped.toml"}

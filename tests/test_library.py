@@ -224,18 +224,16 @@ def test_failed_gait_stored_and_listed_with_reason(lib):
 
 def test_writer_validates_before_writing(tmp_path):
     rec, smp = make()
-    with pytest.raises(ValueError, match="not declared"):
-        with LibraryWriter(tmp_path / "a.h5", PROV) as w:
-            w.add_gait("x", rec, smp, "stairs", {"rise": 0.0, "speed": 0.5})
+    with pytest.raises(ValueError, match="not declared"), LibraryWriter(tmp_path / "a.h5", PROV) as w:
+        w.add_gait("x", rec, smp, "stairs", {"rise": 0.0, "speed": 0.5})
     with pytest.raises(ValueError, match=r"grid\['rise'\] = 0.01 is not a value"):
         with LibraryWriter(tmp_path / "a.h5", PROV) as w:
             w.add_family("stairs", {"rise": RISES, "speed": SPEEDS})
             w.add_gait("x", rec, smp, "stairs", {"rise": 0.01, "speed": 0.5})
-    with pytest.raises(ValueError, match="already holds gait 'x'"):
-        with LibraryWriter(tmp_path / "a.h5", PROV) as w:
-            w.add_family("flat", {"speed": SPEEDS})
-            w.add_gait("x", rec, smp, "flat", {"speed": 0.5})
-            w.add_gait("y", rec, smp, "flat", {"speed": 0.5})
+    with pytest.raises(ValueError, match="already holds gait 'x'"), LibraryWriter(tmp_path / "a.h5", PROV) as w:
+        w.add_family("flat", {"speed": SPEEDS})
+        w.add_gait("x", rec, smp, "flat", {"speed": 0.5})
+        w.add_gait("y", rec, smp, "flat", {"speed": 0.5})
     bad = dict(smp, q=smp["q"][:, :5])
     with pytest.raises(ValueError, match=r"samples\['q'\] has shape"):
         write_single_gait_file(tmp_path / "a.h5", rec, bad, PROV)
@@ -272,10 +270,9 @@ def test_atomic_replace_keeps_old_file_readable(tmp_path):
 def test_exception_removes_tmp_and_keeps_target(tmp_path):
     path = build(tmp_path / "lib.h5")
     before = path.read_bytes()
-    with pytest.raises(RuntimeError):
-        with LibraryWriter(path, PROV) as w:
-            w.add_family("flat", {"speed": [0.5]})
-            raise RuntimeError("killed")
+    with pytest.raises(RuntimeError), LibraryWriter(path, PROV) as w:
+        w.add_family("flat", {"speed": [0.5]})
+        raise RuntimeError("killed")
     assert path.read_bytes() == before and os.listdir(tmp_path) == ["lib.h5"]
     rec, smp = make(0.0, 0.5)
     bad = dict(smp, u=np.full_like(smp["u"], np.nan))

@@ -264,3 +264,19 @@ def _flat_gait(solve_gait, experiment):
         assert result.status == "solved", result.reason
         _FLAT["gait"] = (result, samples)
     return _FLAT["gait"]
+
+
+# ----------------------------------------------------------------------------- a real (coarse) gait
+def test_small_solved_gait_walks_and_scrambled_falls(small_flat):
+    """The coarse flat gait walks under PD + feed-forward; scrambled in time it does not."""
+    from generator.simulate import simulate_result
+
+    result, samples = small_flat
+    rep = simulate_result(result, samples, strides=3, controller="pd+ff")
+    assert rep.success, rep.failure_reason
+    assert abs(rep.distance_m - rep.planned_distance_m) < 0.1
+    rng = np.random.default_rng(0)
+    order = np.r_[0, 1 + rng.permutation(len(samples["t"]) - 2), len(samples["t"]) - 1]
+    scrambled = dict(samples, q=samples["q"][order], v=samples["v"][order], u=samples["u"][order])
+    bad = simulate_result(result, scrambled, strides=3, controller="pd+ff")
+    assert not bad.success and bad.failure_reason

@@ -90,13 +90,18 @@ def test_continuation_order():
     order = continuation_order(pts)
     assert sorted(p.gait_id for p, _ in order) == sorted(p.gait_id for p in pts)
     seen: set[str] = set()
-    first: set[str] = set()
+    first: set[tuple] = set()
+
+    def regime(p):  # stairs up, level and down are continued separately
+        rise = p.grid_dict().get("rise", 0.0)
+        return p.family, (rise > 0) - (rise < 0)
+
     for p, nb in order:
-        if p.family not in first:
-            first.add(p.family)
+        if regime(p) not in first:
+            first.add(regime(p))
             assert nb is None
         else:
-            assert nb is not None and nb.gait_id in seen and nb.family == p.family
+            assert nb is not None and nb.gait_id in seen and regime(nb) == regime(p)
             # a grid neighbour: one step along one axis
             steps = [abs(a - b) for a, b in zip(p.index, nb.index)]
             assert sorted(steps)[-1] == 1 and sum(steps) == 1, (p.gait_id, nb.gait_id)

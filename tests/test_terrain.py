@@ -4,10 +4,10 @@ import math
 
 import pytest
 
+from generator.robot import default_robot
 from generator.spec import EXPERIMENTS, GaitSpec, SpecError
 from generator.terrain import Piles, Stairs, TerrainError, terrain_from_dict
 from generator.transcription import plan_modes
-from generator.robot import default_robot
 
 
 def test_stairs_treads_and_risers():
