@@ -274,3 +274,14 @@ def apply_check(result, terrain=None):
             f"{n}={fig[n]:.3g}" if isinstance(fig.get(n), float) else n for n in fig["failures"]
         )
     return result
+
+
+def trajectory_residual(q_names, u_names, q, v, vdot, u, forces) -> dict:
+    """Dynamics residual of any sampled trajectory (e.g. an interpolated blend), on Drake's
+    plant, normalized by m g: a blend of feasible gaits is not itself feasible, and this
+    says by how much.  Returns max, median and the sample count."""
+    ev = _Eval(list(q_names), list(u_names))
+    mg = ev.mass * 9.81
+    res = [np.max(np.abs(ev.residual(q[i], v[i], vdot[i], u[i], forces[i]))) / mg for i in range(len(q))]
+    return {"max_dynamics_residual": float(np.max(res)), "median_dynamics_residual": float(np.median(res)),
+            "samples": len(res)}

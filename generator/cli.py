@@ -283,8 +283,11 @@ def cmd_query(args) -> int:
             b = query(lib, args.family, params, args.speed, args.rate)
         except QueryError as e:
             raise UsageError(str(e)) from None
+    from generator.check import trajectory_residual
+
     out = {"family": b.family, "point": b.point, "exact": b.exact, "rate_hz": b.rate_hz, "samples": len(b.t),
-           "duration_s": b.duration, "speed_mps": b.speed, "sources": [{"gait_id": g, "weight": w} for g, w in b.sources]}
+           "duration_s": b.duration, "speed_mps": b.speed, "sources": [{"gait_id": g, "weight": w} for g, w in b.sources],
+           "feasibility": trajectory_residual(b.q_names, b.u_names, b.q, b.v, b.vdot, b.u, b.forces)}
     if args.csv:
         import numpy as np
 
