@@ -816,42 +816,31 @@ def plot_tracking(report_or_logs, out_dir, stem: str = "sim") -> dict[str, list[
         fig.suptitle(title)
         return fig, axes.ravel()
 
-    fig, axes = grid("Planned inputs (solid) and applied torques in simulation (thin)")
-    for k, n in enumerate(u_names):
-        ax = axes[k]
-        ax.plot(tp[keep], np.asarray(logs["u_plan"])[keep, k], lw=1.8, label="planned")
-        if len(t):
-            ax.plot(t, np.asarray(logs["u"])[:, k], lw=0.7, alpha=0.8, label="applied")
-        ax.set_title(n)
-        ax.grid(alpha=0.3)
-        if k % 3 == 0:
-            ax.set_ylabel("torque (N m)")
-        if k >= 3:
-            ax.set_xlabel("time (s)")
-    axes[0].legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    paths["inputs"] = [out_dir / f"{stem}_inputs.{ext}" for ext in ("png", "svg")]
-    for p in paths["inputs"]:
-        fig.savefig(p, dpi=120)
-    plt.close(fig)
+    def panel(key, title, plan, sim, ylabel, plan_style, sim_lw):
+        """One 2x3 figure of the six actuated joints: planned against simulated."""
+        fig, axes = grid(title)
+        for k, n in enumerate(u_names):
+            ax = axes[k]
+            ax.plot(tp[keep], plan(k, n), plan_style, lw=1.6, label="planned")
+            if len(t):
+                ax.plot(t, sim(k, n), lw=sim_lw, alpha=0.85, label="simulated")
+            ax.set_title(n)
+            ax.grid(alpha=0.3)
+            if k % 3 == 0:
+                ax.set_ylabel(ylabel)
+            if k >= 3:
+                ax.set_xlabel("time (s)")
+        axes[0].legend(loc="best", fontsize=8)
+        fig.tight_layout()
+        paths[key] = [out_dir / f"{stem}_{key}.{ext}" for ext in ("png", "svg")]
+        for p in paths[key]:
+            fig.savefig(p, dpi=120)
+        plt.close(fig)
 
-    fig, axes = grid("Joint positions: planned (dashed) vs tracked in simulation (solid)")
-    for k, n in enumerate(u_names):
-        j = q_names.index(n)
-        ax = axes[k]
-        ax.plot(tp[keep], np.asarray(logs["q_plan"])[keep, j], "--", lw=1.5, label="planned")
-        if len(t):
-            ax.plot(t, np.asarray(logs["q"])[:, j], lw=1.0, label="simulated")
-        ax.set_title(n)
-        ax.grid(alpha=0.3)
-        if k % 3 == 0:
-            ax.set_ylabel("angle (rad)")
-        if k >= 3:
-            ax.set_xlabel("time (s)")
-    axes[0].legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    paths["tracking"] = [out_dir / f"{stem}_tracking.{ext}" for ext in ("png", "svg")]
-    for p in paths["tracking"]:
-        fig.savefig(p, dpi=120)
-    plt.close(fig)
+    panel("inputs", "Planned inputs (solid) and applied torques in simulation (thin)",
+          lambda k, n: np.asarray(logs["u_plan"])[keep, k], lambda k, n: np.asarray(logs["u"])[:, k],
+          "torque (N m)", "-", 0.7)
+    panel("tracking", "Joint positions: planned (dashed) vs tracked in simulation (solid)",
+          lambda k, n: np.asarray(logs["q_plan"])[keep, q_names.index(n)],
+          lambda k, n: np.asarray(logs["q"])[:, q_names.index(n)], "angle (rad)", "--", 1.0)
     return paths
