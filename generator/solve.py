@@ -7,7 +7,6 @@ both, and a gait counts as solved only when the check passes.
 
 from __future__ import annotations
 
-import os
 import time
 
 import numpy as np
@@ -34,24 +33,21 @@ def _split(rows: np.ndarray, scale: float, side: str) -> np.ndarray:
 
 
 def snopt_options(spec: GaitSpec) -> SolverOptions:
+    """SNOPT settings.  "Scale option" 1 (with the program's variable scaling) took the
+    stairs case from 130-160 s to ~45-50 s; the limits that were tried and did not help
+    are listed in BENCHMARKS.md."""
     opts = SolverOptions()
     sid = SnoptSolver().solver_id()
     for k, v in {
         "Major feasibility tolerance": spec.tolerance,
-        "Major optimality tolerance": float(os.environ.get("GAITLIB_OPT", max(spec.tolerance, 1e-5))),
+        "Major optimality tolerance": max(spec.tolerance, 1e-5),
         "Major iterations limit": spec.max_iterations,
         "Iterations limit": 200000,
         "Superbasics limit": 4000,
-        "Scale option": int(os.environ.get("GAITLIB_SCALE", "1")),
-        "Hessian updates": int(os.environ.get("GAITLIB_HUPD", "10")),
+        "Scale option": 1,
+        "Hessian updates": 10,
     }.items():
         opts.SetOption(sid, k, v)
-    if os.environ.get("GAITLIB_HFULL") == "1":
-        opts.SetOption(sid, "Hessian full memory", 1)
-    if os.environ.get("GAITLIB_MINOR"):
-        opts.SetOption(sid, "Minor iterations limit", int(os.environ["GAITLIB_MINOR"]))
-    if os.environ.get("GAITLIB_NEWSB"):
-        opts.SetOption(sid, "New superbasics limit", int(os.environ["GAITLIB_NEWSB"]))
     return opts
 
 

@@ -21,7 +21,6 @@ one per knot and one per interval; linear rows and quadratic costs are Drake's o
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -34,10 +33,13 @@ from generator.spec import GaitSpec
 from generator.terrain import Riser
 
 COMPLEMENTARITY_SCALE = 100.0  # 1/m^2
-EDGE_LEAD = float(os.environ.get("GAITLIB_EDGE", "0.0"))  # m: a step-up riser is crossed above d* from at least this far before its edge
+# m: the riser a swing foot crosses right after lift-off is crossed above d* at least this far
+# before its edge.  0 is the paper's form; 1-3 cm made the stairs case time out (BENCHMARKS.md),
+# so a path between knots may cut that corner: the independent check then fails the gait.
+EDGE_LEAD = 0.0
 IMPULSE_SCALE = 0.05  # s: impulses are decision variables in units of m g x this
 N_ROWS = 3  # stance rows per foot: toe x, toe z, heel z
-VARIABLE_SCALING = os.environ.get("GAITLIB_VARSCALE", "1") == "1"
+VARIABLE_SCALING = True  # Drake variable scaling of vdot, u, h, v (see Dircon._build)
 
 
 def stance_sequence() -> list[str]:
