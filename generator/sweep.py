@@ -435,6 +435,14 @@ def solve_task(spec_dict: dict, gait_id: str, neighbour: Any, neighbour_id: str 
         attempts.append({"warm_start": "default", "status": result.status,
                          "time_s": result.solver.get("time_s"), "reason": result.reason})
     result.solver["attempts"] = attempts
+    if result.status == "solved" and samples is not None:
+        # The closed-loop figures (issue 3) go into the library with the gait.
+        try:
+            from generator.simulate import simulate_result
+
+            simulate_result(result, samples)
+        except Exception as e:  # a simulation error must not lose the solved gait
+            result.simulation = {"success": False, "failure_reason": f"simulation error: {type(e).__name__}: {e}"}
     result.solver["wall_s"] = time.perf_counter() - t0
     return {"gait_id": gait_id, "result": result, "samples": samples}
 
