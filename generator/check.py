@@ -143,6 +143,7 @@ def check(result, terrain=None) -> dict:
     mg = ev.mass * 9.81
     tol = TOLERANCES
     fig: dict = {}
+    foot = _foot_length(ev)
     splines = mode_splines(result)
     # 1. Knots.
     res_knots = [
@@ -178,8 +179,7 @@ def check(result, terrain=None) -> dict:
         stance, swing = result.stance[m], [s for s in SIDES if s != result.stance[m]][0]
         toe_s, heel_s = (ev.point(n) for n in ev.names if n.startswith(stance))
         xf, zf = result.footholds[m]
-        L = toe_s[0] - heel_s[0]
-        drift.append(max(abs(toe_s[0] - (xf + L / 2)), abs(toe_s[1] - zf), abs(heel_s[1] - zf), abs(L - (toe_s[0] - heel_s[0]))))
+        drift.append(max(abs(toe_s[0] - (xf + foot / 2)), abs(toe_s[1] - zf), abs(heel_s[1] - zf)))
         toe, heel = (ev.point(n) for n in ev.names if n.startswith(swing))
         c = swing_clearance(terrain, toe, heel)
         clear_all.append(c)
@@ -231,8 +231,7 @@ def check(result, terrain=None) -> dict:
     fh_viol = 0.0
     for m in range(len(result.stance)):
         tread = terrain.tread(m)
-        L = _foot_length(ev)
-        lo, hi = tread.x0 + L / 2, tread.x1 - L / 2
+        lo, hi = tread.safe_interval(foot)
         x = result.footholds[m, 0]
         fh_viol = max(fh_viol, lo - x, x - hi, abs(result.footholds[m, 1] - tread.z))
     fig["max_foothold_violation_m"] = float(max(fh_viol, 0.0))

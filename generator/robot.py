@@ -206,7 +206,6 @@ class Robot:
         self.f_points = ca.Function("points", [q], [ca.vertcat(*pts.values())])
         com = sum(lk.mass * self._point(pose, lk.name, lk.com) for lk in self.links.values() if lk.mass > 0)
         self.f_com = ca.Function("com", [q], [com / self.mass])
-        self._pose = pose
 
     # ----------------------------------------------------------------- helpers
     def stance_rows(self, side: str, q):
