@@ -167,7 +167,7 @@ def cmd_simulate(args) -> int:
 
 # ------------------------------------------------------------------ build / info / query
 def cmd_build(args) -> int:
-    from generator.sweep import SweepError, build, load_preset, load_sweep
+    from generator.sweep import SweepError, build, load_preset, load_sweep, reusable
 
     if (args.sweep is None) == (args.preset is None):
         raise UsageError("give a SWEEP.toml file or --preset NAME (exactly one)")
@@ -180,6 +180,12 @@ def cmd_build(args) -> int:
         sweep = load_preset(args.preset) if args.preset else load_sweep(args.sweep)
     except SweepError as e:
         raise UsageError(f"{'--preset' if args.preset else 'SWEEP'}: {e}") from None
+    if args.reuse:
+        why = reusable(sweep, out)
+        if why is None:
+            print(f"reusing {out}: a valid library of sweep {sweep.name!r} for this robot", file=sys.stderr)
+            return 0
+        print(f"building {out}: {why}", file=sys.stderr)
     try:
         rep = build(sweep, out, workers=args.workers or 1, scheduler=args.scheduler, resume=args.resume,
                     progress=not args.no_progress)
@@ -289,16 +295,32 @@ def cmd_query(args) -> int:
            "duration_s": b.duration, "speed_mps": b.speed, "sources": [{"gait_id": g, "weight": w} for g, w in b.sources],
            "feasibility": trajectory_residual(b.q_names, b.u_names, b.q, b.v, b.vdot, b.u, b.forces)}
     if args.csv:
-        import numpy as np
+        from library.export import trajectory_csv
 
-        cols = (["t"] + [f"q_{n}" for n in b.q_names] + [f"v_{n}" for n in b.q_names] + [f"u_{n}" for n in b.u_names]
-                + [f"f_{c}_{k}" for c in b.contact_names for k in ("x", "z")])
-        data = np.column_stack([b.t, b.q, b.v, b.u, b.forces.reshape(len(b.t), -1)])
         p = Path(args.csv)
         p.parent.mkdir(parents=True, exist_ok=True)
-        np.savetxt(p, data, delimiter=",", header=",".join(cols), comments="", fmt="%.9g")
+        p.write_text(trajectory_csv(b.t, b.q, b.v, b.u, b.forces, b.q_names, b.u_names, b.contact_names))
         out["csv"] = str(p)
     print(json.dumps(out, default=_jsonable) if args.json else _human(out))
+    return 0
+
+
+def cmd_serve(args) -> int:
+    for opt, port in (("--port", args.port), ("--viser-port", args.viser_port)):
+        if not 1 <= port <= 65535:
+            raise UsageError(f"{opt} {port} is outside the valid range [1, 65535]")
+    if not args.no_viewer and args.port == args.viser_port:
+        raise UsageError(f"--port and --viser-port are both {args.port}; give them different ports")
+    _open_library(args.library).close()  # a clear error before anything starts
+    try:
+        from server.run import serve
+    except ImportError as e:
+        raise UsageError(f"the server needs the web stack: pip install 'gaitlib[server]' ({e})") from None
+    try:
+        serve(args.library, host=args.host, port=args.port, viser_port=None if args.no_viewer else args.viser_port,
+              access_log=args.access_log)
+    except OSError as e:
+        raise UsageError(str(e)) from None
     return 0
 
 
@@ -310,6 +332,8 @@ def _add_library_commands(sub) -> None:
     b.add_argument("--workers", type=int, help="local worker processes (default 1)")
     b.add_argument("--scheduler", help="Dask scheduler address, or 'local' for a LocalCluster")
     b.add_argument("--resume", action="store_true", help="resume from <out>.parts/ (automatic when it exists)")
+    b.add_argument("--reuse", action="store_true",
+                   help="keep --out as it is if it is a valid library of this sweep for this robot")
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
     b.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     b.set_defaults(func=cmd_build)
@@ -329,6 +353,15 @@ def _add_library_commands(sub) -> None:
     q.add_argument("--csv", help="write the trajectory here (t, q, v, u, forces)")
     q.add_argument("--json", action="store_true", help="print one JSON object")
     q.set_defaults(func=cmd_query)
+
+    v = sub.add_parser("serve", help="serve a library: REST API, browser page and 3D viewer")
+    v.add_argument("library", metavar="LIB.h5")
+    v.add_argument("--host", default="127.0.0.1", help="interface to bind (default 127.0.0.1: this machine only)")
+    v.add_argument("--port", type=int, default=8000, help="HTTP port of the API and the page")
+    v.add_argument("--viser-port", type=int, default=8080, help="port of the viser 3D viewer")
+    v.add_argument("--no-viewer", action="store_true", help="serve the API and the page without the 3D viewer")
+    v.add_argument("--access-log", action="store_true", help="log every request")
+    v.set_defaults(func=cmd_serve)
 
 
 def gait_provenance(sweep_text: str = "") -> dict:

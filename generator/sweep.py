@@ -642,6 +642,29 @@ def _load_parts(pdir: Path, points: dict[str, GridPoint]) -> dict[str, Any]:
     return out
 
 
+def reusable(sweep: Sweep, out: str | os.PathLike) -> str | None:
+    """None if ``out`` is a valid library built from this very sweep for this robot, with a gait
+    stored at every grid point; else why it cannot be reused (for ``gaitlib build --reuse``)."""
+    from library.reader import Library, LibraryError
+    from models import robot_config
+
+    out = Path(out)
+    if not out.is_file():
+        return f"{out} does not exist"
+    try:
+        with Library(out) as lib:
+            if lib.provenance.get("sweep") != sweep.text:
+                return f"{out} was built from another sweep definition"
+            if lib.provenance.get("robot_urdf_sha256") != robot_config()["urdf_sha256"]:
+                return f"{out} was built for another robot model (URDF hash differs)"
+            missing = [p.gait_id for p in sweep.points() if p.gait_id not in lib]
+            if missing:
+                return f"{out} lacks {len(missing)} of the sweep's gaits (e.g. {missing[0]})"
+    except LibraryError as e:
+        return str(e)
+    return None
+
+
 def build(
     sweep: Sweep, out: str | os.PathLike, *, workers: int = 1, scheduler: str | None = None,
     resume: bool = False, progress: bool = True, rate_hz: float = 100.0, log=None,

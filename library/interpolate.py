@@ -32,13 +32,25 @@ import numpy as np
 
 from library.reader import Axis, Gait, Library
 
-__all__ = ["RATE_RANGE", "Blend", "QueryError", "cell_weights", "query"]
+__all__ = ["RATE_RANGE", "Blend", "CellNotSolved", "QueryError", "cell_weights", "query"]
 
 RATE_RANGE = (1.0, 2000.0)  # Hz, the valid output rates
 
 
 class QueryError(ValueError):
-    """A lookup cannot be answered; the message names the field and the valid range, or the failed gait."""
+    """A lookup cannot be answered; the message names the field and the valid range, or the failed gait.
+
+    ``field`` is the offending input's name (None when the inputs are valid but the cell
+    cannot be blended: see ``CellNotSolved``).
+    """
+
+    def __init__(self, message: str, field: str | None = None):
+        super().__init__(message)
+        self.field = field
+
+
+class CellNotSolved(QueryError):
+    """The inputs are valid, but a corner of the grid cell is not solved (or cannot be blended)."""
 
 
 @dataclass
@@ -70,7 +82,7 @@ class Blend:
 
 def _number(name: str, x: Any, valid: str) -> float:
     if isinstance(x, bool) or not isinstance(x, (int, float, np.integer, np.floating)) or not math.isfinite(x):
-        raise QueryError(f"{name} must be a finite number, got {x!r} (valid range {valid})")
+        raise QueryError(f"{name} must be a finite number, got {x!r} (valid range {valid})", field=name)
     return float(x)
 
 
@@ -91,7 +103,7 @@ def cell_weights(axes: list[Axis], point: Mapping[str, float]) -> list[tuple[tup
         x = point[a.name]
         lo, hi = a.range
         if x < lo - a.tol or x > hi + a.tol:
-            raise QueryError(f"{a.name} = {x:g} is outside the grid: valid range {_rng(a)}")
+            raise QueryError(f"{a.name} = {x:g} is outside the grid: valid range {_rng(a)}", field=a.name)
         i = a.index_of(x)
         if i is not None:
             per_axis.append([(i, 1.0)])
@@ -112,28 +124,30 @@ def cell_weights(axes: list[Axis], point: Mapping[str, float]) -> list[tuple[tup
 def _point(library: Library, family: Any, params: Any, speed: Any) -> tuple[list[Axis], dict[str, float]]:
     """Validate the query inputs against the family's axes; returns the axes and the point."""
     if not isinstance(family, str) or family not in library.families():
-        raise QueryError(f"family {family!r} is unknown; valid: {library.families()}")
+        raise QueryError(f"family {family!r} is unknown; valid: {library.families()}", field="family")
     axes = library.axes(family)
     names = [a.name for a in axes]
     if params is None:
         params = {}
     if not isinstance(params, Mapping):
-        raise QueryError(f"params must be a mapping of {names}, got {type(params).__name__}")
+        raise QueryError(f"params must be a mapping of {names}, got {type(params).__name__}", field="params")
     by_name = {a.name: a for a in axes}
     raw = dict(params)
     if speed is not None:
         if "speed" not in by_name:
-            raise QueryError(f"speed: family {family!r} has no speed axis; its parameters are {names}")
+            raise QueryError(f"speed: family {family!r} has no speed axis; its parameters are {names}",
+                             field="speed")
         if "speed" in raw and raw["speed"] != speed:
-            raise QueryError(f"speed is given twice ({raw['speed']!r} in params and {speed!r}); give it once")
+            raise QueryError(f"speed is given twice ({raw['speed']!r} in params and {speed!r}); give it once",
+                             field="speed")
         raw["speed"] = speed
     for k in raw:
         if k not in by_name:
-            raise QueryError(f"unknown parameter {k!r} for family {family!r}; valid: {names}")
+            raise QueryError(f"unknown parameter {k!r} for family {family!r}; valid: {names}", field=k)
     point = {}
     for a in axes:
         if a.name not in raw:
-            raise QueryError(f"{a.name} is required for family {family!r} (valid range {_rng(a)})")
+            raise QueryError(f"{a.name} is required for family {family!r} (valid range {_rng(a)})", field=a.name)
         point[a.name] = _number(a.name, raw[a.name], _rng(a))
     return axes, point
 
@@ -172,7 +186,7 @@ def query(
     lo_r, hi_r = RATE_RANGE
     rate = _number("rate_hz", rate_hz, f"[{lo_r:g}, {hi_r:g}] Hz")
     if not lo_r <= rate <= hi_r:
-        raise QueryError(f"rate_hz = {rate:g} is outside the valid range [{lo_r:g}, {hi_r:g}] Hz")
+        raise QueryError(f"rate_hz = {rate:g} is outside the valid range [{lo_r:g}, {hi_r:g}] Hz", field="rate_hz")
     axes, point = _point(library, family, params, speed)
     corners = cell_weights(axes, point)
 
@@ -186,19 +200,19 @@ def query(
             problems.append(f"gait {info.gait_id!r} at {grid} is {info.status}: {info.reason or 'no reason given'}")
         infos.append((info, w))
     if problems:
-        raise QueryError(
+        raise CellNotSolved(
             f"cannot blend at {point} in family {family!r}: every corner of its grid cell must be solved, but "
             + "; ".join(problems)
         )
     gaits: list[tuple[Gait, float]] = [(library.get_shared(info.gait_id), w) for info, w in infos]
     for g, _ in gaits:
         if g.samples is None:
-            raise QueryError(f"gait {g.gait_id!r} is solved but has no samples stored")
+            raise CellNotSolved(f"gait {g.gait_id!r} is solved but has no samples stored")
     ref = gaits[0][0]
     for g, _ in gaits[1:]:
         for attr in ("q_names", "u_names", "contact_names"):
             if getattr(g, attr) != getattr(ref, attr):
-                raise QueryError(f"gaits {ref.gait_id!r} and {g.gait_id!r} have different {attr}: cannot blend")
+                raise CellNotSolved(f"gaits {ref.gait_id!r} and {g.gait_id!r} have different {attr}: cannot blend")
 
     sources = [(g.gait_id, float(w)) for g, w in gaits]
     exact = len(gaits) == 1

@@ -141,7 +141,7 @@ class Gait:
 
     @property
     def has_arrays(self) -> bool:
-        return self.t is not None
+        return self.q is not None
 
     @property
     def solved(self) -> bool:
@@ -149,7 +149,7 @@ class Gait:
 
     @property
     def duration(self) -> float | None:
-        return float(self.t[-1] - self.t[0]) if self.has_arrays else None
+        return float(self.t[-1] - self.t[0]) if self.t is not None and len(self.t) else None
 
     @property
     def speed(self) -> float | None:
@@ -379,13 +379,17 @@ class Library:
         totals = {s: sum(f["counts"].get(s, 0) for f in fams.values()) for s in S.STATUSES}
         return {"path": str(self.path), **prov, "n_gaits": len(index), "counts": totals, "families": fams}
 
-    def get(self, gait_id: str) -> Gait:
-        """One gait in full (GaitNotFound if absent; LibraryError if its data are unreadable)."""
+    def get(self, gait_id: str, arrays: bool = True) -> Gait:
+        """One gait in full (GaitNotFound if absent; LibraryError if its data are unreadable).
+
+        ``arrays=False`` reads the attributes, names, knot times ``t`` and ``stride`` only (cheap:
+        enough for ``duration`` and ``speed``); every other array field stays None.
+        """
         g = self._f[S.GAITS].get(gait_id) if isinstance(gait_id, str) and gait_id else None
         if not isinstance(g, h5py.Group):
             raise GaitNotFound(f"no gait {gait_id!r} in {self.path}")
         try:
-            return self._read_gait(gait_id, g)
+            return self._read_gait(gait_id, g, arrays)
         except LibraryError:
             raise
         except Exception as e:
@@ -409,7 +413,7 @@ class Library:
                 self._cache.popitem(last=False)
         return gait
 
-    def _read_gait(self, gait_id: str, g: h5py.Group) -> Gait:
+    def _read_gait(self, gait_id: str, g: h5py.Group, arrays: bool = True) -> Gait:
         a = g.attrs
         missing = [k for k in S.GAIT_ATTRS if k not in a]
         if missing:
@@ -425,6 +429,10 @@ class Library:
             for ds, attr in S.NAME_DATASETS:
                 if ds in names:
                     setattr(gait, attr or "force_components", _strings(names[ds]))
+        if not arrays:
+            if "knots" in g:
+                gait.t, gait.stride = g["knots/t"][()], g["stride"][()]
+            return gait
         if "knots" in g:
             for path, attr, _, _ in S.KNOT_DATASETS:
                 setattr(gait, attr, g[path][()])

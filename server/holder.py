@@ -1,0 +1,182 @@
+"""The library being served, re-opened when its file is replaced (hot reload).
+
+The nightly build replaces the library with ``os.replace`` (an atomic rename), so the
+path names a new inode while the server's open handle still reads the old one.
+``LibraryHolder.lease()`` stats the path (a few microseconds), and when the file's
+identity (device, inode, size, mtime) changed it opens the new file; if that file is
+not a valid library (missing, truncated, another schema), the previous one keeps
+serving and ``reload_error`` says why, until the file changes again.
+
+A request takes a lease on the version it started with and keeps it to the end, so a
+swap never pulls a file from under a request in flight; a retired version is closed
+when its last lease has ended and a grace period (``RETIRE_GRACE_S``) has passed, so a
+caller that took ``current()`` without a lease (the viewer) has time to finish with it.  Each version carries its own caches (table rows, encoded
+responses), so nothing of the old file is served after a swap.
+
+No FastAPI or viser here: this module is plain threading + ``library``.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from collections import OrderedDict
+from collections.abc import Callable, Hashable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+from library.reader import Library, LibraryError
+
+__all__ = ["LibraryHolder", "LoadedLibrary", "LruCache"]
+
+
+def _now() -> str:
+    return datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def _signature(path: Path) -> tuple[int, int, int, int] | None:
+    try:
+        st = path.stat()
+    except OSError:
+        return None
+    return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+
+
+class LruCache:
+    """A small thread-safe LRU map (``get_or_make(key, make)``)."""
+
+    def __init__(self, size: int) -> None:
+        self.size = size
+        self._d: OrderedDict[Hashable, Any] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get_or_make(self, key: Hashable, make: Callable[[], Any]) -> Any:
+        with self._lock:
+            if key in self._d:
+                self._d.move_to_end(key)
+                return self._d[key]
+        value = make()  # outside the lock: two threads may both make it; the values are equal
+        with self._lock:
+            self._d[key] = value
+            while len(self._d) > self.size:
+                self._d.popitem(last=False)
+        return value
+
+    def __len__(self) -> int:
+        return len(self._d)
+
+
+@dataclass
+class LoadedLibrary:
+    """One opened version of the library file and its caches."""
+
+    library: Library
+    generation: int
+    signature: tuple[int, int, int, int] | None
+    loaded_at: str = field(default_factory=_now)
+    leases: int = 0
+    retired_at: float | None = None  # time.monotonic() when a newer version replaced it
+    closed: bool = False
+    cache: LruCache = field(default_factory=lambda: LruCache(512))
+    memo: dict[str, Any] = field(default_factory=dict)  # whole-library values (rows, summary)
+
+
+class LibraryHolder:
+    """Serves the library at ``path``; see the module docstring."""
+
+    RETIRE_GRACE_S = 30.0
+
+    def __init__(self, path: str | os.PathLike, min_check_interval_s: float = 0.0) -> None:
+        self.path = Path(path)
+        self.min_check_interval_s = min_check_interval_s
+        self._lock = threading.Lock()
+        self._reload_lock = threading.Lock()
+        sig = _signature(self.path)
+        self._current = LoadedLibrary(Library(self.path), 1, sig)  # LibraryError if not a valid library
+        self._bad_signature: tuple | None = None
+        self._last_check = time.monotonic()
+        self.reload_error: str | None = None
+        self.reloads = 0
+
+    # ------------------------------------------------------------------ reload
+    def _maybe_reload(self) -> None:
+        now = time.monotonic()
+        if now - self._last_check < self.min_check_interval_s:
+            return
+        self._last_check = now
+        sig = _signature(self.path)
+        cur = self._current
+        if sig == cur.signature or (sig is not None and sig == self._bad_signature):
+            return
+        if sig is None:
+            self.reload_error = f"{self.path} is missing; still serving the file loaded at {cur.loaded_at}"
+            return
+        with self._reload_lock:  # one thread re-opens; the others keep the current version meanwhile
+            if self._current is not cur:
+                return
+            try:
+                lib = Library(self.path)
+            except LibraryError as e:
+                self._bad_signature = sig
+                self.reload_error = f"{e}; still serving the file loaded at {cur.loaded_at}"
+                return
+            new = LoadedLibrary(lib, cur.generation + 1, sig)
+            with self._lock:
+                old, self._current = self._current, new
+                old.retired_at = time.monotonic()
+            self._bad_signature = None
+            self.reload_error = None
+            self.reloads += 1
+        timer = threading.Timer(self.RETIRE_GRACE_S, self._close_if_done, args=(old,))
+        timer.daemon = True
+        timer.start()
+
+    def _close_if_done(self, v: LoadedLibrary) -> None:
+        with self._lock:
+            done = (not v.closed and v.retired_at is not None and v.leases == 0
+                    and time.monotonic() - v.retired_at >= self.RETIRE_GRACE_S)
+            if done:
+                v.closed = True
+        if done:
+            v.library.close()
+
+    # ------------------------------------------------------------------ use
+    @contextmanager
+    def lease(self) -> Iterator[LoadedLibrary]:
+        """The current version (re-opened first if the file changed), kept open until the block ends."""
+        self._maybe_reload()
+        with self._lock:
+            cur = self._current
+            cur.leases += 1
+        try:
+            yield cur
+        finally:
+            with self._lock:
+                cur.leases -= 1
+            if cur.retired_at is not None:
+                self._close_if_done(cur)
+
+    def current(self) -> Library:
+        """The current library (for callers that hold no lease, e.g. the viewer between user actions).
+
+        Use the returned object right away: after a reload it is closed ``RETIRE_GRACE_S`` later.
+        """
+        self._maybe_reload()
+        return self._current.library
+
+    @property
+    def generation(self) -> int:
+        return self._current.generation
+
+    def close(self) -> None:
+        """Close the current version (at shutdown, once no request runs)."""
+        with self._lock:
+            v = self._current
+            if v.closed:
+                return
+            v.closed = True
+        v.library.close()

@@ -1,0 +1,158 @@
+"""Pydantic models of the REST responses (the OpenAPI schema at /docs; see server/API.md).
+
+The hot endpoints encode their JSON with orjson directly (numpy arrays, no per-float
+validation); these models document the shapes, and the tests validate real responses
+against them.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+Status = Literal["solved", "failed", "infeasible", "timeout"]
+CellStatus = Literal["solved", "failed", "infeasible", "timeout", "missing"]
+
+
+class ErrorOut(BaseModel):
+    detail: str = Field(description="What was wrong and what is valid")
+    field: str | None = Field(None, description="The offending parameter, when one is to blame")
+
+
+class HealthOut(BaseModel):
+    status: Literal["ok"]
+    library: str = Field(description="File name of the library served")
+    n_gaits: int
+    generation: int = Field(description="Increases by one each time a replaced file is loaded")
+    loaded_at: str
+    created: str
+    reload_error: str | None = Field(description="Why the file on disk was not loaded, if it changed and is unusable")
+    viewer_url: str | None
+
+
+class AxisOut(BaseModel):
+    name: str
+    values: list[float]
+
+
+class CellOut(BaseModel):
+    index: list[int]
+    grid: dict[str, float]
+    status: CellStatus
+    gait_id: str | None
+    reason: str
+
+
+class FamilyOut(BaseModel):
+    axes: list[AxisOut]
+    counts: dict[str, int]
+    total: int
+    cells: list[CellOut]
+    off_grid: list[str]
+
+
+class LibraryOut(BaseModel):
+    library: str
+    created: str
+    generator_version: str
+    git_commit: str
+    git_dirty: str
+    robot_urdf_sha256: str
+    n_gaits: int
+    counts: dict[str, int]
+    families: dict[str, FamilyOut]
+
+
+class GaitRow(BaseModel):
+    gait_id: str
+    family: str
+    grid: dict[str, float]
+    status: Status
+    reason: str
+    warm_start: str
+    solve_time_s: float | None
+    iterations: int | None
+    cost: float | None
+    peak_torque_nm: float | None
+    max_dynamics_residual: float | None
+    duration_s: float | None
+    speed_mps: float | None
+    sim_success: bool | None
+    sim_reason: str | None
+
+
+class GaitListOut(BaseModel):
+    total: int = Field(description="Rows matching the filters (before limit/offset)")
+    gaits: list[GaitRow]
+
+
+class KnotsOut(BaseModel):
+    t: list[float]
+    mode: list[int]
+    virtual: list[bool]
+    q: list[list[float]]
+    v: list[list[float]]
+    vdot: list[list[float]]
+    u: list[list[float]]
+    forces: list[list[list[float]]]
+
+
+class SamplesOut(BaseModel):
+    rate_hz: float
+    t: list[float]
+    q: list[list[float]]
+    v: list[list[float]]
+    vdot: list[list[float]]
+    u: list[list[float]]
+    forces: list[list[list[float]]]
+
+
+class GaitOut(GaitRow):
+    model_config = ConfigDict(extra="allow")
+
+    spec: dict
+    solver: dict
+    check: dict
+    simulation: dict | None
+    slacks: dict
+    q_names: list[str]
+    u_names: list[str]
+    contact_names: list[str]
+    force_components: list[str]
+    stance: list[str]
+    stride: list[float] | None
+    footholds: list[list[float]] | None
+    knots: KnotsOut | None
+    samples: SamplesOut | None
+
+
+class SourceOut(BaseModel):
+    gait_id: str
+    weight: float
+
+
+class QueryOut(BaseModel):
+    family: str
+    point: dict[str, float]
+    rate_hz: float
+    duration_s: float
+    speed_mps: float
+    stride: list[float]
+    exact: bool
+    sources: list[SourceOut]
+    q_names: list[str]
+    u_names: list[str]
+    contact_names: list[str]
+    t: list[float]
+    q: list[list[float]]
+    v: list[list[float]]
+    vdot: list[list[float]]
+    u: list[list[float]]
+    forces: list[list[list[float]]]
+    feasibility: dict[str, float | int] | None = Field(
+        description="The blend's dynamics residual on Drake's plant, normalized by m g (when asked for)")
+
+
+class ViewerOut(BaseModel):
+    url: str | None

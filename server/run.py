@@ -1,0 +1,103 @@
+"""Running the app: ``serve`` (the ``gaitlib serve`` command) and ``BackgroundServer`` (tests, benchmarks).
+
+Both run uvicorn on one event loop with the viser viewer started in the app's lifespan.
+Access logs are off by default (they cost more than a cached lookup).
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import sys
+import threading
+import time
+
+import uvicorn
+
+from server.app import create_app
+
+__all__ = ["BackgroundServer", "free_port", "serve"]
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    with socket.socket() as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+def _port_free(host: str, port: int) -> bool:
+    with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind((host, port))
+        except OSError:
+            return False
+    return True
+
+
+def serve(path: str | os.PathLike, host: str = "127.0.0.1", port: int = 8000, viser_port: int | None = 8080,
+          access_log: bool = False) -> None:
+    """Serve the library at ``path`` until interrupted; prints the URLs once listening."""
+    if not _port_free(host, port):
+        raise OSError(f"port {port} on {host} is in use; choose another with --port")
+    app = create_app(path, viewer_port=viser_port, host=host)
+
+    config = uvicorn.Config(app, host=host, port=port, log_level="warning", access_log=access_log)
+    server = uvicorn.Server(config)
+
+    def announce() -> None:
+        while not server.started and not server.should_exit:
+            time.sleep(0.05)
+        if server.started:
+            viewer = app.state.viewer["viewer"]
+            shown = "localhost" if host in ("0.0.0.0", "::") else host
+            print(f"gaitlib: serving {path}", file=sys.stderr)
+            print(f"  page:      http://{shown}:{port}/", file=sys.stderr)
+            print(f"  API docs:  http://{shown}:{port}/docs", file=sys.stderr)
+            if viewer is not None:
+                print(f"  3D viewer: http://{shown}:{viewer.port}/", file=sys.stderr)
+            print("  (Ctrl-C to stop)", file=sys.stderr, flush=True)
+
+    threading.Thread(target=announce, daemon=True).start()
+    server.run()
+
+
+class BackgroundServer:
+    """The app on a free port in a background thread: ``with BackgroundServer(path) as s: s.url``."""
+
+    def __init__(self, path: str | os.PathLike, viewer: bool = False, host: str = "127.0.0.1",
+                 port: int | None = None, viser_port: int | None = None) -> None:
+        self.host = host
+        self.port = port or free_port(host)
+        self.app = create_app(path, viewer_port=(viser_port or free_port(host)) if viewer else None, host=host)
+        config = uvicorn.Config(self.app, host=host, port=self.port, log_level="warning", access_log=False)
+        self.server = uvicorn.Server(config)
+        self.thread = threading.Thread(target=self.server.run, daemon=True)
+
+    @property
+    def url(self) -> str:
+        return f"http://{self.host}:{self.port}"
+
+    @property
+    def viewer_url(self) -> str | None:
+        viewer = self.app.state.viewer["viewer"]
+        return viewer.url if viewer is not None else None
+
+    def start(self, timeout: float = 30.0) -> BackgroundServer:
+        self.thread.start()
+        t0 = time.monotonic()
+        while not self.server.started:
+            if not self.thread.is_alive() or time.monotonic() - t0 > timeout:
+                raise RuntimeError(f"the server did not start on {self.url}")
+            time.sleep(0.02)
+        return self
+
+    def stop(self) -> None:
+        self.server.should_exit = True
+        self.thread.join(timeout=30)
+
+    def __enter__(self) -> BackgroundServer:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
