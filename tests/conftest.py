@@ -12,3 +12,39 @@ def small_flat():
     result, samples = solve_gait(EXPERIMENTS["flat"].with_(knots=(5, 9, 5)))
     assert result.status == "solved", result.reason
     return result, samples
+
+
+
+@pytest.fixture(scope="session")
+def real_library(small_flat, tmp_path_factory):
+    """A small real library: flat at 0.50 m/s (``small_flat``) and 0.55 m/s (warm-started from it
+    and walked in simulation), and a stairs gait that failed (SNOPT stopped after 3 iterations),
+    written by the library writer with the generator's provenance (about 10 s on top of ``small_flat``)."""
+    from generator.cli import gait_provenance
+    from generator.pipeline import solve_gait
+    from generator.sweep import solve_task
+    from library.writer import LibraryWriter
+
+    result, samples = small_flat
+    spec = result.spec
+    fast = solve_task(spec.with_(speed=0.55).to_dict(), "flat-speed0.550", result, "flat-speed0.500")
+    assert fast["result"].status == "solved", fast["result"].reason
+    bad, bad_samples = solve_gait(EXPERIMENTS["stairs"].with_(knots=(5, 9, 5), max_iterations=3))
+    assert bad.status != "solved"
+    out = tmp_path_factory.mktemp("real") / "test.h5"
+    with LibraryWriter(out, gait_provenance()) as w:
+        w.add_family("flat", {"speed": [0.5, 0.55]})
+        w.add_family("stairs", {"rise": [0.03], "speed": [0.5]})
+        w.add_gait("flat-speed0.500", result, samples, "flat", {"speed": 0.5})
+        w.add_gait("flat-speed0.550", fast["result"], fast["samples"], "flat", {"speed": 0.55})
+        w.add_gait("stairs-rise+0.030-speed0.500", bad, bad_samples, "stairs", {"rise": 0.03, "speed": 0.5})
+    return out
+
+
+@pytest.fixture(scope="session")
+def live_server(real_library):
+    """uvicorn + the viser viewer on free ports in a background thread, serving ``real_library``."""
+    from server.run import BackgroundServer
+
+    with BackgroundServer(real_library, viewer=True) as s:
+        yield s

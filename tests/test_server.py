@@ -1,0 +1,280 @@
+"""The REST server over real HTTP (uvicorn on a free port) against a real small library.
+
+``live_server`` (tests/conftest.py) serves ``real_library``: flat gaits solved at 0.50 and
+0.55 m/s and a failed stairs gait.  Every endpoint, its error paths (4xx naming the field
+and the valid range, never a 5xx), schemathesis against the OpenAPI schema, and hot
+reload of a replaced file under concurrent requests.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+import shutil
+import threading
+import time
+
+import h5py
+import httpx
+import numpy as np
+import pytest
+
+from library import Library
+from server import models as M
+from server.run import BackgroundServer
+
+FLAT_A, FLAT_B, STAIRS = "flat-speed0.500", "flat-speed0.550", "stairs-rise+0.030-speed0.500"
+
+
+@pytest.fixture(scope="module")
+def http(live_server):
+    with httpx.Client(base_url=live_server.url, timeout=30) as c:
+        yield c
+
+
+def error_of(r: httpx.Response, status: int) -> dict:
+    assert r.status_code == status, (r.status_code, r.text)
+    body = r.json()
+    assert set(body) == {"detail", "field"} and body["detail"], body
+    return body
+
+
+# ------------------------------------------------------------------ library, health
+def test_health_and_library_coverage(http):
+    h = M.HealthOut.model_validate(http.get("/api/health").json())
+    assert h.n_gaits == 3 and h.generation == 1 and h.reload_error is None and h.library == "test.h5"
+    lib = M.LibraryOut.model_validate(http.get("/api/library").json())
+    assert lib.counts == {"solved": 2, "failed": 1, "infeasible": 0, "timeout": 0}
+    flat = lib.families["flat"]
+    assert [c.status for c in flat.cells] == ["solved", "solved"]
+    assert [c.grid for c in flat.cells] == [{"speed": 0.5}, {"speed": 0.55}]
+    (cell,) = lib.families["stairs"].cells
+    assert cell.status == "failed" and cell.gait_id == STAIRS and "kIterationLimit" in cell.reason
+    assert len(lib.git_commit) in (7, 40) or lib.git_commit == "unknown"
+
+
+def test_list_filter_sort_page(http):
+    rows = M.GaitListOut.model_validate(http.get("/api/gaits").json())
+    assert rows.total == 3 and [g.gait_id for g in rows.gaits] == sorted([FLAT_A, FLAT_B, STAIRS])
+    solved = http.get("/api/gaits", params={"status": "solved"}).json()
+    assert {g["gait_id"] for g in solved["gaits"]} == {FLAT_A, FLAT_B}
+    by_speed = http.get("/api/gaits", params={"family": "flat", "sort": "speed_mps", "order": "desc"}).json()
+    assert [g["gait_id"] for g in by_speed["gaits"]] == [FLAT_B, FLAT_A]
+    page = http.get("/api/gaits", params={"limit": 1, "offset": 1}).json()
+    assert page["total"] == 3 and len(page["gaits"]) == 1
+    row = next(g for g in rows.gaits if g.gait_id == FLAT_B)
+    assert row.solve_time_s > 0 and row.peak_torque_nm > 0 and row.max_dynamics_residual < 1e-4
+    assert row.sim_success is True and abs(row.speed_mps - 0.55) < 1e-6
+    failed = next(g for g in rows.gaits if g.gait_id == STAIRS)
+    assert failed.status == "failed" and failed.sim_success is None and failed.reason
+
+
+@pytest.mark.parametrize("params, field, words", [
+    ({"family": "hills"}, "family", ["hills", "flat", "stairs"]),
+    ({"status": "great"}, "status", ["great", "solved", "timeout"]),
+    ({"sort": "colour"}, "sort", ["colour", "solve_time_s"]),
+    ({"order": "up"}, "order", ["asc", "desc"]),
+    ({"limit": 0}, "limit", ["greater than or equal to 1"]),
+    ({"limit": 10**6}, "limit", ["less than or equal to 10000"]),
+    ({"offset": -1}, "offset", ["greater than or equal to 0"]),
+    ({"limit": "many"}, "limit", ["integer"]),
+    ({"famliy": "flat"}, "famliy", ["unknown parameter", "family"]),
+])
+def test_list_errors(http, params, field, words):
+    body = error_of(http.get("/api/gaits", params=params), 422)
+    assert body["field"] == field
+    for w in words:
+        assert w in body["detail"], body
+
+
+# ------------------------------------------------------------------ one gait
+def test_gait_in_full_matches_the_file(http, real_library):
+    g = M.GaitOut.model_validate(http.get(f"/api/gaits/{FLAT_B}").json())
+    with h5py.File(real_library, "r") as f:
+        grp = f[f"gaits/{FLAT_B}"]
+        np.testing.assert_array_equal(np.array(g.samples.q), grp["samples/q"][()])
+        np.testing.assert_array_equal(np.array(g.knots.forces), grp["knots/forces"][()])
+        np.testing.assert_array_equal(np.array(g.knots.virtual), grp["knots/virtual"][()].astype(bool))
+    assert len(g.samples.q[0]) == len(g.q_names) == 9 and len(g.samples.u[0]) == len(g.u_names) == 6
+    assert np.array(g.samples.forces).shape[1:] == (4, 2) and len(g.force_components) == 2
+    assert g.spec["speed"] == 0.55 and g.simulation["success"] is True
+    failed = M.GaitOut.model_validate(http.get(f"/api/gaits/{STAIRS}").json())
+    with h5py.File(real_library, "r") as f:
+        has_samples = "samples" in f[f"gaits/{STAIRS}"]
+    assert failed.status == "failed" and "kIterationLimit" in failed.reason
+    assert (failed.samples is not None) == has_samples
+
+
+def test_gait_errors(http):
+    body = error_of(http.get("/api/gaits/flat-speed9.000"), 404)
+    assert "flat-speed9.000" in body["detail"] and "/api/gaits" in body["detail"]
+    error_of(http.get(f"/api/gaits/{FLAT_A}/knots"), 404)  # no HDF5 path traversal through the id
+    error_of(http.get("/api/gaits/..%2F..%2Fetc%2Fpasswd"), 404)
+    error_of(http.get("/api/nowhere"), 404)
+
+
+def test_gait_csv(http, real_library):
+    r = http.get(f"/api/gaits/{FLAT_A}/csv")
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/csv")
+    assert f'filename="{FLAT_A}.csv"' in r.headers["content-disposition"]
+    rows = list(csv.reader(io.StringIO(r.text)))
+    with Library(real_library) as lib:
+        g = lib.get(FLAT_A)
+    assert rows[0][:2] == ["t", "q_base_x"] and "u_left_knee" in rows[0] and rows[0][-1] == "f_right_heel_z"
+    assert len(rows) - 1 == len(g.samples.t) and len(rows[0]) == 1 + 9 + 9 + 6 + 8
+    np.testing.assert_allclose(np.array(rows[1:], float)[:, 1:10], g.samples.q, rtol=1e-8, atol=1e-9)
+
+
+# ------------------------------------------------------------------ interpolated queries
+def test_query_exact_and_blend(http, real_library):
+    with Library(real_library) as lib:
+        a, b = lib.get(FLAT_A), lib.get(FLAT_B)
+    exact = M.QueryOut.model_validate(http.get("/api/query", params={"family": "flat", "speed": 0.5}).json())
+    assert exact.exact and exact.sources[0].gait_id == FLAT_A
+    np.testing.assert_array_equal(np.array(exact.q), a.samples.q)
+    mid = http.get("/api/query", params={"family": "flat", "speed": 0.525, "rate_hz": 50}).json()
+    assert not mid["exact"] and [s["weight"] for s in mid["sources"]] == pytest.approx([0.5, 0.5])
+    T = 0.5 * (a.duration + b.duration)
+    assert mid["duration_s"] == pytest.approx(T) and len(mid["t"]) == int(np.floor(T * 50 + 1e-9)) + 1 + (
+        0 if abs(T * 50 - round(T * 50)) < 1e-9 else 1)
+    assert np.array(mid["forces"]).shape == (len(mid["t"]), 4, 2)
+    assert 0.5 < mid["speed_mps"] < 0.55
+
+
+def test_query_feasibility_and_csv(http):
+    r = http.get("/api/query", params={"family": "flat", "speed": 0.52, "feasibility": "true"}).json()
+    f = r["feasibility"]
+    assert f["samples"] == len(r["t"]) and 0 < f["max_dynamics_residual"] < 0.5
+    c = http.get("/api/query.csv", params={"family": "flat", "speed": 0.52, "rate_hz": 200})
+    assert c.status_code == 200 and "attachment" in c.headers["content-disposition"]
+    rows = list(csv.reader(io.StringIO(c.text)))
+    t = np.array([float(x[0]) for x in rows[1:]])
+    assert np.allclose(np.diff(t)[:-1], 1 / 200)
+
+
+@pytest.mark.parametrize("params, status, field, words", [
+    ({"speed": 0.5}, 422, "family", ["family is required", "flat"]),
+    ({"family": "hills", "speed": 0.5}, 422, "family", ["hills", "valid"]),
+    ({"family": "flat"}, 422, "speed", ["required", "[0.5, 0.55]"]),
+    ({"family": "flat", "speed": 0.9}, 422, "speed", ["outside", "[0.5, 0.55]"]),
+    ({"family": "flat", "speed": "nan"}, 422, "speed", ["finite", "[0.5, 0.55]"]),
+    ({"family": "flat", "speed": "inf"}, 422, "speed", ["finite"]),
+    ({"family": "flat", "speed": "fast"}, 422, "speed", ["number", "fast"]),
+    ({"family": "flat", "speed": 0.5, "rise": 0.03}, 422, "rise", ["unknown parameter", "speed"]),
+    ({"family": "flat", "speed": 0.5, "rize": 0.03}, 422, "rize", ["unknown parameter"]),
+    ({"family": "flat", "speed": 0.5, "rate_hz": 0}, 422, "rate_hz", ["[1, 2000]"]),
+    ({"family": "flat", "speed": 0.5, "rate_hz": 1e9}, 422, "rate_hz", ["[1, 2000]"]),
+    ({"family": "flat", "speed": 0.5, "rate_hz": "-inf"}, 422, "rate_hz", ["finite"]),
+    ({"family": "stairs", "speed": 0.5}, 422, "rise", ["rise is required", "[0.03, 0.03]"]),
+    ({"family": "stairs", "speed": 0.5, "rise": 0.03}, 409, None, [STAIRS, "failed", "kIterationLimit"]),
+])
+def test_query_errors(http, params, status, field, words):
+    for path in ("/api/query", "/api/query.csv"):
+        body = error_of(http.get(path, params=params), status)
+        assert body["field"] == field, body
+        for w in words:
+            assert w in body["detail"], body
+
+
+# ------------------------------------------------------------------ page, viewer, schema
+def test_viewer_url_and_docs(http, live_server):
+    url = http.get("/api/viewer").json()["url"]
+    assert url and url.rstrip("/").endswith(str(live_server.app.state.viewer["viewer"].port))
+    assert httpx.get(url, timeout=10).status_code == 200
+    assert http.get("/docs").status_code == 200
+    spec = http.get("/openapi.json").json()
+    assert {"/api/health", "/api/library", "/api/gaits", "/api/gaits/{gait_id}", "/api/gaits/{gait_id}/csv",
+            "/api/query", "/api/query.csv", "/api/viewer"} <= set(spec["paths"])
+
+
+def test_page_served(http):
+    r = http.get("/")
+    assert r.status_code == 200 and "text/html" in r.headers["content-type"]
+
+
+def test_schemathesis_finds_no_server_error(live_server):
+    schemathesis = pytest.importorskip("schemathesis")
+    from hypothesis import HealthCheck, settings
+    from schemathesis.specs.openapi.checks import (
+        content_type_conformance,
+        response_schema_conformance,
+        status_code_conformance,
+    )
+
+    schema = schemathesis.openapi.from_url(f"{live_server.url}/openapi.json")
+    failures = []
+    for result in schema.get_all_operations():
+        op = result.ok()
+
+        @settings(max_examples=40, deadline=None, database=None,
+                  suppress_health_check=list(HealthCheck))
+        def run(case, label=op.label):
+            r = case.call(base_url=live_server.url)
+            if r.status_code >= 500:
+                failures.append((label, r.status_code, case.as_curl_command()))
+            case.validate_response(r, checks=[content_type_conformance, response_schema_conformance,
+                                                status_code_conformance])
+
+        from hypothesis import given
+
+        given(case=op.as_strategy())(run)()
+    assert not failures, failures
+
+
+# ------------------------------------------------------------------ hot reload
+def _variant(src, dst, drop: str) -> None:
+    """A copy of ``src`` without gait ``drop`` (written beside ``dst`` and renamed over it)."""
+    tmp = dst.with_suffix(".tmp.h5")
+    shutil.copy(src, tmp)
+    with h5py.File(tmp, "a") as f:
+        del f[f"gaits/{drop}"]
+    os.replace(tmp, dst)
+
+
+def test_hot_reload_under_concurrent_requests(real_library, tmp_path):
+    path = tmp_path / "served.h5"
+    shutil.copy(real_library, path)
+    full, small = tmp_path / "full.h5", tmp_path / "small.h5"
+    shutil.copy(real_library, full)
+    _variant(real_library, small, STAIRS)
+    errors, counts, stop = [], {"ok": 0}, threading.Event()
+    with BackgroundServer(path) as s:
+        def client():
+            with httpx.Client(base_url=s.url, timeout=30) as c:
+                i = 0
+                while not stop.is_set():
+                    i += 1
+                    r = c.get("/api/query", params={"family": "flat", "speed": 0.5 + 0.0001 * (i % 50)}) \
+                        if i % 2 else c.get("/api/gaits")
+                    if r.status_code != 200:
+                        errors.append((r.status_code, r.text[:200]))
+                    else:
+                        counts["ok"] += 1
+
+        threads = [threading.Thread(target=client) for _ in range(8)]
+        for t in threads:
+            t.start()
+        gens = []
+        for k in range(6):
+            time.sleep(0.3)
+            src = small if k % 2 == 0 else full
+            tmp = tmp_path / f".swap{k}.h5"
+            shutil.copy(src, tmp)
+            os.utime(tmp, ns=(time.time_ns(), time.time_ns() + k))  # a distinct mtime even if sizes match
+            os.replace(tmp, path)
+            time.sleep(0.3)
+            h = httpx.get(f"{s.url}/api/health").json()
+            gens.append((h["generation"], h["n_gaits"]))
+        # a bad file replaces the library: the old one keeps serving and health says why
+        (tmp_path / ".bad").write_bytes(b"not a library")
+        os.replace(tmp_path / ".bad", path)
+        time.sleep(0.3)
+        h = httpx.get(f"{s.url}/api/health").json()
+        stop.set()
+        for t in threads:
+            t.join()
+    assert not errors, errors[:5]
+    assert counts["ok"] > 100
+    assert [n for _, n in gens] == [2, 3, 2, 3, 2, 3] and [g for g, _ in gens] == list(range(2, 8))
+    assert h["generation"] == 7 and h["n_gaits"] == 3 and "not an HDF5 file" in h["reload_error"]
