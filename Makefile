@@ -2,6 +2,9 @@
 VENV ?= .venv
 PY := $(VENV)/bin/python
 PYTHON ?= python3
+HOST ?= 127.0.0.1
+PORT ?= 8000
+VISER_PORT ?= 8080
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -12,8 +15,9 @@ $(VENV)/.installed: pyproject.toml
 install: $(VENV)/.installed
 
 demo: $(VENV)/.installed
-	$(VENV)/bin/gaitlib build --preset quick --out out/quick.h5 --workers 2
+	$(VENV)/bin/gaitlib build --preset quick --out out/quick.h5 --workers 2 --reuse
 	$(VENV)/bin/gaitlib info out/quick.h5
+	$(VENV)/bin/gaitlib serve out/quick.h5 --host $(HOST) --port $(PORT) --viser-port $(VISER_PORT)
 
 test: $(VENV)/.installed
 	$(PY) -m pytest -q
@@ -24,7 +28,11 @@ test-slow: $(VENV)/.installed
 bench: $(VENV)/.installed
 	$(PY) -m generator.bench --repeats 3
 
+bench-server: $(VENV)/.installed
+	$(VENV)/bin/gaitlib build --preset quick --out out/quick.h5 --workers 2 --reuse
+	$(PY) -m server.bench out/quick.h5 --repeats 3
+
 lint: $(VENV)/.installed
 	$(VENV)/bin/ruff check .
 
-.PHONY: install demo test test-slow bench lint
+.PHONY: install demo test test-slow bench bench-server lint

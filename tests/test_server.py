@@ -195,7 +195,7 @@ def test_page_served(http):
 
 def test_schemathesis_finds_no_server_error(live_server):
     schemathesis = pytest.importorskip("schemathesis")
-    from hypothesis import HealthCheck, settings
+    from hypothesis import HealthCheck, given, settings
     from schemathesis.specs.openapi.checks import (
         content_type_conformance,
         response_schema_conformance,
@@ -204,21 +204,23 @@ def test_schemathesis_finds_no_server_error(live_server):
 
     schema = schemathesis.openapi.from_url(f"{live_server.url}/openapi.json")
     failures = []
-    for result in schema.get_all_operations():
-        op = result.ok()
 
-        @settings(max_examples=40, deadline=None, database=None,
-                  suppress_health_check=list(HealthCheck))
-        def run(case, label=op.label):
+    def fuzz(op):
+        @given(case=op.as_strategy())
+        @settings(max_examples=40, deadline=None, database=None, suppress_health_check=list(HealthCheck))
+        def run(case):
             r = case.call(base_url=live_server.url)
             if r.status_code >= 500:
-                failures.append((label, r.status_code, case.as_curl_command()))
+                failures.append((op.label, r.status_code, case.as_curl_command()))
             case.validate_response(r, checks=[content_type_conformance, response_schema_conformance,
                                                 status_code_conformance])
 
-        from hypothesis import given
+        run()
 
-        given(case=op.as_strategy())(run)()
+    ops = [result.ok() for result in schema.get_all_operations()]
+    assert len(ops) >= 8
+    for op in ops:
+        fuzz(op)
     assert not failures, failures
 
 

@@ -215,3 +215,31 @@ def test_dask_local_cluster(tmp_path):
     assert rep.total == 2 and rep.solved + rep.failed == 2
     with Library(tmp_path / "lib.h5") as lib:
         assert len(lib.list()) == 2
+
+
+def test_time_limit_kills_the_worker_and_reuse(tmp_path):
+    """A gait over its wall-clock limit: the worker is killed, the gait stored as a timeout with
+    why, and the build finishes; ``--reuse`` then keeps the valid library of the same sweep."""
+    from generator.sweep import reusable
+    from library.reader import Library
+
+    text = "knots = [5, 9, 5]\n[families.stairs]\nrise = [0.03]\nspeed = [0.5]\ntime_limit_s = 1\n"
+    sweep = tmp_path / "s.toml"
+    sweep.write_text(text)
+    out = tmp_path / "lib.h5"
+    t0 = time.time()
+    r = _cli("build", str(sweep), "--out", str(out), "--no-progress", "--json", timeout=120)
+    wall = time.time() - t0
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(r.stdout)
+    assert rep["total"] == 1 and rep["failed"] == 1 and rep["families"]["stairs"]["by_status"]["timeout"] == 1
+    assert wall < 60  # killed at its limit (1 s + worker start-up), not left to solve (about 45 s)
+    with Library(out) as lib:
+        (g,) = lib.list()
+        assert g.status == "timeout" and "wall-clock limit" in g.reason and "time_limit_s = 1" in g.reason
+    assert not list(parts_dir(out).glob("*")) if parts_dir(out).exists() else True
+    sha = _sha(out)
+    r = _cli("build", str(sweep), "--out", str(out), "--reuse", "--no-progress", timeout=60)
+    assert r.returncode == 0 and "reusing" in r.stderr and _sha(out) == sha
+    assert "another sweep" in reusable(parse_sweep(text.replace("0.5]", "0.6]")), out)
+    assert "does not exist" in reusable(parse_sweep(text), tmp_path / "none.h5")

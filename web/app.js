@@ -102,6 +102,9 @@
     const d = new Date(iso);
     return isNaN(d) ? String(iso) : d.toISOString().replace("T", " ").replace(/\.\d+Z$/, "Z").replace(/:\d\dZ$/, "Z");
   }
+  function plural(n, word) {
+    return `${n} ${word}${n === 1 ? "" : "s"}`;
+  }
   function statusBadge(status) {
     return el("span", { class: `badge status-${status}` }, status);
   }
@@ -128,7 +131,7 @@
     if (lib.robot_urdf_sha256) add("robot URDF", lib.robot_urdf_sha256.slice(0, 10), `sha256 ${lib.robot_urdf_sha256}`);
 
     const counts = $("#counts");
-    counts.replaceChildren(el("span", { class: "count total" }, `${lib.n_gaits} gaits`));
+    counts.replaceChildren(el("span", { class: "count total" }, plural(lib.n_gaits, "gait")));
     for (const s of STATUSES) {
       const n = (lib.counts || {})[s];
       if (n === undefined) continue;
@@ -145,9 +148,14 @@
       box.title = "";
       return;
     }
-    box.dataset.state = h.status === "ok" ? "ok" : "down";
+    box.dataset.state = h.status !== "ok" ? "down" : h.reload_error ? "warn" : "ok";
     text.textContent = `${h.status} \u00b7 generation ${h.generation} \u00b7 loaded ${fmtDate(h.loaded_at)}`;
-    box.title = `library ${h.library}, ${h.n_gaits} gaits, loaded at ${h.loaded_at}`;
+    let title = `library ${h.library}, ${h.n_gaits} gaits, loaded at ${h.loaded_at}`;
+    if (h.reload_error) {
+      text.textContent += " \u00b7 reload failed";
+      title += `\nthe replaced file could not be loaded (still serving the previous one): ${h.reload_error}`;
+    }
+    box.title = title;
   }
 
   // ------------------------------------------------------------ coverage
@@ -241,7 +249,7 @@
     return el(
       "div",
       { class: "family-coverage", id: `coverage-${name}`, dataset: { family: name } },
-      el("h3", null, name, " ", el("span", { class: "muted" }, `${fam.total ?? 0} gaits${summary ? ": " + summary : ""}${extra}`)),
+      el("h3", null, name, " ", el("span", { class: "muted" }, `${plural(fam.total ?? 0, "gait")}${summary ? ": " + summary : ""}${extra}`)),
       el("div", { class: "cov-scroll" }, table)
     );
   }
@@ -303,7 +311,9 @@
       return 0;
     }
     if (typeof a === "number" && typeof b === "number") return a - b;
-    return String(a).localeCompare(String(b), undefined, { numeric: true });
+    const x = String(a);
+    const y = String(b);
+    return x < y ? -1 : x > y ? 1 : 0; // code-point order, like the server's sort
   }
 
   function sortedRows(rows) {
@@ -545,7 +555,9 @@
       add("max dyn. residual", fmtSci(res.feasibility.max_dynamics_residual));
     }
     const link = $("#csv-link");
-    link.href = `/api/query.csv?${params}`;
+    const csvParams = new URLSearchParams(params);
+    csvParams.delete("feasibility"); // the CSV endpoint takes the trajectory parameters only
+    link.href = `/api/query.csv?${csvParams}`;
     const name = `${res.family}-${Object.entries(res.point || {}).map(([k, v]) => `${k}${fmtAxis(k, v)}`).join("-")}.csv`;
     link.setAttribute("download", name);
     $("#query-result").hidden = false;
