@@ -152,10 +152,18 @@ def _point(library: Library, family: Any, params: Any, speed: Any) -> tuple[list
     return axes, point
 
 
-def _resample(phase: np.ndarray, at: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Linear interpolation of ``x`` (rows at ``phase``) at ``at``, along axis 0."""
-    j = np.clip(np.searchsorted(phase, at, side="right") - 1, 0, len(phase) - 2)
+def _weights(phase: np.ndarray, at: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Left sample index and linear weight of each ``at`` in the ascending ``phase``."""
+    j = np.searchsorted(phase, at, side="right") - 1
+    np.clip(j, 0, len(phase) - 2, out=j)
     a = (at - phase[j]) / (phase[j + 1] - phase[j])
+    return j, a
+
+
+def _resample(phase: np.ndarray, at: np.ndarray, x: np.ndarray, where=None) -> np.ndarray:
+    """Linear interpolation of ``x`` (rows at ``phase``) at ``at``, along axis 0
+    (``where``: the ``_weights(phase, at)`` when already computed)."""
+    j, a = where if where is not None else _weights(phase, at)
     a = a.reshape((-1,) + (1,) * (x.ndim - 1))
     return x[j] * (1.0 - a) + x[j + 1] * a
 
@@ -233,11 +241,12 @@ def query(
         s = g.samples
         phase = (s.t - s.t[0]) / T
         r = T / duration  # d(phase)/dt of this gait relative to the blend's
-        out["q"] = out["q"] + w * _resample(phase, at, s.q)
-        out["v"] = out["v"] + (w * r) * _resample(phase, at, s.v)
-        out["vdot"] = out["vdot"] + (w * r * r) * _resample(phase, at, s.vdot)
-        out["u"] = out["u"] + w * _resample(phase, at, s.u)
-        out["forces"] = out["forces"] + w * _resample(phase, at, s.forces)
+        where = _weights(phase, at)
+        out["q"] = out["q"] + w * _resample(phase, at, s.q, where)
+        out["v"] = out["v"] + (w * r) * _resample(phase, at, s.v, where)
+        out["vdot"] = out["vdot"] + (w * r * r) * _resample(phase, at, s.vdot, where)
+        out["u"] = out["u"] + w * _resample(phase, at, s.u, where)
+        out["forces"] = out["forces"] + w * _resample(phase, at, s.forces, where)
     stride = sum(w * np.asarray(g.stride, float) for g, w in gaits)
     return Blend(family, point, rate, t, duration=duration, stride=stride, sources=sources, exact=exact,
                  **out, **names)
