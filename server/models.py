@@ -87,25 +87,24 @@ class GaitListOut(BaseModel):
     gaits: list[GaitRow]
 
 
-class KnotsOut(BaseModel):
+class TrajectoryOut(BaseModel):
+    """Rows in time: t (N,), q v vdot (N, nq), u (N, nu), forces (N, 4, 2)."""
+
     t: list[float]
+    q: list[list[float]]
+    v: list[list[float]]
+    vdot: list[list[float]]
+    u: list[list[float]]
+    forces: list[list[list[float]]]
+
+
+class KnotsOut(TrajectoryOut):
     mode: list[int]
     virtual: list[bool]
-    q: list[list[float]]
-    v: list[list[float]]
-    vdot: list[list[float]]
-    u: list[list[float]]
-    forces: list[list[list[float]]]
 
 
-class SamplesOut(BaseModel):
+class SamplesOut(TrajectoryOut):
     rate_hz: float
-    t: list[float]
-    q: list[list[float]]
-    v: list[list[float]]
-    vdot: list[list[float]]
-    u: list[list[float]]
-    forces: list[list[list[float]]]
 
 
 class GaitOut(GaitRow):
@@ -132,7 +131,7 @@ class SourceOut(BaseModel):
     weight: float
 
 
-class QueryOut(BaseModel):
+class QueryOut(TrajectoryOut):
     family: str
     point: dict[str, float]
     rate_hz: float
@@ -144,12 +143,6 @@ class QueryOut(BaseModel):
     q_names: list[str]
     u_names: list[str]
     contact_names: list[str]
-    t: list[float]
-    q: list[list[float]]
-    v: list[list[float]]
-    vdot: list[list[float]]
-    u: list[list[float]]
-    forces: list[list[list[float]]]
     feasibility: dict[str, float | int] | None = Field(
         description="The blend's dynamics residual on Drake's plant, normalized by m g (when asked for)")
 

@@ -52,6 +52,7 @@ import threading
 import time
 import traceback
 import warnings
+import weakref
 import xml.etree.ElementTree as ET
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -347,6 +348,7 @@ class Viewer:
         self._requested_port = int(port)
         self._server: Any = None
         self._sessions: dict[int, _Session] = {}
+        self._created: weakref.WeakSet[_Session] = weakref.WeakSet()  # also those a disconnect is closing
         self._lock = threading.Lock()
         self._stopping = False
 
@@ -372,9 +374,9 @@ class Viewer:
         with self._lock:
             server, self._server = self._server, None
             self._stopping = True
-            sessions = list(self._sessions.values())
+            sessions = list(self._sessions.values()) + list(self._created)
             self._sessions.clear()
-        for s in sessions:
+        for s in sessions:  # close() is idempotent and joins the playback thread
             s.close()
         if server is not None:
             server.stop()
@@ -425,6 +427,7 @@ class Viewer:
             return
         session.start()
         with self._lock:
+            self._created.add(session)
             stale = self._stopping or self._server is None
             if not stale:
                 self._sessions[client.client_id] = session

@@ -7,6 +7,20 @@ from generator.spec import EXPERIMENTS
 
 
 @pytest.fixture(scope="session")
+def plant():
+    """Drake's MultibodyPlant of the robot URDF (continuous time, finalized)."""
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from models import robot_config
+
+    p = MultibodyPlant(0.0)
+    Parser(p).AddModels(robot_config()["urdf_path"])
+    p.Finalize()
+    return p
+
+
+@pytest.fixture(scope="session")
 def small_flat():
     """The flat experiment with coarse knots (5+9+5): a real solve of ~10 s."""
     result, samples = solve_gait(EXPERIMENTS["flat"].with_(knots=(5, 9, 5)))

@@ -2,12 +2,9 @@
 
 import numpy as np
 import pytest
-from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
 
 from generator.robot import Robot
-from models import robot_config
 from models.gen_urdf import URDF_PATH, build
 
 
@@ -15,13 +12,6 @@ from models.gen_urdf import URDF_PATH, build
 def robot():
     return Robot()
 
-
-@pytest.fixture(scope="module")
-def plant():
-    p = MultibodyPlant(0.0)
-    Parser(p).AddModels(robot_config()["urdf_path"])
-    p.Finalize()
-    return p
 
 
 def test_urdf_matches_its_generator():

@@ -32,14 +32,7 @@ from server.viewer import (
     frame_at,
     terrain_box_specs,
 )
-
-Q_NAMES = ["base_x", "base_z", "base_pitch", "left_hip", "left_knee", "left_ankle",
-           "right_hip", "right_knee", "right_ankle"]
-U_NAMES = Q_NAMES[3:]
-CONTACTS = ["left_toe", "left_heel", "right_toe", "right_heel"]
-RATE = 100.0
-PROV = {"generator_version": "0.1.0-test", "git_commit": "unknown", "git_dirty": "unknown",
-        "library_versions": {"numpy": np.__version__}, "robot_urdf": "<robot name='biped'/>", "sweep": ""}
+from tests.test_library import CONTACTS, PROV, Q_NAMES, RATE, U_NAMES
 
 
 # ============================================================================ synthetic gaits
@@ -195,19 +188,6 @@ def test_frame_at_takes_a_blend_like_object(lib):
     blend = query(lib, "flat", {"speed": 0.45})
     q, u, f, k = frame_at(blend, blend.duration * 1.5, strides=2)
     assert k == 1 and q.shape == (9,) and u.shape == (6,) and f.shape == (4, 2)
-
-
-@pytest.fixture(scope="module")
-def plant():
-    from pydrake.multibody.parsing import Parser
-    from pydrake.multibody.plant import MultibodyPlant
-
-    from models import robot_config
-
-    p = MultibodyPlant(0.0)
-    Parser(p).AddModels(robot_config()["urdf_path"])
-    p.Finalize()
-    return p
 
 
 @pytest.mark.parametrize("seed", range(3))
