@@ -321,6 +321,8 @@ def cmd_serve(args) -> int:
               access_log=args.access_log)
     except OSError as e:
         raise UsageError(str(e)) from None
+    except KeyboardInterrupt:  # uvicorn re-raises Ctrl-C after its graceful shutdown
+        pass
     return 0
 
 

@@ -34,6 +34,10 @@ def run(*args, timeout=300):
         (["solve", "--rate", "0"], ["--rate", "[1, 10000]"]),
         (["simulate", "/nonexistent.h5"], ["GAIT_FILE", "does not exist"]),
         (["simulate", str(REPO / "README.md")], ["GAIT_FILE"]),
+        (["serve", "/nonexistent.h5"], ["LIB", "does not exist"]),
+        (["serve", str(REPO / "README.md")], ["LIB", "not an HDF5 file"]),
+        (["serve", str(REPO / "README.md"), "--port", "70000"], ["--port", "[1, 65535]"]),
+        (["serve", str(REPO / "README.md"), "--port", "9000", "--viser-port", "9000"], ["--viser-port", "different"]),
     ],
 )
 def test_bad_input_is_named(args, words):
@@ -90,3 +94,34 @@ def test_simulate_cli(small_gait, tmp_path):
     assert any(f.endswith(".png") for f in s["plots"]) and any(f.endswith(".svg") for f in s["plots"])
     bad = run("simulate", str(out), "--controller", "lqr")
     assert bad.returncode == 2 and "pd+ff" in bad.stderr
+
+
+def test_serve_end_to_end(real_library):
+    """`gaitlib serve` as a user runs it: prints its URLs, answers over HTTP, stops on Ctrl-C."""
+    import signal
+    import time
+    import urllib.request
+
+    from server.run import free_port
+
+    port, vport = free_port(), free_port()
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    proc = subprocess.Popen([sys.executable, "-m", "generator.cli", "serve", str(real_library), "--port", str(port),
+                             "--viser-port", str(vport)], stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        lines = []
+        t0 = time.time()
+        while not any("3D viewer" in x for x in lines) and time.time() - t0 < 60:
+            line = proc.stderr.readline()
+            if not line and proc.poll() is not None:
+                break
+            lines.append(line)
+        text = "".join(lines)
+        assert f"http://127.0.0.1:{port}/" in text and "/docs" in text and "3D viewer: http://127.0.0.1:" in text, text
+        body = json.loads(urllib.request.urlopen(f"http://127.0.0.1:{port}/api/health", timeout=10).read())
+        assert body["status"] == "ok" and body["n_gaits"] == 3 and body["viewer_url"]
+        assert urllib.request.urlopen(body["viewer_url"], timeout=10).status == 200
+    finally:
+        proc.send_signal(signal.SIGINT)
+        rc = proc.wait(timeout=30)
+    assert rc == 0
