@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -299,7 +300,12 @@ def cmd_query(args) -> int:
 
         p = Path(args.csv)
         p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(trajectory_csv(b.t, b.q, b.v, b.u, b.forces, b.q_names, b.u_names, b.contact_names))
+        tmp = p.with_name(f".{p.name}.tmp.{os.getpid()}")
+        try:  # written beside and renamed: an interrupted export never leaves a half file in place
+            tmp.write_text(trajectory_csv(b.t, b.q, b.v, b.u, b.forces, b.q_names, b.u_names, b.contact_names))
+            os.replace(tmp, p)
+        finally:
+            tmp.unlink(missing_ok=True)
         out["csv"] = str(p)
     print(json.dumps(out, default=_jsonable) if args.json else _human(out))
     return 0
