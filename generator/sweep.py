@@ -298,11 +298,22 @@ def load_preset(name: str) -> Sweep:
 
 
 # ------------------------------------------------------------------ continuation
+# A step along a terrain axis counts this many times a step along speed (both normalized
+# by their axis span), so continuation runs along speed first and changes the terrain
+# only where it must.  Measured on the nightly pile grid (BENCHMARKS.md): warm starts
+# one speed step away took a median 1.8 s (max 5.8 s, 9 gaits), one gap step away a
+# median 19.9 s (max 133 s, 83 gaits): footholds and swing constraints move with the
+# terrain, while the speed bound hardly changes the optimum.
+TERRAIN_AXIS_WEIGHT = 3.0
+
+
 def _norm(fam_axes: dict[str, tuple[float, ...]], grid: dict[str, float]) -> tuple[float, ...]:
+    """The grid point scaled to [0, 1] per axis, terrain axes then weighted (``TERRAIN_AXIS_WEIGHT``)."""
     out = []
     for n, vals in fam_axes.items():
         span = vals[-1] - vals[0]
-        out.append((grid[n] - vals[0]) / span if span > 0 else 0.0)
+        w = 1.0 if n == "speed" else TERRAIN_AXIS_WEIGHT
+        out.append(w * (grid[n] - vals[0]) / span if span > 0 else 0.0)
     return tuple(out)
 
 
@@ -353,7 +364,8 @@ class Planner:
             nb = self.neighbour(gid)
             if nb is None:
                 continue
-            key = (_dist(self.x[gid], self.x[nb]), gid)
+            # nearest to a solved gait; among equals, nearest the family's seed (the paper's case)
+            key = (round(_dist(self.x[gid], self.x[nb]), 9), _dist(self.x[gid], self._anchor(self.regime[gid][0])), gid)
             if best is None or key < best[0]:
                 best = (key, gid, nb)
         if best is not None:
@@ -369,9 +381,13 @@ class Planner:
         fam = reg[0]
         cands = [g for g in self.pending if self.regime[g] == reg]
         # seed: the point nearest the paper's preset (which is known to solve cold)
-        anchor = _norm(self.axes[fam], {n: SEED.get(n, (v[0] + v[-1]) / 2) for n, v in self.axes[fam].items()})
+        anchor = self._anchor(fam)
         gid = min(cands, key=lambda g: (_dist(self.x[g], anchor), g))
         return gid, None
+
+    def _anchor(self, family: str) -> tuple[float, ...]:
+        """The paper's case (``SEED``) in the family's normalized coordinates."""
+        return _norm(self.axes[family], {n: SEED.get(n, (v[0] + v[-1]) / 2) for n, v in self.axes[family].items()})
 
     def start(self, gid: str) -> None:
         self.pending.discard(gid)
