@@ -328,9 +328,11 @@ def _dist(a: tuple[float, ...], b: tuple[float, ...]) -> float:
 class Planner:
     """Chooses the next point and its warm start: nearest pending point to a solved one.
 
-    ``ready()`` lists pending points that have a solved neighbour in their family
-    (closest first) plus, for a regime (family, and for stairs the direction: up, level,
-    down) where nothing is solved or in flight, its seed (the point nearest the paper's case).
+    ``next()`` picks the pending point nearest a solved one of its regime (family, and for
+    stairs the direction: up, level, down), distances weighted so that speed steps come
+    before terrain steps; a point whose nearest neighbour is still being solved waits
+    for it.  A regime where nothing is solved or in flight starts at its seed (the point
+    nearest the paper's case).
     """
 
     def __init__(self, points: list[GridPoint]):
@@ -364,8 +366,12 @@ class Planner:
             nb = self.neighbour(gid)
             if nb is None:
                 continue
+            d = _dist(self.x[gid], self.x[nb])
+            if any(self.regime[r] == self.regime[gid] and _dist(self.x[gid], self.x[r]) < d - 1e-12
+                   for r in self.running):
+                continue  # a nearer neighbour is being solved: wait for it rather than start far away
             # nearest to a solved gait; among equals, nearest the family's seed (the paper's case)
-            key = (round(_dist(self.x[gid], self.x[nb]), 9), _dist(self.x[gid], self._anchor(self.regime[gid][0])), gid)
+            key = (round(d, 9), _dist(self.x[gid], self._anchor(self.regime[gid][0])), gid)
             if best is None or key < best[0]:
                 best = (key, gid, nb)
         if best is not None:

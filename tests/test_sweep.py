@@ -243,3 +243,28 @@ def test_time_limit_kills_the_worker_and_reuse(tmp_path):
     assert r.returncode == 0 and "reusing" in r.stderr and _sha(out) == sha
     assert "another sweep" in reusable(parse_sweep(text.replace("0.5]", "0.6]")), out)
     assert "does not exist" in reusable(parse_sweep(text), tmp_path / "none.h5")
+
+
+def test_planner_prefers_speed_steps_and_waits_for_a_nearer_neighbour():
+    from generator.sweep import Planner
+
+    sw = parse_sweep("[families.piles]\ngap = [0.08, 0.11, 0.14]\nspeed = [0.45, 0.5, 0.55]\n")
+    pl = Planner(sw.points())
+    seed, nb = pl.next(allow_cold=True)
+    assert seed == "piles-gap0.110-speed0.500" and nb is None  # the paper's case
+    pl.start(seed)
+    pl.finish(seed, True)
+    first = pl.next(allow_cold=False)
+    assert first == ("piles-gap0.110-speed0.450", seed)  # a speed step before any gap step
+    pl.start(first[0])
+    second = pl.next(allow_cold=False)
+    assert second == ("piles-gap0.110-speed0.550", seed)
+    pl.start(second[0])
+    third = pl.next(allow_cold=False)  # gap steps at the paper's speed
+    assert third[0] in ("piles-gap0.080-speed0.500", "piles-gap0.140-speed0.500") and third[1] == seed
+    pl.start(third[0])
+    # everything left but the other gap step waits for a nearer neighbour still being solved
+    fourth = pl.next(allow_cold=False)
+    assert fourth is not None and fourth[0].endswith("speed0.500") and fourth[1] == seed
+    pl.start(fourth[0])
+    assert pl.next(allow_cold=False) is None
