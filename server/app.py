@@ -25,11 +25,11 @@ import os
 from collections.abc import Iterable
 from contextlib import asynccontextmanager
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 import orjson
-from fastapi import FastAPI, Query, Request
+from fastapi import Depends, FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, Response
 from fastapi.staticfiles import StaticFiles
@@ -148,6 +148,17 @@ def gait_doc(g: Gait) -> dict[str, Any]:
     if g.samples is not None:
         doc["samples"] = {"rate_hz": g.samples.rate_hz, **_arrays(g.samples, ("t", "q", "v", "vdot", "u", "forces"))}
     return doc
+
+
+def query_point(
+    family: str | None = Query(None, description="The terrain family (see /api/library)"),
+    speed: float | None = Query(None, description="Forward speed, m/s, within the family's speed axis"),
+    rise: float | None = Query(None, description="Stairs: rise per step, m (negative: down)"),
+    gap: float | None = Query(None, description="Piles: gap between piles, m"),
+    rate_hz: float = Query(100.0, description=f"Output rate, Hz, in [{RATE_RANGE[0]:g}, {RATE_RANGE[1]:g}]"),
+) -> dict[str, Any]:
+    """The parameters of an interpolated lookup (shared by /api/query and /api/query.csv)."""
+    return {"family": family, "speed": speed, "rise": rise, "gap": gap, "rate_hz": rate_hz}
 
 
 # ---------------------------------------------------------------------- the app
@@ -329,27 +340,21 @@ def create_app(path: str | os.PathLike, viewer_port: int | None = 8080, host: st
                 "q_names": b.q_names, "u_names": b.u_names, "contact_names": b.contact_names,
                 "t": b.t, "q": b.q, "v": b.v, "vdot": b.vdot, "u": b.u, "forces": b.forces, "feasibility": None}
 
-    rate_doc = f"Output rate, Hz, in [{RATE_RANGE[0]:g}, {RATE_RANGE[1]:g}]"
-
     @app.get("/api/query", response_model=M.QueryOut, responses=ERRORS, tags=["query"])
     async def query_gait(
         request: Request,
-        family: str | None = Query(None, description="The terrain family (see /api/library)"),
-        speed: float | None = Query(None, description="Forward speed, m/s, within the family's speed axis"),
-        rise: float | None = Query(None, description="Stairs: rise per step, m (negative: down)"),
-        gap: float | None = Query(None, description="Piles: gap between piles, m"),
-        rate_hz: float = Query(100.0, description=rate_doc),
+        point: Annotated[dict, Depends(query_point)],
         feasibility: bool = Query(False, description="Also compute the blend's dynamics residual (slower)"),
     ) -> Response:
         """An interpolated gait: the solved gaits at the corners of the grid cell, blended in phase."""
         _only(request, QUERY_PARAMS)
         with holder.lease() as v:
-            key = ("query", family, speed, rise, gap, rate_hz)
+            key = ("query", *point.values())
             if not feasibility:
                 return Response(v.cache.get_or_make(
-                    key, lambda: orjson.dumps(_blend_doc(_blend(v, family, speed, rise, gap, rate_hz)),
-                                              option=orjson.OPT_SERIALIZE_NUMPY)), media_type="application/json")
-            b = _blend(v, family, speed, rise, gap, rate_hz)
+                    key, lambda: orjson.dumps(_blend_doc(_blend(v, **point)), option=orjson.OPT_SERIALIZE_NUMPY)),
+                    media_type="application/json")
+            b = _blend(v, **point)
         from starlette.concurrency import run_in_threadpool
 
         doc = _blend_doc(b)
@@ -358,18 +363,11 @@ def create_app(path: str | os.PathLike, viewer_port: int | None = 8080, host: st
 
     @app.get("/api/query.csv", responses={200: {"content": {"text/csv": {}}}, **ERRORS},
              response_class=Response, tags=["query"])
-    async def query_csv(
-        request: Request,
-        family: str | None = Query(None, description="The terrain family (see /api/library)"),
-        speed: float | None = Query(None, description="Forward speed, m/s"),
-        rise: float | None = Query(None, description="Stairs: rise per step, m"),
-        gap: float | None = Query(None, description="Piles: gap between piles, m"),
-        rate_hz: float = Query(100.0, description=rate_doc),
-    ) -> Response:
+    async def query_csv(request: Request, point: Annotated[dict, Depends(query_point)]) -> Response:
         """The interpolated gait as CSV for controllers (columns in server/API.md)."""
         _only(request, QUERY_PARAMS[:-1])
         with holder.lease() as v:
-            b = _blend(v, family, speed, rise, gap, rate_hz)
+            b = _blend(v, **point)
         text = trajectory_csv(b.t, b.q, b.v, b.u, b.forces, b.q_names, b.u_names, b.contact_names)
         name = "-".join([b.family] + [f"{k}{x:g}" for k, x in b.point.items()] + [f"{b.rate_hz:g}hz"])
         return _csv(text, name)
