@@ -110,7 +110,10 @@ class LibraryHolder:
         self._last_check = now
         sig = _signature(self.path)
         cur = self._current
-        if sig == cur.signature or (sig is not None and sig == self._bad_signature):
+        if sig == cur.signature:
+            self.reload_error = None  # e.g. the file is back after a moment of absence
+            return
+        if sig is not None and sig == self._bad_signature:
             return
         if sig is None:
             self.reload_error = f"{self.path} is missing; still serving the file loaded at {cur.loaded_at}"

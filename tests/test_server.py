@@ -280,3 +280,23 @@ def test_hot_reload_under_concurrent_requests(real_library, tmp_path):
     assert counts["ok"] > 100
     assert [n for _, n in gens] == [2, 3, 2, 3, 2, 3] and [g for g, _ in gens] == list(range(2, 8))
     assert h["generation"] == 7 and h["n_gaits"] == 3 and "not an HDF5 file" in h["reload_error"]
+
+
+def test_holder_missing_then_restored_file(real_library, tmp_path):
+    from server.holder import LibraryHolder
+
+    path = tmp_path / "lib.h5"
+    shutil.copy(real_library, path)
+    h = LibraryHolder(path)
+    try:
+        aside = tmp_path / "aside.h5"
+        os.replace(path, aside)
+        with h.lease() as v:
+            assert v.generation == 1 and len(v.library) == 3  # still serving the open file
+        assert "missing" in h.reload_error
+        os.replace(aside, path)  # the same file back: nothing to reload, and no error left
+        with h.lease() as v:
+            assert v.generation == 1
+        assert h.reload_error is None
+    finally:
+        h.close()
