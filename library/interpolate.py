@@ -232,6 +232,9 @@ def query(
                      sources=sources, exact=True, **names)
 
     spans = [float(g.samples.t[-1] - g.samples.t[0]) for g, _ in gaits]
+    for (g, _), T in zip(gaits, spans):
+        if not T > 0.0:
+            raise CellNotSolved(f"gait {g.gait_id!r} has samples spanning {T:g} s: cannot blend")
     duration = sum(w * T for (_, w), T in zip(gaits, spans))
     t0 = sum(w * float(g.samples.t[0]) for g, w in gaits)
     t = _times(t0, duration, rate)

@@ -20,6 +20,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import math
 import os
 from collections.abc import Iterable
@@ -167,6 +168,7 @@ def create_app(path: str | os.PathLike, viewer_port: int | None = 8080, host: st
     """The app serving the library at ``path`` (see the module docstring)."""
     holder = LibraryHolder(path)
     state: dict[str, Any] = {"viewer": None}
+    checker_slots = asyncio.Semaphore(2)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
@@ -197,6 +199,10 @@ def create_app(path: str | os.PathLike, viewer_port: int | None = 8080, host: st
     async def _api_error(request: Request, exc: ApiError) -> Response:
         return _error(exc.status, exc.detail, exc.field)
 
+    @app.exception_handler(LibraryError)
+    async def _damaged(request: Request, exc: LibraryError) -> Response:
+        return _error(503, f"the library file is damaged: {exc}")
+
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError) -> Response:
         errs = exc.errors()
@@ -224,6 +230,8 @@ def create_app(path: str | os.PathLike, viewer_port: int | None = 8080, host: st
         if viewer is None:
             return None
         host_name = request.url.hostname or host
+        if ":" in host_name:  # an IPv6 address goes in brackets
+            host_name = f"[{host_name}]"
         return f"http://{host_name}:{viewer.port}/"
 
     # ------------------------------------------------------------------ routes
@@ -308,7 +316,10 @@ def create_app(path: str | os.PathLike, viewer_port: int | None = 8080, host: st
                 raise ApiError(409, f"gait {gait_id!r} is {g.status} and has no samples stored"
                                + (f": {g.reason}" if g.reason else ""), "gait_id")
             s = g.samples
-            text = trajectory_csv(s.t, s.q, s.v, s.u, s.forces, g.q_names, g.u_names, g.contact_names)
+            try:
+                text = trajectory_csv(s.t, s.q, s.v, s.u, s.forces, g.q_names, g.u_names, g.contact_names)
+            except ValueError as e:
+                raise ApiError(503, f"gait {gait_id!r} is stored inconsistently: {e}", "gait_id") from None
             return _csv(text, gait_id)
 
     QUERY_PARAMS = ("family", "speed", "rise", "gap", "rate_hz", "feasibility")
@@ -358,7 +369,12 @@ def create_app(path: str | os.PathLike, viewer_port: int | None = 8080, host: st
         from starlette.concurrency import run_in_threadpool
 
         doc = _blend_doc(b)
-        doc["feasibility"] = await run_in_threadpool(_feasibility, b)
+        async with checker_slots:  # the checker is CPU-bound: at most two at a time
+            try:
+                doc["feasibility"] = await run_in_threadpool(_feasibility, b)
+            except Exception as e:  # e.g. the solver stack is not installed, or names Drake does not know
+                raise ApiError(503, f"the feasibility check is unavailable: {type(e).__name__}: {e}",
+                               "feasibility") from None
         return _json(doc)
 
     @app.get("/api/query.csv", responses={200: {"content": {"text/csv": {}}}, **ERRORS},
@@ -368,13 +384,17 @@ def create_app(path: str | os.PathLike, viewer_port: int | None = 8080, host: st
         _only(request, QUERY_PARAMS[:-1])
         with holder.lease() as v:
             b = _blend(v, **point)
-        text = trajectory_csv(b.t, b.q, b.v, b.u, b.forces, b.q_names, b.u_names, b.contact_names)
+        try:
+            text = trajectory_csv(b.t, b.q, b.v, b.u, b.forces, b.q_names, b.u_names, b.contact_names)
+        except ValueError as e:
+            raise ApiError(503, f"the gaits of this cell are stored inconsistently: {e}") from None
         name = "-".join([b.family] + [f"{k}{x:g}" for k, x in b.point.items()] + [f"{b.rate_hz:g}hz"])
         return _csv(text, name)
 
     @app.get("/api/viewer", response_model=M.ViewerOut, tags=["viewer"])
     async def viewer_info(request: Request) -> Response:
         """Where the viser 3D viewer listens (null when the server runs without it)."""
+        _only(request, ())
         return _json({"url": _viewer_url(request)})
 
     # ------------------------------------------------------------------ the page

@@ -47,10 +47,13 @@ def _signature(path: Path) -> tuple[int, int, int, int] | None:
 
 
 class LruCache:
-    """A small thread-safe LRU map (``get_or_make(key, make)``)."""
+    """A small thread-safe LRU map (``get_or_make(key, make)``), bounded in entries and in bytes
+    (values of type ``bytes`` count their length; others count 0)."""
 
-    def __init__(self, size: int) -> None:
+    def __init__(self, size: int, max_bytes: int = 64 * 2**20) -> None:
         self.size = size
+        self.max_bytes = max_bytes
+        self.nbytes = 0
         self._d: OrderedDict[Hashable, Any] = OrderedDict()
         self._lock = threading.Lock()
 
@@ -60,11 +63,22 @@ class LruCache:
                 self._d.move_to_end(key)
                 return self._d[key]
         value = make()  # outside the lock: two threads may both make it; the values are equal
+        size = len(value) if isinstance(value, bytes) else 0
+        if size > self.max_bytes:
+            return value
         with self._lock:
+            if key in self._d:
+                self.nbytes -= self._bytes(self._d[key])
             self._d[key] = value
-            while len(self._d) > self.size:
-                self._d.popitem(last=False)
+            self.nbytes += size
+            while len(self._d) > self.size or self.nbytes > self.max_bytes:
+                _, old = self._d.popitem(last=False)
+                self.nbytes -= self._bytes(old)
         return value
+
+    @staticmethod
+    def _bytes(value: Any) -> int:
+        return len(value) if isinstance(value, bytes) else 0
 
     def __len__(self) -> int:
         return len(self._d)
@@ -123,6 +137,11 @@ class LibraryHolder:
                 return
             try:
                 lib = Library(self.path)
+                try:  # the index of every gait and the grid must read too, before the swap
+                    lib._grid()
+                except BaseException:
+                    lib.close()
+                    raise
             except LibraryError as e:
                 self._bad_signature = sig
                 self.reload_error = f"{e}; still serving the file loaded at {cur.loaded_at}"

@@ -300,3 +300,32 @@ def test_holder_missing_then_restored_file(real_library, tmp_path):
         assert h.reload_error is None
     finally:
         h.close()
+
+
+def test_holder_refuses_a_library_with_a_damaged_index(real_library, tmp_path):
+    from server.holder import LibraryHolder
+
+    path = tmp_path / "lib.h5"
+    shutil.copy(real_library, path)
+    h = LibraryHolder(path)
+    try:
+        bad = tmp_path / ".bad.h5"
+        shutil.copy(real_library, bad)
+        with h5py.File(bad, "a") as f:
+            del f[f"gaits/{FLAT_A}"].attrs["grid"]  # opens fine; its gait index does not read
+        os.replace(bad, path)
+        with h.lease() as v:
+            assert v.generation == 1 and v.library.get(FLAT_A).grid == {"speed": 0.5}
+        assert "gait index" in h.reload_error
+    finally:
+        h.close()
+
+
+def test_response_cache_is_bounded_in_bytes():
+    from server.holder import LruCache
+
+    c = LruCache(100, max_bytes=1000)
+    for i in range(10):
+        c.get_or_make(i, lambda: b"x" * 300)
+    assert c.nbytes <= 1000 and len(c) == 3
+    assert c.get_or_make("big", lambda: b"y" * 5000) == b"y" * 5000 and "big" not in c._d
