@@ -166,7 +166,7 @@ def query_point(
 def create_app(path: str | os.PathLike, viewer_port: int | None = 8080, host: str = "127.0.0.1",
                web_dir: str | os.PathLike = WEB_DIR) -> FastAPI:
     """The app serving the library at ``path`` (see the module docstring)."""
-    holder = LibraryHolder(path)
+    holder = LibraryHolder(path, on_load=lambda v: (_rows(v), _library_doc(v)))
     state: dict[str, Any] = {"viewer": None}
     checker_slots = asyncio.Semaphore(2)
 

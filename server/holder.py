@@ -104,9 +104,11 @@ class LibraryHolder:
 
     RETIRE_GRACE_S = 30.0
 
-    def __init__(self, path: str | os.PathLike, min_check_interval_s: float = 0.0) -> None:
+    def __init__(self, path: str | os.PathLike, min_check_interval_s: float = 0.0,
+                 on_load: Callable[[LoadedLibrary], None] | None = None) -> None:
         self.path = Path(path)
         self.min_check_interval_s = min_check_interval_s
+        self.on_load = on_load  # run in a background thread for each version loaded (cache warm-up)
         self._lock = threading.Lock()
         self._reload_lock = threading.Lock()
         sig = _signature(self.path)
@@ -115,6 +117,29 @@ class LibraryHolder:
         self._last_check = time.monotonic()
         self.reload_error: str | None = None
         self.reloads = 0
+        self._warm(self._current)
+
+    def _warm(self, v: LoadedLibrary) -> None:
+        if self.on_load is None:
+            return
+
+        def run() -> None:
+            try:
+                with self._lock:
+                    if v.closed:
+                        return
+                    v.leases += 1
+                try:
+                    self.on_load(v)
+                finally:
+                    with self._lock:
+                        v.leases -= 1
+                    if v.retired_at is not None:
+                        self._close_if_done(v)
+            except Exception:  # a warm-up is an optimization: requests compute what they need
+                pass
+
+        threading.Thread(target=run, name="library-warm-up", daemon=True).start()
 
     # ------------------------------------------------------------------ reload
     def _maybe_reload(self) -> None:
@@ -153,6 +178,7 @@ class LibraryHolder:
             self._bad_signature = None
             self.reload_error = None
             self.reloads += 1
+        self._warm(new)
         timer = threading.Timer(self.RETIRE_GRACE_S, self._close_if_done, args=(old,))
         timer.daemon = True
         timer.start()
