@@ -282,43 +282,39 @@ def test_hot_reload_under_concurrent_requests(real_library, tmp_path):
     assert h["generation"] == 7 and h["n_gaits"] == 3 and "not an HDF5 file" in h["reload_error"]
 
 
-def test_holder_missing_then_restored_file(real_library, tmp_path):
+@pytest.fixture
+def holder(real_library, tmp_path):
+    """A LibraryHolder over a copy of ``real_library`` at ``tmp_path / "lib.h5"``."""
     from server.holder import LibraryHolder
 
     path = tmp_path / "lib.h5"
     shutil.copy(real_library, path)
     h = LibraryHolder(path)
-    try:
-        aside = tmp_path / "aside.h5"
-        os.replace(path, aside)
-        with h.lease() as v:
-            assert v.generation == 1 and len(v.library) == 3  # still serving the open file
-        assert "missing" in h.reload_error
-        os.replace(aside, path)  # the same file back: nothing to reload, and no error left
-        with h.lease() as v:
-            assert v.generation == 1
-        assert h.reload_error is None
-    finally:
-        h.close()
+    yield h
+    h.close()
 
 
-def test_holder_refuses_a_library_with_a_damaged_index(real_library, tmp_path):
-    from server.holder import LibraryHolder
+def test_holder_missing_then_restored_file(holder, tmp_path):
+    aside = tmp_path / "aside.h5"
+    os.replace(holder.path, aside)
+    with holder.lease() as v:
+        assert v.generation == 1 and len(v.library) == 3  # still serving the open file
+    assert "missing" in holder.reload_error
+    os.replace(aside, holder.path)  # the same file back: nothing to reload, and no error left
+    with holder.lease() as v:
+        assert v.generation == 1
+    assert holder.reload_error is None
 
-    path = tmp_path / "lib.h5"
-    shutil.copy(real_library, path)
-    h = LibraryHolder(path)
-    try:
-        bad = tmp_path / ".bad.h5"
-        shutil.copy(real_library, bad)
-        with h5py.File(bad, "a") as f:
-            del f[f"gaits/{FLAT_A}"].attrs["grid"]  # opens fine; its gait index does not read
-        os.replace(bad, path)
-        with h.lease() as v:
-            assert v.generation == 1 and v.library.get(FLAT_A).grid == {"speed": 0.5}
-        assert "gait index" in h.reload_error
-    finally:
-        h.close()
+
+def test_holder_refuses_a_library_with_a_damaged_index(holder, real_library, tmp_path):
+    bad = tmp_path / ".bad.h5"
+    shutil.copy(real_library, bad)
+    with h5py.File(bad, "a") as f:
+        del f[f"gaits/{FLAT_A}"].attrs["grid"]  # opens fine; its gait index does not read
+    os.replace(bad, holder.path)
+    with holder.lease() as v:
+        assert v.generation == 1 and v.library.get(FLAT_A).grid == {"speed": 0.5}
+    assert "gait index" in holder.reload_error
 
 
 def test_response_cache_is_bounded_in_bytes():
