@@ -344,6 +344,9 @@ class Planner:
                 ax.setdefault(n, set()).add(v)
         self.axes = {f: {n: tuple(sorted(v)) for n, v in ax.items()} for f, ax in self.axes.items()}
         self.x = {p.gait_id: _norm(self.axes[p.family], p.grid_dict()) for p in points}
+        # the paper's case (SEED) per family, in the same coordinates: where a regime starts
+        self.anchor = {f: _norm(ax, {n: SEED.get(n, (v[0] + v[-1]) / 2) for n, v in ax.items()})
+                       for f, ax in self.axes.items()}
         # Continuation stays within a regime: stairs up, level and down have different
         # swing-foot constraints, and a warm start across them was seen to cost minutes.
         self.regime = {p.gait_id: (p.family, _sign(p.grid_dict().get("rise", 0.0))) for p in points}
@@ -371,7 +374,7 @@ class Planner:
                    for r in self.running):
                 continue  # a nearer neighbour is being solved: wait for it rather than start far away
             # nearest to a solved gait; among equals, nearest the family's seed (the paper's case)
-            key = (round(d, 9), _dist(self.x[gid], self._anchor(self.regime[gid][0])), gid)
+            key = (round(d, 9), _dist(self.x[gid], self.anchor[self.regime[gid][0]]), gid)
             if best is None or key < best[0]:
                 best = (key, gid, nb)
         if best is not None:
@@ -387,13 +390,9 @@ class Planner:
         fam = reg[0]
         cands = [g for g in self.pending if self.regime[g] == reg]
         # seed: the point nearest the paper's preset (which is known to solve cold)
-        anchor = self._anchor(fam)
+        anchor = self.anchor[fam]
         gid = min(cands, key=lambda g: (_dist(self.x[g], anchor), g))
         return gid, None
-
-    def _anchor(self, family: str) -> tuple[float, ...]:
-        """The paper's case (``SEED``) in the family's normalized coordinates."""
-        return _norm(self.axes[family], {n: SEED.get(n, (v[0] + v[-1]) / 2) for n, v in self.axes[family].items()})
 
     def start(self, gid: str) -> None:
         self.pending.discard(gid)

@@ -34,6 +34,7 @@ from fastapi import Depends, FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, Response
 from fastapi.staticfiles import StaticFiles
+from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from library.export import trajectory_csv
@@ -59,9 +60,13 @@ class ApiError(Exception):
         self.status, self.detail, self.field = status, detail, field
 
 
+def _encode(obj: Any) -> bytes:
+    """JSON bytes, numpy arrays included (non-finite numbers become null)."""
+    return orjson.dumps(obj, option=orjson.OPT_SERIALIZE_NUMPY)
+
+
 def _json(obj: Any, status: int = 200) -> Response:
-    return Response(orjson.dumps(obj, option=orjson.OPT_SERIALIZE_NUMPY), status_code=status,
-                    media_type="application/json")
+    return Response(_encode(obj), status_code=status, media_type="application/json")
 
 
 def _error(status: int, detail: str, field: str | None = None) -> Response:
@@ -300,7 +305,7 @@ def create_app(path: str | os.PathLike, viewer_port: int | None = 8080, host: st
         _only(request, ())
         with holder.lease() as v:
             def make() -> bytes:
-                return orjson.dumps(gait_doc(_gait(v, gait_id)), option=orjson.OPT_SERIALIZE_NUMPY)
+                return _encode(gait_doc(_gait(v, gait_id)))
 
             body = v.cache.get_or_make(("gait", gait_id), make)
             return Response(body, media_type="application/json")
@@ -363,11 +368,9 @@ def create_app(path: str | os.PathLike, viewer_port: int | None = 8080, host: st
             key = ("query", *point.values())
             if not feasibility:
                 return Response(v.cache.get_or_make(
-                    key, lambda: orjson.dumps(_blend_doc(_blend(v, **point)), option=orjson.OPT_SERIALIZE_NUMPY)),
+                    key, lambda: _encode(_blend_doc(_blend(v, **point)))),
                     media_type="application/json")
             b = _blend(v, **point)
-        from starlette.concurrency import run_in_threadpool
-
         doc = _blend_doc(b)
         async with checker_slots:  # the checker is CPU-bound: at most two at a time
             try:

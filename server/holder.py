@@ -104,19 +104,15 @@ class LibraryHolder:
 
     RETIRE_GRACE_S = 30.0
 
-    def __init__(self, path: str | os.PathLike, min_check_interval_s: float = 0.0,
-                 on_load: Callable[[LoadedLibrary], None] | None = None) -> None:
+    def __init__(self, path: str | os.PathLike, on_load: Callable[[LoadedLibrary], None] | None = None) -> None:
         self.path = Path(path)
-        self.min_check_interval_s = min_check_interval_s
         self.on_load = on_load  # run in a background thread for each version loaded (cache warm-up)
         self._lock = threading.Lock()
         self._reload_lock = threading.Lock()
         sig = _signature(self.path)
         self._current = LoadedLibrary(Library(self.path), 1, sig)  # LibraryError if not a valid library
         self._bad_signature: tuple | None = None
-        self._last_check = time.monotonic()
         self.reload_error: str | None = None
-        self.reloads = 0
         self._warm(self._current)
 
     def _warm(self, v: LoadedLibrary) -> None:
@@ -143,10 +139,6 @@ class LibraryHolder:
 
     # ------------------------------------------------------------------ reload
     def _maybe_reload(self) -> None:
-        now = time.monotonic()
-        if now - self._last_check < self.min_check_interval_s:
-            return
-        self._last_check = now
         sig = _signature(self.path)
         cur = self._current
         if sig == cur.signature:
@@ -177,7 +169,6 @@ class LibraryHolder:
                 old.retired_at = time.monotonic()
             self._bad_signature = None
             self.reload_error = None
-            self.reloads += 1
         self._warm(new)
         timer = threading.Timer(self.RETIRE_GRACE_S, self._close_if_done, args=(old,))
         timer.daemon = True
@@ -215,10 +206,6 @@ class LibraryHolder:
         """
         self._maybe_reload()
         return self._current.library
-
-    @property
-    def generation(self) -> int:
-        return self._current.generation
 
     def close(self) -> None:
         """Close the current version (at shutdown, once no request runs)."""

@@ -16,7 +16,7 @@ import uvicorn
 
 from server.app import create_app
 
-__all__ = ["BackgroundServer", "free_port", "serve"]
+__all__ = ["BackgroundServer", "free_port", "port_free", "serve"]
 
 
 def free_port(host: str = "127.0.0.1") -> int:
@@ -25,7 +25,8 @@ def free_port(host: str = "127.0.0.1") -> int:
         return s.getsockname()[1]
 
 
-def _port_free(host: str, port: int) -> bool:
+def port_free(host: str, port: int) -> bool:
+    """Nobody listens on ``port`` (connections in TIME_WAIT do not count, as for any server)."""
     with socket.socket() as s:
         s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
@@ -38,7 +39,7 @@ def _port_free(host: str, port: int) -> bool:
 def serve(path: str | os.PathLike, host: str = "127.0.0.1", port: int = 8000, viser_port: int | None = 8080,
           access_log: bool = False) -> None:
     """Serve the library at ``path`` until interrupted; prints the URLs once listening."""
-    if not _port_free(host, port):
+    if not port_free(host, port):
         raise OSError(f"port {port} on {host} is in use; choose another with --port")
     app = create_app(path, viewer_port=viser_port, host=host)
 

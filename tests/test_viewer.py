@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 
 from library import Library, LibraryWriter
+from server.run import free_port, port_free
 from server.viewer import (
     Clip,
     Viewer,
@@ -291,23 +292,6 @@ def test_clip_from_gait(lib):
 
 
 # ============================================================================ the server
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def port_is_free(port: int) -> bool:
-    """Nobody listens on ``port`` (connections in TIME_WAIT do not count, as for any server)."""
-    with socket.socket() as s:
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-        return True
-
-
 class FakeBrowser:
     """A viser websocket client: connects, sends one camera message, reads until closed."""
 
@@ -391,7 +375,7 @@ def test_viewer_serves_the_client_page_and_releases_the_port(viewer):
     viewer.stop()
     viewer.stop()  # idempotent
     assert not viewer.running
-    wait_for(lambda: port_is_free(port), timeout=5)
+    wait_for(lambda: port_free("127.0.0.1", port), timeout=5)
 
 
 def test_viewer_moves_to_the_next_port_when_taken(lib_path):
