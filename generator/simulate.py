@@ -675,7 +675,8 @@ def _check_touchdown(terrain, settings, side, tc, rows, toe_x, heel_x, planned, 
     xc, zc = float(rows[k, 2]), float(rows[k, 3])
     i = _tread_index(terrain, xc)
     tread = terrain.tread(i)
-    lo, hi = tread.x0 - radius, tread.x1 + radius
+    s0, s1 = terrain.support(i)  # level ground around the tread (a level staircase: all of it)
+    lo, hi = s0 - radius, s1 + radius
     centre = 0.5 * (toe_x + heel_x)
     d = {"t": float(tc), "side": side, "x": xc, "z": zc, "toe_x": float(toe_x), "heel_x": float(heel_x),
          "centre_x": float(centre), "tread": i, "ok": True, "why": ""}
@@ -694,7 +695,7 @@ def _check_touchdown(terrain, settings, side, tc, rows, toe_x, heel_x, planned, 
         d["planned_x"] = xp
         d["foothold_error"] = float(abs(centre - xp))
         ip = _tread_index(terrain, xp)
-        if d["ok"] and ip != i:
+        if d["ok"] and ip != i and terrain.support(ip) != (s0, s1):
             d["ok"], d["why"] = False, (f"{side} foot landed on {kind} {i} at t={tc:.3f} s, planned {kind} {ip} "
                                         f"(foothold x={xp:.3f} m)")
     return d

@@ -98,6 +98,10 @@ class Flat:
     def risers_around(self, i: int) -> list[Riser]:
         return []
 
+    def support(self, i: int) -> tuple[float, float]:
+        """The level ground a foot on tread ``i`` stands on: here, all of it."""
+        return (-INFINITE, INFINITE)
+
     def height_at(self, x: float) -> float:
         return 0.0
 
@@ -133,7 +137,21 @@ class Stairs:
     def period(self) -> tuple[float, float]:
         return (self.run, self.rise)
 
+    @property
+    def level(self) -> bool:
+        """Rise 0: the treads join into level ground, with no edge between them."""
+        return self.rise == 0.0
+
+    def support(self, i: int) -> tuple[float, float]:
+        """The level ground a foot on tread ``i`` stands on: the tread, or all treads when level."""
+        if self.level:
+            return (-INFINITE, INFINITE)
+        t = self.tread(i)
+        return (t.x0, t.x1)
+
     def risers_around(self, i: int) -> list[Riser]:
+        if self.level:  # no riser: nothing for a swing foot to clear
+            return []
         t = self.tread(i)
         zb, za = t.z - self.rise, t.z + self.rise
         return [
@@ -148,6 +166,8 @@ class Stairs:
     def edges(self, x0: float, x1: float) -> list[tuple[float, float]]:
         """Corners (x, z_top) of the risers in [x0, x1]."""
         out = []
+        if self.level:
+            return out
         i0 = math.floor((x0 + self.run / 2) / self.run)
         i1 = math.ceil((x1 + self.run / 2) / self.run)
         for i in range(i0, i1 + 1):
@@ -199,6 +219,13 @@ class Piles:
         # All pile tops are level: the swing constraint reduces to "stay above the tops"
         # (METHOD.md, equal heights), so no complementarity rows are needed.
         return []
+
+    def support(self, i: int) -> tuple[float, float]:
+        """The level ground a foot on pile ``i`` stands on: the pile (all piles if gap 0)."""
+        if self.gap == 0.0:
+            return (-INFINITE, INFINITE)
+        t = self.tread(i)
+        return (t.x0, t.x1)
 
     def height_at(self, x: float) -> float:
         i = round(x / self.pitch)

@@ -188,7 +188,7 @@ class RowBuilder:
         ineq = ca.vertcat(*self._swing_rows(plan, q, s, interior, apex, clear))
         z = ca.vertcat(q, v, vd, u, lam, xf, s)
         g = ca.vertcat(eq, ineq)
-        f = ca.Function("knot", [z], [g, ca.jacobian(g, z)])
+        f = ca.Function("knot", [z], [g, ca.densify(ca.jacobian(g, z))])
         lb = np.r_[np.zeros(eq.shape[0]), np.zeros(ineq.shape[0])]
         ub = np.r_[np.zeros(eq.shape[0]), np.full(ineq.shape[0], np.inf)]
         self.cache[key] = (f, lb, ub)
@@ -221,7 +221,7 @@ class RowBuilder:
         ineq = ca.vertcat(*self._swing_rows(plan, qc, s, interior, apex=False, clear=clear))
         z = ca.vertcat(q0, v0, a0, q1, v1, a1, u0, u1, lam, gam, h, s)
         g = ca.vertcat(eq, box, ineq)
-        f = ca.Function("interval", [z], [g, ca.jacobian(g, z)])
+        f = ca.Function("interval", [z], [g, ca.densify(ca.jacobian(g, z))])
         lb = np.r_[np.zeros(eq.shape[0]), box_lb, np.zeros(ineq.shape[0])]
         ub = np.r_[np.zeros(eq.shape[0]), box_ub, np.full(ineq.shape[0], np.inf)]
         self.cache[key] = (f, lb, ub)
@@ -239,7 +239,7 @@ class RowBuilder:
         scale = self.mg * IMPULSE_SCALE
         g = ca.vertcat((ca.mtimes(M, vp - vm) - ca.mtimes(J.T, L) * scale) / scale, ca.mtimes(J, vp))
         z = ca.vertcat(q, vm, vp, L)
-        f = ca.Function("impact", [z], [g, ca.jacobian(g, z)])
+        f = ca.Function("impact", [z], [g, ca.densify(ca.jacobian(g, z))])
         n = g.shape[0]
         self.cache[key] = (f, np.zeros(n), np.zeros(n))
         return self.cache[key]
@@ -256,20 +256,35 @@ def _q_lower(robot: Robot, lim) -> np.ndarray:
 def wrap(f: ca.Function, counter: list[int] | None = None):
     """A Drake constraint evaluator from a CasADi function returning (value, jacobian).
 
+    The function runs through CasADi's buffer interface (inputs and outputs are numpy
+    arrays it reads and writes in place), which costs about a microsecond per call
+    against ~40 us for a call through DM objects and their conversion.
     ``counter[0]`` (if given) counts gradient evaluations: one per SNOPT function call
     when attached to a single binding.
     """
+    if not f.sparsity_out(1).is_dense():
+        raise ValueError(f"CasADi function {f.name()!r}: its Jacobian output must be dense (ca.densify)")
+    n_in, n_out = f.size1_in(0), f.size1_out(0)
+    z_buf = np.zeros(n_in)
+    g_buf = np.zeros(n_out)
+    jt_buf = np.zeros((n_in, n_out))  # CasADi writes the dense Jacobian column-major: this is J^T
+    buf, call = f.buffer()
+    buf.set_arg(0, memoryview(z_buf))
+    buf.set_res(0, memoryview(g_buf))
+    buf.set_res(1, memoryview(jt_buf))
 
     def evaluate(z):
         if z.dtype == object:
             if counter is not None:
                 counter[0] += 1
-            zv = ExtractValue(z).ravel()
-            g, J = f(zv)
-            return InitializeAutoDiff(np.asarray(g).ravel(), np.asarray(J) @ ExtractGradient(z))
-        g, _ = f(z)
-        return np.asarray(g).ravel()
+            z_buf[:] = ExtractValue(z).ravel()
+            call()
+            return InitializeAutoDiff(g_buf.copy(), jt_buf.T @ ExtractGradient(z))
+        z_buf[:] = np.asarray(z, dtype=float).ravel()
+        call()
+        return g_buf.copy()
 
+    evaluate.casadi_buffer = (f, buf)  # the buffer and its function must outlive every call
     return evaluate
 
 

@@ -126,6 +126,15 @@ def test_touchdown_off_the_planned_tread_is_detected(robot):
     assert r.touchdowns_planned == 2
 
 
+def test_level_stairs_foot_across_a_seam_is_a_good_touchdown(robot):
+    """On a level staircase a foot across the seam between two treads stands on level ground."""
+    s = standing_samples(x=0.11, z=0.01, duration=0.5, robot=robot)
+    r = simulate(s, Stairs(rise=0.0, run=0.22), (0.0, 0.0), strides=1)
+    assert r.success, r.failure_reason
+    r = simulate(s, Stairs(rise=0.02, run=0.22), (0.0, 0.0), strides=1)
+    assert not r.success  # with a 2 cm riser under it, the same foot is not standing on one tread
+
+
 def test_terrain_has_enough_treads():
     stairs = terrain_boxes(Stairs(rise=-0.03, run=0.22), 0.0, 1.0)
     assert len(stairs) >= 10

@@ -22,6 +22,18 @@ def test_stairs_treads_and_risers():
     assert s.height_at(0.12) == pytest.approx(0.03) and s.height_at(0.1) == pytest.approx(0.0)
 
 
+def test_level_stairs_have_no_edges():
+    """Rise 0: the treads join into level ground; no riser rows, no edges, one support."""
+    s = Stairs(rise=0.0, run=0.22)
+    assert s.level and s.risers_around(1) == [] and s.edges(-1.0, 1.0) == []
+    assert s.support(0) == s.support(3) and s.support(0)[1] - s.support(0)[0] > 100
+    plans = plan_modes(GaitSpec(terrain=s), default_robot())
+    assert all(not p.rows and p.x_span is None for p in plans)
+    assert plans[1].safe == pytest.approx((0.19, 0.25))  # footholds stay on treads
+    up = Stairs(rise=0.02, run=0.22)
+    assert up.support(1) == pytest.approx((0.11, 0.33)) and len(up.edges(-0.2, 0.2)) == 2
+
+
 def test_piles():
     p = Piles(length=0.25, gap=0.11)
     assert p.pitch == pytest.approx(0.36)
