@@ -355,18 +355,32 @@ class Dircon:
         n = np.array([p.knots - 1 for p in self.plans], dtype=float)
         prog.AddBoundingBoxConstraint(0.005, 0.1, self.h)
         prog.AddLinearEqualityConstraint(np.array([[n[0], -n[1], n[2]]]), [0.0], self.h)
-        prog.AddLinearConstraint(n.reshape(1, -1), [spec.duration[0]], [spec.duration[1]], self.h)
+        period = spec.terrain.period()
+        t_lo, t_hi = spec.duration
+        # Level stairs are flat ground whose stride is two treads: they are stated exactly as
+        # flat ground is (first foothold pinned, equal steps), with the duration fixed to
+        # stride / speed and the stride following from the speed row.  With the stride fixed
+        # instead, SNOPT (Scale option 1) took other paths to optima of 12-35x the cost at the
+        # torque limits (BENCHMARKS.md).
+        level = bool(getattr(spec.terrain, "level", False))
+        if level and spec.speed_mode == "equal":
+            t_stride = 2 * period[0] / spec.speed
+            if t_lo <= t_stride <= t_hi:
+                t_lo = t_hi = t_stride
+        prog.AddLinearConstraint(n.reshape(1, -1), [t_lo], [t_hi], self.h)
         # Speed: stride = speed x T (equal) or >= (min).
         a = np.r_[1.0, -spec.speed * n].reshape(1, -1)
         hi = 0.0 if spec.speed_mode == "equal" else np.inf
         prog.AddLinearConstraint(a, [0.0], [hi], np.r_[self.stride, self.h])
         # Footholds and stride.
-        period = spec.terrain.period()
         dz = 0.0
-        if period is None:
+        if period is None or level:  # first foothold pinned (level stairs: tread 0's centre), equal steps
             prog.AddBoundingBoxConstraint(0.0, 0.0, self.xf[0])
-            prog.AddBoundingBoxConstraint(0.05, 2.0, self.stride)
-            prog.AddLinearEqualityConstraint(np.array([[1.0, -2.0, 1.0]]), [0.0], self.xf)  # equal steps
+            prog.AddLinearEqualityConstraint(np.array([[1.0, -2.0, 1.0]]), [0.0], self.xf)
+            if period is None or t_lo == t_hi:  # the stride follows from the duration and the speed
+                prog.AddBoundingBoxConstraint(0.05, 2.0, self.stride)
+            else:
+                prog.AddBoundingBoxConstraint(2 * period[0], 2 * period[0], self.stride)
         else:
             prog.AddBoundingBoxConstraint(2 * period[0], 2 * period[0], self.stride)
             dz = 2 * period[1]
