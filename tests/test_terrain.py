@@ -2,6 +2,8 @@
 
 import math
 
+import numpy as np
+
 import pytest
 
 from generator.robot import default_robot
@@ -84,3 +86,22 @@ def test_spec_roundtrip_and_errors():
         GaitSpec.from_dict({"sped": 1})
     with pytest.raises(SpecError, match=r"limits.knee_min"):
         GaitSpec.from_dict({"limits": {"knee_min": 3}})
+
+
+def test_level_stairs_are_stated_as_flat_ground():
+    """Rise 0: first foothold pinned on tread 0's centre, equal steps, the duration fixed to
+    two treads / speed, and no swing-row slacks: the flat program with the treads' stride."""
+    from generator.transcription import Dircon
+
+    d = Dircon(GaitSpec(terrain=Stairs(rise=0.0, run=0.22), speed=0.55, duration=(0.6, 1.0)), default_robot())
+    assert all(s.size == 0 for s in d.slack)
+    pinned = equal = duration = False
+    for b in d.prog.GetAllConstraints():
+        e, names = b.evaluator(), [v.get_name() for v in b.variables()]
+        if names == ["xf(0)"] and e.lower_bound()[0] == e.upper_bound()[0] == 0.0:
+            pinned = True
+        if len(names) == 3 and all(nm.startswith("xf") for nm in names) and e.num_constraints() == 1:
+            equal = equal or np.allclose(np.asarray(e.GetDenseA()).ravel(), [1.0, -2.0, 1.0])
+        if all(nm.startswith("h(") for nm in names) and e.num_constraints() == 1 and e.lower_bound()[0] > 0:
+            duration = e.lower_bound()[0] == pytest.approx(0.44 / 0.55) == e.upper_bound()[0]
+    assert pinned and equal and duration
