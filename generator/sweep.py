@@ -139,10 +139,16 @@ def _duration(fam: FamilySweep, grid: dict[str, float]) -> tuple[float, float]:
         return fam.duration
     if fam.family == "flat":
         return GaitSpec().duration
-    if fam.family == "stairs":  # one step per tread: T = 2 run / speed; the paper's (0.6, 1.0) widened to hold it
-        T = 2 * fam.fixed / grid["speed"]
-        return (max(0.2, min(0.6, 0.9 * T)), min(5.0, max(1.0, 1.1 * T)))
+    if fam.family == "stairs":
+        return stairs_duration(fam.fixed, grid["speed"])
     return (0.6, 1.2)  # piles, as the paper preset (speed is a lower bound)
+
+
+def stairs_duration(run: float, speed: float) -> tuple[float, float]:
+    """Duration bounds of a stairs gait: one step per tread makes T = 2 run / speed; the
+    paper's (0.6, 1.0) s, widened to hold it."""
+    T = 2 * run / speed
+    return (max(0.2, min(0.6, 0.9 * T)), min(5.0, max(1.0, 1.1 * T)))
 
 
 def _spec_for(fam: FamilySweep, grid: dict[str, float]) -> GaitSpec:

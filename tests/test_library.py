@@ -461,3 +461,20 @@ def test_flat_one_axis_and_library_imports_no_generator(lib):
             "bad=[m for m in sys.modules if m.split('.')[0] in ('generator','fastapi','viser','uvicorn')]; "
             "assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], check=True, cwd=Path(__file__).resolve().parents[1])
+
+
+def test_interpolation_quality_benchmark(real_library, tmp_path, capsys):
+    """generator.interp_bench: blend at the flat cell centre against a direct warm solve there."""
+    from generator.interp_bench import main
+
+    out = tmp_path / "q.json"
+    assert main([str(real_library), "--family", "flat", "--cells", "1", "--json", str(out)]) == 0
+    rows = json.loads(out.read_text())
+    assert len(rows) == 1 and rows[0]["point"] == {"speed": pytest.approx(0.525)}
+    r = rows[0]
+    assert r["status"] == "solved" and r["direct_speed_mps"] == pytest.approx(0.525, abs=1e-6)
+    assert 0 <= r["joint_rms_rad"] < 0.2 and r["joint_max_rad"] >= r["joint_rms_rad"]
+    assert 0 < r["blend_residual_median"] <= r["blend_residual_max"] < 0.1
+    assert "| flat | speed 0.525 |" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main([str(real_library), "--family", "ramp"])
