@@ -80,7 +80,7 @@ def measure(lib: Library, family: str, centre: dict[str, float]) -> dict:
     blend = query(lib, family, params, centre["speed"], rate_hz=DEFAULT_RATE_HZ)
     res_blend = trajectory_residual(blend.q_names, blend.u_names, blend.q, blend.v, blend.vdot, blend.u, blend.forces)
     d = Dircon(spec, default_robot())
-    result, samples = solve_gait(spec, guess=guess_from_result(d, corner), warm_start=corner.gait_id)
+    result, samples = solve_gait(spec, guess=guess_from_result(d, corner), warm_start=corner.gait_id, program=d)
     row = {"family": family, "point": centre, "warm_start": corner.gait_id, "status": result.status,
            "solve_s": result.solver.get("time_s"), "blend_residual_max": res_blend["max_dynamics_residual"],
            "blend_residual_median": res_blend["median_dynamics_residual"]}

@@ -15,9 +15,9 @@ from generator.spec import GaitSpec
 
 def solve_gait(
     spec: GaitSpec, guess: dict | None = None, warm_start: str = "default", rate_hz: float = DEFAULT_RATE_HZ,
-    simulate: bool = False,
+    simulate: bool = False, program=None,
 ) -> tuple[GaitResult, dict | None]:
-    result = solve(spec, guess=guess, warm_start=warm_start)
+    result = solve(spec, guess=guess, warm_start=warm_start, program=program)
     samples = None
     if result.status == "solved":
         samples = sample(result, rate_hz)

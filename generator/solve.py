@@ -51,11 +51,17 @@ def snopt_options(spec: GaitSpec) -> SolverOptions:
     return opts
 
 
-def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default") -> GaitResult:
-    """Solve the hybrid DIRCON program of ``spec`` from ``guess`` (default guess if None)."""
+def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default",
+          program: Dircon | None = None) -> GaitResult:
+    """Solve the hybrid DIRCON program of ``spec`` from ``guess`` (default guess if None).
+
+    ``program``: the unsolved ``Dircon(spec, robot())`` the guess was made for, if the
+    caller has built it already (it is solved once, here)."""
     r = robot()
     t0 = time.perf_counter()
-    d = Dircon(spec, r)
+    if program is not None and (program.spec != spec or program.robot is not r):
+        raise ValueError("program was built for another spec or robot")
+    d = program if program is not None else Dircon(spec, r)
     g = guess if guess is not None else default_guess(d)
     x0 = set_guess(d, g)
     if spec.solver == "snopt":

@@ -450,8 +450,9 @@ def solve_task(spec_dict: dict, gait_id: str, neighbour: Any, neighbour_id: str 
             from generator.robot import default_robot
             from generator.transcription import Dircon
 
-            guess = guess_from_result(Dircon(spec, default_robot()), neighbour)
-            result, samples = solve_gait(spec, guess=guess, warm_start=neighbour_id, rate_hz=rate_hz)
+            program = Dircon(spec, default_robot())
+            guess = guess_from_result(program, neighbour)
+            result, samples = solve_gait(spec, guess=guess, warm_start=neighbour_id, rate_hz=rate_hz, program=program)
             attempts.append({"warm_start": neighbour_id, "status": result.status,
                              "time_s": result.solver.get("time_s"), "reason": result.reason})
         except Exception as e:  # a bad warm start must not lose the point: go cold

@@ -115,123 +115,178 @@ def plan_modes(spec: GaitSpec, robot: Robot) -> list[ModePlan]:
 
 
 # --------------------------------------------------------------------------- CasADi rows
+# The CasADi functions depend on a mode's terrain numbers only through a parameter vector
+# (``ModePlan`` -> ``_plan_params``), so one function per structure serves every gait a
+# process solves: building them (symbolic Jacobians) cost ~1 s per program otherwise.
+_FUNCTIONS: dict = {}
+
+
+def _plan_params(plan: ModePlan, lim) -> np.ndarray:
+    """The numbers of a mode the rows take as parameters: tread z, lowest tread, apex tread,
+    the foot's x span, and per riser row its edge x and safe height d*."""
+    span = plan.x_span if plan.x_span is not None else (0.0, 0.0)
+    rows = [v for row in plan.rows for v in (row.riser.x, row.riser.z_top + lim.edge_margin)]
+    return np.array([plan.tread_z, plan.z_low, plan.z_apex, span[0], span[1], *rows], dtype=float)
+
+
+def _plan_shape(plan: ModePlan) -> tuple:
+    """What the rows of a mode look like (the cache key part that is not a parameter)."""
+    return (plan.stance, plan.swing, tuple(row.up for row in plan.rows), plan.x_span is not None)
+
+
 class RowBuilder:
-    """Builds (and caches) the CasADi functions of the knot and interval constraints."""
+    """The CasADi functions of the knot, interval and impact constraints, cached per process.
+
+    Each function is ``f(z, p) -> (rows, d rows / d z)`` for a binding's variables ``z``
+    and the mode's parameters ``p`` (``_plan_params``); the cache is keyed by the robot,
+    the limits of the spec and the shape of the rows.
+    """
 
     def __init__(self, robot: Robot, spec: GaitSpec):
         self.r = robot
         self.spec = spec
-        self.cache: dict = {}
-        nq = robot.nq
-        q = ca.SX.sym("q", nq)
-        self.stance_fun = {}
-        self.swing_fun = {}
-        for side in ("left", "right"):
-            rows = robot.stance_rows(side, q)
-            self.stance_fun[side] = ca.Function(f"stance_{side}", [q], [rows, ca.jacobian(rows, q)])
-            toe, heel = (robot.point_expr(f, q) for f in robot.contact_frames[side])
-            self.swing_fun[side] = ca.Function(f"swing_{side}", [q], [ca.vertcat(toe, heel)])
+        self.lim = spec.limits
+        base = _FUNCTIONS.get(("robot", id(robot)))
+        if base is None:
+            nq = robot.nq
+            q = ca.SX.sym("q", nq)
+            stance_fun, swing_fun = {}, {}
+            for side in ("left", "right"):
+                rows = robot.stance_rows(side, q)
+                stance_fun[side] = ca.Function(f"stance_{side}", [q], [rows, ca.jacobian(rows, q)])
+                toe, heel = (robot.point_expr(f, q) for f in robot.contact_frames[side])
+                swing_fun[side] = ca.Function(f"swing_{side}", [q], [ca.vertcat(toe, heel)])
+            base = (robot, stance_fun, swing_fun)  # the robot is kept so its id is not reused
+            _FUNCTIONS[("robot", id(robot))] = base
+        _, self.stance_fun, self.swing_fun = base
         self.id_fun = robot.f_inverse_dynamics
         self.B = ca.DM(robot.B)
         self.mg = robot.mg
         self.half_foot = robot.foot_geometry["length"] / 2
 
+    def _cached(self, key: tuple, make):
+        key = (id(self.r), self.lim) + key
+        if key not in _FUNCTIONS:
+            _FUNCTIONS[key] = make()
+        return _FUNCTIONS[key]
+
     def _dyn(self, side, q, v, vd, u, lam):
         _, J = self.stance_fun[side](q)
         return (self.id_fun(q, v, vd) - ca.mtimes(self.B, u) - ca.mtimes(J.T, lam) * self.mg) / self.mg
 
-    def _swing_rows(self, plan: ModePlan, q, slacks, interior: bool, apex: bool, clear: bool = False):
+    @staticmethod
+    def _params(shape: tuple):
+        """The parameter symbol of a mode of this shape (layout of ``_plan_params``)."""
+        return ca.SX.sym("p", 5 + 2 * len(shape[2]))
+
+    @staticmethod
+    def _unpack(p, shape: tuple):
+        """tread z, lowest tread, apex tread, x span, [(edge x, d*) per riser row]."""
+        rows = [(p[5 + 2 * j], p[6 + 2 * j]) for j in range(len(shape[2]))]
+        return p[0], p[1], p[2], (p[3], p[4]), rows
+
+    def _swing_rows(self, shape: tuple, p, q, slacks, interior: bool, apex: bool, clear: bool = False):
         """Rows >= 0 on the swing foot's toe and heel.
 
         ``interior``: not a lift-off or touch-down knot (complementarity rows apply);
         ``clear``: at least two knots from both (the swing clearance applies);
         ``apex``: the mid-swing knot (apex clearance applies).
         """
-        lim = self.spec.limits
-        pts = self.swing_fun[plan.swing](q)
+        lim = self.lim
+        _, z_low, z_apex, span, rows = self._unpack(p, shape)
+        ups, has_span = shape[2], shape[3]
+        pts = self.swing_fun[shape[1]](q)
         out = []
-        for p in range(2):
-            x, z = pts[2 * p], pts[2 * p + 1]
-            out.append(z - plan.z_low - (lim.swing_clearance if clear else 0.0))
+        for i in range(2):
+            x, z = pts[2 * i], pts[2 * i + 1]
+            out.append(z - z_low - (lim.swing_clearance if clear else 0.0))
             if interior:
-                for j, row in enumerate(plan.rows):
-                    e, dstar = row.riser.x, row.riser.z_top + lim.edge_margin
+                for j, ((e, dstar), up) in enumerate(zip(rows, ups)):
                     s = slacks[j]
                     # Products of two lengths (~1e-3 m^2): scaled to ~1 (dm^2) for SNOPT.
-                    if row.up:
+                    if up:
                         out.append(COMPLEMENTARITY_SCALE * (x - e + s) * (z - dstar))
                     else:
                         out.append(-COMPLEMENTARITY_SCALE * (x - (e + s)) * (z - dstar))
             if apex:
-                out.append(z - (plan.z_apex + lim.apex_clearance))
-            if plan.x_span is not None:
-                out += [x - plan.x_span[0], plan.x_span[1] - x]
+                out.append(z - (z_apex + lim.apex_clearance))
+            if has_span:
+                out += [x - span[0], span[1] - x]
         return out
 
     def knot(self, plan: ModePlan, virtual: bool, interior: bool, apex: bool, clear: bool):
-        """f(z) -> rows, jac for z = [q, v, vd, u, lam, foothold_x, slacks]; with bounds."""
-        key = ("knot", plan.index, virtual, interior, apex, clear)
-        if key in self.cache:
-            return self.cache[key]
+        """(f, lb, ub, p): f(z, p) for z = [q, v, vd, u, lam, foothold_x, slacks]."""
+        shape = _plan_shape(plan)
+        f, lb, ub = self._cached(("knot", shape, virtual, interior, apex, clear),
+                                 lambda: self._knot(shape, virtual, interior, apex, clear))
+        return f, lb, ub, _plan_params(plan, self.lim)
+
+    def _knot(self, shape, virtual, interior, apex, clear):
         r = self.r
-        nq, nu, ns = r.nq, r.nu, len(plan.rows)
+        nq, nu, ns = r.nq, r.nu, len(shape[2])
+        stance = shape[0]
         q, v, vd = ca.SX.sym("q", nq), ca.SX.sym("v", nq), ca.SX.sym("vd", nq)
         u, lam, xf, s = ca.SX.sym("u", nu), ca.SX.sym("lam", N_ROWS), ca.SX.sym("xf"), ca.SX.sym("s", ns)
-        rows_eq = [self._dyn(plan.stance, q, v, vd, u, lam)]
-        phi, J = self.stance_fun[plan.stance](q)
-        rows_eq.append(phi - ca.vertcat(xf + self.half_foot, plan.tread_z, plan.tread_z))
+        p = self._params(shape)
+        tread_z = self._unpack(p, shape)[0]
+        rows_eq = [self._dyn(stance, q, v, vd, u, lam)]
+        phi, J = self.stance_fun[stance](q)
+        rows_eq.append(phi - ca.vertcat(xf + self.half_foot, tread_z, tread_z))
         if not virtual:  # at a virtual knot J v_post = 0 is part of the impact map
             rows_eq.append(ca.mtimes(J, v))
         Jv = ca.mtimes(J, v)
         rows_eq.append(ca.mtimes(J, vd) + ca.jtimes(Jv, q, v))
         eq = ca.vertcat(*rows_eq)
-        ineq = ca.vertcat(*self._swing_rows(plan, q, s, interior, apex, clear))
+        ineq = ca.vertcat(*self._swing_rows(shape, p, q, s, interior, apex, clear))
         z = ca.vertcat(q, v, vd, u, lam, xf, s)
         g = ca.vertcat(eq, ineq)
-        f = ca.Function("knot", [z], [g, ca.densify(ca.jacobian(g, z))])
+        f = ca.Function("knot", [z, p], [g, ca.densify(ca.jacobian(g, z))])
         lb = np.r_[np.zeros(eq.shape[0]), np.zeros(ineq.shape[0])]
         ub = np.r_[np.zeros(eq.shape[0]), np.full(ineq.shape[0], np.inf)]
-        self.cache[key] = (f, lb, ub)
-        return self.cache[key]
+        return f, lb, ub
 
     def interval(self, plan: ModePlan, interior: bool, clear: bool):
-        """f(z) for z = [q0, v0, vd0, q1, v1, vd1, u0, u1, lam_c, gamma, h, slacks]."""
-        key = ("interval", plan.index, interior, clear)
-        if key in self.cache:
-            return self.cache[key]
-        r, lim = self.r, self.spec.limits
-        nq, nu, ns = r.nq, r.nu, len(plan.rows)
+        """(f, lb, ub, p): f(z, p) for z = [q0, v0, vd0, q1, v1, vd1, u0, u1, lam_c, gamma, h, slacks]."""
+        shape = _plan_shape(plan)
+        f, lb, ub = self._cached(("interval", shape, interior, clear), lambda: self._interval(shape, interior, clear))
+        return f, lb, ub, _plan_params(plan, self.lim)
+
+    def _interval(self, shape, interior, clear):
+        r, lim = self.r, self.lim
+        nq, nu, ns = r.nq, r.nu, len(shape[2])
         q0, v0, a0 = (ca.SX.sym(n, nq) for n in ("q0", "v0", "a0"))
         q1, v1, a1 = (ca.SX.sym(n, nq) for n in ("q1", "v1", "a1"))
         u0, u1 = ca.SX.sym("u0", nu), ca.SX.sym("u1", nu)
         lam, gam, h, s = ca.SX.sym("lam", N_ROWS), ca.SX.sym("gam", N_ROWS), ca.SX.sym("h"), ca.SX.sym("s", ns)
+        p = self._params(shape)
         # Hermite-Simpson (eq. 4) on x = (q, v), xdot = (v, vdot).
         qc = (q0 + q1) / 2 + h / 8 * (v0 - v1)
         vc = (v0 + v1) / 2 + h / 8 * (a0 - a1)
         qdc = 3 / (2 * h) * (q1 - q0) - (v0 + v1) / 4
         adc = 3 / (2 * h) * (v1 - v0) - (a0 + a1) / 4
         uc = (u0 + u1) / 2
-        _, J = self.stance_fun[plan.stance](qc)
-        eq = ca.vertcat(qdc - vc - ca.mtimes(J.T, gam), self._dyn(plan.stance, qc, vc, adc, uc, lam))
+        _, J = self.stance_fun[shape[0]](qc)
+        eq = ca.vertcat(qdc - vc - ca.mtimes(J.T, gam), self._dyn(shape[0], qc, vc, adc, uc, lam))
         joints = list(range(3, nq))
         vmax = r.v_max[joints] * lim.speed_margin
         box = ca.vertcat(vc[joints], qc[joints], qc[2])
         box_lb = np.r_[-vmax, _q_lower(r, lim)[joints], -lim.pitch_band]
         box_ub = np.r_[vmax, r.q_upper[joints], lim.pitch_band]
-        ineq = ca.vertcat(*self._swing_rows(plan, qc, s, interior, apex=False, clear=clear))
+        ineq = ca.vertcat(*self._swing_rows(shape, p, qc, s, interior, apex=False, clear=clear))
         z = ca.vertcat(q0, v0, a0, q1, v1, a1, u0, u1, lam, gam, h, s)
         g = ca.vertcat(eq, box, ineq)
-        f = ca.Function("interval", [z], [g, ca.densify(ca.jacobian(g, z))])
+        f = ca.Function("interval", [z, p], [g, ca.densify(ca.jacobian(g, z))])
         lb = np.r_[np.zeros(eq.shape[0]), box_lb, np.zeros(ineq.shape[0])]
         ub = np.r_[np.zeros(eq.shape[0]), box_ub, np.full(ineq.shape[0], np.inf)]
-        self.cache[key] = (f, lb, ub)
-        return self.cache[key]
+        return f, lb, ub
 
     def impact(self, new_stance: str):
-        """f(z) for z = [q, v_pre, v_post, Lambda]: M (v_post - v_pre) = J^T Lambda, J v_post = 0."""
-        key = ("impact", new_stance)
-        if key in self.cache:
-            return self.cache[key]
+        """(f, lb, ub, p): f(z, p) for z = [q, v_pre, v_post, Lambda] (p empty):
+        M (v_post - v_pre) = J^T Lambda, J v_post = 0."""
+        f, lb, ub = self._cached(("impact", new_stance), lambda: self._impact(new_stance))
+        return f, lb, ub, np.zeros(0)
+
+    def _impact(self, new_stance: str):
         nq = self.r.nq
         q, vm, vp, L = ca.SX.sym("q", nq), ca.SX.sym("vm", nq), ca.SX.sym("vp", nq), ca.SX.sym("L", N_ROWS)
         _, J = self.stance_fun[new_stance](q)
@@ -239,10 +294,10 @@ class RowBuilder:
         scale = self.mg * IMPULSE_SCALE
         g = ca.vertcat((ca.mtimes(M, vp - vm) - ca.mtimes(J.T, L) * scale) / scale, ca.mtimes(J, vp))
         z = ca.vertcat(q, vm, vp, L)
-        f = ca.Function("impact", [z], [g, ca.densify(ca.jacobian(g, z))])
+        p = ca.SX.sym("p", 0)
+        f = ca.Function("impact", [z, p], [g, ca.densify(ca.jacobian(g, z))])
         n = g.shape[0]
-        self.cache[key] = (f, np.zeros(n), np.zeros(n))
-        return self.cache[key]
+        return f, np.zeros(n), np.zeros(n)
 
 
 def _q_lower(robot: Robot, lim) -> np.ndarray:
@@ -253,8 +308,9 @@ def _q_lower(robot: Robot, lim) -> np.ndarray:
     return lo
 
 
-def wrap(f: ca.Function, counter: list[int] | None = None):
-    """A Drake constraint evaluator from a CasADi function returning (value, jacobian).
+def wrap(f: ca.Function, params: np.ndarray, counter: list[int] | None = None):
+    """A Drake constraint evaluator from a CasADi function ``f(z, params)`` returning
+    (value, d value / d z), with this binding's parameters fixed.
 
     The function runs through CasADi's buffer interface (inputs and outputs are numpy
     arrays it reads and writes in place), which costs about a microsecond per call
@@ -266,10 +322,15 @@ def wrap(f: ca.Function, counter: list[int] | None = None):
         raise ValueError(f"CasADi function {f.name()!r}: its Jacobian output must be dense (ca.densify)")
     n_in, n_out = f.size1_in(0), f.size1_out(0)
     z_buf = np.zeros(n_in)
+    p_buf = np.array(params, dtype=float).ravel().copy()
+    if p_buf.size != f.numel_in(1):
+        raise ValueError(f"CasADi function {f.name()!r} takes {f.numel_in(1)} parameters, got {p_buf.size}")
     g_buf = np.zeros(n_out)
     jt_buf = np.zeros((n_in, n_out))  # CasADi writes the dense Jacobian column-major: this is J^T
     buf, call = f.buffer()
     buf.set_arg(0, memoryview(z_buf))
+    if p_buf.size:
+        buf.set_arg(1, memoryview(p_buf))
     buf.set_res(0, memoryview(g_buf))
     buf.set_res(1, memoryview(jt_buf))
 
@@ -284,7 +345,7 @@ def wrap(f: ca.Function, counter: list[int] | None = None):
         call()
         return g_buf.copy()
 
-    evaluate.casadi_buffer = (f, buf)  # the buffer and its function must outlive every call
+    evaluate.casadi_buffer = (f, buf, p_buf)  # the buffer and its function must outlive every call
     return evaluate
 
 
@@ -415,25 +476,25 @@ class Dircon:
         for k in range(K):
             p = self.plans[self.mode_of[k]]
             interior, apex, clear = swing_knots[k]
-            f, lb, ub = self.rows.knot(p, bool(self.virtual[k]), interior, apex, clear)
+            f, lb, ub, par = self.rows.knot(p, bool(self.virtual[k]), interior, apex, clear)
             z = np.r_[self.q[k], self.v[k], self.vd[k], self.u[k], self.lam[k], self.xf[p.index], self.slack[p.index]]
             counter = self.evaluations if k == 0 else None
-            self.bindings.append(prog.AddConstraint(wrap(f, counter), lb, ub, z, description=f"knot{k}"))
+            self.bindings.append(prog.AddConstraint(wrap(f, par, counter), lb, ub, z, description=f"knot{k}"))
         for c, (k0, k1) in enumerate(self.intervals):
             p = self.plans[self.mode_of[k0]]
             interior = swing_knots[k0][0] and swing_knots[k1][0]
             clear = swing_knots[k0][2] and swing_knots[k1][2]
-            f, lb, ub = self.rows.interval(p, interior, clear)
+            f, lb, ub, par = self.rows.interval(p, interior, clear)
             z = np.r_[
                 self.q[k0], self.v[k0], self.vd[k0], self.q[k1], self.v[k1], self.vd[k1],
                 self.u[k0], self.u[k1], self.lam_c[c], self.gam[c], self.h[p.index], self.slack[p.index],
             ]
-            self.bindings.append(prog.AddConstraint(wrap(f), lb, ub, z, description=f"interval{c}"))
+            self.bindings.append(prog.AddConstraint(wrap(f, par), lb, ub, z, description=f"interval{c}"))
         for i, k in enumerate(self.impacts):
             new = self.plans[self.mode_of[k + 1]].stance
-            f, lb, ub = self.rows.impact(new)
+            f, lb, ub, par = self.rows.impact(new)
             z = np.r_[self.q[k], self.v[k], self.v[k + 1], self.Lam[i]]
-            self.bindings.append(prog.AddConstraint(wrap(f), lb, ub, z, description=f"impact{i}"))
+            self.bindings.append(prog.AddConstraint(wrap(f, par), lb, ub, z, description=f"impact{i}"))
         self._costs()
 
     def _friction(self, lam, fmax: float) -> None:

@@ -54,3 +54,27 @@ def test_every_binding_matches_finite_differences(program):
         np.testing.assert_allclose(J, Jfd, atol=1e-5 * scale, err_msg=f"{name}: {kind}")
         checked += 1
     assert checked >= 8
+
+
+def test_cached_row_functions_take_each_programs_terrain():
+    """Row functions are shared between programs of the same shape; each binding carries its
+    own mode's numbers, so a program built from the cache evaluates as one built afresh."""
+    import generator.transcription as tr
+    from generator.terrain import Stairs
+
+    a = EXPERIMENTS["stairs"].with_(knots=(4, 6, 4))
+    b = a.with_(terrain=Stairs(rise=0.05, run=0.25))
+    Dircon(a, robot())  # fills the cache with the shapes b needs
+    n_cached = len(tr._FUNCTIONS)
+    from_cache = Dircon(b, robot())
+    assert len(tr._FUNCTIONS) == n_cached  # nothing new was built
+    saved = dict(tr._FUNCTIONS)
+    tr._FUNCTIONS.clear()
+    try:
+        fresh = Dircon(b, robot())
+    finally:
+        tr._FUNCTIONS.update(saved)
+    x = set_guess(fresh, default_guess(fresh))
+    for b1, b2 in zip(from_cache.prog.GetAllConstraints(), fresh.prog.GetAllConstraints()):
+        assert b1.evaluator().get_description() == b2.evaluator().get_description()
+        np.testing.assert_allclose(from_cache.prog.EvalBinding(b1, x), fresh.prog.EvalBinding(b2, x), rtol=0, atol=1e-12)
