@@ -35,29 +35,31 @@ from library.reader import Library
 PHASES = 200  # points of normalized phase the joint angles are compared at
 
 
-def _cells(lib: Library, family: str) -> list[dict[str, float]]:
-    """Centres of the family's cells whose corners are all solved, nearest the middle first."""
+def _cells(lib: Library, family: str) -> list[tuple[dict[str, float], list[str]]]:
+    """(centre, corner gait ids) of the family's cells whose corners are all solved, nearest
+    the middle of the grid first.  An axis of one value is a cell of one value."""
     axes = lib.axes(family)
+    lows = [range(max(len(a.values) - 1, 1)) for a in axes]
     out = []
-    for lo in itertools.product(*[range(len(a.values) - 1) for a in axes]):
-        corners = list(itertools.product(*[(i, i + 1) for i in lo]))
+    for lo in itertools.product(*lows):
+        corners = itertools.product(*[(i, i + 1) if len(a.values) > 1 else (i,) for a, i in zip(axes, lo)])
         infos = [lib.at(family, c) for c in corners]
         if all(i is not None and i.status == "solved" for i in infos):
-            out.append({a.name: 0.5 * (a.values[i] + a.values[i + 1]) for a, i in zip(axes, lo)})
+            centre = {a.name: 0.5 * (a.values[i] + a.values[min(i + 1, len(a.values) - 1)]) for a, i in zip(axes, lo)}
+            out.append((centre, [i.gait_id for i in infos]))
     mid = {a.name: 0.5 * (a.values[0] + a.values[-1]) for a in axes}
     span = {a.name: (a.values[-1] - a.values[0]) or 1.0 for a in axes}
-    out.sort(key=lambda c: sum(((c[n] - mid[n]) / span[n]) ** 2 for n in c))
+    out.sort(key=lambda c: sum(((c[0][n] - mid[n]) / span[n]) ** 2 for n in c[0]))
     return out
 
 
-def _nearest_corner(lib: Library, family: str, centre: dict[str, float]):
+def _nearest_corner(lib: Library, family: str, centre: dict[str, float], corners: list[str]):
+    """The corner of the cell nearest its centre (in grid-normalized distance), as a build would warm-start."""
     axes = lib.axes(family)
-    best = None
-    for info in lib.list(family, status="solved"):
-        d = sum(((info.grid[a.name] - centre[a.name]) / (a.values[-1] - a.values[0] or 1.0)) ** 2 for a in axes)
-        if best is None or d < best[0]:
-            best = (d, info.gait_id)
-    return lib.get(best[1])
+    span = {a.name: (a.values[-1] - a.values[0]) or 1.0 for a in axes}
+    infos = [lib.get(g, arrays=False) for g in corners]
+    best = min(infos, key=lambda i: (sum(((i.grid[n] - centre[n]) / span[n]) ** 2 for n in centre), i.gait_id))
+    return lib.get(best.gait_id)
 
 
 def _in_phase(t: np.ndarray, x: np.ndarray, n: int = PHASES) -> np.ndarray:
@@ -66,16 +68,18 @@ def _in_phase(t: np.ndarray, x: np.ndarray, n: int = PHASES) -> np.ndarray:
     return np.column_stack([np.interp(at, s, x[:, j]) for j in range(x.shape[1])])
 
 
-def measure(lib: Library, family: str, centre: dict[str, float]) -> dict:
-    corner = _nearest_corner(lib, family, centre)
+def measure(lib: Library, family: str, centre: dict[str, float], corners: list[str]) -> dict:
+    corner = _nearest_corner(lib, family, centre, corners)
     spec = GaitSpec.from_dict({**corner.spec, "terrain": {**corner.spec["terrain"]}})
     params = {k: v for k, v in centre.items() if k != "speed"}
     spec_d = spec.to_dict()
     spec_d["speed"] = centre["speed"]
     for k, v in params.items():
         spec_d["terrain"][k] = v
-    if family == "stairs":  # the duration bounds follow the speed, as in the sweep
-        spec_d["duration"] = list(stairs_duration(spec_d["terrain"]["run"], centre["speed"]))
+    run = spec_d["terrain"].get("run")
+    if family == "stairs" and np.allclose(spec_d["duration"], stairs_duration(run, corner.grid["speed"])):
+        # the sweep's derived bounds (no family override): they follow the speed
+        spec_d["duration"] = list(stairs_duration(run, centre["speed"]))
     spec = GaitSpec.from_dict(spec_d)
     blend = query(lib, family, params, centre["speed"], rate_hz=DEFAULT_RATE_HZ)
     res_blend = trajectory_residual(blend.q_names, blend.u_names, blend.q, blend.v, blend.vdot, blend.u, blend.forces)
@@ -87,9 +91,9 @@ def measure(lib: Library, family: str, centre: dict[str, float]) -> dict:
     if result.status != "solved" or samples is None:
         row["reason"] = result.reason
         return row
-    joints = [i for i, n in enumerate(blend.q_names) if not n.startswith("base")]
-    qb = _in_phase(blend.t, blend.q[:, joints])
-    qd = _in_phase(samples["t"], samples["q"][:, joints])
+    names = [n for n in blend.q_names if not n.startswith("base")]
+    qb = _in_phase(blend.t, blend.q[:, [blend.q_names.index(n) for n in names]])
+    qd = _in_phase(samples["t"], samples["q"][:, [result.q_names.index(n) for n in names]])
     diff = qb - qd
     res_direct = trajectory_residual(result.q_names, result.u_names, samples["q"], samples["v"], samples["vdot"],
                                      samples["u"], samples["forces"])
@@ -111,14 +115,19 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     with Library(a.library) as lib:
         fams = a.family or lib.families()
+        bad = [f for f in fams if f not in lib.families()]
+        if bad:
+            ap.error(f"--family {bad[0]!r} is not in the library; valid: {lib.families()}")
         for fam in fams:
-            if fam not in lib.families():
-                ap.error(f"--family {fam!r} is not in the library; valid: {lib.families()}")
             cells = _cells(lib, fam)[: a.cells]
             if not cells:
                 print(f"{fam}: no cell with all corners solved", file=sys.stderr)
-            for c in cells:
-                row = measure(lib, fam, c)
+            for centre, corners in cells:
+                try:
+                    row = measure(lib, fam, centre, corners)
+                except Exception as e:  # one bad cell must not lose the others' figures
+                    row = {"family": fam, "point": centre, "status": "error", "reason": f"{type(e).__name__}: {e}",
+                           "blend_residual_max": float("nan"), "blend_residual_median": float("nan")}
                 rows.append(row)
                 print(json.dumps(row), file=sys.stderr)
     print("| family | cell centre | direct solve | joint RMS rad (max) | blend residual max (median) | direct residual max (median) |")

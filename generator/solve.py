@@ -61,7 +61,11 @@ def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default"
     t0 = time.perf_counter()
     if program is not None and (program.spec != spec or program.robot is not r):
         raise ValueError("program was built for another spec or robot")
+    if program is not None and program.solved:
+        raise ValueError("program has been solved already: build a new Dircon")
     d = program if program is not None else Dircon(spec, r)
+    d.solved = True
+    t_prior = d.build_s if program is not None else 0.0  # built by the caller
     g = guess if guess is not None else default_guess(d)
     x0 = set_guess(d, g)
     if spec.solver == "snopt":
@@ -72,9 +76,9 @@ def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default"
         opts.SetOption(sid, "tol", spec.tolerance)
         opts.SetOption(sid, "max_iter", spec.max_iterations)
         opts.SetOption(sid, "hessian_approximation", "limited-memory")
-    t_build = time.perf_counter() - t0
+    t_build = time.perf_counter() - t0 + t_prior
     res = solver.Solve(d.prog, x0, opts)
-    t_solve = time.perf_counter() - t0 - t_build
+    t_solve = time.perf_counter() - t0 - (t_build - t_prior)
     details = res.get_solver_details()
     info = int(getattr(details, "info", getattr(details, "status", -1)))
     evaluations = d.evaluations[0]

@@ -21,6 +21,7 @@ from dataclasses import asdict, dataclass
 from typing import Literal, Union
 
 INFINITE = 1.0e3  # half-width used for the flat "tread" (m)
+LEVEL_TOL = 1e-9  # m: a staircase whose rise is below this is level ground
 
 
 class TerrainError(ValueError):
@@ -140,7 +141,7 @@ class Stairs:
     @property
     def level(self) -> bool:
         """Rise 0: the treads join into level ground, with no edge between them."""
-        return self.rise == 0.0
+        return abs(self.rise) < LEVEL_TOL
 
     def support(self, i: int) -> tuple[float, float]:
         """The level ground a foot on tread ``i`` stands on: the tread, or all treads when level."""

@@ -21,6 +21,7 @@ one per knot and one per interval; linear rows and quadratic costs are Drake's o
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -219,7 +220,7 @@ class RowBuilder:
         shape = _plan_shape(plan)
         f, lb, ub = self._cached(("knot", shape, virtual, interior, apex, clear),
                                  lambda: self._knot(shape, virtual, interior, apex, clear))
-        return f, lb, ub, _plan_params(plan, self.lim)
+        return f, lb.copy(), ub.copy(), _plan_params(plan, self.lim)
 
     def _knot(self, shape, virtual, interior, apex, clear):
         r = self.r
@@ -249,7 +250,7 @@ class RowBuilder:
         """(f, lb, ub, p): f(z, p) for z = [q0, v0, vd0, q1, v1, vd1, u0, u1, lam_c, gamma, h, slacks]."""
         shape = _plan_shape(plan)
         f, lb, ub = self._cached(("interval", shape, interior, clear), lambda: self._interval(shape, interior, clear))
-        return f, lb, ub, _plan_params(plan, self.lim)
+        return f, lb.copy(), ub.copy(), _plan_params(plan, self.lim)
 
     def _interval(self, shape, interior, clear):
         r, lim = self.r, self.lim
@@ -284,7 +285,7 @@ class RowBuilder:
         """(f, lb, ub, p): f(z, p) for z = [q, v_pre, v_post, Lambda] (p empty):
         M (v_post - v_pre) = J^T Lambda, J v_post = 0."""
         f, lb, ub = self._cached(("impact", new_stance), lambda: self._impact(new_stance))
-        return f, lb, ub, np.zeros(0)
+        return f, lb.copy(), ub.copy(), np.zeros(0)
 
     def _impact(self, new_stance: str):
         nq = self.r.nq
@@ -318,8 +319,8 @@ def wrap(f: ca.Function, params: np.ndarray, counter: list[int] | None = None):
     ``counter[0]`` (if given) counts gradient evaluations: one per SNOPT function call
     when attached to a single binding.
     """
-    if not f.sparsity_out(1).is_dense():
-        raise ValueError(f"CasADi function {f.name()!r}: its Jacobian output must be dense (ca.densify)")
+    if not (f.sparsity_out(0).is_dense() and f.sparsity_out(1).is_dense()):
+        raise ValueError(f"CasADi function {f.name()!r}: its outputs must be dense (ca.densify)")
     n_in, n_out = f.size1_in(0), f.size1_out(0)
     z_buf = np.zeros(n_in)
     p_buf = np.array(params, dtype=float).ravel().copy()
@@ -359,9 +360,12 @@ class Dircon:
     prog: MathematicalProgram = field(init=False)
 
     def __post_init__(self) -> None:
+        t0 = time.perf_counter()
         self.plans = plan_modes(self.spec, self.robot)
         self.rows = RowBuilder(self.robot, self.spec)
         self._build()
+        self.build_s = time.perf_counter() - t0
+        self.solved = False  # set by generator.solve.solve: a program is solved once
 
     # -- variable layout
     def _build(self) -> None:
@@ -424,10 +428,12 @@ class Dircon:
         # instead, SNOPT (Scale option 1) took other paths to optima of 12-35x the cost at the
         # torque limits (BENCHMARKS.md).
         level = bool(getattr(spec.terrain, "level", False))
+        pinned = False  # the duration is fixed to stride / speed (level stairs at an equal speed)
         if level and spec.speed_mode == "equal":
             t_stride = 2 * period[0] / spec.speed
             if t_lo <= t_stride <= t_hi:
                 t_lo = t_hi = t_stride
+                pinned = True
         prog.AddLinearConstraint(n.reshape(1, -1), [t_lo], [t_hi], self.h)
         # Speed: stride = speed x T (equal) or >= (min).
         a = np.r_[1.0, -spec.speed * n].reshape(1, -1)
@@ -438,7 +444,7 @@ class Dircon:
         if period is None or level:  # first foothold pinned (level stairs: tread 0's centre), equal steps
             prog.AddBoundingBoxConstraint(0.0, 0.0, self.xf[0])
             prog.AddLinearEqualityConstraint(np.array([[1.0, -2.0, 1.0]]), [0.0], self.xf)
-            if period is None or t_lo == t_hi:  # the stride follows from the duration and the speed
+            if period is None or pinned:  # the stride follows from the duration and the speed
                 prog.AddBoundingBoxConstraint(0.05, 2.0, self.stride)
             else:
                 prog.AddBoundingBoxConstraint(2 * period[0], 2 * period[0], self.stride)

@@ -127,12 +127,18 @@ def test_touchdown_off_the_planned_tread_is_detected(robot):
 
 
 def test_level_stairs_foot_across_a_seam_is_a_good_touchdown(robot):
-    """On a level staircase a foot across the seam between two treads stands on level ground."""
-    s = standing_samples(x=0.11, z=0.01, duration=0.5, robot=robot)
+    """On a level staircase a foot across the seam between two treads stands on level ground,
+    and landing a tread away from the planned one is no failure either."""
+    s = standing_samples(x=0.11, z=0.03, duration=0.5, robot=robot)
     r = simulate(s, Stairs(rise=0.0, run=0.22), (0.0, 0.0), strides=1)
     assert r.success, r.failure_reason
+    assert all(d["ok"] for d in r.touchdowns) and r.touchdowns
     r = simulate(s, Stairs(rise=0.02, run=0.22), (0.0, 0.0), strides=1)
-    assert not r.success  # with a 2 cm riser under it, the same foot is not standing on one tread
+    assert not r.success and ("overhangs tread" in r.failure_reason or "edge" in r.failure_reason), r.failure_reason
+    on0 = standing_samples(x=0.0, z=0.02, duration=0.5, robot=robot)
+    fh = np.array([[0.22, 0.0], [0.44, 0.0], [0.66, 0.0]])
+    r = simulate(on0, Stairs(rise=0.0, run=0.22), (0.44, 0.0), strides=1, footholds=fh, stance=["right", "left", "right"])
+    assert r.success, r.failure_reason
 
 
 def test_terrain_has_enough_treads():

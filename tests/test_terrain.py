@@ -31,7 +31,7 @@ def test_level_stairs_have_no_edges():
     assert s.support(0) == s.support(3) and s.support(0)[1] - s.support(0)[0] > 100
     plans = plan_modes(GaitSpec(terrain=s), default_robot())
     assert all(not p.rows and p.x_span is None for p in plans)
-    assert plans[1].safe == pytest.approx((0.19, 0.25))  # footholds stay on treads
+    assert plans[1].safe == pytest.approx((0.19, 0.25))  # the treads' safe intervals (eq. 8), as on any stairs
     up = Stairs(rise=0.02, run=0.22)
     assert up.support(1) == pytest.approx((0.11, 0.33)) and len(up.edges(-0.2, 0.2)) == 2
 
@@ -105,3 +105,16 @@ def test_level_stairs_are_stated_as_flat_ground():
         if all(nm.startswith("h(") for nm in names) and e.num_constraints() == 1 and e.lower_bound()[0] > 0:
             duration = e.lower_bound()[0] == pytest.approx(0.44 / 0.55) == e.upper_bound()[0]
     assert pinned and equal and duration
+    assert _stride_bounds(d) == (0.05, 2.0)  # the stride follows from the duration and the speed
+    # A speed lower bound, or a duration that cannot hold two treads at this speed: the stride is fixed.
+    for spec in (GaitSpec(terrain=Stairs(rise=0.0, run=0.22), speed=0.5, speed_mode="min", duration=(0.6, 1.0)),
+                 GaitSpec(terrain=Stairs(rise=0.0, run=0.22), speed=0.5, duration=(1.0, 1.0))):
+        assert _stride_bounds(Dircon(spec, default_robot())) == pytest.approx((0.44, 0.44))
+
+
+def _stride_bounds(d) -> tuple[float, float]:
+    for b in d.prog.GetAllConstraints():
+        if [v.get_name() for v in b.variables()] == ["stride(0)"] and b.evaluator().num_constraints() == 1:
+            e = b.evaluator()
+            return (float(e.lower_bound()[0]), float(e.upper_bound()[0]))
+    raise AssertionError("no bound on the stride")
