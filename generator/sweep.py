@@ -369,7 +369,16 @@ class Planner:
         return min(cands, key=lambda s: (_dist(self.x[gid], self.x[s]), s))
 
     def next(self, allow_cold: bool) -> tuple[str, str | None] | None:
-        """The next point to dispatch and its neighbour (None: default guess), or None."""
+        """The next point to dispatch and its neighbour (None: default guess), or None.
+
+        A regime with nothing solved or in flight is seeded first: every regime needs its
+        cold seed anyway, and each seed opens an independent chain of warm starts, so the
+        workers of a pool are not left waiting on one regime's wavefront near the end.
+        """
+        busy = {self.regime[g] for g in self.running | self.solved}
+        fresh = sorted({self.regime[g] for g in self.pending} - busy)
+        if fresh:
+            return self._seed(fresh[0]), None
         best = None
         for gid in self.pending:
             nb = self.neighbour(gid)
@@ -385,20 +394,15 @@ class Planner:
                 best = (key, gid, nb)
         if best is not None:
             return best[1], best[2]
-        # a family with nothing solved and nothing running: start it at its seed
-        busy = {self.regime[g] for g in self.running | self.solved}
-        regs = sorted({self.regime[g] for g in self.pending} - busy)
-        if not regs and allow_cold and self.pending:
-            regs = sorted({self.regime[g] for g in self.pending})
-        if not regs:
-            return None
-        reg = regs[0]
-        fam = reg[0]
+        if allow_cold and self.pending:  # every seed failed where points remain: start cold again
+            return self._seed(sorted({self.regime[g] for g in self.pending})[0]), None
+        return None
+
+    def _seed(self, reg: tuple) -> str:
+        """The seed of a regime: its pending point nearest the paper's preset (known to solve cold)."""
+        anchor = self.anchor[reg[0]]
         cands = [g for g in self.pending if self.regime[g] == reg]
-        # seed: the point nearest the paper's preset (which is known to solve cold)
-        anchor = self.anchor[fam]
-        gid = min(cands, key=lambda g: (_dist(self.x[g], anchor), g))
-        return gid, None
+        return min(cands, key=lambda g: (_dist(self.x[g], anchor), g))
 
     def start(self, gid: str) -> None:
         self.pending.discard(gid)

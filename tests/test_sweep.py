@@ -268,3 +268,20 @@ def test_planner_prefers_speed_steps_and_waits_for_a_nearer_neighbour():
     assert fourth is not None and fourth[0].endswith("speed0.500") and fourth[1] == seed
     pl.start(fourth[0])
     assert pl.next(allow_cold=False) is None
+
+
+def test_planner_seeds_every_regime_first():
+    """Each regime's cold seed opens an independent chain: all seeds go out before warm steps."""
+    from generator.sweep import Planner
+
+    pl = Planner(load_preset("nightly").points())
+    seeds = []
+    while True:
+        gid, nb = pl.next(allow_cold=True)
+        if nb is not None:
+            break
+        seeds.append(gid)
+        pl.start(gid)
+        pl.finish(gid, True)
+    assert seeds == ["flat-speed0.500", "piles-gap0.110-speed0.500", "stairs-rise-0.020-speed0.500",
+                     "stairs-rise+0.000-speed0.500", "stairs-rise+0.020-speed0.500"]
