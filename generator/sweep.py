@@ -784,6 +784,7 @@ def build(
             lost = False
             for fut in done:
                 gid, nb, st = inflight.pop(fut)
+                (piddir / f"{gid}.pid").unlink(missing_ok=True)  # only a running gait's pid is needed
                 p = by_id[gid]
                 kind, val = ex.outcome(fut)
                 if kind == "ok":
