@@ -4,7 +4,8 @@
 
 For up to ``--cells`` cells per family whose corners are all solved, take the cell
 centre, blend the library there (``library.interpolate.query``), and solve the same
-point directly, warm-started from the corner nearest the centre as a build would
+point directly (the spec the library's own sweep gives that point), warm-started from
+the corner nearest the centre as a build would
 (``generator.guess.guess_from_result``), then check it independently.  Printed per
 cell: the joint-angle RMS and max difference between blend and direct solve in
 normalized phase, and the dynamics residual (/ m g) of the blend and of the direct
@@ -26,8 +27,7 @@ from generator.guess import guess_from_result
 from generator.pipeline import solve_gait
 from generator.restore import DEFAULT_RATE_HZ
 from generator.robot import default_robot
-from generator.spec import GaitSpec
-from generator.sweep import stairs_duration
+from generator.sweep import parse_sweep
 from generator.transcription import Dircon
 from library.interpolate import query
 from library.reader import Library
@@ -70,17 +70,8 @@ def _in_phase(t: np.ndarray, x: np.ndarray, n: int = PHASES) -> np.ndarray:
 
 def measure(lib: Library, family: str, centre: dict[str, float], corners: list[str]) -> dict:
     corner = _nearest_corner(lib, family, centre, corners)
-    spec = GaitSpec.from_dict({**corner.spec, "terrain": {**corner.spec["terrain"]}})
+    spec = parse_sweep(lib.provenance["sweep"]).spec_at(family, centre)  # as the build would state it
     params = {k: v for k, v in centre.items() if k != "speed"}
-    spec_d = spec.to_dict()
-    spec_d["speed"] = centre["speed"]
-    for k, v in params.items():
-        spec_d["terrain"][k] = v
-    run = spec_d["terrain"].get("run")
-    if family == "stairs" and np.allclose(spec_d["duration"], stairs_duration(run, corner.grid["speed"])):
-        # the sweep's derived bounds (no family override): they follow the speed
-        spec_d["duration"] = list(stairs_duration(run, centre["speed"]))
-    spec = GaitSpec.from_dict(spec_d)
     blend = query(lib, family, params, centre["speed"], rate_hz=DEFAULT_RATE_HZ)
     res_blend = trajectory_residual(blend.q_names, blend.u_names, blend.q, blend.v, blend.vdot, blend.u, blend.forces)
     d = Dircon(spec, default_robot())
@@ -118,6 +109,9 @@ def main(argv: list[str] | None = None) -> int:
         bad = [f for f in fams if f not in lib.families()]
         if bad:
             ap.error(f"--family {bad[0]!r} is not in the library; valid: {lib.families()}")
+        if not lib.provenance.get("sweep"):
+            ap.error(f"{a.library} holds no sweep definition (it was not written by gaitlib build): "
+                     "the direct solves need the sweep's specs")
         for fam in fams:
             cells = _cells(lib, fam)[: a.cells]
             if not cells:

@@ -106,6 +106,13 @@ class Sweep:
     families: tuple[FamilySweep, ...]
     text: str = field(repr=False)  # the TOML it was read from (stored in the library)
 
+    def spec_at(self, family: str, grid: dict[str, float]) -> GaitSpec:
+        """The spec this sweep gives ``family`` at ``grid`` (on or off the grid's points)."""
+        fams = {f.family: f for f in self.families}
+        if family not in fams:
+            raise SweepError(f"family {family!r} is not in sweep {self.name!r}; valid: {sorted(fams)}")
+        return _spec_for(fams[family], grid)
+
     @property
     def hash(self) -> str:
         """Hash of what is solved (the expanded specs), not of the TOML's formatting."""
@@ -139,16 +146,10 @@ def _duration(fam: FamilySweep, grid: dict[str, float]) -> tuple[float, float]:
         return fam.duration
     if fam.family == "flat":
         return GaitSpec().duration
-    if fam.family == "stairs":
-        return stairs_duration(fam.fixed, grid["speed"])
+    if fam.family == "stairs":  # one step per tread: T = 2 run / speed; the paper's (0.6, 1.0) widened to hold it
+        T = 2 * fam.fixed / grid["speed"]
+        return (max(0.2, min(0.6, 0.9 * T)), min(5.0, max(1.0, 1.1 * T)))
     return (0.6, 1.2)  # piles, as the paper preset (speed is a lower bound)
-
-
-def stairs_duration(run: float, speed: float) -> tuple[float, float]:
-    """Duration bounds of a stairs gait: one step per tread makes T = 2 run / speed; the
-    paper's (0.6, 1.0) s, widened to hold it."""
-    T = 2 * run / speed
-    return (max(0.2, min(0.6, 0.9 * T)), min(5.0, max(1.0, 1.1 * T)))
 
 
 def _spec_for(fam: FamilySweep, grid: dict[str, float]) -> GaitSpec:
@@ -368,7 +369,7 @@ class Planner:
             return None
         return min(cands, key=lambda s: (_dist(self.x[gid], self.x[s]), s))
 
-    def next(self, allow_cold: bool) -> tuple[str, str | None] | None:
+    def next(self) -> tuple[str, str | None] | None:
         """The next point to dispatch and its neighbour (None: default guess), or None.
 
         A regime with nothing solved or in flight is seeded first: every regime needs its
@@ -392,11 +393,9 @@ class Planner:
             key = (round(d, 9), _dist(self.x[gid], self.anchor[self.regime[gid][0]]), gid)
             if best is None or key < best[0]:
                 best = (key, gid, nb)
-        if best is not None:
-            return best[1], best[2]
-        if allow_cold and self.pending:  # every seed failed where points remain: start cold again
-            return self._seed(sorted({self.regime[g] for g in self.pending})[0]), None
-        return None
+        # None: every pending point waits for a nearer neighbour in flight (a regime with a
+        # solved point always offers one otherwise, and one with none is seeded above)
+        return None if best is None else (best[1], best[2])
 
     def _seed(self, reg: tuple) -> str:
         """The seed of a regime: its pending point nearest the paper's preset (known to solve cold)."""
@@ -425,7 +424,7 @@ def continuation_order(points: list[GridPoint]) -> list[tuple[GridPoint, GridPoi
     pl = Planner(points)
     out = []
     while pl.pending:
-        gid, nb = pl.next(allow_cold=True)
+        gid, nb = pl.next()
         pl.start(gid)
         pl.finish(gid, True)
         out.append((pl.points[gid], pl.points[nb] if nb else None))
@@ -765,7 +764,7 @@ def build(
     try:
         while planner.pending or inflight:
             while len(inflight) < (ex.workers if ex else 0):
-                nxt = planner.next(allow_cold=not inflight)
+                nxt = planner.next()
                 if nxt is None:
                     break
                 gid, nb = nxt

@@ -46,7 +46,9 @@ def real_library(small_flat, tmp_path_factory):
     bad, bad_samples = solve_gait(EXPERIMENTS["stairs"].with_(knots=(5, 9, 5), max_iterations=3))
     assert bad.status != "solved"
     out = tmp_path_factory.mktemp("real") / "test.h5"
-    with LibraryWriter(out, gait_provenance()) as w:
+    sweep = ("knots = [5, 9, 5]\n[families.flat]\nspeed = [0.5, 0.55]\n"
+             "[families.stairs]\nrise = [0.03]\nrun = 0.22\nspeed = [0.5]\n")  # what the file holds
+    with LibraryWriter(out, gait_provenance(sweep)) as w:
         w.add_family("flat", {"speed": [0.5, 0.55]})
         w.add_family("stairs", {"rise": [0.03], "speed": [0.5]})
         w.add_gait("flat-speed0.500", result, samples, "flat", {"speed": 0.5})

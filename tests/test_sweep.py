@@ -250,24 +250,24 @@ def test_planner_prefers_speed_steps_and_waits_for_a_nearer_neighbour():
 
     sw = parse_sweep("[families.piles]\ngap = [0.08, 0.11, 0.14]\nspeed = [0.45, 0.5, 0.55]\n")
     pl = Planner(sw.points())
-    seed, nb = pl.next(allow_cold=True)
+    seed, nb = pl.next()
     assert seed == "piles-gap0.110-speed0.500" and nb is None  # the paper's case
     pl.start(seed)
     pl.finish(seed, True)
-    first = pl.next(allow_cold=False)
+    first = pl.next()
     assert first == ("piles-gap0.110-speed0.450", seed)  # a speed step before any gap step
     pl.start(first[0])
-    second = pl.next(allow_cold=False)
+    second = pl.next()
     assert second == ("piles-gap0.110-speed0.550", seed)
     pl.start(second[0])
-    third = pl.next(allow_cold=False)  # gap steps at the paper's speed
+    third = pl.next()  # gap steps at the paper's speed
     assert third[0] in ("piles-gap0.080-speed0.500", "piles-gap0.140-speed0.500") and third[1] == seed
     pl.start(third[0])
     # everything left but the other gap step waits for a nearer neighbour still being solved
-    fourth = pl.next(allow_cold=False)
+    fourth = pl.next()
     assert fourth is not None and fourth[0].endswith("speed0.500") and fourth[1] == seed
     pl.start(fourth[0])
-    assert pl.next(allow_cold=False) is None
+    assert pl.next() is None
 
 
 def test_planner_seeds_every_regime_first():
@@ -277,7 +277,7 @@ def test_planner_seeds_every_regime_first():
     pl = Planner(load_preset("nightly").points())
     seeds = []
     while True:
-        gid, nb = pl.next(allow_cold=True)
+        gid, nb = pl.next()
         if nb is not None:
             break
         seeds.append(gid)
