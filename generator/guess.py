@@ -146,12 +146,35 @@ def set_guess(d: Dircon, g: dict[str, np.ndarray]) -> np.ndarray:
     return x0
 
 
-def guess_from_result(d: Dircon, result) -> dict[str, np.ndarray]:
+def _kinematic_change(d: Dircon, result, g0: dict[str, np.ndarray]) -> dict[str, np.ndarray] | None:
+    """The change of the default (kinematic) guess from the neighbour's spec to ``d``'s, on
+    ``d``'s knots: a first-order prediction of how the solution moves with the terrain and
+    speed (footholds, stride, tread heights).  None when the neighbour's program cannot be
+    laid out like ``d``'s."""
+    from generator.spec import GaitSpec
+
+    spec0 = result.spec if isinstance(result.spec, GaitSpec) else GaitSpec.from_dict(result.spec)
+    try:
+        d0 = Dircon(spec0.with_(knots=d.spec.knots), d.robot)
+    except ValueError:
+        return None
+    if d0.K != d.K or [p.stance for p in d0.plans] != [p.stance for p in d.plans]:
+        return None
+    g_old = default_guess(d0)
+    return {k: g0[k] - g_old[k] for k in ("q", "xf")}
+
+
+def guess_from_result(d: Dircon, result, predict: bool = True) -> dict[str, np.ndarray]:
     """A warm start for ``d`` from a solved neighbour (a GaitResult or a stored Gait).
 
     Knot arrays are copied when the mode knot counts match and resampled per mode in
-    normalized time otherwise; footholds and the base are shifted onto ``d``'s treads
-    (same mode sequence), durations rescaled to ``d``'s bounds, slacks clipped.
+    normalized time otherwise; each mode keeps the neighbour's share of the gait's
+    duration, rescaled to ``d``'s (velocities and accelerations with it); slacks clipped.
+    With ``predict`` (the default), the configurations and footholds move by the change
+    of the kinematic default guess between the two specs (``_kinematic_change``), and the
+    velocities by its time derivative: a speed step on flat ground or a gap step on piles
+    then starts near its solution (seen: 161-216 SNOPT evaluations down to 17-22).
+    Otherwise the base and footholds are shifted onto ``d``'s treads.
     """
     r = d.robot
     mode = np.asarray(result.mode)
@@ -177,16 +200,23 @@ def guess_from_result(d: Dircon, result) -> dict[str, np.ndarray]:
     vd = per_mode(result.vdot)
     u = per_mode(result.u)
     forces = per_mode(result.forces)  # (K, 4, 2) N
-    # Shift onto this program's footholds: same tread indices, new terrain geometry.
     g0 = default_guess(d)
+    periodic = d.spec.terrain.period() is not None
     src_xf = np.asarray(result.footholds)[:, 0]
-    dx = g0["xf"][0] - src_xf[0] if d.spec.terrain.period() is not None else 0.0
-    q[:, 0] += dx
-    dz = np.array([p.tread_z for p in d.plans]) - np.asarray(result.footholds)[:, 1]
-    for m in range(len(d.plans)):
-        sl = slice(d.first[m], d.first[m] + d.plans[m].knots)
-        q[sl, 1] += dz[m]
-    xf = np.array([np.clip(x + dx, *p.safe) if d.spec.terrain.period() is not None else x for x, p in zip(src_xf, d.plans)])
+    change = _kinematic_change(d, result, g0) if predict else None
+    if change is not None:
+        q = q + change["q"]
+        xf = src_xf + change["xf"]
+    else:  # shift onto this program's footholds: same tread indices, new terrain geometry
+        dx = g0["xf"][0] - src_xf[0] if periodic else 0.0
+        q[:, 0] += dx
+        dz = np.array([p.tread_z for p in d.plans]) - np.asarray(result.footholds)[:, 1]
+        for m in range(len(d.plans)):
+            sl = slice(d.first[m], d.first[m] + d.plans[m].knots)
+            q[sl, 1] += dz[m]
+        xf = src_xf + dx
+    if periodic:
+        xf = np.array([np.clip(x, *p.safe) for x, p in zip(xf, d.plans)])
     lam = np.zeros((d.K, N_ROWS))
     for k in range(d.K):
         side = d.plans[d.mode_of[k]].stance
@@ -202,15 +232,26 @@ def guess_from_result(d: Dircon, result) -> dict[str, np.ndarray]:
     n = np.array([p.knots - 1 for p in d.plans], dtype=float)
     T_src = float(tt[-1] - tt[0])
     lo, hi = d.spec.duration
-    stride = float(g0["stride"][0]) if d.spec.terrain.period() is not None else float(result.stride[0])
+    stride = float(g0["stride"][0]) if periodic else float(result.stride[0])
     T = float(np.clip(stride / d.spec.speed if d.spec.speed_mode == "equal" else T_src, lo, hi))
-    if d.spec.terrain.period() is None:
+    if not periodic:
         stride = d.spec.speed * T if d.spec.speed_mode == "equal" else stride
-        xf = np.array([0.0, stride / 2, stride])
+        if change is None:
+            xf = np.array([0.0, stride / 2, stride])
+        xf[0] = 0.0  # the program pins the first foothold at the origin on flat ground
     scale_t = T / T_src
+    # Each mode keeps its share of the neighbour's duration (T0 + T2 = T1 holds for both).
+    T_modes = np.array([tt[mode == m][-1] - tt[mode == m][0] for m in range(len(d.plans))]) * scale_t
+    h = T_modes / n
     v = v / scale_t
     vd = vd / scale_t**2
-    h = np.array([T / 4, T / 2, T / 4]) / n
+    if change is not None:  # the velocities of the predicted change, per mode on the new knot times
+        t_new = np.concatenate([np.linspace(0.0, T_modes[m], p.knots) for m, p in enumerate(d.plans)])
+        for m, p in enumerate(d.plans):
+            sl = slice(d.first[m], d.first[m] + p.knots)
+            # (not the accelerations: a second finite difference of the change was seen to
+            # cost SNOPT 2-5x the evaluations)
+            v[sl] += np.gradient(change["q"][sl], t_new[sl], axis=0)
     slack = []
     for p, s_default in zip(d.plans, g0["slack"]):
         vals = []

@@ -7,6 +7,7 @@ both, and a gait counts as solved only when the check passes.
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -16,7 +17,7 @@ from generator.guess import default_guess, set_guess
 from generator.result import GaitResult
 from generator.robot import default_robot
 from generator.spec import GaitSpec
-from generator.transcription import IMPULSE_SCALE, Dircon
+from generator.transcription import IMPULSE_SCALE, Dircon, SolveTimeLimit
 
 robot = default_robot
 
@@ -52,11 +53,16 @@ def snopt_options(spec: GaitSpec) -> SolverOptions:
 
 
 def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default",
-          program: Dircon | None = None) -> GaitResult:
+          program: Dircon | None = None, time_limit_s: float | None = None) -> GaitResult:
     """Solve the hybrid DIRCON program of ``spec`` from ``guess`` (default guess if None).
 
     ``program``: the unsolved ``Dircon(spec, robot())`` the guess was made for, if the
-    caller has built it already (it is solved once, here)."""
+    caller has built it already (it is solved once, here).
+    ``time_limit_s``: wall-clock budget from this call (or from the program's build, if
+    the caller built it); past it the solver is stopped and ``SolveTimeLimit`` raised.
+    The check is one evaluation late at most: one SNOPT QP, seconds on this problem."""
+    if time_limit_s is not None and not (math.isfinite(time_limit_s) and time_limit_s > 0):
+        raise ValueError(f"time_limit_s must be a positive number of seconds, got {time_limit_s!r}")
     r = robot()
     t0 = time.perf_counter()
     if program is not None and (program.spec != spec or program.robot is not r):
@@ -77,11 +83,19 @@ def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default"
         opts.SetOption(sid, "max_iter", spec.max_iterations)
         opts.SetOption(sid, "hessian_approximation", "limited-memory")
     t_build = time.perf_counter() - t0 + t_prior
-    res = solver.Solve(d.prog, x0, opts)
+    if time_limit_s is not None:
+        d.evaluations.deadline = t0 - t_prior + time_limit_s
+    try:
+        res = solver.Solve(d.prog, x0, opts)
+    except RuntimeError as e:
+        if not d.evaluations.expired:
+            raise
+        raise SolveTimeLimit(f"no solution within the time limit of {time_limit_s:g} s "
+                             f"({d.evaluations.count} evaluations)") from e
     t_solve = time.perf_counter() - t0 - (t_build - t_prior)
     details = res.get_solver_details()
     info = int(getattr(details, "info", getattr(details, "status", -1)))
-    evaluations = d.evaluations[0]
+    evaluations = d.evaluations.count
     ok = res.is_success()
     X = res.GetSolution
     t = np.zeros(d.K)

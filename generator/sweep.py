@@ -19,7 +19,7 @@ TOML layout (every key but the families optional)::
 
     name = "quick"
     knots = [6, 11, 6]          # per mode; default: GaitSpec's
-    time_limit_s = 120          # wall-clock limit per gait
+    time_limit_s = 120          # solver time per attempt (warm, then cold if that fails)
     [families.flat]
     speed = [0.4, 0.5, 0.6]     # or {start = 0.3, stop = 0.8, step = 0.05} / {start, stop, num}
     [families.stairs]
@@ -433,21 +433,25 @@ def continuation_order(points: list[GridPoint]) -> list[tuple[GridPoint, GridPoi
 
 # ------------------------------------------------------------------ the worker
 def solve_task(spec_dict: dict, gait_id: str, neighbour: Any, neighbour_id: str | None,
-               rate_hz: float = 100.0, pid_dir: str | None = None) -> dict:
+               rate_hz: float = 100.0, pid_dir: str | None = None, time_limit_s: float | None = None) -> dict:
     """Solve one grid point (runs in a worker): warm from ``neighbour`` if given, and cold
-    once more if the warm solve fails.  Returns a picklable dict (result, samples, figures)."""
+    once more if the warm solve fails.  Each attempt gets ``time_limit_s`` of solver time
+    (stopped inside the worker); a point whose every attempt ran out is returned as a
+    ``timeout`` record.  Returns a picklable dict (result, samples, figures)."""
     if pid_dir:
         try:
             Path(pid_dir, f"{gait_id}.pid").write_text(str(os.getpid()))
         except OSError:
             pass
     from generator.pipeline import solve_gait
+    from generator.transcription import SolveTimeLimit
 
     spec = GaitSpec.from_dict(spec_dict)
     t0 = time.perf_counter()
     attempts = []
     result = samples = None
     if neighbour is not None:
+        ta = time.perf_counter()
         try:
             from generator.guess import guess_from_result
             from generator.robot import default_robot
@@ -455,16 +459,33 @@ def solve_task(spec_dict: dict, gait_id: str, neighbour: Any, neighbour_id: str 
 
             program = Dircon(spec, default_robot())
             guess = guess_from_result(program, neighbour)
-            result, samples = solve_gait(spec, guess=guess, warm_start=neighbour_id, rate_hz=rate_hz, program=program)
+            result, samples = solve_gait(spec, guess=guess, warm_start=neighbour_id, rate_hz=rate_hz, program=program,
+                                         time_limit_s=time_limit_s)
             attempts.append({"warm_start": neighbour_id, "status": result.status,
                              "time_s": result.solver.get("time_s"), "reason": result.reason})
+        except SolveTimeLimit as e:
+            attempts.append({"warm_start": neighbour_id, "status": "timeout", "time_s": time.perf_counter() - ta,
+                             "reason": str(e)})
+            result = None
         except Exception as e:  # a bad warm start must not lose the point: go cold
             attempts.append({"warm_start": neighbour_id, "status": "failed", "reason": f"{type(e).__name__}: {e}"})
             result = None
     if result is None or result.status != "solved":
-        result, samples = solve_gait(spec, rate_hz=rate_hz)
-        attempts.append({"warm_start": "default", "status": result.status,
-                         "time_s": result.solver.get("time_s"), "reason": result.reason})
+        ta = time.perf_counter()
+        try:
+            result, samples = solve_gait(spec, rate_hz=rate_hz, time_limit_s=time_limit_s)
+            attempts.append({"warm_start": "default", "status": result.status,
+                             "time_s": result.solver.get("time_s"), "reason": result.reason})
+        except SolveTimeLimit as e:
+            attempts.append({"warm_start": "default", "status": "timeout", "time_s": time.perf_counter() - ta,
+                             "reason": str(e)})
+            if result is None:  # every attempt ran out of time: a timeout record, with each attempt's story
+                wall = time.perf_counter() - t0
+                reason = "; ".join(f"{a['warm_start']}: {a['status']} ({a['reason']})" for a in attempts)
+                return {"gait_id": gait_id, "samples": None, "result": {
+                    "spec": spec, "status": "timeout", "reason": reason, "warm_start": attempts[0]["warm_start"],
+                    "solver": {"time_s": wall, "wall_s": wall, "attempts": attempts}}}
+            # else: keep the warm attempt's unsolved result (its reason says why), with both attempts
     result.solver["attempts"] = attempts
     if result.status == "solved" and samples is not None:
         # The closed-loop figures (issue 3) go into the library with the gait.
@@ -588,9 +609,15 @@ def parts_dir(out: str | os.PathLike) -> Path:
     return out.parent / f"{out.name}.parts"
 
 
+# Per attempt, on top of time_limit_s: the check and the simulation after a solve, one late
+# QP, worker start-up.  The environment variable lets a test exercise the kill path.
+WALL_MARGIN_S = float(os.environ.get("GAITLIB_WALL_MARGIN_S", "60"))
+
+
 def _wall_limit(p: GridPoint, neighbour: str | None) -> float:
-    """Wall-clock limit of one task: ``time_limit_s`` per attempt (warm, then cold) plus worker start-up."""
-    return (2 if neighbour else 1) * p.time_limit_s + 15.0
+    """The driver's safety net for one task: ``time_limit_s`` per attempt (warm, then cold)
+    is enforced inside the worker; a task still running past this is killed."""
+    return (2 if neighbour else 1) * (p.time_limit_s + WALL_MARGIN_S)
 
 
 def _failure_record(p: GridPoint, status: str, reason: str, warm: str, wall: float) -> dict:
@@ -771,13 +798,13 @@ def build(
                 p = by_id[gid]
                 (piddir / f"{gid}.pid").unlink(missing_ok=True)
                 fut = ex.submit(solve_task, p.spec.to_dict(), gid, records.get(nb) if nb else None, nb, rate_hz,
-                                str(piddir))
+                                str(piddir), p.time_limit_s)
                 planner.start(gid)
                 inflight[fut] = (gid, nb, time.monotonic())
             if not inflight:
                 break
             now = time.monotonic()
-            # warm + cold attempt each get the limit; the worker needs a few seconds to start
+            # warm + cold attempt each get the limit (in the worker); this is the safety net
             deadline = min(st + _wall_limit(by_id[g], nb) for g, nb, st in inflight.values())
             done = ex.wait_any(inflight, timeout=max(0.1, min(deadline - now, 5.0)))
             lost = False
@@ -789,7 +816,7 @@ def build(
                 if kind == "ok":
                     rec, samples = val["result"], val["samples"]
                     persist(p, rec, samples)
-                    solved = rec.status == "solved"
+                    solved = _attr(rec, "status") == "solved"
                     solved_now += solved
                 elif kind == "lost":
                     planner.requeue(gid)

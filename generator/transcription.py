@@ -309,15 +309,38 @@ def _q_lower(robot: Robot, lim) -> np.ndarray:
     return lo
 
 
-def wrap(f: ca.Function, params: np.ndarray, counter: list[int] | None = None):
+class SolveTimeLimit(RuntimeError):
+    """A solve ran past its time limit (raised from SNOPT's callback, which ends the solve)."""
+
+
+class Evaluations:
+    """Counts SNOPT's function-and-gradient evaluations and ends a solve past ``deadline``.
+
+    Drake's SNOPT interface stops SNOPT and re-raises when a callback raises, so the
+    limit holds inside the worker: no process has to be killed for a slow attempt.
+    """
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.deadline: float | None = None  # time.perf_counter() value
+        self.expired = False
+
+    def tick(self) -> None:
+        self.count += 1
+        if self.deadline is not None and time.perf_counter() > self.deadline:
+            self.expired = True
+            raise SolveTimeLimit(f"time limit reached after {self.count} evaluations")
+
+
+def wrap(f: ca.Function, params: np.ndarray, counter: Evaluations | None = None):
     """A Drake constraint evaluator from a CasADi function ``f(z, params)`` returning
     (value, d value / d z), with this binding's parameters fixed.
 
     The function runs through CasADi's buffer interface (inputs and outputs are numpy
     arrays it reads and writes in place), which costs about a microsecond per call
     against ~40 us for a call through DM objects and their conversion.
-    ``counter[0]`` (if given) counts gradient evaluations: one per SNOPT function call
-    when attached to a single binding.
+    ``counter`` (if given) counts gradient evaluations, one per SNOPT function call when
+    attached to a single binding, and enforces its deadline.
     """
     if not (f.sparsity_out(0).is_dense() and f.sparsity_out(1).is_dense()):
         raise ValueError(f"CasADi function {f.name()!r}: its outputs must be dense (ca.densify)")
@@ -338,7 +361,7 @@ def wrap(f: ca.Function, params: np.ndarray, counter: list[int] | None = None):
     def evaluate(z):
         if z.dtype == object:
             if counter is not None:
-                counter[0] += 1
+                counter.tick()
             z_buf[:] = ExtractValue(z).ravel()
             call()
             return InitializeAutoDiff(g_buf.copy(), jt_buf.T @ ExtractGradient(z))
@@ -477,7 +500,7 @@ class Dircon:
 
         # -- nonlinear rows
         self.bindings = []
-        self.evaluations = [0]
+        self.evaluations = Evaluations()
         swing_knots = self._swing_interior()
         for k in range(K):
             p = self.plans[self.mode_of[k]]

@@ -31,8 +31,8 @@ speed = [0.5, 0.55]
 """
 
 
-def _cli(*args, timeout=300):
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
+def _cli(*args, timeout=300, env=None):
+    env = dict(os.environ, PYTHONPATH=str(ROOT), **(env or {}))
     return subprocess.run([sys.executable, "-m", "generator.cli", *args], capture_output=True, text=True,
                           timeout=timeout, cwd=ROOT, env=env)
 
@@ -217,9 +217,10 @@ def test_dask_local_cluster(tmp_path):
         assert len(lib.list()) == 2
 
 
-def test_time_limit_kills_the_worker_and_reuse(tmp_path):
-    """A gait over its wall-clock limit: the worker is killed, the gait stored as a timeout with
-    why, and the build finishes; ``--reuse`` then keeps the valid library of the same sweep."""
+def test_time_limit_stops_the_attempt_in_the_worker_and_reuse(tmp_path):
+    """A gait over its time limit: the solve is stopped inside the worker (no kill), the gait
+    stored as a timeout with why, and the build finishes; ``--reuse`` then keeps the valid
+    library of the same sweep."""
     from generator.sweep import reusable
     from library.reader import Library
 
@@ -233,16 +234,48 @@ def test_time_limit_kills_the_worker_and_reuse(tmp_path):
     assert r.returncode == 0, r.stderr
     rep = json.loads(r.stdout)
     assert rep["total"] == 1 and rep["failed"] == 1 and rep["families"]["stairs"]["by_status"]["timeout"] == 1
-    assert wall < 60  # killed at its limit (1 s + worker start-up), not left to solve (about 45 s)
+    assert wall < 60  # stopped at its limit (1 s, plus one QP), not left to solve (about 45 s)
     with Library(out) as lib:
         (g,) = lib.list()
-        assert g.status == "timeout" and "wall-clock limit" in g.reason and "time_limit_s = 1" in g.reason
+        assert g.status == "timeout" and "time limit of 1 s" in g.reason, g.reason
+        assert [a["status"] for a in lib.get(g.gait_id, arrays=False).solver["attempts"]] == ["timeout"]
     assert not list(parts_dir(out).glob("*")) if parts_dir(out).exists() else True
     sha = _sha(out)
     r = _cli("build", str(sweep), "--out", str(out), "--reuse", "--no-progress", timeout=60)
     assert r.returncode == 0 and "reusing" in r.stderr and _sha(out) == sha
     assert "another sweep" in reusable(parse_sweep(text.replace("0.5]", "0.6]")), out)
     assert "does not exist" in reusable(parse_sweep(text), tmp_path / "none.h5")
+
+
+def test_solve_stops_at_its_time_limit_and_checks_it():
+    from generator.solve import solve
+    from generator.spec import EXPERIMENTS
+    from generator.transcription import SolveTimeLimit
+
+    spec = EXPERIMENTS["stairs"].with_(knots=(5, 9, 5))
+    t0 = time.perf_counter()
+    with pytest.raises(SolveTimeLimit, match="time limit of 0.5 s"):
+        solve(spec, time_limit_s=0.5)
+    assert time.perf_counter() - t0 < 20  # one evaluation late at most (about 45 s to solve)
+    for bad in (0, -1, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="time_limit_s must be a positive number of seconds"):
+            solve(spec, time_limit_s=bad)
+
+
+def test_a_task_past_the_wall_limit_is_killed(tmp_path):
+    """The driver's safety net: with no margin over the 1 s limit, the task (still starting up)
+    is killed, stored as a timeout with why, and the build finishes."""
+    from library.reader import Library
+
+    sweep = tmp_path / "s.toml"
+    sweep.write_text("knots = [5, 9, 5]\n[families.flat]\nspeed = [0.5]\ntime_limit_s = 1\n")
+    out = tmp_path / "lib.h5"
+    r = _cli("build", str(sweep), "--out", str(out), "--no-progress", "--json", timeout=120,
+             env={"GAITLIB_WALL_MARGIN_S": "0"})
+    assert r.returncode == 0, r.stderr
+    with Library(out) as lib:
+        (g,) = lib.list()
+        assert g.status == "timeout" and "wall-clock limit" in g.reason and "time_limit_s = 1" in g.reason
 
 
 def test_planner_prefers_speed_steps_and_waits_for_a_nearer_neighbour():
