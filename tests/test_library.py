@@ -478,3 +478,21 @@ def test_interpolation_quality_benchmark(real_library, tmp_path, capsys):
     assert "| flat | speed 0.525 |" in capsys.readouterr().out
     with pytest.raises(SystemExit):
         main([str(real_library), "--family", "ramp"])
+
+
+def test_warm_start_benchmark(real_library, tmp_path, capsys):
+    """generator.warm_bench: re-solve a stored gait from its stored neighbour, with each guess."""
+    from generator.warm_bench import auto_steps, main
+
+    with Library(real_library) as lib:
+        assert auto_steps(lib, "flat", 3) == [("flat-speed0.550", "flat-speed0.500")]
+        assert auto_steps(lib, "stairs", 3) == []  # its one gait failed
+    for guess in ("predict", "copy"):
+        out = tmp_path / f"{guess}.json"
+        assert main([str(real_library), "flat-speed0.550=flat-speed0.500", "--guess", guess, "--json", str(out)]) == 0
+        (row,) = json.loads(out.read_text())
+        assert row["status"] == "solved" and row["guess"] == guess and row["evaluations"] > 0
+    assert "| flat-speed0.500 -> flat-speed0.550 | solved |" in capsys.readouterr().out
+    for bad in ("flat-speed0.550", "flat-speed0.550=flat-speed0.900", "flat-speed0.500=stairs-rise+0.030-speed0.500"):
+        with pytest.raises(SystemExit):
+            main([str(real_library), bad])

@@ -278,6 +278,32 @@ def test_a_task_past_the_wall_limit_is_killed(tmp_path):
         assert g.status == "timeout" and "wall-clock limit" in g.reason and "time_limit_s = 1" in g.reason
 
 
+def test_warm_start_keeps_mode_shares_and_predicts_the_step(small_flat):
+    """A speed step on flat ground (duration fixed at 1 s): the guess keeps each mode's share
+    of the neighbour's duration, and its base, feet and stride move with the new speed."""
+    import numpy as np
+
+    from generator.guess import guess_from_result
+    from generator.robot import default_robot
+    from generator.transcription import Dircon
+
+    result, _ = small_flat
+    d = Dircon(result.spec.with_(speed=0.55), default_robot())
+    n = np.array([p.knots - 1 for p in d.plans])
+    t, mode = np.asarray(result.t), np.asarray(result.mode)
+    src = np.array([t[mode == m][-1] - t[mode == m][0] for m in range(3)])
+    for predict in (True, False):
+        g = guess_from_result(d, result, predict=predict)
+        np.testing.assert_allclose(g["h"] * n, src / src.sum() * 1.0, atol=1e-12)
+        np.testing.assert_allclose(g["xf"], [0.0, 0.275, 0.55], atol=1e-9)
+        assert g["stride"][0] == pytest.approx(0.55)
+    g = guess_from_result(d, result)
+    dx_src = result.q[-1, 0] - result.q[0, 0]
+    assert g["q"][-1, 0] - g["q"][0, 0] == pytest.approx(dx_src + 0.05, abs=1e-9)  # the base covers the new stride
+    plain = guess_from_result(d, result, predict=False)
+    assert plain["q"][-1, 0] - plain["q"][0, 0] == pytest.approx(dx_src, abs=1e-9)
+
+
 def test_planner_prefers_speed_steps_and_waits_for_a_nearer_neighbour():
     from generator.sweep import Planner
 
