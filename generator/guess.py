@@ -153,10 +153,10 @@ def _kinematic_change(d: Dircon, result, g0: dict[str, np.ndarray]) -> dict[str,
     laid out like ``d``'s."""
     from generator.spec import GaitSpec
 
-    spec0 = result.spec if isinstance(result.spec, GaitSpec) else GaitSpec.from_dict(result.spec)
     try:
+        spec0 = result.spec if isinstance(result.spec, GaitSpec) else GaitSpec.from_dict(result.spec)
         d0 = Dircon(spec0.with_(knots=d.spec.knots), d.robot)
-    except ValueError:
+    except (ValueError, TypeError, KeyError):  # a stored spec this version cannot state: no prediction
         return None
     if d0.K != d.K or [p.stance for p in d0.plans] != [p.stance for p in d.plans]:
         return None
@@ -173,7 +173,7 @@ def guess_from_result(d: Dircon, result, predict: bool = True) -> dict[str, np.n
     With ``predict`` (the default), the configurations and footholds move by the change
     of the kinematic default guess between the two specs (``_kinematic_change``), and the
     velocities by its time derivative: a speed step on flat ground or a gap step on piles
-    then starts near its solution (seen: 161-216 SNOPT evaluations down to 17-22).
+    then starts near its solution (BENCHMARKS.md: 46-202 SNOPT evaluations down to 17-27).
     Otherwise the base and footholds are shifted onto ``d``'s treads.
     """
     r = d.robot
@@ -234,11 +234,9 @@ def guess_from_result(d: Dircon, result, predict: bool = True) -> dict[str, np.n
     lo, hi = d.spec.duration
     stride = float(g0["stride"][0]) if periodic else float(result.stride[0])
     T = float(np.clip(stride / d.spec.speed if d.spec.speed_mode == "equal" else T_src, lo, hi))
-    if not periodic:
+    if not periodic:  # the program's flat-ground footholds: first at the origin, equal steps
         stride = d.spec.speed * T if d.spec.speed_mode == "equal" else stride
-        if change is None:
-            xf = np.array([0.0, stride / 2, stride])
-        xf[0] = 0.0  # the program pins the first foothold at the origin on flat ground
+        xf = np.array([0.0, stride / 2, stride])
     scale_t = T / T_src
     # Each mode keeps its share of the neighbour's duration (T0 + T2 = T1 holds for both).
     T_modes = np.array([tt[mode == m][-1] - tt[mode == m][0] for m in range(len(d.plans))]) * scale_t

@@ -92,6 +92,11 @@ def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default"
             raise
         raise SolveTimeLimit(f"no solution within the time limit of {time_limit_s:g} s "
                              f"({d.evaluations.count} evaluations)") from e
+    finally:
+        d.evaluations.deadline = None
+    if d.evaluations.expired:  # a solver that swallowed the callback's exception (IPOPT may)
+        raise SolveTimeLimit(f"no solution within the time limit of {time_limit_s:g} s "
+                             f"({d.evaluations.count} evaluations)")
     t_solve = time.perf_counter() - t0 - (t_build - t_prior)
     details = res.get_solver_details()
     info = int(getattr(details, "info", getattr(details, "status", -1)))

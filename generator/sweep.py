@@ -468,7 +468,8 @@ def solve_task(spec_dict: dict, gait_id: str, neighbour: Any, neighbour_id: str 
                              "reason": str(e)})
             result = None
         except Exception as e:  # a bad warm start must not lose the point: go cold
-            attempts.append({"warm_start": neighbour_id, "status": "failed", "reason": f"{type(e).__name__}: {e}"})
+            attempts.append({"warm_start": neighbour_id, "status": "failed", "time_s": time.perf_counter() - ta,
+                             "reason": f"{type(e).__name__}: {e}"})
             result = None
     if result is None or result.status != "solved":
         ta = time.perf_counter()
@@ -476,14 +477,16 @@ def solve_task(spec_dict: dict, gait_id: str, neighbour: Any, neighbour_id: str 
             result, samples = solve_gait(spec, rate_hz=rate_hz, time_limit_s=time_limit_s)
             attempts.append({"warm_start": "default", "status": result.status,
                              "time_s": result.solver.get("time_s"), "reason": result.reason})
-        except SolveTimeLimit as e:
-            attempts.append({"warm_start": "default", "status": "timeout", "time_s": time.perf_counter() - ta,
-                             "reason": str(e)})
-            if result is None:  # every attempt ran out of time: a timeout record, with each attempt's story
+        except Exception as e:
+            timeout = isinstance(e, SolveTimeLimit)
+            attempts.append({"warm_start": "default", "status": "timeout" if timeout else "failed",
+                             "time_s": time.perf_counter() - ta, "reason": str(e) if timeout else f"{type(e).__name__}: {e}"})
+            if result is None:  # no attempt left a result: a record of each attempt's story
                 wall = time.perf_counter() - t0
+                status = "timeout" if all(a["status"] == "timeout" for a in attempts) else "failed"
                 reason = "; ".join(f"{a['warm_start']}: {a['status']} ({a['reason']})" for a in attempts)
                 return {"gait_id": gait_id, "samples": None, "result": {
-                    "spec": spec, "status": "timeout", "reason": reason, "warm_start": attempts[0]["warm_start"],
+                    "spec": spec, "status": status, "reason": reason, "warm_start": attempts[0]["warm_start"],
                     "solver": {"time_s": wall, "wall_s": wall, "attempts": attempts}}}
             # else: keep the warm attempt's unsolved result (its reason says why), with both attempts
     result.solver["attempts"] = attempts
@@ -611,13 +614,21 @@ def parts_dir(out: str | os.PathLike) -> Path:
 
 # Per attempt, on top of time_limit_s: the check and the simulation after a solve, one late
 # QP, worker start-up.  The environment variable lets a test exercise the kill path.
-WALL_MARGIN_S = float(os.environ.get("GAITLIB_WALL_MARGIN_S", "60"))
+def _wall_margin() -> float:
+    text = os.environ.get("GAITLIB_WALL_MARGIN_S", "60")
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (math.isfinite(value) and value >= 0):
+        raise SweepError(f"GAITLIB_WALL_MARGIN_S = {text!r}: expected seconds >= 0")
+    return value
 
 
 def _wall_limit(p: GridPoint, neighbour: str | None) -> float:
     """The driver's safety net for one task: ``time_limit_s`` per attempt (warm, then cold)
     is enforced inside the worker; a task still running past this is killed."""
-    return (2 if neighbour else 1) * (p.time_limit_s + WALL_MARGIN_S)
+    return (2 if neighbour else 1) * (p.time_limit_s + _wall_margin())
 
 
 def _failure_record(p: GridPoint, status: str, reason: str, warm: str, wall: float) -> dict:
@@ -735,6 +746,7 @@ def build(
     t_start = time.perf_counter()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
+    _wall_margin()  # a bad GAITLIB_WALL_MARGIN_S fails here, before any work
     points = sweep.points()
     by_id = {p.gait_id: p for p in points}
     pdir = parts_dir(out)

@@ -257,14 +257,18 @@ def test_solve_stops_at_its_time_limit_and_checks_it():
     with pytest.raises(SolveTimeLimit, match="time limit of 0.5 s"):
         solve(spec, time_limit_s=0.5)
     assert time.perf_counter() - t0 < 20  # one evaluation late at most (about 45 s to solve)
+    # SNOPT solves again in the same process after a stopped solve (a cold retry after a warm timeout)
+    again = solve(EXPERIMENTS["flat"].with_(knots=(5, 9, 5)), time_limit_s=300)
+    assert again.status == "solved", again.reason
     for bad in (0, -1, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="time_limit_s must be a positive number of seconds"):
             solve(spec, time_limit_s=bad)
 
 
 def test_a_task_past_the_wall_limit_is_killed(tmp_path):
-    """The driver's safety net: with no margin over the 1 s limit, the task (still starting up)
-    is killed, stored as a timeout with why, and the build finishes."""
+    """The driver's safety net: with no margin over the 1 s limit, the task (its worker still
+    starting up) is given up, stored as a timeout with why, and the build finishes; a bad
+    margin in the environment is refused before any work."""
     from library.reader import Library
 
     sweep = tmp_path / "s.toml"
@@ -276,6 +280,8 @@ def test_a_task_past_the_wall_limit_is_killed(tmp_path):
     with Library(out) as lib:
         (g,) = lib.list()
         assert g.status == "timeout" and "wall-clock limit" in g.reason and "time_limit_s = 1" in g.reason
+    r = _cli("build", str(sweep), "--out", str(tmp_path / "b.h5"), "--no-progress", env={"GAITLIB_WALL_MARGIN_S": "-1"})
+    assert r.returncode != 0 and "GAITLIB_WALL_MARGIN_S = '-1': expected seconds >= 0" in r.stderr
 
 
 def test_warm_start_keeps_mode_shares_and_predicts_the_step(small_flat):
