@@ -20,6 +20,7 @@ TOML layout (every key but the families optional)::
     name = "quick"
     knots = [6, 11, 6]          # per mode; default: GaitSpec's
     time_limit_s = 120          # solver time per attempt (warm, then cold if that fails)
+    warm_guess = "predict"      # or "copy": the warm start's guess (generator.guess.guess_from_result)
     [families.flat]
     speed = [0.4, 0.5, 0.6]     # or {start = 0.3, stop = 0.8, step = 0.05} / {start, stop, num}
     [families.stairs]
@@ -31,7 +32,11 @@ TOML layout (every key but the families optional)::
     length = 0.25
     speed = [0.5]
 
-Per family, ``knots``, ``duration`` and ``time_limit_s`` override the sweep-wide values.
+Per family, ``knots``, ``duration``, ``time_limit_s`` and ``warm_guess`` override the
+sweep-wide values.  ``warm_guess = "predict"`` moves the neighbour's solution by the change
+of the kinematic guess; ``"copy"`` only shifts it onto the new treads (BENCHMARKS.md: the
+prediction is 1.7x cheaper on the nightly's steps, but sent one 0.1 m/s flat step to a
+20x worse optimum).
 """
 
 from __future__ import annotations
@@ -66,6 +71,7 @@ SEED = {"speed": 0.5, "rise": 0.03, "gap": 0.11}  # the paper's cases (generator
 TIME_LIMIT_RANGE = (1.0, 36000.0)
 MAX_POINTS = 100000
 DEFAULT_TIME_LIMIT_S = 600.0
+WARM_GUESSES = ("predict", "copy")
 
 
 class SweepError(ValueError):
@@ -82,6 +88,7 @@ class FamilySweep:
     duration: tuple[float, float] | None  # None: derived per point (see _duration)
     time_limit_s: float
     speed_mode: str
+    warm_guess: str = "predict"  # "predict" | "copy" (generator.guess.guess_from_result)
 
     def axes_dict(self) -> dict[str, list[float]]:
         return {n: list(v) for n, v in self.axes}
@@ -95,6 +102,7 @@ class GridPoint:
     grid: tuple[tuple[str, float], ...]
     spec: GaitSpec
     time_limit_s: float
+    warm_guess: str = "predict"
 
     def grid_dict(self) -> dict[str, float]:
         return dict(self.grid)
@@ -118,7 +126,8 @@ class Sweep:
         """Hash of what is solved (the expanded specs), not of the TOML's formatting."""
         h = hashlib.sha256()
         for p in self.points():
-            h.update(f"{p.gait_id}:{p.spec.key()};".encode())
+            extra = "" if p.warm_guess == "predict" else f":{p.warm_guess}"  # hashes of older sweeps stay valid
+            h.update(f"{p.gait_id}:{p.spec.key()}{extra};".encode())
         return h.hexdigest()[:16]
 
     def points(self) -> list[GridPoint]:
@@ -130,7 +139,7 @@ class Sweep:
             for idx in itertools.product(*[range(len(v)) for _, v in fam.axes]):
                 grid = tuple((n, fam.axes[i][1][j]) for i, (n, j) in enumerate(zip(names, idx)))
                 out.append(GridPoint(_gait_id(fam.family, dict(grid)), fam.family, idx, grid,
-                                     _spec_for(fam, dict(grid)), fam.time_limit_s))
+                                     _spec_for(fam, dict(grid)), fam.time_limit_s, fam.warm_guess))
         return out
 
 
@@ -224,12 +233,18 @@ def _dur(where: str, x: Any) -> tuple[float, float]:
     return (a, b)
 
 
+def _warm_guess(where: str, x: Any) -> str:
+    if x not in WARM_GUESSES:
+        raise SweepError(f"{where}: {x!r} must be one of {list(WARM_GUESSES)}")
+    return x
+
+
 def parse_sweep(text: str, name: str = "sweep") -> Sweep:
     try:
         d = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise SweepError(f"not valid TOML: {e}") from None
-    top = {"name", "knots", "duration", "time_limit_s", "families"}
+    top = {"name", "knots", "duration", "time_limit_s", "warm_guess", "families"}
     bad = set(d) - top
     if bad:
         raise SweepError(f"unknown field(s) {sorted(bad)}; valid: {sorted(top)}")
@@ -239,6 +254,7 @@ def parse_sweep(text: str, name: str = "sweep") -> Sweep:
     knots = _knots("knots", d["knots"]) if "knots" in d else GaitSpec().knots
     duration = _dur("duration", d["duration"]) if "duration" in d else None
     tl = _number("time_limit_s", d["time_limit_s"], *TIME_LIMIT_RANGE) if "time_limit_s" in d else DEFAULT_TIME_LIMIT_S
+    guess = _warm_guess("warm_guess", d.get("warm_guess", "predict"))
     fams_d = d.get("families")
     if not isinstance(fams_d, dict) or not fams_d:
         raise SweepError(f"families: must be a table with at least one of {sorted(FAMILIES)}")
@@ -250,7 +266,7 @@ def parse_sweep(text: str, name: str = "sweep") -> Sweep:
         if not isinstance(body, dict):
             raise SweepError(f"{where}: must be a table")
         axis, fixed_name, fixed_range, fixed_default = FAMILIES[fam]
-        valid = {"speed", "knots", "duration", "time_limit_s", "speed_mode"} | ({axis, fixed_name} - {None})
+        valid = {"speed", "knots", "duration", "time_limit_s", "speed_mode", "warm_guess"} | ({axis, fixed_name} - {None})
         bad = set(body) - valid
         if bad:
             raise SweepError(f"{where}: unknown field(s) {sorted(bad)}; valid: {sorted(valid)}")
@@ -275,6 +291,7 @@ def parse_sweep(text: str, name: str = "sweep") -> Sweep:
             time_limit_s=(_number(f"{where}.time_limit_s", body["time_limit_s"], *TIME_LIMIT_RANGE)
                           if "time_limit_s" in body else tl),
             speed_mode=mode,
+            warm_guess=_warm_guess(f"{where}.warm_guess", body["warm_guess"]) if "warm_guess" in body else guess,
         ))
     sw = Sweep(name=name, families=tuple(fams), text=text)
     n = 0
@@ -433,7 +450,8 @@ def continuation_order(points: list[GridPoint]) -> list[tuple[GridPoint, GridPoi
 
 # ------------------------------------------------------------------ the worker
 def solve_task(spec_dict: dict, gait_id: str, neighbour: Any, neighbour_id: str | None,
-               rate_hz: float = 100.0, pid_dir: str | None = None, time_limit_s: float | None = None) -> dict:
+               rate_hz: float = 100.0, pid_dir: str | None = None, time_limit_s: float | None = None,
+               predict: bool = True) -> dict:
     """Solve one grid point (runs in a worker): warm from ``neighbour`` if given, and cold
     once more if the warm solve fails.  Each attempt gets ``time_limit_s`` of solver time
     (stopped inside the worker); a point whose every attempt ran out is returned as a
@@ -458,7 +476,7 @@ def solve_task(spec_dict: dict, gait_id: str, neighbour: Any, neighbour_id: str 
             from generator.transcription import Dircon
 
             program = Dircon(spec, default_robot())
-            guess = guess_from_result(program, neighbour)
+            guess = guess_from_result(program, neighbour, predict=predict)
             result, samples = solve_gait(spec, guess=guess, warm_start=neighbour_id, rate_hz=rate_hz, program=program,
                                          time_limit_s=time_limit_s)
             attempts.append({"warm_start": neighbour_id, "status": result.status,
@@ -810,7 +828,7 @@ def build(
                 p = by_id[gid]
                 (piddir / f"{gid}.pid").unlink(missing_ok=True)
                 fut = ex.submit(solve_task, p.spec.to_dict(), gid, records.get(nb) if nb else None, nb, rate_hz,
-                                str(piddir), p.time_limit_s)
+                                str(piddir), p.time_limit_s, p.warm_guess == "predict")
                 planner.start(gid)
                 inflight[fut] = (gid, nb, time.monotonic())
             if not inflight:

@@ -60,11 +60,22 @@ def _sha(p: Path) -> str:
     ("[families.flat]\nspeed = {start = 0.3, stop = 0.8}", "families.flat.speed: a range table needs"),
     ("[families.flat]\nspeed = [0.5]\nbogus = 1", "families.flat: unknown field(s) ['bogus']"),
     ("[families.flat\n", "not valid TOML"),
+    ("warm_guess = 'guess'\n[families.flat]\nspeed = [0.5]", "warm_guess: 'guess' must be one of ['predict', 'copy']"),
+    ("[families.flat]\nspeed = [0.5]\nwarm_guess = 1", "families.flat.warm_guess: 1 must be one of"),
 ])
 def test_validation_names_field_and_range(text, field):
     with pytest.raises(SweepError) as e:
         parse_sweep(text)
     assert field in str(e.value)
+
+
+def test_warm_guess_reaches_the_points_and_the_hash():
+    base = "[families.flat]\nspeed = [0.5, 0.6]\n[families.piles]\ngap = [0.1]\nspeed = [0.5]\n"
+    default, explicit = parse_sweep(base), parse_sweep("warm_guess = 'predict'\n" + base)
+    assert {p.warm_guess for p in default.points()} == {"predict"} and default.hash == explicit.hash
+    mixed = parse_sweep(base.replace("speed = [0.5, 0.6]\n", "speed = [0.5, 0.6]\nwarm_guess = 'copy'\n"))
+    assert {p.family: p.warm_guess for p in mixed.points()} == {"flat": "copy", "piles": "predict"}
+    assert mixed.hash != default.hash  # checkpoints of one are not resumed as the other
 
 
 def test_presets_expand():
