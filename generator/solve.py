@@ -87,14 +87,12 @@ def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default"
         d.evaluations.deadline = t0 - t_prior + time_limit_s
     try:
         res = solver.Solve(d.prog, x0, opts)
-    except RuntimeError as e:
+    except RuntimeError:
         if not d.evaluations.expired:
             raise
-        raise SolveTimeLimit(f"no solution within the time limit of {time_limit_s:g} s "
-                             f"({d.evaluations.count} evaluations)") from e
     finally:
         d.evaluations.deadline = None
-    if d.evaluations.expired:  # a solver that swallowed the callback's exception (IPOPT may)
+    if d.evaluations.expired:  # raised through SNOPT, or swallowed by a solver (IPOPT may)
         raise SolveTimeLimit(f"no solution within the time limit of {time_limit_s:g} s "
                              f"({d.evaluations.count} evaluations)")
     t_solve = time.perf_counter() - t0 - (t_build - t_prior)

@@ -345,6 +345,12 @@ def _sign(x: float) -> int:
     return (x > 0) - (x < 0)
 
 
+def regime(family: str, grid: dict[str, float]) -> tuple[str, int]:
+    """Continuation stays within a regime: a family, and for stairs the direction (up,
+    level, down), which have different swing-foot constraints."""
+    return family, _sign(grid.get("rise", 0.0))
+
+
 def _dist(a: tuple[float, ...], b: tuple[float, ...]) -> float:
     return math.sqrt(sum((x - y) ** 2 for x, y in zip(a, b)))
 
@@ -373,7 +379,7 @@ class Planner:
                        for f, ax in self.axes.items()}
         # Continuation stays within a regime: stairs up, level and down have different
         # swing-foot constraints, and a warm start across them was seen to cost minutes.
-        self.regime = {p.gait_id: (p.family, _sign(p.grid_dict().get("rise", 0.0))) for p in points}
+        self.regime = {p.gait_id: regime(p.family, p.grid_dict()) for p in points}
         self.pending = set(self.points)
         self.running: set[str] = set()
         self.solved: set[str] = set()
@@ -468,45 +474,45 @@ def solve_task(spec_dict: dict, gait_id: str, neighbour: Any, neighbour_id: str 
     t0 = time.perf_counter()
     attempts = []
     result = samples = None
-    if neighbour is not None:
+    def attempt(label: str, run):
+        """One solve, recorded in ``attempts``; (result, samples), or (None, None) if it raised
+        (a bad warm start or a time-out must not lose the point)."""
         ta = time.perf_counter()
         try:
-            from generator.guess import guess_from_result
-            from generator.robot import default_robot
-            from generator.transcription import Dircon
-
-            program = Dircon(spec, default_robot())
-            guess = guess_from_result(program, neighbour, predict=predict)
-            result, samples = solve_gait(spec, guess=guess, warm_start=neighbour_id, rate_hz=rate_hz, program=program,
-                                         time_limit_s=time_limit_s)
-            attempts.append({"warm_start": neighbour_id, "status": result.status,
-                             "time_s": result.solver.get("time_s"), "reason": result.reason})
-        except SolveTimeLimit as e:
-            attempts.append({"warm_start": neighbour_id, "status": "timeout", "time_s": time.perf_counter() - ta,
-                             "reason": str(e)})
-            result = None
-        except Exception as e:  # a bad warm start must not lose the point: go cold
-            attempts.append({"warm_start": neighbour_id, "status": "failed", "time_s": time.perf_counter() - ta,
-                             "reason": f"{type(e).__name__}: {e}"})
-            result = None
-    if result is None or result.status != "solved":
-        ta = time.perf_counter()
-        try:
-            result, samples = solve_gait(spec, rate_hz=rate_hz, time_limit_s=time_limit_s)
-            attempts.append({"warm_start": "default", "status": result.status,
-                             "time_s": result.solver.get("time_s"), "reason": result.reason})
+            res, smp = run()
         except Exception as e:
             timeout = isinstance(e, SolveTimeLimit)
-            attempts.append({"warm_start": "default", "status": "timeout" if timeout else "failed",
+            attempts.append({"warm_start": label, "status": "timeout" if timeout else "failed",
                              "time_s": time.perf_counter() - ta, "reason": str(e) if timeout else f"{type(e).__name__}: {e}"})
-            if result is None:  # no attempt left a result: a record of each attempt's story
-                wall = time.perf_counter() - t0
-                status = "timeout" if all(a["status"] == "timeout" for a in attempts) else "failed"
-                reason = "; ".join(f"{a['warm_start']}: {a['status']} ({a['reason']})" for a in attempts)
-                return {"gait_id": gait_id, "samples": None, "result": {
-                    "spec": spec, "status": status, "reason": reason, "warm_start": attempts[0]["warm_start"],
-                    "solver": {"time_s": wall, "wall_s": wall, "attempts": attempts}}}
-            # else: keep the warm attempt's unsolved result (its reason says why), with both attempts
+            return None, None
+        attempts.append({"warm_start": label, "status": res.status, "time_s": res.solver.get("time_s"),
+                         "reason": res.reason})
+        return res, smp
+
+    def warm():
+        from generator.guess import guess_from_result
+        from generator.robot import default_robot
+        from generator.transcription import Dircon
+
+        program = Dircon(spec, default_robot())
+        guess = guess_from_result(program, neighbour, predict=predict)
+        return solve_gait(spec, guess=guess, warm_start=neighbour_id, rate_hz=rate_hz, program=program,
+                          time_limit_s=time_limit_s)
+
+    if neighbour is not None:
+        result, samples = attempt(neighbour_id, warm)
+    if result is None or result.status != "solved":
+        cold, cold_samples = attempt("default", lambda: solve_gait(spec, rate_hz=rate_hz, time_limit_s=time_limit_s))
+        if cold is not None:
+            result, samples = cold, cold_samples
+        elif result is None:  # no attempt left a result: a record of each attempt's story
+            wall = time.perf_counter() - t0
+            status = "timeout" if all(a["status"] == "timeout" for a in attempts) else "failed"
+            reason = "; ".join(f"{a['warm_start']}: {a['status']} ({a['reason']})" for a in attempts)
+            return {"gait_id": gait_id, "samples": None, "result": {
+                "spec": spec, "status": status, "reason": reason, "warm_start": attempts[0]["warm_start"],
+                "solver": {"time_s": wall, "wall_s": wall, "attempts": attempts}}}
+        # else: keep the warm attempt's unsolved result (its reason says why), with both attempts
     result.solver["attempts"] = attempts
     if result.status == "solved" and samples is not None:
         # The closed-loop figures (issue 3) go into the library with the gait.
@@ -643,10 +649,11 @@ def _wall_margin() -> float:
     return value
 
 
-def _wall_limit(p: GridPoint, neighbour: str | None) -> float:
+def _wall_limit(p: GridPoint, neighbour: str | None, margin: float) -> float:
     """The driver's safety net for one task: ``time_limit_s`` per attempt (warm, then cold)
-    is enforced inside the worker; a task still running past this is killed."""
-    return (2 if neighbour else 1) * (p.time_limit_s + _wall_margin())
+    is enforced inside the worker; a task still running past this (``margin`` more per
+    attempt) is killed."""
+    return (2 if neighbour else 1) * (p.time_limit_s + margin)
 
 
 def _failure_record(p: GridPoint, status: str, reason: str, warm: str, wall: float) -> dict:
@@ -764,7 +771,7 @@ def build(
     t_start = time.perf_counter()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    _wall_margin()  # a bad GAITLIB_WALL_MARGIN_S fails here, before any work
+    margin = _wall_margin()  # a bad GAITLIB_WALL_MARGIN_S fails here, before any work
     points = sweep.points()
     by_id = {p.gait_id: p for p in points}
     pdir = parts_dir(out)
@@ -835,7 +842,7 @@ def build(
                 break
             now = time.monotonic()
             # warm + cold attempt each get the limit (in the worker); this is the safety net
-            deadline = min(st + _wall_limit(by_id[g], nb) for g, nb, st in inflight.values())
+            deadline = min(st + _wall_limit(by_id[g], nb, margin) for g, nb, st in inflight.values())
             done = ex.wait_any(inflight, timeout=max(0.1, min(deadline - now, 5.0)))
             lost = False
             for fut in done:
@@ -863,7 +870,7 @@ def build(
             now = time.monotonic()
             for fut, (gid, nb, st) in list(inflight.items()):
                 p = by_id[gid]
-                limit = _wall_limit(p, nb)
+                limit = _wall_limit(p, nb, margin)
                 if now - st <= limit or fut.done():
                     continue
                 pidf = piddir / f"{gid}.pid"

@@ -24,14 +24,9 @@ import sys
 from generator.guess import guess_from_result
 from generator.robot import default_robot
 from generator.solve import solve
-from generator.sweep import parse_sweep
+from generator.sweep import parse_sweep, regime
 from generator.transcription import Dircon
 from library.reader import Library
-
-
-def _regime(grid: dict[str, float]) -> int:
-    r = grid.get("rise", 0.0)
-    return (r > 1e-9) - (r < -1e-9)
 
 
 def auto_steps(lib: Library, family: str, n: int) -> list[tuple[str, str]]:
@@ -46,7 +41,7 @@ def auto_steps(lib: Library, family: str, n: int) -> list[tuple[str, str]]:
             if nxt[j] >= len(axes[j].values):
                 continue
             other = lib.at(family, tuple(nxt))
-            if other is not None and other.status == "solved" and _regime(other.grid) == _regime(info.grid):
+            if other is not None and other.status == "solved" and regime(family, other.grid) == regime(family, info.grid):
                 pairs.append((other.gait_id, info.gait_id))
     if len(pairs) <= n:
         return pairs
