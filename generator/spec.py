@@ -43,6 +43,7 @@ class Limits:
     knee_min: float = 0.35  # rad: knees stay bent (no locked-knee walking)
     foothold_margin: float = 0.01  # m: safe tread (eq. 8) shrunk by this much more at each end
     swing_clearance: float = 0.01  # m: swing foot above the lowest nearby tread between lift-off and touch-down
+    position_margin: float = 0.005  # rad: joint limits shrunk by this at knots and midpoints (a restored path overshoots them)
     speed_margin: float = 0.9  # joint speeds bounded by this fraction of the limit at knots and midpoints
     torque_margin: float = 1.0  # inputs bounded by this fraction of the rated torque
     force_max: float = 3.0  # contact normal force per point, in units of m g
@@ -158,6 +159,7 @@ def _validate(s: GaitSpec) -> None:
     _num("limits.pitch_band", lim.pitch_band, 0.01, 1.5)
     _num("limits.knee_min", lim.knee_min, 0.0, 1.5)
     _num("limits.swing_clearance", lim.swing_clearance, 0.0, 0.2)
+    _num("limits.position_margin", lim.position_margin, 0.0, 0.1)
     _num("limits.foothold_margin", lim.foothold_margin, 0.0, 0.2)
     _num("limits.speed_margin", lim.speed_margin, 0.1, 1.0)
     _num("limits.torque_margin", lim.torque_margin, 0.1, 1.0)

@@ -329,6 +329,10 @@ def load_preset(name: str) -> Sweep:
 # median 19.9 s (max 133 s, 83 gaits): footholds and swing constraints move with the
 # terrain, while the speed bound hardly changes the optimum.
 TERRAIN_AXIS_WEIGHT = 3.0
+# Warm starts a worker tries (nearest solved neighbours of the regime) before a cold solve:
+# a cold stairs solve from the kinematic guess takes 15 s to over 4 min, and the nightly's
+# cold retries after a failed warm start solved 10 of 42 (BENCHMARKS.md).
+WARM_STARTS = 2
 
 
 def _norm(fam_axes: dict[str, tuple[float, ...]], grid: dict[str, float]) -> tuple[float, ...]:
@@ -386,11 +390,14 @@ class Planner:
         self.done: set[str] = set()
 
     def neighbour(self, gid: str) -> str | None:
+        nbs = self.neighbours(gid, 1)
+        return nbs[0] if nbs else None
+
+    def neighbours(self, gid: str, n: int) -> list[str]:
+        """Up to ``n`` solved points of ``gid``'s regime, nearest first."""
         reg = self.regime[gid]
         cands = [s for s in self.solved if self.regime[s] == reg]
-        if not cands:
-            return None
-        return min(cands, key=lambda s: (_dist(self.x[gid], self.x[s]), s))
+        return sorted(cands, key=lambda s: (round(_dist(self.x[gid], self.x[s]), 9), s))[:n]
 
     def next(self) -> tuple[str, str | None] | None:
         """The next point to dispatch and its neighbour (None: default guess), or None.
@@ -455,13 +462,14 @@ def continuation_order(points: list[GridPoint]) -> list[tuple[GridPoint, GridPoi
 
 
 # ------------------------------------------------------------------ the worker
-def solve_task(spec_dict: dict, gait_id: str, neighbour: Any, neighbour_id: str | None,
+def solve_task(spec_dict: dict, gait_id: str, neighbours: list[tuple[str, Any]],
                rate_hz: float = 100.0, pid_dir: str | None = None, time_limit_s: float | None = None,
                predict: bool = True) -> dict:
-    """Solve one grid point (runs in a worker): warm from ``neighbour`` if given, and cold
-    once more if the warm solve fails.  Each attempt gets ``time_limit_s`` of solver time
-    (stopped inside the worker); a point whose every attempt ran out is returned as a
-    ``timeout`` record.  Returns a picklable dict (result, samples, figures)."""
+    """Solve one grid point (runs in a worker): warm from each of ``neighbours`` ((gait id,
+    solved record), nearest first) until one solves, then cold if none did.  Each attempt
+    gets ``time_limit_s`` of solver time (stopped inside the worker); a point whose every
+    attempt ran out is returned as a ``timeout`` record.  Returns a picklable dict
+    (result, samples, figures)."""
     if pid_dir:
         try:
             Path(pid_dir, f"{gait_id}.pid").write_text(str(os.getpid()))
@@ -489,7 +497,7 @@ def solve_task(spec_dict: dict, gait_id: str, neighbour: Any, neighbour_id: str 
                          "reason": res.reason})
         return res, smp
 
-    def warm():
+    def warm(neighbour_id: str, neighbour: Any):
         from generator.guess import guess_from_result
         from generator.robot import default_robot
         from generator.transcription import Dircon
@@ -499,8 +507,12 @@ def solve_task(spec_dict: dict, gait_id: str, neighbour: Any, neighbour_id: str 
         return solve_gait(spec, guess=guess, warm_start=neighbour_id, rate_hz=rate_hz, program=program,
                           time_limit_s=time_limit_s)
 
-    if neighbour is not None:
-        result, samples = attempt(neighbour_id, warm)
+    for nb_id, nb in neighbours:
+        res, smp = attempt(nb_id, lambda i=nb_id, r=nb: warm(i, r))
+        if res is not None:
+            result, samples = res, smp
+            if res.status == "solved":
+                break
     if result is None or result.status != "solved":
         cold, cold_samples = attempt("default", lambda: solve_gait(spec, rate_hz=rate_hz, time_limit_s=time_limit_s))
         if cold is not None:
@@ -512,7 +524,7 @@ def solve_task(spec_dict: dict, gait_id: str, neighbour: Any, neighbour_id: str 
             return {"gait_id": gait_id, "samples": None, "result": {
                 "spec": spec, "status": status, "reason": reason, "warm_start": attempts[0]["warm_start"],
                 "solver": {"time_s": wall, "wall_s": wall, "attempts": attempts}}}
-        # else: keep the warm attempt's unsolved result (its reason says why), with both attempts
+        # else: keep the last warm attempt's unsolved result (its reason says why), with every attempt
     result.solver["attempts"] = attempts
     if result.status == "solved" and samples is not None:
         # The closed-loop figures (issue 3) go into the library with the gait.
@@ -649,11 +661,11 @@ def _wall_margin() -> float:
     return value
 
 
-def _wall_limit(p: GridPoint, neighbour: str | None, margin: float) -> float:
-    """The driver's safety net for one task: ``time_limit_s`` per attempt (warm, then cold)
-    is enforced inside the worker; a task still running past this (``margin`` more per
-    attempt) is killed."""
-    return (2 if neighbour else 1) * (p.time_limit_s + margin)
+def _wall_limit(p: GridPoint, neighbours: list[str], margin: float) -> float:
+    """The driver's safety net for one task: ``time_limit_s`` per attempt (each warm start,
+    then cold) is enforced inside the worker; a task still running past this (``margin``
+    more per attempt) is killed."""
+    return (len(neighbours) + 1) * (p.time_limit_s + margin)
 
 
 def _failure_record(p: GridPoint, status: str, reason: str, warm: str, wall: float) -> dict:
@@ -824,7 +836,7 @@ def build(
 
     counts()
     ex = make_executor(workers, scheduler) if planner.pending else None
-    inflight: dict[Any, tuple[str, str | None, float]] = {}  # future -> (gait id, neighbour, start)
+    inflight: dict[Any, tuple[str, list[str], float]] = {}  # future -> (gait id, warm starts, start)
     try:
         while planner.pending or inflight:
             while len(inflight) < (ex.workers if ex else 0):
@@ -834,19 +846,20 @@ def build(
                 gid, nb = nxt
                 p = by_id[gid]
                 (piddir / f"{gid}.pid").unlink(missing_ok=True)
-                fut = ex.submit(solve_task, p.spec.to_dict(), gid, records.get(nb) if nb else None, nb, rate_hz,
+                nbs = [nb] + [g for g in planner.neighbours(gid, WARM_STARTS) if g != nb][: WARM_STARTS - 1] if nb else []
+                fut = ex.submit(solve_task, p.spec.to_dict(), gid, [(g, records[g]) for g in nbs], rate_hz,
                                 str(piddir), p.time_limit_s, p.warm_guess == "predict")
                 planner.start(gid)
-                inflight[fut] = (gid, nb, time.monotonic())
+                inflight[fut] = (gid, nbs, time.monotonic())
             if not inflight:
                 break
             now = time.monotonic()
             # warm + cold attempt each get the limit (in the worker); this is the safety net
-            deadline = min(st + _wall_limit(by_id[g], nb, margin) for g, nb, st in inflight.values())
+            deadline = min(st + _wall_limit(by_id[g], nbs, margin) for g, nbs, st in inflight.values())
             done = ex.wait_any(inflight, timeout=max(0.1, min(deadline - now, 5.0)))
             lost = False
             for fut in done:
-                gid, nb, st = inflight.pop(fut)
+                gid, nbs, st = inflight.pop(fut)
                 (piddir / f"{gid}.pid").unlink(missing_ok=True)  # only a running gait's pid is needed
                 p = by_id[gid]
                 kind, val = ex.outcome(fut)
@@ -860,7 +873,7 @@ def build(
                     lost = True
                     continue
                 else:
-                    persist(p, _failure_record(p, "failed", f"worker error: {val}", nb or "default",
+                    persist(p, _failure_record(p, "failed", f"worker error: {val}", nbs[0] if nbs else "default",
                                                time.monotonic() - st), None)
                     solved = False
                 planner.finish(gid, solved)
@@ -868,9 +881,9 @@ def build(
                     bar.update(1)
                 counts()
             now = time.monotonic()
-            for fut, (gid, nb, st) in list(inflight.items()):
+            for fut, (gid, nbs, st) in list(inflight.items()):
                 p = by_id[gid]
-                limit = _wall_limit(p, nb, margin)
+                limit = _wall_limit(p, nbs, margin)
                 if now - st <= limit or fut.done():
                     continue
                 pidf = piddir / f"{gid}.pid"
@@ -878,7 +891,7 @@ def build(
                 ex.kill(fut, pid)
                 inflight.pop(fut)
                 persist(p, _failure_record(p, "timeout", f"no result within the wall-clock limit of {limit:.0f} s "
-                                           f"(time_limit_s = {p.time_limit_s:g} per attempt)", nb or "default",
+                                           f"(time_limit_s = {p.time_limit_s:g} per attempt)", nbs[0] if nbs else "default",
                                            now - st), None)
                 planner.finish(gid, False)
                 if bar is not None:

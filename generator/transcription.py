@@ -35,9 +35,11 @@ from generator.terrain import Riser
 
 COMPLEMENTARITY_SCALE = 100.0  # 1/m^2
 # m: the riser a swing foot crosses right after lift-off is crossed above d* at least this far
-# before its edge.  0 is the paper's form; 1-3 cm made the stairs case time out (BENCHMARKS.md),
-# so a path between knots may cut that corner: the independent check then fails the gait.
-EDGE_LEAD = 0.0
+# before its edge (the lower bound of that row's slack).  With 0 (the paper's form) the toe
+# could ride up the riser's face below its top: 8 of 9 nightly gaits that failed the check's
+# clearance did so.  5 mm is the authors' code's margin; 1-3 cm made the stairs case time out
+# (BENCHMARKS.md).
+EDGE_LEAD = 0.005
 IMPULSE_SCALE = 0.05  # s: impulses are decision variables in units of m g x this
 N_ROWS = 3  # stance rows per foot: toe x, toe z, heel z
 VARIABLE_SCALING = True  # Drake variable scaling of vdot, u, h, v (see Dircon._build)
@@ -271,8 +273,9 @@ class RowBuilder:
         joints = list(range(3, nq))
         vmax = r.v_max[joints] * lim.speed_margin
         box = ca.vertcat(vc[joints], qc[joints], qc[2])
-        box_lb = np.r_[-vmax, _q_lower(r, lim)[joints], -lim.pitch_band]
-        box_ub = np.r_[vmax, r.q_upper[joints], lim.pitch_band]
+        qlo, qhi = _q_bounds(r, lim)
+        box_lb = np.r_[-vmax, qlo[joints], -lim.pitch_band]
+        box_ub = np.r_[vmax, qhi[joints], lim.pitch_band]
         ineq = ca.vertcat(*self._swing_rows(shape, p, qc, s, interior, apex=False, clear=clear))
         z = ca.vertcat(q0, v0, a0, q1, v1, a1, u0, u1, lam, gam, h, s)
         g = ca.vertcat(eq, box, ineq)
@@ -301,12 +304,17 @@ class RowBuilder:
         return f, np.zeros(n), np.zeros(n)
 
 
-def _q_lower(robot: Robot, lim) -> np.ndarray:
-    lo = robot.q_lower.copy()
+def _q_bounds(robot: Robot, lim) -> tuple[np.ndarray, np.ndarray]:
+    """Joint bounds at knots and midpoints: the model's limits shrunk by ``position_margin``
+    (the restored cubic overshoots a bound held only there by ~3 mrad), knees >= knee_min."""
+    lo, hi = robot.q_lower.copy(), robot.q_upper.copy()
+    joints = np.arange(3, robot.nq)
+    lo[joints] += lim.position_margin
+    hi[joints] -= lim.position_margin
     for side in ("left", "right"):
         i = robot.q_index(f"{side}_knee")
         lo[i] = max(lo[i], lim.knee_min)
-    return lo
+    return lo, hi
 
 
 class SolveTimeLimit(RuntimeError):
@@ -422,7 +430,7 @@ class Dircon:
 
         # -- bounds
         joints = np.arange(3, nq)
-        qlo, qhi = _q_lower(r, lim), r.q_upper.copy()
+        qlo, qhi = _q_bounds(r, lim)
         qlo[2], qhi[2] = -lim.pitch_band, lim.pitch_band
         vmax = np.where(np.isfinite(r.v_max), r.v_max * lim.speed_margin, 10.0)
         umax = r.u_max * lim.torque_margin

@@ -361,3 +361,20 @@ def test_planner_seeds_every_regime_first():
         pl.finish(gid, True)
     assert seeds == ["flat-speed0.500", "piles-gap0.110-speed0.500", "stairs-rise-0.020-speed0.500",
                      "stairs-rise+0.000-speed0.500", "stairs-rise+0.020-speed0.500"]
+
+
+def test_planner_neighbours_are_nearest_first_within_the_regime():
+    """The warm starts a worker tries in turn: solved points of the same regime, nearest first."""
+    from generator.sweep import Planner
+
+    pl = Planner(parse_sweep("[families.stairs]\nrise = [-0.02, 0.0, 0.02, 0.04]\nrun = 0.22\n"
+                             "speed = [0.5, 0.55, 0.6]\n").points())
+    for g in ("stairs-rise+0.020-speed0.500", "stairs-rise+0.040-speed0.600", "stairs-rise+0.000-speed0.550",
+              "stairs-rise+0.020-speed0.600"):
+        pl.start(g)
+        pl.finish(g, True)
+    target = "stairs-rise+0.020-speed0.550"
+    assert pl.neighbours(target, 2) == ["stairs-rise+0.020-speed0.500", "stairs-rise+0.020-speed0.600"]
+    assert pl.neighbours(target, 5)[-1] == "stairs-rise+0.040-speed0.600"  # level stairs are another regime
+    assert "stairs-rise+0.000-speed0.550" not in pl.neighbours(target, 5)
+    assert pl.neighbours("stairs-rise-0.020-speed0.500", 2) == []

@@ -8,7 +8,7 @@ import pytest
 from generator.robot import default_robot
 from generator.spec import EXPERIMENTS, GaitSpec, SpecError
 from generator.terrain import Piles, Stairs, TerrainError, terrain_from_dict
-from generator.transcription import plan_modes
+from generator.transcription import EDGE_LEAD, plan_modes
 
 
 def test_stairs_treads_and_risers():
@@ -74,6 +74,9 @@ def test_plans_of_the_paper_cases():
     assert all(len(p.rows) == 2 for p in stairs)
     target = [row for row in stairs[1].rows if row.s_target is not None]
     assert len(target) == 1 and target[0].s_lo == pytest.approx(0.5 * 0.22)
+    # The riser crossed right after lift-off: the toe may not ride up its face (slack >= the lead).
+    (liftoff,) = [row for row in stairs[1].rows if row.s_target is None]
+    assert liftoff.s_lo == pytest.approx(EDGE_LEAD) and EDGE_LEAD > 0
     piles = plan_modes(EXPERIMENTS["piles"], r)
     assert all(p.safe[1] - p.safe[0] > 0 for p in piles)
 
@@ -117,3 +120,25 @@ def _stride_bounds(d) -> tuple[float, float]:
             e = b.evaluator()
             return (float(e.lower_bound()[0]), float(e.upper_bound()[0]))
     raise AssertionError("no bound on the stride")
+
+
+def test_joint_bounds_are_shrunk_by_the_position_margin():
+    """Knots and midpoints hold the joints position_margin inside the model's limits (the
+    restored cubic overshoots a bound held only there); knees stay above knee_min."""
+    from generator.transcription import Dircon
+
+    r = default_robot()
+    spec = EXPERIMENTS["flat"].with_(knots=(4, 6, 4))
+    lim = spec.limits
+    d = Dircon(spec, r)
+    joints = [n for n in r.q_names[3:]]
+    boxes = [b for b in d.prog.bounding_box_constraints() if [v.get_name() for v in b.variables()][1:] ==
+             [f"q0({i})" for i in range(3, r.nq)]]
+    assert len(boxes) == 1
+    lo, hi = boxes[0].evaluator().lower_bound()[1:], boxes[0].evaluator().upper_bound()[1:]
+    for j, name in enumerate(joints):
+        i = r.q_index(name)
+        want_lo = max(r.q_lower[i] + lim.position_margin, lim.knee_min if name.endswith("knee") else -np.inf)
+        assert lo[j] == pytest.approx(want_lo) and hi[j] == pytest.approx(r.q_upper[i] - lim.position_margin)
+    with pytest.raises(SpecError, match=r"limits.position_margin"):
+        GaitSpec.from_dict({"limits": {"position_margin": -0.01}})
