@@ -7,7 +7,8 @@
 * ``continuation_order(points)`` is the order a one-worker build solves them in: each
   point after the first of its family warm-starts from the nearest already-solved point
   (normalized axis distance).  With a pool, ``build`` dispatches the same way as a
-  wavefront: a point is dispatched once a neighbour is solved.
+  wavefront: a point is dispatched once a neighbour is solved.  Its worker tries the
+  ``WARM_STARTS`` nearest solved points of its regime in turn, then a cold solve.
 * ``build(sweep, out, workers=N | scheduler=ADDR)`` solves the grid on a local process
   pool or on Dask distributed (the same ``submit`` / ``wait_any`` code path); workers
   return results, only the driver writes.  Each finished gait (solved or not) is written
@@ -19,7 +20,7 @@ TOML layout (every key but the families optional)::
 
     name = "quick"
     knots = [6, 11, 6]          # per mode; default: GaitSpec's
-    time_limit_s = 120          # solver time per attempt (warm, then cold if that fails)
+    time_limit_s = 120          # solver time per attempt (each warm start, then cold if none solved)
     warm_guess = "predict"      # or "copy": the warm start's guess (generator.guess.guess_from_result)
     [families.flat]
     speed = [0.4, 0.5, 0.6]     # or {start = 0.3, stop = 0.8, step = 0.05} / {start, stop, num}
@@ -331,7 +332,7 @@ def load_preset(name: str) -> Sweep:
 TERRAIN_AXIS_WEIGHT = 3.0
 # Warm starts a worker tries (nearest solved neighbours of the regime) before a cold solve:
 # a cold stairs solve from the kinematic guess takes 15 s to over 4 min, and the nightly's
-# cold retries after a failed warm start solved 10 of 42 (BENCHMARKS.md).
+# cold retries after a failed warm start solved 12 of 46 (BENCHMARKS.md).
 WARM_STARTS = 2
 
 
@@ -509,10 +510,10 @@ def solve_task(spec_dict: dict, gait_id: str, neighbours: list[tuple[str, Any]],
 
     for nb_id, nb in neighbours:
         res, smp = attempt(nb_id, lambda i=nb_id, r=nb: warm(i, r))
-        if res is not None:
-            result, samples = res, smp
-            if res.status == "solved":
-                break
+        if res is not None and (result is None or res.status == "solved"):
+            result, samples = res, smp  # the first warm result, unless a later one solves
+        if result is not None and result.status == "solved":
+            break
     if result is None or result.status != "solved":
         cold, cold_samples = attempt("default", lambda: solve_gait(spec, rate_hz=rate_hz, time_limit_s=time_limit_s))
         if cold is not None:
@@ -524,7 +525,7 @@ def solve_task(spec_dict: dict, gait_id: str, neighbours: list[tuple[str, Any]],
             return {"gait_id": gait_id, "samples": None, "result": {
                 "spec": spec, "status": status, "reason": reason, "warm_start": attempts[0]["warm_start"],
                 "solver": {"time_s": wall, "wall_s": wall, "attempts": attempts}}}
-        # else: keep the last warm attempt's unsolved result (its reason says why), with every attempt
+        # else: keep the first warm attempt's unsolved result (its reason says why), with every attempt
     result.solver["attempts"] = attempts
     if result.status == "solved" and samples is not None:
         # The closed-loop figures (issue 3) go into the library with the gait.
@@ -766,6 +767,9 @@ def reusable(sweep: Sweep, out: str | os.PathLike) -> str | None:
             missing = [p.gait_id for p in sweep.points() if p.gait_id not in lib]
             if missing:
                 return f"{out} lacks {len(missing)} of the sweep's gaits (e.g. {missing[0]})"
+            for p in sweep.points():  # as this version states them (new limits, changed defaults)
+                if lib.get(p.gait_id, arrays=False).spec != json.loads(p.spec.to_json()):
+                    return f"{out} holds {p.gait_id} solved under another spec (an older gaitlib's defaults?)"
     except LibraryError as e:
         return str(e)
     return None
@@ -854,7 +858,7 @@ def build(
             if not inflight:
                 break
             now = time.monotonic()
-            # warm + cold attempt each get the limit (in the worker); this is the safety net
+            # each attempt (warm starts, then cold) gets the limit in the worker; this is the safety net
             deadline = min(st + _wall_limit(by_id[g], nbs, margin) for g, nbs, st in inflight.values())
             done = ex.wait_any(inflight, timeout=max(0.1, min(deadline - now, 5.0)))
             lost = False
@@ -864,9 +868,8 @@ def build(
                 p = by_id[gid]
                 kind, val = ex.outcome(fut)
                 if kind == "ok":
-                    rec, samples = val["result"], val["samples"]
-                    persist(p, rec, samples)
-                    solved = _attr(rec, "status") == "solved"
+                    persist(p, val["result"], val["samples"])
+                    solved = _attr(records[gid], "status") == "solved"  # as stored (the writer may refuse it)
                     solved_now += solved
                 elif kind == "lost":
                     planner.requeue(gid)

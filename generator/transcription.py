@@ -34,12 +34,6 @@ from generator.spec import GaitSpec
 from generator.terrain import Riser
 
 COMPLEMENTARITY_SCALE = 100.0  # 1/m^2
-# m: the riser a swing foot crosses right after lift-off is crossed above d* at least this far
-# before its edge (the lower bound of that row's slack).  With 0 (the paper's form) the toe
-# could ride up the riser's face below its top: 8 of 9 nightly gaits that failed the check's
-# clearance did so.  5 mm is the authors' code's margin; 1-3 cm made the stairs case time out
-# (BENCHMARKS.md).
-EDGE_LEAD = 0.005
 IMPULSE_SCALE = 0.05  # s: impulses are decision variables in units of m g x this
 N_ROWS = 3  # stance rows per foot: toe x, toe z, heel z
 VARIABLE_SCALING = True  # Drake variable scaling of vdot, u, h, v (see Dircon._build)
@@ -108,9 +102,13 @@ def plan_modes(spec: GaitSpec, robot: Robot) -> list[ModePlan]:
                 target = r.x == tread.x1
                 if target:
                     plan.rows.append(SwingRow(r, True, lim.slack_c * w, 0.95 * w, lim.slack_c * w))
-                else:  # the riser the foot crosses right after lift-off: rise before its edge,
-                    # with a margin so the path between knots cannot cut the corner
-                    plan.rows.append(SwingRow(r, True, EDGE_LEAD, lim.slack_c * w, None))
+                else:  # the riser the foot crosses right after lift-off: above d* from edge_lead
+                    # before its edge on.  With a lead of 0 the product vanishes at the riser's x
+                    # whatever the height, and the toe rode up the riser's face (BENCHMARKS.md).
+                    # Rows hold at knots and midpoints from the second knot after lift-off, so
+                    # a path between them may still cut the corner: the check then fails the gait.
+                    s_hi = lim.slack_c * w
+                    plan.rows.append(SwingRow(r, True, min(lim.edge_lead, s_hi), s_hi, None))
             else:  # eqs. 11-13: stay above d* until past b0 + s, then go below
                 plan.rows.append(SwingRow(r, False, lim.slack_c * foot / 2, w - foot / 2, None))
         plans.append(plan)

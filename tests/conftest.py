@@ -41,10 +41,7 @@ def real_library(small_flat, tmp_path_factory):
 
     result, samples = small_flat
     spec = result.spec
-    # the first warm start is unusable (not a result): the worker goes on to the next one
-    fast = solve_task(spec.with_(speed=0.55).to_dict(), "flat-speed0.550", [("bogus", object()), ("flat-speed0.500", result)])
-    assert [a["warm_start"] for a in fast["result"].solver["attempts"]] == ["bogus", "flat-speed0.500"]
-    assert fast["result"].solver["attempts"][0]["status"] == "failed"
+    fast = solve_task(spec.with_(speed=0.55).to_dict(), "flat-speed0.550", [("flat-speed0.500", result)])
     assert fast["result"].status == "solved", fast["result"].reason
     bad, bad_samples = solve_gait(EXPERIMENTS["stairs"].with_(knots=(5, 9, 5), max_iterations=3))
     assert bad.status != "solved"

@@ -378,3 +378,97 @@ def test_planner_neighbours_are_nearest_first_within_the_regime():
     assert pl.neighbours(target, 5)[-1] == "stairs-rise+0.040-speed0.600"  # level stairs are another regime
     assert "stairs-rise+0.000-speed0.550" not in pl.neighbours(target, 5)
     assert pl.neighbours("stairs-rise-0.020-speed0.500", 2) == []
+
+
+class _FakeResult:
+    def __init__(self, status: str, warm_start: str):
+        self.status, self.warm_start = status, warm_start
+        self.reason = "" if status == "solved" else f"{status} from {warm_start}"
+        self.solver: dict = {"time_s": 1.0}
+        self.simulation = None
+
+
+@pytest.fixture
+def scripted_solves(monkeypatch):
+    """solve_task's solver, guess, program and simulation replaced by a script: for each
+    warm start label, a status or an exception.  No solver runs."""
+    import generator.guess
+    import generator.pipeline
+    import generator.simulate
+    import generator.transcription
+    from generator.transcription import SolveTimeLimit
+
+    script: dict = {}
+
+    def solve_gait(spec, guess=None, warm_start="default", **kw):
+        what = script[warm_start]
+        if what == "timeout":
+            raise SolveTimeLimit("no solution within the time limit of 1 s")
+        if isinstance(what, Exception):
+            raise what
+        return _FakeResult(what, warm_start), {"t": [0.0]}
+
+    monkeypatch.setattr(generator.pipeline, "solve_gait", solve_gait)
+    monkeypatch.setattr(generator.guess, "guess_from_result", lambda d, r, predict=True: {})
+    monkeypatch.setattr(generator.transcription, "Dircon", lambda spec, robot: None)
+    monkeypatch.setattr(generator.simulate, "simulate_result", lambda r, s: None)
+    return script
+
+
+def _task(neighbours):
+    from generator.spec import EXPERIMENTS
+    from generator.sweep import solve_task
+
+    return solve_task(EXPERIMENTS["flat"].to_dict(), "flat-speed0.500", [(n, object()) for n in neighbours],
+                      time_limit_s=1.0)
+
+
+def _labels(out):
+    r = out["result"]
+    att = r.solver["attempts"] if hasattr(r, "solver") else r["solver"]["attempts"]
+    return [(a["warm_start"], a["status"]) for a in att]
+
+
+def test_worker_tries_each_warm_start_then_cold(scripted_solves):
+    s = scripted_solves
+    s.update({"a": "failed", "b": "solved", "default": "solved"})
+    out = _task(["a", "b"])
+    assert out["result"].status == "solved" and out["result"].warm_start == "b"
+    assert _labels(out) == [("a", "failed"), ("b", "solved")]  # no cold solve once one solved
+    # nothing solves and the cold attempt runs out: the first warm result is kept, with every attempt
+    s.update({"a": "failed", "b": "infeasible", "default": "timeout"})
+    out = _task(["a", "b"])
+    assert out["result"].reason == "failed from a"
+    assert _labels(out) == [("a", "failed"), ("b", "infeasible"), ("default", "timeout")]
+    # the cold attempt's result replaces an unsolved warm one
+    s.update({"default": "infeasible"})
+    assert _task(["a", "b"])["result"].warm_start == "default"
+    # no attempt leaves a result: a record; timeout only if every attempt timed out
+    s.update({"a": "timeout", "b": "timeout", "default": "timeout"})
+    out = _task(["a", "b"])
+    assert out["result"]["status"] == "timeout" and out["result"]["warm_start"] == "a"
+    s.update({"a": ValueError("bad neighbour")})
+    out = _task(["a", "b"])
+    assert out["result"]["status"] == "failed" and "bad neighbour" in out["result"]["reason"]
+    # a seed (no neighbour) is solved cold once
+    s.update({"default": "solved"})
+    assert _labels(_task([])) == [("default", "solved")]
+
+
+def test_wall_limit_counts_every_attempt():
+    from generator.sweep import _wall_limit
+
+    (p,) = parse_sweep("[families.flat]\nspeed = [0.5]\ntime_limit_s = 100\n").points()
+    assert _wall_limit(p, [], 10.0) == 110.0
+    assert _wall_limit(p, ["a", "b"], 10.0) == 330.0
+
+
+def test_reuse_refuses_gaits_solved_under_another_spec(real_library):
+    """Same sweep text and robot, but a stored gait's spec differs from what this version
+    states for its point (here: SNOPT stopped after 3 iterations): not reusable."""
+    from generator.sweep import reusable
+    from library.reader import Library
+
+    with Library(real_library) as lib:
+        text = lib.provenance["sweep"]
+    assert "solved under another spec" in reusable(parse_sweep(text), real_library)

@@ -1,6 +1,7 @@
 """Terrain descriptions: safe footholds, risers, validation with named errors."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -8,7 +9,7 @@ import pytest
 from generator.robot import default_robot
 from generator.spec import EXPERIMENTS, GaitSpec, SpecError
 from generator.terrain import Piles, Stairs, TerrainError, terrain_from_dict
-from generator.transcription import EDGE_LEAD, plan_modes
+from generator.transcription import plan_modes
 
 
 def test_stairs_treads_and_risers():
@@ -76,7 +77,12 @@ def test_plans_of_the_paper_cases():
     assert len(target) == 1 and target[0].s_lo == pytest.approx(0.5 * 0.22)
     # The riser crossed right after lift-off: the toe may not ride up its face (slack >= the lead).
     (liftoff,) = [row for row in stairs[1].rows if row.s_target is None]
-    assert liftoff.s_lo == pytest.approx(EDGE_LEAD) and EDGE_LEAD > 0
+    lead = EXPERIMENTS["stairs"].limits.edge_lead
+    assert liftoff.s_lo == pytest.approx(lead) and lead > 0
+    # a lead longer than the slack's room is cut to it (the bounds never cross)
+    tiny = EXPERIMENTS["stairs"].with_(limits=replace(EXPERIMENTS["stairs"].limits, slack_c=0.01))
+    (liftoff,) = [row for row in plan_modes(tiny, r)[1].rows if row.s_target is None]
+    assert liftoff.s_lo == liftoff.s_hi == pytest.approx(0.01 * 0.22)
     piles = plan_modes(EXPERIMENTS["piles"], r)
     assert all(p.safe[1] - p.safe[0] > 0 for p in piles)
 
@@ -140,5 +146,13 @@ def test_joint_bounds_are_shrunk_by_the_position_margin():
         i = r.q_index(name)
         want_lo = max(r.q_lower[i] + lim.position_margin, lim.knee_min if name.endswith("knee") else -np.inf)
         assert lo[j] == pytest.approx(want_lo) and hi[j] == pytest.approx(r.q_upper[i] - lim.position_margin)
-    with pytest.raises(SpecError, match=r"limits.position_margin"):
-        GaitSpec.from_dict({"limits": {"position_margin": -0.01}})
+    for name, bad in (("position_margin", -0.01), ("position_margin", 0.2), ("edge_lead", 0.06)):
+        with pytest.raises(SpecError, match=rf"limits.{name} = .* outside the valid range"):
+            GaitSpec.from_dict({"limits": {name: bad}})
+    # the midpoints' box rows carry the same bounds (RowBuilder._interval: v, q joints, pitch)
+    interval = next(b for b in d.prog.GetAllConstraints() if b.evaluator().get_description() == "interval0")
+    lb, ub = interval.evaluator().lower_bound(), interval.evaluator().upper_bound()
+    nj = r.nq - 3
+    n_eq = 2 * r.nq
+    np.testing.assert_allclose(lb[n_eq + nj: n_eq + 2 * nj], lo)
+    np.testing.assert_allclose(ub[n_eq + nj: n_eq + 2 * nj], hi)
