@@ -764,10 +764,11 @@ def reusable(sweep: Sweep, out: str | os.PathLike) -> str | None:
                 return f"{out} was built from another sweep definition"
             if lib.provenance.get("robot_urdf_sha256") != robot_config()["urdf_sha256"]:
                 return f"{out} was built for another robot model (URDF hash differs)"
-            missing = [p.gait_id for p in sweep.points() if p.gait_id not in lib]
+            points = sweep.points()
+            missing = [p.gait_id for p in points if p.gait_id not in lib]
             if missing:
                 return f"{out} lacks {len(missing)} of the sweep's gaits (e.g. {missing[0]})"
-            for p in sweep.points():  # as this version states them (new limits, changed defaults)
+            for p in points:  # as this version states them (new limits, changed defaults)
                 if lib.get(p.gait_id, arrays=False).spec != json.loads(p.spec.to_json()):
                     return f"{out} holds {p.gait_id} solved under another spec (an older gaitlib's defaults?)"
     except LibraryError as e:
@@ -850,7 +851,7 @@ def build(
                 gid, nb = nxt
                 p = by_id[gid]
                 (piddir / f"{gid}.pid").unlink(missing_ok=True)
-                nbs = [nb] + [g for g in planner.neighbours(gid, WARM_STARTS) if g != nb][: WARM_STARTS - 1] if nb else []
+                nbs = planner.neighbours(gid, WARM_STARTS) if nb else []  # nearest first: nbs[0] == nb
                 fut = ex.submit(solve_task, p.spec.to_dict(), gid, [(g, records[g]) for g in nbs], rate_hz,
                                 str(piddir), p.time_limit_s, p.warm_guess == "predict")
                 planner.start(gid)
