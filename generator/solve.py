@@ -9,14 +9,16 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
 
-from generator.guess import default_guess, set_guess
+from generator.guess import default_guess, guess_from_result, set_guess
 from generator.result import GaitResult
 from generator.robot import default_robot
 from generator.spec import GaitSpec
+from generator.terrain import Stairs
 from generator.transcription import IMPULSE_SCALE, Dircon, SolveTimeLimit
 
 robot = default_robot
@@ -52,9 +54,27 @@ def snopt_options(spec: GaitSpec) -> SolverOptions:
     return opts
 
 
+def stepping_stone(spec: GaitSpec) -> GaitSpec | None:
+    """The gait whose solution is ``spec``'s default guess, or None (the kinematic guess).
+
+    Stairs up start from the level staircase of the same run, speed and duration bounds;
+    stairs down from the stairs up of the same |rise| (and so, in turn, from level).  On
+    the paper's cases (BENCHMARKS.md): level 17 s, +3 cm from it 30 s, -3 cm from that
+    64 s, against 91 s and 240 s from the kinematic guess; stairs down straight from level
+    took over two minutes."""
+    t = spec.terrain
+    if isinstance(t, Stairs) and t.rise != 0:
+        return spec.with_(terrain=replace(t, rise=0.0 if t.rise > 0 else -t.rise))
+    return None
+
+
 def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default",
           program: Dircon | None = None, time_limit_s: float | None = None) -> GaitResult:
     """Solve the hybrid DIRCON program of ``spec`` from ``guess`` (default guess if None).
+
+    The default guess of stairs is a solved easier staircase (``stepping_stone``): its
+    solve counts in ``solver["time_s"]`` and is described in ``solver["default_guess"]``;
+    if it does not solve, the kinematic guess is used.
 
     ``program``: the unsolved ``Dircon(spec, robot())`` the guess was made for, if the
     caller has built it already (it is solved once, here).
@@ -69,6 +89,9 @@ def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default"
         raise ValueError("program was built for another spec or robot")
     if program is not None and program.solved:
         raise ValueError("program has been solved already: build a new Dircon")
+    first = stepping_stone(spec) if guess is None else None
+    if first is not None:
+        return _solve_from(first, spec, warm_start, program, time_limit_s)
     d = program if program is not None else Dircon(spec, r)
     d.solved = True
     t_prior = d.build_s if program is not None else 0.0  # built by the caller
@@ -151,6 +174,27 @@ def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default"
         slacks=slacks,
         warm_start=warm_start,
     )
+
+
+def _solve_from(first: GaitSpec, spec: GaitSpec, warm_start: str, program: Dircon | None,
+                time_limit_s: float | None) -> GaitResult:
+    """Solve ``first`` from its default guess, then ``spec`` from that solution (one time limit)."""
+    t0 = time.perf_counter()
+    pre = solve(first, time_limit_s=time_limit_s)
+    spent = time.perf_counter() - t0
+    rest = None if time_limit_s is None else time_limit_s - spent
+    if rest is not None and rest <= 0:
+        raise SolveTimeLimit(f"no solution within the time limit of {time_limit_s:g} s (its stepping stone took it)")
+    d = program if program is not None else Dircon(spec, robot())
+    ok = pre.status == "solved"
+    res = solve(spec, guess=guess_from_result(d, pre) if ok else default_guess(d), warm_start=warm_start,
+                program=d, time_limit_s=rest)
+    res.solver["time_s"] += pre.solver["time_s"]
+    # what the guess came from: the stepping stone if it solved, else the kinematic guess
+    res.solver["default_guess"] = {
+        "stepping_stone": first.terrain.to_dict(), "status": pre.status, "used": ok,
+        "time_s": pre.solver["time_s"], "iterations": pre.solver["iterations"], "cost": pre.solver["cost"]}
+    return res
 
 
 def worst_violations(d: Dircon, res, top: int = 3) -> str:

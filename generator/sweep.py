@@ -8,7 +8,9 @@
   point after the first of its family warm-starts from the nearest already-solved point
   (normalized axis distance).  With a pool, ``build`` dispatches the same way as a
   wavefront: a point is dispatched once a neighbour is solved.  Its worker tries the
-  ``WARM_STARTS`` nearest solved points of its regime in turn, then a cold solve.
+  ``WARM_STARTS`` nearest solved points of its regime in turn, then a cold solve.  A
+  regime's first point (its seed) starts from the regime it follows (``SEEDED_FROM``:
+  stairs up from level, stairs down from up) when that has a solved point.
 * ``build(sweep, out, workers=N | scheduler=ADDR)`` solves the grid on a local process
   pool or on Dask distributed (the same ``submit`` / ``wait_any`` code path); workers
   return results, only the driver writes.  Each finished gait (solved or not) is written
@@ -350,6 +352,13 @@ def _sign(x: float) -> int:
     return (x > 0) - (x < 0)
 
 
+# A regime's seed warm-starts from the regime it follows, once that has a solved point (the
+# mirror point: same speed, rise to |rise|), rather than from the kinematic guess: stairs up
+# from level stairs, stairs down from stairs up.  On the paper's case (BENCHMARKS.md): level
+# 17 s, then +3 cm from it 30 s, then -3 cm from that 64 s, against 91 s and 240 s cold.
+SEEDED_FROM = {("stairs", 1): ("stairs", 0), ("stairs", -1): ("stairs", 1)}
+
+
 def regime(family: str, grid: dict[str, float]) -> tuple[str, int]:
     """Continuation stays within a regime: a family, and for stairs the direction (up,
     level, down), which have different swing-foot constraints."""
@@ -367,7 +376,8 @@ class Planner:
     stairs the direction: up, level, down), distances weighted so that speed steps come
     before terrain steps; a point whose nearest neighbour is still being solved waits
     for it.  A regime where nothing is solved or in flight starts at its seed (the point
-    nearest the paper's case).
+    nearest the paper's case), warm from the regime it follows (``SEEDED_FROM``) once that
+    has a solved point, or cold if it has none to offer.
     """
 
     def __init__(self, points: list[GridPoint]):
@@ -385,6 +395,10 @@ class Planner:
         # Continuation stays within a regime: stairs up, level and down have different
         # swing-foot constraints, and a warm start across them was seen to cost minutes.
         self.regime = {p.gait_id: regime(p.family, p.grid_dict()) for p in points}
+        # the coordinates a point is compared in with another regime's: rise mirrored to |rise|
+        self.x_mirror = {p.gait_id: _norm(self.axes[p.family], {n: abs(v) if n == "rise" else v
+                                                               for n, v in p.grid_dict().items()})
+                         for p in points}
         self.pending = set(self.points)
         self.running: set[str] = set()
         self.solved: set[str] = set()
@@ -395,27 +409,45 @@ class Planner:
         return nbs[0] if nbs else None
 
     def neighbours(self, gid: str, n: int) -> list[str]:
-        """Up to ``n`` solved points of ``gid``'s regime, nearest first."""
-        reg = self.regime[gid]
+        """Up to ``n`` solved points of ``gid``'s regime, nearest first; if it has none, of the
+        regime it follows (``SEEDED_FROM``), nearest its mirror point first."""
+        own = self._solved_in(gid, self.regime[gid], n)
+        src = SEEDED_FROM.get(self.regime[gid])
+        return own or (self._solved_in(gid, src, n) if src is not None else [])
+
+    def _solved_in(self, gid: str, reg: tuple, n: int) -> list[str]:
         cands = [s for s in self.solved if self.regime[s] == reg]
-        return sorted(cands, key=lambda s: (round(_dist(self.x[gid], self.x[s]), 9), s))[:n]
+        x = self.x[gid] if reg == self.regime[gid] else self.x_mirror[gid]
+        return sorted(cands, key=lambda s: (round(_dist(x, self.x[s]), 9), s))[:n]
+
+    def _waits_for_source(self, reg: tuple) -> bool:
+        """A fresh regime waits while the regime it follows has points to solve, none solved
+        and none failed (it seeds cold once that regime has failed a point, or is absent)."""
+        src = SEEDED_FROM.get(reg)
+        mine = [g for g, r in self.regime.items() if r == src]
+        if src is None or not mine or any(g in self.solved for g in mine):
+            return False
+        return not any(g in self.done for g in mine)
 
     def next(self) -> tuple[str, str | None] | None:
         """The next point to dispatch and its neighbour (None: default guess), or None.
 
         A regime with nothing solved or in flight is seeded first: every regime needs its
-        cold seed anyway, and each seed opens an independent chain of warm starts, so the
-        workers of a pool are not left waiting on one regime's wavefront near the end.
+        seed anyway, and each seed opens an independent chain of warm starts, so the
+        workers of a pool are not left waiting on one regime's wavefront near the end.  A
+        seed waits for the regime it follows (``_waits_for_source``) and starts from it.
         """
         busy = {self.regime[g] for g in self.running | self.solved}
-        fresh = sorted({self.regime[g] for g in self.pending} - busy)
-        if fresh:
-            return self._seed(fresh[0]), None
+        for reg in sorted({self.regime[g] for g in self.pending} - busy):
+            if not self._waits_for_source(reg):
+                seed = self._seed(reg)
+                return seed, self.neighbour(seed)
         best = None
         for gid in self.pending:
-            nb = self.neighbour(gid)
-            if nb is None:
+            nbs = self._solved_in(gid, self.regime[gid], 1)  # within a regime only: seeds come above
+            if not nbs:
                 continue
+            nb = nbs[0]
             d = _dist(self.x[gid], self.x[nb])
             if any(self.regime[r] == self.regime[gid] and _dist(self.x[gid], self.x[r]) < d - 1e-12
                    for r in self.running):

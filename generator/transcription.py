@@ -52,6 +52,7 @@ class SwingRow:
     s_lo: float
     s_hi: float
     s_target: float | None  # slack induction target (K_high term), or None
+    liftoff: bool = False  # the riser the swing foot crosses right after lift-off
 
 
 @dataclass
@@ -110,7 +111,8 @@ def plan_modes(spec: GaitSpec, robot: Robot) -> list[ModePlan]:
                     s_hi = lim.slack_c * w
                     plan.rows.append(SwingRow(r, True, min(lim.edge_lead, s_hi), s_hi, None))
             else:  # eqs. 11-13: stay above d* until past b0 + s, then go below
-                plan.rows.append(SwingRow(r, False, lim.slack_c * foot / 2, w - foot / 2, None))
+                plan.rows.append(SwingRow(r, False, lim.slack_c * foot / 2, w - foot / 2, None,
+                                          liftoff=r.x == tread.x0))
         plans.append(plan)
     return plans
 
@@ -126,13 +128,15 @@ def _plan_params(plan: ModePlan, lim) -> np.ndarray:
     """The numbers of a mode the rows take as parameters: tread z, lowest tread, apex tread,
     the foot's x span, and per riser row its edge x and safe height d*."""
     span = plan.x_span if plan.x_span is not None else (0.0, 0.0)
-    rows = [v for row in plan.rows for v in (row.riser.x, row.riser.z_top + lim.edge_margin)]
+    rows = [v for row in plan.rows
+            for v in (row.riser.x, row.riser.z_top + (lim.edge_margin if row.up else lim.edge_margin_down))]
     return np.array([plan.tread_z, plan.z_low, plan.z_apex, span[0], span[1], *rows], dtype=float)
 
 
 def _plan_shape(plan: ModePlan) -> tuple:
     """What the rows of a mode look like (the cache key part that is not a parameter)."""
-    return (plan.stance, plan.swing, tuple(row.up for row in plan.rows), plan.x_span is not None)
+    return (plan.stance, plan.swing, tuple(row.up for row in plan.rows), plan.x_span is not None,
+            tuple(row.liftoff for row in plan.rows))
 
 
 class RowBuilder:
@@ -186,24 +190,32 @@ class RowBuilder:
         rows = [(p[5 + 2 * j], p[6 + 2 * j]) for j in range(len(shape[2]))]
         return p[0], p[1], p[2], (p[3], p[4]), rows
 
-    def _swing_rows(self, shape: tuple, p, q, slacks, interior: bool, apex: bool, clear: bool = False):
+    def _swing_rows(self, shape: tuple, p, q, slacks, interior: bool, apex: bool, clear: bool = False,
+                    lifting: bool = False):
         """Rows >= 0 on the swing foot's toe and heel.
 
         ``interior``: not a lift-off or touch-down knot (complementarity rows apply);
         ``clear``: at least two knots from both (the swing clearance applies);
-        ``apex``: the mid-swing knot (apex clearance applies).
+        ``apex``: the mid-swing knot (apex clearance applies);
+        ``lifting``: the first knot after lift-off, or the interval that follows it: the
+        row of a riser stepped down right after lift-off asks for the top of the tread the
+        foot has just left, not d* above it (``SwingRow.liftoff``).
         """
         lim = self.lim
         _, z_low, z_apex, span, rows = self._unpack(p, shape)
-        ups, has_span = shape[2], shape[3]
+        ups, has_span, liftoffs = shape[2], shape[3], shape[4]
         pts = self.swing_fun[shape[1]](q)
         out = []
         for i in range(2):
             x, z = pts[2 * i], pts[2 * i + 1]
             out.append(z - z_low - (lim.swing_clearance if clear else 0.0))
             if interior:
-                for j, ((e, dstar), up) in enumerate(zip(rows, ups)):
+                for j, ((e, dstar), up, liftoff) in enumerate(zip(rows, ups, liftoffs)):
                     s = slacks[j]
+                    if lifting and liftoff and not up:
+                        # The foot leaves this tread at rest: d* one knot later asked for
+                        # accelerations of up to 10 g (fast stairs down were infeasible).
+                        dstar = dstar - lim.edge_margin_down
                     # Products of two lengths (~1e-3 m^2): scaled to ~1 (dm^2) for SNOPT.
                     if up:
                         out.append(COMPLEMENTARITY_SCALE * (x - e + s) * (z - dstar))
@@ -215,14 +227,15 @@ class RowBuilder:
                 out += [x - span[0], span[1] - x]
         return out
 
-    def knot(self, plan: ModePlan, virtual: bool, interior: bool, apex: bool, clear: bool):
+    def knot(self, plan: ModePlan, virtual: bool, interior: bool, apex: bool, clear: bool,
+             lifting: bool = False):
         """(f, lb, ub, p): f(z, p) for z = [q, v, vd, u, lam, foothold_x, slacks]."""
         shape = _plan_shape(plan)
-        f, lb, ub = self._cached(("knot", shape, virtual, interior, apex, clear),
-                                 lambda: self._knot(shape, virtual, interior, apex, clear))
+        f, lb, ub = self._cached(("knot", shape, virtual, interior, apex, clear, lifting),
+                                 lambda: self._knot(shape, virtual, interior, apex, clear, lifting))
         return f, lb.copy(), ub.copy(), _plan_params(plan, self.lim)
 
-    def _knot(self, shape, virtual, interior, apex, clear):
+    def _knot(self, shape, virtual, interior, apex, clear, lifting=False):
         r = self.r
         nq, nu, ns = r.nq, r.nu, len(shape[2])
         stance = shape[0]
@@ -238,7 +251,7 @@ class RowBuilder:
         Jv = ca.mtimes(J, v)
         rows_eq.append(ca.mtimes(J, vd) + ca.jtimes(Jv, q, v))
         eq = ca.vertcat(*rows_eq)
-        ineq = ca.vertcat(*self._swing_rows(shape, p, q, s, interior, apex, clear))
+        ineq = ca.vertcat(*self._swing_rows(shape, p, q, s, interior, apex, clear, lifting))
         z = ca.vertcat(q, v, vd, u, lam, xf, s)
         g = ca.vertcat(eq, ineq)
         f = ca.Function("knot", [z, p], [g, ca.densify(ca.jacobian(g, z))])
@@ -246,13 +259,14 @@ class RowBuilder:
         ub = np.r_[np.zeros(eq.shape[0]), np.full(ineq.shape[0], np.inf)]
         return f, lb, ub
 
-    def interval(self, plan: ModePlan, interior: bool, clear: bool):
+    def interval(self, plan: ModePlan, interior: bool, clear: bool, lifting: bool = False):
         """(f, lb, ub, p): f(z, p) for z = [q0, v0, vd0, q1, v1, vd1, u0, u1, lam_c, gamma, h, slacks]."""
         shape = _plan_shape(plan)
-        f, lb, ub = self._cached(("interval", shape, interior, clear), lambda: self._interval(shape, interior, clear))
+        f, lb, ub = self._cached(("interval", shape, interior, clear, lifting),
+                                 lambda: self._interval(shape, interior, clear, lifting))
         return f, lb.copy(), ub.copy(), _plan_params(plan, self.lim)
 
-    def _interval(self, shape, interior, clear):
+    def _interval(self, shape, interior, clear, lifting=False):
         r, lim = self.r, self.lim
         nq, nu, ns = r.nq, r.nu, len(shape[2])
         q0, v0, a0 = (ca.SX.sym(n, nq) for n in ("q0", "v0", "a0"))
@@ -274,7 +288,7 @@ class RowBuilder:
         qlo, qhi = _q_bounds(r, lim)
         box_lb = np.r_[-vmax, qlo[joints], -lim.pitch_band]
         box_ub = np.r_[vmax, qhi[joints], lim.pitch_band]
-        ineq = ca.vertcat(*self._swing_rows(shape, p, qc, s, interior, apex=False, clear=clear))
+        ineq = ca.vertcat(*self._swing_rows(shape, p, qc, s, interior, apex=False, clear=clear, lifting=lifting))
         z = ca.vertcat(q0, v0, a0, q1, v1, a1, u0, u1, lam, gam, h, s)
         g = ca.vertcat(eq, box, ineq)
         f = ca.Function("interval", [z, p], [g, ca.densify(ca.jacobian(g, z))])
@@ -510,8 +524,8 @@ class Dircon:
         swing_knots = self._swing_interior()
         for k in range(K):
             p = self.plans[self.mode_of[k]]
-            interior, apex, clear = swing_knots[k]
-            f, lb, ub, par = self.rows.knot(p, bool(self.virtual[k]), interior, apex, clear)
+            interior, apex, clear, lifting = swing_knots[k]
+            f, lb, ub, par = self.rows.knot(p, bool(self.virtual[k]), interior, apex, clear, lifting)
             z = np.r_[self.q[k], self.v[k], self.vd[k], self.u[k], self.lam[k], self.xf[p.index], self.slack[p.index]]
             counter = self.evaluations if k == 0 else None
             self.bindings.append(prog.AddConstraint(wrap(f, par, counter), lb, ub, z, description=f"knot{k}"))
@@ -519,7 +533,7 @@ class Dircon:
             p = self.plans[self.mode_of[k0]]
             interior = swing_knots[k0][0] and swing_knots[k1][0]
             clear = swing_knots[k0][2] and swing_knots[k1][2]
-            f, lb, ub, par = self.rows.interval(p, interior, clear)
+            f, lb, ub, par = self.rows.interval(p, interior, clear, lifting=swing_knots[k0][3])
             z = np.r_[
                 self.q[k0], self.v[k0], self.vd[k0], self.q[k1], self.v[k1], self.vd[k1],
                 self.u[k0], self.u[k1], self.lam_c[c], self.gam[c], self.h[p.index], self.slack[p.index],
@@ -539,8 +553,8 @@ class Dircon:
         self.prog.AddLinearConstraint(A, [-np.inf, -np.inf], [0.0, 0.0], lam)
         self.prog.AddBoundingBoxConstraint([-np.inf, 0.0, 0.0], [np.inf, fmax, fmax], lam)
 
-    def _swing_interior(self) -> list[tuple[bool, bool, bool]]:
-        """(interior, apex, clear) per knot of the swing foot (see RowBuilder._swing_rows)."""
+    def _swing_interior(self) -> list[tuple[bool, bool, bool, bool]]:
+        """(interior, apex, clear, lifting) per knot of the swing foot (see RowBuilder._swing_rows)."""
         out = []
         for k in range(self.K):
             m = self.mode_of[k]
@@ -551,7 +565,7 @@ class Dircon:
             apex = (m == 0 and j == 0) or (m == 1 and j == (p.knots - 1) // 2)
             interior = since_liftoff > 0 and to_touchdown > 0
             clear = since_liftoff > 1 and to_touchdown > 1
-            out.append((interior, apex, clear))
+            out.append((interior, apex, clear, since_liftoff == 1))
         return out
 
     def _costs(self) -> None:

@@ -107,10 +107,16 @@ def test_continuation_order():
         rise = p.grid_dict().get("rise", 0.0)
         return p.family, (rise > 0) - (rise < 0)
 
+    follows = {("stairs", 1): ("stairs", 0), ("stairs", -1): ("stairs", 1)}
     for p, nb in order:
         if regime(p) not in first:
             first.add(regime(p))
-            assert nb is None
+            if regime(p) in follows:  # seeded from the regime it follows, at the same speed
+                assert nb is not None and nb.gait_id in seen and regime(nb) == follows[regime(p)]
+                assert nb.grid_dict()["speed"] == p.grid_dict()["speed"]
+                assert nb.grid_dict()["rise"] == (0.0 if regime(p)[1] > 0 else -p.grid_dict()["rise"])
+            else:
+                assert nb is None
         else:
             assert nb is not None and nb.gait_id in seen and regime(nb) == regime(p)
             # a grid neighbour: one step along one axis
@@ -347,20 +353,44 @@ def test_planner_prefers_speed_steps_and_waits_for_a_nearer_neighbour():
 
 
 def test_planner_seeds_every_regime_first():
-    """Each regime's cold seed opens an independent chain: all seeds go out before warm steps."""
+    """Each regime's seed opens an independent chain: all seeds go out before warm steps.
+    Stairs up start from the level stairs, stairs down from stairs up (SEEDED_FROM)."""
     from generator.sweep import Planner
 
     pl = Planner(load_preset("nightly").points())
     seeds = []
     while True:
         gid, nb = pl.next()
-        if nb is not None:
+        if any(pl.regime[s] == pl.regime[gid] for s in pl.solved):
             break
-        seeds.append(gid)
+        seeds.append((gid, nb))
         pl.start(gid)
         pl.finish(gid, True)
-    assert seeds == ["flat-speed0.500", "piles-gap0.110-speed0.500", "stairs-rise-0.020-speed0.500",
-                     "stairs-rise+0.000-speed0.500", "stairs-rise+0.020-speed0.500"]
+    assert seeds == [("flat-speed0.500", None), ("piles-gap0.110-speed0.500", None),
+                     ("stairs-rise+0.000-speed0.500", None),
+                     ("stairs-rise+0.020-speed0.500", "stairs-rise+0.000-speed0.500"),
+                     ("stairs-rise-0.020-speed0.500", "stairs-rise+0.020-speed0.500")]
+
+
+def test_a_seed_waits_for_the_regime_it_follows_unless_that_failed():
+    from generator.sweep import Planner
+
+    sweep = parse_sweep("[families.stairs]\nrise = [-0.02, 0.02]\nrun = 0.22\nspeed = [0.5, 0.6]\n")
+    pl = Planner(sweep.points())
+    up, down = "stairs-rise+0.020-speed0.500", "stairs-rise-0.020-speed0.500"
+    assert pl.next() == (up, None)  # no level stairs in this grid: stairs up seed cold
+    pl.start(up)
+    assert pl.next() is None  # the down seed waits for the up seed in flight
+    pl.finish(up, False)
+    assert pl.next() == (down, None)  # the up seed failed: stairs down seed cold (up re-seeds next)
+    pl.start(down)
+    assert pl.next() == ("stairs-rise+0.020-speed0.600", None)
+    # once stairs up has a solved point, a stairs-down seed warm-starts from its mirror point
+    pl2 = Planner(sweep.points())
+    pl2.start(up)
+    pl2.finish(up, True)
+    assert pl2.next() == (down, up)
+    assert pl2.neighbours(down, 2) == [up]
 
 
 def test_planner_neighbours_are_nearest_first_within_the_regime():
@@ -377,7 +407,9 @@ def test_planner_neighbours_are_nearest_first_within_the_regime():
     assert pl.neighbours(target, 2) == ["stairs-rise+0.020-speed0.500", "stairs-rise+0.020-speed0.600"]
     assert pl.neighbours(target, 5)[-1] == "stairs-rise+0.040-speed0.600"  # level stairs are another regime
     assert "stairs-rise+0.000-speed0.550" not in pl.neighbours(target, 5)
-    assert pl.neighbours("stairs-rise-0.020-speed0.500", 2) == []
+    # a regime with nothing solved offers the regime it follows, nearest the mirror point (|rise|)
+    assert pl.neighbours("stairs-rise-0.020-speed0.500", 2) == ["stairs-rise+0.020-speed0.500",
+                                                                "stairs-rise+0.020-speed0.600"]
 
 
 class _FakeResult:

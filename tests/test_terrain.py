@@ -156,3 +156,41 @@ def test_joint_bounds_are_shrunk_by_the_position_margin():
     n_eq = 2 * r.nq
     np.testing.assert_allclose(lb[n_eq + nj: n_eq + 2 * nj], lo)
     np.testing.assert_allclose(ub[n_eq + nj: n_eq + 2 * nj], hi)
+
+
+def test_the_first_knot_after_lift_off_asks_only_for_the_tread_just_left():
+    """Stairs down: the row of the riser crossed right after lift-off asks for d* (tread + edge
+    margin) from the second knot after lift-off on; at the first knot and the interval after
+    it, for the top of the tread the foot has just left (it leaves at rest: d* one knot later
+    meant accelerations of up to 10 g)."""
+    from generator.guess import default_guess
+    from generator.transcription import COMPLEMENTARITY_SCALE, Dircon
+
+    r = default_robot()
+    spec = EXPERIMENTS["stairs_down"].with_(knots=(4, 6, 4))
+    d = Dircon(spec, r)
+    flags = d._swing_interior()
+    assert [k for k, f in enumerate(flags) if f[3]] == [d.first[1] + 1, d.first[2] + 1]
+    plan = d.plans[1]
+    assert [row.liftoff for row in plan.rows] == [True, False]  # the riser at the stance tread's start
+    g = default_guess(d)
+    k = d.first[1] + 1
+    s = np.array([0.05, 0.06])
+    z = np.r_[g["q"][k], g["v"][k], g["vd"][k], g["u"][k], g["lam"][k], g["xf"][1], s]
+    out = {}
+    for lifting in (False, True):
+        f, lb, ub, p = d.rows.knot(plan, False, True, False, False, lifting)
+        out[lifting] = np.asarray(f(z, p)[0]).ravel()
+    diff = out[True] - out[False]
+    toe_heel = np.asarray(d.rows.swing_fun["left"](g["q"][k])).ravel()
+    e = plan.rows[0].riser.x
+    margin = spec.limits.edge_margin_down
+    want = sorted(-COMPLEMENTARITY_SCALE * (x - (e + s[0])) * margin for x in toe_heel[[0, 2]])
+    changed = np.flatnonzero(np.abs(diff) > 1e-12)
+    assert len(changed) == 2 and sorted(diff[changed]) == pytest.approx(want)
+    assert all(x < e + s[0] for x in toe_heel[[0, 2]]) and (diff[changed] > 0).all()  # looser, not tighter
+    # Stairs up: the lift-off riser's row (eq. 10) asks for nothing there; nothing changes.
+    up = Dircon(EXPERIMENTS["stairs"].with_(knots=(4, 6, 4)), r)
+    assert not any(row.liftoff for p in up.plans for row in p.rows)
+    with pytest.raises(SpecError, match=r"limits.edge_margin_down = .* outside the valid range"):
+        GaitSpec.from_dict({"limits": {"edge_margin_down": 0.2}})
