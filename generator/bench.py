@@ -3,7 +3,8 @@
     python -m generator.bench [--repeats 3] [--experiments flat,stairs,stairs_down,piles]
                               [--simulate] [--json OUT.json]
 
-Prints, per experiment, the median (over repeats) solve time and the figures of the
+Prints, per experiment, the median (over repeats) solve time (on stairs including the
+solve of its stepping stone, ``generator.solve.stepping_stone``) and the figures of the
 solution: function evaluations, cost, peak torque, max dynamics residual (knots and
 collocation points, and dense), achieved speed, check verdict and, with --simulate,
 the closed-loop result under PD + feed-forward and under plain PD.  The solver is
@@ -33,7 +34,9 @@ def run(names: list[str], repeats: int, simulate: bool) -> list[dict]:
             result, samples = solve_gait(EXPERIMENTS[name])
             times.append(time.perf_counter() - t0)
             last = (result, samples)
-            print(f"  {name}: {result.status} in {result.solver.get('time_s', 0):.1f} s", file=sys.stderr)
+            dg = result.solver.get("default_guess")
+            via = f" (of which {dg['time_s']:.1f} s its stepping stone, rise {dg['stepping_stone']['rise']:+g})" if dg else ""
+            print(f"  {name}: {result.status} in {result.solver.get('time_s', 0):.1f} s{via}", file=sys.stderr)
         result, samples = last
         s = result.summary()
         row = {
@@ -53,6 +56,8 @@ def run(names: list[str], repeats: int, simulate: bool) -> list[dict]:
             "speed_mps": s["speed_mps"],
             "duration_s": s["duration_s"],
             "check_passed": s["check_passed"],
+            # stairs: the solve of the gait whose solution was the default guess (generator.solve.stepping_stone)
+            "stepping_stone": result.solver.get("default_guess"),
         }
         if simulate and result.status == "solved":
             from generator.simulate import simulate_result

@@ -353,9 +353,8 @@ def _sign(x: float) -> int:
 
 
 # A regime's seed warm-starts from the regime it follows, once that has a solved point (the
-# mirror point: same speed, rise to |rise|), rather than from the kinematic guess: stairs up
-# from level stairs, stairs down from stairs up.  On the paper's case (BENCHMARKS.md): level
-# 17 s, then +3 cm from it 30 s, then -3 cm from that 64 s, against 91 s and 240 s cold.
+# mirror point: same speed, rise to |rise|), as a cold stairs solve starts from its stepping
+# stone (generator.solve.stepping_stone, where the measurements are).
 SEEDED_FROM = {("stairs", 1): ("stairs", 0), ("stairs", -1): ("stairs", 1)}
 
 
