@@ -189,6 +189,18 @@ def test_the_first_knot_after_lift_off_asks_only_for_the_tread_just_left():
     changed = np.flatnonzero(np.abs(diff) > 1e-12)
     assert len(changed) == 2 and sorted(diff[changed]) == pytest.approx(want)
     assert all(x < e + s[0] for x in toe_heel[[0, 2]]) and (diff[changed] > 0).all()  # looser, not tighter
+    # the program binds the lifting rows there, at the knot and at the interval that starts there
+    from generator.guess import set_guess
+
+    x0 = set_guess(d, g)
+    c = [k0 for k0, _ in d.intervals].index(k)
+    for desc, make in ((f"knot{k}", lambda lift: d.rows.knot(plan, False, True, False, False, lift)),
+                       (f"interval{c}", lambda lift: d.rows.interval(plan, True, False, lift))):
+        b = next(b for b in d.prog.GetAllConstraints() if b.evaluator().get_description() == desc)
+        zb = x0[d.prog.FindDecisionVariableIndices(b.variables())]
+        got = d.prog.EvalBinding(b, x0)
+        want = {lift: np.asarray(f(zb, p)[0]).ravel() for lift in (False, True) for f, _, _, p in [make(lift)]}
+        assert np.allclose(got, want[True]) and not np.allclose(got, want[False]), desc
     # Stairs up: the lift-off riser's row (eq. 10) asks for nothing there; nothing changes.
     up = Dircon(EXPERIMENTS["stairs"].with_(knots=(4, 6, 4)), r)
     assert not any(row.liftoff for p in up.plans for row in p.rows)
