@@ -4,7 +4,7 @@
                               [--simulate] [--json OUT.json]
 
 Prints, per experiment, the median (over repeats) solve time (on stairs including the
-solve of its stepping stone, ``generator.solve.stepping_stone``) and the figures of the
+solve of its stepping stone, ``generator.spec.stepping_stone``) and the figures of the
 solution: function evaluations, cost, peak torque, max dynamics residual (knots and
 collocation points, and dense), achieved speed, check verdict and, with --simulate,
 the closed-loop result under PD + feed-forward and under plain PD.  The solver is
@@ -56,7 +56,7 @@ def run(names: list[str], repeats: int, simulate: bool) -> list[dict]:
             "speed_mps": s["speed_mps"],
             "duration_s": s["duration_s"],
             "check_passed": s["check_passed"],
-            # stairs: the solve of the gait whose solution was the default guess (generator.solve.stepping_stone)
+            # stairs: the solve of the gait whose solution was the default guess (generator.spec.stepping_stone)
             "stepping_stone": result.solver.get("default_guess"),
         }
         if simulate and result.status == "solved":

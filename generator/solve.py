@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import replace
 
 import numpy as np
 from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
@@ -17,8 +16,7 @@ from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
 from generator.guess import default_guess, guess_from_result, set_guess
 from generator.result import GaitResult
 from generator.robot import default_robot
-from generator.spec import GaitSpec
-from generator.terrain import Stairs
+from generator.spec import GaitSpec, stepping_stone
 from generator.transcription import IMPULSE_SCALE, Dircon, SolveTimeLimit
 
 robot = default_robot
@@ -52,20 +50,6 @@ def snopt_options(spec: GaitSpec) -> SolverOptions:
     }.items():
         opts.SetOption(sid, k, v)
     return opts
-
-
-def stepping_stone(spec: GaitSpec) -> GaitSpec | None:
-    """The gait whose solution is ``spec``'s default guess, or None (the kinematic guess).
-
-    Stairs up start from the level staircase of the same run, speed and duration bounds;
-    stairs down from the stairs up of the same |rise| (and so, in turn, from level).  On
-    the paper's cases (BENCHMARKS.md): level 17 s, +3 cm from it 30 s, -3 cm from that
-    64 s, against 91 s and 240 s from the kinematic guess; stairs down straight from level
-    took over two minutes."""
-    t = spec.terrain
-    if isinstance(t, Stairs) and t.rise != 0:
-        return spec.with_(terrain=replace(t, rise=0.0 if t.rise > 0 else -t.rise))
-    return None
 
 
 def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default",

@@ -184,6 +184,20 @@ EXPERIMENTS: dict[str, GaitSpec] = {
 }
 
 
+def stepping_stone(spec: GaitSpec) -> GaitSpec | None:
+    """The gait whose solution is ``spec``'s default guess, or None (the kinematic guess).
+
+    Stairs up start from the level staircase of the same run, speed and duration bounds;
+    stairs down from the stairs up of the same |rise| (and so, in turn, from level).  On
+    the paper's cases (BENCHMARKS.md): level 17 s, +3 cm from it 30 s, -3 cm from that
+    64 s, against 91 s and 240 s from the kinematic guess; stairs down straight from level
+    took over two minutes."""
+    t = spec.terrain
+    if isinstance(t, Stairs) and t.rise != 0:
+        return spec.with_(terrain=replace(t, rise=0.0 if t.rise > 0 else -t.rise))
+    return None
+
+
 def experiment(name: str) -> GaitSpec:
     try:
         return EXPERIMENTS[name]

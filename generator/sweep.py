@@ -9,8 +9,9 @@
   (normalized axis distance).  With a pool, ``build`` dispatches the same way as a
   wavefront: a point is dispatched once a neighbour is solved.  Its worker tries the
   ``WARM_STARTS`` nearest solved points of its regime in turn, then a cold solve.  A
-  regime's first point (its seed) starts from the regime it follows (``SEEDED_FROM``:
-  stairs up from level, stairs down from up) when that has a solved point.
+  regime's first point (its seed) starts from the regime of its stepping stone
+  (``generator.spec.stepping_stone``: stairs up from level, stairs down from up) when that
+  has a solved point.
 * ``build(sweep, out, workers=N | scheduler=ADDR)`` solves the grid on a local process
   pool or on Dask distributed (the same ``submit`` / ``wait_any`` code path); workers
   return results, only the driver writes.  Each finished gait (solved or not) is written
@@ -59,7 +60,7 @@ from typing import Any
 
 import tomllib
 
-from generator.spec import GaitSpec, SpecError
+from generator.spec import GaitSpec, SpecError, stepping_stone
 from generator.terrain import Flat, Piles, Stairs, TerrainError
 
 PRESET_DIR = Path(__file__).resolve().parent.parent / "library" / "presets"
@@ -352,12 +353,6 @@ def _sign(x: float) -> int:
     return (x > 0) - (x < 0)
 
 
-# A regime's seed warm-starts from the regime it follows, once that has a solved point (the
-# mirror point: same speed, rise to |rise|), as a cold stairs solve starts from its stepping
-# stone (generator.solve.stepping_stone, where the measurements are).
-SEEDED_FROM = {("stairs", 1): ("stairs", 0), ("stairs", -1): ("stairs", 1)}
-
-
 def regime(family: str, grid: dict[str, float]) -> tuple[str, int]:
     """Continuation stays within a regime: a family, and for stairs the direction (up,
     level, down), which have different swing-foot constraints."""
@@ -375,8 +370,9 @@ class Planner:
     stairs the direction: up, level, down), distances weighted so that speed steps come
     before terrain steps; a point whose nearest neighbour is still being solved waits
     for it.  A regime where nothing is solved or in flight starts at its seed (the point
-    nearest the paper's case), warm from the regime it follows (``SEEDED_FROM``) once that
-    has a solved point, or cold if it has none to offer.
+    nearest the paper's case), warm from the regime it follows (that of its stepping stone,
+    ``generator.spec.stepping_stone``, as a cold solve would) once that has a solved point,
+    or cold if it has none to offer.
     """
 
     def __init__(self, points: list[GridPoint]):
@@ -394,10 +390,16 @@ class Planner:
         # Continuation stays within a regime: stairs up, level and down have different
         # swing-foot constraints, and a warm start across them was seen to cost minutes.
         self.regime = {p.gait_id: regime(p.family, p.grid_dict()) for p in points}
-        # the coordinates a point is compared in with another regime's: rise mirrored to |rise|
-        self.x_mirror = {p.gait_id: _norm(self.axes[p.family], {n: abs(v) if n == "rise" else v
-                                                               for n, v in p.grid_dict().items()})
-                         for p in points}
+        # The regime each regime follows, and each point's stepping stone in its coordinates
+        # (where a seed looks for a solved gait of that regime).
+        self.follows: dict[tuple, tuple] = {}
+        self.x_stone: dict[str, tuple[float, ...]] = {}
+        for p in points:
+            stone = stepping_stone(p.spec)
+            if stone is not None:
+                grid = {**p.grid_dict(), "rise": stone.terrain.rise}
+                self.follows[self.regime[p.gait_id]] = regime(p.family, grid)
+                self.x_stone[p.gait_id] = _norm(self.axes[p.family], grid)
         self.pending = set(self.points)
         self.running: set[str] = set()
         self.solved: set[str] = set()
@@ -409,20 +411,20 @@ class Planner:
 
     def neighbours(self, gid: str, n: int) -> list[str]:
         """Up to ``n`` solved points of ``gid``'s regime, nearest first; if it has none, of the
-        regime it follows (``SEEDED_FROM``), nearest its mirror point first."""
+        regime it follows, nearest its stepping stone first."""
         own = self._solved_in(gid, self.regime[gid], n)
-        src = SEEDED_FROM.get(self.regime[gid])
+        src = self.follows.get(self.regime[gid])
         return own or (self._solved_in(gid, src, n) if src is not None else [])
 
     def _solved_in(self, gid: str, reg: tuple, n: int) -> list[str]:
         cands = [s for s in self.solved if self.regime[s] == reg]
-        x = self.x[gid] if reg == self.regime[gid] else self.x_mirror[gid]
+        x = self.x[gid] if reg == self.regime[gid] else self.x_stone[gid]
         return sorted(cands, key=lambda s: (round(_dist(x, self.x[s]), 9), s))[:n]
 
     def _waits_for_source(self, reg: tuple) -> bool:
         """A fresh regime waits while the regime it follows has points to solve, none solved
         and none failed (it seeds cold once that regime has failed a point, or is absent)."""
-        src = SEEDED_FROM.get(reg)
+        src = self.follows.get(reg)
         mine = [g for g, r in self.regime.items() if r == src]
         if src is None or not mine or any(g in self.solved for g in mine):
             return False

@@ -354,7 +354,7 @@ def test_planner_prefers_speed_steps_and_waits_for_a_nearer_neighbour():
 
 def test_planner_seeds_every_regime_first():
     """Each regime's seed opens an independent chain: all seeds go out before warm steps.
-    Stairs up start from the level stairs, stairs down from stairs up (SEEDED_FROM)."""
+    Stairs up start from the level stairs, stairs down from stairs up (their stepping stones)."""
     from generator.sweep import Planner
 
     pl = Planner(load_preset("nightly").points())
