@@ -52,7 +52,8 @@ class SwingRow:
     s_lo: float
     s_hi: float
     s_target: float | None  # slack induction target (K_high term), or None
-    liftoff: bool = False  # the riser the swing foot crosses right after lift-off
+    liftoff: bool = False  # the riser stepped down right after lift-off
+    landing: bool = False  # the riser stepped up right before touchdown
 
 
 @dataclass
@@ -102,7 +103,7 @@ def plan_modes(spec: GaitSpec, robot: Robot) -> list[ModePlan]:
             if r.up:  # eq. 10: rise above d* once past e1 - s0, s0 in [c w, w)
                 target = r.x == tread.x1
                 if target:
-                    plan.rows.append(SwingRow(r, True, lim.slack_c * w, 0.95 * w, lim.slack_c * w))
+                    plan.rows.append(SwingRow(r, True, lim.slack_c * w, 0.95 * w, lim.slack_c * w, landing=True))
                 else:  # the riser the foot crosses right after lift-off: above d* from edge_lead
                     # before its edge on.  With a lead of 0 the product vanishes at the riser's x
                     # whatever the height, and the toe rode up the riser's face (BENCHMARKS.md).
@@ -136,7 +137,7 @@ def _plan_params(plan: ModePlan, lim) -> np.ndarray:
 def _plan_shape(plan: ModePlan) -> tuple:
     """What the rows of a mode look like (the cache key part that is not a parameter)."""
     return (plan.stance, plan.swing, tuple(row.up for row in plan.rows), plan.x_span is not None,
-            tuple(row.liftoff for row in plan.rows))
+            tuple(row.liftoff for row in plan.rows), tuple(row.landing for row in plan.rows))
 
 
 class RowBuilder:
@@ -191,7 +192,7 @@ class RowBuilder:
         return p[0], p[1], p[2], (p[3], p[4]), rows
 
     def _swing_rows(self, shape: tuple, p, q, slacks, interior: bool, apex: bool, clear: bool = False,
-                    lifting: bool = False):
+                    lifting: bool = False, landing: bool = False):
         """Rows >= 0 on the swing foot's toe and heel.
 
         ``interior``: not a lift-off or touch-down knot (complementarity rows apply);
@@ -199,23 +200,29 @@ class RowBuilder:
         ``apex``: the mid-swing knot (apex clearance applies);
         ``lifting``: the first knot after lift-off, or the interval that follows it: the
         row of a riser stepped down right after lift-off asks for the top of the tread the
-        foot has just left, not d* above it (``SwingRow.liftoff``).
+        foot has just left, not d* above it (``SwingRow.liftoff``);
+        ``landing``: the last knot before touchdown: the row of the riser stepped up right
+        before it asks for the top of the landing tread, not d* above it (``SwingRow.landing``).
         """
         lim = self.lim
         _, z_low, z_apex, span, rows = self._unpack(p, shape)
-        ups, has_span, liftoffs = shape[2], shape[3], shape[4]
+        ups, has_span, liftoffs, landings = shape[2], shape[3], shape[4], shape[5]
         pts = self.swing_fun[shape[1]](q)
         out = []
         for i in range(2):
             x, z = pts[2 * i], pts[2 * i + 1]
             out.append(z - z_low - (lim.swing_clearance if clear else 0.0))
             if interior:
-                for j, ((e, dstar), up, liftoff) in enumerate(zip(rows, ups, liftoffs)):
+                for j, ((e, dstar), up, liftoff, lands) in enumerate(zip(rows, ups, liftoffs, landings)):
                     s = slacks[j]
                     if lifting and liftoff and not up:
                         # The foot leaves this tread at rest: d* one knot later asked for
                         # accelerations of up to 10 g (fast stairs down were infeasible).
                         dstar = dstar - lim.edge_margin_down
+                    if landing and lands and up:
+                        # The foot lands on this tread: d* one knot before touchdown meant a drop
+                        # of the edge margin in one interval, an impact and torque spikes.
+                        dstar = dstar - lim.edge_margin
                     # Products of two lengths (~1e-3 m^2): scaled to ~1 (dm^2) for SNOPT.
                     if up:
                         out.append(COMPLEMENTARITY_SCALE * (x - e + s) * (z - dstar))
@@ -228,14 +235,14 @@ class RowBuilder:
         return out
 
     def knot(self, plan: ModePlan, virtual: bool, interior: bool, apex: bool, clear: bool,
-             lifting: bool = False):
+             lifting: bool = False, landing: bool = False):
         """(f, lb, ub, p): f(z, p) for z = [q, v, vd, u, lam, foothold_x, slacks]."""
         shape = _plan_shape(plan)
-        f, lb, ub = self._cached(("knot", shape, virtual, interior, apex, clear, lifting),
-                                 lambda: self._knot(shape, virtual, interior, apex, clear, lifting))
+        f, lb, ub = self._cached(("knot", shape, virtual, interior, apex, clear, lifting, landing),
+                                 lambda: self._knot(shape, virtual, interior, apex, clear, lifting, landing))
         return f, lb.copy(), ub.copy(), _plan_params(plan, self.lim)
 
-    def _knot(self, shape, virtual, interior, apex, clear, lifting=False):
+    def _knot(self, shape, virtual, interior, apex, clear, lifting=False, landing=False):
         r = self.r
         nq, nu, ns = r.nq, r.nu, len(shape[2])
         stance = shape[0]
@@ -251,7 +258,7 @@ class RowBuilder:
         Jv = ca.mtimes(J, v)
         rows_eq.append(ca.mtimes(J, vd) + ca.jtimes(Jv, q, v))
         eq = ca.vertcat(*rows_eq)
-        ineq = ca.vertcat(*self._swing_rows(shape, p, q, s, interior, apex, clear, lifting))
+        ineq = ca.vertcat(*self._swing_rows(shape, p, q, s, interior, apex, clear, lifting, landing))
         z = ca.vertcat(q, v, vd, u, lam, xf, s)
         g = ca.vertcat(eq, ineq)
         f = ca.Function("knot", [z, p], [g, ca.densify(ca.jacobian(g, z))])
@@ -524,8 +531,8 @@ class Dircon:
         swing_knots = self._swing_interior()
         for k in range(K):
             p = self.plans[self.mode_of[k]]
-            interior, apex, clear, lifting = swing_knots[k]
-            f, lb, ub, par = self.rows.knot(p, bool(self.virtual[k]), interior, apex, clear, lifting)
+            interior, apex, clear, lifting, landing = swing_knots[k]
+            f, lb, ub, par = self.rows.knot(p, bool(self.virtual[k]), interior, apex, clear, lifting, landing)
             z = np.r_[self.q[k], self.v[k], self.vd[k], self.u[k], self.lam[k], self.xf[p.index], self.slack[p.index]]
             counter = self.evaluations if k == 0 else None
             self.bindings.append(prog.AddConstraint(wrap(f, par, counter), lb, ub, z, description=f"knot{k}"))
@@ -553,8 +560,8 @@ class Dircon:
         self.prog.AddLinearConstraint(A, [-np.inf, -np.inf], [0.0, 0.0], lam)
         self.prog.AddBoundingBoxConstraint([-np.inf, 0.0, 0.0], [np.inf, fmax, fmax], lam)
 
-    def _swing_interior(self) -> list[tuple[bool, bool, bool, bool]]:
-        """(interior, apex, clear, lifting) per knot of the swing foot (see RowBuilder._swing_rows)."""
+    def _swing_interior(self) -> list[tuple[bool, bool, bool, bool, bool]]:
+        """(interior, apex, clear, lifting, landing) per knot of the swing foot (see RowBuilder._swing_rows)."""
         out = []
         for k in range(self.K):
             m = self.mode_of[k]
@@ -565,7 +572,7 @@ class Dircon:
             apex = (m == 0 and j == 0) or (m == 1 and j == (p.knots - 1) // 2)
             interior = since_liftoff > 0 and to_touchdown > 0
             clear = since_liftoff > 1 and to_touchdown > 1
-            out.append((interior, apex, clear, since_liftoff == 1))
+            out.append((interior, apex, clear, since_liftoff == 1, to_touchdown == 1))
         return out
 
     def _costs(self) -> None:

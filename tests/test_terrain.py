@@ -206,3 +206,44 @@ def test_the_first_knot_after_lift_off_asks_only_for_the_tread_just_left():
     assert not any(row.liftoff for p in up.plans for row in p.rows)
     with pytest.raises(SpecError, match=r"limits.edge_margin_down = .* outside the valid range"):
         GaitSpec.from_dict({"limits": {"edge_margin_down": 0.2}})
+
+
+def test_the_last_knot_before_touchdown_asks_only_for_the_landing_tread():
+    """Stairs up: the row of the riser stepped up onto (eq. 10) asks for d* (tread + edge
+    margin) once past e - s; at the last knot before touchdown, for the top of the landing
+    tread (d* there meant a drop of the margin in one interval, an impact and torque spikes)."""
+    from generator.guess import default_guess, set_guess
+    from generator.transcription import COMPLEMENTARITY_SCALE, Dircon
+
+    r = default_robot()
+    spec = EXPERIMENTS["stairs"].with_(knots=(4, 6, 4))
+    d = Dircon(spec, r)
+    flags = d._swing_interior()
+    assert [k for k, f in enumerate(flags) if f[4]] == [d.first[1] - 2, d.first[2] - 2]
+    plan = d.plans[1]
+    assert [row.landing for row in plan.rows] == [False, True]  # the riser at the stance tread's end
+    g = default_guess(d)
+    k = d.first[2] - 2
+    s = np.array([0.05, 0.12])
+    z = np.r_[g["q"][k], g["v"][k], g["vd"][k], g["u"][k], g["lam"][k], g["xf"][1], s]
+    out = {}
+    for landing in (False, True):
+        f, lb, ub, p = d.rows.knot(plan, False, True, False, False, landing=landing)
+        out[landing] = np.asarray(f(z, p)[0]).ravel()
+    diff = out[True] - out[False]
+    toe_heel = np.asarray(d.rows.swing_fun["left"](g["q"][k])).ravel()
+    e = plan.rows[1].riser.x
+    margin = spec.limits.edge_margin
+    want = sorted(COMPLEMENTARITY_SCALE * (x - e + s[1]) * margin for x in toe_heel[[0, 2]])
+    changed = np.flatnonzero(np.abs(diff) > 1e-12)
+    assert len(changed) == 2 and sorted(diff[changed]) == pytest.approx(want)
+    assert all(x > e - s[1] for x in toe_heel[[0, 2]]) and (diff[changed] > 0).all()  # looser, not tighter
+    # the program binds the landing rows there
+    x0 = set_guess(d, g)
+    b = next(b for b in d.prog.GetAllConstraints() if b.evaluator().get_description() == f"knot{k}")
+    zb = x0[d.prog.FindDecisionVariableIndices(b.variables())]
+    f, _, _, p = d.rows.knot(plan, False, True, False, False, landing=True)
+    assert np.allclose(d.prog.EvalBinding(b, x0), np.asarray(f(zb, p)[0]).ravel())
+    # Stairs down: no row changes there (their landing rows ask the foot to go below d*).
+    down = Dircon(EXPERIMENTS["stairs_down"].with_(knots=(4, 6, 4)), r)
+    assert not any(row.landing for p in down.plans for row in p.rows)
