@@ -25,6 +25,8 @@ TOML layout (every key but the families optional)::
     knots = [6, 11, 6]          # per mode; default: GaitSpec's
     time_limit_s = 120          # solver time per attempt (each warm start, then cold if none solved)
     warm_guess = "predict"      # or "copy": the warm start's guess (generator.guess.guess_from_result)
+    weights = {smooth = 0.02}   # cost weights (generator.spec.Weights); default: the planner's
+    limits = {apex_clearance = 0.04}  # gait-shaping limits (generator.spec.Limits); the same
     [families.flat]
     speed = [0.4, 0.5, 0.6]     # or {start = 0.3, stop = 0.8, step = 0.05} / {start, stop, num}
     [families.stairs]
@@ -37,7 +39,8 @@ TOML layout (every key but the families optional)::
     speed = [0.5]
 
 Per family, ``knots``, ``duration``, ``time_limit_s`` and ``warm_guess`` override the
-sweep-wide values.  ``warm_guess = "predict"`` moves the neighbour's solution by the change
+sweep-wide values, and the keys of a family's ``weights`` and ``limits`` tables override
+the sweep-wide tables' (``[families.stairs.weights] smooth = 0.2``).  ``warm_guess = "predict"`` moves the neighbour's solution by the change
 of the kinematic guess; ``"copy"`` only shifts it onto the new treads (BENCHMARKS.md: the
 prediction is 1.7x cheaper on the nightly's steps, but sent one 0.1 m/s flat step to a
 20x worse optimum).
@@ -54,13 +57,13 @@ import signal
 import statistics
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 import tomllib
 
-from generator.spec import GaitSpec, SpecError, stepping_stone
+from generator.spec import GaitSpec, Limits, SpecError, Weights, stepping_stone
 from generator.terrain import Flat, Piles, Stairs, TerrainError
 
 PRESET_DIR = Path(__file__).resolve().parent.parent / "library" / "presets"
@@ -93,6 +96,8 @@ class FamilySweep:
     time_limit_s: float
     speed_mode: str
     warm_guess: str = "predict"  # "predict" | "copy" (generator.guess.guess_from_result)
+    weights: tuple[tuple[str, float], ...] = ()  # cost weights that differ from the planner's defaults
+    limits: tuple[tuple[str, float], ...] = ()  # gait-shaping limits that differ from the defaults
 
     def axes_dict(self) -> dict[str, list[float]]:
         return {n: list(v) for n, v in self.axes}
@@ -174,7 +179,8 @@ def _spec_for(fam: FamilySweep, grid: dict[str, float]) -> GaitSpec:
         terrain = Piles(length=fam.fixed, gap=grid["gap"])
     try:
         return GaitSpec(terrain=terrain, speed=grid["speed"], speed_mode=fam.speed_mode, knots=fam.knots,
-                        duration=_duration(fam, grid))
+                        duration=_duration(fam, grid), weights=Weights(**dict(fam.weights)),
+                        limits=Limits(**dict(fam.limits)))
     except (SpecError, TerrainError) as e:
         raise SweepError(f"families.{fam.family} at {grid}: {e}") from None
 
@@ -243,12 +249,23 @@ def _warm_guess(where: str, x: Any) -> str:
     return x
 
 
+def _table(where: str, x: Any, cls) -> dict[str, float]:
+    """A ``weights`` or ``limits`` table: its keys are fields of ``cls`` (values are checked
+    with the specs, by ``generator.spec``, which names the field and its range)."""
+    if not isinstance(x, dict):
+        raise SweepError(f"{where}: must be a table of {[f.name for f in fields(cls)]}")
+    bad = set(x) - {f.name for f in fields(cls)}
+    if bad:
+        raise SweepError(f"{where}: unknown field(s) {sorted(bad)}; valid: {[f.name for f in fields(cls)]}")
+    return dict(x)
+
+
 def parse_sweep(text: str, name: str = "sweep") -> Sweep:
     try:
         d = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise SweepError(f"not valid TOML: {e}") from None
-    top = {"name", "knots", "duration", "time_limit_s", "warm_guess", "families"}
+    top = {"name", "knots", "duration", "time_limit_s", "warm_guess", "weights", "limits", "families"}
     bad = set(d) - top
     if bad:
         raise SweepError(f"unknown field(s) {sorted(bad)}; valid: {sorted(top)}")
@@ -259,6 +276,7 @@ def parse_sweep(text: str, name: str = "sweep") -> Sweep:
     duration = _dur("duration", d["duration"]) if "duration" in d else None
     tl = _number("time_limit_s", d["time_limit_s"], *TIME_LIMIT_RANGE) if "time_limit_s" in d else DEFAULT_TIME_LIMIT_S
     guess = _warm_guess("warm_guess", d.get("warm_guess", "predict"))
+    shaping = {k: _table(k, d[k], cls) if k in d else {} for k, cls in (("weights", Weights), ("limits", Limits))}
     fams_d = d.get("families")
     if not isinstance(fams_d, dict) or not fams_d:
         raise SweepError(f"families: must be a table with at least one of {sorted(FAMILIES)}")
@@ -270,7 +288,8 @@ def parse_sweep(text: str, name: str = "sweep") -> Sweep:
         if not isinstance(body, dict):
             raise SweepError(f"{where}: must be a table")
         axis, fixed_name, fixed_range, fixed_default = FAMILIES[fam]
-        valid = {"speed", "knots", "duration", "time_limit_s", "speed_mode", "warm_guess"} | ({axis, fixed_name} - {None})
+        valid = ({"speed", "knots", "duration", "time_limit_s", "speed_mode", "warm_guess", "weights", "limits"}
+                 | ({axis, fixed_name} - {None}))
         bad = set(body) - valid
         if bad:
             raise SweepError(f"{where}: unknown field(s) {sorted(bad)}; valid: {sorted(valid)}")
@@ -288,6 +307,8 @@ def parse_sweep(text: str, name: str = "sweep") -> Sweep:
         mode = body.get("speed_mode", "min" if fam == "piles" else "equal")
         if mode not in ("equal", "min"):
             raise SweepError(f"{where}.speed_mode: {mode!r} must be 'equal' or 'min'")
+        own = {k: {**shaping[k], **(_table(f"{where}.{k}", body[k], cls) if k in body else {})}
+               for k, cls in (("weights", Weights), ("limits", Limits))}
         fams.append(FamilySweep(
             family=fam, axes=tuple(axes), fixed=fixed,
             knots=_knots(f"{where}.knots", body["knots"]) if "knots" in body else knots,
@@ -296,6 +317,7 @@ def parse_sweep(text: str, name: str = "sweep") -> Sweep:
                           if "time_limit_s" in body else tl),
             speed_mode=mode,
             warm_guess=_warm_guess(f"{where}.warm_guess", body["warm_guess"]) if "warm_guess" in body else guess,
+            weights=tuple(sorted(own["weights"].items())), limits=tuple(sorted(own["limits"].items())),
         ))
     sw = Sweep(name=name, families=tuple(fams), text=text)
     n = 0

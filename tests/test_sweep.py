@@ -62,6 +62,11 @@ def _sha(p: Path) -> str:
     ("[families.flat\n", "not valid TOML"),
     ("warm_guess = 'guess'\n[families.flat]\nspeed = [0.5]", "warm_guess: 'guess' must be one of ['predict', 'copy']"),
     ("[families.flat]\nspeed = [0.5]\nwarm_guess = 1", "families.flat.warm_guess: 1 must be one of"),
+    ("weights = {smoth = 0.2}\n[families.flat]\nspeed = [0.5]", "weights: unknown field(s) ['smoth']; valid: ['effort', 'smooth'"),
+    ("[families.flat]\nspeed = [0.5]\nlimits = 3", "families.flat.limits: must be a table of ['apex_clearance'"),
+    ("[families.flat]\nspeed = [0.5]\n[families.flat.limits]\nknee_min = 2.0",
+     "limits.knee_min = 2 is outside the valid range [0, 1.5]"),
+    ("[families.flat]\nspeed = [0.5]\n[families.flat.weights]\nsmooth = 'high'", "weights.smooth must be a finite number"),
 ])
 def test_validation_names_field_and_range(text, field):
     with pytest.raises(SweepError) as e:
@@ -76,6 +81,22 @@ def test_warm_guess_reaches_the_points_and_the_hash():
     mixed = parse_sweep(base.replace("speed = [0.5, 0.6]\n", "speed = [0.5, 0.6]\nwarm_guess = 'copy'\n"))
     assert {p.family: p.warm_guess for p in mixed.points()} == {"flat": "copy", "piles": "predict"}
     assert mixed.hash != default.hash  # checkpoints of one are not resumed as the other
+
+
+def test_weights_and_limits_reach_the_specs_and_the_hash():
+    base = "[families.flat]\nspeed = [0.5]\n[families.stairs]\nrise = [0.03]\nspeed = [0.5]\n"
+    default = parse_sweep(base)
+    assert all(p.spec.weights.smooth == 0.02 and p.spec.limits.apex_clearance == 0.04 for p in default.points())
+    text = ("weights = {smooth = 0.05, effort = 2.0}\nlimits = {apex_clearance = 0.05}\n"
+            + base + "[families.stairs.weights]\nsmooth = 0.2\n")
+    sw = parse_sweep(text)
+    by = {p.family: p.spec for p in sw.points()}
+    assert (by["flat"].weights.smooth, by["flat"].weights.effort) == (0.05, 2.0)
+    assert (by["stairs"].weights.smooth, by["stairs"].weights.effort) == (0.2, 2.0)  # the family's key wins
+    assert by["flat"].limits.apex_clearance == by["stairs"].limits.apex_clearance == 0.05
+    assert sw.spec_at("stairs", {"rise": 0.01, "speed": 0.55}).weights.smooth == 0.2  # off-grid specs too
+    assert sw.hash != default.hash
+    assert parse_sweep("weights = {smooth = 0.02}\n" + base).hash == default.hash  # the defaults, stated
 
 
 def test_presets_expand():
