@@ -518,6 +518,23 @@ def continuation_order(points: list[GridPoint]) -> list[tuple[GridPoint, GridPoi
 
 
 # ------------------------------------------------------------------ the worker
+def _cold_repeats_a_warm_start(spec: GaitSpec, neighbours: list[tuple[str, Any]]) -> bool:
+    """Whether the cold solve of ``spec`` would repeat a warm start already tried: its
+    stepping stone is one of ``neighbours``, solved from its own default guess, so the cold
+    solve would solve that gait again, identically, and warm-start from it as the attempt
+    did, with less time (a stairs-up seed from the level gait at its speed)."""
+    stone = stepping_stone(spec)
+    if stone is None:
+        return False
+    want = json.loads(stone.to_json())
+    for _, nb in neighbours:
+        s = _attr(nb, "spec")
+        s = json.loads(s.to_json()) if isinstance(s, GaitSpec) else s
+        if s == want and _attr(nb, "warm_start") in ("default", "", None):
+            return True
+    return False
+
+
 def solve_task(spec_dict: dict, gait_id: str, neighbours: list[tuple[str, Any]],
                rate_hz: float = 100.0, pid_dir: str | None = None, time_limit_s: float | None = None,
                predict: bool = True) -> dict:
@@ -569,7 +586,7 @@ def solve_task(spec_dict: dict, gait_id: str, neighbours: list[tuple[str, Any]],
             result, samples = res, smp  # the first warm result, unless a later one solves
         if result is not None and result.status == "solved":
             break
-    if result is None or result.status != "solved":
+    if (result is None or result.status != "solved") and not _cold_repeats_a_warm_start(spec, neighbours):
         cold, cold_samples = attempt("default", lambda: solve_gait(spec, rate_hz=rate_hz, time_limit_s=time_limit_s))
         if cold is not None:
             result, samples = cold, cold_samples

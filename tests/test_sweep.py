@@ -508,6 +508,33 @@ def test_worker_tries_each_warm_start_then_cold(scripted_solves):
     assert _labels(_task([])) == [("default", "solved")]
 
 
+def test_no_cold_attempt_that_would_repeat_a_warm_start(scripted_solves):
+    """A stairs-up seed warm from the level gait at its speed, that gait solved cold: the
+    cold solve would solve that level gait again and start from it, so it is not run."""
+    from types import SimpleNamespace
+
+    from generator.spec import EXPERIMENTS, stepping_stone
+    from generator.sweep import solve_task
+
+    s = scripted_solves
+    spec = EXPERIMENTS["stairs"]
+    stone = stepping_stone(spec)
+    s.update({"level": "infeasible", "default": "solved"})
+
+    def run(nb):
+        return _labels(solve_task(spec.to_dict(), "stairs-rise+0.030-speed0.500", [("level", nb)], time_limit_s=1.0))
+
+    cold_level = SimpleNamespace(spec=json.loads(stone.to_json()), warm_start="default")  # as a stored Gait
+    assert run(cold_level) == [("level", "infeasible")]
+    assert run(SimpleNamespace(spec=stone, warm_start="default")) == [("level", "infeasible")]  # an in-memory result
+    # the level gait warm-started from another: its solution is not the cold one's, so cold runs
+    assert run(SimpleNamespace(spec=stone, warm_start="stairs-rise+0.000-speed0.550")) == [
+        ("level", "infeasible"), ("default", "solved")]
+    # another gait than the stepping stone: cold runs
+    other = SimpleNamespace(spec=stone.with_(speed=0.55), warm_start="default")
+    assert run(other) == [("level", "infeasible"), ("default", "solved")]
+
+
 def test_wall_limit_counts_every_attempt():
     from generator.sweep import _wall_limit
 
