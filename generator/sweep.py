@@ -444,13 +444,15 @@ class Planner:
         return sorted(cands, key=lambda s: (round(_dist(x, self.x[s]), 9), s))[:n]
 
     def _waits_for_source(self, reg: tuple) -> bool:
-        """A fresh regime waits while the regime it follows has points to solve, none solved
-        and none failed (it seeds cold once that regime has failed a point, or is absent)."""
+        """A fresh regime waits while the regime it follows has solved nothing yet and still has
+        points to solve; it seeds cold once that regime is finished without a solved point,
+        or is absent.  (Seeding cold after that regime's first failure repeated the failure:
+        the cold solve goes through the same stepping stone.)"""
         src = self.follows.get(reg)
         mine = [g for g, r in self.regime.items() if r == src]
         if src is None or not mine or any(g in self.solved for g in mine):
             return False
-        return not any(g in self.done for g in mine)
+        return not all(g in self.done for g in mine)
 
     def next(self) -> tuple[str, str | None] | None:
         """The next point to dispatch and its neighbour (None: default guess), or None.

@@ -393,19 +393,31 @@ def test_planner_seeds_every_regime_first():
                      ("stairs-rise-0.020-speed0.500", "stairs-rise+0.020-speed0.500")]
 
 
-def test_a_seed_waits_for_the_regime_it_follows_unless_that_failed():
+def test_a_seed_waits_for_the_regime_it_follows_until_that_has_nothing_left():
     from generator.sweep import Planner
 
     sweep = parse_sweep("[families.stairs]\nrise = [-0.02, 0.02]\nrun = 0.22\nspeed = [0.5, 0.6]\n")
     pl = Planner(sweep.points())
-    up, down = "stairs-rise+0.020-speed0.500", "stairs-rise-0.020-speed0.500"
+    up, up2 = "stairs-rise+0.020-speed0.500", "stairs-rise+0.020-speed0.600"
+    down, down2 = "stairs-rise-0.020-speed0.500", "stairs-rise-0.020-speed0.600"
     assert pl.next() == (up, None)  # no level stairs in this grid: stairs up seed cold
     pl.start(up)
     assert pl.next() is None  # the down seed waits for the up seed in flight
     pl.finish(up, False)
-    assert pl.next() == (down, None)  # the up seed failed: stairs down seed cold (up re-seeds next)
-    pl.start(down)
-    assert pl.next() == ("stairs-rise+0.020-speed0.600", None)
+    assert pl.next() == (up2, None)  # the up seed failed: stairs up re-seed; stairs down still wait
+    pl.start(up2)
+    assert pl.next() is None
+    pl.finish(up2, True)
+    assert pl.next() == (down, up2)  # ... and start from the up gait that solved
+    # a regime it follows that solved nothing at all: the seed goes cold
+    pl3 = Planner(sweep.points())
+    for g in (up, up2):
+        pl3.start(g)
+        pl3.finish(g, False)
+    assert pl3.next() == (down, None)
+    pl3.start(down)
+    pl3.finish(down, False)
+    assert pl3.next() == (down2, None)
     # once stairs up has a solved point, a stairs-down seed warm-starts from its mirror point
     pl2 = Planner(sweep.points())
     pl2.start(up)
