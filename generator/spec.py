@@ -39,6 +39,9 @@ class Limits:
     apex_clearance: float = 0.04  # m: swing foot at mid-swing above the higher of its two treads
     edge_margin: float = 0.01  # m: d* = riser top + this (the slacked safe height), risers stepped up
     edge_margin_down: float = 0.01  # m: the same for risers stepped down (eqs. 11-13)
+    # m: what the riser stepped up onto asks at the last knot before touchdown, above the
+    # landing tread (edge_margin: d*, the paper's form; 0: the tread's top, no forced drop)
+    landing_margin: float = 0.01
     # m: lower bound of the slack of the riser crossed right after lift-off: the toe stays
     # this far off that riser's face until above d* (0 is the paper's form; 5 mm the authors' code's)
     edge_lead: float = 0.005
@@ -160,6 +163,7 @@ def _validate(s: GaitSpec) -> None:
     _num("limits.apex_clearance", lim.apex_clearance, 0.0, 0.3)
     _num("limits.edge_margin", lim.edge_margin, 0.0, 0.1)
     _num("limits.edge_margin_down", lim.edge_margin_down, 0.0, 0.1)
+    _num("limits.landing_margin", lim.landing_margin, 0.0, 0.1)
     _num("limits.edge_lead", lim.edge_lead, 0.0, 0.05)
     _num("limits.slack_c", lim.slack_c, 0.01, 0.99)
     _num("limits.pitch_band", lim.pitch_band, 0.01, 1.5)

@@ -202,7 +202,8 @@ class RowBuilder:
         row of a riser stepped down right after lift-off asks for the top of the tread the
         foot has just left, not d* above it (``SwingRow.liftoff``);
         ``landing``: the last knot before touchdown: the row of the riser stepped up right
-        before it asks for the top of the landing tread, not d* above it (``SwingRow.landing``).
+        before it asks for the landing tread + ``limits.landing_margin`` instead of d*
+        (``SwingRow.landing``; the same row by default).
         """
         lim = self.lim
         _, z_low, z_apex, span, rows = self._unpack(p, shape)
@@ -219,10 +220,10 @@ class RowBuilder:
                         # The foot leaves this tread at rest: d* one knot later asked for
                         # accelerations of up to 10 g (fast stairs down were infeasible).
                         dstar = dstar - lim.edge_margin_down
-                    if landing and lands and up:
-                        # The foot lands on this tread: d* one knot before touchdown meant a drop
-                        # of the edge margin in one interval, an impact and torque spikes.
-                        dstar = dstar - lim.edge_margin
+                    if landing and lands and up and lim.landing_margin != lim.edge_margin:
+                        # The foot lands on this tread: d* one knot before touchdown means a
+                        # drop of the edge margin in one interval and an impact (BENCHMARKS.md).
+                        dstar = dstar - (lim.edge_margin - lim.landing_margin)
                     # Products of two lengths (~1e-3 m^2): scaled to ~1 (dm^2) for SNOPT.
                     if up:
                         out.append(COMPLEMENTARITY_SCALE * (x - e + s) * (z - dstar))

@@ -208,15 +208,19 @@ def test_the_first_knot_after_lift_off_asks_only_for_the_tread_just_left():
         GaitSpec.from_dict({"limits": {"edge_margin_down": 0.2}})
 
 
-def test_the_last_knot_before_touchdown_asks_only_for_the_landing_tread():
+def test_the_last_knot_before_touchdown_asks_for_the_landing_margin():
     """Stairs up: the row of the riser stepped up onto (eq. 10) asks for d* (tread + edge
-    margin) once past e - s; at the last knot before touchdown, for the top of the landing
-    tread (d* there meant a drop of the margin in one interval, an impact and torque spikes)."""
+    margin) once past e - s; at the last knot before touchdown, for the landing tread +
+    ``limits.landing_margin`` (by default the edge margin: the same row; 0: the tread's top,
+    no drop of the margin in the last interval)."""
     from generator.guess import default_guess, set_guess
     from generator.transcription import COMPLEMENTARITY_SCALE, Dircon
 
     r = default_robot()
-    spec = EXPERIMENTS["stairs"].with_(knots=(4, 6, 4))
+    base = EXPERIMENTS["stairs"].with_(knots=(4, 6, 4))
+    lim = base.limits
+    assert lim.landing_margin == lim.edge_margin
+    spec = base.with_(limits=replace(lim, landing_margin=0.0))
     d = Dircon(spec, r)
     flags = d._swing_interior()
     assert [k for k, f in enumerate(flags) if f[4]] == [d.first[1] - 2, d.first[2] - 2]
@@ -226,18 +230,20 @@ def test_the_last_knot_before_touchdown_asks_only_for_the_landing_tread():
     k = d.first[2] - 2
     s = np.array([0.05, 0.12])
     z = np.r_[g["q"][k], g["v"][k], g["vd"][k], g["u"][k], g["lam"][k], g["xf"][1], s]
-    out = {}
-    for landing in (False, True):
-        f, lb, ub, p = d.rows.knot(plan, False, True, False, False, landing=landing)
-        out[landing] = np.asarray(f(z, p)[0]).ravel()
-    diff = out[True] - out[False]
+
+    def rows(dd, landing):
+        f, lb, ub, p = dd.rows.knot(dd.plans[1], False, True, False, False, landing=landing)
+        return np.asarray(f(z, p)[0]).ravel()
+
+    diff = rows(d, True) - rows(d, False)
     toe_heel = np.asarray(d.rows.swing_fun["left"](g["q"][k])).ravel()
     e = plan.rows[1].riser.x
-    margin = spec.limits.edge_margin
-    want = sorted(COMPLEMENTARITY_SCALE * (x - e + s[1]) * margin for x in toe_heel[[0, 2]])
+    want = sorted(COMPLEMENTARITY_SCALE * (x - e + s[1]) * lim.edge_margin for x in toe_heel[[0, 2]])
     changed = np.flatnonzero(np.abs(diff) > 1e-12)
     assert len(changed) == 2 and sorted(diff[changed]) == pytest.approx(want)
     assert all(x > e - s[1] for x in toe_heel[[0, 2]]) and (diff[changed] > 0).all()  # looser, not tighter
+    default = Dircon(base, r)
+    assert np.array_equal(rows(default, True), rows(default, False))  # by default the paper's row
     # the program binds the landing rows there
     x0 = set_guess(d, g)
     b = next(b for b in d.prog.GetAllConstraints() if b.evaluator().get_description() == f"knot{k}")
@@ -247,3 +253,5 @@ def test_the_last_knot_before_touchdown_asks_only_for_the_landing_tread():
     # Stairs down: no row changes there (their landing rows ask the foot to go below d*).
     down = Dircon(EXPERIMENTS["stairs_down"].with_(knots=(4, 6, 4)), r)
     assert not any(row.landing for p in down.plans for row in p.rows)
+    with pytest.raises(SpecError, match=r"limits.landing_margin = .* outside the valid range"):
+        GaitSpec.from_dict({"limits": {"landing_margin": -0.01}})
