@@ -40,10 +40,10 @@ TOML layout (every key but the families optional)::
 
 Per family, ``knots``, ``duration``, ``time_limit_s`` and ``warm_guess`` override the
 sweep-wide values, and the keys of a family's ``weights`` and ``limits`` tables override
-the sweep-wide tables' (``[families.stairs.weights] smooth = 0.2``).  ``warm_guess = "predict"`` moves the neighbour's solution by the change
-of the kinematic guess; ``"copy"`` only shifts it onto the new treads (BENCHMARKS.md: the
-prediction is 1.7x cheaper on the nightly's steps, but sent one 0.1 m/s flat step to a
-20x worse optimum).
+the sweep-wide tables' (``[families.stairs.weights] smooth = 0.2``).  ``warm_guess =
+"predict"`` moves the neighbour's solution by the change of the kinematic guess;
+``"copy"`` only shifts it onto the new treads (BENCHMARKS.md: the prediction is 1.7x
+cheaper on the nightly's steps, but sent one 0.1 m/s flat step to a 20x worse optimum).
 """
 
 from __future__ import annotations

@@ -239,6 +239,7 @@ class RowBuilder:
              lifting: bool = False, landing: bool = False):
         """(f, lb, ub, p): f(z, p) for z = [q, v, vd, u, lam, foothold_x, slacks]."""
         shape = _plan_shape(plan)
+        landing = landing and self.lim.landing_margin != self.lim.edge_margin  # else the same rows
         f, lb, ub = self._cached(("knot", shape, virtual, interior, apex, clear, lifting, landing),
                                  lambda: self._knot(shape, virtual, interior, apex, clear, lifting, landing))
         return f, lb.copy(), ub.copy(), _plan_params(plan, self.lim)
