@@ -220,7 +220,7 @@ class RowBuilder:
                         # The foot leaves this tread at rest: d* one knot later asked for
                         # accelerations of up to 10 g (fast stairs down were infeasible).
                         dstar = dstar - lim.edge_margin_down
-                    if landing and lands and up and lim.landing_margin != lim.edge_margin:
+                    if landing and lands and up:  # (knot() passes landing only with its own margin)
                         # The foot lands on this tread: d* one knot before touchdown means a
                         # drop of the edge margin in one interval and an impact (BENCHMARKS.md).
                         dstar = dstar - (lim.edge_margin - lim.landing_margin)
