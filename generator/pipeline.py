@@ -15,13 +15,11 @@ from generator.spec import GaitSpec
 
 def solve_gait(
     spec: GaitSpec, guess: dict | None = None, warm_start: str = "default", rate_hz: float = DEFAULT_RATE_HZ,
-    simulate: bool = False, program=None, time_limit_s: float | None = None, optimality: float | None = None,
+    simulate: bool = False, program=None, time_limit_s: float | None = None,
 ) -> tuple[GaitResult, dict | None]:
     """Solve, sample, check (and simulate). ``time_limit_s`` bounds the solve
-    (``generator.solve.solve``), which raises ``SolveTimeLimit`` past it; ``optimality``
-    is SNOPT's major optimality tolerance (``generator.solve.solve``)."""
-    result = solve(spec, guess=guess, warm_start=warm_start, program=program, time_limit_s=time_limit_s,
-                   optimality=optimality)
+    (``generator.solve.solve``), which raises ``SolveTimeLimit`` past it."""
+    result = solve(spec, guess=guess, warm_start=warm_start, program=program, time_limit_s=time_limit_s)
     samples = None
     if result.status == "solved":
         samples = sample(result, rate_hz)

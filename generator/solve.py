@@ -33,22 +33,15 @@ def _split(rows: np.ndarray, scale: float, side: str) -> np.ndarray:
     return out
 
 
-def optimality_tolerance(spec: GaitSpec, optimality: float | None = None) -> float:
-    """SNOPT's major optimality tolerance: ``optimality`` if given, else the spec's
-    tolerance, at least 1e-5."""
-    return float(optimality) if optimality is not None else max(spec.tolerance, 1e-5)
-
-
-def snopt_options(spec: GaitSpec, optimality: float | None = None) -> SolverOptions:
+def snopt_options(spec: GaitSpec) -> SolverOptions:
     """SNOPT settings.  "Scale option" 1 (with the program's variable scaling) took the
     stairs case from 130-160 s to ~45-50 s; the limits that were tried and did not help
-    are listed in BENCHMARKS.md.  ``optimality``: the major optimality tolerance
-    (``optimality_tolerance``); the feasibility tolerance is always the spec's."""
+    are listed in BENCHMARKS.md."""
     opts = SolverOptions()
     sid = SnoptSolver().solver_id()
     for k, v in {
         "Major feasibility tolerance": spec.tolerance,
-        "Major optimality tolerance": optimality_tolerance(spec, optimality),
+        "Major optimality tolerance": max(spec.tolerance, 1e-5),
         "Major iterations limit": spec.max_iterations,
         "Iterations limit": 200000,
         "Superbasics limit": 4000,
@@ -60,8 +53,7 @@ def snopt_options(spec: GaitSpec, optimality: float | None = None) -> SolverOpti
 
 
 def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default",
-          program: Dircon | None = None, time_limit_s: float | None = None,
-          optimality: float | None = None) -> GaitResult:
+          program: Dircon | None = None, time_limit_s: float | None = None) -> GaitResult:
     """Solve the hybrid DIRCON program of ``spec`` from ``guess`` (default guess if None).
 
     The default guess of stairs is a solved easier staircase (``stepping_stone``): its
@@ -72,14 +64,9 @@ def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default"
     caller has built it already (it is solved once, here).
     ``time_limit_s``: wall-clock budget from this call (or from the program's build, if
     the caller built it); past it the solver is stopped and ``SolveTimeLimit`` raised.
-    The check is one evaluation late at most: one SNOPT QP, seconds on this problem.
-    ``optimality``: SNOPT's major optimality tolerance for this solve (default: see
-    ``optimality_tolerance``); a sweep's warm starts use a looser one (``generator.sweep``).
-    A stairs solve from the default guess (its stepping stone's chain) keeps the default."""
+    The check is one evaluation late at most: one SNOPT QP, seconds on this problem."""
     if time_limit_s is not None and not (math.isfinite(time_limit_s) and time_limit_s > 0):
         raise ValueError(f"time_limit_s must be a positive number of seconds, got {time_limit_s!r}")
-    if optimality is not None and not (isinstance(optimality, (int, float)) and 1e-8 <= optimality <= 1e-2):
-        raise ValueError(f"optimality must be a tolerance in [1e-8, 0.01], got {optimality!r}")
     r = robot()
     t0 = time.perf_counter()
     if program is not None and (program.spec != spec or program.robot is not r):
@@ -95,7 +82,7 @@ def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default"
     g = guess if guess is not None else default_guess(d)
     x0 = set_guess(d, g)
     if spec.solver == "snopt":
-        solver, opts = SnoptSolver(), snopt_options(spec, optimality)
+        solver, opts = SnoptSolver(), snopt_options(spec)
     else:
         solver, opts = IpoptSolver(), SolverOptions()
         sid = solver.solver_id()
@@ -167,7 +154,6 @@ def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default"
             "cost": float(res.get_optimal_cost()),
             "info": info,
             "result": res.get_solution_result().name,
-            **({"optimality_tolerance": optimality_tolerance(spec, optimality)} if spec.solver == "snopt" else {}),
         },
         slacks=slacks,
         warm_start=warm_start,

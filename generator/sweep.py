@@ -25,7 +25,6 @@ TOML layout (every key but the families optional)::
     knots = [6, 11, 6]          # per mode; default: GaitSpec's
     time_limit_s = 120          # solver time per attempt (each warm start, then cold if none solved)
     warm_guess = "predict"      # or "copy": the warm start's guess (generator.guess.guess_from_result)
-    warm_optimality = 1e-4      # SNOPT's major optimality tolerance in warm starts (cold: 1e-5)
     weights = {smooth = 0.02}   # cost weights (generator.spec.Weights); default: the planner's
     limits = {apex_clearance = 0.04}  # gait-shaping limits (generator.spec.Limits); the same
     [families.flat]
@@ -39,17 +38,12 @@ TOML layout (every key but the families optional)::
     length = 0.25
     speed = [0.5]
 
-Per family, ``knots``, ``duration``, ``time_limit_s``, ``warm_guess`` and ``warm_optimality`` override the
+Per family, ``knots``, ``duration``, ``time_limit_s`` and ``warm_guess`` override the
 sweep-wide values, and the keys of a family's ``weights`` and ``limits`` tables override
 the sweep-wide tables' (``[families.stairs.weights] smooth = 0.2``).  ``warm_guess =
 "predict"`` moves the neighbour's solution by the change of the kinematic guess;
 ``"copy"`` only shifts it onto the new treads (BENCHMARKS.md: the prediction is 1.7x
 cheaper on the nightly's steps, but sent one 0.1 m/s flat step to a 20x worse optimum).
-``warm_optimality`` is SNOPT's major optimality tolerance in warm starts: a warm start
-begins near its optimum, and SNOPT's path to the default 1e-5 ends with a long crawl on
-the stairs (1e-4 took 35 % less time on 14 warm stairs steps of the nightly, costs within
-1 % on 13 of them: BENCHMARKS.md).  Cold solves keep 1e-5: their paths change with the
-tolerance, and the paper's stairs from level ran past 8 minutes at 1e-4.
 """
 
 from __future__ import annotations
@@ -85,8 +79,6 @@ TIME_LIMIT_RANGE = (1.0, 36000.0)
 MAX_POINTS = 100000
 DEFAULT_TIME_LIMIT_S = 600.0
 WARM_GUESSES = ("predict", "copy")
-WARM_OPTIMALITY = 1e-4  # SNOPT's major optimality tolerance in warm starts (see the module doc)
-WARM_OPTIMALITY_RANGE = (1e-8, 1e-2)
 
 
 class SweepError(ValueError):
@@ -104,7 +96,6 @@ class FamilySweep:
     time_limit_s: float
     speed_mode: str
     warm_guess: str = "predict"  # "predict" | "copy" (generator.guess.guess_from_result)
-    warm_optimality: float = WARM_OPTIMALITY  # SNOPT major optimality tolerance of warm starts
     weights: tuple[tuple[str, float], ...] = ()  # cost weights that differ from the planner's defaults
     limits: tuple[tuple[str, float], ...] = ()  # gait-shaping limits that differ from the defaults
 
@@ -121,7 +112,6 @@ class GridPoint:
     spec: GaitSpec
     time_limit_s: float
     warm_guess: str = "predict"
-    warm_optimality: float = WARM_OPTIMALITY
 
     def grid_dict(self) -> dict[str, float]:
         return dict(self.grid)
@@ -146,7 +136,6 @@ class Sweep:
         h = hashlib.sha256()
         for p in self.points():
             extra = "" if p.warm_guess == "predict" else f":{p.warm_guess}"  # hashes of older sweeps stay valid
-            extra += "" if p.warm_optimality == WARM_OPTIMALITY else f":opt{p.warm_optimality!r}"
             h.update(f"{p.gait_id}:{p.spec.key()}{extra};".encode())
         return h.hexdigest()[:16]
 
@@ -159,8 +148,7 @@ class Sweep:
             for idx in itertools.product(*[range(len(v)) for _, v in fam.axes]):
                 grid = tuple((n, fam.axes[i][1][j]) for i, (n, j) in enumerate(zip(names, idx)))
                 out.append(GridPoint(_gait_id(fam.family, dict(grid)), fam.family, idx, grid,
-                                     _spec_for(fam, dict(grid)), fam.time_limit_s, fam.warm_guess,
-                                     fam.warm_optimality))
+                                     _spec_for(fam, dict(grid)), fam.time_limit_s, fam.warm_guess))
         return out
 
 
@@ -277,8 +265,7 @@ def parse_sweep(text: str, name: str = "sweep") -> Sweep:
         d = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise SweepError(f"not valid TOML: {e}") from None
-    top = {"name", "knots", "duration", "time_limit_s", "warm_guess", "warm_optimality", "weights", "limits",
-           "families"}
+    top = {"name", "knots", "duration", "time_limit_s", "warm_guess", "weights", "limits", "families"}
     bad = set(d) - top
     if bad:
         raise SweepError(f"unknown field(s) {sorted(bad)}; valid: {sorted(top)}")
@@ -289,8 +276,6 @@ def parse_sweep(text: str, name: str = "sweep") -> Sweep:
     duration = _dur("duration", d["duration"]) if "duration" in d else None
     tl = _number("time_limit_s", d["time_limit_s"], *TIME_LIMIT_RANGE) if "time_limit_s" in d else DEFAULT_TIME_LIMIT_S
     guess = _warm_guess("warm_guess", d.get("warm_guess", "predict"))
-    optimality = (_number("warm_optimality", d["warm_optimality"], *WARM_OPTIMALITY_RANGE)
-                  if "warm_optimality" in d else WARM_OPTIMALITY)
     shaping = {k: _table(k, d[k], cls) if k in d else {} for k, cls in (("weights", Weights), ("limits", Limits))}
     fams_d = d.get("families")
     if not isinstance(fams_d, dict) or not fams_d:
@@ -303,8 +288,7 @@ def parse_sweep(text: str, name: str = "sweep") -> Sweep:
         if not isinstance(body, dict):
             raise SweepError(f"{where}: must be a table")
         axis, fixed_name, fixed_range, fixed_default = FAMILIES[fam]
-        valid = ({"speed", "knots", "duration", "time_limit_s", "speed_mode", "warm_guess", "warm_optimality",
-                  "weights", "limits"}
+        valid = ({"speed", "knots", "duration", "time_limit_s", "speed_mode", "warm_guess", "weights", "limits"}
                  | ({axis, fixed_name} - {None}))
         bad = set(body) - valid
         if bad:
@@ -333,8 +317,6 @@ def parse_sweep(text: str, name: str = "sweep") -> Sweep:
                           if "time_limit_s" in body else tl),
             speed_mode=mode,
             warm_guess=_warm_guess(f"{where}.warm_guess", body["warm_guess"]) if "warm_guess" in body else guess,
-            warm_optimality=(_number(f"{where}.warm_optimality", body["warm_optimality"], *WARM_OPTIMALITY_RANGE)
-                             if "warm_optimality" in body else optimality),
             weights=tuple(sorted(own["weights"].items())), limits=tuple(sorted(own["limits"].items())),
         ))
     sw = Sweep(name=name, families=tuple(fams), text=text)
@@ -557,13 +539,12 @@ def _cold_repeats_a_warm_start(spec: GaitSpec, neighbours: list[tuple[str, Any]]
 
 def solve_task(spec_dict: dict, gait_id: str, neighbours: list[tuple[str, Any]],
                rate_hz: float = 100.0, pid_dir: str | None = None, time_limit_s: float | None = None,
-               predict: bool = True, warm_optimality: float = WARM_OPTIMALITY) -> dict:
+               predict: bool = True) -> dict:
     """Solve one grid point (runs in a worker): warm from each of ``neighbours`` ((gait id,
     solved record), nearest first) until one solves, then cold if none did.  Each attempt
     gets ``time_limit_s`` of solver time (stopped inside the worker); a point whose every
-    attempt ran out is returned as a ``timeout`` record.  Warm attempts stop at SNOPT's
-    major optimality tolerance ``warm_optimality``, the cold one at the default.  Returns
-    a picklable dict (result, samples, figures)."""
+    attempt ran out is returned as a ``timeout`` record.  Returns a picklable dict
+    (result, samples, figures)."""
     if pid_dir:
         try:
             Path(pid_dir, f"{gait_id}.pid").write_text(str(os.getpid()))
@@ -599,7 +580,7 @@ def solve_task(spec_dict: dict, gait_id: str, neighbours: list[tuple[str, Any]],
         program = Dircon(spec, default_robot())
         guess = guess_from_result(program, neighbour, predict=predict)
         return solve_gait(spec, guess=guess, warm_start=neighbour_id, rate_hz=rate_hz, program=program,
-                          time_limit_s=time_limit_s, optimality=warm_optimality)
+                          time_limit_s=time_limit_s)
 
     for nb_id, nb in neighbours:
         res, smp = attempt(nb_id, lambda i=nb_id, r=nb: warm(i, r))
@@ -946,7 +927,7 @@ def build(
                 (piddir / f"{gid}.pid").unlink(missing_ok=True)
                 nbs = planner.neighbours(gid, WARM_STARTS) if nb else []  # nearest first: nbs[0] == nb
                 fut = ex.submit(solve_task, p.spec.to_dict(), gid, [(g, records[g]) for g in nbs], rate_hz,
-                                str(piddir), p.time_limit_s, p.warm_guess == "predict", p.warm_optimality)
+                                str(piddir), p.time_limit_s, p.warm_guess == "predict")
                 planner.start(gid)
                 inflight[fut] = (gid, nbs, time.monotonic())
             if not inflight:

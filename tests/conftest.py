@@ -43,7 +43,6 @@ def real_library(small_flat, tmp_path_factory):
     spec = result.spec
     fast = solve_task(spec.with_(speed=0.55).to_dict(), "flat-speed0.550", [("flat-speed0.500", result)])
     assert fast["result"].status == "solved", fast["result"].reason
-    assert fast["result"].solver["optimality_tolerance"] == 1e-4  # a warm start's (generator.sweep.WARM_OPTIMALITY)
     bad, bad_samples = solve_gait(EXPERIMENTS["stairs"].with_(knots=(5, 9, 5), max_iterations=3))
     assert bad.status != "solved"
     out = tmp_path_factory.mktemp("real") / "test.h5"

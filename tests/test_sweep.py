@@ -62,8 +62,6 @@ def _sha(p: Path) -> str:
     ("[families.flat\n", "not valid TOML"),
     ("warm_guess = 'guess'\n[families.flat]\nspeed = [0.5]", "warm_guess: 'guess' must be one of ['predict', 'copy']"),
     ("[families.flat]\nspeed = [0.5]\nwarm_guess = 1", "families.flat.warm_guess: 1 must be one of"),
-    ("warm_optimality = 0.1\n[families.flat]\nspeed = [0.5]", "warm_optimality: value 0.1 outside [1e-08, 0.01]"),
-    ("[families.flat]\nspeed = [0.5]\nwarm_optimality = 'loose'", "families.flat.warm_optimality: must be a finite number"),
     ("weights = {smoth = 0.2}\n[families.flat]\nspeed = [0.5]", "weights: unknown field(s) ['smoth']; valid: ['effort', 'smooth'"),
     ("[families.flat]\nspeed = [0.5]\nlimits = 3", "families.flat.limits: must be a table of ['apex_clearance'"),
     ("[families.flat]\nspeed = [0.5]\n[families.flat.limits]\nknee_min = 2.0",
@@ -74,18 +72,6 @@ def test_validation_names_field_and_range(text, field):
     with pytest.raises(SweepError) as e:
         parse_sweep(text)
     assert field in str(e.value)
-
-
-def test_warm_optimality_reaches_the_points_and_the_hash():
-    from generator.sweep import WARM_OPTIMALITY
-
-    base = "[families.flat]\nspeed = [0.5, 0.6]\n[families.piles]\ngap = [0.1]\nspeed = [0.5]\n"
-    default, explicit = parse_sweep(base), parse_sweep(f"warm_optimality = {WARM_OPTIMALITY!r}\n" + base)
-    assert {p.warm_optimality for p in default.points()} == {WARM_OPTIMALITY} and default.hash == explicit.hash
-    mixed = parse_sweep("warm_optimality = 1e-5\n" + base.replace("speed = [0.5, 0.6]\n",
-                                                                  "speed = [0.5, 0.6]\nwarm_optimality = 3e-4\n"))
-    assert {p.family: p.warm_optimality for p in mixed.points()} == {"flat": 3e-4, "piles": 1e-5}
-    assert mixed.hash != default.hash
 
 
 def test_warm_guess_reaches_the_points_and_the_hash():
@@ -312,13 +298,9 @@ def test_solve_stops_at_its_time_limit_and_checks_it():
     # SNOPT solves again in the same process after a stopped solve (a cold retry after a warm timeout)
     again = solve(EXPERIMENTS["flat"].with_(knots=(5, 9, 5)), time_limit_s=300)
     assert again.status == "solved", again.reason
-    assert again.solver["optimality_tolerance"] == 1e-5  # a cold solve: the default
     for bad in (0, -1, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="time_limit_s must be a positive number of seconds"):
             solve(spec, time_limit_s=bad)
-    for bad in (0.5, 0, -1e-4, float("nan"), "1e-4"):
-        with pytest.raises(ValueError, match=r"optimality must be a tolerance in \[1e-8, 0.01\]"):
-            solve(spec, optimality=bad)
 
 
 def test_a_task_past_the_wall_limit_is_killed(tmp_path):
@@ -482,10 +464,8 @@ def scripted_solves(monkeypatch):
     from generator.transcription import SolveTimeLimit
 
     script: dict = {}
-    script_calls: list = []
 
     def solve_gait(spec, guess=None, warm_start="default", **kw):
-        script_calls.append((warm_start, kw.get("optimality")))
         what = script[warm_start]
         if what == "timeout":
             raise SolveTimeLimit("no solution within the time limit of 1 s")
@@ -497,7 +477,6 @@ def scripted_solves(monkeypatch):
     monkeypatch.setattr(generator.guess, "guess_from_result", lambda d, r, predict=True: {})
     monkeypatch.setattr(generator.transcription, "Dircon", lambda spec, robot: None)
     monkeypatch.setattr(generator.simulate, "simulate_result", lambda r, s: None)
-    script["_calls"] = script_calls
     return script
 
 
@@ -539,13 +518,6 @@ def test_worker_tries_each_warm_start_then_cold(scripted_solves):
     # a seed (no neighbour) is solved cold once
     s.update({"default": "solved"})
     assert _labels(_task([])) == [("default", "solved")]
-    # warm attempts stop at the sweep's warm optimality tolerance, the cold one at the default
-    from generator.sweep import WARM_OPTIMALITY
-
-    s["_calls"].clear()
-    s.update({"a": "failed", "b": "failed", "default": "solved"})
-    _task(["a", "b"])
-    assert s["_calls"] == [("a", WARM_OPTIMALITY), ("b", WARM_OPTIMALITY), ("default", None)]
 
 
 def test_no_cold_attempt_that_would_repeat_a_warm_start(scripted_solves):
