@@ -15,6 +15,7 @@ from pathlib import Path
 
 EXIT_FAILED = 1
 EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130  # a build stopped by Ctrl-C or SIGTERM (it wrote LIB.partial.h5)
 
 
 class UsageError(Exception):
@@ -196,8 +197,9 @@ def cmd_build(args) -> int:
         print(json.dumps(rep.to_dict(), default=_jsonable))
     else:
         print(rep.table())
-        print(f"library: {rep.out}")
-    return 0
+        print(f"library: {rep.out}" + (f" (the gaits finished so far; {out} is left as it was)"
+                                        if rep.interrupted else ""))
+    return EXIT_INTERRUPTED if rep.interrupted else 0
 
 
 def _open_library(path: str):

@@ -656,8 +656,8 @@ class PoolExecutor:
         self._pool.shutdown(wait=False, cancel_futures=True)
         self._pool = cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=self._ctx)
 
-    def close(self) -> None:
-        self._pool.shutdown(wait=True, cancel_futures=True)
+    def close(self, wait: bool = True) -> None:
+        self._pool.shutdown(wait=wait, cancel_futures=True)
 
 
 class DaskExecutor:
@@ -707,7 +707,7 @@ class DaskExecutor:
     def recover(self) -> None:
         pass
 
-    def close(self) -> None:
+    def close(self, wait: bool = True) -> None:
         self.client.close()
         if self._cluster is not None:
             self._cluster.close()
@@ -718,6 +718,31 @@ def make_executor(workers: int = 1, scheduler: str | None = None):
 
 
 # ------------------------------------------------------------------ the build
+def partial_path(out: str | os.PathLike) -> Path:
+    """Where an interrupted build writes the library of the gaits it finished: ``LIB.partial.h5``."""
+    out = Path(out)
+    return out.with_name(f"{out.stem}.partial{out.suffix or '.h5'}")
+
+
+def _sigterm_interrupts():
+    """During a build, SIGTERM (a stopped job, a scheduler's time limit) is a Ctrl-C: the build
+    stops dispatching and writes what it has.  Returns the handler to restore (None: none set)."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    return signal.signal(signal.SIGTERM, handler)
+
+
+def _restore_sigterm(old) -> None:
+    if old is not None:
+        signal.signal(signal.SIGTERM, old)
+
+
 def parts_dir(out: str | os.PathLike) -> Path:
     out = Path(out)
     return out.parent / f"{out.name}.parts"
@@ -758,6 +783,11 @@ class BuildReport:
     solved_now: int
     wall_s: float
     families: dict[str, dict[str, Any]]
+    interrupted: bool = False  # stopped by Ctrl-C / SIGTERM: ``out`` is the partial library
+
+    @property
+    def unfinished(self) -> int:
+        return self.total - self.solved - self.failed
 
     def table(self) -> str:
         head = f"{'family':<8} {'gaits':>5} {'solved':>6} {'failed':>6} {'median s':>8} {'warm':>5} {'cold':>5} " \
@@ -769,12 +799,14 @@ class BuildReport:
                         f"{r['warm']:>5} {r['cold']:>5} {f(r['median_warm_s']):>10} {f(r['median_cold_s']):>10}")
         rows.append(f"{self.solved}/{self.total} solved, {self.failed} not solved; {self.resumed} from checkpoints; "
                     f"{self.wall_s:.1f} s wall")
+        if self.interrupted:
+            rows.append(f"interrupted: {self.unfinished} gaits not finished; the same command resumes the build")
         return "\n".join(rows)
 
     def to_dict(self) -> dict:
         return {"out": str(self.out), "total": self.total, "solved": self.solved, "failed": self.failed,
                 "resumed": self.resumed, "solved_now": self.solved_now, "wall_s": self.wall_s,
-                "families": self.families}
+                "families": self.families, "interrupted": self.interrupted, "unfinished": self.unfinished}
 
 
 def _summarize(points: list[GridPoint], records: dict[str, Any]) -> dict[str, dict[str, Any]]:
@@ -916,6 +948,8 @@ def build(
     counts()
     ex = make_executor(workers, scheduler) if planner.pending else None
     inflight: dict[Any, tuple[str, list[str], float]] = {}  # future -> (gait id, warm starts, start)
+    interrupted = False
+    old_term = _sigterm_interrupts()
     try:
         while planner.pending or inflight:
             while len(inflight) < (ex.workers if ex else 0):
@@ -982,13 +1016,24 @@ def build(
                     planner.requeue(gid)
                     inflight.pop(fut)
                 ex.recover()
+    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (_sigterm_interrupts): keep what is finished
+        interrupted = True
+        for fut, (gid, _, _) in list(inflight.items()):  # the gaits in flight are dropped, not waited for
+            pidf = piddir / f"{gid}.pid"
+            ex.kill(fut, int(pidf.read_text()) if pidf.exists() else None)
+        log(f"interrupted: {len(records)} of {len(points)} gaits finished, {len(inflight)} in flight dropped; "
+            f"the same command resumes from {pdir}")
     finally:
+        _restore_sigterm(old_term)
         if bar is not None:
             bar.close()
         if ex is not None:
-            ex.close()
+            ex.close(wait=not interrupted)
 
-    # assemble: the whole library beside ``out``, then replaced atomically
+    # assemble: the whole library beside ``out``, then replaced atomically; an interrupted
+    # build writes what it has to ``partial_path(out)`` and leaves ``out`` as it was
+    if interrupted:
+        out = partial_path(out)
     with LibraryWriter(out, prov) as w:
         for fam in sweep.families:
             w.add_family(fam.family, fam.axes_dict())
@@ -996,11 +1041,13 @@ def build(
             f = pdir / f"{p.gait_id}.h5"
             if f.exists():
                 w.add_from_file(f, [p.gait_id])
-    if all(p.gait_id in records for p in points):
+    if not interrupted and all(p.gait_id in records for p in points):
         import shutil
 
         shutil.rmtree(pdir, ignore_errors=True)  # the library holds every gait now
+        partial_path(out).unlink(missing_ok=True)  # and every gait an interrupted run left there
     fams = _summarize(points, records)
     solved = sum(f["solved"] for f in fams.values())
     return BuildReport(out=out, total=len(points), solved=solved, failed=len(records) - solved, resumed=resumed,
-                       solved_now=solved_now, wall_s=time.perf_counter() - t_start, families=fams)
+                       solved_now=solved_now, wall_s=time.perf_counter() - t_start, families=fams,
+                       interrupted=interrupted)

@@ -244,6 +244,42 @@ def test_kill9_then_resume(tmp_path):
             assert (g.status, json.dumps(g.solver, sort_keys=True)) == (status, solver)
 
 
+def test_sigterm_writes_the_finished_gaits_to_a_partial_library_then_resume(tmp_path):
+    """A build stopped by SIGTERM (or Ctrl-C) drops the gaits in flight, writes those it
+    finished to LIB.partial.h5, leaves LIB.h5 as it was, keeps its checkpoints and exits 130;
+    the same command then resumes without solving the finished gaits again."""
+    from generator.sweep import partial_path
+    from library.reader import Library
+
+    sweep = tmp_path / "s.toml"
+    sweep.write_text("knots = [5, 9, 5]\ntime_limit_s = 60\n[families.flat]\nspeed = [0.5, 0.55, 0.6]\n")
+    out = tmp_path / "lib.h5"
+    out.write_bytes(b"an older file the user keeps")
+    pdir = parts_dir(out)
+    proc = _popen("build", str(sweep), "--out", str(out), "--no-progress", "--json")
+    t0 = time.time()
+    while not list(pdir.glob("*.h5")) and time.time() - t0 < 300:
+        time.sleep(0.2)
+    assert list(pdir.glob("*.h5")), "no gait finished"
+    os.kill(proc.pid, signal.SIGTERM)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    rep = json.loads(stdout)
+    finished = sorted(f.stem for f in pdir.glob("*.h5"))
+    assert rep["interrupted"] and rep["unfinished"] == 3 - len(finished) and 1 <= len(finished) < 3
+    assert "interrupted" in stderr and "resumes" in stderr
+    assert out.read_bytes() == b"an older file the user keeps"
+    with Library(partial_path(out)) as lib:
+        assert sorted(g.gait_id for g in lib.list()) == finished
+    r = _cli("build", str(sweep), "--out", str(out), "--no-progress", "--json", timeout=600)
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(r.stdout)
+    assert rep["resumed"] == len(finished) and rep["total"] == 3 and not rep["interrupted"]
+    with Library(out) as lib:
+        assert len(lib.list()) == 3
+    assert not partial_path(out).exists()  # the finished library holds its gaits: the partial one is gone
+
+
 def test_dask_local_cluster(tmp_path):
     from generator.sweep import build, parse_sweep
     from library.reader import Library
