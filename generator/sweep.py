@@ -708,6 +708,7 @@ class DaskExecutor:
         pass
 
     def close(self, wait: bool = True) -> None:
+        # ``wait`` has no meaning here: a task running on a worker finishes there, unused
         self.client.close()
         if self._cluster is not None:
             self._cluster.close()
@@ -718,6 +719,14 @@ def make_executor(workers: int = 1, scheduler: str | None = None):
 
 
 # ------------------------------------------------------------------ the build
+def _worker_pid(piddir: Path, gid: str) -> int | None:
+    """The pid of the worker solving ``gid`` (written by ``solve_task``), if it has started."""
+    try:
+        return int((piddir / f"{gid}.pid").read_text())
+    except (OSError, ValueError):  # not started yet, or the file is being written
+        return None
+
+
 def partial_path(out: str | os.PathLike) -> Path:
     """Where an interrupted build writes the library of the gaits it finished: ``LIB.partial.h5``."""
     out = Path(out)
@@ -998,9 +1007,7 @@ def build(
                 limit = _wall_limit(p, nbs, margin)
                 if now - st <= limit or fut.done():
                     continue
-                pidf = piddir / f"{gid}.pid"
-                pid = int(pidf.read_text()) if pidf.exists() else None
-                ex.kill(fut, pid)
+                ex.kill(fut, _worker_pid(piddir, gid))
                 inflight.pop(fut)
                 persist(p, _failure_record(p, "timeout", f"no result within the wall-clock limit of {limit:.0f} s "
                                            f"(time_limit_s = {p.time_limit_s:g} per attempt)", nbs[0] if nbs else "default",
@@ -1019,8 +1026,7 @@ def build(
     except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (_sigterm_interrupts): keep what is finished
         interrupted = True
         for fut, (gid, _, _) in list(inflight.items()):  # the gaits in flight are dropped, not waited for
-            pidf = piddir / f"{gid}.pid"
-            ex.kill(fut, int(pidf.read_text()) if pidf.exists() else None)
+            ex.kill(fut, _worker_pid(piddir, gid))
         log(f"interrupted: {len(records)} of {len(points)} gaits finished, {len(inflight)} in flight dropped; "
             f"the same command resumes from {pdir}")
     finally:
