@@ -396,6 +396,8 @@ def _human(summary: dict) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from generator.spec import SOLVERS
+
     p = argparse.ArgumentParser(prog="gaitlib", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
@@ -410,7 +412,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--speed-mode", choices=["equal", "min"], help="speed as equality or lower bound")
     s.add_argument("--knots", help="knots per mode, e.g. 10,20,10")
     s.add_argument("--duration", help="total duration bounds, s, e.g. 0.6,1.0")
-    s.add_argument("--solver", choices=["snopt", "ipopt"])
+    s.add_argument("--solver", choices=list(SOLVERS))
     s.add_argument("--max-iterations", type=int)
     s.add_argument("--rate", type=float, default=100.0, help="sample rate of the stored gait, Hz")
     s.add_argument("--simulate", action="store_true", help="also run the closed-loop simulation check")

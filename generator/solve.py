@@ -13,6 +13,7 @@ import time
 import numpy as np
 from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
 
+from generator.nlp import solve_exact
 from generator.guess import default_guess, guess_from_result, set_guess
 from generator.result import GaitResult
 from generator.robot import default_robot
@@ -81,33 +82,30 @@ def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default"
     t_prior = d.build_s if program is not None else 0.0  # built by the caller
     g = guess if guess is not None else default_guess(d)
     x0 = set_guess(d, g)
-    if spec.solver == "snopt":
-        solver, opts = SnoptSolver(), snopt_options(spec)
-    else:
-        solver, opts = IpoptSolver(), SolverOptions()
-        sid = solver.solver_id()
-        opts.SetOption(sid, "tol", spec.tolerance)
-        opts.SetOption(sid, "max_iter", spec.max_iterations)
-        opts.SetOption(sid, "hessian_approximation", "limited-memory")
+    deadline = None if time_limit_s is None else t0 - t_prior + time_limit_s
     t_build = time.perf_counter() - t0 + t_prior
-    if time_limit_s is not None:
-        d.evaluations.deadline = t0 - t_prior + time_limit_s
-    try:
-        res = solver.Solve(d.prog, x0, opts)
-    except RuntimeError:
-        if not d.evaluations.expired:
-            raise
-    finally:
-        d.evaluations.deadline = None
-    if d.evaluations.expired:  # raised through SNOPT, or swallowed by a solver (IPOPT may)
-        raise SolveTimeLimit(f"no solution within the time limit of {time_limit_s:g} s "
-                             f"({d.evaluations.count} evaluations)")
+    if spec.solver == "ipopt":
+        out = solve_exact(d.prog, d.casadi_rows, x0, spec.tolerance, spec.max_iterations, deadline)
+        t_build += out.build_s
+        if out.timed_out or (deadline is not None and time.perf_counter() > deadline and not out.success):
+            raise SolveTimeLimit(f"no solution within the time limit of {time_limit_s:g} s "
+                                 f"({out.iterations} IPOPT iterations)")
+        x, ok, result_name, cost, iterations = out.x, out.success, out.status, out.cost, out.iterations
+        info = 0 if ok else -1
+        infeasible = out.status == "Infeasible_Problem_Detected"
+    else:
+        x, ok, result_name, cost, info = _solve_drake(d, x0, spec, deadline, time_limit_s)
+        iterations = d.evaluations.count
+        infeasible = info in (11, 12, 13, 14, 15, 16)  # SNOPT's infeasibility exits
     t_solve = time.perf_counter() - t0 - (t_build - t_prior)
-    details = res.get_solver_details()
-    info = int(getattr(details, "info", getattr(details, "status", -1)))
-    evaluations = d.evaluations.count
-    ok = res.is_success()
-    X = res.GetSolution
+    prog = d.prog
+
+    def X(v):
+        v = np.asarray(v)
+        if v.ndim == 0:
+            return float(x[prog.FindDecisionVariableIndex(v.item())])
+        return x[prog.FindDecisionVariableIndices(v.ravel())].reshape(v.shape)
+
     t = np.zeros(d.K)
     h = X(d.h)
     for k in range(1, d.K):
@@ -120,8 +118,8 @@ def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default"
     )
     footholds = np.array([[X(d.xf[p.index]), p.tread_z] for p in d.plans])
     slacks = {f"mode{p.index}_riser{j}": float(X(d.slack[p.index][j])) for p in d.plans for j in range(len(p.rows))}
-    status = "solved" if ok else ("infeasible" if info in (11, 12, 13, 14, 15, 16) else "failed")
-    reason = "" if ok else f"{res.get_solution_result().name} (solver info {info}); {worst_violations(d, res)}"
+    status = "solved" if ok else ("infeasible" if infeasible else "failed")
+    reason = "" if ok else f"{result_name} (solver info {info}); {worst_violations(d, x)}"
     return GaitResult(
         spec=spec,
         status=status,
@@ -148,12 +146,12 @@ def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default"
             "name": spec.solver,
             "time_s": t_solve,
             "build_s": t_build,
-            # Drake's bundled SNOPT reports no iteration count: this is the number of
-            # SNOPT function-and-gradient evaluations (>= major iterations).
-            "iterations": evaluations,
-            "cost": float(res.get_optimal_cost()),
+            # IPOPT: its iterations.  Drake's bundled SNOPT reports no iteration count:
+            # there, the number of function-and-gradient evaluations (>= major iterations).
+            "iterations": iterations,
+            "cost": cost,
             "info": info,
-            "result": res.get_solution_result().name,
+            "result": result_name,
         },
         slacks=slacks,
         warm_start=warm_start,
@@ -181,9 +179,36 @@ def _solve_from(first: GaitSpec, spec: GaitSpec, warm_start: str, program: Dirco
     return res
 
 
-def worst_violations(d: Dircon, res, top: int = 3) -> str:
-    """The most violated constraints at the solver's last point, by description and row."""
-    x = res.get_x_val()
+def _solve_drake(d: Dircon, x0: np.ndarray, spec: GaitSpec, deadline: float | None,
+                 time_limit_s: float | None) -> tuple[np.ndarray, bool, str, float, int]:
+    """SNOPT or Drake's IPOPT (limited-memory: Drake supplies no Hessian) on ``d.prog``:
+    (x, success, result name, cost, solver info)."""
+    if spec.solver == "snopt":
+        solver, opts = SnoptSolver(), snopt_options(spec)
+    else:
+        solver, opts = IpoptSolver(), SolverOptions()
+        sid = solver.solver_id()
+        opts.SetOption(sid, "tol", spec.tolerance)
+        opts.SetOption(sid, "max_iter", spec.max_iterations)
+        opts.SetOption(sid, "hessian_approximation", "limited-memory")
+    d.evaluations.deadline = deadline
+    try:
+        res = solver.Solve(d.prog, x0, opts)
+    except RuntimeError:
+        if not d.evaluations.expired:
+            raise
+    finally:
+        d.evaluations.deadline = None
+    if d.evaluations.expired:  # raised through SNOPT, or swallowed by a solver (IPOPT may)
+        raise SolveTimeLimit(f"no solution within the time limit of {time_limit_s:g} s "
+                             f"({d.evaluations.count} evaluations)")
+    details = res.get_solver_details()
+    info = int(getattr(details, "info", getattr(details, "status", -1)))
+    return (res.get_x_val(), res.is_success(), res.get_solution_result().name, float(res.get_optimal_cost()), info)
+
+
+def worst_violations(d: Dircon, x: np.ndarray, top: int = 3) -> str:
+    """The most violated constraints at the solver's last point ``x``, by description and row."""
     worst = []
     for b in d.prog.GetAllConstraints():
         e = b.evaluator()

@@ -56,6 +56,11 @@ class Limits:
     force_max: float = 3.0  # contact normal force per point, in units of m g
 
 
+# "ipopt": IPOPT with the exact Hessian through CasADi (generator.nlp); "snopt": Drake's
+# SNOPT; "ipopt-lbfgs": Drake's IPOPT, limited-memory (Drake supplies no Hessian).
+SOLVERS = ("ipopt", "snopt", "ipopt-lbfgs")
+
+
 @dataclass(frozen=True)
 class GaitSpec:
     """One gait to solve: terrain, speed, the LSP-RSP-LSP mode sequence, weights."""
@@ -65,9 +70,9 @@ class GaitSpec:
     speed_mode: str = "equal"  # "equal" or "min" (speed is a lower bound, as on piles)
     knots: tuple[int, int, int] = (10, 20, 10)  # knots per mode, virtual knots included
     duration: tuple[float, float] = (1.0, 1.0)  # bounds on the total gait duration (s)
-    solver: str = "snopt"  # "snopt" or "ipopt"
-    max_iterations: int = 3000  # SNOPT major iterations
-    tolerance: float = 1e-6  # major feasibility / optimality tolerance
+    solver: str = "ipopt"  # one of SOLVERS
+    max_iterations: int = 3000  # IPOPT iterations (SNOPT: major iterations)
+    tolerance: float = 1e-6  # IPOPT tol and constr_viol_tol (SNOPT: major feasibility / optimality)
     weights: Weights = field(default_factory=Weights)
     limits: Limits = field(default_factory=Limits)
 
@@ -152,8 +157,8 @@ def _validate(s: GaitSpec) -> None:
     _num("duration[1]", s.duration[1], 0.2, 5.0)
     if s.duration[0] > s.duration[1]:
         raise SpecError(f"duration = {list(s.duration)}: min must not exceed max")
-    if s.solver not in ("snopt", "ipopt"):
-        raise SpecError(f"solver = {s.solver!r} must be 'snopt' or 'ipopt'")
+    if s.solver not in SOLVERS:
+        raise SpecError(f"solver = {s.solver!r} must be one of {', '.join(map(repr, SOLVERS))}")
     if isinstance(s.max_iterations, bool) or not isinstance(s.max_iterations, int) or not 1 <= s.max_iterations <= 100000:
         raise SpecError(f"max_iterations = {s.max_iterations!r} must be an integer in [1, 100000]")
     _num("tolerance", s.tolerance, 1e-10, 1e-2)
@@ -195,9 +200,10 @@ def stepping_stone(spec: GaitSpec) -> GaitSpec | None:
     stairs down from the stairs up of the same |rise| (and so, in turn, from level).  On
     the paper's cases (BENCHMARKS.md): level 17 s, +3 cm from it 30 s, -3 cm from that
     64 s, against 91 s and 240 s from the kinematic guess; stairs down straight from level
-    took over two minutes."""
+    took over two minutes.  A SNOPT device: IPOPT with the exact Hessian solves stairs up
+    and down from the kinematic guess in 5 s (BENCHMARKS.md), so other solvers get None."""
     t = spec.terrain
-    if isinstance(t, Stairs) and t.rise != 0:
+    if spec.solver == "snopt" and isinstance(t, Stairs) and t.rise != 0:
         return spec.with_(terrain=replace(t, rise=0.0 if t.rise > 0 else -t.rise))
     return None
 

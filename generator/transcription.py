@@ -236,15 +236,20 @@ class RowBuilder:
         return out
 
     def knot(self, plan: ModePlan, virtual: bool, interior: bool, apex: bool, clear: bool,
-             lifting: bool = False, landing: bool = False):
-        """(f, lb, ub, p): f(z, p) for z = [q, v, vd, u, lam, foothold_x, slacks]."""
+             lifting: bool = False, landing: bool = False, periodic_end: bool = False):
+        """(f, lb, ub, p): f(z, p) for z = [q, v, vd, u, lam, foothold_x, slacks].
+
+        ``periodic_end``: the last knot of a periodic gait, whose stance point position and
+        velocity rows are implied by the first knot's and the periodicity rows (dropped:
+        IPOPT's factorizations need a full-rank Jacobian)."""
         shape = _plan_shape(plan)
         landing = landing and self.lim.landing_margin != self.lim.edge_margin  # else the same rows
-        f, lb, ub = self._cached(("knot", shape, virtual, interior, apex, clear, lifting, landing),
-                                 lambda: self._knot(shape, virtual, interior, apex, clear, lifting, landing))
+        f, lb, ub = self._cached(("knot", shape, virtual, interior, apex, clear, lifting, landing, periodic_end),
+                                 lambda: self._knot(shape, virtual, interior, apex, clear, lifting, landing,
+                                                    periodic_end))
         return f, lb.copy(), ub.copy(), _plan_params(plan, self.lim)
 
-    def _knot(self, shape, virtual, interior, apex, clear, lifting=False, landing=False):
+    def _knot(self, shape, virtual, interior, apex, clear, lifting=False, landing=False, periodic_end=False):
         r = self.r
         nq, nu, ns = r.nq, r.nu, len(shape[2])
         stance = shape[0]
@@ -254,8 +259,9 @@ class RowBuilder:
         tread_z = self._unpack(p, shape)[0]
         rows_eq = [self._dyn(stance, q, v, vd, u, lam)]
         phi, J = self.stance_fun[stance](q)
-        rows_eq.append(phi - ca.vertcat(xf + self.half_foot, tread_z, tread_z))
-        if not virtual:  # at a virtual knot J v_post = 0 is part of the impact map
+        if not periodic_end:
+            rows_eq.append(phi - ca.vertcat(xf + self.half_foot, tread_z, tread_z))
+        if not (virtual or periodic_end):  # at a virtual knot J v_post = 0 is part of the impact map
             rows_eq.append(ca.mtimes(J, v))
         Jv = ca.mtimes(J, v)
         rows_eq.append(ca.mtimes(J, vd) + ca.jtimes(Jv, q, v))
@@ -529,15 +535,19 @@ class Dircon:
 
         # -- nonlinear rows
         self.bindings = []
+        self.casadi_rows = []  # (f, params) of each binding, in order: generator.nlp reads them
         self.evaluations = Evaluations()
         swing_knots = self._swing_interior()
         for k in range(K):
             p = self.plans[self.mode_of[k]]
             interior, apex, clear, lifting, landing = swing_knots[k]
-            f, lb, ub, par = self.rows.knot(p, bool(self.virtual[k]), interior, apex, clear, lifting, landing)
+            # SNOPT keeps the redundant rows of the last knot: its paths were measured with them
+            end = k == K - 1 and spec.solver == "ipopt"
+            f, lb, ub, par = self.rows.knot(p, bool(self.virtual[k]), interior, apex, clear, lifting, landing, end)
             z = np.r_[self.q[k], self.v[k], self.vd[k], self.u[k], self.lam[k], self.xf[p.index], self.slack[p.index]]
             counter = self.evaluations if k == 0 else None
             self.bindings.append(prog.AddConstraint(wrap(f, par, counter), lb, ub, z, description=f"knot{k}"))
+            self.casadi_rows.append((f, par))
         for c, (k0, k1) in enumerate(self.intervals):
             p = self.plans[self.mode_of[k0]]
             interior = swing_knots[k0][0] and swing_knots[k1][0]
@@ -548,11 +558,13 @@ class Dircon:
                 self.u[k0], self.u[k1], self.lam_c[c], self.gam[c], self.h[p.index], self.slack[p.index],
             ]
             self.bindings.append(prog.AddConstraint(wrap(f, par), lb, ub, z, description=f"interval{c}"))
+            self.casadi_rows.append((f, par))
         for i, k in enumerate(self.impacts):
             new = self.plans[self.mode_of[k + 1]].stance
             f, lb, ub, par = self.rows.impact(new)
             z = np.r_[self.q[k], self.v[k], self.v[k + 1], self.Lam[i]]
             self.bindings.append(prog.AddConstraint(wrap(f, par), lb, ub, z, description=f"impact{i}"))
+            self.casadi_rows.append((f, par))
         self._costs()
 
     def _friction(self, lam, fmax: float) -> None:
