@@ -13,8 +13,8 @@ import time
 import numpy as np
 from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
 
-from generator.nlp import solve_exact
 from generator.guess import default_guess, guess_from_result, set_guess
+from generator.nlp import solve_exact
 from generator.result import GaitResult
 from generator.robot import default_robot
 from generator.spec import GaitSpec, stepping_stone

@@ -9,9 +9,9 @@
   (normalized axis distance).  With a pool, ``build`` dispatches the same way as a
   wavefront: a point is dispatched once a neighbour is solved.  Its worker tries the
   ``WARM_STARTS`` nearest solved points of its regime in turn, then a cold solve.  A
-  regime's first point (its seed) starts from the regime of its stepping stone
-  (``generator.spec.stepping_stone``: stairs up from level, stairs down from up) when that
-  has a solved point.
+  regime's first point (its seed) starts cold or, with SNOPT, from the regime of its
+  stepping stone (``generator.spec.stepping_stone``: stairs up from level, stairs down
+  from up) when that has a solved point.
 * ``build(sweep, out, workers=N | scheduler=ADDR)`` solves the grid on a local process
   pool or on Dask distributed (the same ``submit`` / ``wait_any`` code path); workers
   return results, only the driver writes.  Each finished gait (solved or not) is written
@@ -25,6 +25,7 @@ TOML layout (every key but the families optional)::
     knots = [6, 11, 6]          # per mode; default: GaitSpec's
     time_limit_s = 120          # solver time per attempt (each warm start, then cold if none solved)
     warm_guess = "predict"      # or "copy": the warm start's guess (generator.guess.guess_from_result)
+    solver = "ipopt"            # or "snopt", "ipopt-lbfgs" (generator.spec.SOLVERS)
     weights = {smooth = 0.02}   # cost weights (generator.spec.Weights); default: the planner's
     limits = {apex_clearance = 0.04}  # gait-shaping limits (generator.spec.Limits); the same
     [families.flat]
@@ -38,7 +39,7 @@ TOML layout (every key but the families optional)::
     length = 0.25
     speed = [0.5]
 
-Per family, ``knots``, ``duration``, ``time_limit_s`` and ``warm_guess`` override the
+Per family, ``knots``, ``duration``, ``time_limit_s``, ``warm_guess`` and ``solver`` override the
 sweep-wide values, and the keys of a family's ``weights`` and ``limits`` tables override
 the sweep-wide tables' (``[families.stairs.weights] smooth = 0.2``).  ``warm_guess =
 "predict"`` moves the neighbour's solution by the change of the kinematic guess;
@@ -63,7 +64,7 @@ from typing import Any
 
 import tomllib
 
-from generator.spec import GaitSpec, Limits, SpecError, Weights, stepping_stone
+from generator.spec import SOLVERS, GaitSpec, Limits, SpecError, Weights, stepping_stone
 from generator.terrain import Flat, Piles, Stairs, TerrainError
 
 PRESET_DIR = Path(__file__).resolve().parent.parent / "library" / "presets"
@@ -98,6 +99,7 @@ class FamilySweep:
     warm_guess: str = "predict"  # "predict" | "copy" (generator.guess.guess_from_result)
     weights: tuple[tuple[str, float], ...] = ()  # cost weights that differ from the planner's defaults
     limits: tuple[tuple[str, float], ...] = ()  # gait-shaping limits that differ from the defaults
+    solver: str = GaitSpec.solver  # generator.spec.SOLVERS
 
     def axes_dict(self) -> dict[str, list[float]]:
         return {n: list(v) for n, v in self.axes}
@@ -180,7 +182,7 @@ def _spec_for(fam: FamilySweep, grid: dict[str, float]) -> GaitSpec:
     try:
         return GaitSpec(terrain=terrain, speed=grid["speed"], speed_mode=fam.speed_mode, knots=fam.knots,
                         duration=_duration(fam, grid), weights=Weights(**dict(fam.weights)),
-                        limits=Limits(**dict(fam.limits)))
+                        limits=Limits(**dict(fam.limits)), solver=fam.solver)
     except (SpecError, TerrainError) as e:
         raise SweepError(f"families.{fam.family} at {grid}: {e}") from None
 
@@ -243,6 +245,12 @@ def _dur(where: str, x: Any) -> tuple[float, float]:
     return (a, b)
 
 
+def _solver(where: str, x: Any) -> str:
+    if x not in SOLVERS:
+        raise SweepError(f"{where}: {x!r} must be one of {list(SOLVERS)}")
+    return x
+
+
 def _warm_guess(where: str, x: Any) -> str:
     if x not in WARM_GUESSES:
         raise SweepError(f"{where}: {x!r} must be one of {list(WARM_GUESSES)}")
@@ -265,7 +273,7 @@ def parse_sweep(text: str, name: str = "sweep") -> Sweep:
         d = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise SweepError(f"not valid TOML: {e}") from None
-    top = {"name", "knots", "duration", "time_limit_s", "warm_guess", "weights", "limits", "families"}
+    top = {"name", "knots", "duration", "time_limit_s", "warm_guess", "solver", "weights", "limits", "families"}
     bad = set(d) - top
     if bad:
         raise SweepError(f"unknown field(s) {sorted(bad)}; valid: {sorted(top)}")
@@ -276,6 +284,7 @@ def parse_sweep(text: str, name: str = "sweep") -> Sweep:
     duration = _dur("duration", d["duration"]) if "duration" in d else None
     tl = _number("time_limit_s", d["time_limit_s"], *TIME_LIMIT_RANGE) if "time_limit_s" in d else DEFAULT_TIME_LIMIT_S
     guess = _warm_guess("warm_guess", d.get("warm_guess", "predict"))
+    solver = _solver("solver", d.get("solver", GaitSpec.solver))
     shaping = {k: _table(k, d[k], cls) if k in d else {} for k, cls in (("weights", Weights), ("limits", Limits))}
     fams_d = d.get("families")
     if not isinstance(fams_d, dict) or not fams_d:
@@ -288,7 +297,8 @@ def parse_sweep(text: str, name: str = "sweep") -> Sweep:
         if not isinstance(body, dict):
             raise SweepError(f"{where}: must be a table")
         axis, fixed_name, fixed_range, fixed_default = FAMILIES[fam]
-        valid = ({"speed", "knots", "duration", "time_limit_s", "speed_mode", "warm_guess", "weights", "limits"}
+        valid = ({"speed", "knots", "duration", "time_limit_s", "speed_mode", "warm_guess", "solver", "weights",
+                  "limits"}
                  | ({axis, fixed_name} - {None}))
         bad = set(body) - valid
         if bad:
@@ -318,6 +328,7 @@ def parse_sweep(text: str, name: str = "sweep") -> Sweep:
             speed_mode=mode,
             warm_guess=_warm_guess(f"{where}.warm_guess", body["warm_guess"]) if "warm_guess" in body else guess,
             weights=tuple(sorted(own["weights"].items())), limits=tuple(sorted(own["limits"].items())),
+            solver=_solver(f"{where}.solver", body["solver"]) if "solver" in body else solver,
         ))
     sw = Sweep(name=name, families=tuple(fams), text=text)
     n = 0

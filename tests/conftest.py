@@ -32,7 +32,7 @@ def small_flat():
 @pytest.fixture(scope="session")
 def real_library(small_flat, tmp_path_factory):
     """A small real library: flat at 0.50 m/s (``small_flat``) and 0.55 m/s (warm-started from it
-    and walked in simulation), and a stairs gait that failed (SNOPT stopped after 3 iterations),
+    and walked in simulation), and a stairs gait that failed (IPOPT stopped after 3 iterations),
     written by the library writer with the generator's provenance (about 10 s on top of ``small_flat``)."""
     from generator.cli import gait_provenance
     from generator.pipeline import solve_gait

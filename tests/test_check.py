@@ -86,15 +86,17 @@ def test_paper_experiment_solves_and_passes_check(name):
 def test_stairs_start_from_a_solved_stepping_stone():
     """The default guess of stairs up is the solved level staircase; of stairs down, the solved
     stairs up of the same |rise| (itself from level).  A stepping stone that does not solve
-    leaves the kinematic guess, and the record says which was used."""
+    leaves the kinematic guess, and the record says which was used.  A SNOPT device:
+    IPOPT with the exact Hessian starts stairs from the kinematic guess."""
     from generator.solve import solve, stepping_stone
     from generator.spec import EXPERIMENTS
 
-    up, down = EXPERIMENTS["stairs"], EXPERIMENTS["stairs_down"]
+    assert stepping_stone(EXPERIMENTS["stairs"]) is None and EXPERIMENTS["stairs"].solver == "ipopt"
+    up, down = (EXPERIMENTS[n].with_(solver="snopt") for n in ("stairs", "stairs_down"))
     assert stepping_stone(up) == up.with_(terrain=Stairs(rise=0.0, run=0.22))
     assert stepping_stone(down) == up
     for name in ("flat", "piles"):
-        assert stepping_stone(EXPERIMENTS[name]) is None
+        assert stepping_stone(EXPERIMENTS[name].with_(solver="snopt")) is None
     assert stepping_stone(up.with_(terrain=Stairs(rise=0.0, run=0.22))) is None
     # SNOPT stopped after 3 iterations: neither solves, and the record says so
     res = solve(down.with_(knots=(5, 9, 5), max_iterations=3))

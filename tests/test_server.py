@@ -50,7 +50,7 @@ def test_health_and_library_coverage(http):
     assert [c.status for c in flat.cells] == ["solved", "solved"]
     assert [c.grid for c in flat.cells] == [{"speed": 0.5}, {"speed": 0.55}]
     (cell,) = lib.families["stairs"].cells
-    assert cell.status == "failed" and cell.gait_id == STAIRS and "kIterationLimit" in cell.reason
+    assert cell.status == "failed" and cell.gait_id == STAIRS and "Maximum_Iterations_Exceeded" in cell.reason
     assert len(lib.git_commit) in (7, 40) or lib.git_commit == "unknown"
 
 
@@ -102,7 +102,7 @@ def test_gait_in_full_matches_the_file(http, real_library):
     failed = M.GaitOut.model_validate(http.get(f"/api/gaits/{STAIRS}").json())
     with h5py.File(real_library, "r") as f:
         has_samples = "samples" in f[f"gaits/{STAIRS}"]
-    assert failed.status == "failed" and "kIterationLimit" in failed.reason
+    assert failed.status == "failed" and "Maximum_Iterations_Exceeded" in failed.reason
     assert (failed.samples is not None) == has_samples
 
 
@@ -167,7 +167,7 @@ def test_query_feasibility_and_csv(http):
     ({"family": "flat", "speed": 0.5, "rate_hz": 1e9}, 422, "rate_hz", ["[1, 2000]"]),
     ({"family": "flat", "speed": 0.5, "rate_hz": "-inf"}, 422, "rate_hz", ["finite"]),
     ({"family": "stairs", "speed": 0.5}, 422, "rise", ["rise is required", "[0.03, 0.03]"]),
-    ({"family": "stairs", "speed": 0.5, "rise": 0.03}, 409, None, [STAIRS, "failed", "kIterationLimit"]),
+    ({"family": "stairs", "speed": 0.5, "rise": 0.03}, 409, None, [STAIRS, "failed", "Maximum_Iterations_Exceeded"]),
 ])
 def test_query_errors(http, params, status, field, words):
     for path in ("/api/query", "/api/query.csv"):

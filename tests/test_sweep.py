@@ -118,7 +118,7 @@ def test_presets_expand():
 
 
 def test_continuation_order():
-    pts = load_preset("nightly").points()
+    pts = parse_sweep('solver = "snopt"\n' + load_preset("nightly").text).points()  # with stepping stones
     order = continuation_order(pts)
     assert sorted(p.gait_id for p, _ in order) == sorted(p.gait_id for p in pts)
     seen: set[str] = set()
@@ -411,19 +411,29 @@ def test_planner_prefers_speed_steps_and_waits_for_a_nearer_neighbour():
 
 def test_planner_seeds_every_regime_first():
     """Each regime's seed opens an independent chain: all seeds go out before warm steps.
-    Stairs up start from the level stairs, stairs down from stairs up (their stepping stones)."""
+    With SNOPT, stairs up start from the level stairs, stairs down from stairs up (their
+    stepping stones); with IPOPT every seed is cold."""
     from generator.sweep import Planner
 
-    pl = Planner(load_preset("nightly").points())
-    seeds = []
-    while True:
-        gid, nb = pl.next()
-        if any(pl.regime[s] == pl.regime[gid] for s in pl.solved):
-            break
-        seeds.append((gid, nb))
-        pl.start(gid)
-        pl.finish(gid, True)
-    assert seeds == [("flat-speed0.500", None), ("piles-gap0.110-speed0.500", None),
+    nightly = load_preset("nightly")
+    assert all(p.spec.solver == "ipopt" for p in nightly.points())
+    pl = Planner(nightly.points())
+
+    def seeds(pl):
+        out = []
+        while True:
+            gid, nb = pl.next()
+            if any(pl.regime[s] == pl.regime[gid] for s in pl.solved):
+                return out
+            out.append((gid, nb))
+            pl.start(gid)
+            pl.finish(gid, True)
+
+    assert sorted(seeds(pl)) == [("flat-speed0.500", None), ("piles-gap0.110-speed0.500", None),
+                                 ("stairs-rise+0.000-speed0.500", None), ("stairs-rise+0.020-speed0.500", None),
+                                 ("stairs-rise-0.020-speed0.500", None)]
+    pl = Planner(parse_sweep('solver = "snopt"\n' + nightly.text).points())
+    assert seeds(pl) == [("flat-speed0.500", None), ("piles-gap0.110-speed0.500", None),
                      ("stairs-rise+0.000-speed0.500", None),
                      ("stairs-rise+0.020-speed0.500", "stairs-rise+0.000-speed0.500"),
                      ("stairs-rise-0.020-speed0.500", "stairs-rise+0.020-speed0.500")]
@@ -432,7 +442,7 @@ def test_planner_seeds_every_regime_first():
 def test_a_seed_waits_for_the_regime_it_follows_until_that_has_nothing_left():
     from generator.sweep import Planner
 
-    sweep = parse_sweep("[families.stairs]\nrise = [-0.02, 0.02]\nrun = 0.22\nspeed = [0.5, 0.6]\n")
+    sweep = parse_sweep('solver = "snopt"\n[families.stairs]\nrise = [-0.02, 0.02]\nrun = 0.22\nspeed = [0.5, 0.6]\n')
     pl = Planner(sweep.points())
     up, up2 = "stairs-rise+0.020-speed0.500", "stairs-rise+0.020-speed0.600"
     down, down2 = "stairs-rise-0.020-speed0.500", "stairs-rise-0.020-speed0.600"
@@ -466,7 +476,7 @@ def test_planner_neighbours_are_nearest_first_within_the_regime():
     """The warm starts a worker tries in turn: solved points of the same regime, nearest first."""
     from generator.sweep import Planner
 
-    pl = Planner(parse_sweep("[families.stairs]\nrise = [-0.02, 0.0, 0.02, 0.04]\nrun = 0.22\n"
+    pl = Planner(parse_sweep('solver = "snopt"\n[families.stairs]\nrise = [-0.02, 0.0, 0.02, 0.04]\nrun = 0.22\n'
                              "speed = [0.5, 0.55, 0.6]\n").points())
     for g in ("stairs-rise+0.020-speed0.500", "stairs-rise+0.040-speed0.600", "stairs-rise+0.000-speed0.550",
               "stairs-rise+0.020-speed0.600"):
@@ -565,7 +575,7 @@ def test_no_cold_attempt_that_would_repeat_a_warm_start(scripted_solves):
     from generator.sweep import solve_task
 
     s = scripted_solves
-    spec = EXPERIMENTS["stairs"]
+    spec = EXPERIMENTS["stairs"].with_(solver="snopt")
     stone = stepping_stone(spec)
     s.update({"level": "infeasible", "default": "solved"})
 
@@ -593,7 +603,7 @@ def test_wall_limit_counts_every_attempt():
 
 def test_reuse_refuses_gaits_solved_under_another_spec(real_library):
     """Same sweep text and robot, but a stored gait's spec differs from what this version
-    states for its point (here: SNOPT stopped after 3 iterations): not reusable."""
+    states for its point (here: the solver stopped after 3 iterations): not reusable."""
     from generator.sweep import reusable
     from library.reader import Library
 
