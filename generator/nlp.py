@@ -31,7 +31,7 @@ IPOPT_OPTIONS = {
     "print_time": False,
     "ipopt.mu_strategy": "adaptive",
 }
-_CACHE_SIZE = 16  # built solvers kept per process (one per program structure)
+_CACHE_SIZE = 8  # built solvers kept per process (one per program structure; ~250 MB each)
 _SOLVERS: OrderedDict = OrderedDict()
 _VALUE: dict = {}
 
@@ -65,7 +65,7 @@ def _pattern(M: np.ndarray) -> tuple[ca.Sparsity, np.ndarray]:
     return S.sparsity(), np.asarray(S.nonzeros(), dtype=float)
 
 
-class _Layout:
+class Layout:
     """The program read off once: its structure (the cache key) and its numbers (the NLP's inputs)."""
 
     def __init__(self, prog, rows: list[tuple[ca.Function, np.ndarray]]):
@@ -123,9 +123,9 @@ class _Layout:
         self.p = np.concatenate([np.asarray(v, dtype=float).ravel() for v in params]) if params else np.zeros(0)
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
 
-    def build(self, tolerance: float, max_iterations: int) -> tuple[ca.Function, _Deadline]:
-        """The IPOPT solver of this structure, taking the numbers as its parameter ``p``,
-        and the iteration callback that stops it at a deadline."""
+    def expressions(self) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+        """(y, p, f, g): the scaled variables (x = scale * y), the parameters, cost and rows
+        (the generic constraints in the program's order, then the linear ones)."""
         y = ca.SX.sym("y", self.n)
         x = y * ca.DM(self.scale)
         p = ca.SX.sym("p", self.p.size)
@@ -148,7 +148,12 @@ class _Layout:
             Q, b, c = ca.SX(sp, take(sp.nnz())), take(idx.size), take(1)
             cost = cost + 0.5 * ca.bilin(Q, xi, xi) + ca.dot(b, xi) + c
         assert at == self.p.size
-        g = ca.vertcat(*g)
+        return y, p, cost, ca.vertcat(*g)
+
+    def build(self, tolerance: float, max_iterations: int) -> tuple[ca.Function, _Deadline]:
+        """The IPOPT solver of this structure, taking the numbers as its parameter ``p``,
+        and the iteration callback that stops it at a deadline."""
+        y, p, cost, g = self.expressions()
         stop = _Deadline(self.n, g.shape[0], self.p.size)
         opts = dict(IPOPT_OPTIONS, iteration_callback=stop)
         opts.update({"ipopt.tol": tolerance, "ipopt.constr_viol_tol": tolerance, "ipopt.max_iter": max_iterations})
@@ -194,7 +199,7 @@ def solve_exact(prog, rows: list[tuple[ca.Function, np.ndarray]], x0: np.ndarray
     ``deadline``: a ``time.perf_counter()`` value past which IPOPT is stopped (checked
     once per iteration; the build of a new solver counts against it too)."""
     t0 = time.perf_counter()
-    lay = _Layout(prog, rows)
+    lay = Layout(prog, rows)
     key = lay.key + (tolerance, max_iterations)
     entry = _SOLVERS.get(key)
     if entry is None:

@@ -1,4 +1,7 @@
-"""Solve one gait: build the program, set the guess, run SNOPT (or IPOPT), extract.
+"""Solve one gait: build the program, set the guess, run the solver, extract.
+
+The solver is the spec's (``generator.spec.SOLVERS``): IPOPT with the exact Hessian
+(``generator.nlp``, the default), Drake's SNOPT, or Drake's limited-memory IPOPT.
 
 ``solve(spec)`` returns a ``GaitResult`` whose status is the solver's verdict only
 until the independent check (``generator.check``) has run; ``solve_and_check`` runs
@@ -65,7 +68,7 @@ def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default"
     caller has built it already (it is solved once, here).
     ``time_limit_s``: wall-clock budget from this call (or from the program's build, if
     the caller built it); past it the solver is stopped and ``SolveTimeLimit`` raised.
-    The check is one evaluation late at most: one SNOPT QP, seconds on this problem."""
+    The check is one iteration late at most (IPOPT: ~0.1 s; SNOPT: one QP, seconds)."""
     if time_limit_s is not None and not (math.isfinite(time_limit_s) and time_limit_s > 0):
         raise ValueError(f"time_limit_s must be a positive number of seconds, got {time_limit_s!r}")
     r = robot()
