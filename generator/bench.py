@@ -1,12 +1,14 @@
 """Benchmark: solve the paper's experiments several times and print the figures.
 
     python -m generator.bench [--repeats 3] [--experiments flat,stairs,stairs_down,piles]
-                              [--simulate] [--json OUT.json]
+                              [--solver ipopt|snopt|ipopt-lbfgs] [--simulate] [--json OUT.json]
 
-Prints, per experiment, the median (over repeats) solve time (on stairs including the
-solve of its stepping stone, ``generator.spec.stepping_stone``) and the figures of the
-solution: function evaluations, cost, peak torque, max dynamics residual (knots and
-collocation points, and dense), achieved speed, check verdict and, with --simulate,
+Prints, per experiment, the median (over repeats) solve time (with SNOPT on stairs
+including the solve of its stepping stone, ``generator.spec.stepping_stone``), the first
+repeat's (with IPOPT it includes building the solver, once per program structure and
+process) and the figures of the solution: iterations (SNOPT: function evaluations),
+cost, peak torque, max dynamics residual (knots and collocation points, and dense),
+achieved speed, check verdict and, with --simulate,
 the closed-loop result under PD + feed-forward and under plain PD.  The solver is
 deterministic, so repeats measure timing noise; report medians.  Results go in
 BENCHMARKS.md.
@@ -22,16 +24,17 @@ import sys
 import time
 
 from generator.pipeline import solve_gait
-from generator.spec import EXPERIMENTS
+from generator.spec import EXPERIMENTS, SOLVERS
 
 
-def run(names: list[str], repeats: int, simulate: bool) -> list[dict]:
+def run(names: list[str], repeats: int, simulate: bool, solver: str | None = None) -> list[dict]:
     rows = []
     for name in names:
         times, last = [], None
+        spec = EXPERIMENTS[name] if solver is None else EXPERIMENTS[name].with_(solver=solver)
         for _ in range(repeats):
             t0 = time.perf_counter()
-            result, samples = solve_gait(EXPERIMENTS[name])
+            result, samples = solve_gait(spec)
             times.append(time.perf_counter() - t0)
             last = (result, samples)
             dg = result.solver.get("default_guess")
@@ -44,7 +47,10 @@ def run(names: list[str], repeats: int, simulate: bool) -> list[dict]:
             "repeats": repeats,
             "status": s["status"],
             "reason": s["reason"],
+            "solver": spec.solver,
             "median_solve_s": statistics.median(times),
+            # the first repeat: with IPOPT it includes building the solver (once per program structure)
+            "first_solve_s": times[0],
             "min_solve_s": min(times),
             "max_solve_s": max(times),
             "evaluations": s["iterations"],
@@ -79,11 +85,13 @@ def run(names: list[str], repeats: int, simulate: bool) -> list[dict]:
 
 
 def table(rows: list[dict]) -> str:
-    head = "| experiment | status | median solve s (min-max) | evals | cost | peak Nm | residual | dense residual | clearance m | speed m/s | check |"
-    out = [head, "|" + "---|" * 11]
+    head = ("| experiment | solver | status | median solve s (min-max) | first s | iterations | cost | peak Nm | residual "
+            "| dense residual | clearance m | speed m/s | check |")
+    out = [head, "|" + "---|" * 13]
     for r in rows:
         out.append(
-            f"| {r['experiment']} | {r['status']} | {r['median_solve_s']:.1f} ({r['min_solve_s']:.1f}-{r['max_solve_s']:.1f}) "
+            f"| {r['experiment']} | {r['solver']} | {r['status']} | {r['median_solve_s']:.1f} "
+            f"({r['min_solve_s']:.1f}-{r['max_solve_s']:.1f}) | {r['first_solve_s']:.1f} "
             f"| {r['evaluations']} | {r['cost']:.4f} | {r['peak_torque_nm']:.1f} | {_g(r['max_dynamics_residual'])} "
             f"| {_g(r['max_dense_dynamics_residual'])} | {_g(r['min_swing_clearance_m'])} | {r['speed_mps']:.3f} "
             f"| {'pass' if r['check_passed'] else 'FAIL'} |"
@@ -112,13 +120,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--experiments", default=",".join(EXPERIMENTS))
     p.add_argument("--simulate", action="store_true")
+    p.add_argument("--solver", choices=list(SOLVERS), help="default: the spec's (ipopt)")
     p.add_argument("--json", help="also write the rows to this JSON file")
     a = p.parse_args(argv)
     names = [n for n in a.experiments.split(",") if n]
     bad = [n for n in names if n not in EXPERIMENTS]
     if bad or a.repeats < 1:
         p.error(f"unknown experiments {bad}; valid: {sorted(EXPERIMENTS)}" if bad else "--repeats must be >= 1")
-    rows = run(names, a.repeats, a.simulate)
+    rows = run(names, a.repeats, a.simulate, a.solver)
     print(f"machine: {platform.machine()}, {platform.python_version()}, repeats={a.repeats}")
     print(table(rows))
     if a.json:
