@@ -62,6 +62,8 @@ def _sha(p: Path) -> str:
     ("[families.flat\n", "not valid TOML"),
     ("warm_guess = 'guess'\n[families.flat]\nspeed = [0.5]", "warm_guess: 'guess' must be one of ['predict', 'copy']"),
     ("[families.flat]\nspeed = [0.5]\nwarm_guess = 1", "families.flat.warm_guess: 1 must be one of"),
+    ("solver = 'cplex'\n[families.flat]\nspeed = [0.5]", "solver: 'cplex' must be one of ['ipopt', 'snopt', 'ipopt-lbfgs']"),
+    ("[families.flat]\nspeed = [0.5]\nsolver = 'knitro'", "families.flat.solver: 'knitro' must be one of"),
     ("weights = {smoth = 0.2}\n[families.flat]\nspeed = [0.5]", "weights: unknown field(s) ['smoth']; valid: ['effort', 'smooth'"),
     ("[families.flat]\nspeed = [0.5]\nlimits = 3", "families.flat.limits: must be a table of ['apex_clearance'"),
     ("[families.flat]\nspeed = [0.5]\n[families.flat.limits]\nknee_min = 2.0",
@@ -72,6 +74,15 @@ def test_validation_names_field_and_range(text, field):
     with pytest.raises(SweepError) as e:
         parse_sweep(text)
     assert field in str(e.value)
+
+
+def test_solver_reaches_the_points_and_the_hash():
+    base = "[families.flat]\nspeed = [0.5]\n[families.piles]\ngap = [0.1]\nspeed = [0.5]\n"
+    default, snopt = parse_sweep(base), parse_sweep("solver = 'snopt'\n" + base)
+    assert {p.spec.solver for p in default.points()} == {"ipopt"} and {p.spec.solver for p in snopt.points()} == {"snopt"}
+    assert default.hash != snopt.hash
+    mixed = parse_sweep(base.replace("[families.piles]\n", "[families.piles]\nsolver = 'snopt'\n"))
+    assert {p.family: p.spec.solver for p in mixed.points()} == {"flat": "ipopt", "piles": "snopt"}
 
 
 def test_warm_guess_reaches_the_points_and_the_hash():
