@@ -17,6 +17,7 @@ the Lagrangian twice) serves every gait of that structure in the process.
 
 from __future__ import annotations
 
+import threading
 import time
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -192,6 +193,29 @@ class _Deadline(ca.Callback):
         return [1 if self.expired else 0]
 
 
+def _in_own_thread(fn, *args):
+    """``fn(*args)`` run in a thread of its own, and waited for.
+
+    The build allocates and frees millions of small SX nodes and keeps some: in the main
+    thread's malloc arena that left a heap on which Drake's simulation of a gait, later in
+    the same worker, ran 2x slower (glibc's ``unlink_chunk`` and ``malloc_consolidate``,
+    BENCHMARKS.md).  glibc gives another thread another arena, so the fragments stay there."""
+    out: dict = {}
+
+    def run():
+        try:
+            out["value"] = fn(*args)
+        except BaseException as e:  # re-raised in the caller's thread
+            out["error"] = e
+
+    t = threading.Thread(target=run, name="ipopt-build", daemon=True)
+    t.start()
+    t.join()
+    if "error" in out:
+        raise out["error"]
+    return out["value"]
+
+
 def solve_exact(prog, rows: list[tuple[ca.Function, np.ndarray]], x0: np.ndarray, tolerance: float,
                 max_iterations: int, deadline: float | None = None) -> Outcome:
     """Solve ``prog`` (whose generic constraints are the CasADi ``rows``, in order) from ``x0``.
@@ -203,7 +227,7 @@ def solve_exact(prog, rows: list[tuple[ca.Function, np.ndarray]], x0: np.ndarray
     key = lay.key + (tolerance, max_iterations)
     entry = _SOLVERS.get(key)
     if entry is None:
-        entry = lay.build(tolerance, max_iterations)
+        entry = _in_own_thread(lay.build, tolerance, max_iterations)
         _SOLVERS[key] = entry
         while len(_SOLVERS) > _CACHE_SIZE:
             _SOLVERS.popitem(last=False)
