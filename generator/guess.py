@@ -259,4 +259,5 @@ def guess_from_result(d: Dircon, result, predict: bool = True) -> dict[str, np.n
             vals.append(float(np.clip(val, row.s_lo, row.s_hi)))
         slack.append(np.array(vals))
     return dict(q=q, v=v, vd=vd, u=u, lam=lam, lam_c=lam_c, gam=np.zeros_like(lam_c), h=h, xf=xf, Lam=Lam,
-                stride=np.array([stride]), slack=slack)
+                stride=np.array([stride]), slack=slack,
+                duals=getattr(result, "duals", None))  # IPOPT: the neighbour's multipliers (generator.nlp)

@@ -4,7 +4,8 @@ Drake's solvers see the program's nonlinear rows as black boxes with first deriv
 only: SNOPT builds a quasi-Newton Hessian, and Drake's IPOPT runs limited-memory.  The
 rows are CasADi functions (``generator.transcription.RowBuilder``), so the Hessian of the
 Lagrangian is available exactly; with it IPOPT solved the paper's cases from the
-kinematic guess in 21-78 iterations (BENCHMARKS.md, "IPOPT with the exact Hessian").
+kinematic guess in 39-226 iterations, 4-21 s, to better optima than SNOPT's on stairs
+(BENCHMARKS.md, "IPOPT with the exact Hessian").
 
 The NLP is read off the Drake program (``Dircon.prog``), so both routes solve the same
 problem: bounding boxes become IPOPT's variable bounds, linear rows, the CasADi rows and
@@ -17,6 +18,7 @@ the Lagrangian twice) serves every gait of that structure in the process.
 
 from __future__ import annotations
 
+import hashlib
 import threading
 import time
 from collections import OrderedDict
@@ -32,7 +34,18 @@ IPOPT_OPTIONS = {
     "print_time": False,
     "ipopt.mu_strategy": "adaptive",
 }
-_CACHE_SIZE = 8  # built solvers kept per process (one per program structure; ~250 MB each)
+# A warm start from a solved neighbour's primal and dual solution: keep the point where it
+# is (bound pushes tiny) and start the barrier small.
+WARM_OPTIONS = {
+    "ipopt.warm_start_init_point": "yes",
+    "ipopt.mu_init": 1e-5,
+    "ipopt.warm_start_bound_push": 1e-8,
+    "ipopt.warm_start_bound_frac": 1e-8,
+    "ipopt.warm_start_slack_bound_push": 1e-8,
+    "ipopt.warm_start_slack_bound_frac": 1e-8,
+    "ipopt.warm_start_mult_bound_push": 1e-8,
+}
+_CACHE_SIZE = 8  # built solvers kept per process (one per program structure; a few hundred MB each)
 _SOLVERS: OrderedDict = OrderedDict()
 _VALUE: dict = {}
 
@@ -48,6 +61,8 @@ class Outcome:
     iterations: int
     build_s: float  # time spent building the solver in this call (0 when it was cached)
     timed_out: bool
+    duals: dict | None = None  # {"signature", "lam_x", "lam_g"}: multipliers for a neighbour's warm start
+    warm_duals: bool = False  # this solve started from given multipliers
 
 
 def _value_function(f: ca.Function) -> ca.Function:
@@ -121,6 +136,12 @@ class Layout:
         if n_cons != len(generic) + len(self.linear) + len(prog.bounding_box_constraints()):
             raise ValueError("the program has constraints other than bounding boxes, linear and CasADi rows")
         self.key = tuple(key)
+        # The same structure across processes (the key holds ids): multipliers of a gait
+        # with this signature fit this program row for row.
+        sig = [n, self.scale.tobytes()] + [(f.name(), f.size1_in(0), f.size1_out(0), idx.tobytes())
+                                           for f, idx, _ in self.generic]
+        sig += [k[1:] for k in key[2 + len(self.generic):]]
+        self.signature = hashlib.sha1(repr(sig).encode()).hexdigest()
         self.p = np.concatenate([np.asarray(v, dtype=float).ravel() for v in params]) if params else np.zeros(0)
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
 
@@ -151,13 +172,16 @@ class Layout:
         assert at == self.p.size
         return y, p, cost, ca.vertcat(*g)
 
-    def build(self, tolerance: float, max_iterations: int) -> tuple[ca.Function, _Deadline]:
+    def build(self, tolerance: float, max_iterations: int, warm: bool = False) -> tuple[ca.Function, _Deadline]:
         """The IPOPT solver of this structure, taking the numbers as its parameter ``p``,
-        and the iteration callback that stops it at a deadline."""
+        and the iteration callback that stops it at a deadline.  ``warm``: IPOPT starts
+        from the given multipliers too, its barrier small (``WARM_OPTIONS``)."""
         y, p, cost, g = self.expressions()
         stop = _Deadline(self.n, g.shape[0], self.p.size)
         opts = dict(IPOPT_OPTIONS, iteration_callback=stop)
         opts.update({"ipopt.tol": tolerance, "ipopt.constr_viol_tol": tolerance, "ipopt.max_iter": max_iterations})
+        if warm:
+            opts.update(WARM_OPTIONS)
         return ca.nlpsol("dircon", "ipopt", {"x": y, "p": p, "f": cost, "g": g}, opts), stop
 
 
@@ -217,17 +241,20 @@ def _in_own_thread(fn, *args):
 
 
 def solve_exact(prog, rows: list[tuple[ca.Function, np.ndarray]], x0: np.ndarray, tolerance: float,
-                max_iterations: int, deadline: float | None = None) -> Outcome:
+                max_iterations: int, deadline: float | None = None, duals: dict | None = None) -> Outcome:
     """Solve ``prog`` (whose generic constraints are the CasADi ``rows``, in order) from ``x0``.
 
     ``deadline``: a ``time.perf_counter()`` value past which IPOPT is stopped (checked
-    once per iteration; the build of a new solver counts against it too)."""
+    once per iteration; the build of a new solver counts against it too).
+    ``duals``: a solved neighbour's ``Outcome.duals``; used (a warm start of the primal
+    and dual point) when its program has this one's structure, else ignored."""
     t0 = time.perf_counter()
     lay = Layout(prog, rows)
-    key = lay.key + (tolerance, max_iterations)
+    warm = duals is not None and duals.get("signature") == lay.signature
+    key = lay.key + (tolerance, max_iterations, warm)
     entry = _SOLVERS.get(key)
     if entry is None:
-        entry = _in_own_thread(lay.build, tolerance, max_iterations)
+        entry = _in_own_thread(lay.build, tolerance, max_iterations, warm)
         _SOLVERS[key] = entry
         while len(_SOLVERS) > _CACHE_SIZE:
             _SOLVERS.popitem(last=False)
@@ -236,10 +263,12 @@ def solve_exact(prog, rows: list[tuple[ca.Function, np.ndarray]], x0: np.ndarray
     solver, stop = entry
     build_s = time.perf_counter() - t0
     s = lay.scale
+    args = dict(x0=np.asarray(x0, dtype=float) / s, p=lay.p, lbx=lay.lbx / s, ubx=lay.ubx / s, lbg=lay.lbg, ubg=lay.ubg)
+    if warm:
+        args.update(lam_x0=duals["lam_x"], lam_g0=duals["lam_g"])
     stop.deadline, stop.expired = deadline, False
     try:
-        sol = solver(x0=np.asarray(x0, dtype=float) / s, p=lay.p, lbx=lay.lbx / s, ubx=lay.ubx / s,
-                     lbg=lay.lbg, ubg=lay.ubg)
+        sol = solver(**args)
     finally:
         stop.deadline = None
     st = solver.stats()
@@ -251,4 +280,7 @@ def solve_exact(prog, rows: list[tuple[ca.Function, np.ndarray]], x0: np.ndarray
         iterations=int(st.get("iter_count", 0)),
         build_s=build_s,
         timed_out=stop.expired,
+        duals={"signature": lay.signature, "lam_x": np.asarray(sol["lam_x"]).ravel(),
+               "lam_g": np.asarray(sol["lam_g"]).ravel()},
+        warm_duals=warm,
     )

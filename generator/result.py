@@ -50,6 +50,9 @@ class GaitResult:
     simulation: dict[str, Any] | None = None  # closed-loop figures, when run
     slacks: dict[str, float] = field(default_factory=dict)  # swing-constraint slacks by name
     warm_start: str = "default"  # where the initial guess came from
+    # IPOPT's multipliers at the solution (generator.nlp.Outcome.duals), for warm starts of
+    # neighbours in the same process or build; not stored in a library file
+    duals: dict[str, Any] | None = field(default=None, repr=False, compare=False)
     contact_names: tuple[str, ...] = CONTACT_NAMES
 
     @property

@@ -88,18 +88,21 @@ def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default"
     deadline = None if time_limit_s is None else t0 - t_prior + time_limit_s
     t_build = time.perf_counter() - t0 + t_prior
     if spec.solver == "ipopt":
-        out = solve_exact(d.prog, d.casadi_rows, x0, spec.tolerance, spec.max_iterations, deadline)
+        out = solve_exact(d.prog, d.casadi_rows, x0, spec.tolerance, spec.max_iterations, deadline,
+                          duals=g.get("duals"))
         t_build += out.build_s
         if out.timed_out or (deadline is not None and time.perf_counter() > deadline and not out.success):
             raise SolveTimeLimit(f"no solution within the time limit of {time_limit_s:g} s "
                                  f"({out.iterations} IPOPT iterations)")
         x, ok, result_name, cost, iterations = out.x, out.success, out.status, out.cost, out.iterations
+        duals, warm_duals = out.duals, out.warm_duals
         info = 0 if ok else -1
         infeasible = out.status == "Infeasible_Problem_Detected"
     else:
         x, ok, result_name, cost, info = _solve_drake(d, x0, spec, deadline, time_limit_s)
         iterations = d.evaluations.count
         infeasible = info in (11, 12, 13, 14, 15, 16)  # SNOPT's infeasibility exits
+        duals, warm_duals = None, False
     t_solve = time.perf_counter() - t0 - (t_build - t_prior)
     prog = d.prog
 
@@ -155,9 +158,11 @@ def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default"
             "cost": cost,
             "info": info,
             "result": result_name,
+            "warm_duals": warm_duals,  # IPOPT started from the neighbour's multipliers too
         },
         slacks=slacks,
         warm_start=warm_start,
+        duals=duals,
     )
 
 
