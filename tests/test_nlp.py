@@ -90,3 +90,29 @@ def test_a_deadline_stops_ipopt_inside_the_solve():
     assert out.status == "User_Requested_Stop" and time.perf_counter() - t0 < 2.0
     with pytest.raises(SolveTimeLimit, match="time limit of 0.001 s"):
         solve(spec, time_limit_s=1e-3)
+
+
+def test_a_warm_start_takes_the_neighbours_multipliers_when_the_structure_matches():
+    """A speed step on piles from a solved neighbour: with its multipliers IPOPT starts at
+    the neighbour's primal-dual point (fewer iterations, the same optimum); a neighbour of
+    another structure (flat ground) offers multipliers that do not fit and are ignored."""
+    from generator.guess import guess_from_result
+
+    a = SMALL["piles"]
+    b = a.with_(speed=0.55)
+    ra = solve(a)
+    assert ra.status == "solved" and ra.duals is not None and not ra.solver["warm_duals"]
+    runs = {}
+    for label, duals in (("primal", None), ("duals", ra.duals)):
+        d = Dircon(b, robot())
+        ra.duals = duals
+        runs[label] = solve(b, guess=guess_from_result(d, ra), warm_start="a", program=d)
+    assert runs["duals"].solver["warm_duals"] and not runs["primal"].solver["warm_duals"]
+    assert runs["duals"].status == runs["primal"].status == "solved"
+    assert runs["duals"].solver["iterations"] < runs["primal"].solver["iterations"]
+    assert runs["duals"].solver["cost"] == pytest.approx(runs["primal"].solver["cost"], rel=1e-3)
+    flat = solve(SMALL["flat"])
+    d = Dircon(b, robot())
+    g = guess_from_result(d, ra)
+    g["duals"] = flat.duals  # another program's multipliers
+    assert not solve(b, guess=g, warm_start="flat", program=d).solver["warm_duals"]
