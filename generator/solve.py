@@ -60,7 +60,7 @@ def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default"
           program: Dircon | None = None, time_limit_s: float | None = None) -> GaitResult:
     """Solve the hybrid DIRCON program of ``spec`` from ``guess`` (default guess if None).
 
-    The default guess of stairs is a solved easier staircase (``stepping_stone``): its
+    With SNOPT, the default guess of stairs is a solved easier staircase (``stepping_stone``): its
     solve counts in ``solver["time_s"]`` and is described in ``solver["default_guess"]``;
     if it does not solve, the kinematic guess is used.
 
