@@ -61,16 +61,18 @@ class Outcome:
     iterations: int
     build_s: float  # time spent building the solver in this call (0 when it was cached)
     timed_out: bool
-    duals: dict | None = None  # {"signature", "lam_x", "lam_g"}: multipliers for a neighbour's warm start
+    duals: dict | None = None  # {"key", "lam_x", "lam_g"}: multipliers for a neighbour's warm start
     warm_duals: bool = False  # this solve started from given multipliers
 
 
-def _value_function(f: ca.Function) -> ca.Function:
-    """The rows of ``f(z, p) -> (rows, d rows / d z)`` alone (its Jacobian is CasADi's to derive)."""
+def _rows_of(f: ca.Function) -> tuple[ca.Function, str]:
+    """The rows of ``f(z, p) -> (rows, d rows / d z)`` alone (their derivatives are CasADi's
+    to take), and a digest of ``f`` that is the same in every process (its serialization)."""
     if f not in _VALUE:
         z, p = ca.SX.sym("z", f.size1_in(0)), ca.SX.sym("p", f.numel_in(1))
-        _VALUE[f] = (ca.Function(f.name() + "_rows", [z, p], [f(z, p)[0]]), f)  # f kept: its id stays unique
-    return _VALUE[f][0]
+        rows = ca.Function(f.name() + "_rows", [z, p], [f(z, p)[0]])
+        _VALUE[f] = (rows, hashlib.sha1(f.serialize().encode()).hexdigest())
+    return _VALUE[f]
 
 
 def _pattern(M: np.ndarray) -> tuple[ca.Sparsity, np.ndarray]:
@@ -106,7 +108,7 @@ class Layout:
                 raise ValueError(f"constraint {b.evaluator().get_description()!r}: {idx.size} variables, "
                                  f"its CasADi function takes {f.size1_in(0)}")
             self.generic.append((f, idx, len(par)))
-            key.append(("g", id(f), idx.tobytes()))
+            key.append(("g", _rows_of(f)[1], idx.tobytes()))
             params.append(np.asarray(par, dtype=float).ravel())
             lbg.append(b.evaluator().lower_bound())
             ubg.append(b.evaluator().upper_bound())
@@ -135,13 +137,9 @@ class Layout:
         n_cons = len(prog.GetAllConstraints())
         if n_cons != len(generic) + len(self.linear) + len(prog.bounding_box_constraints()):
             raise ValueError("the program has constraints other than bounding boxes, linear and CasADi rows")
-        self.key = tuple(key)
-        # The same structure across processes (the key holds ids): multipliers of a gait
-        # with this signature fit this program row for row.
-        sig = [n, self.scale.tobytes()] + [(f.name(), f.size1_in(0), f.size1_out(0), idx.tobytes())
-                                           for f, idx, _ in self.generic]
-        sig += [k[1:] for k in key[2 + len(self.generic):]]
-        self.signature = hashlib.sha1(repr(sig).encode()).hexdigest()
+        # The structure, the same in every process: programs with this key share a built
+        # solver, and the multipliers of one fit another row for row.
+        self.key = hashlib.sha1(repr(key).encode()).hexdigest()
         self.p = np.concatenate([np.asarray(v, dtype=float).ravel() for v in params]) if params else np.zeros(0)
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
 
@@ -161,7 +159,7 @@ class Layout:
 
         g = []
         for f, idx, n_par in self.generic:
-            g.append(_value_function(f)(x[idx.tolist()], take(n_par)))
+            g.append(_rows_of(f)[0](x[idx.tolist()], take(n_par)))
         for idx, sp in self.linear:
             g.append(ca.mtimes(ca.SX(sp, take(sp.nnz())), x[idx.tolist()]))
         cost = 0
@@ -250,8 +248,8 @@ def solve_exact(prog, rows: list[tuple[ca.Function, np.ndarray]], x0: np.ndarray
     and dual point) when its program has this one's structure, else ignored."""
     t0 = time.perf_counter()
     lay = Layout(prog, rows)
-    warm = duals is not None and duals.get("signature") == lay.signature
-    key = lay.key + (tolerance, max_iterations, warm)
+    warm = duals is not None and duals.get("key") == lay.key
+    key = (lay.key, tolerance, max_iterations, warm)
     entry = _SOLVERS.get(key)
     if entry is None:
         entry = _in_own_thread(lay.build, tolerance, max_iterations, warm)
@@ -280,7 +278,7 @@ def solve_exact(prog, rows: list[tuple[ca.Function, np.ndarray]], x0: np.ndarray
         iterations=int(st.get("iter_count", 0)),
         build_s=build_s,
         timed_out=stop.expired,
-        duals={"signature": lay.signature, "lam_x": np.asarray(sol["lam_x"]).ravel(),
+        duals={"key": lay.key, "lam_x": np.asarray(sol["lam_x"]).ravel(),
                "lam_g": np.asarray(sol["lam_g"]).ravel()},
         warm_duals=warm,
     )

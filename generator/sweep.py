@@ -245,15 +245,9 @@ def _dur(where: str, x: Any) -> tuple[float, float]:
     return (a, b)
 
 
-def _solver(where: str, x: Any) -> str:
-    if x not in SOLVERS:
-        raise SweepError(f"{where}: {x!r} must be one of {list(SOLVERS)}")
-    return x
-
-
-def _warm_guess(where: str, x: Any) -> str:
-    if x not in WARM_GUESSES:
-        raise SweepError(f"{where}: {x!r} must be one of {list(WARM_GUESSES)}")
+def _one_of(where: str, x: Any, valid) -> str:
+    if x not in valid:
+        raise SweepError(f"{where}: {x!r} must be one of {list(valid)}")
     return x
 
 
@@ -283,8 +277,8 @@ def parse_sweep(text: str, name: str = "sweep") -> Sweep:
     knots = _knots("knots", d["knots"]) if "knots" in d else GaitSpec().knots
     duration = _dur("duration", d["duration"]) if "duration" in d else None
     tl = _number("time_limit_s", d["time_limit_s"], *TIME_LIMIT_RANGE) if "time_limit_s" in d else DEFAULT_TIME_LIMIT_S
-    guess = _warm_guess("warm_guess", d.get("warm_guess", "predict"))
-    solver = _solver("solver", d.get("solver", GaitSpec.solver))
+    guess = _one_of("warm_guess", d.get("warm_guess", "predict"), WARM_GUESSES)
+    solver = _one_of("solver", d.get("solver", GaitSpec.solver), SOLVERS)
     shaping = {k: _table(k, d[k], cls) if k in d else {} for k, cls in (("weights", Weights), ("limits", Limits))}
     fams_d = d.get("families")
     if not isinstance(fams_d, dict) or not fams_d:
@@ -326,9 +320,9 @@ def parse_sweep(text: str, name: str = "sweep") -> Sweep:
             time_limit_s=(_number(f"{where}.time_limit_s", body["time_limit_s"], *TIME_LIMIT_RANGE)
                           if "time_limit_s" in body else tl),
             speed_mode=mode,
-            warm_guess=_warm_guess(f"{where}.warm_guess", body["warm_guess"]) if "warm_guess" in body else guess,
+            warm_guess=_one_of(f"{where}.warm_guess", body["warm_guess"], WARM_GUESSES) if "warm_guess" in body else guess,
             weights=tuple(sorted(own["weights"].items())), limits=tuple(sorted(own["limits"].items())),
-            solver=_solver(f"{where}.solver", body["solver"]) if "solver" in body else solver,
+            solver=_one_of(f"{where}.solver", body["solver"], SOLVERS) if "solver" in body else solver,
         ))
     sw = Sweep(name=name, families=tuple(fams), text=text)
     n = 0
