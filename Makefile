@@ -26,11 +26,11 @@ test-slow: $(VENV)/.installed
 	$(PY) -m pytest -q -m slow
 
 bench: $(VENV)/.installed
-	$(PY) -m generator.bench --repeats 3
+	$(PY) -m gaitlib.generator.bench --repeats 3
 
 bench-server: $(VENV)/.installed
 	$(VENV)/bin/gaitlib build --preset quick --out out/quick.h5 --workers 2 --reuse
-	$(PY) -m server.bench out/quick.h5 --repeats 3
+	$(PY) -m gaitlib.server.bench out/quick.h5 --repeats 3
 
 lint: $(VENV)/.installed
 	$(VENV)/bin/ruff check .

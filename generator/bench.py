@@ -1,6 +1,6 @@
 """Benchmark: solve the paper's experiments several times and print the figures.
 
-    python -m generator.bench [--repeats 3] [--experiments flat,stairs,stairs_down,piles]
+    python -m gaitlib.generator.bench [--repeats 3] [--experiments flat,stairs,stairs_down,piles]
                               [--solver ipopt|snopt|ipopt-lbfgs] [--simulate] [--json OUT.json]
 
 Prints, per experiment, the median (over repeats) solve time (with SNOPT on stairs
@@ -23,8 +23,8 @@ import statistics
 import sys
 import time
 
-from generator.pipeline import solve_gait
-from generator.spec import EXPERIMENTS, SOLVERS
+from gaitlib.generator.pipeline import solve_gait
+from gaitlib.generator.spec import EXPERIMENTS, SOLVERS
 
 
 def run(names: list[str], repeats: int, simulate: bool, solver: str | None = None) -> list[dict]:
@@ -66,7 +66,7 @@ def run(names: list[str], repeats: int, simulate: bool, solver: str | None = Non
             "stepping_stone": result.solver.get("default_guess"),
         }
         if simulate and result.status == "solved":
-            from generator.simulate import simulate_result
+            from gaitlib.generator.simulate import simulate_result
 
             for ctrl in ("pd+ff", "pd"):
                 rep = simulate_result(result, samples, strides=5, controller=ctrl)

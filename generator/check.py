@@ -25,8 +25,8 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
 
-from generator.restore import evaluate, mode_splines
-from models import robot_config
+from gaitlib.generator.restore import evaluate, mode_splines
+from gaitlib.models import robot_config
 
 TOLERANCES = {
     "dynamics_residual": 1e-3,  # |residual| / (m g) at knots and collocation points

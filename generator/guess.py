@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from generator.transcription import IMPULSE_SCALE, N_ROWS, Dircon
+from gaitlib.generator.transcription import IMPULSE_SCALE, N_ROWS, Dircon
 
 HIP_HEIGHT = 0.70  # m above the stance tread (legs are 0.75 m: knees bent)
 SWING_APEX = 0.07  # m above the higher of the two treads of a swing
@@ -151,7 +151,7 @@ def _kinematic_change(d: Dircon, result, g0: dict[str, np.ndarray]) -> dict[str,
     ``d``'s knots: a first-order prediction of how the solution moves with the terrain and
     speed (footholds, stride, tread heights).  None when the neighbour's program cannot be
     laid out like ``d``'s."""
-    from generator.spec import GaitSpec
+    from gaitlib.generator.spec import GaitSpec
 
     try:
         spec0 = result.spec if isinstance(result.spec, GaitSpec) else GaitSpec.from_dict(result.spec)

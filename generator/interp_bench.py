@@ -1,6 +1,6 @@
 """Interpolation quality: the blend at cell centres against a direct solve there.
 
-    python -m generator.interp_bench LIB.h5 [--family F ...] [--cells N] [--json OUT.json]
+    python -m gaitlib.generator.interp_bench LIB.h5 [--family F ...] [--cells N] [--json OUT.json]
 
 For up to ``--cells`` cells per family whose corners are all solved, take the cell
 centre, blend the library there (``library.interpolate.query``), and solve the same
@@ -22,15 +22,15 @@ import sys
 
 import numpy as np
 
-from generator.check import trajectory_residual
-from generator.guess import guess_from_result
-from generator.pipeline import solve_gait
-from generator.restore import DEFAULT_RATE_HZ
-from generator.robot import default_robot
-from generator.sweep import parse_sweep
-from generator.transcription import Dircon
-from library.interpolate import query
-from library.reader import Library
+from gaitlib.generator.check import trajectory_residual
+from gaitlib.generator.guess import guess_from_result
+from gaitlib.generator.pipeline import solve_gait
+from gaitlib.generator.restore import DEFAULT_RATE_HZ
+from gaitlib.generator.robot import default_robot
+from gaitlib.generator.sweep import parse_sweep
+from gaitlib.generator.transcription import Dircon
+from gaitlib.library.interpolate import query
+from gaitlib.library.reader import Library
 
 PHASES = 200  # points of normalized phase the joint angles are compared at
 
@@ -95,7 +95,7 @@ def measure(lib: Library, family: str, centre: dict[str, float], corners: list[s
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m generator.interp_bench", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m gaitlib.generator.interp_bench", description=__doc__.split("\n\n")[0])
     ap.add_argument("library")
     ap.add_argument("--family", action="append", help="families to measure (default: all)")
     ap.add_argument("--cells", type=int, default=2, help="cells per family, nearest the grid's middle first")

@@ -6,11 +6,11 @@ simulation, when asked for, adds its figures to the result (``result.simulation`
 
 from __future__ import annotations
 
-from generator.check import apply_check
-from generator.restore import DEFAULT_RATE_HZ, sample
-from generator.result import GaitResult
-from generator.solve import solve
-from generator.spec import GaitSpec
+from gaitlib.generator.check import apply_check
+from gaitlib.generator.restore import DEFAULT_RATE_HZ, sample
+from gaitlib.generator.result import GaitResult
+from gaitlib.generator.solve import solve
+from gaitlib.generator.spec import GaitSpec
 
 
 def solve_gait(
@@ -25,7 +25,16 @@ def solve_gait(
         samples = sample(result, rate_hz)
         apply_check(result)
         if simulate and result.status == "solved":
-            from generator.simulate import simulate_result
+            from gaitlib.generator.simulate import simulate_result
 
             result.simulation = simulate_result(result, samples).to_dict()
     return result, samples
+
+
+def gait_provenance(sweep_text: str = "") -> dict:
+    """Root attributes for a file this generator writes: versions, git, robot URDF."""
+    from gaitlib import __version__
+    from gaitlib.library.writer import provenance
+    from gaitlib.models import robot_config
+
+    return provenance(robot_config()["urdf_text"], sweep_text, generator_version=__version__)

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from generator.spec import GaitSpec
+from gaitlib.generator.spec import GaitSpec
 
 STATUSES = ("solved", "failed", "infeasible", "timeout")
 CONTACT_NAMES = ("left_toe", "left_heel", "right_toe", "right_heel")

@@ -23,7 +23,7 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from models import robot_config
+from gaitlib.models import robot_config
 
 GRAVITY = 9.81
 SIDES = ("left", "right")

@@ -36,8 +36,8 @@ from typing import Any
 
 import numpy as np
 
-from generator.robot import Robot
-from generator.terrain import INFINITE, Flat, Piles, Stairs, Terrain, TerrainError, terrain_from_dict
+from gaitlib.generator.robot import Robot
+from gaitlib.generator.terrain import INFINITE, Flat, Piles, Stairs, Terrain, TerrainError, terrain_from_dict
 
 CONTROLLERS = ("pd", "pd+ff")  # joint PD tracking; PD plus the planned torque as feed-forward
 HOLDS = ("linear", "zoh")  # how the 100 Hz reference is held between samples

@@ -16,12 +16,12 @@ import time
 import numpy as np
 from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
 
-from generator.guess import default_guess, guess_from_result, set_guess
-from generator.nlp import solve_exact
-from generator.result import GaitResult
-from generator.robot import default_robot
-from generator.spec import GaitSpec, stepping_stone
-from generator.transcription import IMPULSE_SCALE, Dircon, SolveTimeLimit
+from gaitlib.generator.guess import default_guess, guess_from_result, set_guess
+from gaitlib.generator.nlp import solve_exact
+from gaitlib.generator.result import GaitResult
+from gaitlib.generator.robot import default_robot
+from gaitlib.generator.spec import GaitSpec, stepping_stone
+from gaitlib.generator.transcription import IMPULSE_SCALE, Dircon, SolveTimeLimit
 
 robot = default_robot
 

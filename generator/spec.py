@@ -14,7 +14,7 @@ import math
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
-from generator.terrain import Flat, Piles, Stairs, Terrain, TerrainError, terrain_from_dict
+from gaitlib.generator.terrain import Flat, Piles, Stairs, Terrain, TerrainError, terrain_from_dict
 
 
 class SpecError(ValueError):
@@ -137,7 +137,7 @@ def _num(name: str, value: Any, lo: float, hi: float) -> None:
 def _validate(s: GaitSpec) -> None:
     if not isinstance(s.terrain, (Flat, Stairs, Piles)):
         raise SpecError(f"terrain must be Flat, Stairs or Piles, got {type(s.terrain).__name__}")
-    from generator.robot import default_robot
+    from gaitlib.generator.robot import default_robot
 
     try:
         s.terrain.validate_foot(default_robot().foot_geometry["length"])

@@ -64,10 +64,11 @@ from typing import Any
 
 import tomllib
 
-from generator.spec import SOLVERS, GaitSpec, Limits, SpecError, Weights, stepping_stone
-from generator.terrain import Flat, Piles, Stairs, TerrainError
+import gaitlib.library
+from gaitlib.generator.spec import SOLVERS, GaitSpec, Limits, SpecError, Weights, stepping_stone
+from gaitlib.generator.terrain import Flat, Piles, Stairs, TerrainError
 
-PRESET_DIR = Path(__file__).resolve().parent.parent / "library" / "presets"
+PRESET_DIR = Path(gaitlib.library.__file__).resolve().parent / "presets"
 
 FAMILIES = {  # family -> (terrain axis or None, fixed terrain parameter, its range, default)
     "flat": (None, None, None, None),
@@ -555,8 +556,8 @@ def solve_task(spec_dict: dict, gait_id: str, neighbours: list[tuple[str, Any]],
             Path(pid_dir, f"{gait_id}.pid").write_text(str(os.getpid()))
         except OSError:
             pass
-    from generator.pipeline import solve_gait
-    from generator.transcription import SolveTimeLimit
+    from gaitlib.generator.pipeline import solve_gait
+    from gaitlib.generator.transcription import SolveTimeLimit
 
     spec = GaitSpec.from_dict(spec_dict)
     t0 = time.perf_counter()
@@ -578,9 +579,9 @@ def solve_task(spec_dict: dict, gait_id: str, neighbours: list[tuple[str, Any]],
         return res, smp
 
     def warm(neighbour_id: str, neighbour: Any):
-        from generator.guess import guess_from_result
-        from generator.robot import default_robot
-        from generator.transcription import Dircon
+        from gaitlib.generator.guess import guess_from_result
+        from gaitlib.generator.robot import default_robot
+        from gaitlib.generator.transcription import Dircon
 
         program = Dircon(spec, default_robot())
         guess = guess_from_result(program, neighbour, predict=predict)
@@ -609,7 +610,7 @@ def solve_task(spec_dict: dict, gait_id: str, neighbours: list[tuple[str, Any]],
     if result.status == "solved" and samples is not None:
         # The closed-loop figures (issue 3) go into the library with the gait.
         try:
-            from generator.simulate import simulate_result
+            from gaitlib.generator.simulate import simulate_result
 
             simulate_result(result, samples)
         except Exception as e:  # a simulation error must not lose the solved gait
@@ -852,7 +853,7 @@ def _attr(r: Any, name: str) -> Any:
 
 def _load_parts(pdir: Path, points: dict[str, GridPoint]) -> dict[str, Any]:
     """Gaits already finished in ``pdir`` (library Gait objects), by id; stale temporaries removed."""
-    from library.reader import Library, LibraryError
+    from gaitlib.library.reader import Library, LibraryError
 
     out = {}
     for f in sorted(pdir.glob(".*.tmp.*")):
@@ -872,8 +873,8 @@ def _load_parts(pdir: Path, points: dict[str, GridPoint]) -> dict[str, Any]:
 def reusable(sweep: Sweep, out: str | os.PathLike) -> str | None:
     """None if ``out`` is a valid library built from this very sweep for this robot, with a gait
     stored at every grid point; else why it cannot be reused (for ``gaitlib build --reuse``)."""
-    from library.reader import Library, LibraryError
-    from models import robot_config
+    from gaitlib.library.reader import Library, LibraryError
+    from gaitlib.models import robot_config
 
     out = Path(out)
     if not out.is_file():
@@ -901,8 +902,8 @@ def build(
     resume: bool = False, progress: bool = True, rate_hz: float = 100.0, log=None,
 ) -> BuildReport:
     """Solve ``sweep`` into the library ``out`` (see the module docstring)."""
-    from generator.cli import gait_provenance
-    from library.writer import LibraryWriter, write_single_gait_file
+    from gaitlib.generator.pipeline import gait_provenance
+    from gaitlib.library.writer import LibraryWriter, write_single_gait_file
 
     log = log or (lambda msg: print(msg, file=sys.stderr))
     t_start = time.perf_counter()

@@ -29,9 +29,9 @@ import numpy as np
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.solvers import MathematicalProgram
 
-from generator.robot import Robot
-from generator.spec import GaitSpec
-from generator.terrain import Riser
+from gaitlib.generator.robot import Robot
+from gaitlib.generator.spec import GaitSpec
+from gaitlib.generator.terrain import Riser
 
 COMPLEMENTARITY_SCALE = 100.0  # 1/m^2
 IMPULSE_SCALE = 0.05  # s: impulses are decision variables in units of m g x this

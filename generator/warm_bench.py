@@ -1,6 +1,6 @@
 """Warm-start cost: re-solve a library's gaits from a stored neighbour, with either guess.
 
-    python -m generator.warm_bench LIB.h5 [TARGET=NEIGHBOUR ...] [--steps N]
+    python -m gaitlib.generator.warm_bench LIB.h5 [TARGET=NEIGHBOUR ...] [--steps N]
                                   [--guess predict|copy] [--repeats R] [--json OUT.json]
 
 Each step re-solves gait TARGET (its spec as the library's own sweep states it) from
@@ -21,12 +21,12 @@ import json
 import statistics
 import sys
 
-from generator.guess import guess_from_result
-from generator.robot import default_robot
-from generator.solve import solve
-from generator.sweep import parse_sweep, regime
-from generator.transcription import Dircon
-from library.reader import Library
+from gaitlib.generator.guess import guess_from_result
+from gaitlib.generator.robot import default_robot
+from gaitlib.generator.solve import solve
+from gaitlib.generator.sweep import parse_sweep, regime
+from gaitlib.generator.transcription import Dircon
+from gaitlib.library.reader import Library
 
 
 def auto_steps(lib: Library, family: str, n: int) -> list[tuple[str, str]]:
@@ -63,7 +63,7 @@ def measure(lib: Library, target: str, neighbour: str, predict: bool, repeats: i
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m generator.warm_bench", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m gaitlib.generator.warm_bench", description=__doc__.split("\n\n")[0])
     ap.add_argument("library")
     ap.add_argument("pairs", nargs="*", metavar="TARGET=NEIGHBOUR", help="gait ids (default: --steps per family)")
     ap.add_argument("--steps", type=int, default=3, help="pairs per family when none are given")

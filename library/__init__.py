@@ -5,10 +5,10 @@ stack), so controllers and the server can read libraries without the solver inst
 The file layout is documented in ``library/SCHEMA.md``.
 """
 
-from library.interpolate import Blend, QueryError, query
-from library.reader import Axis, Gait, GaitInfo, GaitNotFound, Library, LibraryError, Samples
-from library.schema import SCHEMA_VERSION
-from library.writer import LibraryWriter, provenance, write_gait, write_single_gait_file
+from gaitlib.library.interpolate import Blend, QueryError, query
+from gaitlib.library.reader import Axis, Gait, GaitInfo, GaitNotFound, Library, LibraryError, Samples
+from gaitlib.library.schema import SCHEMA_VERSION
+from gaitlib.library.writer import LibraryWriter, provenance, write_gait, write_single_gait_file
 
 __all__ = [
     "SCHEMA_VERSION",

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from library.reader import Axis, Gait, Library
+from gaitlib.library.reader import Axis, Gait, Library
 
 __all__ = ["RATE_RANGE", "Blend", "CellNotSolved", "QueryError", "cell_weights", "query"]
 

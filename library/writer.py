@@ -32,7 +32,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-from library import schema as S
+from gaitlib.library import schema as S
 
 __all__ = [
     "LibraryWriter",

@@ -37,16 +37,17 @@ from fastapi.staticfiles import StaticFiles
 from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from library.export import trajectory_csv
-from library.interpolate import RATE_RANGE, CellNotSolved, QueryError, query
-from library.reader import Gait, GaitNotFound, LibraryError
-from library.schema import STATUSES
-from server import models as M
-from server.holder import LibraryHolder, LoadedLibrary
+import gaitlib.web
+from gaitlib.library.export import trajectory_csv
+from gaitlib.library.interpolate import RATE_RANGE, CellNotSolved, QueryError, query
+from gaitlib.library.reader import Gait, GaitNotFound, LibraryError
+from gaitlib.library.schema import STATUSES
+from gaitlib.server import models as M
+from gaitlib.server.holder import LibraryHolder, LoadedLibrary
 
 __all__ = ["ApiError", "create_app"]
 
-WEB_DIR = Path(__file__).resolve().parent.parent / "web"
+WEB_DIR = Path(gaitlib.web.__file__).resolve().parent
 ROW_FIELDS = tuple(M.GaitRow.model_fields)
 MAX_LIMIT = 10000
 ERRORS = {s: {"model": M.ErrorOut} for s in (404, 409, 422, 503)}
@@ -178,7 +179,7 @@ def create_app(path: str | os.PathLike, viewer_port: int | None = 8080, host: st
     @asynccontextmanager
     async def lifespan(app: FastAPI):
         if viewer_port is not None:
-            from server.viewer import Viewer
+            from gaitlib.server.viewer import Viewer
 
             viewer = Viewer(holder.current, host=host, port=viewer_port)
             viewer.start()
@@ -421,6 +422,6 @@ def _csv(text: str, name: str) -> Response:
 
 
 def _feasibility(b) -> dict[str, Any]:
-    from generator.check import trajectory_residual
+    from gaitlib.generator.check import trajectory_residual
 
     return trajectory_residual(b.q_names, b.u_names, b.q, b.v, b.vdot, b.u, b.forces)

@@ -1,6 +1,6 @@
 """Load benchmark of the REST server: many concurrent keep-alive clients on loopback.
 
-    python -m server.bench LIB.h5 [--clients 50] [--seconds 10] [--repeats 3]
+    python -m gaitlib.server.bench LIB.h5 [--clients 50] [--seconds 10] [--repeats 3]
 
 Starts ``gaitlib serve LIB --no-viewer`` in its own process (as deployed), then drives
 it from this process with a lean asyncio HTTP/1.1 client (one keep-alive connection
@@ -37,8 +37,8 @@ import urllib.request
 from pathlib import Path
 from urllib.parse import urlencode
 
-from library.reader import Library
-from server.run import free_port
+from gaitlib.library.reader import Library
+from gaitlib.server.run import free_port
 
 
 async def _client(host: str, port: int, paths, t_end: float, lat: list[float], errors: list[str],
@@ -115,7 +115,7 @@ def _scenarios(lib_path: Path) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m server.bench", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m gaitlib.server.bench", description=__doc__.splitlines()[0])
     ap.add_argument("library", metavar="LIB.h5")
     ap.add_argument("--clients", type=int, default=50)
     ap.add_argument("--seconds", type=float, default=10.0)

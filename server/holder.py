@@ -29,7 +29,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-from library.reader import Library, LibraryError
+from gaitlib.library.reader import Library, LibraryError
 
 __all__ = ["LibraryHolder", "LoadedLibrary", "LruCache"]
 

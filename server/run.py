@@ -14,7 +14,7 @@ import time
 
 import uvicorn
 
-from server.app import create_app
+from gaitlib.server.app import create_app
 
 __all__ = ["BackgroundServer", "free_port", "port_free", "serve"]
 

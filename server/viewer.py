@@ -62,11 +62,11 @@ from typing import Any
 
 import numpy as np
 
-from generator.simulate import terrain_boxes
-from generator.terrain import terrain_from_dict
-from library.interpolate import QueryError, query
-from library.reader import Library
-from models import robot_config
+from gaitlib.generator.simulate import terrain_boxes
+from gaitlib.generator.terrain import terrain_from_dict
+from gaitlib.library.interpolate import QueryError, query
+from gaitlib.library.reader import Library
+from gaitlib.models import robot_config
 
 __all__ = [
     "Clip",
@@ -233,7 +233,7 @@ def frame_at(clip: Any, t_play: float, strides: int = 1) -> tuple[np.ndarray, np
 # ============================================================================ kinematics
 @lru_cache(maxsize=1)
 def _robot() -> Any:
-    from generator.robot import default_robot
+    from gaitlib.generator.robot import default_robot
 
     return default_robot()
 

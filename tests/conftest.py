@@ -2,8 +2,8 @@
 
 import pytest
 
-from generator.pipeline import solve_gait
-from generator.spec import EXPERIMENTS
+from gaitlib.generator.pipeline import solve_gait
+from gaitlib.generator.spec import EXPERIMENTS
 
 
 @pytest.fixture(scope="session")
@@ -12,7 +12,7 @@ def plant():
     from pydrake.multibody.parsing import Parser
     from pydrake.multibody.plant import MultibodyPlant
 
-    from models import robot_config
+    from gaitlib.models import robot_config
 
     p = MultibodyPlant(0.0)
     Parser(p).AddModels(robot_config()["urdf_path"])
@@ -34,10 +34,10 @@ def real_library(small_flat, tmp_path_factory):
     """A small real library: flat at 0.50 m/s (``small_flat``) and 0.55 m/s (warm-started from it
     and walked in simulation), and a stairs gait that failed (IPOPT stopped after 3 iterations),
     written by the library writer with the generator's provenance (about 10 s on top of ``small_flat``)."""
-    from generator.cli import gait_provenance
-    from generator.pipeline import solve_gait
-    from generator.sweep import solve_task
-    from library.writer import LibraryWriter
+    from gaitlib.generator.pipeline import gait_provenance
+    from gaitlib.generator.pipeline import solve_gait
+    from gaitlib.generator.sweep import solve_task
+    from gaitlib.library.writer import LibraryWriter
 
     result, samples = small_flat
     spec = result.spec
@@ -60,7 +60,7 @@ def real_library(small_flat, tmp_path_factory):
 @pytest.fixture(scope="session")
 def live_server(real_library):
     """uvicorn + the viser viewer on free ports in a background thread, serving ``real_library``."""
-    from server.run import BackgroundServer
+    from gaitlib.server.run import BackgroundServer
 
     with BackgroundServer(real_library, viewer=True) as s:
         yield s

@@ -411,7 +411,7 @@ def test_viewer_iframe_connects_and_plays(browser, live_server, api):
 
 def test_without_viewer_the_player_is_hidden(browser, real_library):
     """A server started without viser (--no-viewer): the iframe is hidden and a note says why."""
-    from server.run import BackgroundServer
+    from gaitlib.server.run import BackgroundServer
 
     with BackgroundServer(real_library, viewer=False) as srv:
         assert httpx.get(srv.url + "/api/viewer").json()["url"] is None

@@ -5,9 +5,9 @@ import copy
 import numpy as np
 import pytest
 
-from generator.check import TOLERANCES, check, swing_clearance
-from generator.restore import sample
-from generator.terrain import Flat, Piles, Stairs
+from gaitlib.generator.check import TOLERANCES, check, swing_clearance
+from gaitlib.generator.restore import sample
+from gaitlib.generator.terrain import Flat, Piles, Stairs
 
 
 def test_solved_gait_passes(small_flat):
@@ -73,8 +73,8 @@ def test_swing_clearance_geometry():
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["flat", "stairs", "stairs_down", "piles"])
 def test_paper_experiment_solves_and_passes_check(name):
-    from generator.pipeline import solve_gait
-    from generator.spec import EXPERIMENTS
+    from gaitlib.generator.pipeline import solve_gait
+    from gaitlib.generator.spec import EXPERIMENTS
 
     result, _ = solve_gait(EXPERIMENTS[name])
     assert result.status == "solved", result.reason
@@ -88,8 +88,8 @@ def test_stairs_start_from_a_solved_stepping_stone():
     stairs up of the same |rise| (itself from level).  A stepping stone that does not solve
     leaves the kinematic guess, and the record says which was used.  A SNOPT device:
     IPOPT with the exact Hessian starts stairs from the kinematic guess."""
-    from generator.solve import solve, stepping_stone
-    from generator.spec import EXPERIMENTS
+    from gaitlib.generator.solve import solve, stepping_stone
+    from gaitlib.generator.spec import EXPERIMENTS
 
     assert stepping_stone(EXPERIMENTS["stairs"]) is None and EXPERIMENTS["stairs"].solver == "ipopt"
     up, down = (EXPERIMENTS[n].with_(solver="snopt") for n in ("stairs", "stairs_down"))

@@ -15,7 +15,7 @@ REPO = Path(__file__).resolve().parent.parent
 def run(*args, timeout=300):
     env = dict(os.environ, PYTHONPATH=str(REPO))
     return subprocess.run(
-        [sys.executable, "-m", "generator.cli", *args], capture_output=True, text=True, timeout=timeout, env=env
+        [sys.executable, "-m", "gaitlib", *args], capture_output=True, text=True, timeout=timeout, env=env
     )
 
 
@@ -102,11 +102,11 @@ def test_serve_end_to_end(real_library):
     import time
     import urllib.request
 
-    from server.run import free_port
+    from gaitlib.server.run import free_port
 
     port, vport = free_port(), free_port()
     env = dict(os.environ, PYTHONPATH=str(REPO))
-    proc = subprocess.Popen([sys.executable, "-m", "generator.cli", "serve", str(real_library), "--port", str(port),
+    proc = subprocess.Popen([sys.executable, "-m", "gaitlib", "serve", str(real_library), "--port", str(port),
                              "--viser-port", str(vport)], stderr=subprocess.PIPE, text=True, env=env)
     try:
         lines = []

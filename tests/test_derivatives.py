@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 
-from generator.guess import default_guess, set_guess
-from generator.solve import robot
-from generator.spec import EXPERIMENTS
-from generator.transcription import Dircon
+from gaitlib.generator.guess import default_guess, set_guess
+from gaitlib.generator.solve import robot
+from gaitlib.generator.spec import EXPERIMENTS
+from gaitlib.generator.transcription import Dircon
 
 SPECS = {name: spec.with_(knots=(4, 6, 4)) for name, spec in EXPERIMENTS.items()}
 
@@ -59,8 +59,8 @@ def test_every_binding_matches_finite_differences(program):
 def test_cached_row_functions_take_each_programs_terrain():
     """Row functions are shared between programs of the same shape; each binding carries its
     own mode's numbers, so a program built from the cache evaluates as one built afresh."""
-    import generator.transcription as tr
-    from generator.terrain import Stairs
+    import gaitlib.generator.transcription as tr
+    from gaitlib.generator.terrain import Stairs
 
     a = EXPERIMENTS["stairs"].with_(knots=(4, 6, 4))
     b = a.with_(terrain=Stairs(rise=0.05, run=0.25))

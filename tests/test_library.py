@@ -17,7 +17,7 @@ import h5py
 import numpy as np
 import pytest
 
-from library import (
+from gaitlib.library import (
     SCHEMA_VERSION,
     GaitNotFound,
     Library,
@@ -28,7 +28,7 @@ from library import (
     query,
     write_single_gait_file,
 )
-from library.interpolate import cell_weights
+from gaitlib.library.interpolate import cell_weights
 
 K, NQ, NU, RATE = 12, 9, 6, 100.0
 Q_NAMES = ["base_x", "base_z", "base_pitch", "left_hip", "left_knee", "left_ankle",
@@ -457,15 +457,16 @@ def test_flat_one_axis_and_library_imports_no_generator(lib):
     assert np.allclose(np.diff(b.t)[:-1], 0.02)
     import subprocess
 
-    code = ("import sys, library, library.interpolate; "
-            "bad=[m for m in sys.modules if m.split('.')[0] in ('generator','fastapi','viser','uvicorn')]; "
+    code = ("import sys, gaitlib.library, gaitlib.library.interpolate; "
+            "bad=[m for m in sys.modules if m.startswith('gaitlib.generator') or m.split('.')[0] in "
+            "('pydrake','casadi','fastapi','viser','uvicorn')]; "
             "assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], check=True, cwd=Path(__file__).resolve().parents[1])
 
 
 def test_interpolation_quality_benchmark(real_library, tmp_path, capsys):
-    """generator.interp_bench: blend at the flat cell centre against a direct warm solve there."""
-    from generator.interp_bench import main
+    """gaitlib.generator.interp_bench: blend at the flat cell centre against a direct warm solve there."""
+    from gaitlib.generator.interp_bench import main
 
     out = tmp_path / "q.json"
     assert main([str(real_library), "--family", "flat", "--cells", "1", "--json", str(out)]) == 0
@@ -481,8 +482,8 @@ def test_interpolation_quality_benchmark(real_library, tmp_path, capsys):
 
 
 def test_warm_start_benchmark(real_library, tmp_path, capsys):
-    """generator.warm_bench: re-solve a stored gait from its stored neighbour, with each guess."""
-    from generator.warm_bench import auto_steps, main
+    """gaitlib.generator.warm_bench: re-solve a stored gait from its stored neighbour, with each guess."""
+    from gaitlib.generator.warm_bench import auto_steps, main
 
     with Library(real_library) as lib:
         assert auto_steps(lib, "flat", 3) == [("flat-speed0.550", "flat-speed0.500")]

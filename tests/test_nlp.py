@@ -7,11 +7,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from generator.guess import default_guess, set_guess
-from generator.nlp import Layout, solve_exact
-from generator.solve import robot, solve
-from generator.spec import EXPERIMENTS
-from generator.transcription import Dircon, SolveTimeLimit
+from gaitlib.generator.guess import default_guess, set_guess
+from gaitlib.generator.nlp import Layout, solve_exact
+from gaitlib.generator.solve import robot, solve
+from gaitlib.generator.spec import EXPERIMENTS
+from gaitlib.generator.transcription import Dircon, SolveTimeLimit
 
 SMALL = {name: EXPERIMENTS[name].with_(knots=(4, 6, 4)) for name in ("flat", "stairs", "stairs_down", "piles")}
 
@@ -66,7 +66,7 @@ def test_programs_of_one_structure_share_a_solver_and_keep_their_numbers():
     """Two stairs of other rises and speeds: one structure (one cache key), different
     parameters; each solves to its own gait."""
     a = SMALL["stairs"]
-    from generator.terrain import Stairs
+    from gaitlib.generator.terrain import Stairs
 
     b = a.with_(terrain=Stairs(rise=0.05, run=0.22), speed=0.45, duration=(0.6, 1.2))
     da, db = Dircon(a, robot()), Dircon(b, robot())
@@ -96,7 +96,7 @@ def test_a_warm_start_takes_the_neighbours_multipliers_when_the_structure_matche
     """A speed step on piles from a solved neighbour: with its multipliers IPOPT starts at
     the neighbour's primal-dual point (fewer iterations, the same optimum); a neighbour of
     another structure (flat ground) offers multipliers that do not fit and are ignored."""
-    from generator.guess import guess_from_result
+    from gaitlib.generator.guess import guess_from_result
 
     a = SMALL["piles"]
     b = a.with_(speed=0.55)

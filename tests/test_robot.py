@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
 
-from generator.robot import Robot
-from models.gen_urdf import URDF_PATH, build
+from gaitlib.generator.robot import Robot
+from gaitlib.models.gen_urdf import URDF_PATH, build
 
 
 @pytest.fixture(scope="module")

@@ -20,9 +20,9 @@ import httpx
 import numpy as np
 import pytest
 
-from library import Library
-from server import models as M
-from server.run import BackgroundServer
+from gaitlib.library import Library
+from gaitlib.server import models as M
+from gaitlib.server.run import BackgroundServer
 
 FLAT_A, FLAT_B, STAIRS = "flat-speed0.500", "flat-speed0.550", "stairs-rise+0.030-speed0.500"
 
@@ -285,7 +285,7 @@ def test_hot_reload_under_concurrent_requests(real_library, tmp_path):
 @pytest.fixture
 def holder(real_library, tmp_path):
     """A LibraryHolder over a copy of ``real_library`` at ``tmp_path / "lib.h5"``."""
-    from server.holder import LibraryHolder
+    from gaitlib.server.holder import LibraryHolder
 
     path = tmp_path / "lib.h5"
     shutil.copy(real_library, path)
@@ -318,7 +318,7 @@ def test_holder_refuses_a_library_with_a_damaged_index(holder, real_library, tmp
 
 
 def test_response_cache_is_bounded_in_bytes():
-    from server.holder import LruCache
+    from gaitlib.server.holder import LruCache
 
     c = LruCache(100, max_bytes=1000)
     for i in range(10):

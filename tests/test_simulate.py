@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from generator.robot import Robot
-from generator.simulate import (
+from gaitlib.generator.robot import Robot
+from gaitlib.generator.simulate import (
     CONTROLLERS,
     Gains,
     SimReport,
@@ -17,7 +17,7 @@ from generator.simulate import (
     standing_samples,
     terrain_boxes,
 )
-from generator.terrain import Flat, Piles, Stairs
+from gaitlib.generator.terrain import Flat, Piles, Stairs
 
 ZERO = Gains(hip_kp=0, hip_kd=0, knee_kp=0, knee_kd=0, ankle_kp=0, ankle_kd=0)
 
@@ -254,8 +254,8 @@ def test_report_type(stand):
 def test_solved_flat_gait_walks_five_strides(robot, controller, tmp_path):
     """The paper's claim on flat ground: the solved gait walks under joint PD (with the planned
     torque; without it, see the xfail) for 5 strides, every touchdown on its planned foothold."""
-    from generator.pipeline import solve_gait
-    from generator.spec import experiment
+    from gaitlib.generator.pipeline import solve_gait
+    from gaitlib.generator.spec import experiment
 
     result, samples = _flat_gait(solve_gait, experiment)
     r = simulate(samples, result.spec.terrain, result.stride, strides=5, controller=controller,
@@ -284,7 +284,7 @@ def _flat_gait(solve_gait, experiment):
 # ----------------------------------------------------------------------------- a real (coarse) gait
 def test_small_solved_gait_walks_and_scrambled_falls(small_flat):
     """The coarse flat gait walks under PD + feed-forward; scrambled in time it does not."""
-    from generator.simulate import simulate_result
+    from gaitlib.generator.simulate import simulate_result
 
     result, samples = small_flat
     rep = simulate_result(result, samples, strides=3, controller="pd+ff")

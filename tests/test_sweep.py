@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from generator.sweep import (
+from gaitlib.generator.sweep import (
     SweepError,
     continuation_order,
     load_preset,
@@ -33,13 +33,13 @@ speed = [0.5, 0.55]
 
 def _cli(*args, timeout=300, env=None):
     env = dict(os.environ, PYTHONPATH=str(ROOT), **(env or {}))
-    return subprocess.run([sys.executable, "-m", "generator.cli", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "gaitlib", *args], capture_output=True, text=True,
                           timeout=timeout, cwd=ROOT, env=env)
 
 
 def _popen(*args):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    return subprocess.Popen([sys.executable, "-m", "generator.cli", *args], stdout=subprocess.PIPE,
+    return subprocess.Popen([sys.executable, "-m", "gaitlib", *args], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, cwd=ROOT, env=env)
 
 
@@ -172,9 +172,9 @@ def test_cli_bad_input_exits_2(tmp_path):
 
 # ------------------------------------------------------------------ end to end
 def test_tiny_build_end_to_end_old_file_intact(tmp_path):
-    from generator.spec import GaitSpec
-    from library.reader import Library
-    from library.writer import write_single_gait_file
+    from gaitlib.generator.spec import GaitSpec
+    from gaitlib.library.reader import Library
+    from gaitlib.library.writer import write_single_gait_file
 
     sweep = tmp_path / "tiny.toml"
     sweep.write_text(TINY)
@@ -225,7 +225,7 @@ def test_tiny_build_end_to_end_old_file_intact(tmp_path):
 
 @pytest.mark.slow
 def test_kill9_then_resume(tmp_path):
-    from library.reader import Library
+    from gaitlib.library.reader import Library
 
     sweep = tmp_path / "s.toml"
     sweep.write_text("knots = [5, 9, 5]\ntime_limit_s = 60\n[families.flat]\nspeed = [0.5, 0.55, 0.6]\n")
@@ -259,8 +259,8 @@ def test_sigterm_writes_the_finished_gaits_to_a_partial_library_then_resume(tmp_
     """A build stopped by SIGTERM (or Ctrl-C) drops the gaits in flight, writes those it
     finished to LIB.partial.h5, leaves LIB.h5 as it was, keeps its checkpoints and exits 130;
     the same command then resumes without solving the finished gaits again."""
-    from generator.sweep import partial_path
-    from library.reader import Library
+    from gaitlib.generator.sweep import partial_path
+    from gaitlib.library.reader import Library
 
     sweep = tmp_path / "s.toml"
     sweep.write_text("knots = [5, 9, 5]\ntime_limit_s = 60\n[families.flat]\nspeed = [0.5, 0.55, 0.6]\n")
@@ -292,8 +292,8 @@ def test_sigterm_writes_the_finished_gaits_to_a_partial_library_then_resume(tmp_
 
 
 def test_dask_local_cluster(tmp_path):
-    from generator.sweep import build, parse_sweep
-    from library.reader import Library
+    from gaitlib.generator.sweep import build, parse_sweep
+    from gaitlib.library.reader import Library
 
     sw = parse_sweep(TINY)
     rep = build(sw, tmp_path / "lib.h5", workers=1, scheduler="local", progress=False)
@@ -306,8 +306,8 @@ def test_time_limit_stops_the_attempt_in_the_worker_and_reuse(tmp_path):
     """A gait over its time limit: the solve is stopped inside the worker (no kill), the gait
     stored as a timeout with why, and the build finishes; ``--reuse`` then keeps the valid
     library of the same sweep."""
-    from generator.sweep import reusable
-    from library.reader import Library
+    from gaitlib.generator.sweep import reusable
+    from gaitlib.library.reader import Library
 
     text = "knots = [5, 9, 5]\n[families.stairs]\nrise = [0.03]\nspeed = [0.5]\ntime_limit_s = 1\n"
     sweep = tmp_path / "s.toml"
@@ -333,9 +333,9 @@ def test_time_limit_stops_the_attempt_in_the_worker_and_reuse(tmp_path):
 
 
 def test_solve_stops_at_its_time_limit_and_checks_it():
-    from generator.solve import solve
-    from generator.spec import EXPERIMENTS
-    from generator.transcription import SolveTimeLimit
+    from gaitlib.generator.solve import solve
+    from gaitlib.generator.spec import EXPERIMENTS
+    from gaitlib.generator.transcription import SolveTimeLimit
 
     spec = EXPERIMENTS["stairs"].with_(knots=(5, 9, 5))
     t0 = time.perf_counter()
@@ -354,7 +354,7 @@ def test_a_task_past_the_wall_limit_is_killed(tmp_path):
     """The driver's safety net: with no margin over the 1 s limit, the task (its worker still
     starting up) is given up, stored as a timeout with why, and the build finishes; a bad
     margin in the environment is refused before any work."""
-    from library.reader import Library
+    from gaitlib.library.reader import Library
 
     sweep = tmp_path / "s.toml"
     sweep.write_text("knots = [5, 9, 5]\n[families.flat]\nspeed = [0.5]\ntime_limit_s = 1\n")
@@ -374,9 +374,9 @@ def test_warm_start_keeps_mode_shares_and_predicts_the_step(small_flat):
     of the neighbour's duration, and its base, feet and stride move with the new speed."""
     import numpy as np
 
-    from generator.guess import guess_from_result
-    from generator.robot import default_robot
-    from generator.transcription import Dircon
+    from gaitlib.generator.guess import guess_from_result
+    from gaitlib.generator.robot import default_robot
+    from gaitlib.generator.transcription import Dircon
 
     result, _ = small_flat
     d = Dircon(result.spec.with_(speed=0.55), default_robot())
@@ -396,7 +396,7 @@ def test_warm_start_keeps_mode_shares_and_predicts_the_step(small_flat):
 
 
 def test_planner_prefers_speed_steps_and_waits_for_a_nearer_neighbour():
-    from generator.sweep import Planner
+    from gaitlib.generator.sweep import Planner
 
     sw = parse_sweep("[families.piles]\ngap = [0.08, 0.11, 0.14]\nspeed = [0.45, 0.5, 0.55]\n")
     pl = Planner(sw.points())
@@ -424,7 +424,7 @@ def test_planner_seeds_every_regime_first():
     """Each regime's seed opens an independent chain: all seeds go out before warm steps.
     With SNOPT, stairs up start from the level stairs, stairs down from stairs up (their
     stepping stones); with IPOPT every seed is cold."""
-    from generator.sweep import Planner
+    from gaitlib.generator.sweep import Planner
 
     nightly = load_preset("nightly")
     assert all(p.spec.solver == "ipopt" for p in nightly.points())
@@ -451,7 +451,7 @@ def test_planner_seeds_every_regime_first():
 
 
 def test_a_seed_waits_for_the_regime_it_follows_until_that_has_nothing_left():
-    from generator.sweep import Planner
+    from gaitlib.generator.sweep import Planner
 
     sweep = parse_sweep('solver = "snopt"\n[families.stairs]\nrise = [-0.02, 0.02]\nrun = 0.22\nspeed = [0.5, 0.6]\n')
     pl = Planner(sweep.points())
@@ -485,7 +485,7 @@ def test_a_seed_waits_for_the_regime_it_follows_until_that_has_nothing_left():
 
 def test_planner_neighbours_are_nearest_first_within_the_regime():
     """The warm starts a worker tries in turn: solved points of the same regime, nearest first."""
-    from generator.sweep import Planner
+    from gaitlib.generator.sweep import Planner
 
     pl = Planner(parse_sweep('solver = "snopt"\n[families.stairs]\nrise = [-0.02, 0.0, 0.02, 0.04]\nrun = 0.22\n'
                              "speed = [0.5, 0.55, 0.6]\n").points())
@@ -514,11 +514,11 @@ class _FakeResult:
 def scripted_solves(monkeypatch):
     """solve_task's solver, guess, program and simulation replaced by a script: for each
     warm start label, a status or an exception.  No solver runs."""
-    import generator.guess
-    import generator.pipeline
-    import generator.simulate
-    import generator.transcription
-    from generator.transcription import SolveTimeLimit
+    import gaitlib.generator.guess
+    import gaitlib.generator.pipeline
+    import gaitlib.generator.simulate
+    import gaitlib.generator.transcription
+    from gaitlib.generator.transcription import SolveTimeLimit
 
     script: dict = {}
 
@@ -530,16 +530,16 @@ def scripted_solves(monkeypatch):
             raise what
         return _FakeResult(what, warm_start), {"t": [0.0]}
 
-    monkeypatch.setattr(generator.pipeline, "solve_gait", solve_gait)
-    monkeypatch.setattr(generator.guess, "guess_from_result", lambda d, r, predict=True: {})
-    monkeypatch.setattr(generator.transcription, "Dircon", lambda spec, robot: None)
-    monkeypatch.setattr(generator.simulate, "simulate_result", lambda r, s: None)
+    monkeypatch.setattr(gaitlib.generator.pipeline, "solve_gait", solve_gait)
+    monkeypatch.setattr(gaitlib.generator.guess, "guess_from_result", lambda d, r, predict=True: {})
+    monkeypatch.setattr(gaitlib.generator.transcription, "Dircon", lambda spec, robot: None)
+    monkeypatch.setattr(gaitlib.generator.simulate, "simulate_result", lambda r, s: None)
     return script
 
 
 def _task(neighbours):
-    from generator.spec import EXPERIMENTS
-    from generator.sweep import solve_task
+    from gaitlib.generator.spec import EXPERIMENTS
+    from gaitlib.generator.sweep import solve_task
 
     return solve_task(EXPERIMENTS["flat"].to_dict(), "flat-speed0.500", [(n, object()) for n in neighbours],
                       time_limit_s=1.0)
@@ -582,8 +582,8 @@ def test_no_cold_attempt_that_would_repeat_a_warm_start(scripted_solves):
     cold solve would solve that level gait again and start from it, so it is not run."""
     from types import SimpleNamespace
 
-    from generator.spec import EXPERIMENTS, stepping_stone
-    from generator.sweep import solve_task
+    from gaitlib.generator.spec import EXPERIMENTS, stepping_stone
+    from gaitlib.generator.sweep import solve_task
 
     s = scripted_solves
     spec = EXPERIMENTS["stairs"].with_(solver="snopt")
@@ -605,7 +605,7 @@ def test_no_cold_attempt_that_would_repeat_a_warm_start(scripted_solves):
 
 
 def test_wall_limit_counts_every_attempt():
-    from generator.sweep import _wall_limit
+    from gaitlib.generator.sweep import _wall_limit
 
     (p,) = parse_sweep("[families.flat]\nspeed = [0.5]\ntime_limit_s = 100\n").points()
     assert _wall_limit(p, [], 10.0) == 110.0
@@ -615,8 +615,8 @@ def test_wall_limit_counts_every_attempt():
 def test_reuse_refuses_gaits_solved_under_another_spec(real_library):
     """Same sweep text and robot, but a stored gait's spec differs from what this version
     states for its point (here: the solver stopped after 3 iterations): not reusable."""
-    from generator.sweep import reusable
-    from library.reader import Library
+    from gaitlib.generator.sweep import reusable
+    from gaitlib.library.reader import Library
 
     with Library(real_library) as lib:
         text = lib.provenance["sweep"]

@@ -6,10 +6,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from generator.robot import default_robot
-from generator.spec import EXPERIMENTS, GaitSpec, SpecError
-from generator.terrain import Piles, Stairs, TerrainError, terrain_from_dict
-from generator.transcription import plan_modes
+from gaitlib.generator.robot import default_robot
+from gaitlib.generator.spec import EXPERIMENTS, GaitSpec, SpecError
+from gaitlib.generator.terrain import Piles, Stairs, TerrainError, terrain_from_dict
+from gaitlib.generator.transcription import plan_modes
 
 
 def test_stairs_treads_and_risers():
@@ -99,7 +99,7 @@ def test_spec_roundtrip_and_errors():
 def test_level_stairs_are_stated_as_flat_ground():
     """Rise 0: first foothold pinned on tread 0's centre, equal steps, the duration fixed to
     two treads / speed, and no swing-row slacks: the flat program with the treads' stride."""
-    from generator.transcription import Dircon
+    from gaitlib.generator.transcription import Dircon
 
     d = Dircon(GaitSpec(terrain=Stairs(rise=0.0, run=0.22), speed=0.55, duration=(0.6, 1.0)), default_robot())
     assert all(s.size == 0 for s in d.slack)
@@ -131,7 +131,7 @@ def _stride_bounds(d) -> tuple[float, float]:
 def test_joint_bounds_are_shrunk_by_the_position_margin():
     """Knots and midpoints hold the joints position_margin inside the model's limits (the
     restored cubic overshoots a bound held only there); knees stay above knee_min."""
-    from generator.transcription import Dircon
+    from gaitlib.generator.transcription import Dircon
 
     r = default_robot()
     spec = EXPERIMENTS["flat"].with_(knots=(4, 6, 4))
@@ -163,8 +163,8 @@ def test_the_first_knot_after_lift_off_asks_only_for_the_tread_just_left():
     margin) from the second knot after lift-off on; at the first knot and the interval after
     it, for the top of the tread the foot has just left (it leaves at rest: d* one knot later
     meant accelerations of up to 10 g)."""
-    from generator.guess import default_guess
-    from generator.transcription import COMPLEMENTARITY_SCALE, Dircon
+    from gaitlib.generator.guess import default_guess
+    from gaitlib.generator.transcription import COMPLEMENTARITY_SCALE, Dircon
 
     r = default_robot()
     spec = EXPERIMENTS["stairs_down"].with_(knots=(4, 6, 4))
@@ -190,7 +190,7 @@ def test_the_first_knot_after_lift_off_asks_only_for_the_tread_just_left():
     assert len(changed) == 2 and sorted(diff[changed]) == pytest.approx(want)
     assert all(x < e + s[0] for x in toe_heel[[0, 2]]) and (diff[changed] > 0).all()  # looser, not tighter
     # the program binds the lifting rows there, at the knot and at the interval that starts there
-    from generator.guess import set_guess
+    from gaitlib.generator.guess import set_guess
 
     x0 = set_guess(d, g)
     c = [k0 for k0, _ in d.intervals].index(k)
@@ -213,8 +213,8 @@ def test_the_last_knot_before_touchdown_asks_for_the_landing_margin():
     margin) once past e - s; at the last knot before touchdown, for the landing tread +
     ``limits.landing_margin`` (by default the edge margin: the same row; 0: the tread's top,
     no drop of the margin in the last interval)."""
-    from generator.guess import default_guess, set_guess
-    from generator.transcription import COMPLEMENTARITY_SCALE, Dircon
+    from gaitlib.generator.guess import default_guess, set_guess
+    from gaitlib.generator.transcription import COMPLEMENTARITY_SCALE, Dircon
 
     r = default_robot()
     base = EXPERIMENTS["stairs"].with_(knots=(4, 6, 4))

@@ -20,9 +20,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from library import Library, LibraryWriter
-from server.run import free_port, port_free
-from server.viewer import (
+from gaitlib.library import Library, LibraryWriter
+from gaitlib.server.run import free_port, port_free
+from gaitlib.server.viewer import (
     Clip,
     Viewer,
     advance_time,
@@ -184,7 +184,7 @@ def test_frame_at_sample_times_gives_the_samples_and_interpolates_between():
 
 
 def test_frame_at_takes_a_blend_like_object(lib):
-    from library import query
+    from gaitlib.library import query
 
     blend = query(lib, "flat", {"speed": 0.45})
     q, u, f, k = frame_at(blend, blend.duration * 1.5, strides=2)
@@ -212,7 +212,7 @@ def test_contact_points_match_drake(plant, seed):
 
 
 def test_contact_points_match_the_casadi_model():
-    from generator.robot import default_robot
+    from gaitlib.generator.robot import default_robot
 
     robot = default_robot()
     q = gait_q(np.array([0.3]), (0.4, 0.0), 0.5)[0]

@@ -34,8 +34,8 @@ def _floats(text: str, n: int, name: str) -> tuple[float, ...]:
 
 
 def spec_from_args(args) -> GaitSpec:  # noqa: F821
-    from generator.spec import EXPERIMENTS, GaitSpec, SpecError
-    from generator.terrain import TerrainError
+    from gaitlib.generator.spec import EXPERIMENTS, GaitSpec, SpecError
+    from gaitlib.generator.terrain import TerrainError
 
     try:
         if args.experiment:
@@ -83,12 +83,12 @@ def cmd_solve(args) -> int:
     out = Path(args.out) if args.out else None
     if out is not None and not out.parent.exists():
         out.parent.mkdir(parents=True, exist_ok=True)
-    from generator.pipeline import solve_gait
+    from gaitlib.generator.pipeline import gait_provenance, solve_gait
 
     result, samples = solve_gait(spec, rate_hz=args.rate, simulate=args.simulate)
     summary = result.summary()
     if result.solved and out is not None:
-        from library.writer import write_single_gait_file
+        from gaitlib.library.writer import write_single_gait_file
 
         write_single_gait_file(out, result, samples, gait_provenance())
         summary["out"] = str(out)
@@ -103,7 +103,7 @@ def cmd_solve(args) -> int:
 
 
 def _open_gait(path: str, gait_id: str | None):
-    from library.reader import Library, LibraryError
+    from gaitlib.library.reader import Library, LibraryError
 
     p = Path(path)
     if not p.is_file():
@@ -128,8 +128,8 @@ def _open_gait(path: str, gait_id: str | None):
 
 
 def cmd_simulate(args) -> int:
-    from generator.simulate import CONTROLLERS, SimulationError, plot_tracking, simulate
-    from generator.terrain import terrain_from_dict
+    from gaitlib.generator.simulate import CONTROLLERS, SimulationError, plot_tracking, simulate
+    from gaitlib.generator.terrain import terrain_from_dict
 
     if args.controller not in CONTROLLERS:
         raise UsageError(f"--controller {args.controller!r} is not one of {list(CONTROLLERS)}")
@@ -169,7 +169,7 @@ def cmd_simulate(args) -> int:
 
 # ------------------------------------------------------------------ build / info / query
 def cmd_build(args) -> int:
-    from generator.sweep import SweepError, build, load_preset, load_sweep, reusable
+    from gaitlib.generator.sweep import SweepError, build, load_preset, load_sweep, reusable
 
     if (args.sweep is None) == (args.preset is None):
         raise UsageError("give a SWEEP.toml file or --preset NAME (exactly one)")
@@ -203,7 +203,7 @@ def cmd_build(args) -> int:
 
 
 def _open_library(path: str):
-    from library.reader import Library, LibraryError
+    from gaitlib.library.reader import Library, LibraryError
 
     p = Path(path)
     if not p.is_file():
@@ -271,7 +271,7 @@ def cmd_info(args) -> int:
 
 
 def cmd_query(args) -> int:
-    from library.interpolate import QueryError, query
+    from gaitlib.library.interpolate import QueryError, query
 
     params = {}
     if args.rise is not None:
@@ -292,13 +292,13 @@ def cmd_query(args) -> int:
             b = query(lib, args.family, params, args.speed, args.rate)
         except QueryError as e:
             raise UsageError(str(e)) from None
-    from generator.check import trajectory_residual
+    from gaitlib.generator.check import trajectory_residual
 
     out = {"family": b.family, "point": b.point, "exact": b.exact, "rate_hz": b.rate_hz, "samples": len(b.t),
            "duration_s": b.duration, "speed_mps": b.speed, "sources": [{"gait_id": g, "weight": w} for g, w in b.sources],
            "feasibility": trajectory_residual(b.q_names, b.u_names, b.q, b.v, b.vdot, b.u, b.forces)}
     if args.csv:
-        from library.export import trajectory_csv
+        from gaitlib.library.export import trajectory_csv
 
         p = Path(args.csv)
         p.parent.mkdir(parents=True, exist_ok=True)
@@ -321,7 +321,7 @@ def cmd_serve(args) -> int:
         raise UsageError(f"--port and --viser-port are both {args.port}; give them different ports")
     _open_library(args.library).close()  # a clear error before anything starts
     try:
-        from server.run import serve
+        from gaitlib.server.run import serve
     except ImportError as e:
         raise UsageError(f"the server needs the web stack: pip install 'gaitlib[server]' ({e})") from None
     try:
@@ -374,15 +374,6 @@ def _add_library_commands(sub) -> None:
     v.set_defaults(func=cmd_serve)
 
 
-def gait_provenance(sweep_text: str = "") -> dict:
-    """Root attributes for a file this generator writes: versions, git, robot URDF."""
-    from generator import __version__
-    from library.writer import provenance
-    from models import robot_config
-
-    return provenance(robot_config()["urdf_text"], sweep_text, generator_version=__version__)
-
-
 def _jsonable(x):
     try:
         return float(x)
@@ -396,7 +387,7 @@ def _human(summary: dict) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from generator.spec import SOLVERS
+    from gaitlib.generator.spec import SOLVERS
 
     p = argparse.ArgumentParser(prog="gaitlib", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", metavar="COMMAND")

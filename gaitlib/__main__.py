@@ -1,0 +1,7 @@
+"""``python -m gaitlib``: the ``gaitlib`` command."""
+
+import sys
+
+from gaitlib.cli import main
+
+sys.exit(main())
