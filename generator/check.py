@@ -21,12 +21,11 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
+from gaitlib.generator.restore import evaluate, mode_splines
+from gaitlib.models import robot_config
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
-
-from gaitlib.generator.restore import evaluate, mode_splines
-from gaitlib.models import robot_config
 
 TOLERANCES = {
     "dynamics_residual": 1e-3,  # |residual| / (m g) at knots and collocation points

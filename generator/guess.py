@@ -12,7 +12,6 @@ close to feasible.
 from __future__ import annotations
 
 import numpy as np
-
 from gaitlib.generator.transcription import IMPULSE_SCALE, N_ROWS, Dircon
 
 HIP_HEIGHT = 0.70  # m above the stance tread (legs are 0.75 m: knees bent)

@@ -21,7 +21,6 @@ import statistics
 import sys
 
 import numpy as np
-
 from gaitlib.generator.check import trajectory_residual
 from gaitlib.generator.guess import guess_from_result
 from gaitlib.generator.pipeline import solve_gait

@@ -33,8 +33,9 @@ def solve_gait(
 
 def gait_provenance(sweep_text: str = "") -> dict:
     """Root attributes for a file this generator writes: versions, git, robot URDF."""
-    from gaitlib import __version__
     from gaitlib.library.writer import provenance
     from gaitlib.models import robot_config
+
+    from gaitlib import __version__
 
     return provenance(robot_config()["urdf_text"], sweep_text, generator_version=__version__)

@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-
 from gaitlib.generator.spec import GaitSpec
 
 STATUSES = ("solved", "failed", "infeasible", "timeout")

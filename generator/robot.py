@@ -22,7 +22,6 @@ from functools import cached_property
 
 import casadi as ca
 import numpy as np
-
 from gaitlib.models import robot_config
 
 GRAVITY = 9.81

@@ -35,7 +35,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from gaitlib.generator.robot import Robot
 from gaitlib.generator.terrain import INFINITE, Flat, Piles, Stairs, Terrain, TerrainError, terrain_from_dict
 

@@ -14,14 +14,13 @@ import math
 import time
 
 import numpy as np
-from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
-
 from gaitlib.generator.guess import default_guess, guess_from_result, set_guess
 from gaitlib.generator.nlp import solve_exact
 from gaitlib.generator.result import GaitResult
 from gaitlib.generator.robot import default_robot
 from gaitlib.generator.spec import GaitSpec, stepping_stone
 from gaitlib.generator.transcription import IMPULSE_SCALE, Dircon, SolveTimeLimit
+from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
 
 robot = default_robot
 

@@ -58,11 +58,10 @@ import signal
 import statistics
 import sys
 import time
+import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
-
-import tomllib
 
 import gaitlib.library
 from gaitlib.generator.spec import SOLVERS, GaitSpec, Limits, SpecError, Weights, stepping_stone

@@ -26,12 +26,11 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
-from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
-from pydrake.solvers import MathematicalProgram
-
 from gaitlib.generator.robot import Robot
 from gaitlib.generator.spec import GaitSpec
 from gaitlib.generator.terrain import Riser
+from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
+from pydrake.solvers import MathematicalProgram
 
 COMPLEMENTARITY_SCALE = 100.0  # 1/m^2
 IMPULSE_SCALE = 0.05  # s: impulses are decision variables in units of m g x this

@@ -29,7 +29,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-
 from gaitlib.library.reader import Axis, Gait, Library
 
 __all__ = ["RATE_RANGE", "Blend", "CellNotSolved", "QueryError", "cell_weights", "query"]

@@ -23,7 +23,6 @@ from typing import Any
 
 import h5py
 import numpy as np
-
 from gaitlib.library import schema as S
 
 __all__ = ["Axis", "Gait", "GaitInfo", "GaitNotFound", "Library", "LibraryError", "Samples"]

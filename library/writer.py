@@ -31,7 +31,6 @@ from typing import Any
 
 import h5py
 import numpy as np
-
 from gaitlib.library import schema as S
 
 __all__ = [

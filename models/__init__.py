@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import hashlib
-from pathlib import Path
-
 import tomllib
+from pathlib import Path
 
 MODELS_DIR = Path(__file__).resolve().parent
 ROBOTS = {"planar_biped": MODELS_DIR / "biped.toml"}

@@ -28,22 +28,21 @@ from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Annotated, Any
 
+import gaitlib.web
 import numpy as np
 import orjson
 from fastapi import Depends, FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, Response
 from fastapi.staticfiles import StaticFiles
-from starlette.concurrency import run_in_threadpool
-from starlette.exceptions import HTTPException as StarletteHTTPException
-
-import gaitlib.web
 from gaitlib.library.export import trajectory_csv
 from gaitlib.library.interpolate import RATE_RANGE, CellNotSolved, QueryError, query
 from gaitlib.library.reader import Gait, GaitNotFound, LibraryError
 from gaitlib.library.schema import STATUSES
 from gaitlib.server import models as M
 from gaitlib.server.holder import LibraryHolder, LoadedLibrary
+from starlette.concurrency import run_in_threadpool
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 __all__ = ["ApiError", "create_app"]
 

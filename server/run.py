@@ -13,7 +13,6 @@ import threading
 import time
 
 import uvicorn
-
 from gaitlib.server.app import create_app
 
 __all__ = ["BackgroundServer", "free_port", "port_free", "serve"]

@@ -61,7 +61,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from gaitlib.generator.simulate import terrain_boxes
 from gaitlib.generator.terrain import terrain_from_dict
 from gaitlib.library.interpolate import QueryError, query

@@ -1,7 +1,6 @@
 """Shared fixtures: one small real solve reused by the check and impact tests."""
 
 import pytest
-
 from gaitlib.generator.pipeline import solve_gait
 from gaitlib.generator.spec import EXPERIMENTS
 
@@ -9,10 +8,9 @@ from gaitlib.generator.spec import EXPERIMENTS
 @pytest.fixture(scope="session")
 def plant():
     """Drake's MultibodyPlant of the robot URDF (continuous time, finalized)."""
+    from gaitlib.models import robot_config
     from pydrake.multibody.parsing import Parser
     from pydrake.multibody.plant import MultibodyPlant
-
-    from gaitlib.models import robot_config
 
     p = MultibodyPlant(0.0)
     Parser(p).AddModels(robot_config()["urdf_path"])
@@ -34,8 +32,7 @@ def real_library(small_flat, tmp_path_factory):
     """A small real library: flat at 0.50 m/s (``small_flat``) and 0.55 m/s (warm-started from it
     and walked in simulation), and a stairs gait that failed (IPOPT stopped after 3 iterations),
     written by the library writer with the generator's provenance (about 10 s on top of ``small_flat``)."""
-    from gaitlib.generator.pipeline import gait_provenance
-    from gaitlib.generator.pipeline import solve_gait
+    from gaitlib.generator.pipeline import gait_provenance, solve_gait
     from gaitlib.generator.sweep import solve_task
     from gaitlib.library.writer import LibraryWriter
 

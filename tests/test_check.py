@@ -4,7 +4,6 @@ import copy
 
 import numpy as np
 import pytest
-
 from gaitlib.generator.check import TOLERANCES, check, swing_clearance
 from gaitlib.generator.restore import sample
 from gaitlib.generator.terrain import Flat, Piles, Stairs

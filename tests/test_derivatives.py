@@ -2,12 +2,11 @@
 
 import numpy as np
 import pytest
-from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
-
 from gaitlib.generator.guess import default_guess, set_guess
 from gaitlib.generator.solve import robot
 from gaitlib.generator.spec import EXPERIMENTS
 from gaitlib.generator.transcription import Dircon
+from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 
 SPECS = {name: spec.with_(knots=(4, 6, 4)) for name, spec in EXPERIMENTS.items()}
 

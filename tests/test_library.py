@@ -16,7 +16,6 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-
 from gaitlib.library import (
     SCHEMA_VERSION,
     GaitNotFound,

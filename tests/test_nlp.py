@@ -6,7 +6,6 @@ import time
 import casadi as ca
 import numpy as np
 import pytest
-
 from gaitlib.generator.guess import default_guess, set_guess
 from gaitlib.generator.nlp import Layout, solve_exact
 from gaitlib.generator.solve import robot, solve

@@ -2,10 +2,9 @@
 
 import numpy as np
 import pytest
-from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
-
 from gaitlib.generator.robot import Robot
 from gaitlib.models.gen_urdf import URDF_PATH, build
+from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
 
 
 @pytest.fixture(scope="module")

@@ -19,7 +19,6 @@ import h5py
 import httpx
 import numpy as np
 import pytest
-
 from gaitlib.library import Library
 from gaitlib.server import models as M
 from gaitlib.server.run import BackgroundServer

@@ -4,7 +4,6 @@ import math
 
 import numpy as np
 import pytest
-
 from gaitlib.generator.robot import Robot
 from gaitlib.generator.simulate import (
     CONTROLLERS,

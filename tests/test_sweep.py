@@ -12,7 +12,6 @@ import time
 from pathlib import Path
 
 import pytest
-
 from gaitlib.generator.sweep import (
     SweepError,
     continuation_order,
@@ -373,7 +372,6 @@ def test_warm_start_keeps_mode_shares_and_predicts_the_step(small_flat):
     """A speed step on flat ground (duration fixed at 1 s): the guess keeps each mode's share
     of the neighbour's duration, and its base, feet and stride move with the new speed."""
     import numpy as np
-
     from gaitlib.generator.guess import guess_from_result
     from gaitlib.generator.robot import default_robot
     from gaitlib.generator.transcription import Dircon

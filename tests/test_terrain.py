@@ -5,7 +5,6 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-
 from gaitlib.generator.robot import default_robot
 from gaitlib.generator.spec import EXPERIMENTS, GaitSpec, SpecError
 from gaitlib.generator.terrain import Piles, Stairs, TerrainError, terrain_from_dict

@@ -19,7 +19,6 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-
 from gaitlib.library import Library, LibraryWriter
 from gaitlib.server.run import free_port, port_free
 from gaitlib.server.viewer import (
@@ -33,6 +32,7 @@ from gaitlib.server.viewer import (
     frame_at,
     terrain_box_specs,
 )
+
 from tests.test_library import CONTACTS, PROV, Q_NAMES, RATE, U_NAMES
 
 
