@@ -136,11 +136,9 @@ def cmd_simulate(args) -> int:
     if args.strides < 1 or args.strides > 100:
         raise UsageError(f"--strides {args.strides} is outside the valid range [1, 100]")
     g = _open_gait(args.gait_file, args.gait)
-    s = g.samples
-    samples = {"t": s.t, "q": s.q, "v": s.v, "u": s.u}
     try:
         rep = simulate(
-            samples, terrain_from_dict(g.spec["terrain"]), tuple(g.stride), strides=args.strides,
+            g.samples, terrain_from_dict(g.spec["terrain"]), tuple(g.stride), strides=args.strides,
             controller=args.controller, footholds=g.footholds, stance=g.stance,
         )
     except SimulationError as e:
@@ -298,13 +296,13 @@ def cmd_query(args) -> int:
            "duration_s": b.duration, "speed_mps": b.speed, "sources": [{"gait_id": g, "weight": w} for g, w in b.sources],
            "feasibility": trajectory_residual(b.q_names, b.u_names, b.q, b.v, b.vdot, b.u, b.forces)}
     if args.csv:
-        from gaitlib.library.export import trajectory_csv
+        from gaitlib.library.export import to_csv
 
         p = Path(args.csv)
         p.parent.mkdir(parents=True, exist_ok=True)
         tmp = p.with_name(f".{p.name}.tmp.{os.getpid()}")
         try:  # written beside and renamed: an interrupted export never leaves a half file in place
-            tmp.write_text(trajectory_csv(b.t, b.q, b.v, b.u, b.forces, b.q_names, b.u_names, b.contact_names))
+            tmp.write_text(to_csv(b))
             os.replace(tmp, p)
         finally:
             tmp.unlink(missing_ok=True)

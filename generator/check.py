@@ -22,6 +22,7 @@ from functools import lru_cache
 
 import numpy as np
 from gaitlib.generator.restore import evaluate, mode_splines
+from gaitlib.library.trajectory import Trajectory
 from gaitlib.models import robot_config
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
@@ -140,16 +141,31 @@ def check(result, terrain=None) -> dict:
     terrain = terrain if terrain is not None else result.spec.terrain
     ev = _Eval(result.q_names, result.u_names)
     mg = ev.mass * 9.81
-    tol = TOLERANCES
-    fig: dict = {}
     foot = _foot_length(ev)
     splines = mode_splines(result)
-    # 1. Knots.
+    fig = _collocation_figures(result, ev, splines, mg)
+    T0, T1 = result.t[0], result.t[-1]
+    dense = evaluate(result, np.linspace(T0, T1, int((T1 - T0) * DENSE_RATE_HZ) + 1), splines)
+    fig.update(_dense_figures(result, ev, terrain, dense, foot, mg))
+    fig.update(_impact_figures(result, ev, mg))
+    fig.update(_friction_figures(result, ev, mg))
+    limits, speed_ratio = _limit_figures(result, ev, dense)
+    fig.update(limits)
+    fig["max_foothold_violation_m"] = _foothold_violation(result, terrain, foot)
+    fig["achieved_speed_mps"] = float(result.stride[0] / (T1 - T0))
+    fig["failures"] = _failures(fig, result, ev, speed_ratio)
+    fig["passed"] = not fig["failures"]
+    fig["tolerances"] = dict(TOLERANCES)
+    return fig
+
+
+def _collocation_figures(result, ev: _Eval, splines, mg: float) -> dict:
+    """1-2: the dynamics residual at the knots and at the collocation points (from the restored
+    splines: the Hermite cubic's midpoint), and DIRCON's velocity residual there."""
     res_knots = [
         np.max(np.abs(ev.residual(result.q[k], result.v[k], result.vdot[k], result.u[k], result.forces[k]))) / mg
         for k in range(len(result.t))
     ]
-    # 2. Collocation points, from the restored splines (the Hermite cubic's midpoint).
     res_c, vel_c = [], []
     for c, k in enumerate(result.interval_knot):
         m = int(result.mode[k])
@@ -161,20 +177,21 @@ def check(result, terrain=None) -> dict:
         res_c.append(np.max(np.abs(ev.residual(qc, vc, vdc, uc, result.forces_c[c]))) / mg)
         Jr = _rows_jac(ev, result.stance[m])
         vel_c.append(np.max(np.abs(qdc - vc - Jr.T @ result.gamma_c[c])))
-    fig["max_dynamics_residual"] = float(max(max(res_knots), max(res_c)))
-    fig["max_velocity_residual"] = float(max(vel_c))
-    # 3. Dense samples.
-    T0, T1 = result.t[0], result.t[-1]
-    times = np.linspace(T0, T1, int((T1 - T0) * DENSE_RATE_HZ) + 1)
-    dense = evaluate(splines, times)
+    return {"max_dynamics_residual": float(max(max(res_knots), max(res_c))),
+            "max_velocity_residual": float(max(vel_c))}
+
+
+def _dense_figures(result, ev: _Eval, terrain, dense: Trajectory, foot: float, mg: float) -> dict:
+    """3: densely, the dynamics residual, the stance foot's drift off its foothold and the
+    swing foot's clearance (everywhere, and mid-swing: more than two knot intervals from any
+    lift-off/touch-down) and height."""
     res_d, drift, clear_all, clear_mid, apex = [], [], [], [], []
-    touch = np.r_[result.t[result.impact_knot], T0, T1]
-    # "Mid-swing" clearance: more than two knot intervals from any lift-off/touch-down.
+    touch = np.r_[result.t[result.impact_knot], result.t[0], result.t[-1]]
     dts = np.diff(result.t)
     window = 2.0 * float(np.max(dts[dts > 0])) + 1e-9
-    for i, tt in enumerate(times):
-        q, v, m = dense["q"][i], dense["v"][i], int(dense["mode"][i])
-        res_d.append(np.max(np.abs(ev.residual(q, v, dense["vdot"][i], dense["u"][i], dense["forces"][i]))) / mg)
+    for i, tt in enumerate(dense.t):
+        q, v, m = dense.q[i], dense.v[i], int(dense.mode[i])
+        res_d.append(np.max(np.abs(ev.residual(q, v, dense.vdot[i], dense.u[i], dense.forces[i]))) / mg)
         stance, swing = result.stance[m], [s for s in SIDES if s != result.stance[m]][0]
         toe_s, heel_s = (ev.point(n) for n in ev.names if n.startswith(stance))
         xf, zf = result.footholds[m]
@@ -185,13 +202,18 @@ def check(result, terrain=None) -> dict:
         if np.min(np.abs(touch - tt)) > window:
             clear_mid.append(c)
         apex.append(min(toe[1], heel[1]))
-    fig["max_dense_dynamics_residual"] = float(max(res_d))
-    fig["median_dense_dynamics_residual"] = float(np.median(res_d))
-    fig["max_stance_drift_m"] = float(max(drift))
-    fig["min_terrain_clearance_m"] = float(min(clear_all))
-    fig["min_swing_clearance_m"] = float(min(clear_mid)) if clear_mid else float(min(clear_all))
-    fig["max_swing_height_m"] = float(max(apex))
-    # 4. Impacts.
+    return {
+        "max_dense_dynamics_residual": float(max(res_d)),
+        "median_dense_dynamics_residual": float(np.median(res_d)),
+        "max_stance_drift_m": float(max(drift)),
+        "min_terrain_clearance_m": float(min(clear_all)),
+        "min_swing_clearance_m": float(min(clear_mid)) if clear_mid else float(min(clear_all)),
+        "max_swing_height_m": float(max(apex)),
+    }
+
+
+def _impact_figures(result, ev: _Eval, mg: float) -> dict:
+    """4: the impact equations ``M (v+ - v-) = J^T Lambda`` and the new stance foot at rest."""
     imp_res, imp_vel = [0.0], [0.0]
     for i, k in enumerate(result.impact_knot):
         q, vm, vp = result.q[k], result.v[k], result.v[k + 1]
@@ -205,37 +227,54 @@ def check(result, terrain=None) -> dict:
         for name in ev.names:
             if name.startswith(new):
                 imp_vel.append(float(np.max(np.abs(ev.jac(name) @ vp))))
-    fig["max_impact_residual"] = float(max(imp_res))
-    fig["max_impact_velocity"] = float(max(imp_vel))
-    # 5. Friction cones (forces per point; the foot's tangential force may be shared).
+    return {"max_impact_residual": float(max(imp_res)), "max_impact_velocity": float(max(imp_vel))}
+
+
+def _friction_figures(result, ev: _Eval, mg: float) -> dict:
+    """5: friction cones and unilateral normals (forces per point; the foot's tangential
+    force may be shared)."""
     worst = 0.0
     for arr in (result.forces, result.forces_c, result.impulses):
         if arr.size == 0:
             continue
         ft, fn = arr[..., 0], arr[..., 1]
         worst = max(worst, float(np.max(np.abs(ft) - ev.mu * fn)) / mg, float(np.max(-fn)) / mg)
-    fig["max_friction_violation"] = worst
-    fig["min_total_normal_force_n"] = float(np.min(result.forces[..., 1].sum(axis=-1)))
-    # 6. Limits.
+    return {"max_friction_violation": worst,
+            "min_total_normal_force_n": float(np.min(result.forces[..., 1].sum(axis=-1)))}
+
+
+def _limit_figures(result, ev: _Eval, dense: Trajectory) -> tuple[dict, float]:
+    """6: torque, joint speed and position limits densely, knees and torso; also the worst
+    joint speed as a fraction of its limit."""
     joints = [i for i, n in enumerate(result.q_names) if n in result.u_names]
-    fig["peak_torque_nm"] = float(np.max(np.abs(dense["u"])))
-    fig["max_joint_speed_rad_s"] = float(np.max(np.abs(dense["v"][:, joints])))
-    speed_ratio = np.max(np.abs(dense["v"][:, joints]) / ev.v_max[joints])
-    pos_viol = float(np.max(np.maximum(ev.q_lo[joints] - dense["q"][:, joints], dense["q"][:, joints] - ev.q_hi[joints])))
-    fig["max_position_violation_rad"] = max(pos_viol, 0.0)
+    qj = dense.q[:, joints]
+    speed_ratio = np.max(np.abs(dense.v[:, joints]) / ev.v_max[joints])
+    pos_viol = float(np.max(np.maximum(ev.q_lo[joints] - qj, qj - ev.q_hi[joints])))
     knees = [i for i, n in enumerate(result.q_names) if n.endswith("knee")]
-    fig["min_knee_angle_rad"] = float(np.min(dense["q"][:, knees]))
-    fig["max_torso_pitch_rad"] = float(np.max(np.abs(dense["q"][:, result.q_names.index("base_pitch")])))
-    # 7. Footholds inside their safe treads.
+    fig = {
+        "peak_torque_nm": float(np.max(np.abs(dense.u))),
+        "max_joint_speed_rad_s": float(np.max(np.abs(dense.v[:, joints]))),
+        "max_position_violation_rad": max(pos_viol, 0.0),
+        "min_knee_angle_rad": float(np.min(dense.q[:, knees])),
+        "max_torso_pitch_rad": float(np.max(np.abs(dense.q[:, result.q_names.index("base_pitch")]))),
+    }
+    return fig, speed_ratio
+
+
+def _foothold_violation(result, terrain, foot: float) -> float:
+    """7: how far a foothold lies outside its safe tread, m."""
     fh_viol = 0.0
     for m in range(len(result.stance)):
         tread = terrain.tread(m)
         lo, hi = tread.safe_interval(foot)
         x = result.footholds[m, 0]
         fh_viol = max(fh_viol, lo - x, x - hi, abs(result.footholds[m, 1] - tread.z))
-    fig["max_foothold_violation_m"] = float(max(fh_viol, 0.0))
-    fig["achieved_speed_mps"] = float(result.stride[0] / (T1 - T0))
-    # Verdict.
+    return float(max(fh_viol, 0.0))
+
+
+def _failures(fig: dict, result, ev: _Eval, speed_ratio: float) -> list[str]:
+    """The verdict: the names of the figures outside their ``TOLERANCES``."""
+    tol = TOLERANCES
     tests = [
         ("max_dynamics_residual", fig["max_dynamics_residual"] <= tol["dynamics_residual"]),
         ("max_dense_dynamics_residual", fig["max_dense_dynamics_residual"] <= tol["dense_dynamics_residual"]),
@@ -250,10 +289,7 @@ def check(result, terrain=None) -> dict:
         ("min_terrain_clearance_m", fig["min_terrain_clearance_m"] >= tol["clearance"]),
         ("max_foothold_violation_m", fig["max_foothold_violation_m"] <= 1e-6),
     ]
-    fig["failures"] = [name for name, ok in tests if not ok]
-    fig["passed"] = not fig["failures"]
-    fig["tolerances"] = dict(tol)
-    return fig
+    return [name for name, ok in tests if not ok]
 
 
 def _foot_length(ev: _Eval) -> float:

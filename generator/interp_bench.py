@@ -83,10 +83,10 @@ def measure(lib: Library, family: str, centre: dict[str, float], corners: list[s
         return row
     names = [n for n in blend.q_names if not n.startswith("base")]
     qb = _in_phase(blend.t, blend.q[:, [blend.q_names.index(n) for n in names]])
-    qd = _in_phase(samples["t"], samples["q"][:, [result.q_names.index(n) for n in names]])
+    qd = _in_phase(samples.t, samples.q[:, [result.q_names.index(n) for n in names]])
     diff = qb - qd
-    res_direct = trajectory_residual(result.q_names, result.u_names, samples["q"], samples["v"], samples["vdot"],
-                                     samples["u"], samples["forces"])
+    res_direct = trajectory_residual(result.q_names, result.u_names, samples.q, samples.v, samples.vdot,
+                                     samples.u, samples.forces)
     row.update(joint_rms_rad=float(np.sqrt(np.mean(diff**2))), joint_max_rad=float(np.abs(diff).max()),
                direct_residual_max=res_direct["max_dynamics_residual"], direct_residual_median=res_direct["median_dynamics_residual"],
                direct_speed_mps=result.summary()["speed_mps"], blend_speed_mps=blend.speed)

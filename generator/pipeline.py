@@ -11,13 +11,14 @@ from gaitlib.generator.restore import DEFAULT_RATE_HZ, sample
 from gaitlib.generator.result import GaitResult
 from gaitlib.generator.solve import solve
 from gaitlib.generator.spec import GaitSpec
+from gaitlib.library.trajectory import Trajectory
 
 
 def solve_gait(
     spec: GaitSpec, guess: dict | None = None, warm_start: str = "default", rate_hz: float = DEFAULT_RATE_HZ,
     simulate: bool = False, program=None, time_limit_s: float | None = None,
-) -> tuple[GaitResult, dict | None]:
-    """Solve, sample, check (and simulate). ``time_limit_s`` bounds the solve
+) -> tuple[GaitResult, Trajectory | None]:
+    """Solve, sample (a ``Trajectory``, None unless solved), check (and simulate). ``time_limit_s`` bounds the solve
     (``generator.solve.solve``), which raises ``SolveTimeLimit`` past it."""
     result = solve(spec, guess=guess, warm_start=warm_start, program=program, time_limit_s=time_limit_s)
     samples = None

@@ -7,7 +7,7 @@ hold (the transcription's u_c = (u_k + u_k+1)/2).  Contact forces use a first-or
 hold through the knot forces *and* the collocation-point forces lambda_c, which keeps
 the dynamics residual between knots small (METHOD.md pitfalls).  Each mode is its own
 spline: velocities jump at the touchdowns; a sample at a touchdown time takes the
-post-impact mode.
+post-impact mode.  Both return a ``library.trajectory.Trajectory``.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from gaitlib.library.trajectory import Trajectory, modes_at
 from pydrake.trajectories import PiecewisePolynomial
 
 DEFAULT_RATE_HZ = 100.0
@@ -49,36 +50,33 @@ def mode_splines(result) -> list[ModeSplines]:
     return out
 
 
-def evaluate(splines: list[ModeSplines], times: np.ndarray) -> dict[str, np.ndarray]:
-    """q, v, vdot, u, forces (N, 4, 2) and mode at ``times`` (post-impact at touchdowns)."""
+def evaluate(result, times: np.ndarray, splines: list[ModeSplines] | None = None,
+             rate_hz: float | None = None) -> Trajectory:
+    """The gait restored at ``times`` (post-impact at touchdowns), with ``result``'s names and
+    hybrid structure; ``splines`` are ``mode_splines(result)`` when already built."""
+    splines = mode_splines(result) if splines is None else splines
     times = np.asarray(times, dtype=float)
     n = len(times)
     nq = splines[0].q.rows()
-    out = {
-        "t": times,
-        "q": np.zeros((n, nq)),
-        "v": np.zeros((n, nq)),
-        "vdot": np.zeros((n, nq)),
-        "u": np.zeros((n, splines[0].u.rows())),
-        "forces": np.zeros((n, 4, 2)),
-        "mode": np.zeros(n, dtype=int),
-    }
-    starts = np.array([s.t0 for s in splines])
-    modes = np.clip(np.searchsorted(starts, times, side="right") - 1, 0, len(splines) - 1)
+    q, v, vdot = np.zeros((n, nq)), np.zeros((n, nq)), np.zeros((n, nq))
+    u, forces = np.zeros((n, splines[0].u.rows())), np.zeros((n, 4, 2))
+    touchdowns = np.array([s.t0 for s in splines[1:]])
+    modes = modes_at(touchdowns, times)
     vdots = [s.v.derivative(1) for s in splines]
     for i, (tt, m) in enumerate(zip(times, modes)):
         s = splines[m]
         tt = min(max(tt, s.t0), s.t1)
-        out["q"][i] = s.q.value(tt).ravel()
-        out["v"][i] = s.v.value(tt).ravel()
-        out["vdot"][i] = vdots[m].value(tt).ravel()
-        out["u"][i] = s.u.value(tt).ravel()
-        out["forces"][i] = s.forces.value(tt).reshape(4, 2)
-        out["mode"][i] = m
-    return out
+        q[i] = s.q.value(tt).ravel()
+        v[i] = s.v.value(tt).ravel()
+        vdot[i] = vdots[m].value(tt).ravel()
+        u[i] = s.u.value(tt).ravel()
+        forces[i] = s.forces.value(tt).reshape(4, 2)
+    return Trajectory(times, q, v, vdot, u, forces, q_names=list(result.q_names), u_names=list(result.u_names),
+                      contact_names=list(result.contact_names), stance=list(result.stance), touchdowns=touchdowns,
+                      mode=modes, rate_hz=rate_hz)
 
 
-def sample(result, rate_hz: float = DEFAULT_RATE_HZ) -> dict[str, np.ndarray]:
+def sample(result, rate_hz: float = DEFAULT_RATE_HZ) -> Trajectory:
     """The gait sampled at ``rate_hz`` from its start; the end instant is always included
     (so the last interval is shorter when the duration is not a multiple of 1/rate)."""
     if not np.isfinite(rate_hz) or not 1.0 <= rate_hz <= 10000.0:
@@ -88,6 +86,4 @@ def sample(result, rate_hz: float = DEFAULT_RATE_HZ) -> dict[str, np.ndarray]:
     times = result.t[0] + np.arange(n) / rate_hz
     if result.t[-1] - times[-1] > 1e-9:  # always end on the gait's last instant
         times = np.r_[times, result.t[-1]]
-    out = evaluate(mode_splines(result), times)
-    out["rate_hz"] = float(rate_hz)
-    return out
+    return evaluate(result, times, rate_hz=float(rate_hz))

@@ -37,6 +37,8 @@ from typing import Any
 import numpy as np
 from gaitlib.generator.robot import Robot
 from gaitlib.generator.terrain import INFINITE, Flat, Piles, Stairs, Terrain, TerrainError, terrain_from_dict
+from gaitlib.library.record import plain
+from gaitlib.library.trajectory import Trajectory
 
 CONTROLLERS = ("pd", "pd+ff")  # joint PD tracking; PD plus the planned torque as feed-forward
 HOLDS = ("linear", "zoh")  # how the 100 Hz reference is held between samples
@@ -146,19 +148,7 @@ class SimReport:
         """The figures as plain JSON-able types (``GaitResult.simulation``); logs left out."""
         d = asdict(self)
         d.pop("logs")
-        return _plain(d)
-
-
-def _plain(x):
-    if isinstance(x, dict):
-        return {str(k): _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    return x
+        return plain(d)
 
 
 # --------------------------------------------------------------------------- input checks
@@ -187,7 +177,9 @@ def _array(samples: dict, key: str, shape: tuple) -> np.ndarray:
     return a
 
 
-def _check_samples(samples: dict, robot: Robot) -> dict[str, np.ndarray]:
+def _check_samples(samples: dict | Trajectory, robot: Robot) -> dict[str, np.ndarray]:
+    if isinstance(samples, Trajectory):
+        samples = samples.as_dict()
     if not isinstance(samples, dict):
         raise SimulationError(f"samples must be a dict with keys t, q, v, u, got {type(samples).__name__}")
     for key, names in (("q_names", robot.q_names), ("u_names", robot.u_names)):

@@ -1,4 +1,4 @@
-"""The HDF5 gait library: schema, writer, reader and interpolated lookups.
+"""The HDF5 gait library: the trajectory type, records, schema, writer, reader and interpolated lookups.
 
 Imports only numpy, h5py and the standard library (never ``generator/`` or the web
 stack), so controllers and the server can read libraries without the solver installed.
@@ -6,8 +6,10 @@ The file layout is documented in ``library/SCHEMA.md``.
 """
 
 from gaitlib.library.interpolate import Blend, QueryError, query
-from gaitlib.library.reader import Axis, Gait, GaitInfo, GaitNotFound, Library, LibraryError, Samples
+from gaitlib.library.reader import Axis, Gait, GaitInfo, GaitNotFound, Library, LibraryError
+from gaitlib.library.record import GaitRecord, PlainRecord
 from gaitlib.library.schema import SCHEMA_VERSION
+from gaitlib.library.trajectory import Trajectory
 from gaitlib.library.writer import LibraryWriter, provenance, write_gait, write_single_gait_file
 
 __all__ = [
@@ -17,11 +19,13 @@ __all__ = [
     "Gait",
     "GaitInfo",
     "GaitNotFound",
+    "GaitRecord",
     "Library",
     "LibraryError",
     "LibraryWriter",
+    "PlainRecord",
     "QueryError",
-    "Samples",
+    "Trajectory",
     "provenance",
     "query",
     "write_gait",

@@ -3,7 +3,8 @@
 Columns: ``t``, ``q_<name>`` for each coordinate, ``v_<name>`` for each velocity,
 ``u_<name>`` for each actuated joint, then ``f_<contact>_x`` and ``f_<contact>_z`` for
 each contact point (tangential and normal force).  SI units (s, m, rad, m/s, rad/s,
-N m, N); 9 significant digits.  Used by ``gaitlib query --csv`` and the server.
+N m, N); 9 significant digits.  ``to_csv(trajectory)`` is the CSV of a ``Trajectory``
+(a blend or a gait's samples): ``gaitlib query --csv`` and the server.
 """
 
 from __future__ import annotations
@@ -12,8 +13,9 @@ import io
 from collections.abc import Sequence
 
 import numpy as np
+from gaitlib.library.trajectory import Trajectory
 
-__all__ = ["csv_columns", "trajectory_csv"]
+__all__ = ["csv_columns", "to_csv", "trajectory_csv"]
 
 
 def csv_columns(q_names: Sequence[str], u_names: Sequence[str], contact_names: Sequence[str]) -> list[str]:
@@ -23,7 +25,8 @@ def csv_columns(q_names: Sequence[str], u_names: Sequence[str], contact_names: S
 
 def trajectory_csv(t: np.ndarray, q: np.ndarray, v: np.ndarray, u: np.ndarray, forces: np.ndarray,
                    q_names: Sequence[str], u_names: Sequence[str], contact_names: Sequence[str]) -> str:
-    """The CSV text of a sampled trajectory (see the module docstring)."""
+    """The CSV text of a sampled trajectory given as arrays and names (``to_csv`` of a
+    ``Trajectory`` calls it; the server still calls it with arrays)."""
     n = len(t)
     data = np.column_stack([np.asarray(t, float), q, v, u, np.asarray(forces, float).reshape(n, -1)])
     cols = csv_columns(q_names, u_names, contact_names)
@@ -32,3 +35,9 @@ def trajectory_csv(t: np.ndarray, q: np.ndarray, v: np.ndarray, u: np.ndarray, f
     buf = io.StringIO()
     np.savetxt(buf, data, delimiter=",", header=",".join(cols), comments="", fmt="%.9g")
     return buf.getvalue()
+
+
+def to_csv(traj: Trajectory) -> str:
+    """The CSV text of a ``Trajectory`` (see the module docstring)."""
+    return trajectory_csv(traj.t, traj.q, traj.v, traj.u, traj.forces, traj.q_names, traj.u_names,
+                          traj.contact_names)

@@ -13,6 +13,10 @@ phase; the blended duration is ``T = sum w_i T_i`` and the result is resampled a
   and ``sum w_i (T_i / T)^2 vdot_i(phi)``; at a grid point these are the gait's own.
 * ``exact`` is True when the point is a grid point; then the blend is that gait's
   samples (bit for bit when ``rate_hz`` is the stored rate, else linearly resampled).
+* The hybrid structure: the corners' stance sequences must agree; each touchdown is
+  placed at the corners' weighted mean touchdown phase, and each sample's mode follows
+  from it (the blend is in one global phase, so near a touchdown the corners' contact
+  forces are smeared; mode-aligned blending is issue 16).
 
 Outside the grid, at an unsolved corner, or on bad input, ``QueryError`` (a
 ValueError) names the field and the valid range or the failed gait and its reason.
@@ -30,6 +34,7 @@ from typing import Any
 
 import numpy as np
 from gaitlib.library.reader import Axis, Gait, Library
+from gaitlib.library.trajectory import Trajectory
 
 __all__ = ["RATE_RANGE", "Blend", "CellNotSolved", "QueryError", "cell_weights", "query"]
 
@@ -52,24 +57,15 @@ class CellNotSolved(QueryError):
     """The inputs are valid, but a corner of the grid cell is not solved (or cannot be blended)."""
 
 
-@dataclass
-class Blend:
-    """A blended gait sampled at ``rate_hz``; ``sources`` are the (gait_id, weight) pairs used."""
+@dataclass(kw_only=True)
+class Blend(Trajectory):
+    """A blended gait sampled at ``rate_hz``: a ``Trajectory`` (its touchdowns at the corners'
+    weighted mean touchdown phase) with where it came from; ``sources`` are the
+    (gait_id, weight) pairs used, ``exact`` whether the point is a grid point."""
 
     family: str
     point: dict[str, float]  # the query point on the family's axes
-    rate_hz: float
-    t: np.ndarray  # (N,) s, from t0 to t0 + duration
-    q: np.ndarray  # (N, nq)
-    v: np.ndarray  # (N, nq)
-    vdot: np.ndarray  # (N, nq)
-    u: np.ndarray  # (N, nu) N m
-    forces: np.ndarray  # (N, 4, 2) N
-    duration: float  # s
     stride: np.ndarray  # (2,) m, blended (dx, dz)
-    q_names: list[str]
-    u_names: list[str]
-    contact_names: list[str]
     sources: list[tuple[str, float]]
     exact: bool
 
@@ -220,15 +216,20 @@ def query(
         for attr in ("q_names", "u_names", "contact_names"):
             if getattr(g, attr) != getattr(ref, attr):
                 raise CellNotSolved(f"gaits {ref.gait_id!r} and {g.gait_id!r} have different {attr}: cannot blend")
+        if g.samples.stance != ref.samples.stance:
+            raise CellNotSolved(f"gaits {ref.gait_id!r} and {g.gait_id!r} have different stance sequences "
+                                f"({ref.samples.stance} and {g.samples.stance}): cannot blend")
 
     sources = [(g.gait_id, float(w)) for g, w in gaits]
     exact = len(gaits) == 1
-    names = {"q_names": list(ref.q_names), "u_names": list(ref.u_names), "contact_names": list(ref.contact_names)}
+    names = {"q_names": list(ref.q_names), "u_names": list(ref.u_names), "contact_names": list(ref.contact_names),
+             "stance": list(ref.samples.stance)}
     if exact and abs(ref.samples.rate_hz - rate) <= 1e-9 * rate:
         s = ref.samples
-        return Blend(family, point, rate, s.t.copy(), s.q.copy(), s.v.copy(), s.vdot.copy(), s.u.copy(),
-                     s.forces.copy(), float(s.t[-1] - s.t[0]), np.asarray(ref.stride, float).copy(),
-                     sources=sources, exact=True, **names)
+        return Blend(t=s.t.copy(), q=s.q.copy(), v=s.v.copy(), vdot=s.vdot.copy(), u=s.u.copy(),
+                     forces=s.forces.copy(), touchdowns=s.touchdowns.copy(), mode=s.mode.copy(), rate_hz=rate,
+                     family=family, point=point, stride=np.asarray(ref.stride, float).copy(), sources=sources,
+                     exact=True, **names)
 
     spans = [float(g.samples.t[-1] - g.samples.t[0]) for g, _ in gaits]
     for (g, _), T in zip(gaits, spans):
@@ -239,6 +240,7 @@ def query(
     t = _times(t0, duration, rate)
     at = (t - t0) / duration
     out = {k: 0.0 for k in ("q", "v", "vdot", "u", "forces")}
+    td_phase = np.zeros(len(ref.samples.touchdowns))
     for (g, w), T in zip(gaits, spans):
         s = g.samples
         phase = (s.t - s.t[0]) / T
@@ -249,6 +251,7 @@ def query(
         out["vdot"] = out["vdot"] + (w * r * r) * _resample(phase, at, s.vdot, where)
         out["u"] = out["u"] + w * _resample(phase, at, s.u, where)
         out["forces"] = out["forces"] + w * _resample(phase, at, s.forces, where)
+        td_phase = td_phase + w * (s.touchdowns - s.t[0]) / T
     stride = sum(w * np.asarray(g.stride, float) for g, w in gaits)
-    return Blend(family, point, rate, t, duration=duration, stride=stride, sources=sources, exact=exact,
-                 **out, **names)
+    return Blend(t=t, touchdowns=t0 + td_phase * duration, rate_hz=rate, family=family, point=point, stride=stride,
+                 sources=sources, exact=exact, **out, **names)

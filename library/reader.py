@@ -24,8 +24,9 @@ from typing import Any
 import h5py
 import numpy as np
 from gaitlib.library import schema as S
+from gaitlib.library.trajectory import Trajectory, touchdowns_from_knots
 
-__all__ = ["Axis", "Gait", "GaitInfo", "GaitNotFound", "Library", "LibraryError", "Samples"]
+__all__ = ["Axis", "Gait", "GaitInfo", "GaitNotFound", "Library", "LibraryError"]
 
 
 class LibraryError(Exception):
@@ -80,23 +81,6 @@ class GaitInfo:
 
 
 @dataclass
-class Samples:
-    """The gait sampled uniformly at ``rate_hz`` over its whole duration (both ends included)."""
-
-    t: np.ndarray  # (N,) s
-    q: np.ndarray  # (N, nq)
-    v: np.ndarray  # (N, nq)
-    vdot: np.ndarray  # (N, nq)
-    u: np.ndarray  # (N, nu) N m
-    forces: np.ndarray  # (N, 4, 2) N
-    rate_hz: float
-
-    def as_dict(self) -> dict[str, Any]:
-        return {"t": self.t, "q": self.q, "v": self.v, "vdot": self.vdot, "u": self.u,
-                "forces": self.forces, "rate_hz": self.rate_hz}
-
-
-@dataclass
 class Gait:
     """One stored gait: metadata, names and (when it has them) its arrays.
 
@@ -136,7 +120,7 @@ class Gait:
     impulses: np.ndarray | None = None  # (I, 4, 2)
     footholds: np.ndarray | None = None  # (M, 2)
     stride: np.ndarray | None = None  # (2,)
-    samples: Samples | None = None
+    samples: Trajectory | None = None  # uniform samples, with the hybrid structure from the knots
 
     @property
     def has_arrays(self) -> bool:
@@ -169,6 +153,19 @@ def _loads(text: Any, what: str) -> Any:
 
 def _strings(ds: h5py.Dataset) -> list[str]:
     return [str(s) for s in ds.asstr()[()]]
+
+
+def _samples(gait: Gait, arrays: dict[str, np.ndarray], rate_hz: float) -> Trajectory:
+    """The stored samples as a Trajectory, the per-sample mode derived from the knots' mode
+    start times (a gait stored without knots has no hybrid structure)."""
+    if gait.t is None:
+        stance, touchdowns = [], np.zeros(0)
+    else:
+        stance = list(gait.stance)
+        touchdowns = touchdowns_from_knots(gait.t, gait.mode, len(stance))
+    return Trajectory(**arrays, q_names=list(gait.q_names), u_names=list(gait.u_names),
+                      contact_names=list(gait.contact_names), stance=stance, touchdowns=touchdowns,
+                      rate_hz=rate_hz)
 
 
 def _freeze(gait: Gait) -> None:
@@ -440,7 +437,7 @@ class Library:
         if S.SAMPLES in g:
             s = g[S.SAMPLES]
             arrays = {name: s[name][()] for name, *_ in S.SAMPLE_DATASETS}
-            gait.samples = Samples(rate_hz=float(s.attrs[S.RATE_HZ]), **arrays)
+            gait.samples = _samples(gait, arrays, float(s.attrs[S.RATE_HZ]))
         return gait
 
     def __repr__(self) -> str:

@@ -1,9 +1,10 @@
 """Write gaits into a library file, and replace a served library atomically.
 
 * ``write_gait(h5, gait_id, record, samples, family, grid)`` writes one gait group
-  (``/gaits/<gait_id>``) into an open h5py file.  ``record`` is anything shaped like
-  ``generator.result.GaitResult`` (attributes) or a plain dict with the same keys; a
-  failed gait is written too (attributes always, arrays when it has them).
+  (``/gaits/<gait_id>``) into an open h5py file.  ``record`` is a ``GaitRecord``
+  (``library.record``: a ``generator.result.GaitResult``, a library ``Gait``, a
+  ``PlainRecord``) or a plain dict with the same keys; ``samples`` a ``Trajectory`` (or
+  its ``as_dict()``).  A failed gait is written too (attributes always, arrays when it has them).
 * ``LibraryWriter`` assembles a whole library in a temporary file next to the target
   and, on ``commit()``, fsyncs it and ``os.replace``-s it over the target, so a reader
   of the old file never sees a half-written one.  On an exception the temporary file
@@ -32,6 +33,8 @@ from typing import Any
 import h5py
 import numpy as np
 from gaitlib.library import schema as S
+from gaitlib.library.record import GaitRecord, as_record, plain
+from gaitlib.library.trajectory import Trajectory
 
 __all__ = [
     "LibraryWriter",
@@ -47,34 +50,8 @@ _STR = h5py.string_dtype("utf-8")
 
 
 # ------------------------------------------------------------------ small helpers
-def _get(record: Any, name: str, default: Any = None) -> Any:
-    """``record.name`` or ``record[name]`` (a GaitResult-like object or a plain dict)."""
-    if isinstance(record, Mapping):
-        return record.get(name, default)
-    return getattr(record, name, default)
-
-
-def _plain(x: Any) -> Any:
-    """JSON-safe copy: numpy scalars/arrays to Python, non-finite floats to None."""
-    if isinstance(x, Mapping):
-        return {str(k): _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _plain(x.tolist())
-    if isinstance(x, (bool, np.bool_)):
-        return bool(x)
-    if isinstance(x, (int, np.integer)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        return float(x) if math.isfinite(x) else None
-    if x is None or isinstance(x, str):
-        return x
-    return str(x)
-
-
 def _json(x: Any) -> str:
-    return json.dumps(_plain(x), sort_keys=True, allow_nan=False)
+    return json.dumps(plain(x), sort_keys=True, allow_nan=False)
 
 
 def _spec_json(spec: Any) -> str:
@@ -165,20 +142,20 @@ def _names(name: str, x: Any, n: int | None) -> list[str]:
     return out
 
 
-def _has_arrays(record: Any) -> bool:
-    t = _get(record, "t")
+def _has_arrays(record: GaitRecord) -> bool:
+    t = record.t
     return t is not None and np.size(t) > 0
 
 
-def _collect_arrays(record: Any) -> dict[str, Any]:
+def _collect_arrays(record: GaitRecord) -> dict[str, Any]:
     """Validate and gather the knot/collocation/impact arrays and names of a record."""
-    t = _array("t", _get(record, "t"), np.float64, (None,))
+    t = _array("t", record.t, np.float64, (None,))
     K = t.shape[0]
     if K > 1 and not np.all(np.diff(t) >= 0):
         raise ValueError("t (knot times) must be non-decreasing")
-    q = _array("q", _get(record, "q"), np.float64, (K, None))
+    q = _array("q", record.q, np.float64, (K, None))
     nq = q.shape[1]
-    u = _array("u", _get(record, "u"), np.float64, (K, None))
+    u = _array("u", record.u, np.float64, (K, None))
     nu = u.shape[1]
     shapes = {
         "t": (K,), "mode": (K,), "virtual": (K,), "q": (K, nq), "v": (K, nq), "vdot": (K, nq), "u": (K, nu),
@@ -189,7 +166,7 @@ def _collect_arrays(record: Any) -> dict[str, Any]:
     }
     out: dict[str, Any] = {}
     for path, attr, dtype, _ in S.KNOT_DATASETS:
-        x = _get(record, attr)
+        x = getattr(record, attr, None)
         if x is None:
             raise ValueError(f"record.{attr} is missing (needed for {path})")
         if attr == "virtual":
@@ -202,20 +179,23 @@ def _collect_arrays(record: Any) -> dict[str, Any]:
                           ("impacts/impulses", I, "impact_knot")):
         if out[path].shape[0] != n:
             raise ValueError(f"{path} has {out[path].shape[0]} rows, {what} has {n}")
-    stance = _names("stance", _get(record, "stance"), M)
+    stance = _names("stance", getattr(record, "stance", None), M)
     out[S.STANCE] = stance
-    out["names/q"] = _names("q_names", _get(record, "q_names"), nq)
-    out["names/u"] = _names("u_names", _get(record, "u_names"), nu)
-    out["names/contacts"] = _names("contact_names", _get(record, "contact_names"), S.N_CONTACTS)
+    out["names/q"] = _names("q_names", getattr(record, "q_names", None), nq)
+    out["names/u"] = _names("u_names", getattr(record, "u_names", None), nu)
+    out["names/contacts"] = _names("contact_names", getattr(record, "contact_names", None), S.N_CONTACTS)
     out["names/force_components"] = list(S.FORCE_COMPONENTS)
     out["_dims"] = (K, nq, nu, float(t[0]), float(t[-1]))
     return out
 
 
-def _collect_samples(samples: Mapping[str, Any], dims: tuple | None) -> dict[str, Any]:
+def _collect_samples(samples: Trajectory | Mapping[str, Any], dims: tuple | None) -> dict[str, Any]:
     """Validate the sampled gait against the knot dimensions (nq, nu, time span)."""
+    if isinstance(samples, Trajectory):
+        samples = samples.as_dict()
     if not isinstance(samples, Mapping):
-        raise ValueError(f"samples must be a dict with t, q, v, vdot, u, forces, rate_hz; got {type(samples).__name__}")
+        raise ValueError("samples must be a Trajectory or a dict with t, q, v, vdot, u, forces, rate_hz; "
+                         f"got {type(samples).__name__}")
     missing = [k for k, *_ in S.SAMPLE_DATASETS if k not in samples] + ([] if S.RATE_HZ in samples else [S.RATE_HZ])
     if missing:
         raise ValueError(f"samples is missing {missing}")
@@ -305,8 +285,8 @@ def _root(h5: h5py.Group) -> h5py.Group:
 def write_gait(
     h5: h5py.Group,
     gait_id: str,
-    record: Any,
-    samples: Mapping[str, Any] | None,
+    record: GaitRecord | Mapping[str, Any],
+    samples: Trajectory | Mapping[str, Any] | None,
     family: str,
     grid: Mapping[str, Any],
     *,
@@ -322,24 +302,24 @@ def write_gait(
     S.check_name("gait id", gait_id)
     S.check_name("family", family)
     grid_ = _grid(grid)
-    status = _get(record, "status")
-    if status not in S.STATUSES:
-        raise ValueError(f"status = {status!r} must be one of {list(S.STATUSES)}")
+    rec = as_record(record)
+    if rec.status not in S.STATUSES:
+        raise ValueError(f"status = {rec.status!r} must be one of {list(S.STATUSES)}")
     attrs = {
-        "spec": _spec_json(_get(record, "spec")),
+        "spec": _spec_json(rec.spec),
         "family": family,
         "grid": _json(grid_),
-        "status": status,
-        "reason": str(_get(record, "reason", "") or ""),
-        "warm_start": str(_get(record, "warm_start", "default") or ""),
-        "solver": _json(_get(record, "solver", {}) or {}),
-        "check": _json(_get(record, "check", {}) or {}),
-        "simulation": _json(_get(record, "simulation")),
-        "slacks": _json(_get(record, "slacks", {}) or {}),
+        "status": rec.status,
+        "reason": str(rec.reason or ""),
+        "warm_start": str(rec.warm_start or ""),
+        "solver": _json(rec.solver or {}),
+        "check": _json(rec.check or {}),
+        "simulation": _json(rec.simulation),
+        "slacks": _json(rec.slacks or {}),
     }
-    arrays = _collect_arrays(record) if _has_arrays(record) else None
+    arrays = _collect_arrays(rec) if _has_arrays(rec) else None
     samp = _collect_samples(samples, arrays["_dims"] if arrays else None) if samples is not None else None
-    if status == "solved" and (arrays is None or samp is None):
+    if rec.status == "solved" and (arrays is None or samp is None):
         raise ValueError(f"gait {gait_id!r} is solved but has no {'arrays' if arrays is None else 'samples'}")
 
     root = _root(h5)
@@ -507,8 +487,8 @@ class LibraryWriter:
         """Declare a family and its grid axes (``{name: values}`` or ``[{name, values}]``)."""
         self._families[family] = write_family(self.file, family, axes)
 
-    def add_gait(self, gait_id: str, record: Any, samples: Mapping[str, Any] | None,
-                 family: str, grid: Mapping[str, Any]) -> None:
+    def add_gait(self, gait_id: str, record: GaitRecord | Mapping[str, Any],
+                 samples: Trajectory | Mapping[str, Any] | None, family: str, grid: Mapping[str, Any]) -> None:
         """Write one gait (see ``write_gait``); its family must be declared first, and each
         grid point of a family holds at most one gait."""
         if family not in self._families:
@@ -592,10 +572,10 @@ class LibraryWriter:
             self.abort()
 
 
-def _default_family_grid(record: Any) -> tuple[str, dict[str, float]]:
+def _default_family_grid(record: GaitRecord | Mapping[str, Any]) -> tuple[str, dict[str, float]]:
     """For a one-gait file: family = the spec's terrain kind, grid = {"speed": spec speed}."""
     try:
-        spec = json.loads(_spec_json(_get(record, "spec")))
+        spec = json.loads(_spec_json(as_record(record).spec))
     except ValueError:
         return "single", {}
     kind = spec.get("terrain", {}).get("kind") if isinstance(spec.get("terrain"), dict) else None
@@ -606,8 +586,8 @@ def _default_family_grid(record: Any) -> tuple[str, dict[str, float]]:
 
 def write_single_gait_file(
     path: str | os.PathLike,
-    record: Any,
-    samples: Mapping[str, Any] | None,
+    record: GaitRecord | Mapping[str, Any],
+    samples: Trajectory | Mapping[str, Any] | None,
     provenance: Mapping[str, Any] | None,
     *,
     gait_id: str | None = None,
@@ -624,7 +604,7 @@ def write_single_gait_file(
     family = family or fam_d
     grid_ = _grid(grid if grid is not None else grid_d)
     if gait_id is None:
-        spec = _get(record, "spec")
+        spec = as_record(record).spec
         gait_id = spec.key() if hasattr(spec, "key") else "gait"
     with LibraryWriter(path, provenance) as w:
         w.add_family(family, {k: [v] for k, v in grid_.items()})

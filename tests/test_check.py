@@ -51,9 +51,9 @@ def test_corrupted_gait_fails(small_flat, corrupt, failure):
 
 def test_sampling_includes_end_and_rate(small_flat):
     result, samples = small_flat
-    assert samples["t"][0] == result.t[0] and abs(samples["t"][-1] - result.t[-1]) < 1e-9
+    assert samples.t[0] == result.t[0] and abs(samples.t[-1] - result.t[-1]) < 1e-9
     s = sample(result, 250.0)
-    assert np.allclose(np.diff(s["t"])[:-1], 1 / 250.0)
+    assert np.allclose(np.diff(s.t)[:-1], 1 / 250.0) and s.rate_hz == 250.0
     with pytest.raises(ValueError, match="rate_hz"):
         sample(result, 0.0)
 
