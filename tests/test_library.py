@@ -19,15 +19,21 @@ import pytest
 from gaitlib.library import (
     SCHEMA_VERSION,
     GaitNotFound,
+    GaitRecord,
     Library,
     LibraryError,
     LibraryWriter,
+    PlainRecord,
     QueryError,
+    Trajectory,
     provenance,
     query,
     write_single_gait_file,
 )
-from gaitlib.library.interpolate import cell_weights
+from gaitlib.library.export import to_csv, trajectory_csv
+from gaitlib.library.interpolate import Blend, cell_weights
+from gaitlib.library.record import as_record, plain
+from gaitlib.library.trajectory import modes_at
 
 K, NQ, NU, RATE = 12, 9, 6, 100.0
 Q_NAMES = ["base_x", "base_z", "base_pitch", "left_hip", "left_knee", "left_ankle",
@@ -162,6 +168,70 @@ def test_round_trip_every_field(lib):
     for k in ("t", "q", "v", "vdot", "u", "forces"):
         np.testing.assert_array_equal(getattr(g.samples, k), smp[k], err_msg=k)
     assert g.duration == pytest.approx(STRIDE / 0.5) and g.speed == pytest.approx(0.5)
+
+
+def test_samples_are_a_trajectory_with_the_hybrid_structure_of_the_knots(lib):
+    rec, smp = make(0.03, 0.5)
+    s = lib.get(gid(0.03, 0.5)).samples
+    assert isinstance(s, Trajectory) and s.n == len(smp["t"]) and s.duration == pytest.approx(STRIDE / 0.5)
+    assert s.q_names == Q_NAMES and s.u_names == U_NAMES and s.contact_names == CONTACTS
+    assert s.stance == ["left", "right", "left"] and s.n_modes == 3
+    np.testing.assert_array_equal(s.touchdowns, rec.t[[4, 8]])  # the first knot of modes 1 and 2
+    np.testing.assert_array_equal(s.mode_starts, [0.0, rec.t[4], rec.t[8]])
+    np.testing.assert_array_equal(s.mode, (s.t >= rec.t[4]).astype(int) + (s.t >= rec.t[8]))
+    assert list(s.stance_of_sample[[0, -1]]) == ["left", "left"] and set(s.stance_of_sample) == {"left", "right"}
+    assert s.as_dict().keys() == smp.keys()
+
+
+def test_trajectory_validates_and_takes_post_impact_mode_at_a_touchdown():
+    n, t = 5, np.array([0.0, 0.1, 0.2, 0.3, 0.4])
+    z = np.zeros((n, NQ))
+    kw = dict(t=t, q=z, v=z, vdot=z, u=np.zeros((n, NU)), forces=np.zeros((n, 4, 2)), q_names=Q_NAMES,
+              u_names=U_NAMES, contact_names=CONTACTS, stance=["left", "right"], touchdowns=[0.2])
+    tr = Trajectory(**kw)
+    assert tr.mode.tolist() == [0, 0, 1, 1, 1] and tr.rate_hz is None  # t = 0.2 is post-impact
+    assert modes_at([0.2], [0.1999, 0.2, 0.3]).tolist() == [0, 1, 1]
+    for change, msg in [
+        ({"q": z[:, :5]}, r"Trajectory.q has shape \(5, 5\), expected \(5, 9\)"),
+        ({"forces": np.zeros((n, 4, 3))}, r"Trajectory.forces has shape"),
+        ({"u_names": U_NAMES[:5]}, r"Trajectory.u has shape \(5, 6\), expected \(5, 5\)"),
+        ({"t": t[::-1]}, "non-decreasing"),
+        ({"stance": ["left", "up"]}, r"stance has \['up'\]"),
+        ({"touchdowns": [0.1, 0.2]}, r"Trajectory.touchdowns has shape \(2,\), expected \(1,\)"),
+        ({"mode": np.array([0, 1, 1, 1, 1])}, r"mode\[1\] = 1 but t\[1\] = 0.1 s lies in mode 0"),
+        ({"rate_hz": -1.0}, "rate_hz"),
+    ]:
+        with pytest.raises(ValueError, match=msg):
+            Trajectory(**{**kw, **change})
+    unknown = Trajectory(**{**kw, "stance": [], "touchdowns": []})
+    assert unknown.mode.tolist() == [0] * n and unknown.n_modes == 0
+    with pytest.raises(ValueError, match="no hybrid structure"):
+        _ = unknown.stance_of_sample
+
+
+def test_records_and_plain():
+    rec, _ = make(0.0, 0.5)
+    d = dict(rec.__dict__, extra="ignored")
+    r = as_record(d)
+    assert isinstance(r, PlainRecord) and isinstance(r, GaitRecord) and r.q is rec.q and r.status == "solved"
+    failure = PlainRecord(spec={"speed": 0.5}, status="timeout", reason="too slow")
+    assert isinstance(failure, GaitRecord) and failure.t is None and as_record(failure) is failure
+    assert plain({"a": (np.float64(1.5), np.int32(2)), 3: np.array([np.nan, 1.0]), "b": np.bool_(True)}) == \
+        {"a": [1.5, 2], "3": [None, 1.0], "b": True}
+
+
+def test_stored_gait_is_a_record_and_writes_back(lib, tmp_path):
+    g = lib.get(gid(0.03, 0.5))
+    assert isinstance(g, GaitRecord)
+    p = write_single_gait_file(tmp_path / "again.h5", g, g.samples, PROV, gait_id="again", family="stairs",
+                               grid=g.grid)
+    with Library(p) as L:
+        again = L.get("again")
+        for k in ("t", "q", "forces", "footholds"):
+            np.testing.assert_array_equal(getattr(again, k), getattr(g, k))
+        np.testing.assert_array_equal(again.samples.mode, g.samples.mode)
+        assert to_csv(again.samples) == trajectory_csv(g.samples.t, g.samples.q, g.samples.v, g.samples.u,
+                                                       g.samples.forces, Q_NAMES, U_NAMES, CONTACTS)
 
 
 def test_root_attributes_and_plain_h5py_layout(lib_path):
@@ -370,6 +440,9 @@ def test_exact_at_grid_points(lib):
             for k in ("t", "q", "v", "vdot", "u", "forces"):
                 np.testing.assert_array_equal(getattr(b, k), getattr(g.samples, k))
             assert b.duration == pytest.approx(g.duration) and b.q_names == Q_NAMES
+            assert isinstance(b, Blend) and isinstance(b, Trajectory) and b.rate_hz == RATE
+            assert b.stance == g.samples.stance and np.array_equal(b.touchdowns, g.samples.touchdowns)
+            np.testing.assert_array_equal(b.mode, g.samples.mode)
     # at another rate: the same gait, resampled
     b = query(lib, "stairs", {"rise": 0.03, "speed": 0.5}, rate_hz=250.0)
     g = lib.get(gid(0.03, 0.5))
@@ -395,6 +468,9 @@ def test_weights_sum_to_one_and_blend_is_multilinear(lib):
     expect = sum(wk * shape_fn(phi, r, s) for (r, s), wk in
                  (((r, s), w[gid(r, s)]) for r in (0.0, 0.03) for s in (0.3, 0.5)))
     np.testing.assert_allclose(b.q, expect, atol=5e-3)  # 100 Hz linear resampling error only
+    # every corner touches down at phases 4/11 and 8/11 (knots 4 and 8): so does the blend
+    np.testing.assert_allclose(b.touchdowns, np.array([4, 8]) / 11 * b.duration, rtol=1e-12)
+    np.testing.assert_array_equal(b.mode, modes_at(b.touchdowns, b.t))
     # v is the time derivative of the blended q
     np.testing.assert_allclose(np.gradient(b.q, b.t, axis=0)[5:-5], b.v[5:-5], atol=0.05)
     axes = lib.axes("stairs")
