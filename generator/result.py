@@ -6,7 +6,8 @@ after the first is the virtual knot of METHOD.md (``virtual[k]``): it shares its
 and q with the knot before it and carries the post-impact velocity.  Contact forces
 are per point (toe, heel of each foot) as (tangential x, normal z) in newtons, zero on
 a foot that is not in stance.  Collocation data is per interval (between knots k and
-k+1 of one mode): ``interval_knot[c] = k``.
+k+1 of one mode): ``interval_knot[c] = k``.  A ``GaitResult`` is a
+``library.record.GaitRecord``: the library writer stores it as it is.
 """
 
 from __future__ import annotations

@@ -5,8 +5,10 @@ import copy
 import numpy as np
 import pytest
 from gaitlib.generator.check import TOLERANCES, check, swing_clearance
-from gaitlib.generator.restore import sample
+from gaitlib.generator.restore import evaluate, sample
 from gaitlib.generator.terrain import Flat, Piles, Stairs
+from gaitlib.library.record import GaitRecord
+from gaitlib.library.trajectory import Trajectory
 
 
 def test_solved_gait_passes(small_flat):
@@ -56,6 +58,20 @@ def test_sampling_includes_end_and_rate(small_flat):
     assert np.allclose(np.diff(s.t)[:-1], 1 / 250.0) and s.rate_hz == 250.0
     with pytest.raises(ValueError, match="rate_hz"):
         sample(result, 0.0)
+
+
+def test_samples_carry_the_hybrid_structure(small_flat):
+    """restore gives a Trajectory with the result's stance and touchdowns; a sample at a
+    touchdown instant is post-impact (the virtual knot's velocity)."""
+    result, samples = small_flat
+    assert isinstance(samples, Trajectory) and isinstance(result, GaitRecord)
+    assert samples.stance == result.stance and samples.rate_hz == 100.0 and samples.q_names == result.q_names
+    first = [int(np.flatnonzero(result.mode == m)[0]) for m in range(len(result.stance))]
+    np.testing.assert_array_equal(samples.touchdowns, result.t[first[1:]])
+    at = evaluate(result, result.t[first[1:]])
+    assert at.mode.tolist() == [1, 2] and at.rate_hz is None
+    np.testing.assert_allclose(at.v, result.v[first[1:]], atol=1e-9)
+    assert np.all(result.virtual[first[1:]])
 
 
 def test_swing_clearance_geometry():
