@@ -174,25 +174,10 @@ def _times(t0: float, duration: float, rate_hz: float) -> np.ndarray:
     return t0 + rel
 
 
-def query(
-    library: Library,
-    family: str,
-    params: Mapping[str, Any] | None,
-    speed: float | None = None,
-    rate_hz: float = 100.0,
-) -> Blend:
-    """Blend the solved gaits around ``params`` (+ ``speed``) of ``family``, sampled at ``rate_hz``.
-
-    ``params`` holds the family's terrain axes (e.g. ``{"rise": 0.03}``); ``speed`` is the
-    speed axis (it may be given in ``params`` instead).  See the module docstring.
-    """
-    lo_r, hi_r = RATE_RANGE
-    rate = _number("rate_hz", rate_hz, f"[{lo_r:g}, {hi_r:g}] Hz")
-    if not lo_r <= rate <= hi_r:
-        raise QueryError(f"rate_hz = {rate:g} is outside the valid range [{lo_r:g}, {hi_r:g}] Hz", field="rate_hz")
-    axes, point = _point(library, family, params, speed)
-    corners = cell_weights(axes, point)
-
+def _corner_gaits(library: Library, family: str, axes: list[Axis], point: dict[str, float],
+                  corners: list[tuple[tuple[int, ...], float]]) -> list[tuple[Gait, float]]:
+    """The solved gait at each corner with its weight; CellNotSolved when a corner is missing,
+    not solved, has no samples, or cannot be blended with the first (other names or stances)."""
     infos, problems = [], []
     for idx, w in corners:
         grid = {a.name: a.values[i] for a, i in zip(axes, idx)}
@@ -219,7 +204,30 @@ def query(
         if g.samples.stance != ref.samples.stance:
             raise CellNotSolved(f"gaits {ref.gait_id!r} and {g.gait_id!r} have different stance sequences "
                                 f"({ref.samples.stance} and {g.samples.stance}): cannot blend")
+    return gaits
 
+
+def query(
+    library: Library,
+    family: str,
+    params: Mapping[str, Any] | None,
+    speed: float | None = None,
+    rate_hz: float = 100.0,
+) -> Blend:
+    """Blend the solved gaits around ``params`` (+ ``speed``) of ``family``, sampled at ``rate_hz``.
+
+    ``params`` holds the family's terrain axes (e.g. ``{"rise": 0.03}``); ``speed`` is the
+    speed axis (it may be given in ``params`` instead).  See the module docstring.
+    """
+    lo_r, hi_r = RATE_RANGE
+    rate = _number("rate_hz", rate_hz, f"[{lo_r:g}, {hi_r:g}] Hz")
+    if not lo_r <= rate <= hi_r:
+        raise QueryError(f"rate_hz = {rate:g} is outside the valid range [{lo_r:g}, {hi_r:g}] Hz", field="rate_hz")
+    axes, point = _point(library, family, params, speed)
+    corners = cell_weights(axes, point)
+
+    gaits = _corner_gaits(library, family, axes, point, corners)
+    ref = gaits[0][0]
     sources = [(g.gait_id, float(w)) for g, w in gaits]
     exact = len(gaits) == 1
     names = {"q_names": list(ref.q_names), "u_names": list(ref.u_names), "contact_names": list(ref.contact_names),

@@ -31,7 +31,7 @@ from gaitlib.library import (
     write_single_gait_file,
 )
 from gaitlib.library.export import to_csv, trajectory_csv
-from gaitlib.library.interpolate import Blend, cell_weights
+from gaitlib.library.interpolate import Blend, CellNotSolved, cell_weights
 from gaitlib.library.record import as_record, plain
 from gaitlib.library.trajectory import modes_at
 
@@ -491,6 +491,19 @@ def test_continuous_across_cell_boundary(lib, axis):
         n = min(len(b.t), len(on.t))
         for k in ("q", "v", "u", "forces"):
             assert np.max(np.abs(getattr(b, k)[:n] - getattr(on, k)[:n])) < 1e-4, k
+
+
+def test_corners_with_other_stance_sequences_do_not_blend(tmp_path):
+    with LibraryWriter(tmp_path / "mixed.h5", PROV) as w:
+        w.add_family("flat", {"speed": [0.3, 0.5]})
+        for s, stance in ((0.3, ["left", "right", "left"]), (0.5, ["right", "left", "right"])):
+            rec, smp = make(0.0, s)
+            rec.stance = stance
+            w.add_gait(f"flat-v{s:.2f}", rec, smp, "flat", {"speed": s})
+    with Library(tmp_path / "mixed.h5") as L:
+        assert query(L, "flat", {}, 0.5).stance == ["right", "left", "right"]  # a grid point: its own
+        with pytest.raises(CellNotSolved, match="different stance sequences"):
+            query(L, "flat", {}, 0.4)
 
 
 def test_out_of_grid_names_axis_and_range(lib):
