@@ -189,7 +189,7 @@ def _collect_arrays(record: GaitRecord) -> dict[str, Any]:
     return out
 
 
-def _collect_samples(samples: Trajectory | Mapping[str, Any], dims: tuple | None) -> dict[str, Any]:
+def _collect_samples(samples: Trajectory | Mapping[str, Any], dims: tuple) -> dict[str, Any]:
     """Validate the sampled gait against the knot dimensions (nq, nu, time span)."""
     if isinstance(samples, Trajectory):
         samples = samples.as_dict()
@@ -206,8 +206,7 @@ def _collect_samples(samples: Trajectory | Mapping[str, Any], dims: tuple | None
     N = t.shape[0]
     if N < 2 or not np.all(np.diff(t) > 0):
         raise ValueError("samples['t'] must hold at least 2 strictly increasing times")
-    nq = dims[1] if dims else None
-    nu = dims[2] if dims else None
+    nq, nu, t0, t1 = dims[1:5]
     q = _array("samples['q']", samples["q"], np.float64, (N, nq))
     u = _array("samples['u']", samples["u"], np.float64, (N, nu))
     out = {"t": t, "q": q, "u": u,
@@ -215,13 +214,11 @@ def _collect_samples(samples: Trajectory | Mapping[str, Any], dims: tuple | None
            "vdot": _array("samples['vdot']", samples["vdot"], np.float64, (N, q.shape[1])),
            "forces": _array("samples['forces']", samples["forces"], np.float64, (N, S.N_CONTACTS, S.N_FORCE)),
            S.RATE_HZ: float(rate)}
-    if dims:
-        t0, t1 = dims[3], dims[4]
-        if abs(t[0] - t0) > S.SAMPLE_SPAN_TOL or abs(t[-1] - t1) > S.SAMPLE_SPAN_TOL:
-            raise ValueError(
-                f"samples['t'] spans [{t[0]:.9g}, {t[-1]:.9g}] s but the knots span [{t0:.9g}, {t1:.9g}] s: "
-                "samples must include both ends of the gait (the last step may be shorter than 1/rate_hz)"
-            )
+    if abs(t[0] - t0) > S.SAMPLE_SPAN_TOL or abs(t[-1] - t1) > S.SAMPLE_SPAN_TOL:
+        raise ValueError(
+            f"samples['t'] spans [{t[0]:.9g}, {t[-1]:.9g}] s but the knots span [{t0:.9g}, {t1:.9g}] s: "
+            "samples must include both ends of the gait (the last step may be shorter than 1/rate_hz)"
+        )
     return out
 
 
@@ -295,7 +292,8 @@ def write_gait(
     """Write one gait as ``/gaits/<gait_id>`` into an open library (file or its /gaits group).
 
     Attributes are always written; the arrays when the record has them (``record.t``
-    non-empty) and ``samples`` when given.  A ``solved`` gait must have both.  If the
+    non-empty) and ``samples`` when given (only with the arrays: the samples' names and
+    modes are read from the knots).  A ``solved`` gait must have both.  If the
     family is declared in the file, ``grid`` must lie on its axes.  Nothing is written
     when validation fails; a half-written group is removed on any error.
     """
@@ -318,7 +316,9 @@ def write_gait(
         "slacks": _json(rec.slacks or {}),
     }
     arrays = _collect_arrays(rec) if _has_arrays(rec) else None
-    samp = _collect_samples(samples, arrays["_dims"] if arrays else None) if samples is not None else None
+    if samples is not None and arrays is None:  # the reader needs the knots' names and modes
+        raise ValueError(f"gait {gait_id!r} has samples but no knot arrays (record.t is empty)")
+    samp = _collect_samples(samples, arrays["_dims"]) if samples is not None else None
     if rec.status == "solved" and (arrays is None or samp is None):
         raise ValueError(f"gait {gait_id!r} is solved but has no {'arrays' if arrays is None else 'samples'}")
 

@@ -313,6 +313,9 @@ def test_writer_validates_before_writing(tmp_path):
         write_single_gait_file(tmp_path / "a.h5", rec, None, PROV)
     with pytest.raises(ValueError, match="gait id"):
         write_single_gait_file(tmp_path / "a.h5", rec, smp, PROV, gait_id="../etc")
+    no_knots, _ = make(status="failed", arrays=False)
+    with pytest.raises(ValueError, match="has samples but no knot arrays"):
+        write_single_gait_file(tmp_path / "a.h5", no_knots, smp, PROV, gait_id="x")
     assert os.listdir(tmp_path) == []  # nothing left behind
 
 
