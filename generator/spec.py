@@ -1,7 +1,7 @@
 """What to solve: a gait specification (frozen, hashable, stored with every gait).
 
-Every default of the planner lives here, in ``Weights`` and ``Limits`` and the
-``GaitSpec`` fields, each with a line saying what it is for.  ``GaitSpec.from_dict``
+Every default of the planner lives here, in ``Weights``, ``Limits`` and ``Bounds`` and
+the ``GaitSpec`` fields, each with a line saying what it is for.  ``GaitSpec.from_dict``
 validates a spec read from TOML/JSON and names the field and the valid range when
 something is wrong.  ``EXPERIMENTS`` are the paper's three cases (and stairs down).
 """
@@ -56,6 +56,31 @@ class Limits:
     force_max: float = 3.0  # contact normal force per point, in units of m g
 
 
+@dataclass(frozen=True)
+class Bounds:
+    """The program's remaining box bounds: wide, not gait-shaping (a solution does not sit on them).
+
+    A spec stores and hashes only the fields that differ from these defaults
+    (``GaitSpec.to_dict``), so gait ids and spec keys of older gaits stay valid."""
+
+    base_z_min: float = 0.3  # m: base (hip) height, world z, at every knot
+    base_z_max: float = 1.2
+    base_speed: float = 5.0  # m/s, rad/s: |base x, z and pitch velocity| at every knot
+    joint_speed: float = 10.0  # rad/s: |joint velocity| of a joint the model gives no speed limit
+    acceleration: float = 200.0  # m/s^2, rad/s^2: |vdot| of every coordinate at every knot
+    velocity_slack: float = 0.05  # |gamma|, DIRCON's velocity slack at each collocation point (m/s)
+    h_min: float = 0.005  # s: time step of a mode
+    h_max: float = 0.1
+    stride_min: float = 0.05  # m: the stride where it is free (flat ground, pinned level stairs)
+    stride_max: float = 2.0
+    impulse_max: float = 10.0  # touchdown impulse per point: at most this x limits.force_max (m g x 0.05 s)
+    landing_slack_max: float = 0.95  # slack of the riser stepped up onto: < this x the riser's low tread width
+
+    def changed(self) -> dict[str, float]:
+        """The fields that differ from the defaults (what a spec stores and hashes)."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) != f.default}
+
+
 # "ipopt": IPOPT with the exact Hessian through CasADi (generator.nlp); "snopt": Drake's
 # SNOPT; "ipopt-lbfgs": Drake's IPOPT, limited-memory (Drake supplies no Hessian).
 SOLVERS = ("ipopt", "snopt", "ipopt-lbfgs")
@@ -75,6 +100,7 @@ class GaitSpec:
     tolerance: float = 1e-6  # IPOPT tol and constr_viol_tol (SNOPT: major feasibility / optimality)
     weights: Weights = field(default_factory=Weights)
     limits: Limits = field(default_factory=Limits)
+    bounds: Bounds = field(default_factory=Bounds)  # stored only where it differs from the defaults
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -85,6 +111,9 @@ class GaitSpec:
         d["terrain"] = self.terrain.to_dict()
         d["knots"] = list(self.knots)
         d["duration"] = list(self.duration)
+        d["bounds"] = self.bounds.changed()
+        if not d["bounds"]:  # the defaults: keys and stored specs of older gaits unchanged
+            del d["bounds"]
         return d
 
     def to_json(self) -> str:
@@ -108,7 +137,7 @@ class GaitSpec:
                 d["terrain"] = terrain_from_dict(d["terrain"])
         except TerrainError as e:
             raise SpecError(str(e)) from None
-        for name, sub in (("weights", Weights), ("limits", Limits)):
+        for name, sub in (("weights", Weights), ("limits", Limits), ("bounds", Bounds)):
             if name in d:
                 if not isinstance(d[name], dict):
                     raise SpecError(f"{name} must be a table")
@@ -179,6 +208,16 @@ def _validate(s: GaitSpec) -> None:
     _num("limits.speed_margin", lim.speed_margin, 0.1, 1.0)
     _num("limits.torque_margin", lim.torque_margin, 0.1, 1.0)
     _num("limits.force_max", lim.force_max, 0.5, 20.0)
+    _validate_bounds(s.bounds)
+
+
+def _validate_bounds(b: Bounds) -> None:
+    for f in fields(Bounds):
+        _num(f"bounds.{f.name}", getattr(b, f.name), 1e-6, 1e3)  # positive (h = 0 would divide by zero)
+    for lo, hi in (("base_z_min", "base_z_max"), ("h_min", "h_max"), ("stride_min", "stride_max")):
+        if getattr(b, lo) > getattr(b, hi):
+            raise SpecError(f"bounds.{lo} = {getattr(b, lo):g} exceeds bounds.{hi} = {getattr(b, hi):g}")
+    _num("bounds.landing_slack_max", b.landing_slack_max, 0.0, 1.0)
 
 
 EXPERIMENTS: dict[str, GaitSpec] = {

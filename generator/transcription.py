@@ -13,7 +13,8 @@ The program (METHOD.md) for the LSP-RSP-LSP sequence of a ``GaitSpec``:
   the slacks of the swing-foot constraints (eqs. 10-13);
 * friction cones (linear), torque, joint and speed limits (also at collocation
   points, where the restored trajectory would otherwise overshoot), the gait-shaping
-  limits of ``spec.limits`` and periodicity (end = start shifted by the stride).
+  limits of ``spec.limits``, the wide boxes of ``spec.bounds`` and periodicity (end =
+  start shifted by the stride).
 
 Nonlinear rows are CasADi functions (exact Jacobians) wrapped as Drake constraints,
 one per knot and one per interval; linear rows and quadratic costs are Drake's own.
@@ -35,7 +36,7 @@ from pydrake.solvers import MathematicalProgram
 COMPLEMENTARITY_SCALE = 100.0  # 1/m^2
 IMPULSE_SCALE = 0.05  # s: impulses are decision variables in units of m g x this
 N_ROWS = 3  # stance rows per foot: toe x, toe z, heel z
-VARIABLE_SCALING = True  # Drake variable scaling of vdot, u, h, v (see Dircon._build)
+VARIABLE_SCALING = True  # Drake variable scaling of vdot, u, h, v (see Dircon._scaling)
 
 
 def stance_sequence() -> list[str]:
@@ -102,7 +103,8 @@ def plan_modes(spec: GaitSpec, robot: Robot) -> list[ModePlan]:
             if r.up:  # eq. 10: rise above d* once past e1 - s0, s0 in [c w, w)
                 target = r.x == tread.x1
                 if target:
-                    plan.rows.append(SwingRow(r, True, lim.slack_c * w, 0.95 * w, lim.slack_c * w, landing=True))
+                    plan.rows.append(SwingRow(r, True, lim.slack_c * w, spec.bounds.landing_slack_max * w, lim.slack_c * w,
+                                              landing=True))
                 else:  # the riser the foot crosses right after lift-off: above d* from edge_lead
                     # before its edge on.  With a lead of 0 the product vanishes at the riser's x
                     # whatever the height, and the toe rode up the riser's face (BENCHMARKS.md).
@@ -424,11 +426,30 @@ class Dircon:
         self.build_s = time.perf_counter() - t0
         self.solved = False  # set by generator.solve.solve: a program is solved once
 
-    # -- variable layout
+    # -- the program, group by group (the order of the rows is the order of these calls)
     def _build(self) -> None:
-        r, spec, lim = self.robot, self.spec, self.spec.limits
-        prog = self.prog = MathematicalProgram()
-        nq, nu = r.nq, r.nu
+        self.prog = MathematicalProgram()
+        self._variables()
+        self._knot_bounds()
+        self._contact_bounds()
+        pinned = self._timing()
+        self._footholds(pinned)
+        self._periodicity()
+        self._slack_bounds()
+        if VARIABLE_SCALING:
+            self._scaling()
+        self.bindings = []
+        self.casadi_rows = []  # (f, params) of each binding, in order: generator.nlp reads them
+        self.evaluations = Evaluations()
+        self._knot_rows()
+        self._interval_rows()
+        self._impact_rows()
+        self._costs()
+
+    def _variables(self) -> None:
+        """The decision variables, mode by mode: knots (a virtual knot shares q with the
+        knot before), intervals, per-mode h, foothold and slacks, impulses, the stride."""
+        prog, nq, nu = self.prog, self.robot.nq, self.robot.nu
         K = sum(p.knots for p in self.plans)
         self.K = K
         self.mode_of = np.concatenate([[p.index] * p.knots for p in self.plans])
@@ -454,28 +475,39 @@ class Dircon:
         self.Lam = np.array([prog.NewContinuousVariables(N_ROWS, f"Lam{i}") for i in range(len(self.impacts))])
         self.stride = prog.NewContinuousVariables(1, "stride")[0]
 
-        # -- bounds
-        joints = np.arange(3, nq)
+    def _knot_bounds(self) -> None:
+        """Configuration, velocity, acceleration and input boxes at every knot."""
+        r, lim, b, prog = self.robot, self.spec.limits, self.spec.bounds, self.prog
+        joints = np.arange(3, r.nq)
         qlo, qhi = _q_bounds(r, lim)
         qlo[2], qhi[2] = -lim.pitch_band, lim.pitch_band
-        vmax = np.where(np.isfinite(r.v_max), r.v_max * lim.speed_margin, 10.0)
+        vmax = np.where(np.isfinite(r.v_max), r.v_max * lim.speed_margin, b.joint_speed)
         umax = r.u_max * lim.torque_margin
-        for k in range(K):
+        for k in range(self.K):
             if not self.virtual[k]:
                 prog.AddBoundingBoxConstraint(qlo[2:], qhi[2:], self.q[k, 2:])
-                prog.AddBoundingBoxConstraint(0.3, 1.2, self.q[k, 1])
+                prog.AddBoundingBoxConstraint(b.base_z_min, b.base_z_max, self.q[k, 1])
             prog.AddBoundingBoxConstraint(-vmax[joints], vmax[joints], self.v[k, joints])
-            prog.AddBoundingBoxConstraint(-5.0, 5.0, self.v[k, :3])
-            prog.AddBoundingBoxConstraint(-200.0, 200.0, self.vd[k])
+            prog.AddBoundingBoxConstraint(-b.base_speed, b.base_speed, self.v[k, :3])
+            prog.AddBoundingBoxConstraint(-b.acceleration, b.acceleration, self.vd[k])
             prog.AddBoundingBoxConstraint(-umax, umax, self.u[k])
+
+    def _contact_bounds(self) -> None:
+        """Friction cones and normal force bounds of the stance, collocation and impact
+        forces; DIRCON's velocity slack."""
+        lim, b = self.spec.limits, self.spec.bounds
         for lam in list(self.lam) + list(self.lam_c):
             self._friction(lam, lim.force_max)
         for L in self.Lam:
-            self._friction(L, lim.force_max * 10)
-        prog.AddBoundingBoxConstraint(-0.05, 0.05, self.gam.ravel())
-        # Durations: T0 + T2 = T1, total in spec.duration.
+            self._friction(L, lim.force_max * b.impulse_max)
+        self.prog.AddBoundingBoxConstraint(-b.velocity_slack, b.velocity_slack, self.gam.ravel())
+
+    def _timing(self) -> bool:
+        """Time steps, durations (T0 + T2 = T1, total in spec.duration) and speed; True when
+        the duration is pinned to stride / speed (level stairs at an equal speed)."""
+        spec, b, prog = self.spec, self.spec.bounds, self.prog
         n = np.array([p.knots - 1 for p in self.plans], dtype=float)
-        prog.AddBoundingBoxConstraint(0.005, 0.1, self.h)
+        prog.AddBoundingBoxConstraint(b.h_min, b.h_max, self.h)
         prog.AddLinearEqualityConstraint(np.array([[n[0], -n[1], n[2]]]), [0.0], self.h)
         period = spec.terrain.period()
         t_lo, t_hi = spec.duration
@@ -484,9 +516,8 @@ class Dircon:
         # stride / speed and the stride following from the speed row.  With the stride fixed
         # instead, SNOPT (Scale option 1) took other paths to optima of 12-35x the cost at the
         # torque limits (BENCHMARKS.md).
-        level = bool(getattr(spec.terrain, "level", False))
-        pinned = False  # the duration is fixed to stride / speed (level stairs at an equal speed)
-        if level and spec.speed_mode == "equal":
+        pinned = False
+        if self._level() and spec.speed_mode == "equal":
             t_stride = 2 * period[0] / spec.speed
             if t_lo <= t_stride <= t_hi:
                 t_lo = t_hi = t_stride
@@ -496,13 +527,23 @@ class Dircon:
         a = np.r_[1.0, -spec.speed * n].reshape(1, -1)
         hi = 0.0 if spec.speed_mode == "equal" else np.inf
         prog.AddLinearConstraint(a, [0.0], [hi], np.r_[self.stride, self.h])
-        # Footholds and stride.
+        return pinned
+
+    def _level(self) -> bool:
+        return bool(getattr(self.spec.terrain, "level", False))
+
+    def _footholds(self, pinned: bool) -> None:
+        """Footholds in their safe treads (or pinned, equal steps on flat ground) and the
+        stride; ``self.dz`` is the rise of one stride."""
+        b, prog = self.spec.bounds, self.prog
+        period = self.spec.terrain.period()
+        level = self._level()
         dz = 0.0
         if period is None or level:  # first foothold pinned (level stairs: tread 0's centre), equal steps
             prog.AddBoundingBoxConstraint(0.0, 0.0, self.xf[0])
             prog.AddLinearEqualityConstraint(np.array([[1.0, -2.0, 1.0]]), [0.0], self.xf)
             if period is None or pinned:  # the stride follows from the duration and the speed
-                prog.AddBoundingBoxConstraint(0.05, 2.0, self.stride)
+                prog.AddBoundingBoxConstraint(b.stride_min, b.stride_max, self.stride)
             else:
                 prog.AddBoundingBoxConstraint(2 * period[0], 2 * period[0], self.stride)
         else:
@@ -512,41 +553,52 @@ class Dircon:
                 prog.AddBoundingBoxConstraint(p.safe[0], p.safe[1], self.xf[p.index])
         prog.AddLinearEqualityConstraint(np.array([[1.0, -1.0, -1.0]]), [0.0], [self.xf[2], self.xf[0], self.stride])
         self.dz = dz
-        # Periodicity: end = start shifted by the stride (x) and 2 rises (z); v and u repeat.
+
+    def _periodicity(self) -> None:
+        """End = start shifted by the stride (x) and the stride's rise (z); v and u repeat."""
+        prog, nq, nu = self.prog, self.robot.nq, self.robot.nu
         qs, qe = self.q[0], self.q[-1]
         prog.AddLinearEqualityConstraint(np.array([[1.0, -1.0, -1.0]]), [0.0], [qe[0], qs[0], self.stride])
         A = np.hstack([np.eye(nq - 1), -np.eye(nq - 1)])
-        prog.AddLinearEqualityConstraint(A, np.r_[dz, np.zeros(nq - 2)], np.r_[qe[1:], qs[1:]])
+        prog.AddLinearEqualityConstraint(A, np.r_[self.dz, np.zeros(nq - 2)], np.r_[qe[1:], qs[1:]])
         A = np.hstack([np.eye(nq), -np.eye(nq)])
         prog.AddLinearEqualityConstraint(A, np.zeros(nq), np.r_[self.v[-1], self.v[0]])
         A = np.hstack([np.eye(nu), -np.eye(nu)])
         prog.AddLinearEqualityConstraint(A, np.zeros(nu), np.r_[self.u[-1], self.u[0]])
-        # Slack bounds.
+
+    def _slack_bounds(self) -> None:
+        """The slack of each terrain row of the swing foot in its interval (``SwingRow``)."""
         for p, s in zip(self.plans, self.slack):
             for j, row in enumerate(p.rows):
-                prog.AddBoundingBoxConstraint(row.s_lo, row.s_hi, s[j])
+                self.prog.AddBoundingBoxConstraint(row.s_lo, row.s_hi, s[j])
 
-        # Variable scaling (SNOPT works on x / scale): typical magnitudes of each group.
-        if VARIABLE_SCALING:
-            for var, sc in ((self.vd, 20.0), (self.u, 20.0), (self.h, 0.03), (self.v, 2.0)):
-                for x in np.asarray(var).ravel():
-                    prog.SetVariableScaling(x, sc)
+    def _scaling(self) -> None:
+        """Variable scaling (SNOPT works on x / scale): typical magnitudes of each group."""
+        for var, sc in ((self.vd, 20.0), (self.u, 20.0), (self.h, 0.03), (self.v, 2.0)):
+            for x in np.asarray(var).ravel():
+                self.prog.SetVariableScaling(x, sc)
 
-        # -- nonlinear rows
-        self.bindings = []
-        self.casadi_rows = []  # (f, params) of each binding, in order: generator.nlp reads them
-        self.evaluations = Evaluations()
+    def _add_rows(self, f, lb, ub, par, z, description: str, counter: Evaluations | None = None) -> None:
+        self.bindings.append(self.prog.AddConstraint(wrap(f, par, counter), lb, ub, z, description=description))
+        self.casadi_rows.append((f, par))
+
+    def _knot_rows(self) -> None:
+        """Per knot: the dynamics, the stance contact (position, velocity, acceleration) and
+        the swing foot's terrain rows (``RowBuilder.knot``)."""
         swing_knots = self._swing_interior()
-        for k in range(K):
+        for k in range(self.K):
             p = self.plans[self.mode_of[k]]
             interior, apex, clear, lifting, landing = swing_knots[k]
             # SNOPT keeps the redundant rows of the last knot: its paths were measured with them
-            end = k == K - 1 and spec.solver == "ipopt"
+            end = k == self.K - 1 and self.spec.solver == "ipopt"
             f, lb, ub, par = self.rows.knot(p, bool(self.virtual[k]), interior, apex, clear, lifting, landing, end)
             z = np.r_[self.q[k], self.v[k], self.vd[k], self.u[k], self.lam[k], self.xf[p.index], self.slack[p.index]]
-            counter = self.evaluations if k == 0 else None
-            self.bindings.append(prog.AddConstraint(wrap(f, par, counter), lb, ub, z, description=f"knot{k}"))
-            self.casadi_rows.append((f, par))
+            self._add_rows(f, lb, ub, par, z, f"knot{k}", self.evaluations if k == 0 else None)
+
+    def _interval_rows(self) -> None:
+        """Per interval: Hermite-Simpson collocation, the dynamics at the midpoint, its
+        boxes and the swing foot's terrain rows (``RowBuilder.interval``)."""
+        swing_knots = self._swing_interior()
         for c, (k0, k1) in enumerate(self.intervals):
             p = self.plans[self.mode_of[k0]]
             interior = swing_knots[k0][0] and swing_knots[k1][0]
@@ -556,15 +608,15 @@ class Dircon:
                 self.q[k0], self.v[k0], self.vd[k0], self.q[k1], self.v[k1], self.vd[k1],
                 self.u[k0], self.u[k1], self.lam_c[c], self.gam[c], self.h[p.index], self.slack[p.index],
             ]
-            self.bindings.append(prog.AddConstraint(wrap(f, par), lb, ub, z, description=f"interval{c}"))
-            self.casadi_rows.append((f, par))
+            self._add_rows(f, lb, ub, par, z, f"interval{c}")
+
+    def _impact_rows(self) -> None:
+        """Per touchdown: the impact map onto the new stance (``RowBuilder.impact``)."""
         for i, k in enumerate(self.impacts):
             new = self.plans[self.mode_of[k + 1]].stance
             f, lb, ub, par = self.rows.impact(new)
             z = np.r_[self.q[k], self.v[k], self.v[k + 1], self.Lam[i]]
-            self.bindings.append(prog.AddConstraint(wrap(f, par), lb, ub, z, description=f"impact{i}"))
-            self.casadi_rows.append((f, par))
-        self._costs()
+            self._add_rows(f, lb, ub, par, z, f"impact{i}")
 
     def _friction(self, lam, fmax: float) -> None:
         mu = self.robot.friction
