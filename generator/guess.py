@@ -36,8 +36,32 @@ def _smooth(s: np.ndarray) -> np.ndarray:
 
 def default_guess(d: Dircon) -> dict[str, np.ndarray]:
     """Values for every decision variable group of ``d`` (see ``set_guess``)."""
-    r, spec = d.robot, d.spec
-    n = np.array([p.knots - 1 for p in d.plans], dtype=float)
+    T, stride, xf, zf, z_step = _kinematic_timing(d)
+    T_modes = np.array([T / 4, T / 2, T / 4])
+    h = T_modes / np.array([p.knots - 1 for p in d.plans], dtype=float)
+    # Knot times.
+    t = np.concatenate([np.linspace(0, T_modes[m], d.plans[m].knots) + T_modes[:m].sum() for m in range(3)])
+    q = _kinematic_walk(d, t, T, stride, xf, zf, z_step)
+    # Velocities and accelerations by finite differences within each mode.
+    v = np.zeros_like(q)
+    vd = np.zeros_like(q)
+    for m, p in enumerate(d.plans):
+        sl = slice(d.first[m], d.first[m] + p.knots)
+        v[sl] = np.gradient(q[sl], t[sl], axis=0)
+        vd[sl] = np.gradient(v[sl], t[sl], axis=0)
+    v[-1] = v[0]
+    u, lam = _fit_dynamics(d, q, v, vd)
+    lam_c = np.array([(lam[a] + lam[b]) / 2 for a, b in d.intervals])
+    Lam = _fit_impulses(d, q, v)
+    slack = [np.array([row.s_target if row.s_target is not None else 0.5 * (row.s_lo + row.s_hi) for row in p.rows])
+             for p in d.plans]
+    return dict(q=q, v=v, vd=vd, u=u, lam=lam, lam_c=lam_c, gam=np.zeros_like(lam_c), h=h, xf=xf, Lam=Lam,
+                stride=np.array([stride]), slack=slack)
+
+
+def _kinematic_timing(d: Dircon) -> tuple[float, float, np.ndarray, np.ndarray, float]:
+    """(duration, stride, foothold x and z per mode, rise per step) of the kinematic walk."""
+    spec = d.spec
     period = spec.terrain.period()
     lo, hi = spec.duration
     if period is None:
@@ -45,21 +69,25 @@ def default_guess(d: Dircon) -> dict[str, np.ndarray]:
         stride = spec.speed * T
         xf = np.array([0.0, stride / 2, stride])
         zf = np.zeros(3)
-        step = stride / 2
         z_step = 0.0
     else:
         stride = 2 * period[0]
         T = float(np.clip(stride / spec.speed, lo, hi))
         xf = np.array([np.clip(np.mean(p.safe), *p.safe) for p in d.plans])
         zf = np.array([p.tread_z for p in d.plans])
-        step, z_step = period
-    T_modes = np.array([T / 4, T / 2, T / 4])
-    h = T_modes / n
-    # Knot times.
-    t = np.concatenate([np.linspace(0, T_modes[m], d.plans[m].knots) + T_modes[:m].sum() for m in range(3)])
+        z_step = period[1]
+    return T, stride, xf, zf, z_step
+
+
+def _kinematic_walk(d: Dircon, t: np.ndarray, T: float, stride: float, xf: np.ndarray, zf: np.ndarray,
+                    z_step: float) -> np.ndarray:
+    """Configurations at the knot times ``t``: the base at the target speed and hip height,
+    the stance foot flat on its foothold, the swing foot on its arc (two-link IK per leg)."""
+    r = d.robot
     toe_x = float(np.array(r.f_points(np.zeros(r.nq))).ravel()[0])
     centre_from_ankle = toe_x - r.foot_geometry["length"] / 2
     ankle_z = -float(np.array(r.f_points(np.zeros(r.nq))).ravel()[1]) - r.leg_lengths[0] - r.leg_lengths[1]
+
     # Footholds of every foot over time: tread index i at x_i, z_i (extend periodically).
     def foothold(i: int) -> tuple[float, float]:
         if 0 <= i <= 2:
@@ -67,6 +95,7 @@ def default_guess(d: Dircon) -> dict[str, np.ndarray]:
         base_i = i % 2  # treads repeat every two steps (one stride)
         shift = (i - base_i) // 2
         return xf[base_i] + shift * stride, zf[base_i] + shift * 2 * z_step
+
     q = np.zeros((d.K, r.nq))
     for k in range(d.K):
         tk, m = t[k], d.mode_of[k]
@@ -90,15 +119,12 @@ def default_guess(d: Dircon) -> dict[str, np.ndarray]:
             ankle = np.array([fx - centre_from_ankle, fz + ankle_z])
             ih = r.q_index(f"{side}_hip")
             q[k, ih : ih + 3] = _leg_ik(r, np.array([xb, zb]), ankle, pitch)
-    # Velocities and accelerations by finite differences within each mode.
-    v = np.zeros_like(q)
-    vd = np.zeros_like(q)
-    for m, p in enumerate(d.plans):
-        sl = slice(d.first[m], d.first[m] + p.knots)
-        v[sl] = np.gradient(q[sl], t[sl], axis=0)
-        vd[sl] = np.gradient(v[sl], t[sl], axis=0)
-    v[-1] = v[0]
-    # Inputs and forces: least squares of B u + J^T lam mg = ID(q, v, vd).
+    return q
+
+
+def _fit_dynamics(d: Dircon, q: np.ndarray, v: np.ndarray, vd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Inputs and stance forces: least squares of B u + J^T lam mg = ID(q, v, vd), clipped."""
+    r = d.robot
     u = np.zeros((d.K, r.nu))
     lam = np.zeros((d.K, N_ROWS))
     for k in range(d.K):
@@ -112,7 +138,12 @@ def default_guess(d: Dircon) -> dict[str, np.ndarray]:
         lam[k, 1:] = np.clip(lam[k, 1:], 0.0, 2.0)
         lam[k, 0] = np.clip(lam[k, 0], -0.5 * r.friction * lam[k, 1:].sum(), 0.5 * r.friction * lam[k, 1:].sum())
     u[-1] = u[0]
-    lam_c = np.array([(lam[a] + lam[b]) / 2 for a, b in d.intervals])
+    return u, lam
+
+
+def _fit_impulses(d: Dircon, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Touchdown impulses: least squares of the impact equation, normals clipped >= 0."""
+    r = d.robot
     Lam = np.zeros((len(d.impacts), N_ROWS))
     for i, k in enumerate(d.impacts):
         side = d.plans[d.mode_of[k + 1]].stance
@@ -120,10 +151,7 @@ def default_guess(d: Dircon) -> dict[str, np.ndarray]:
         M = np.asarray(r.f_mass_matrix(q[k]))
         Lam[i] = np.linalg.lstsq(np.asarray(J).T * r.mg * IMPULSE_SCALE, M @ (v[k + 1] - v[k]), rcond=None)[0]
         Lam[i, 1:] = np.clip(Lam[i, 1:], 0.0, None)
-    slack = [np.array([row.s_target if row.s_target is not None else 0.5 * (row.s_lo + row.s_hi) for row in p.rows])
-             for p in d.plans]
-    return dict(q=q, v=v, vd=vd, u=u, lam=lam, lam_c=lam_c, gam=np.zeros_like(lam_c), h=h, xf=xf, Lam=Lam,
-                stride=np.array([stride]), slack=slack)
+    return Lam
 
 
 def set_guess(d: Dircon, g: dict[str, np.ndarray]) -> np.ndarray:
@@ -175,59 +203,19 @@ def guess_from_result(d: Dircon, result, predict: bool = True) -> dict[str, np.n
     then starts near its solution (BENCHMARKS.md: 46-202 SNOPT evaluations down to 17-27).
     Otherwise the base and footholds are shifted onto ``d``'s treads.
     """
-    r = d.robot
     mode = np.asarray(result.mode)
     tt = np.asarray(result.t, dtype=float)
-
-    def per_mode(arr: np.ndarray) -> np.ndarray:
-        rows = []
-        for m, p in enumerate(d.plans):
-            idx = np.flatnonzero(mode == m)
-            src = np.asarray(arr)[idx]
-            if len(idx) == p.knots:
-                rows.append(src)
-                continue
-            s_src = (tt[idx] - tt[idx[0]]) / max(tt[idx[-1]] - tt[idx[0]], 1e-9)
-            s_dst = np.linspace(0.0, 1.0, p.knots)
-            flat = src.reshape(len(idx), -1)
-            res = np.column_stack([np.interp(s_dst, s_src, flat[:, j]) for j in range(flat.shape[1])])
-            rows.append(res.reshape((p.knots,) + src.shape[1:]))
-        return np.concatenate(rows)
-
-    q = per_mode(result.q)
-    v = per_mode(result.v)
-    vd = per_mode(result.vdot)
-    u = per_mode(result.u)
-    forces = per_mode(result.forces)  # (K, 4, 2) N
+    q, v, vd, u, forces = (_per_mode(d, mode, tt, a)  # forces: (K, 4, 2) N
+                           for a in (result.q, result.v, result.vdot, result.u, result.forces))
     g0 = default_guess(d)
     periodic = d.spec.terrain.period() is not None
-    src_xf = np.asarray(result.footholds)[:, 0]
     change = _kinematic_change(d, result, g0) if predict else None
-    if change is not None:
-        q = q + change["q"]
-        xf = src_xf + change["xf"]
-    else:  # shift onto this program's footholds: same tread indices, new terrain geometry
-        dx = g0["xf"][0] - src_xf[0] if periodic else 0.0
-        q[:, 0] += dx
-        dz = np.array([p.tread_z for p in d.plans]) - np.asarray(result.footholds)[:, 1]
-        for m in range(len(d.plans)):
-            sl = slice(d.first[m], d.first[m] + d.plans[m].knots)
-            q[sl, 1] += dz[m]
-        xf = src_xf + dx
+    q, xf = _moved(d, result, q, g0, change)
     if periodic:
         xf = np.array([np.clip(x, *p.safe) for x, p in zip(xf, d.plans)])
-    lam = np.zeros((d.K, N_ROWS))
-    for k in range(d.K):
-        side = d.plans[d.mode_of[k]].stance
-        i = 0 if side == "left" else 2
-        f = forces[k]
-        lam[k] = np.array([f[i, 0] + f[i + 1, 0], f[i, 1], f[i + 1, 1]]) / r.mg
+    lam = _force_rows(d, forces)
     lam_c = np.array([(lam[a] + lam[b]) / 2 for a, b in d.intervals])
-    Lam = np.zeros((len(d.impacts), N_ROWS))
-    for i, imp in enumerate(np.asarray(result.impulses)[: len(d.impacts)]):
-        side = d.plans[d.mode_of[d.impacts[i] + 1]].stance
-        j = 0 if side == "left" else 2
-        Lam[i] = np.array([imp[j, 0] + imp[j + 1, 0], imp[j, 1], imp[j + 1, 1]]) / (r.mg * IMPULSE_SCALE)
+    Lam = _impulse_rows(d, result)
     n = np.array([p.knots - 1 for p in d.plans], dtype=float)
     T_src = float(tt[-1] - tt[0])
     lo, hi = d.spec.duration
@@ -249,14 +237,75 @@ def guess_from_result(d: Dircon, result, predict: bool = True) -> dict[str, np.n
             # (not the accelerations: a second finite difference of the change was seen to
             # cost SNOPT 2-5x the evaluations)
             v[sl] += np.gradient(change["q"][sl], t_new[sl], axis=0)
+    return dict(q=q, v=v, vd=vd, u=u, lam=lam, lam_c=lam_c, gam=np.zeros_like(lam_c), h=h, xf=xf, Lam=Lam,
+                stride=np.array([stride]), slack=_warm_slacks(d, result, g0["slack"]),
+                duals=getattr(result, "duals", None))  # IPOPT: the neighbour's multipliers (generator.nlp)
+
+
+def _per_mode(d: Dircon, mode: np.ndarray, tt: np.ndarray, arr) -> np.ndarray:
+    """A neighbour's knot array on ``d``'s knots: copied per mode when the knot counts
+    match, else resampled in the mode's normalized time."""
+    rows = []
+    for m, p in enumerate(d.plans):
+        idx = np.flatnonzero(mode == m)
+        src = np.asarray(arr)[idx]
+        if len(idx) == p.knots:
+            rows.append(src)
+            continue
+        s_src = (tt[idx] - tt[idx[0]]) / max(tt[idx[-1]] - tt[idx[0]], 1e-9)
+        s_dst = np.linspace(0.0, 1.0, p.knots)
+        flat = src.reshape(len(idx), -1)
+        res = np.column_stack([np.interp(s_dst, s_src, flat[:, j]) for j in range(flat.shape[1])])
+        rows.append(res.reshape((p.knots,) + src.shape[1:]))
+    return np.concatenate(rows)
+
+
+def _moved(d: Dircon, result, q: np.ndarray, g0: dict[str, np.ndarray],
+           change: dict[str, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray]:
+    """(q, foothold x) of the neighbour moved by the predicted ``change``, or else shifted
+    onto ``d``'s footholds (same tread indices, new terrain geometry)."""
+    src_xf = np.asarray(result.footholds)[:, 0]
+    if change is not None:
+        return q + change["q"], src_xf + change["xf"]
+    periodic = d.spec.terrain.period() is not None
+    dx = g0["xf"][0] - src_xf[0] if periodic else 0.0
+    q[:, 0] += dx
+    dz = np.array([p.tread_z for p in d.plans]) - np.asarray(result.footholds)[:, 1]
+    for m in range(len(d.plans)):
+        sl = slice(d.first[m], d.first[m] + d.plans[m].knots)
+        q[sl, 1] += dz[m]
+    return q, src_xf + dx
+
+
+def _force_rows(d: Dircon, forces: np.ndarray) -> np.ndarray:
+    """Per-point forces (K, 4, 2) in N -> the stance rows (t, n_toe, n_heel) in units of m g."""
+    lam = np.zeros((d.K, N_ROWS))
+    for k in range(d.K):
+        side = d.plans[d.mode_of[k]].stance
+        i = 0 if side == "left" else 2
+        f = forces[k]
+        lam[k] = np.array([f[i, 0] + f[i + 1, 0], f[i, 1], f[i + 1, 1]]) / d.robot.mg
+    return lam
+
+
+def _impulse_rows(d: Dircon, result) -> np.ndarray:
+    """The neighbour's per-point impulses -> the impact rows (units of m g x IMPULSE_SCALE)."""
+    Lam = np.zeros((len(d.impacts), N_ROWS))
+    for i, imp in enumerate(np.asarray(result.impulses)[: len(d.impacts)]):
+        side = d.plans[d.mode_of[d.impacts[i] + 1]].stance
+        j = 0 if side == "left" else 2
+        Lam[i] = np.array([imp[j, 0] + imp[j + 1, 0], imp[j, 1], imp[j + 1, 1]]) / (d.robot.mg * IMPULSE_SCALE)
+    return Lam
+
+
+def _warm_slacks(d: Dircon, result, defaults: list[np.ndarray]) -> list[np.ndarray]:
+    """The neighbour's slacks by row name (the default guess's where it has none), clipped."""
     slack = []
-    for p, s_default in zip(d.plans, g0["slack"]):
+    for p, s_default in zip(d.plans, defaults):
         vals = []
         for j, row in enumerate(p.rows):
             key = f"mode{p.index}_riser{j}"
             val = getattr(result, "slacks", {}).get(key, s_default[j]) if hasattr(result, "slacks") else s_default[j]
             vals.append(float(np.clip(val, row.s_lo, row.s_hi)))
         slack.append(np.array(vals))
-    return dict(q=q, v=v, vd=vd, u=u, lam=lam, lam_c=lam_c, gam=np.zeros_like(lam_c), h=h, xf=xf, Lam=Lam,
-                stride=np.array([stride]), slack=slack,
-                duals=getattr(result, "duals", None))  # IPOPT: the neighbour's multipliers (generator.nlp)
+    return slack

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 
 import numpy as np
 from gaitlib.generator.guess import default_guess, guess_from_result, set_guess
@@ -86,24 +87,62 @@ def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default"
     x0 = set_guess(d, g)
     deadline = None if time_limit_s is None else t0 - t_prior + time_limit_s
     t_build = time.perf_counter() - t0 + t_prior
+    run = _run(d, x0, g, deadline, time_limit_s)
+    t_build += run.build_s
+    t_solve = time.perf_counter() - t0 - (t_build - t_prior)
+    status = "solved" if run.ok else ("infeasible" if run.infeasible else "failed")
+    reason = "" if run.ok else f"{run.result_name} (solver info {run.info}); {worst_violations(d, run.x)}"
+    solver = {
+        "name": spec.solver,
+        "time_s": t_solve,
+        "build_s": t_build,
+        # IPOPT: its iterations.  Drake's bundled SNOPT reports no iteration count:
+        # there, the number of function-and-gradient evaluations (>= major iterations).
+        "iterations": run.iterations,
+        "cost": run.cost,
+        "info": run.info,
+        "result": run.result_name,
+        "warm_duals": run.warm_duals,  # IPOPT started from the neighbour's multipliers too
+    }
+    return _result(d, spec, run.x, status, reason, solver, warm_start, run.duals)
+
+
+@dataclass
+class _Run:
+    """What a solver returned, in one shape for IPOPT (exact Hessian) and Drake's solvers."""
+
+    x: np.ndarray
+    ok: bool
+    result_name: str
+    cost: float
+    iterations: int
+    info: int
+    infeasible: bool
+    duals: dict | None = None
+    warm_duals: bool = False
+    build_s: float = 0.0  # time spent building IPOPT's solver (counts as build time)
+
+
+def _run(d: Dircon, x0: np.ndarray, g: dict, deadline: float | None, time_limit_s: float | None) -> _Run:
+    """The spec's solver on ``d`` from ``x0`` (``g``: the guess, whose duals IPOPT may take)."""
+    spec = d.spec
     if spec.solver == "ipopt":
         out = solve_exact(d.prog, d.casadi_rows, x0, spec.tolerance, spec.max_iterations, deadline,
                           duals=g.get("duals"))
-        t_build += out.build_s
         if out.timed_out or (deadline is not None and time.perf_counter() > deadline and not out.success):
             raise SolveTimeLimit(f"no solution within the time limit of {time_limit_s:g} s "
                                  f"({out.iterations} IPOPT iterations)")
-        x, ok, result_name, cost, iterations = out.x, out.success, out.status, out.cost, out.iterations
-        duals, warm_duals = out.duals, out.warm_duals
-        info = 0 if ok else -1
-        infeasible = out.status == "Infeasible_Problem_Detected"
-    else:
-        x, ok, result_name, cost, info = _solve_drake(d, x0, spec, deadline, time_limit_s)
-        iterations = d.evaluations.count
-        infeasible = info in (11, 12, 13, 14, 15, 16)  # SNOPT's infeasibility exits
-        duals, warm_duals = None, False
-    t_solve = time.perf_counter() - t0 - (t_build - t_prior)
-    prog = d.prog
+        return _Run(out.x, out.success, out.status, out.cost, out.iterations, 0 if out.success else -1,
+                    out.status == "Infeasible_Problem_Detected", out.duals, out.warm_duals, out.build_s)
+    x, ok, result_name, cost, info = _solve_drake(d, x0, spec, deadline, time_limit_s)
+    infeasible = info in (11, 12, 13, 14, 15, 16)  # SNOPT's infeasibility exits
+    return _Run(x, ok, result_name, cost, d.evaluations.count, info, infeasible)
+
+
+def _result(d: Dircon, spec: GaitSpec, x: np.ndarray, status: str, reason: str, solver: dict, warm_start: str,
+            duals: dict | None) -> GaitResult:
+    """The solution ``x`` of ``d`` (built for ``spec``) read out per knot, interval, touchdown and mode."""
+    r, prog = d.robot, d.prog
 
     def X(v):
         v = np.asarray(v)
@@ -123,8 +162,6 @@ def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default"
     )
     footholds = np.array([[X(d.xf[p.index]), p.tread_z] for p in d.plans])
     slacks = {f"mode{p.index}_riser{j}": float(X(d.slack[p.index][j])) for p in d.plans for j in range(len(p.rows))}
-    status = "solved" if ok else ("infeasible" if infeasible else "failed")
-    reason = "" if ok else f"{result_name} (solver info {info}); {worst_violations(d, x)}"
     return GaitResult(
         spec=spec,
         status=status,
@@ -147,18 +184,7 @@ def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default"
         impulses=impulses,
         footholds=footholds,
         stride=(float(X(d.stride)), float(d.dz)),
-        solver={
-            "name": spec.solver,
-            "time_s": t_solve,
-            "build_s": t_build,
-            # IPOPT: its iterations.  Drake's bundled SNOPT reports no iteration count:
-            # there, the number of function-and-gradient evaluations (>= major iterations).
-            "iterations": iterations,
-            "cost": cost,
-            "info": info,
-            "result": result_name,
-            "warm_duals": warm_duals,  # IPOPT started from the neighbour's multipliers too
-        },
+        solver=solver,
         slacks=slacks,
         warm_start=warm_start,
         duals=duals,
