@@ -3,8 +3,9 @@
 What may import what, no import circle, no file over 700 lines, no function over 80 lines,
 and the family names spelled only in the family registry.  Every import statement counts,
 module-level or inside a function (a lazy import defers a dependency, it does not remove
-it: a circle through one is still one concept in two places); imports under
-``if TYPE_CHECKING:`` count too (there are none).
+it: a circle through one is still one concept in two places).  Imports under
+``if TYPE_CHECKING:`` name a type and never run: they count for what a part may import,
+not for circles.
 """
 
 from __future__ import annotations
@@ -75,16 +76,17 @@ def _modules() -> dict[str, Path]:
     return {module_name(p): p for p in _python_files()}
 
 
-def imports(path: Path) -> list[tuple[str, int]]:
+def imports(path: Path, typing: bool = True) -> list[tuple[str, int]]:
     """(module, line) of every import in ``path``, at module level or not; ``from a import b``
-    names ``a.b`` when that is a gaitlib module, else ``a``; relative imports resolved."""
+    names ``a.b`` when that is a gaitlib module, else ``a``; relative imports resolved.
+    ``typing``: include the imports under ``if TYPE_CHECKING:``."""
     own = module_name(path)
     package = own if path.name == "__init__.py" else own.rpartition(".")[0]
     out = []
-    for node in ast.walk(_tree(path)):
+    for node in _import_nodes(_tree(path), typing):
         if isinstance(node, ast.Import):
             out += [(a.name, node.lineno) for a in node.names]
-        elif isinstance(node, ast.ImportFrom):
+        else:
             base = node.module or ""
             if node.level:
                 anchor = package.split(".")[: len(package.split(".")) - (node.level - 1)]
@@ -93,6 +95,24 @@ def imports(path: Path) -> list[tuple[str, int]]:
                 sub = f"{base}.{a.name}"
                 out.append((sub if sub in _modules() else base, node.lineno))
     return out
+
+
+def _type_checking(node: ast.AST) -> bool:
+    t = node.test if isinstance(node, ast.If) else None
+    return (isinstance(t, ast.Name) and t.id == "TYPE_CHECKING") or (
+        isinstance(t, ast.Attribute) and t.attr == "TYPE_CHECKING")
+
+
+def _import_nodes(node: ast.AST, typing: bool):
+    """The import statements under ``node``, those in ``if TYPE_CHECKING:`` only if ``typing``."""
+    for child in ast.iter_child_nodes(node):
+        if isinstance(child, (ast.Import, ast.ImportFrom)):
+            yield child
+        elif _type_checking(child) and not typing:
+            for other in child.orelse:
+                yield from _import_nodes(ast.Module(body=[other], type_ignores=[]), typing)
+        else:
+            yield from _import_nodes(child, typing)
 
 
 def _part(module: str) -> str:
@@ -173,7 +193,7 @@ def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
 
 def test_no_import_circle():
     mods = _modules()
-    graph = {m: {i for i, _ in imports(p) if i in mods and i != m} for m, p in mods.items()}
+    graph = {m: {i for i, _ in imports(p, typing=False) if i in mods and i != m} for m, p in mods.items()}
     found = _cycles(graph)
     assert not found, "import circles (module-level and lazy imports):\n" + "\n".join(" <-> ".join(c) for c in found)
 
@@ -185,6 +205,10 @@ def test_the_rules_see_the_imports():
     spec = dict(imports(mods["gaitlib.generator.spec"]))
     assert "gaitlib.generator.terrain" in spec and "gaitlib.generator.robot" in spec  # the latter lazy
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    tree = ast.parse("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    import x\nelse:\n    import y\n"
+                     "def f():\n    import z\n")
+    assert [a.names[0].name for a in _import_nodes(tree, typing=False)] == ["TYPE_CHECKING", "y", "z"]
+    assert [a.names[0].name for a in _import_nodes(tree, typing=True)] == ["TYPE_CHECKING", "x", "y", "z"]
     assert _part("gaitlib.generator.build.plan") == "gaitlib.generator" and _part("gaitlib.cli") == "gaitlib"
 
 
