@@ -73,7 +73,7 @@ class Bounds:
     h_max: float = 0.1
     stride_min: float = 0.05  # m: the stride where it is free (flat ground, pinned level stairs)
     stride_max: float = 2.0
-    impulse_max: float = 10.0  # touchdown impulse per point: at most this x limits.force_max (m g x 0.05 s)
+    impulse_max: float = 10.0  # touchdown impulse normal per point <= this x limits.force_max (units of m g x IMPULSE_SCALE)
     landing_slack_max: float = 0.95  # slack of the riser stepped up onto: < this x the riser's low tread width
 
     def changed(self) -> dict[str, float]:
