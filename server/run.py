@@ -49,7 +49,7 @@ def serve(path: str | os.PathLike, host: str = "127.0.0.1", port: int = 8000, vi
         while not server.started and not server.should_exit:
             time.sleep(0.05)
         if server.started:
-            viewer = app.state.viewer["viewer"]
+            viewer = app.state.gaitlib.viewer
             shown = "localhost" if host in ("0.0.0.0", "::") else host
             print(f"gaitlib: serving {path}", file=sys.stderr)
             print(f"  page:      http://{shown}:{port}/", file=sys.stderr)
@@ -80,7 +80,7 @@ class BackgroundServer:
 
     @property
     def viewer_url(self) -> str | None:
-        viewer = self.app.state.viewer["viewer"]
+        viewer = self.app.state.gaitlib.viewer
         return viewer.url if viewer is not None else None
 
     def start(self, timeout: float = 30.0) -> BackgroundServer:

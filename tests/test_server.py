@@ -179,7 +179,7 @@ def test_query_errors(http, params, status, field, words):
 # ------------------------------------------------------------------ page, viewer, schema
 def test_viewer_url_and_docs(http, live_server):
     url = http.get("/api/viewer").json()["url"]
-    assert url and url.rstrip("/").endswith(str(live_server.app.state.viewer["viewer"].port))
+    assert url and url.rstrip("/").endswith(str(live_server.app.state.gaitlib.viewer.port))
     assert httpx.get(url, timeout=10).status_code == 200
     assert http.get("/docs").status_code == 200
     spec = http.get("/openapi.json").json()

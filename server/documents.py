@@ -1,0 +1,143 @@
+"""The JSON and CSV bodies of the API, built from the library (no routing here).
+
+Encoded with orjson straight from numpy (non-finite numbers become null).  The table
+rows and the library summary are made once per library version (``LoadedLibrary.memo``),
+the pydantic models in ``server/models.py`` document every shape.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+import orjson
+from fastapi.responses import Response
+from gaitlib.library.interpolate import Blend
+from gaitlib.library.reader import Gait, LibraryError
+from gaitlib.server import models as M
+from gaitlib.server.holder import LoadedLibrary
+
+__all__ = ["ROW_FIELDS", "blend_doc", "csv_response", "encode", "gait_doc", "gait_row", "json_response",
+           "library_doc", "preload", "rows"]
+
+ROW_FIELDS = tuple(M.GaitRow.model_fields)
+
+
+def encode(obj: Any) -> bytes:
+    """JSON bytes, numpy arrays included (non-finite numbers become null)."""
+    return orjson.dumps(obj, option=orjson.OPT_SERIALIZE_NUMPY)
+
+
+def json_response(obj: Any, status: int = 200) -> Response:
+    return Response(encode(obj), status_code=status, media_type="application/json")
+
+
+def csv_response(text: str, name: str) -> Response:
+    """A CSV download named ``name.csv``."""
+    return Response(text, media_type="text/csv",
+                    headers={"Content-Disposition": f'attachment; filename="{name}.csv"'})
+
+
+def _finite_or_none(x: Any) -> float | None:
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        return None
+    return float(x) if math.isfinite(x) else None
+
+
+def gait_row(g: Gait) -> dict[str, Any]:
+    """The table row of a gait (``M.GaitRow``): its identity and headline figures."""
+    solver, check, sim = g.solver or {}, g.check or {}, g.simulation
+    it = solver.get("iterations")
+    return {
+        "gait_id": g.gait_id, "family": g.family, "grid": g.grid, "status": g.status, "reason": g.reason,
+        "warm_start": g.warm_start, "solve_time_s": _finite_or_none(solver.get("time_s")),
+        "iterations": int(it) if isinstance(it, (int, float)) and math.isfinite(it) else None,
+        "cost": _finite_or_none(solver.get("cost")),
+        "peak_torque_nm": _finite_or_none(check.get("peak_torque_nm")),
+        "max_dynamics_residual": _finite_or_none(check.get("max_dynamics_residual")),
+        "duration_s": g.duration, "speed_mps": g.speed,
+        "sim_success": bool(sim["success"]) if sim and "success" in sim else None,
+        "sim_reason": str(sim.get("failure_reason", "")) if sim else None,
+    }
+
+
+def rows(v: LoadedLibrary) -> list[dict[str, Any]]:
+    """Every gait's table row (an unreadable gait is listed with why), once per library version."""
+    out = v.memo.get("rows")
+    if out is None:
+        lib = v.library
+        out = []
+        for info in lib.list():
+            try:
+                out.append(gait_row(lib.get(info.gait_id, arrays=False)))
+            except LibraryError as e:  # listed with why, rather than failing the whole table
+                out.append({**{k: None for k in ROW_FIELDS}, **info.to_dict(), "warm_start": "",
+                            "status": info.status, "reason": f"unreadable: {e}"})
+        v.memo["rows"] = out
+    return out
+
+
+def _cells(cov: dict[str, Any] | None, axes: list[dict[str, Any]], reasons: dict[str, str]) -> list[dict[str, Any]]:
+    """The coverage cells of one family's grid, with the reason of each gait (or "not built")."""
+    if cov is None:
+        return []
+    status, ids = np.array(cov["status"], dtype=object), np.array(cov["gait_id"], dtype=object)
+    cells = []
+    for idx in np.ndindex(*cov["shape"]):
+        gid = ids[idx]
+        cells.append({"index": list(idx), "grid": {a["name"]: a["values"][i] for a, i in zip(axes, idx)},
+                      "status": status[idx], "gait_id": gid, "reason": reasons.get(gid, "") if gid else "not built"})
+    return cells
+
+
+def library_doc(v: LoadedLibrary) -> dict[str, Any]:
+    """The library summary (``M.LibraryOut``): provenance, counts and coverage, once per version."""
+    doc = v.memo.get("library")
+    if doc is None:
+        lib = v.library
+        s = lib.summary()
+        reasons = {i.gait_id: i.reason for i in lib.list()}
+        fams = {}
+        for fam, entry in s["families"].items():
+            axes = entry.get("axes", [])
+            fams[fam] = {"axes": axes, "counts": entry["counts"], "total": entry["total"],
+                         "cells": _cells(entry.get("coverage"), axes, reasons), "off_grid": entry["off_grid"]}
+        doc = {"library": lib.path.name, **{k: s[k] for k in ("created", "generator_version", "git_commit",
+                                                               "git_dirty", "robot_urdf_sha256")},
+               "n_gaits": s["n_gaits"], "counts": s["counts"], "families": fams}
+        v.memo["library"] = doc
+    return doc
+
+
+def preload(v: LoadedLibrary) -> None:
+    """Build the table rows and the summary of a freshly loaded version (the holder's ``on_load``)."""
+    rows(v)
+    library_doc(v)
+
+
+def _arrays(obj: Any, names: Iterable[str]) -> dict[str, Any]:
+    return {n: getattr(obj, n) for n in names}
+
+
+def gait_doc(g: Gait) -> dict[str, Any]:
+    """One gait in full (``M.GaitOut``)."""
+    doc = {**gait_row(g), "spec": g.spec, "solver": g.solver, "check": g.check, "simulation": g.simulation,
+           "slacks": g.slacks, "q_names": g.q_names, "u_names": g.u_names, "contact_names": g.contact_names,
+           "force_components": g.force_components, "stance": g.stance,
+           "stride": g.stride, "footholds": g.footholds, "knots": None, "samples": None}
+    if g.has_arrays:
+        doc["knots"] = _arrays(g, ("t", "mode", "virtual", "q", "v", "vdot", "u", "forces"))
+    if g.samples is not None:
+        doc["samples"] = {"rate_hz": g.samples.rate_hz, **_arrays(g.samples, ("t", "q", "v", "vdot", "u", "forces"))}
+    return doc
+
+
+def blend_doc(b: Blend) -> dict[str, Any]:
+    """An interpolated gait (``M.QueryOut``), its feasibility not yet filled in."""
+    return {"family": b.family, "point": b.point, "rate_hz": b.rate_hz, "duration_s": b.duration,
+            "speed_mps": b.speed, "stride": b.stride, "exact": b.exact,
+            "sources": [{"gait_id": g, "weight": w} for g, w in b.sources],
+            "q_names": b.q_names, "u_names": b.u_names, "contact_names": b.contact_names,
+            "t": b.t, "q": b.q, "v": b.v, "vdot": b.vdot, "u": b.u, "forces": b.forces, "feasibility": None}

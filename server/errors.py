@@ -1,0 +1,72 @@
+"""The API's error answers: every 4xx/5xx body is ``{"detail", "field"}``.
+
+``detail`` says what was wrong and what is valid, ``field`` names the parameter to
+blame (or is null).  Unknown query parameters are refused (:func:`only`), a damaged
+library file is a 503, an unknown path a 404 pointing at /docs.
+"""
+
+from __future__ import annotations
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import Response
+from gaitlib.library.reader import LibraryError
+from gaitlib.server import models as M
+from gaitlib.server.documents import json_response
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+__all__ = ["ERRORS", "ApiError", "error_response", "install_error_handlers", "only"]
+
+ERRORS = {s: {"model": M.ErrorOut} for s in (404, 409, 422, 503)}
+
+
+class ApiError(Exception):
+    """A request that cannot be answered: HTTP ``status``, a message and the field to blame."""
+
+    def __init__(self, status: int, detail: str, field: str | None = None) -> None:
+        super().__init__(detail)
+        self.status, self.detail, self.field = status, detail, field
+
+
+def error_response(status: int, detail: str, field: str | None = None) -> Response:
+    return json_response({"detail": detail, "field": field}, status)
+
+
+def only(request: Request, allowed: tuple[str, ...]) -> None:
+    """Refuse query parameters other than ``allowed`` (422 naming the first unknown one)."""
+    extra = sorted(set(request.query_params) - set(allowed))
+    if extra:
+        raise ApiError(422, f"unknown parameter(s) {extra}; valid: {list(allowed)}", extra[0])
+
+
+async def _api_error(request: Request, exc: ApiError) -> Response:
+    return error_response(exc.status, exc.detail, exc.field)
+
+
+async def _damaged(request: Request, exc: LibraryError) -> Response:
+    return error_response(503, f"the library file is damaged: {exc}")
+
+
+async def _validation(request: Request, exc: RequestValidationError) -> Response:
+    errs = exc.errors()
+    e = errs[0] if errs else {}
+    loc = [str(x) for x in e.get("loc", ()) if x not in ("query", "path", "body")]
+    field = ".".join(loc) or None
+    got = e.get("input")
+    msg = f"{field}: {e.get('msg', 'invalid value')}" + (f" (got {got!r})" if got is not None else "")
+    return error_response(422, msg, field)
+
+
+async def _http(request: Request, exc: StarletteHTTPException) -> Response:
+    detail = exc.detail if isinstance(exc.detail, str) else str(exc.detail)
+    if exc.status_code == 404:
+        detail = f"no such path {request.url.path!r}; the API is listed at /docs"
+    return error_response(exc.status_code, detail)
+
+
+def install_error_handlers(app: FastAPI) -> None:
+    """Answer every error of ``app`` as ``{"detail", "field"}``."""
+    app.add_exception_handler(ApiError, _api_error)
+    app.add_exception_handler(LibraryError, _damaged)
+    app.add_exception_handler(RequestValidationError, _validation)
+    app.add_exception_handler(StarletteHTTPException, _http)
