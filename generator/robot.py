@@ -17,6 +17,7 @@ rows slow SNOPT), so the tangential force of a foot is carried on the toe row.
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -40,6 +41,7 @@ class _Joint:
     child: str
     origin: tuple[float, float]  # (x, z) in the parent frame
     axis: str  # "x", "z" (prismatic) or "y" (revolute)
+    lateral: float = 0.0  # y of the origin in the parent frame (constant: the model is sagittal)
 
 
 @dataclass
@@ -88,7 +90,8 @@ def _parse(urdf_text: str) -> tuple[dict[str, _Link], list[_Joint]]:
         if axis is None:
             raise ModelError(f"joint {el.get('name')}: type {kind} with axis {axis_v} is not sagittal")
         joints.append(
-            _Joint(el.get("name"), kind, el.find("parent").get("link"), el.find("child").get("link"), (xyz[0], xyz[2]), axis)
+            _Joint(el.get("name"), kind, el.find("parent").get("link"), el.find("child").get("link"), (xyz[0], xyz[2]), axis,
+                   xyz[1])
         )
     return links, joints
 
@@ -233,6 +236,21 @@ class Robot:
         shank = -by_child["left_foot"].origin[1]
         ankle = -by_child["left_toe"].origin[1]
         return thigh, shank, ankle
+
+    def frame_positions(self, q: np.ndarray, frames: Sequence[str]) -> np.ndarray:
+        """World (x, y, z) of link frames at configurations q (N, nq): (N, len(frames), 3), numpy.
+
+        x and z from the planar kinematics; y is the sum of the joint-origin y offsets above
+        the frame (a sagittal robot's links keep their lateral place)."""
+        pose = self._poses(np.atleast_2d(np.asarray(q, float)), numeric=True)
+        by_child = {j.child: j for j in self.joints}
+
+        def lateral(link: str) -> float:
+            j = by_child.get(link)
+            return 0.0 if j is None else lateral(j.parent) + j.lateral
+
+        return np.stack([np.stack([pose[f][0], np.full_like(pose[f][0], lateral(f)), pose[f][1]], axis=-1)
+                         for f in frames], axis=1)
 
     def q_index(self, name: str) -> int:
         try:

@@ -21,17 +21,10 @@ import numpy as np
 import pytest
 from gaitlib.library import Library, LibraryWriter
 from gaitlib.server.run import free_port, port_free
-from gaitlib.server.viewer import (
-    Clip,
-    Viewer,
-    advance_time,
-    blend_terrain,
-    clip_from_gait,
-    contact_points,
-    force_segments,
-    frame_at,
-    terrain_box_specs,
-)
+from gaitlib.server.viewer.kinematics import contact_points, force_segments
+from gaitlib.server.viewer.playback import Clip, advance_time, clip_from_gait, frame_at
+from gaitlib.server.viewer.terrain import blend_terrain, terrain_box_specs
+from gaitlib.server.viewer.viser_app import Viewer
 
 from tests.test_library import CONTACTS, PROV, Q_NAMES, RATE, U_NAMES
 
