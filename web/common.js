@@ -1,0 +1,106 @@
+/* gaitlib page: shared state, DOM and fetch helpers, number formats.
+ *
+ * All text that comes from the API is inserted with textContent / attributes, never as HTML.
+ */
+
+export const STATUSES = ["solved", "failed", "infeasible", "timeout", "missing"];
+export const AXIS_UNITS = { speed: "m/s", rise: "m", gap: "m" };
+// ?poll=SECONDS overrides the health poll interval (default 5 s).
+export const POLL_MS = (() => {
+  const s = parseFloat(new URLSearchParams(location.search).get("poll"));
+  return Number.isFinite(s) && s > 0 ? s * 1000 : 5000;
+})();
+
+export const state = {
+  generation: null,
+  library: null,
+  gaits: [],
+  sort: { key: "gait_id", dir: 1 },
+  viewerUrl: undefined,
+  plots: [],
+  queryParams: null,
+};
+
+export const $ = (sel) => document.querySelector(sel);
+
+/** Create an element; string/number children become text nodes. */
+export function el(tag, attrs, ...children) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs || {})) {
+    if (v === null || v === undefined || v === false) continue;
+    if (k === "class") e.className = v;
+    else if (k === "dataset") Object.assign(e.dataset, v);
+    else if (k.startsWith("on")) e.addEventListener(k.slice(2), v);
+    else e.setAttribute(k, v === true ? "" : String(v));
+  }
+  for (const c of children.flat()) {
+    if (c === null || c === undefined) continue;
+    e.append(c instanceof Node ? c : document.createTextNode(String(c)));
+  }
+  return e;
+}
+
+export class ApiError extends Error {
+  constructor(message, status, field) {
+    super(message);
+    this.status = status;
+    this.field = field;
+  }
+}
+
+/** GET a JSON endpoint; a non-2xx answer throws ApiError with the server's `detail`. */
+export async function getJSON(url) {
+  let resp;
+  try {
+    resp = await fetch(url, { headers: { Accept: "application/json" }, cache: "no-store" });
+  } catch (e) {
+    throw new ApiError(`cannot reach the server (${e.message})`, 0, null);
+  }
+  let body = null;
+  try {
+    body = await resp.json();
+  } catch (e) {
+    body = null;
+  }
+  if (!resp.ok) {
+    let detail = body && body.detail;
+    if (Array.isArray(detail)) detail = detail.map((d) => d.msg || JSON.stringify(d)).join("; ");
+    else if (detail && typeof detail !== "string") detail = JSON.stringify(detail);
+    throw new ApiError(detail || `${resp.status} ${resp.statusText}`, resp.status, body && body.field);
+  }
+  if (body === null) throw new ApiError(`${url}: the answer is not JSON`, resp.status, null);
+  return body;
+}
+
+export const isNum = (x) => typeof x === "number" && Number.isFinite(x);
+
+export function fmtFixed(x, digits) {
+  return isNum(x) ? x.toFixed(digits) : "\u2013";
+}
+export function fmtSci(x) {
+  return isNum(x) ? x.toExponential(2) : "\u2013";
+}
+export function fmtInt(x) {
+  return isNum(x) ? String(Math.round(x)) : "\u2013";
+}
+/** An axis value: signed for terrain axes (rise, gap), plain for speed. */
+export function fmtAxis(name, v) {
+  if (!isNum(v)) return String(v);
+  const s = v.toFixed(3);
+  return name !== "speed" && v > 0 ? "+" + s : s;
+}
+export function fmtGrid(grid) {
+  if (!grid) return "";
+  return Object.entries(grid).map(([k, v]) => `${k}=${fmtAxis(k, v)}`).join(", ");
+}
+export function fmtDate(iso) {
+  if (!iso) return "\u2013";
+  const d = new Date(iso);
+  return isNaN(d) ? String(iso) : d.toISOString().replace("T", " ").replace(/\.\d+Z$/, "Z").replace(/:\d\dZ$/, "Z");
+}
+export function plural(n, word) {
+  return `${n} ${word}${n === 1 ? "" : "s"}`;
+}
+export function statusBadge(status) {
+  return el("span", { class: `badge status-${status}` }, status);
+}

@@ -1,0 +1,119 @@
+/* gaitlib page: the coverage grids (one per family); a solved cell queries its point. */
+
+import { $, AXIS_UNITS, STATUSES, el, fmtAxis, fmtGrid, plural } from "./common.js";
+import { runQuery, setQueryForm } from "./query.js";
+import { highlightRow } from "./table.js";
+
+export function renderLegend() {
+  const legend = $("#legend");
+  legend.replaceChildren(
+    ...STATUSES.map((s) => el("span", { class: "legend-item" }, el("span", { class: `swatch status-${s}` }), s))
+  );
+}
+
+function cellTitle(family, cell) {
+  const lines = [`${family}: ${fmtGrid(cell.grid)}`, `status: ${cell.status}`];
+  if (cell.gait_id) lines.push(`gait: ${cell.gait_id}`);
+  if (cell.reason) lines.push(`reason: ${cell.reason}`);
+  return lines.join("\n");
+}
+
+/** One family's grid: rows = terrain axes (cartesian product), columns = speed. */
+function renderFamilyCoverage(name, fam) {
+  const axes = fam.axes || [];
+  let col = axes.findIndex((a) => a.name === "speed");
+  if (col < 0) col = axes.length - 1;
+  const rowAxes = axes.map((a, i) => i).filter((i) => i !== col);
+  const colAxis = axes[col];
+
+  const byIndex = new Map();
+  for (const c of fam.cells || []) byIndex.set((c.index || []).join(","), c);
+
+  // the row keys: every combination of the non-speed axes' indices
+  let rows = [[]];
+  for (const i of rowAxes) {
+    const next = [];
+    for (const r of rows) axes[i].values.forEach((_, k) => next.push(r.concat([[i, k]])));
+    rows = next;
+  }
+  rows.reverse(); // highest terrain value on top, like a plot
+
+  const table = el("table", { class: "cov-grid", dataset: { family: name } });
+  const head = el("tr", null, el("th", { class: "corner" }, rowAxes.map((i) => axes[i].name).join(" / ") || ""));
+  for (const v of colAxis ? colAxis.values : []) head.append(el("th", { scope: "col" }, fmtAxis(colAxis.name, v)));
+  table.append(el("thead", null, head));
+  const body = el("tbody");
+  for (const r of rows) {
+    const label = r.map(([i, k]) => fmtAxis(axes[i].name, axes[i].values[k])).join(" / ");
+    const tr = el("tr", null, el("th", { scope: "row" }, label));
+    (colAxis ? colAxis.values : []).forEach((_, j) => {
+      const idx = new Array(axes.length);
+      for (const [i, k] of r) idx[i] = k;
+      idx[col] = j;
+      const cell = byIndex.get(idx.join(",")) || {
+        index: idx,
+        grid: Object.fromEntries(axes.map((a, i) => [a.name, a.values[idx[i]]])),
+        status: "missing",
+        gait_id: null,
+        reason: "",
+      };
+      const td = el("td", {
+        class: `cell status-${cell.status}` + (cell.status === "solved" ? " clickable" : ""),
+        title: cellTitle(name, cell),
+        tabindex: cell.status === "solved" ? "0" : null,
+        dataset: {
+          status: cell.status,
+          gaitId: cell.gait_id || "",
+          grid: JSON.stringify(cell.grid),
+          index: idx.join(","),
+        },
+      });
+      if (cell.status === "solved") {
+        const pick = () => selectCell(name, cell);
+        td.addEventListener("click", pick);
+        td.addEventListener("keydown", (ev) => {
+          if (ev.key === "Enter" || ev.key === " ") {
+            ev.preventDefault();
+            pick();
+          }
+        });
+      }
+      tr.append(td);
+    });
+    body.append(tr);
+  }
+  table.append(body);
+  if (colAxis) {
+    const unit = AXIS_UNITS[colAxis.name];
+    table.append(el("caption", { class: "axis-caption" }, unit ? `${colAxis.name} (${unit})` : colAxis.name));
+  }
+
+  const c = fam.counts || {};
+  const summary = STATUSES.filter((s) => c[s]).map((s) => `${c[s]} ${s}`).join(", ");
+  const extra = (fam.off_grid || []).length ? ` \u00b7 ${fam.off_grid.length} off-grid` : "";
+  return el(
+    "div",
+    { class: "family-coverage", id: `coverage-${name}`, dataset: { family: name } },
+    el("h3", null, name, " ", el("span", { class: "muted" }, `${plural(fam.total ?? 0, "gait")}${summary ? ": " + summary : ""}${extra}`)),
+    el("div", { class: "cov-scroll" }, table)
+  );
+}
+
+export function renderCoverage(lib) {
+  const root = $("#coverage");
+  const fams = lib.families || {};
+  const names = Object.keys(fams).sort();
+  root.replaceChildren(...names.map((n) => renderFamilyCoverage(n, fams[n])));
+  if (!names.length) root.append(el("p", { class: "hint" }, "This library has no families."));
+}
+
+function selectCell(family, cell) {
+  document.querySelectorAll(".cell.selected").forEach((e) => e.classList.remove("selected"));
+  document.querySelectorAll(`.cell[data-gait-id]`).forEach((e) => {
+    if (e.dataset.gaitId === cell.gait_id) e.classList.add("selected");
+  });
+  highlightRow(cell.gait_id);
+  setQueryForm(family, cell.grid);
+  $("#query-section").scrollIntoView({ behavior: "smooth", block: "start" });
+  runQuery();
+}

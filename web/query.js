@@ -1,0 +1,155 @@
+/* gaitlib page: the query form (axis inputs from the coverage), the interpolated gait and its CSV link. */
+
+import { $, AXIS_UNITS, el, fmtAxis, fmtFixed, fmtGrid, fmtSci, getJSON, isNum, state } from "./common.js";
+import { clearPlots, drawPlots } from "./plots.js";
+
+/** A step for an axis input: a tenth of the grid spacing, rounded down to a power of ten. */
+function axisStep(values) {
+  let d = Infinity;
+  for (let i = 1; i < values.length; i++) d = Math.min(d, Math.abs(values[i] - values[i - 1]));
+  if (!Number.isFinite(d) || d === 0) d = Math.max(Math.abs(values[0] || 0), 0.1);
+  return Math.pow(10, Math.floor(Math.log10(d / 10)));
+}
+
+
+export function renderAxisInputs(family, grid) {
+  const fam = (state.library.families || {})[family];
+  const box = $("#q-axes");
+  box.replaceChildren();
+  if (!fam) return;
+  // a default point: the given one, else the first solved cell, else the axis minimum
+  const solved = (fam.cells || []).find((c) => c.status === "solved");
+  const def = grid || (solved ? solved.grid : {});
+  // terrain axes first, speed last
+  const axes = [...(fam.axes || [])].sort((a, b) => (a.name === "speed") - (b.name === "speed"));
+  for (const a of axes) {
+    const lo = Math.min(...a.values);
+    const hi = Math.max(...a.values);
+    const step = axisStep(a.values);
+    const val = isNum(def[a.name]) ? def[a.name] : lo;
+    const unit = AXIS_UNITS[a.name] || "";
+    const input = el("input", {
+      id: `q-axis-${a.name}`,
+      name: a.name,
+      type: "number",
+      min: lo,
+      max: hi,
+      step: step,
+      value: String(+val.toFixed(10)),
+      required: true,
+      dataset: { axis: a.name },
+    });
+    box.append(
+      el(
+        "label",
+        { class: "axis-input" },
+        `${a.name} `,
+        input,
+        el("span", { class: "range" }, `${unit} [${fmtAxis(a.name, lo)}, ${fmtAxis(a.name, hi)}]`)
+      )
+    );
+  }
+}
+
+export function fillQueryFamilies(lib) {
+  const sel = $("#q-family");
+  const keep = sel.value;
+  const keepGrid = keep ? currentGrid() : null;
+  const names = Object.keys(lib.families || {}).sort();
+  sel.replaceChildren(...names.map((n) => el("option", { value: n }, n)));
+  if (keep && names.includes(keep)) {
+    sel.value = keep;
+    renderAxisInputs(keep, keepGrid);
+  } else if (names.length) {
+    // prefer a family with a solved gait
+    const first = names.find((n) => (lib.families[n].cells || []).some((c) => c.status === "solved")) || names[0];
+    sel.value = first;
+    renderAxisInputs(first, null);
+  } else {
+    $("#q-axes").replaceChildren();
+  }
+}
+
+function currentGrid() {
+  const g = {};
+  document.querySelectorAll("#q-axes input").forEach((i) => {
+    const v = parseFloat(i.value);
+    if (Number.isFinite(v)) g[i.name] = v;
+  });
+  return g;
+}
+
+export function setQueryForm(family, grid) {
+  $("#q-family").value = family;
+  renderAxisInputs(family, grid);
+}
+
+function queryParams() {
+  const p = new URLSearchParams();
+  p.set("family", $("#q-family").value);
+  document.querySelectorAll("#q-axes input").forEach((i) => p.set(i.name, i.value.trim()));
+  p.set("rate_hz", $("#q-rate").value.trim());
+  if ($("#q-feasibility").checked) p.set("feasibility", "true");
+  return p;
+}
+
+function showQueryError(msg) {
+  const box = $("#query-error");
+  box.textContent = msg || "";
+  box.hidden = !msg;
+}
+
+let querySeq = 0;
+export async function runQuery() {
+  const params = queryParams();
+  const seq = ++querySeq;
+  const btn = $("#q-submit");
+  btn.disabled = true;
+  btn.textContent = "Querying\u2026";
+  showQueryError("");
+  try {
+    const res = await getJSON(`/api/query?${params}`);
+    if (seq !== querySeq) return;
+    state.queryParams = params;
+    renderQueryResult(res, params);
+  } catch (e) {
+    if (seq !== querySeq) return;
+    $("#query-result").hidden = true;
+    clearPlots();
+    const where = e.field ? ` (field: ${e.field})` : "";
+    showQueryError(e.status ? `Error ${e.status}: ${e.message}${where}` : e.message);
+  } finally {
+    if (seq === querySeq) {
+      btn.disabled = false;
+      btn.textContent = "Query";
+    }
+  }
+}
+
+function renderQueryResult(res, params) {
+  const sum = $("#query-summary");
+  sum.replaceChildren();
+  const add = (label, ...value) => sum.append(el("div", null, el("dt", null, label), el("dd", null, ...value)));
+  add("point", `${res.family}: ${fmtGrid(res.point)}`);
+  add("duration", `${fmtFixed(res.duration_s, 3)} s`);
+  add("speed", `${fmtFixed(res.speed_mps, 3)} m/s`);
+  if (Array.isArray(res.stride)) add("stride", `dx ${fmtFixed(res.stride[0], 3)} m, dz ${fmtFixed(res.stride[1], 3)} m`);
+  add("samples", `${(res.t || []).length} at ${res.rate_hz} Hz`);
+  add("kind", el("span", { class: `badge ${res.exact ? "exact" : "blend"}` }, res.exact ? "exact (grid point)" : "blend"));
+  const src = el("ul", { class: "sources" });
+  for (const s of res.sources || []) {
+    src.append(el("li", { dataset: { gaitId: s.gait_id } }, el("code", null, s.gait_id), ` \u00d7 ${fmtFixed(s.weight, 3)}`));
+  }
+  add("sources", src);
+  if (res.feasibility && isNum(res.feasibility.max_dynamics_residual)) {
+    add("max dyn. residual", fmtSci(res.feasibility.max_dynamics_residual));
+  }
+  const link = $("#csv-link");
+  const csvParams = new URLSearchParams(params);
+  csvParams.delete("feasibility"); // the CSV endpoint takes the trajectory parameters only
+  link.href = `/api/query.csv?${csvParams}`;
+  const name = `${res.family}-${Object.entries(res.point || {}).map(([k, v]) => `${k}${fmtAxis(k, v)}`).join("-")}.csv`;
+  link.setAttribute("download", name);
+  $("#query-result").hidden = false;
+  drawPlots(res);
+}
