@@ -14,12 +14,13 @@ from typing import Any
 import numpy as np
 import orjson
 from fastapi.responses import Response
+from gaitlib.generator import families
 from gaitlib.library.interpolate import Blend
 from gaitlib.library.reader import Gait, LibraryError
 from gaitlib.server import models as M
 from gaitlib.server.holder import LoadedLibrary
 
-__all__ = ["ROW_FIELDS", "blend_doc", "csv_response", "encode", "gait_doc", "gait_row", "json_response",
+__all__ = ["ROW_FIELDS", "axis_unit", "blend_doc", "csv_response", "encode", "gait_doc", "gait_row", "json_response",
            "library_doc", "preload", "rows"]
 
 ROW_FIELDS = tuple(M.GaitRow.model_fields)
@@ -92,8 +93,17 @@ def _cells(cov: dict[str, Any] | None, axes: list[dict[str, Any]], reasons: dict
     return cells
 
 
+def axis_unit(family: str, axis: str) -> str | None:
+    """The unit of a family's grid axis, from the family registry (None if it does not know them)."""
+    try:
+        return families.family(family).axis_named(axis).unit
+    except families.FamilyError:
+        return None
+
+
 def library_doc(v: LoadedLibrary) -> dict[str, Any]:
-    """The library summary (``M.LibraryOut``): provenance, counts and coverage, once per version."""
+    """The library summary (``M.LibraryOut``): provenance, counts and coverage (each axis with its
+    unit), once per version."""
     doc = v.memo.get("library")
     if doc is None:
         lib = v.library
@@ -101,7 +111,7 @@ def library_doc(v: LoadedLibrary) -> dict[str, Any]:
         reasons = {i.gait_id: i.reason for i in lib.list()}
         fams = {}
         for fam, entry in s["families"].items():
-            axes = entry.get("axes", [])
+            axes = [{**a, "unit": axis_unit(fam, a["name"])} for a in entry.get("axes", [])]
             fams[fam] = {"axes": axes, "counts": entry["counts"], "total": entry["total"],
                          "cells": _cells(entry.get("coverage"), axes, reasons), "off_grid": entry["off_grid"]}
         doc = {"library": lib.path.name, **{k: s[k] for k in ("created", "generator_version", "git_commit",

@@ -34,6 +34,7 @@ class HealthOut(BaseModel):
 class AxisOut(BaseModel):
     name: str
     values: list[float]
+    unit: str | None = Field(description="The axis's unit (from the family registry; null for an axis it does not know)")
 
 
 class CellOut(BaseModel):

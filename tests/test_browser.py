@@ -160,6 +160,8 @@ def test_coverage_shows_every_grid_point(session, api):
         # one row per combination of the terrain axes; columns = speed values
         n_rows = math.prod(len(a["values"]) for a in fam["axes"] if a["name"] != "speed")
         assert page.locator(f"#coverage-{name} tbody tr").count() == n_rows
+        speed = next(a for a in fam["axes"] if a["name"] == "speed")
+        assert page.locator(f"#coverage-{name} caption").text_content() == f"speed ({speed['unit']})"  # the API's unit
     legend = page.locator("#legend").inner_text()
     for s in ("solved", "failed", "infeasible", "timeout", "missing"):
         assert s in legend
@@ -290,7 +292,7 @@ def test_query_draws_plots_and_links_the_csv(session, api, live_server):
     # the valid ranges are shown next to the inputs
     axes = {a["name"]: a["values"] for a in api["library"]["families"][family]["axes"]}
     lo, hi = min(axes["speed"]), max(axes["speed"])
-    assert f"[{lo:.3f}, {hi:.3f}]" in page.locator("#q-axes").inner_text()
+    assert f"m/s [{lo:.3f}, {hi:.3f}]" in page.locator("#q-axes").inner_text()  # the unit from /api/library
     assert float(page.locator("#q-axis-speed").get_attribute("max")) == pytest.approx(hi)
 
     href = page.locator("#csv-link").get_attribute("href")

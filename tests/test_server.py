@@ -53,6 +53,21 @@ def test_health_and_library_coverage(http):
     assert len(lib.git_commit) in (7, 40) or lib.git_commit == "unknown"
 
 
+def test_library_axes_and_query_parameters_come_from_the_family_registry(http):
+    from gaitlib.generator import families
+
+    lib = http.get("/api/library").json()
+    for name, fam in lib["families"].items():
+        for a in fam["axes"]:
+            assert a["unit"] == families.family(name).axis_named(a["name"]).unit
+    assert lib["families"]["stairs"]["axes"][0] == {"name": "rise", "values": [0.03], "unit": "m"}
+    params = {p["name"]: p for p in http.get("/openapi.json").json()["paths"]["/api/query"]["get"]["parameters"]}
+    terrain = families.terrain_axes()
+    assert list(params) == ["family", "speed", *terrain, "rate_hz", "feasibility"]
+    for name, axis in terrain.items():
+        assert axis.label() in params[name]["description"]
+
+
 def test_list_filter_sort_page(http):
     rows = M.GaitListOut.model_validate(http.get("/api/gaits").json())
     assert rows.total == 3 and [g.gait_id for g in rows.gaits] == sorted([FLAT_A, FLAT_B, STAIRS])

@@ -4,7 +4,6 @@
  */
 
 export const STATUSES = ["solved", "failed", "infeasible", "timeout", "missing"];
-export const AXIS_UNITS = { speed: "m/s", rise: "m", gap: "m" };
 // ?poll=SECONDS overrides the health poll interval (default 5 s).
 export const POLL_MS = (() => {
   const s = parseFloat(new URLSearchParams(location.search).get("poll"));

@@ -1,6 +1,6 @@
 /* gaitlib page: the coverage grids (one per family); a solved cell queries its point. */
 
-import { $, AXIS_UNITS, STATUSES, el, fmtAxis, fmtGrid, plural } from "./common.js";
+import { $, STATUSES, el, fmtAxis, fmtGrid, plural } from "./common.js";
 import { runQuery, setQueryForm } from "./query.js";
 import { highlightRow } from "./table.js";
 
@@ -84,7 +84,7 @@ function renderFamilyCoverage(name, fam) {
   }
   table.append(body);
   if (colAxis) {
-    const unit = AXIS_UNITS[colAxis.name];
+    const unit = colAxis.unit; // from the family registry, via /api/library
     table.append(el("caption", { class: "axis-caption" }, unit ? `${colAxis.name} (${unit})` : colAxis.name));
   }
 

@@ -1,6 +1,6 @@
 /* gaitlib page: the query form (axis inputs from the coverage), the interpolated gait and its CSV link. */
 
-import { $, AXIS_UNITS, el, fmtAxis, fmtFixed, fmtGrid, fmtSci, getJSON, isNum, state } from "./common.js";
+import { $, el, fmtAxis, fmtFixed, fmtGrid, fmtSci, getJSON, isNum, state } from "./common.js";
 import { clearPlots, drawPlots } from "./plots.js";
 
 /** A step for an axis input: a tenth of the grid spacing, rounded down to a power of ten. */
@@ -27,7 +27,7 @@ export function renderAxisInputs(family, grid) {
     const hi = Math.max(...a.values);
     const step = axisStep(a.values);
     const val = isNum(def[a.name]) ? def[a.name] : lo;
-    const unit = AXIS_UNITS[a.name] || "";
+    const unit = a.unit || ""; // from the family registry, via /api/library
     const input = el("input", {
       id: `q-axis-${a.name}`,
       name: a.name,

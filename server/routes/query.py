@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import inspect
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Query, Request
 from fastapi.responses import Response
+from gaitlib.generator import families
 from gaitlib.library.export import trajectory_csv
 from gaitlib.library.interpolate import RATE_RANGE, Blend, CellNotSolved, QueryError, query
 from gaitlib.library.reader import LibraryError
@@ -18,33 +20,52 @@ from starlette.concurrency import run_in_threadpool
 
 router = APIRouter()
 
-QUERY_PARAMS = ("family", "speed", "rise", "gap", "rate_hz", "feasibility")
+TERRAIN_AXES = families.terrain_axes()  # the query parameters besides speed, from the family registry
+QUERY_PARAMS = ("family", families.SPEED.name, *TERRAIN_AXES, "rate_hz", "feasibility")
 
 
-def query_point(
-    family: str | None = Query(None, description="The terrain family (see /api/library)"),
-    speed: float | None = Query(None, description="Forward speed, m/s, within the family's speed axis"),
-    rise: float | None = Query(None, description="Stairs: rise per step, m (negative: down)"),
-    gap: float | None = Query(None, description="Piles: gap between piles, m"),
-    rate_hz: float = Query(100.0, description=f"Output rate, Hz, in [{RATE_RANGE[0]:g}, {RATE_RANGE[1]:g}]"),
-) -> dict[str, Any]:
-    """The parameters of an interpolated lookup (shared by /api/query and /api/query.csv)."""
-    return {"family": family, "speed": speed, "rise": rise, "gap": gap, "rate_hz": rate_hz}
+def _axis_description(axis: families.Axis) -> str:
+    """``Stairs: stairs rise, m (negative: down)``: the family of a terrain axis and its label."""
+    fams = [f.name for f in families.FAMILIES.values() if f.axis is not None and f.axis.name == axis.name]
+    return f"{', '.join(fams).capitalize()}: {axis.label()}"
 
 
-def _blend(v: LoadedLibrary, family: str | None, speed: float | None, rise: float | None,
-           gap: float | None, rate_hz: float) -> Blend:
+def query_point(**point: Any) -> dict[str, Any]:
+    """The parameters of an interpolated lookup (shared by /api/query and /api/query.csv); its
+    signature, which FastAPI reads, is :func:`_point_parameters`."""
+    return point
+
+
+def _point_parameters() -> list[inspect.Parameter]:
+    """family, speed, every family's terrain axis (from the registry), rate_hz: the query parameters."""
+    def param(name: str, annotation: Any, default: Any, description: str) -> inspect.Parameter:
+        return inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, annotation=annotation,
+                                 default=Query(default, description=description))
+
+    speed = families.SPEED
+    return [param("family", str | None, None, "The terrain family (see /api/library)"),
+            param(speed.name, float | None, None, f"{speed.label().capitalize()}, within the family's speed axis"),
+            *(param(a.name, float | None, None, _axis_description(a)) for a in TERRAIN_AXES.values()),
+            param("rate_hz", float, 100.0, f"Output rate, Hz, in [{RATE_RANGE[0]:g}, {RATE_RANGE[1]:g}]")]
+
+
+query_point.__signature__ = inspect.Signature(_point_parameters(), return_annotation=dict[str, Any])
+
+
+def _blend(v: LoadedLibrary, point: dict[str, Any]) -> Blend:
+    """The blend at ``point`` (:func:`query_point`'s dict); ApiError naming the field otherwise."""
     fams = v.library.families()
+    family, speed = point["family"], point[families.SPEED.name]
     if family is None:
         raise ApiError(422, f"family is required; valid: {fams}", "family")
-    params = {k: x for k, x in (("rise", rise), ("gap", gap)) if x is not None}
+    params = {k: point[k] for k in TERRAIN_AXES if point[k] is not None}
     if speed is None:
+        name, unit = families.SPEED.name, families.SPEED.unit
         axes = {a.name: a for a in v.library.axes(family)} if family in fams else {}
-        rng = f" (valid range [{axes['speed'].range[0]:g}, {axes['speed'].range[1]:g}] m/s)" \
-            if "speed" in axes else ""
-        raise ApiError(422, f"speed is required{rng}", "speed")
+        rng = f" (valid range [{axes[name].range[0]:g}, {axes[name].range[1]:g}] {unit})" if name in axes else ""
+        raise ApiError(422, f"{name} is required{rng}", name)
     try:
-        return query(v.library, family, params, speed, rate_hz)
+        return query(v.library, family, params, speed, point["rate_hz"])
     except CellNotSolved as e:
         raise ApiError(409, str(e)) from None
     except QueryError as e:
@@ -71,9 +92,9 @@ async def query_gait(
     with st.holder.lease() as v:
         key = ("query", *point.values())
         if not feasibility:
-            return Response(v.cache.get_or_make(key, lambda: encode(blend_doc(_blend(v, **point)))),
+            return Response(v.cache.get_or_make(key, lambda: encode(blend_doc(_blend(v, point)))),
                             media_type="application/json")
-        b = _blend(v, **point)
+        b = _blend(v, point)
     doc = blend_doc(b)
     async with st.checker_slots:  # the checker is CPU-bound: at most two at a time
         try:
@@ -90,7 +111,7 @@ async def query_csv(request: Request, point: Annotated[dict, Depends(query_point
     """The interpolated gait as CSV for controllers (columns in server/API.md)."""
     only(request, QUERY_PARAMS[:-1])
     with app_state(request).holder.lease() as v:
-        b = _blend(v, **point)
+        b = _blend(v, point)
     try:
         text = trajectory_csv(b.t, b.q, b.v, b.u, b.forces, b.q_names, b.u_names, b.contact_names)
     except ValueError as e:
