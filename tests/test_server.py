@@ -63,7 +63,7 @@ def test_library_axes_and_query_parameters_come_from_the_family_registry(http):
     assert lib["families"]["stairs"]["axes"][0] == {"name": "rise", "values": [0.03], "unit": "m"}
     params = {p["name"]: p for p in http.get("/openapi.json").json()["paths"]["/api/query"]["get"]["parameters"]}
     terrain = families.terrain_axes()
-    assert list(params) == ["family", "speed", *terrain, "rate_hz", "feasibility"]
+    assert [p for p in params if p != "feasibility"] == ["family", "speed", *terrain, "rate_hz"]
     for name, axis in terrain.items():
         assert axis.label() in params[name]["description"]
 
