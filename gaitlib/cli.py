@@ -13,9 +13,12 @@ import os
 import sys
 from pathlib import Path
 
+from gaitlib.generator.families import FAMILIES, SPEED, Axis, Param, family, names, terrain_axes
+
 EXIT_FAILED = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130  # a build stopped by Ctrl-C or SIGTERM (it wrote LIB.partial.h5)
+TERRAIN_DURATION = [0.6, 1.2]  # s: ``solve --terrain`` on a family with a terrain axis, unless --duration
 
 
 class UsageError(Exception):
@@ -33,6 +36,11 @@ def _floats(text: str, n: int, name: str) -> tuple[float, ...]:
     return vals
 
 
+def _dest(p: Axis | Param) -> str:
+    """The argparse attribute of a family parameter's option (``--pile-length``: ``pile_length``)."""
+    return p.option.lstrip("-").replace("-", "_")
+
+
 def spec_from_args(args) -> GaitSpec:  # noqa: F821
     from gaitlib.generator.spec import EXPERIMENTS, GaitSpec, SpecError
     from gaitlib.generator.terrain import TerrainError
@@ -45,17 +53,15 @@ def spec_from_args(args) -> GaitSpec:  # noqa: F821
         else:
             base = GaitSpec().to_dict()
         if args.terrain:
-            t = {"kind": args.terrain}
-            if args.terrain == "stairs":
-                t.update(rise=args.rise if args.rise is not None else 0.03, run=args.run if args.run is not None else 0.22)
-            elif args.terrain == "piles":
-                t.update(
-                    length=args.pile_length if args.pile_length is not None else 0.25,
-                    gap=args.gap if args.gap is not None else 0.11,
-                )
+            fam = family(args.terrain)
+            t = {"kind": fam.name}  # a family's terrain kind is its name
+            for p in (fam.axis, fam.fixed):
+                if p is not None:  # the option's value, else the family's seed (axis) or default (fixed)
+                    value = getattr(args, _dest(p))
+                    t[p.name] = value if value is not None else (p.seed if isinstance(p, Axis) else p.default)
             base["terrain"] = t
-            if args.terrain != "flat" and not args.duration:
-                base["duration"] = [0.6, 1.2]
+            if fam.axis is not None and not args.duration:
+                base["duration"] = list(TERRAIN_DURATION)
         if args.speed is not None:
             base["speed"] = args.speed
         if args.speed_mode:
@@ -169,7 +175,7 @@ def cmd_simulate(args) -> int:
 
 # ------------------------------------------------------------------ build / info / query
 def cmd_build(args) -> int:
-    from gaitlib.generator.sweep import SweepError, build, load_preset, load_sweep, reusable
+    from gaitlib.generator.build import SweepError, build, load_preset, load_sweep, reusable
 
     if (args.sweep is None) == (args.preset is None):
         raise UsageError("give a SWEEP.toml file or --preset NAME (exactly one)")
@@ -273,20 +279,17 @@ def cmd_info(args) -> int:
 def cmd_query(args) -> int:
     from gaitlib.library.interpolate import QueryError, query
 
-    params = {}
-    if args.rise is not None:
-        params["rise"] = args.rise
-    if args.gap is not None:
-        params["gap"] = args.gap
+    axes = terrain_axes()
+    params = {name: getattr(args, _dest(a)) for name, a in axes.items() if getattr(args, _dest(a)) is not None}
     with _open_library(args.library) as lib:
         if args.family not in lib.families():
             raise UsageError(f"--family {args.family!r} is not in {args.library}; valid: {lib.families()}")
         names = [a.name for a in lib.axes(args.family)]
-        for opt, name in (("--rise", "rise"), ("--gap", "gap")):
+        for name, a in axes.items():
             if name in params and name not in names:
-                raise UsageError(f"{opt} does not apply to family {args.family!r} (its axes: {names})")
+                raise UsageError(f"{a.option} does not apply to family {args.family!r} (its axes: {names})")
         for name in names:
-            if name != "speed" and name not in params:
+            if name != SPEED.name and name not in params:
                 raise UsageError(f"--{name} is required for family {args.family!r} (its axes: {names})")
         try:
             b = query(lib, args.family, params, args.speed, args.rate)
@@ -356,9 +359,9 @@ def _add_library_commands(sub) -> None:
     q = sub.add_parser("query", help="an interpolated gait from a library")
     q.add_argument("library", metavar="LIB.h5")
     q.add_argument("--family", required=True)
-    q.add_argument("--rise", type=float, help="stairs rise, m")
-    q.add_argument("--gap", type=float, help="pile gap, m")
-    q.add_argument("--speed", type=float, required=True, help="m/s")
+    for a in terrain_axes().values():
+        q.add_argument(a.option, type=float, dest=_dest(a), help=a.label())
+    q.add_argument(SPEED.option, type=float, required=True, help=SPEED.unit)
     q.add_argument("--rate", type=float, default=100.0, help="output rate, Hz")
     q.add_argument("--csv", help="write the trajectory here (t, q, v, u, forces)")
     q.add_argument("--json", action="store_true", help="print one JSON object")
@@ -393,13 +396,16 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     s = sub.add_parser("solve", help="solve one gait (a paper experiment or explicit terrain and speed)")
-    s.add_argument("--experiment", help="a preset: flat, stairs, stairs_down, piles")
-    s.add_argument("--terrain", choices=["flat", "stairs", "piles"], help="explicit terrain kind")
-    s.add_argument("--rise", type=float, help="stairs rise, m (negative: down), in [-0.15, 0.15]")
-    s.add_argument("--run", type=float, help="stairs tread depth, m")
-    s.add_argument("--pile-length", type=float, help="pile length, m")
-    s.add_argument("--gap", type=float, help="gap between piles, m")
-    s.add_argument("--speed", type=float, help="forward speed, m/s, in [0.05, 2]")
+    experiments = [e for f in FAMILIES.values() for e, _ in f.experiments]
+    s.add_argument("--experiment", help=f"a preset: {', '.join(experiments)}")
+    s.add_argument("--terrain", choices=names(), help="explicit terrain kind")
+    for f in FAMILIES.values():
+        for prm in (f.axis, f.fixed):
+            if prm is not None:
+                lo, hi = prm.range
+                extra = f", in [{lo:g}, {hi:g}]" if isinstance(prm, Axis) else ""
+                s.add_argument(prm.option, type=float, dest=_dest(prm), help=prm.label() + extra)
+    s.add_argument(SPEED.option, type=float, help=f"{SPEED.label()}, in [{SPEED.range[0]:g}, {SPEED.range[1]:g}]")
     s.add_argument("--speed-mode", choices=["equal", "min"], help="speed as equality or lower bound")
     s.add_argument("--knots", help="knots per mode, e.g. 10,20,10")
     s.add_argument("--duration", help="total duration bounds, s, e.g. 0.6,1.0")

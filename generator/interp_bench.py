@@ -21,12 +21,12 @@ import statistics
 import sys
 
 import numpy as np
+from gaitlib.generator.build import parse_sweep
 from gaitlib.generator.check import trajectory_residual
 from gaitlib.generator.guess import guess_from_result
 from gaitlib.generator.pipeline import solve_gait
 from gaitlib.generator.restore import DEFAULT_RATE_HZ
 from gaitlib.generator.robot import default_robot
-from gaitlib.generator.sweep import parse_sweep
 from gaitlib.generator.transcription import Dircon
 from gaitlib.library.interpolate import query
 from gaitlib.library.reader import Library

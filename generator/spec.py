@@ -14,6 +14,7 @@ import math
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
+from gaitlib.generator.families import FAMILIES, Family
 from gaitlib.generator.terrain import Flat, Piles, Stairs, Terrain, TerrainError, terrain_from_dict
 
 
@@ -181,16 +182,22 @@ def _validate(s: GaitSpec) -> None:
     _num("limits.force_max", lim.force_max, 0.5, 20.0)
 
 
-EXPERIMENTS: dict[str, GaitSpec] = {
-    # Paper, Sec. 4.2: flat, 0.5 m/s, 10+20+10 knots, 1.0 s.
-    "flat": GaitSpec(),
-    # Sec. 4.3: treads 22 cm, 3 cm rise, 0.5 m/s.  A step per tread fixes the stride at
-    # 2 x 0.22 m, so 0.5 m/s needs 0.88 s: the total duration is free in [0.6, 1.0] s.
-    "stairs": GaitSpec(terrain=Stairs(rise=0.03, run=0.22), duration=(0.6, 1.0)),
-    "stairs_down": GaitSpec(terrain=Stairs(rise=-0.03, run=0.22), duration=(0.6, 1.0)),
-    # Sec. 4.4: piles 25 cm long, 11 cm gaps, speed >= 0.5 m/s.
-    "piles": GaitSpec(terrain=Piles(length=0.25, gap=0.11), speed_mode="min", duration=(0.6, 1.2)),
-}
+def _experiment(fam: Family, value: float | None) -> GaitSpec:
+    """A paper's case of family ``fam``: its seed point (terrain axis at ``value``), the fixed
+    terrain parameter's default, the family's speed mode and duration rule."""
+    grid = fam.seed if value is None else {**fam.seed, fam.axis.name: value}
+    duration = fam.duration(grid)
+    return GaitSpec(terrain=fam.terrain_at(grid), speed=grid[fam.speed.name], speed_mode=fam.speed_mode,
+                    **({} if duration is None else {"duration": duration}))
+
+
+# The paper's cases, by name (generator.families: each family's ``experiments``):
+# Sec. 4.2: flat, 0.5 m/s, 10+20+10 knots, 1.0 s.
+# Sec. 4.3: treads 22 cm, 3 cm rise (and -3 cm: stairs down), 0.5 m/s.  A step per tread fixes
+# the stride at 2 x 0.22 m, so 0.5 m/s needs 0.88 s: the total duration is free in [0.6, 1.0] s.
+# Sec. 4.4: piles 25 cm long, 11 cm gaps, speed >= 0.5 m/s, duration in [0.6, 1.2] s.
+EXPERIMENTS: dict[str, GaitSpec] = {name: _experiment(fam, value) for fam in FAMILIES.values()
+                                    for name, value in fam.experiments}
 
 
 def stepping_stone(spec: GaitSpec) -> GaitSpec | None:

@@ -21,10 +21,11 @@ import json
 import statistics
 import sys
 
+from gaitlib.generator.build import parse_sweep
+from gaitlib.generator.families import family as family_named
 from gaitlib.generator.guess import guess_from_result
 from gaitlib.generator.robot import default_robot
 from gaitlib.generator.solve import solve
-from gaitlib.generator.sweep import parse_sweep, regime
 from gaitlib.generator.transcription import Dircon
 from gaitlib.library.reader import Library
 
@@ -32,6 +33,7 @@ from gaitlib.library.reader import Library
 def auto_steps(lib: Library, family: str, n: int) -> list[tuple[str, str]]:
     """Up to ``n`` (target, neighbour) pairs of solved gaits one grid step apart, spread over the grid."""
     axes = lib.axes(family)
+    fam = family_named(family)
     pairs = []
     for info in sorted(lib.list(family, status="solved"), key=lambda i: i.gait_id):
         idx = tuple(min(range(len(a.values)), key=lambda i: abs(a.values[i] - info.grid[a.name])) for a in axes)
@@ -41,7 +43,7 @@ def auto_steps(lib: Library, family: str, n: int) -> list[tuple[str, str]]:
             if nxt[j] >= len(axes[j].values):
                 continue
             other = lib.at(family, tuple(nxt))
-            if other is not None and other.status == "solved" and regime(family, other.grid) == regime(family, info.grid):
+            if other is not None and other.status == "solved" and fam.regime(other.grid) == fam.regime(info.grid):
                 pairs.append((other.gait_id, info.gait_id))
     if len(pairs) <= n:
         return pairs

@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
-from gaitlib.generator.sweep import (
+from gaitlib.generator.build import (
     SweepError,
     continuation_order,
     load_preset,
@@ -258,7 +258,7 @@ def test_sigterm_writes_the_finished_gaits_to_a_partial_library_then_resume(tmp_
     """A build stopped by SIGTERM (or Ctrl-C) drops the gaits in flight, writes those it
     finished to LIB.partial.h5, leaves LIB.h5 as it was, keeps its checkpoints and exits 130;
     the same command then resumes without solving the finished gaits again."""
-    from gaitlib.generator.sweep import partial_path
+    from gaitlib.generator.build import partial_path
     from gaitlib.library.reader import Library
 
     sweep = tmp_path / "s.toml"
@@ -291,7 +291,7 @@ def test_sigterm_writes_the_finished_gaits_to_a_partial_library_then_resume(tmp_
 
 
 def test_dask_local_cluster(tmp_path):
-    from gaitlib.generator.sweep import build, parse_sweep
+    from gaitlib.generator.build import build, parse_sweep
     from gaitlib.library.reader import Library
 
     sw = parse_sweep(TINY)
@@ -305,7 +305,7 @@ def test_time_limit_stops_the_attempt_in_the_worker_and_reuse(tmp_path):
     """A gait over its time limit: the solve is stopped inside the worker (no kill), the gait
     stored as a timeout with why, and the build finishes; ``--reuse`` then keeps the valid
     library of the same sweep."""
-    from gaitlib.generator.sweep import reusable
+    from gaitlib.generator.build import reusable
     from gaitlib.library.reader import Library
 
     text = "knots = [5, 9, 5]\n[families.stairs]\nrise = [0.03]\nspeed = [0.5]\ntime_limit_s = 1\n"
@@ -394,7 +394,7 @@ def test_warm_start_keeps_mode_shares_and_predicts_the_step(small_flat):
 
 
 def test_planner_prefers_speed_steps_and_waits_for_a_nearer_neighbour():
-    from gaitlib.generator.sweep import Planner
+    from gaitlib.generator.build import Planner
 
     sw = parse_sweep("[families.piles]\ngap = [0.08, 0.11, 0.14]\nspeed = [0.45, 0.5, 0.55]\n")
     pl = Planner(sw.points())
@@ -422,7 +422,7 @@ def test_planner_seeds_every_regime_first():
     """Each regime's seed opens an independent chain: all seeds go out before warm steps.
     With SNOPT, stairs up start from the level stairs, stairs down from stairs up (their
     stepping stones); with IPOPT every seed is cold."""
-    from gaitlib.generator.sweep import Planner
+    from gaitlib.generator.build import Planner
 
     nightly = load_preset("nightly")
     assert all(p.spec.solver == "ipopt" for p in nightly.points())
@@ -449,7 +449,7 @@ def test_planner_seeds_every_regime_first():
 
 
 def test_a_seed_waits_for_the_regime_it_follows_until_that_has_nothing_left():
-    from gaitlib.generator.sweep import Planner
+    from gaitlib.generator.build import Planner
 
     sweep = parse_sweep('solver = "snopt"\n[families.stairs]\nrise = [-0.02, 0.02]\nrun = 0.22\nspeed = [0.5, 0.6]\n')
     pl = Planner(sweep.points())
@@ -483,7 +483,7 @@ def test_a_seed_waits_for_the_regime_it_follows_until_that_has_nothing_left():
 
 def test_planner_neighbours_are_nearest_first_within_the_regime():
     """The warm starts a worker tries in turn: solved points of the same regime, nearest first."""
-    from gaitlib.generator.sweep import Planner
+    from gaitlib.generator.build import Planner
 
     pl = Planner(parse_sweep('solver = "snopt"\n[families.stairs]\nrise = [-0.02, 0.0, 0.02, 0.04]\nrun = 0.22\n'
                              "speed = [0.5, 0.55, 0.6]\n").points())
@@ -508,39 +508,42 @@ class _FakeResult:
         self.simulation = None
 
 
-@pytest.fixture
-def scripted_solves(monkeypatch):
-    """solve_task's solver, guess, program and simulation replaced by a script: for each
-    warm start label, a status or an exception.  No solver runs."""
-    import gaitlib.generator.guess
-    import gaitlib.generator.pipeline
-    import gaitlib.generator.simulate
-    import gaitlib.generator.transcription
-    from gaitlib.generator.transcription import SolveTimeLimit
+class _ScriptedSolver(dict):
+    """A ``generator.build.task.Solver`` that follows a script: for each warm start label
+    (a neighbour's id, or "default" for the cold solve), a status or an exception.  No solver runs."""
 
-    script: dict = {}
+    def _solve(self, warm_start):
+        from gaitlib.generator.transcription import SolveTimeLimit
 
-    def solve_gait(spec, guess=None, warm_start="default", **kw):
-        what = script[warm_start]
+        what = self[warm_start]
         if what == "timeout":
             raise SolveTimeLimit("no solution within the time limit of 1 s")
         if isinstance(what, Exception):
             raise what
         return _FakeResult(what, warm_start), {"t": [0.0]}
 
-    monkeypatch.setattr(gaitlib.generator.pipeline, "solve_gait", solve_gait)
-    monkeypatch.setattr(gaitlib.generator.guess, "guess_from_result", lambda d, r, predict=True: {})
-    monkeypatch.setattr(gaitlib.generator.transcription, "Dircon", lambda spec, robot: None)
-    monkeypatch.setattr(gaitlib.generator.simulate, "simulate_result", lambda r, s: None)
-    return script
+    def cold(self, spec, *, rate_hz, time_limit_s):
+        return self._solve("default")
+
+    def warm(self, spec, neighbour_id, neighbour, *, predict, rate_hz, time_limit_s):
+        return self._solve(neighbour_id)
+
+    def simulate(self, result, samples):
+        pass
 
 
-def _task(neighbours):
+@pytest.fixture
+def scripted_solves():
+    """The scripted solver given to ``solve_task`` (its script filled in by each test)."""
+    return _ScriptedSolver()
+
+
+def _task(solver, neighbours):
+    from gaitlib.generator.build import solve_task
     from gaitlib.generator.spec import EXPERIMENTS
-    from gaitlib.generator.sweep import solve_task
 
     return solve_task(EXPERIMENTS["flat"].to_dict(), "flat-speed0.500", [(n, object()) for n in neighbours],
-                      time_limit_s=1.0)
+                      time_limit_s=1.0, solver=solver)
 
 
 def _labels(out):
@@ -552,27 +555,27 @@ def _labels(out):
 def test_worker_tries_each_warm_start_then_cold(scripted_solves):
     s = scripted_solves
     s.update({"a": "failed", "b": "solved", "default": "solved"})
-    out = _task(["a", "b"])
+    out = _task(s, ["a", "b"])
     assert out["result"].status == "solved" and out["result"].warm_start == "b"
     assert _labels(out) == [("a", "failed"), ("b", "solved")]  # no cold solve once one solved
     # nothing solves and the cold attempt runs out: the first warm result is kept, with every attempt
     s.update({"a": "failed", "b": "infeasible", "default": "timeout"})
-    out = _task(["a", "b"])
+    out = _task(s, ["a", "b"])
     assert out["result"].reason == "failed from a"
     assert _labels(out) == [("a", "failed"), ("b", "infeasible"), ("default", "timeout")]
     # the cold attempt's result replaces an unsolved warm one
     s.update({"default": "infeasible"})
-    assert _task(["a", "b"])["result"].warm_start == "default"
+    assert _task(s, ["a", "b"])["result"].warm_start == "default"
     # no attempt leaves a result: a record; timeout only if every attempt timed out
     s.update({"a": "timeout", "b": "timeout", "default": "timeout"})
-    out = _task(["a", "b"])
+    out = _task(s, ["a", "b"])
     assert out["result"]["status"] == "timeout" and out["result"]["warm_start"] == "a"
     s.update({"a": ValueError("bad neighbour")})
-    out = _task(["a", "b"])
+    out = _task(s, ["a", "b"])
     assert out["result"]["status"] == "failed" and "bad neighbour" in out["result"]["reason"]
     # a seed (no neighbour) is solved cold once
     s.update({"default": "solved"})
-    assert _labels(_task([])) == [("default", "solved")]
+    assert _labels(_task(s, [])) == [("default", "solved")]
 
 
 def test_no_cold_attempt_that_would_repeat_a_warm_start(scripted_solves):
@@ -580,8 +583,8 @@ def test_no_cold_attempt_that_would_repeat_a_warm_start(scripted_solves):
     cold solve would solve that level gait again and start from it, so it is not run."""
     from types import SimpleNamespace
 
+    from gaitlib.generator.build import solve_task
     from gaitlib.generator.spec import EXPERIMENTS, stepping_stone
-    from gaitlib.generator.sweep import solve_task
 
     s = scripted_solves
     spec = EXPERIMENTS["stairs"].with_(solver="snopt")
@@ -589,7 +592,8 @@ def test_no_cold_attempt_that_would_repeat_a_warm_start(scripted_solves):
     s.update({"level": "infeasible", "default": "solved"})
 
     def run(nb):
-        return _labels(solve_task(spec.to_dict(), "stairs-rise+0.030-speed0.500", [("level", nb)], time_limit_s=1.0))
+        return _labels(solve_task(spec.to_dict(), "stairs-rise+0.030-speed0.500", [("level", nb)], time_limit_s=1.0,
+                                  solver=s))
 
     cold_level = SimpleNamespace(spec=json.loads(stone.to_json()), warm_start="default")  # as a stored Gait
     assert run(cold_level) == [("level", "infeasible")]
@@ -603,7 +607,7 @@ def test_no_cold_attempt_that_would_repeat_a_warm_start(scripted_solves):
 
 
 def test_wall_limit_counts_every_attempt():
-    from gaitlib.generator.sweep import _wall_limit
+    from gaitlib.generator.build.run import _wall_limit
 
     (p,) = parse_sweep("[families.flat]\nspeed = [0.5]\ntime_limit_s = 100\n").points()
     assert _wall_limit(p, [], 10.0) == 110.0
@@ -613,7 +617,7 @@ def test_wall_limit_counts_every_attempt():
 def test_reuse_refuses_gaits_solved_under_another_spec(real_library):
     """Same sweep text and robot, but a stored gait's spec differs from what this version
     states for its point (here: the solver stopped after 3 iterations): not reusable."""
-    from gaitlib.generator.sweep import reusable
+    from gaitlib.generator.build import reusable
     from gaitlib.library.reader import Library
 
     with Library(real_library) as lib:

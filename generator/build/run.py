@@ -1,0 +1,336 @@
+"""The build run: a sweep solved on a pool or Dask into one library file, resumably.
+
+``build(sweep, out, workers=N | scheduler=ADDR)`` solves the grid on a local process pool
+or on Dask distributed (the same ``Executor`` protocol); workers return results, only the
+driver writes.  Each finished gait is checkpointed at once (``generator.build.checkpoints``),
+so a build killed at any moment resumes without re-solving; at the end the library is
+assembled beside ``out`` and replaced atomically (``library.writer.LibraryWriter``).
+Ctrl-C or SIGTERM stops dispatching and writes the finished gaits to ``LIB.partial.h5``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import signal
+import statistics
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from gaitlib.generator.build.checkpoints import load_parts, open_parts, partial_path, worker_pid
+from gaitlib.generator.build.definition import GridPoint, Sweep, SweepError
+from gaitlib.generator.build.executors import Executor, make_executor
+from gaitlib.generator.build.planner import WARM_STARTS, Planner
+from gaitlib.generator.build.records import Record, failure_record, field, is_solved, solve_time
+from gaitlib.generator.build.task import Solver, solve_task
+
+
+# Per attempt, on top of time_limit_s: the check and the simulation after a solve, one late
+# QP, worker start-up.  The environment variable lets a test exercise the kill path.
+def _wall_margin() -> float:
+    text = os.environ.get("GAITLIB_WALL_MARGIN_S", "60")
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (math.isfinite(value) and value >= 0):
+        raise SweepError(f"GAITLIB_WALL_MARGIN_S = {text!r}: expected seconds >= 0")
+    return value
+
+
+def _wall_limit(p: GridPoint, neighbours: list[str], margin: float) -> float:
+    """The driver's safety net for one task: ``time_limit_s`` per attempt (each warm start,
+    then cold) is enforced inside the worker; a task still running past this (``margin``
+    more per attempt) is killed."""
+    return (len(neighbours) + 1) * (p.time_limit_s + margin)
+
+
+def _sigterm_interrupts():
+    """During a build, SIGTERM (a stopped job, a scheduler's time limit) is a Ctrl-C: the build
+    stops dispatching and writes what it has.  Returns the handler to restore (None: none set)."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    return signal.signal(signal.SIGTERM, handler)
+
+
+def _restore_sigterm(old) -> None:
+    if old is not None:
+        signal.signal(signal.SIGTERM, old)
+
+
+# ------------------------------------------------------------------ the report
+@dataclass
+class BuildReport:
+    out: Path
+    total: int
+    solved: int
+    failed: int
+    resumed: int
+    solved_now: int
+    wall_s: float
+    families: dict[str, dict[str, Any]]
+    interrupted: bool = False  # stopped by Ctrl-C / SIGTERM: ``out`` is the partial library
+
+    @property
+    def unfinished(self) -> int:
+        return self.total - self.solved - self.failed
+
+    def table(self) -> str:
+        head = f"{'family':<8} {'gaits':>5} {'solved':>6} {'failed':>6} {'median s':>8} {'warm':>5} {'cold':>5} " \
+               f"{'warm med s':>10} {'cold med s':>10}"
+        rows = [head, "-" * len(head)]
+        f = lambda x: "-" if x is None else f"{x:.2f}"
+        for fam, r in self.families.items():
+            rows.append(f"{fam:<8} {r['total']:>5} {r['solved']:>6} {r['failed']:>6} {f(r['median_solve_s']):>8} "
+                        f"{r['warm']:>5} {r['cold']:>5} {f(r['median_warm_s']):>10} {f(r['median_cold_s']):>10}")
+        rows.append(f"{self.solved}/{self.total} solved, {self.failed} not solved; {self.resumed} from checkpoints; "
+                    f"{self.wall_s:.1f} s wall")
+        if self.interrupted:
+            rows.append(f"interrupted: {self.unfinished} gaits not finished; the same command resumes the build")
+        return "\n".join(rows)
+
+    def to_dict(self) -> dict:
+        return {"out": str(self.out), "total": self.total, "solved": self.solved, "failed": self.failed,
+                "resumed": self.resumed, "solved_now": self.solved_now, "wall_s": self.wall_s,
+                "families": self.families, "interrupted": self.interrupted, "unfinished": self.unfinished}
+
+
+def _summarize(points: list[GridPoint], recs: dict[str, Record]) -> dict[str, dict[str, Any]]:
+    out: dict[str, dict[str, Any]] = {}
+    med = lambda xs: statistics.median(xs) if xs else None
+    times = lambda rs: [solve_time(r) for r in rs if solve_time(r) is not None]
+    is_cold = lambda r: field(r, "warm_start") in ("default", "", None)
+    for fam in dict.fromkeys(p.family for p in points):
+        ids = [p.gait_id for p in points if p.family == fam]
+        recs_f = [recs[i] for i in ids if i in recs]
+        st = [field(r, "status") for r in recs_f]
+        solved = [r for r in recs_f if is_solved(r)]
+        warm = [r for r in solved if not is_cold(r)]
+        cold = [r for r in solved if is_cold(r)]
+        out[fam] = {
+            "total": len(ids), "solved": len(solved), "failed": len(recs_f) - len(solved),
+            "missing": len(ids) - len(recs_f),
+            "by_status": {s: st.count(s) for s in ("solved", "failed", "infeasible", "timeout")},
+            "median_solve_s": med(times(solved)),
+            "warm": len(warm), "cold": len(cold),
+            "median_warm_s": med(times(warm)), "median_cold_s": med(times(cold)),
+        }
+    return out
+
+
+# ------------------------------------------------------------------ the run
+@dataclass
+class _Flight:
+    """A task in flight: its gait, the warm starts it was given (nearest first), when it started."""
+
+    gid: str
+    neighbours: list[str]
+    start: float
+
+
+class _Run:
+    """One build: the checkpoints, the planner, the executor, the gaits in flight, the progress bar."""
+
+    def __init__(self, sweep: Sweep, out: Path, *, resume: bool, progress: bool, rate_hz: float, log,
+                 solver: Solver | None):
+        from gaitlib.generator.pipeline import gait_provenance
+
+        self.sweep, self.out, self.rate_hz, self.log, self.solver = sweep, out, rate_hz, log, solver
+        self.margin = _wall_margin()  # a bad GAITLIB_WALL_MARGIN_S fails here, before any work
+        self.points = sweep.points()
+        self.by_id = {p.gait_id: p for p in self.points}
+        self.pdir = open_parts(sweep, len(self.points), out, resume, log)
+        self.piddir = self.pdir / ".running"
+        self.prov = gait_provenance(sweep.text)
+        self.records: dict[str, Record] = load_parts(self.pdir, self.by_id)
+        self.resumed = len(self.records)
+        self.planner = Planner(self.points)
+        for gid, r in self.records.items():
+            self.planner.finish(gid, is_solved(r))
+        self.solved_now = 0
+        self.inflight: dict[Any, _Flight] = {}  # future -> its task
+        self.ex: Executor | None = None
+        self.bar = None
+        if progress:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=len(self.points), initial=self.resumed, unit="gait", dynamic_ncols=True,
+                            file=sys.stderr)
+
+    # -------------------------------------------------------------- bookkeeping
+    def persist(self, p: GridPoint, record: Record, samples: Any) -> None:
+        """Checkpoint one finished gait; a record the writer refuses is stored as failed, with why."""
+        from gaitlib.library.writer import write_single_gait_file
+
+        path = self.pdir / f"{p.gait_id}.h5"
+        try:
+            write_single_gait_file(path, record, samples, self.prov, gait_id=p.gait_id, family=p.family,
+                                   grid=p.grid_dict())
+        except ValueError as e:
+            record = failure_record(p, "failed", f"could not store the result: {e}",
+                                    field(record, "warm_start") or "default", solve_time(record) or 0.0)
+            write_single_gait_file(path, record, None, self.prov, gait_id=p.gait_id, family=p.family,
+                                   grid=p.grid_dict())
+        self.records[p.gait_id] = record
+
+    def finished(self, gid: str, solved: bool) -> None:
+        self.planner.finish(gid, solved)
+        if self.bar is not None:
+            self.bar.update(1)
+        self.counts()
+
+    def counts(self) -> None:
+        if self.bar is not None:
+            s = sum(1 for r in self.records.values() if is_solved(r))
+            self.bar.set_postfix(solved=s, failed=len(self.records) - s, running=len(self.planner.running))
+
+    def _failed(self, fl: _Flight, status: str, reason: str, wall: float) -> None:
+        p = self.by_id[fl.gid]
+        self.persist(p, failure_record(p, status, reason, fl.neighbours[0] if fl.neighbours else "default", wall), None)
+        self.finished(fl.gid, False)
+
+    # -------------------------------------------------------------- one round
+    def dispatch(self) -> None:
+        """Submit the next points while a worker is free."""
+        while len(self.inflight) < self.ex.workers:
+            nxt = self.planner.next()
+            if nxt is None:
+                break
+            gid, nb = nxt
+            p = self.by_id[gid]
+            (self.piddir / f"{gid}.pid").unlink(missing_ok=True)
+            nbs = self.planner.neighbours(gid, WARM_STARTS) if nb else []  # nearest first: nbs[0] == nb
+            fut = self.ex.submit(solve_task, p.spec.to_dict(), gid, [(g, self.records[g]) for g in nbs],
+                                 self.rate_hz, str(self.piddir), p.time_limit_s, p.warm_guess == "predict",
+                                 self.solver)
+            self.planner.start(gid)
+            self.inflight[fut] = _Flight(gid, nbs, time.monotonic())
+
+    def wait(self) -> set:
+        """The futures finished within 5 s, or by the nearest wall-clock deadline."""
+        now = time.monotonic()
+        # each attempt (warm starts, then cold) gets the limit in the worker; this is the safety net
+        deadline = min(fl.start + _wall_limit(self.by_id[fl.gid], fl.neighbours, self.margin)
+                       for fl in self.inflight.values())
+        return self.ex.wait_any(self.inflight, timeout=max(0.1, min(deadline - now, 5.0)))
+
+    def collect(self, done) -> bool:
+        """Store the finished tasks' results; True if a worker was lost (its gait requeued)."""
+        lost = False
+        for fut in done:
+            fl = self.inflight.pop(fut)
+            (self.piddir / f"{fl.gid}.pid").unlink(missing_ok=True)  # only a running gait's pid is needed
+            kind, val = self.ex.outcome(fut)
+            if kind == "lost":
+                self.planner.requeue(fl.gid)
+                lost = True
+            elif kind == "ok":
+                self.persist(self.by_id[fl.gid], val["result"], val["samples"])
+                solved = is_solved(self.records[fl.gid])  # as stored (the writer may refuse it)
+                self.solved_now += solved
+                self.finished(fl.gid, solved)
+            else:
+                self._failed(fl, "failed", f"worker error: {val}", time.monotonic() - fl.start)
+        return lost
+
+    def kill_overdue(self) -> bool:
+        """Kill the tasks past their wall-clock limit (stored as timeouts); True if one was killed
+        where that breaks the others."""
+        lost = False
+        now = time.monotonic()
+        for fut, fl in list(self.inflight.items()):
+            p = self.by_id[fl.gid]
+            limit = _wall_limit(p, fl.neighbours, self.margin)
+            if now - fl.start <= limit or fut.done():
+                continue
+            self.ex.kill(fut, worker_pid(self.piddir, fl.gid))
+            self.inflight.pop(fut)
+            self._failed(fl, "timeout", f"no result within the wall-clock limit of {limit:.0f} s "
+                                        f"(time_limit_s = {p.time_limit_s:g} per attempt)", now - fl.start)
+            lost = lost or self.ex.kill_breaks_others
+        return lost
+
+    def requeue_all(self) -> None:
+        """A killed worker broke the pool: every other running gait is requeued on a fresh one."""
+        for fut, fl in list(self.inflight.items()):
+            self.planner.requeue(fl.gid)
+            self.inflight.pop(fut)
+        self.ex.recover()
+
+    # -------------------------------------------------------------- the whole run
+    def solve_all(self, workers: int, scheduler: str | None) -> bool:
+        """Solve every pending point; True if interrupted (Ctrl-C or SIGTERM)."""
+        self.counts()
+        self.ex = make_executor(workers, scheduler) if self.planner.pending else None
+        interrupted = False
+        old_term = _sigterm_interrupts()
+        try:
+            while self.ex is not None and (self.planner.pending or self.inflight):
+                self.dispatch()
+                if not self.inflight:
+                    break
+                lost = self.collect(self.wait())
+                lost = self.kill_overdue() or lost
+                if lost and self.ex.kill_breaks_others:
+                    self.requeue_all()
+        except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (_sigterm_interrupts): keep what is finished
+            interrupted = True
+            for fut, fl in list(self.inflight.items()):  # the gaits in flight are dropped, not waited for
+                self.ex.kill(fut, worker_pid(self.piddir, fl.gid))
+            self.log(f"interrupted: {len(self.records)} of {len(self.points)} gaits finished, "
+                     f"{len(self.inflight)} in flight dropped; the same command resumes from {self.pdir}")
+        finally:
+            _restore_sigterm(old_term)
+            if self.bar is not None:
+                self.bar.close()
+            if self.ex is not None:
+                self.ex.close(wait=not interrupted)
+        return interrupted
+
+    def assemble(self, interrupted: bool) -> Path:
+        """The whole library beside ``out``, then replaced atomically; an interrupted build writes
+        what it has to ``partial_path(out)`` and leaves ``out`` as it was.  Returns the path written."""
+        from gaitlib.library.writer import LibraryWriter
+
+        out = partial_path(self.out) if interrupted else self.out
+        with LibraryWriter(out, self.prov) as w:
+            for fam in self.sweep.families:
+                w.add_family(fam.family, fam.axes_dict())
+            for p in self.points:
+                f = self.pdir / f"{p.gait_id}.h5"
+                if f.exists():
+                    w.add_from_file(f, [p.gait_id])
+        if not interrupted and all(p.gait_id in self.records for p in self.points):
+            shutil.rmtree(self.pdir, ignore_errors=True)  # the library holds every gait now
+            partial_path(out).unlink(missing_ok=True)  # and every gait an interrupted run left there
+        return out
+
+
+def build(
+    sweep: Sweep, out: str | os.PathLike, *, workers: int = 1, scheduler: str | None = None,
+    resume: bool = False, progress: bool = True, rate_hz: float = 100.0, log=None, solver: Solver | None = None,
+) -> BuildReport:
+    """Solve ``sweep`` into the library ``out`` (see the module docstring); ``solver``: what the
+    workers solve with (``generator.build.task.DirconSolver`` by default; picklable)."""
+    log = log or (lambda msg: print(msg, file=sys.stderr))
+    t_start = time.perf_counter()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    run = _Run(sweep, out, resume=resume, progress=progress, rate_hz=rate_hz, log=log, solver=solver)
+    interrupted = run.solve_all(workers, scheduler)
+    written = run.assemble(interrupted)
+    fams = _summarize(run.points, run.records)
+    solved = sum(f["solved"] for f in fams.values())
+    return BuildReport(out=written, total=len(run.points), solved=solved, failed=len(run.records) - solved,
+                       resumed=run.resumed, solved_now=run.solved_now, wall_s=time.perf_counter() - t_start,
+                       families=fams, interrupted=interrupted)
