@@ -169,23 +169,22 @@ def _piles_duration(length: float, grid: Grid) -> tuple[float, float]:
 
 SPEED = Axis("speed", (0.05, 2.0), "m/s", 0.5, "forward speed", "--speed")
 
-FAMILIES: dict[str, Family] = {
-    "flat": Family(
-        name="flat", terrain=Flat, axis=None, fixed=None, speed=SPEED, speed_mode="equal",
-        duration_rule=_default_duration, regime_rule=_one_regime, experiments=(("flat", None),)),
-    "stairs": Family(
-        name="stairs", terrain=Stairs,
-        axis=Axis("rise", (-0.15, 0.15), "m", 0.03, "stairs rise", "--rise", id_format="+.3f", note="negative: down"),
-        fixed=Param("run", (0.1, 1.0), "m", 0.22, "stairs tread depth", "--run"),
-        speed=SPEED, speed_mode="equal", duration_rule=_stairs_duration, regime_rule=_stairs_regime,
-        experiments=(("stairs", 0.03), ("stairs_down", -0.03))),
-    "piles": Family(
-        name="piles", terrain=Piles,
-        axis=Axis("gap", (0.0, 0.5), "m", 0.11, "gap between piles", "--gap"),
-        fixed=Param("length", (0.1, 1.0), "m", 0.25, "pile length", "--pile-length"),
-        speed=SPEED, speed_mode="min", duration_rule=_piles_duration, regime_rule=_one_regime,
-        experiments=(("piles", 0.11),)),
-}
+FLAT = Family(
+    name="flat", terrain=Flat, axis=None, fixed=None, speed=SPEED, speed_mode="equal",
+    duration_rule=_default_duration, regime_rule=_one_regime, experiments=(("flat", None),))
+STAIRS = Family(
+    name="stairs", terrain=Stairs,
+    axis=Axis("rise", (-0.15, 0.15), "m", 0.03, "stairs rise", "--rise", id_format="+.3f", note="negative: down"),
+    fixed=Param("run", (0.1, 1.0), "m", 0.22, "stairs tread depth", "--run"),
+    speed=SPEED, speed_mode="equal", duration_rule=_stairs_duration, regime_rule=_stairs_regime,
+    experiments=(("stairs", 0.03), ("stairs_down", -0.03)))
+PILES = Family(
+    name="piles", terrain=Piles,
+    axis=Axis("gap", (0.0, 0.5), "m", 0.11, "gap between piles", "--gap"),
+    fixed=Param("length", (0.1, 1.0), "m", 0.25, "pile length", "--pile-length"),
+    speed=SPEED, speed_mode="min", duration_rule=_piles_duration, regime_rule=_one_regime,
+    experiments=(("piles", 0.11),))
+FAMILIES: dict[str, Family] = {f.name: f for f in (FLAT, STAIRS, PILES)}
 
 
 def names() -> list[str]:

@@ -70,3 +70,34 @@ def test_importable_without_drake_or_casadi():
             "bad = [m for m in ('pydrake', 'casadi', 'h5py', 'numpy') if m in sys.modules]; "
             "assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_experiments_are_the_papers_cases():
+    """``generator.spec.EXPERIMENTS``, built from the registry, are the specs spelled out before it."""
+    from gaitlib.generator.spec import EXPERIMENTS, GaitSpec
+
+    assert EXPERIMENTS == {
+        "flat": GaitSpec(),
+        "stairs": GaitSpec(terrain=Stairs(rise=0.03, run=0.22), duration=(0.6, 1.0)),
+        "stairs_down": GaitSpec(terrain=Stairs(rise=-0.03, run=0.22), duration=(0.6, 1.0)),
+        "piles": GaitSpec(terrain=Piles(length=0.25, gap=0.11), speed_mode="min", duration=(0.6, 1.2)),
+    }
+    assert list(EXPERIMENTS) == ["flat", "stairs", "stairs_down", "piles"]
+
+
+def test_family_names_are_spelled_in_the_registry_only():
+    """In generator/ and gaitlib/ the family names are string literals only in the registry
+    (and as terrain kinds in terrain.py)."""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    allowed = {root / "generator" / "families.py", root / "generator" / "terrain.py"}
+    hits = []
+    for path in sorted((root / "generator").rglob("*.py")) + sorted((root / "gaitlib").rglob("*.py")):
+        if path in allowed:
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Constant) and node.value in FAMILIES:
+                hits.append(f"{path.relative_to(root)}:{node.lineno}: {node.value!r}")
+    assert not hits, hits
