@@ -14,8 +14,8 @@ import math
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
-from gaitlib.generator.families import FAMILIES, Family
-from gaitlib.generator.terrain import Flat, Piles, Stairs, Terrain, TerrainError, terrain_from_dict
+from gaitlib.generator.families import FAMILIES, Family, terrain_classes
+from gaitlib.generator.terrain import Flat, Stairs, Terrain, TerrainError, terrain_from_dict
 
 
 class SpecError(ValueError):
@@ -136,8 +136,9 @@ def _num(name: str, value: Any, lo: float, hi: float) -> None:
 
 
 def _validate(s: GaitSpec) -> None:
-    if not isinstance(s.terrain, (Flat, Stairs, Piles)):
-        raise SpecError(f"terrain must be Flat, Stairs or Piles, got {type(s.terrain).__name__}")
+    if not isinstance(s.terrain, terrain_classes()):
+        *most, last = (c.__name__ for c in terrain_classes())
+        raise SpecError(f"terrain must be {', '.join(most)} or {last}, got {type(s.terrain).__name__}")
     from gaitlib.generator.robot import default_robot
 
     try:
