@@ -15,7 +15,7 @@ from collections.abc import Sequence
 import numpy as np
 from gaitlib.library.trajectory import Trajectory
 
-__all__ = ["csv_columns", "to_csv", "trajectory_csv"]
+__all__ = ["csv_columns", "to_csv"]
 
 
 def csv_columns(q_names: Sequence[str], u_names: Sequence[str], contact_names: Sequence[str]) -> list[str]:
@@ -23,21 +23,14 @@ def csv_columns(q_names: Sequence[str], u_names: Sequence[str], contact_names: S
             + [f"f_{c}_{k}" for c in contact_names for k in ("x", "z")])
 
 
-def trajectory_csv(t: np.ndarray, q: np.ndarray, v: np.ndarray, u: np.ndarray, forces: np.ndarray,
-                   q_names: Sequence[str], u_names: Sequence[str], contact_names: Sequence[str]) -> str:
-    """The CSV text of a sampled trajectory given as arrays and names (``to_csv`` of a
-    ``Trajectory`` calls it; the server still calls it with arrays)."""
-    n = len(t)
-    data = np.column_stack([np.asarray(t, float), q, v, u, np.asarray(forces, float).reshape(n, -1)])
-    cols = csv_columns(q_names, u_names, contact_names)
+def to_csv(traj: Trajectory) -> str:
+    """The CSV text of a ``Trajectory`` (see the module docstring)."""
+    n = traj.n
+    data = np.column_stack([np.asarray(traj.t, float), traj.q, traj.v, traj.u,
+                            np.asarray(traj.forces, float).reshape(n, -1)])
+    cols = csv_columns(traj.q_names, traj.u_names, traj.contact_names)
     if data.shape[1] != len(cols):
         raise ValueError(f"{data.shape[1]} data columns but {len(cols)} names")
     buf = io.StringIO()
     np.savetxt(buf, data, delimiter=",", header=",".join(cols), comments="", fmt="%.9g")
     return buf.getvalue()
-
-
-def to_csv(traj: Trajectory) -> str:
-    """The CSV text of a ``Trajectory`` (see the module docstring)."""
-    return trajectory_csv(traj.t, traj.q, traj.v, traj.u, traj.forces, traj.q_names, traj.u_names,
-                          traj.contact_names)

@@ -313,6 +313,11 @@ class Library:
         return self._grid_index
 
     # -------------------------------------------------------------- public
+    def validate(self) -> None:
+        """Read the whole index and place every gait on its family's grid, so a file that
+        opens but cannot answer lookups fails here (LibraryError), not at a request."""
+        self._grid()
+
     def families(self) -> list[str]:
         """Names of the declared families."""
         return sorted(self._axes)

@@ -37,6 +37,7 @@ import urllib.request
 from pathlib import Path
 from urllib.parse import urlencode
 
+from gaitlib.generator.families import FLAT
 from gaitlib.library.reader import Library
 from gaitlib.server.run import free_port
 
@@ -89,7 +90,7 @@ def _scenarios(lib_path: Path) -> dict:
         solved = [i for i in lib.list(status="solved")]
         if not solved:
             raise SystemExit(f"{lib_path} has no solved gait to benchmark")
-        fam = next((f for f in lib.families() if f == "flat"), solved[0].family)
+        fam = next((f for f in lib.families() if f == FLAT.name), solved[0].family)
         axes = lib.axes(fam)
         fixed = {a.name: a.values[0] for a in axes if a.name != "speed"}
         speed = next(a for a in axes if a.name == "speed")

@@ -155,7 +155,7 @@ class LibraryHolder:
             try:
                 lib = Library(self.path)
                 try:  # the index of every gait and the grid must read too, before the swap
-                    lib._grid()
+                    lib.validate()
                 except BaseException:
                     lib.close()
                     raise

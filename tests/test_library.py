@@ -30,7 +30,7 @@ from gaitlib.library import (
     query,
     write_single_gait_file,
 )
-from gaitlib.library.export import to_csv, trajectory_csv
+from gaitlib.library.export import to_csv
 from gaitlib.library.interpolate import Blend, CellNotSolved, cell_weights
 from gaitlib.library.record import as_record, plain
 from gaitlib.library.trajectory import modes_at
@@ -230,8 +230,8 @@ def test_stored_gait_is_a_record_and_writes_back(lib, tmp_path):
         for k in ("t", "q", "forces", "footholds"):
             np.testing.assert_array_equal(getattr(again, k), getattr(g, k))
         np.testing.assert_array_equal(again.samples.mode, g.samples.mode)
-        assert to_csv(again.samples) == trajectory_csv(g.samples.t, g.samples.q, g.samples.v, g.samples.u,
-                                                       g.samples.forces, Q_NAMES, U_NAMES, CONTACTS)
+        assert to_csv(again.samples) == to_csv(g.samples)
+        assert to_csv(g.samples).splitlines()[0].split(",")[:2] == ["t", f"q_{Q_NAMES[0]}"]
 
 
 def test_root_attributes_and_plain_h5py_layout(lib_path):

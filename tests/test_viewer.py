@@ -20,9 +20,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 from gaitlib.library import Library, LibraryWriter
+from gaitlib.library.trajectory import Trajectory
 from gaitlib.server.run import free_port, port_free
 from gaitlib.server.viewer.kinematics import contact_points, force_segments
-from gaitlib.server.viewer.playback import Clip, advance_time, clip_from_gait, frame_at
+from gaitlib.server.viewer.playback import Clip, advance_time, clip_from_blend, clip_from_gait, frame_at
 from gaitlib.server.viewer.terrain import blend_terrain, terrain_box_specs
 from gaitlib.server.viewer.viser_app import Viewer
 
@@ -119,7 +120,9 @@ def simple_clip(stride=(0.4, 0.02), n: int = 11, T: float = 1.0) -> Clip:
     q = gait_q((t - t[0]) / T, stride, 0.5)
     u = q[:, 3:] * 10
     f = gait_forces((t - t[0]) / T)
-    return Clip("test", t, q, u, f, np.array(stride), Q_NAMES, U_NAMES, CONTACTS, {"kind": "flat"})
+    traj = Trajectory(t=t, q=q, v=np.zeros_like(q), vdot=np.zeros_like(q), u=u, forces=f, q_names=Q_NAMES,
+                      u_names=U_NAMES, contact_names=CONTACTS, stance=[], touchdowns=np.zeros(0))
+    return Clip("test", traj, np.array(stride), {"kind": "flat"})
 
 
 # ============================================================================ pure functions
@@ -153,9 +156,9 @@ def test_frame_at_offsets_the_base_by_k_strides():
     # the end of the timeline belongs to the last stride; beyond it (and before 0) is clamped
     q_end, *_, k_end = frame_at(clip, 4 * T, strides=4)
     assert k_end == 3
-    np.testing.assert_allclose(q_end[ix], clip.q[-1, ix] + 3 * 0.4, atol=1e-12)
+    np.testing.assert_allclose(q_end[ix], clip.trajectory.q[-1, ix] + 3 * 0.4, atol=1e-12)
     np.testing.assert_allclose(frame_at(clip, 99.0, 4)[0], q_end, atol=1e-12)
-    np.testing.assert_allclose(frame_at(clip, -1.0, 4)[0], clip.q[0], atol=1e-12)
+    np.testing.assert_allclose(frame_at(clip, -1.0, 4)[0], clip.trajectory.q[0], atol=1e-12)
     # periodic up to the stride: continuous across stride boundaries
     for k in (1, 2, 3):
         a = frame_at(clip, k * T - 1e-9, 4)[0]
@@ -165,23 +168,26 @@ def test_frame_at_offsets_the_base_by_k_strides():
 
 def test_frame_at_sample_times_gives_the_samples_and_interpolates_between():
     clip = simple_clip()
-    t0 = clip.t[0]
-    for i, ti in enumerate(clip.t):
+    t0 = clip.trajectory.t[0]
+    for i, ti in enumerate(clip.trajectory.t):
         q, u, f, k = frame_at(clip, ti - t0, strides=1)
         assert k == 0
-        np.testing.assert_allclose(q, clip.q[i], atol=1e-12)
-        np.testing.assert_allclose(u, clip.u[i], atol=1e-12)
-        np.testing.assert_allclose(f, clip.forces[i], atol=1e-12)
-    mid = 0.5 * (clip.t[3] + clip.t[4]) - t0
-    np.testing.assert_allclose(frame_at(clip, mid, 1)[0], 0.5 * (clip.q[3] + clip.q[4]), atol=1e-12)
+        np.testing.assert_allclose(q, clip.trajectory.q[i], atol=1e-12)
+        np.testing.assert_allclose(u, clip.trajectory.u[i], atol=1e-12)
+        np.testing.assert_allclose(f, clip.trajectory.forces[i], atol=1e-12)
+    mid = 0.5 * (clip.trajectory.t[3] + clip.trajectory.t[4]) - t0
+    np.testing.assert_allclose(frame_at(clip, mid, 1)[0], 0.5 * (clip.trajectory.q[3] + clip.trajectory.q[4]), atol=1e-12)
 
 
-def test_frame_at_takes_a_blend_like_object(lib):
+def test_frame_at_plays_a_blend(lib):
     from gaitlib.library import query
 
     blend = query(lib, "flat", {"speed": 0.45})
-    q, u, f, k = frame_at(blend, blend.duration * 1.5, strides=2)
+    clip = clip_from_blend(blend, {"kind": "flat"})
+    assert clip.trajectory is blend  # a Blend is a Trajectory: nothing is copied into another shape
+    q, u, f, k = frame_at(clip, blend.duration * 1.5, strides=2)
     assert k == 1 and q.shape == (9,) and u.shape == (6,) and f.shape == (4, 2)
+    np.testing.assert_allclose(q[2:], frame_at(clip, blend.duration * 0.5, strides=2)[0][2:], atol=1e-12)
 
 
 @pytest.mark.parametrize("seed", range(3))
@@ -277,7 +283,7 @@ def test_blend_terrain_takes_the_query_point():
 
 def test_clip_from_gait(lib):
     clip = clip_from_gait(lib.get_shared("stairs-r+0.03"))
-    assert clip.terrain["kind"] == "stairs" and clip.q_names == Q_NAMES
+    assert clip.terrain["kind"] == "stairs" and clip.trajectory.q_names == Q_NAMES
     np.testing.assert_allclose(clip.stride, [0.44, 0.06])
     assert clip.duration == pytest.approx(0.88)
     with pytest.raises(ValueError, match="no samples"):

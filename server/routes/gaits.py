@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Query, Request
 from fastapi.responses import Response
-from gaitlib.library.export import trajectory_csv
+from gaitlib.library.export import to_csv
 from gaitlib.library.reader import Gait, GaitNotFound, LibraryError
 from gaitlib.library.schema import STATUSES
 from gaitlib.server import models as M
@@ -91,7 +91,7 @@ async def get_gait_csv(request: Request, gait_id: str) -> Response:
                            + (f": {g.reason}" if g.reason else ""), "gait_id")
         s = g.samples
         try:
-            text = trajectory_csv(s.t, s.q, s.v, s.u, s.forces, g.q_names, g.u_names, g.contact_names)
+            text = to_csv(s)
         except ValueError as e:
             raise ApiError(503, f"gait {gait_id!r} is stored inconsistently: {e}", "gait_id") from None
         return csv_response(text, gait_id)

@@ -8,7 +8,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, Query, Request
 from fastapi.responses import Response
 from gaitlib.generator import families
-from gaitlib.library.export import trajectory_csv
+from gaitlib.library.export import to_csv
 from gaitlib.library.interpolate import RATE_RANGE, Blend, CellNotSolved, QueryError, query
 from gaitlib.library.reader import LibraryError
 from gaitlib.server import models as M
@@ -113,7 +113,7 @@ async def query_csv(request: Request, point: Annotated[dict, Depends(query_point
     with app_state(request).holder.lease() as v:
         b = _blend(v, point)
     try:
-        text = trajectory_csv(b.t, b.q, b.v, b.u, b.forces, b.q_names, b.u_names, b.contact_names)
+        text = to_csv(b)
     except ValueError as e:
         raise ApiError(503, f"the gaits of this cell are stored inconsistently: {e}") from None
     name = "-".join([b.family] + [f"{k}{x:g}" for k, x in b.point.items()] + [f"{b.rate_hz:g}hz"])

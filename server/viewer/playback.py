@@ -6,9 +6,9 @@ pose at a play time on a timeline of several strides: a gait is periodic up to i
 stride ``(dx, dz)``, so period ``k`` adds ``k * stride`` to ``base_x``/``base_z``.
 ``advance_time`` moves the play time (looping or stopping at the end).
 
-``Clip`` is the viewer's only trajectory type and lives only here (``clip_from_gait``,
-``clip_from_blend`` make it); the sessions use just its fields, so it can be replaced by
-the library's trajectory type in this module alone.
+A ``Clip`` holds the library's one trajectory type (``library.trajectory.Trajectory``:
+a stored gait's samples, or the ``Blend`` itself) with what playback adds: the stride
+per period, the terrain to draw, and its labels.
 """
 
 from __future__ import annotations
@@ -18,35 +18,38 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from gaitlib.generator.terrain import Flat
+from gaitlib.library.interpolate import Blend
+from gaitlib.library.trajectory import Trajectory
 
-__all__ = ["Clip", "advance_time", "clip_from_blend", "clip_from_gait", "frame_at"]
+__all__ = ["Clip", "advance_time", "clip_from_blend", "clip_from_gait", "frame_at", "gait_terrain"]
+
+
+def gait_terrain(spec: dict[str, Any]) -> dict[str, Any]:
+    """The terrain dict of a stored gait's spec (a spec without one was solved on flat ground)."""
+    return dict(spec.get("terrain") or Flat().to_dict())
 
 
 @dataclass
 class Clip:
-    """One period of a gait, ready to play: samples, names, stride and terrain.
-
-    ``t`` (N,) s ascending, ``q`` (N, nq), ``u`` (N, nu), ``forces`` (N, nc, 2) as
-    (tangential x, normal z) per contact, ``stride`` (2,) the (dx, dz) shift per period,
-    ``terrain`` the terrain dict (as in a gait spec).  Duck-compatible with
-    ``library.interpolate.Blend`` for :func:`frame_at`.
-    """
+    """What plays: one period of a gait as a library :class:`Trajectory`, with the
+    ``stride`` (2,) (dx, dz) shift per period, the ``terrain`` dict (as in a gait spec)
+    to draw under it, and the labels shown in the panel."""
 
     label: str
-    t: np.ndarray
-    q: np.ndarray
-    u: np.ndarray
-    forces: np.ndarray
+    trajectory: Trajectory
     stride: np.ndarray
-    q_names: list[str]
-    u_names: list[str]
-    contact_names: list[str]
     terrain: dict[str, Any]
     info: str = ""
 
+    def __post_init__(self) -> None:
+        if self.trajectory.n < 2:
+            raise ValueError(f"{self.label}: a clip needs at least two samples, got {self.trajectory.n}")
+        self.stride = np.asarray(self.stride, float).reshape(2)
+
     @property
     def duration(self) -> float:
-        return float(self.t[-1] - self.t[0])
+        return self.trajectory.duration
 
 
 def clip_from_gait(gait: Any) -> Clip:
@@ -56,22 +59,15 @@ def clip_from_gait(gait: Any) -> Clip:
         raise ValueError(f"gait {gait.gait_id!r} has no samples to play (status {gait.status})")
     speed = gait.speed
     info = f"stored gait, {gait.duration:.3f} s per stride" + (f", {speed:.3f} m/s" if speed else "")
-    return Clip(label=gait.gait_id, t=np.asarray(s.t, float), q=np.asarray(s.q, float), u=np.asarray(s.u, float),
-                forces=np.asarray(s.forces, float), stride=np.asarray(gait.stride, float).reshape(2),
-                q_names=list(gait.q_names), u_names=list(gait.u_names), contact_names=list(gait.contact_names),
-                terrain=dict(gait.spec.get("terrain") or {"kind": "flat"}), info=info)
+    return Clip(label=gait.gait_id, trajectory=s, stride=gait.stride, terrain=gait_terrain(gait.spec), info=info)
 
 
-
-def clip_from_blend(blend: Any, terrain: dict[str, Any]) -> Clip:
-    """A :class:`Clip` of an interpolated gait (a ``library.interpolate.Blend``)."""
+def clip_from_blend(blend: Blend, terrain: dict[str, Any]) -> Clip:
+    """A :class:`Clip` of an interpolated gait (a ``library.interpolate.Blend``, itself a Trajectory)."""
     point = ", ".join(f"{k}={v:g}" for k, v in blend.point.items())
     src = ", ".join(f"{g} ({w:.2f})" for g, w in blend.sources)
     info = f"interpolated from {src}; {blend.duration:.3f} s per stride, {blend.speed:.3f} m/s"
-    return Clip(label=f"{blend.family} [{point}]", t=np.asarray(blend.t, float), q=np.asarray(blend.q, float),
-                u=np.asarray(blend.u, float), forces=np.asarray(blend.forces, float),
-                stride=np.asarray(blend.stride, float).reshape(2), q_names=list(blend.q_names),
-                u_names=list(blend.u_names), contact_names=list(blend.contact_names), terrain=dict(terrain),
+    return Clip(label=f"{blend.family} [{point}]", trajectory=blend, stride=blend.stride, terrain=dict(terrain),
                 info=info)
 
 
@@ -104,27 +100,28 @@ def _interp_rows(t: np.ndarray, x: np.ndarray, at: float) -> np.ndarray:
     return x[j] * (1.0 - a) + x[j + 1] * a
 
 
-def frame_at(clip: Any, t_play: float, strides: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+def frame_at(clip: Clip, t_play: float, strides: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """The pose of ``clip`` at play time ``t_play`` on a timeline of ``strides`` periods.
 
-    ``clip`` has ``t, q, u, forces, stride, q_names`` (a :class:`Clip` or a ``Blend``).
+    ``clip`` is a :class:`Clip` (its trajectory's ``t, q, u, forces, q_names`` and its stride).
     The timeline runs from 0 to ``strides * T`` (T the clip's duration; ``t_play`` is
     clamped to it).  In period ``k = floor(t_play / T)`` (the end time belongs to the last
     period) the samples are interpolated linearly at ``t0 + t_play - k T`` and ``base_x``
     and ``base_z`` are shifted by ``k * stride``.  Returns ``(q, u, forces, k)``.
     """
-    t = np.asarray(clip.t, float)
+    tr = clip.trajectory
+    t = np.asarray(tr.t, float)
     T = float(t[-1] - t[0])
     strides = max(1, int(strides))
     total = strides * T
     tp = min(max(float(t_play), 0.0), total)
     k = min(int(math.floor(tp / T)) if T > 0 else 0, strides - 1)
     local = t[0] + (tp - k * T)
-    q = _interp_rows(t, np.asarray(clip.q, float), local)
-    u = _interp_rows(t, np.asarray(clip.u, float), local)
-    f = _interp_rows(t, np.asarray(clip.forces, float), local)
+    q = _interp_rows(t, np.asarray(tr.q, float), local)
+    u = _interp_rows(t, np.asarray(tr.u, float), local)
+    f = _interp_rows(t, np.asarray(tr.forces, float), local)
     if k:
-        names = list(clip.q_names)
+        names = list(tr.q_names)
         dx, dz = (float(v) for v in np.asarray(clip.stride, float).reshape(2))
         q[names.index("base_x")] += k * dx
         q[names.index("base_z")] += k * dz

@@ -30,7 +30,7 @@ import numpy as np
 from gaitlib.library.interpolate import QueryError, query
 from gaitlib.library.reader import Library
 from gaitlib.server.viewer.kinematics import FORCE_SCALE, contact_points, force_segments, urdf_path
-from gaitlib.server.viewer.playback import Clip, advance_time, clip_from_blend, clip_from_gait, frame_at
+from gaitlib.server.viewer.playback import Clip, advance_time, clip_from_blend, clip_from_gait, frame_at, gait_terrain
 from gaitlib.server.viewer.terrain import blend_terrain, terrain_box_specs
 
 __all__ = ["Session"]
@@ -306,7 +306,7 @@ class Session:
             return False
         try:
             blend = query(lib, family, point, rate_hz=INTERP_RATE_HZ)
-            terrain = blend_terrain(lib.get_shared(blend.sources[0][0]).spec.get("terrain") or {"kind": "flat"},
+            terrain = blend_terrain(gait_terrain(lib.get_shared(blend.sources[0][0]).spec),
                                     blend.point)
             clip = clip_from_blend(blend, terrain)
         except QueryError as e:
@@ -324,9 +324,9 @@ class Session:
     def set_clip(self, clip: Clip) -> None:
         """Play ``clip`` from its start: terrain, plots, timeline and status are rebuilt."""
         try:
-            index = [clip.q_names.index(n) for n in self.urdf_joints]
+            index = [clip.trajectory.q_names.index(n) for n in self.urdf_joints]
         except ValueError:
-            missing = sorted(set(self.urdf_joints) - set(clip.q_names))
+            missing = sorted(set(self.urdf_joints) - set(clip.trajectory.q_names))
             self._error(f"{clip.label}: its q_names lack the URDF joints {missing}")
             return
         with self.lock:
@@ -397,7 +397,7 @@ class Session:
             with self.client.atomic():
                 self.urdf.update_cfg(q[self._urdf_index])
                 if self.forces_cb.value:
-                    pts = contact_points(q, clip.q_names, clip.contact_names)
+                    pts = contact_points(q, clip.trajectory.q_names, clip.trajectory.contact_names)
                     seg = force_segments(pts, forces, float(self.force_scale.value) * 1e-3)
                     if len(seg):
                         self.arrows.points = seg.astype(np.float32)
@@ -413,7 +413,7 @@ class Session:
             self.frames += 1
 
     def _robot_target(self, q: np.ndarray, clip: Clip) -> np.ndarray:
-        return np.array([q[clip.q_names.index("base_x")], 0.0, q[clip.q_names.index("base_z")] - 0.2])
+        return np.array([q[clip.trajectory.q_names.index("base_x")], 0.0, q[clip.trajectory.q_names.index("base_z")] - 0.2])
 
     def _follow(self, q: np.ndarray, clip: Clip) -> None:
         """Keep the camera's offset from the robot: move position and look-at with the base."""
@@ -449,7 +449,7 @@ class Session:
         if clip is None:
             return
         strides = int(self.strides_slider.value)
-        bx = clip.q[:, clip.q_names.index("base_x")]
+        bx = clip.trajectory.q[:, clip.trajectory.q_names.index("base_x")]
         x_lo = float(bx.min()) - 0.3
         x_hi = float(bx.max()) + (strides - 1) * float(clip.stride[0]) + 0.3
         try:
@@ -471,10 +471,10 @@ class Session:
         for h in (self.q_plot, self.u_plot):
             if h is not None:
                 h.remove()
-        t = clip.t - clip.t[0]
-        actuated = [n for n in clip.u_names if n in clip.q_names] or clip.q_names[3:]
-        q_cols = tuple(np.asarray(clip.q[:, clip.q_names.index(n)], float) for n in actuated)
-        u_cols = tuple(np.asarray(clip.u[:, i], float) for i in range(len(clip.u_names)))
+        t = clip.trajectory.t - clip.trajectory.t[0]
+        actuated = [n for n in clip.trajectory.u_names if n in clip.trajectory.q_names] or clip.trajectory.q_names[3:]
+        q_cols = tuple(np.asarray(clip.trajectory.q[:, clip.trajectory.q_names.index(n)], float) for n in actuated)
+        u_cols = tuple(np.asarray(clip.trajectory.u[:, i], float) for i in range(len(clip.trajectory.u_names)))
 
         def series(names: Sequence[str]) -> tuple[dict, ...]:
             return ({"label": "t (s)"},) + tuple(
@@ -485,7 +485,7 @@ class Session:
                 (t,) + q_cols, series(actuated), title="Joint angles q (rad) over one stride",
                 scales={"x": {"time": False, "auto": True}}, legend={"show": True}, aspect=1.4)
             self.u_plot = self.client.gui.add_uplot(
-                (t,) + u_cols, series(clip.u_names), title="Joint torques u (N m) over one stride",
+                (t,) + u_cols, series(clip.trajectory.u_names), title="Joint torques u (N m) over one stride",
                 scales={"x": {"time": False, "auto": True}}, legend={"show": True}, aspect=1.4)
 
     # ------------------------------------------------------------------ messages
