@@ -547,8 +547,7 @@ def _task(solver, neighbours):
 
 
 def _labels(out):
-    r = out["result"]
-    att = r.solver["attempts"] if hasattr(r, "solver") else r["solver"]["attempts"]
+    att = out["result"].solver["attempts"]
     return [(a["warm_start"], a["status"]) for a in att]
 
 
@@ -569,10 +568,10 @@ def test_worker_tries_each_warm_start_then_cold(scripted_solves):
     # no attempt leaves a result: a record; timeout only if every attempt timed out
     s.update({"a": "timeout", "b": "timeout", "default": "timeout"})
     out = _task(s, ["a", "b"])
-    assert out["result"]["status"] == "timeout" and out["result"]["warm_start"] == "a"
+    assert out["result"].status == "timeout" and out["result"].warm_start == "a"
     s.update({"a": ValueError("bad neighbour")})
     out = _task(s, ["a", "b"])
-    assert out["result"]["status"] == "failed" and "bad neighbour" in out["result"]["reason"]
+    assert out["result"].status == "failed" and "bad neighbour" in out["result"].reason
     # a seed (no neighbour) is solved cold once
     s.update({"default": "solved"})
     assert _labels(_task(s, [])) == [("default", "solved")]

@@ -25,7 +25,7 @@ from gaitlib.generator.build.checkpoints import load_parts, open_parts, partial_
 from gaitlib.generator.build.definition import GridPoint, Sweep, SweepError
 from gaitlib.generator.build.executors import Executor, make_executor
 from gaitlib.generator.build.planner import WARM_STARTS, Planner
-from gaitlib.generator.build.records import Record, failure_record, field, is_solved, solve_time
+from gaitlib.generator.build.records import Record, failure_record, is_cold, is_solved, solve_time
 from gaitlib.generator.build.task import Solver, solve_task
 
 
@@ -109,11 +109,10 @@ def _summarize(points: list[GridPoint], recs: dict[str, Record]) -> dict[str, di
     out: dict[str, dict[str, Any]] = {}
     med = lambda xs: statistics.median(xs) if xs else None
     times = lambda rs: [solve_time(r) for r in rs if solve_time(r) is not None]
-    is_cold = lambda r: field(r, "warm_start") in ("default", "", None)
     for fam in dict.fromkeys(p.family for p in points):
         ids = [p.gait_id for p in points if p.family == fam]
         recs_f = [recs[i] for i in ids if i in recs]
-        st = [field(r, "status") for r in recs_f]
+        st = [r.status for r in recs_f]
         solved = [r for r in recs_f if is_solved(r)]
         warm = [r for r in solved if not is_cold(r)]
         cold = [r for r in solved if is_cold(r)]
@@ -177,8 +176,8 @@ class _Run:
             write_single_gait_file(path, record, samples, self.prov, gait_id=p.gait_id, family=p.family,
                                    grid=p.grid_dict())
         except ValueError as e:
-            record = failure_record(p, "failed", f"could not store the result: {e}",
-                                    field(record, "warm_start") or "default", solve_time(record) or 0.0)
+            record = failure_record(p.spec, "failed", f"could not store the result: {e}",
+                                    record.warm_start or "default", solve_time(record) or 0.0)
             write_single_gait_file(path, record, None, self.prov, gait_id=p.gait_id, family=p.family,
                                    grid=p.grid_dict())
         self.records[p.gait_id] = record
@@ -196,7 +195,7 @@ class _Run:
 
     def _failed(self, fl: _Flight, status: str, reason: str, wall: float) -> None:
         p = self.by_id[fl.gid]
-        self.persist(p, failure_record(p, status, reason, fl.neighbours[0] if fl.neighbours else "default", wall), None)
+        self.persist(p, failure_record(p.spec, status, reason, fl.neighbours[0] if fl.neighbours else "default", wall), None)
         self.finished(fl.gid, False)
 
     # -------------------------------------------------------------- one round

@@ -15,8 +15,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Protocol
 
-from gaitlib.generator.build.records import Record, field
+from gaitlib.generator.build.records import Record, failure_record, is_cold
 from gaitlib.generator.spec import GaitSpec, stepping_stone
+from gaitlib.library.record import PlainRecord
 
 
 class Solver(Protocol):
@@ -71,9 +72,9 @@ def _cold_repeats_a_warm_start(spec: GaitSpec, neighbours: list[tuple[str, Recor
         return False
     want = json.loads(stone.to_json())
     for _, nb in neighbours:
-        s = field(nb, "spec")
+        s = nb.spec
         s = json.loads(s.to_json()) if isinstance(s, GaitSpec) else s
-        if s == want and field(nb, "warm_start") in ("default", "", None):
+        if s == want and is_cold(nb):
             return True
     return False
 
@@ -100,12 +101,11 @@ class _Attempts:
                          "reason": res.reason})
         return res, smp
 
-    def failure(self, spec: GaitSpec, wall: float) -> dict:
+    def failure(self, spec: GaitSpec, wall: float) -> PlainRecord:
         """The record when no attempt left a result: each attempt's story; a timeout only if all timed out."""
         status = "timeout" if all(a["status"] == "timeout" for a in self.log) else "failed"
         reason = "; ".join(f"{a['warm_start']}: {a['status']} ({a['reason']})" for a in self.log)
-        return {"spec": spec, "status": status, "reason": reason, "warm_start": self.log[0]["warm_start"],
-                "solver": {"time_s": wall, "wall_s": wall, "attempts": self.log}}
+        return failure_record(spec, status, reason, self.log[0]["warm_start"], wall, attempts=self.log)
 
 
 def _write_pid(pid_dir: str | None, gait_id: str) -> None:
