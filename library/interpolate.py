@@ -20,6 +20,9 @@ phase; the blended duration is ``T = sum w_i T_i`` and the result is resampled a
 
 Outside the grid, at an unsolved corner, or on bad input, ``QueryError`` (a
 ValueError) names the field and the valid range or the failed gait and its reason.
+A corner that is solved but not usable (it fell in its closed-loop simulation, or was
+never simulated: ``GaitInfo.usable``) raises ``CornerNotCertified`` naming it and why,
+unless ``allow_uncertified=True``; then the blend lists it in ``Blend.uncertified``.
 A blend of feasible gaits is not itself feasible: the caller that has the checker
 computes the blend's dynamics residual.  Imports only numpy and the standard library.
 """
@@ -29,14 +32,14 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from gaitlib.library.reader import Axis, Gait, Library
+from gaitlib.library.reader import Axis, Gait, GaitInfo, Library
 from gaitlib.library.trajectory import Trajectory
 
-__all__ = ["RATE_RANGE", "Blend", "CellNotSolved", "QueryError", "cell_weights", "query"]
+__all__ = ["RATE_RANGE", "Blend", "CellNotSolved", "CornerNotCertified", "QueryError", "cell_weights", "query"]
 
 RATE_RANGE = (1.0, 2000.0)  # Hz, the valid output rates
 
@@ -57,17 +60,29 @@ class CellNotSolved(QueryError):
     """The inputs are valid, but a corner of the grid cell is not solved (or cannot be blended)."""
 
 
+class CornerNotCertified(QueryError):
+    """Every corner is solved, but some did not walk (fell, or never simulated) and the caller did
+    not pass ``allow_uncertified=True``; ``corners`` holds (gait_id, why) of each, ``field`` is
+    ``allow_uncertified`` (the parameter that would accept them)."""
+
+    def __init__(self, message: str, corners: list[tuple[str, str]]):
+        super().__init__(message, field="allow_uncertified")
+        self.corners = corners
+
+
 @dataclass(kw_only=True)
 class Blend(Trajectory):
     """A blended gait sampled at ``rate_hz``: a ``Trajectory`` (its touchdowns at the corners'
     weighted mean touchdown phase) with where it came from; ``sources`` are the
-    (gait_id, weight) pairs used, ``exact`` whether the point is a grid point."""
+    (gait_id, weight) pairs used, ``exact`` whether the point is a grid point, ``uncertified``
+    the (gait_id, why) of each corner used that is not usable (only with ``allow_uncertified``)."""
 
     family: str
     point: dict[str, float]  # the query point on the family's axes
     stride: np.ndarray  # (2,) m, blended (dx, dz)
     sources: list[tuple[str, float]]
     exact: bool
+    uncertified: list[tuple[str, str]] = field(default_factory=list)
 
     @property
     def speed(self) -> float:
@@ -174,10 +189,24 @@ def _times(t0: float, duration: float, rate_hz: float) -> np.ndarray:
     return t0 + rel
 
 
+def _uncertified(infos: list[tuple[GaitInfo, float]], point: dict[str, float], family: str,
+                 allow: bool) -> list[tuple[str, str]]:
+    """(gait_id, why) of the solved corners that are not usable; CornerNotCertified unless ``allow``."""
+    bad = [(info.gait_id, info.why_unusable) for info, _ in infos if not info.usable]
+    if bad and not allow:
+        raise CornerNotCertified(
+            f"cannot blend at {point} in family {family!r}: every corner must have walked in its simulation, but "
+            + "; ".join(f"gait {g!r} {why}" for g, why in bad)
+            + " (allow_uncertified=true blends it anyway and lists it as uncertified)", bad)
+    return bad
+
+
 def _corner_gaits(library: Library, family: str, axes: list[Axis], point: dict[str, float],
-                  corners: list[tuple[tuple[int, ...], float]]) -> list[tuple[Gait, float]]:
-    """The solved gait at each corner with its weight; CellNotSolved when a corner is missing,
-    not solved, has no samples, or cannot be blended with the first (other names or stances)."""
+                  corners: list[tuple[tuple[int, ...], float]],
+                  allow_uncertified: bool) -> tuple[list[tuple[Gait, float]], list[tuple[str, str]]]:
+    """The solved gait at each corner with its weight, and the uncertified corners (see ``_uncertified``);
+    CellNotSolved when a corner is missing, not solved, has no samples, or cannot be blended with the
+    first (other names or stances)."""
     infos, problems = [], []
     for idx, w in corners:
         grid = {a.name: a.values[i] for a, i in zip(axes, idx)}
@@ -192,6 +221,7 @@ def _corner_gaits(library: Library, family: str, axes: list[Axis], point: dict[s
             f"cannot blend at {point} in family {family!r}: every corner of its grid cell must be solved, but "
             + "; ".join(problems)
         )
+    uncertified = _uncertified(infos, point, family, allow_uncertified)
     gaits: list[tuple[Gait, float]] = [(library.get_shared(info.gait_id), w) for info, w in infos]
     for g, _ in gaits:
         if g.samples is None:
@@ -204,7 +234,7 @@ def _corner_gaits(library: Library, family: str, axes: list[Axis], point: dict[s
         if g.samples.stance != ref.samples.stance:
             raise CellNotSolved(f"gaits {ref.gait_id!r} and {g.gait_id!r} have different stance sequences "
                                 f"({ref.samples.stance} and {g.samples.stance}): cannot blend")
-    return gaits
+    return gaits, uncertified
 
 
 def query(
@@ -213,11 +243,14 @@ def query(
     params: Mapping[str, Any] | None,
     speed: float | None = None,
     rate_hz: float = 100.0,
+    *,
+    allow_uncertified: bool = False,
 ) -> Blend:
     """Blend the solved gaits around ``params`` (+ ``speed``) of ``family``, sampled at ``rate_hz``.
 
     ``params`` holds the family's terrain axes (e.g. ``{"rise": 0.03}``); ``speed`` is the
-    speed axis (it may be given in ``params`` instead).  See the module docstring.
+    speed axis (it may be given in ``params`` instead).  A corner that did not walk raises
+    ``CornerNotCertified`` unless ``allow_uncertified``.  See the module docstring.
     """
     lo_r, hi_r = RATE_RANGE
     rate = _number("rate_hz", rate_hz, f"[{lo_r:g}, {hi_r:g}] Hz")
@@ -226,7 +259,7 @@ def query(
     axes, point = _point(library, family, params, speed)
     corners = cell_weights(axes, point)
 
-    gaits = _corner_gaits(library, family, axes, point, corners)
+    gaits, uncertified = _corner_gaits(library, family, axes, point, corners, bool(allow_uncertified))
     ref = gaits[0][0]
     sources = [(g.gait_id, float(w)) for g, w in gaits]
     exact = len(gaits) == 1
@@ -237,7 +270,7 @@ def query(
         return Blend(t=s.t.copy(), q=s.q.copy(), v=s.v.copy(), vdot=s.vdot.copy(), u=s.u.copy(),
                      forces=s.forces.copy(), touchdowns=s.touchdowns.copy(), mode=s.mode.copy(), rate_hz=rate,
                      family=family, point=point, stride=np.asarray(ref.stride, float).copy(), sources=sources,
-                     exact=True, **names)
+                     exact=True, uncertified=uncertified, **names)
 
     spans = [float(g.samples.t[-1] - g.samples.t[0]) for g, _ in gaits]
     for (g, _), T in zip(gaits, spans):
@@ -262,4 +295,4 @@ def query(
         td_phase = td_phase + w * (s.touchdowns - s.t[0]) / T
     stride = sum(w * np.asarray(g.stride, float) for g, w in gaits)
     return Blend(t=t, touchdowns=t0 + td_phase * duration, rate_hz=rate, family=family, point=point, stride=stride,
-                 sources=sources, exact=exact, **out, **names)
+                 sources=sources, exact=exact, uncertified=uncertified, **out, **names)

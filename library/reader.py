@@ -4,7 +4,8 @@
 schema version with every required root attribute; otherwise it raises
 ``LibraryError`` saying what is wrong (missing, empty, not HDF5, truncated or corrupt,
 not a gait library, wrong schema version).  Opening reads only the root and family
-attributes; the per-gait index (family, grid, status, reason) is read on first use.
+attributes; the per-gait index (family, grid, status, reason, and whether it walked in
+its stored simulation) is read on first use.
 The file handle stays open, so a library replaced on disk (``os.replace``) keeps
 serving the old contents until it is re-opened.
 
@@ -26,7 +27,7 @@ import numpy as np
 from gaitlib.library import schema as S
 from gaitlib.library.trajectory import Trajectory, touchdowns_from_knots
 
-__all__ = ["Axis", "Gait", "GaitInfo", "GaitNotFound", "Library", "LibraryError"]
+__all__ = ["Axis", "Gait", "GaitInfo", "GaitNotFound", "Library", "LibraryError", "unusable_reason", "walk_of"]
 
 
 class LibraryError(Exception):
@@ -65,19 +66,50 @@ class Axis:
         return {"name": self.name, "values": list(self.values)}
 
 
+def walk_of(simulation: Any) -> tuple[bool | None, str]:
+    """(walked, why it fell) from a gait's ``simulation`` figures: True when the closed-loop run
+    succeeded, False when it fell (with its ``failure_reason``), None when never simulated."""
+    if not isinstance(simulation, dict) or "success" not in simulation:
+        return None, ""
+    if simulation["success"] is True:
+        return True, ""
+    return False, str(simulation.get("failure_reason") or "no reason given")
+
+
+def unusable_reason(status: str, reason: str, walked: bool | None, sim_reason: str) -> str:
+    """Why a gait is not usable ("" when it is): usable = its check passed (status ``solved``)
+    and it walked in the closed-loop simulation; a gait never simulated is not usable."""
+    if status != "solved":
+        return f"{status}: {reason or 'no reason given'}"
+    if walked is None:
+        return "not simulated"
+    return "" if walked else f"fell: {sim_reason}"
+
+
 @dataclass(frozen=True)
 class GaitInfo:
-    """The index entry of one gait (cheap: attributes only)."""
+    """The index entry of one gait (cheap: attributes only); ``walked`` as :func:`walk_of`."""
 
     gait_id: str
     family: str
     grid: dict[str, float]
     status: str
     reason: str
+    walked: bool | None = None
+    sim_reason: str = ""  # why it fell ("" unless walked is False)
+
+    @property
+    def usable(self) -> bool:
+        """Its check passed and it walked (see :func:`unusable_reason`)."""
+        return not self.why_unusable
+
+    @property
+    def why_unusable(self) -> str:
+        return unusable_reason(self.status, self.reason, self.walked, self.sim_reason)
 
     def to_dict(self) -> dict[str, Any]:
         return {"gait_id": self.gait_id, "family": self.family, "grid": dict(self.grid),
-                "status": self.status, "reason": self.reason}
+                "status": self.status, "reason": self.reason, "walked": self.walked, "usable": self.usable}
 
 
 @dataclass
@@ -139,8 +171,19 @@ class Gait:
         d = self.duration
         return float(self.stride[0] / d) if d else None
 
+    @property
+    def walked(self) -> bool | None:
+        """True when it walked in the closed-loop simulation, False when it fell, None when never simulated."""
+        return walk_of(self.simulation)[0]
+
+    @property
+    def usable(self) -> bool:
+        """Its check passed and it walked."""
+        return self.info().usable
+
     def info(self) -> GaitInfo:
-        return GaitInfo(self.gait_id, self.family, dict(self.grid), self.status, self.reason)
+        walked, why = walk_of(self.simulation)
+        return GaitInfo(self.gait_id, self.family, dict(self.grid), self.status, self.reason, walked, why)
 
 
 # ------------------------------------------------------------------ helpers
@@ -166,6 +209,14 @@ def _samples(gait: Gait, arrays: dict[str, np.ndarray], rate_hz: float) -> Traje
     return Trajectory(**arrays, q_names=list(gait.q_names), u_names=list(gait.u_names),
                       contact_names=list(gait.contact_names), stance=stance, touchdowns=touchdowns,
                       rate_hz=rate_hz)
+
+
+def _walk_counts(infos: Any) -> dict[str, int]:
+    """Of the solved gaits among ``infos``: how many walked, fell, were never simulated; usable."""
+    solved = [i for i in infos if i.status == "solved"]
+    out = {"walked": sum(i.walked is True for i in solved), "fell": sum(i.walked is False for i in solved),
+           "not_simulated": sum(i.walked is None for i in solved)}
+    return {**out, "usable": out["walked"]}
 
 
 def _freeze(gait: Gait) -> None:
@@ -286,8 +337,10 @@ class Library:
                 for gid, g in self._f[S.GAITS].items():
                     a = g.attrs
                     grid = _loads(a["grid"], f"gait {gid!r} attribute 'grid'")
+                    sim = _loads(a["simulation"], f"gait {gid!r} attribute 'simulation'") \
+                        if "simulation" in a else None
                     index[gid] = GaitInfo(gid, str(a["family"]), {k: float(v) for k, v in grid.items()},
-                                          str(a["status"]), str(a["reason"]))
+                                          str(a["status"]), str(a["reason"]), *walk_of(sim))
             except LibraryError:
                 raise
             except Exception as e:
@@ -329,14 +382,17 @@ class Library:
         except KeyError:
             raise ValueError(f"unknown family {family!r}; valid: {self.families()}") from None
 
-    def list(self, family: str | None = None, status: str | None = None) -> list[GaitInfo]:
-        """Index entries, optionally of one family and/or status, sorted by gait id."""
+    def list(self, family: str | None = None, status: str | None = None,
+             walks: bool | None = None) -> list[GaitInfo]:
+        """Index entries, optionally of one family and/or status, sorted by gait id; ``walks=True``
+        keeps the gaits that walked, ``walks=False`` every other one (fell, not simulated)."""
         if family is not None and family not in self._axes:
             raise ValueError(f"unknown family {family!r}; valid: {self.families()}")
         if status is not None and status not in S.STATUSES:
             raise ValueError(f"unknown status {status!r}; valid: {list(S.STATUSES)}")
         return [i for _, i in sorted(self._gait_index().items())
-                if (family is None or i.family == family) and (status is None or i.status == status)]
+                if (family is None or i.family == family) and (status is None or i.status == status)
+                and (walks is None or (i.walked is True) == walks)]
 
     def at(self, family: str, index: tuple[int, ...]) -> GaitInfo | None:
         """The gait at a grid point (by axis indices): the solved one if several, else the first by id."""
@@ -349,9 +405,11 @@ class Library:
     def summary(self) -> dict[str, Any]:
         """Provenance (without the URDF text), counts per family and status, and coverage grids.
 
-        ``coverage`` per family: ``axes``, ``shape`` and nested lists ``status`` and
-        ``gait_id`` indexed by axis indices ("missing" / None where no gait is stored);
-        ``off_grid``: gaits whose grid does not lie on the family's axes.
+        ``coverage`` per family: ``axes``, ``shape`` and nested lists ``status``, ``gait_id``
+        and ``walked`` indexed by axis indices ("missing" / None where no gait is stored);
+        ``walks`` per family: of its solved gaits, how many ``walked``, ``fell`` and were
+        ``not_simulated`` (``usable`` = ``walked``); ``off_grid``: gaits whose grid does not lie
+        on the family's axes.
         """
         self._grid()  # builds the grid index and the off-grid lists
         index = self._gait_index()
@@ -361,24 +419,28 @@ class Library:
             for i in index.values():
                 if i.family == fam:
                     counts[i.status] = counts.get(i.status, 0) + 1
-            entry: dict[str, Any] = {"counts": counts, "total": sum(counts.values())}
+            entry: dict[str, Any] = {"counts": counts, "total": sum(counts.values()),
+                                     "walks": _walk_counts(i for i in index.values() if i.family == fam)}
             axes = self._axes.get(fam)
             if axes is not None:
                 shape = tuple(len(a.values) for a in axes)
                 status = np.full(shape, "missing", dtype=object)
                 ids = np.full(shape, None, dtype=object)
+                walked = np.full(shape, None, dtype=object)
                 for idx in np.ndindex(*shape):
                     info = self.at(fam, idx)
                     if info is not None:
-                        status[idx], ids[idx] = info.status, info.gait_id
+                        status[idx], ids[idx], walked[idx] = info.status, info.gait_id, info.walked
                 entry["axes"] = [a.to_dict() for a in axes]
                 entry["coverage"] = {"axes": [a.name for a in axes], "shape": list(shape),
-                                     "status": status.tolist(), "gait_id": ids.tolist()}
+                                     "status": status.tolist(), "gait_id": ids.tolist(),
+                                     "walked": walked.tolist()}
             entry["off_grid"] = sorted(self._off_grid.get(fam, []))
             fams[fam] = entry
         prov = {k: v for k, v in self.provenance.items() if k not in ("robot_urdf", "sweep")}
         totals = {s: sum(f["counts"].get(s, 0) for f in fams.values()) for s in S.STATUSES}
-        return {"path": str(self.path), **prov, "n_gaits": len(index), "counts": totals, "families": fams}
+        return {"path": str(self.path), **prov, "n_gaits": len(index), "counts": totals,
+                "walks": _walk_counts(index.values()), "families": fams}
 
     def get(self, gait_id: str, arrays: bool = True) -> Gait:
         """One gait in full (GaitNotFound if absent; LibraryError if its data are unreadable).
