@@ -16,7 +16,7 @@ import orjson
 from fastapi.responses import Response
 from gaitlib.generator import families
 from gaitlib.library.interpolate import Blend
-from gaitlib.library.reader import Gait, LibraryError
+from gaitlib.library.reader import Gait, GaitInfo, LibraryError
 from gaitlib.server import models as M
 from gaitlib.server.holder import LoadedLibrary
 
@@ -50,7 +50,7 @@ def _finite_or_none(x: Any) -> float | None:
 def gait_row(g: Gait) -> dict[str, Any]:
     """The table row of a gait (``M.GaitRow``): its identity and headline figures."""
     solver, check, sim = g.solver or {}, g.check or {}, g.simulation
-    it = solver.get("iterations")
+    it, info = solver.get("iterations"), g.info()
     return {
         "gait_id": g.gait_id, "family": g.family, "grid": g.grid, "status": g.status, "reason": g.reason,
         "warm_start": g.warm_start, "solve_time_s": _finite_or_none(solver.get("time_s")),
@@ -61,6 +61,7 @@ def gait_row(g: Gait) -> dict[str, Any]:
         "duration_s": g.duration, "speed_mps": g.speed,
         "sim_success": bool(sim["success"]) if sim and "success" in sim else None,
         "sim_reason": str(sim.get("failure_reason", "")) if sim else None,
+        "walked": info.walked, "usable": info.usable,
     }
 
 
@@ -80,16 +81,20 @@ def rows(v: LoadedLibrary) -> list[dict[str, Any]]:
     return out
 
 
-def _cells(cov: dict[str, Any] | None, axes: list[dict[str, Any]], reasons: dict[str, str]) -> list[dict[str, Any]]:
-    """The coverage cells of one family's grid, with the reason of each gait (or "not built")."""
+def _cells(cov: dict[str, Any] | None, axes: list[dict[str, Any]], index: dict[str, GaitInfo]) -> list[dict[str, Any]]:
+    """The coverage cells of one family's grid, with the reason of each gait (or "not built") and
+    whether it walked."""
     if cov is None:
         return []
     status, ids = np.array(cov["status"], dtype=object), np.array(cov["gait_id"], dtype=object)
     cells = []
     for idx in np.ndindex(*cov["shape"]):
         gid = ids[idx]
+        info = index.get(gid) if gid else None
         cells.append({"index": list(idx), "grid": {a["name"]: a["values"][i] for a, i in zip(axes, idx)},
-                      "status": status[idx], "gait_id": gid, "reason": reasons.get(gid, "") if gid else "not built"})
+                      "status": status[idx], "gait_id": gid, "reason": info.reason if info else "not built",
+                      "walked": info.walked if info else None, "usable": bool(info and info.usable),
+                      "sim_reason": info.sim_reason if info else ""})
     return cells
 
 
@@ -108,15 +113,15 @@ def library_doc(v: LoadedLibrary) -> dict[str, Any]:
     if doc is None:
         lib = v.library
         s = lib.summary()
-        reasons = {i.gait_id: i.reason for i in lib.list()}
+        index = {i.gait_id: i for i in lib.list()}
         fams = {}
         for fam, entry in s["families"].items():
             axes = [{**a, "unit": axis_unit(fam, a["name"])} for a in entry.get("axes", [])]
-            fams[fam] = {"axes": axes, "counts": entry["counts"], "total": entry["total"],
-                         "cells": _cells(entry.get("coverage"), axes, reasons), "off_grid": entry["off_grid"]}
+            fams[fam] = {"axes": axes, "counts": entry["counts"], "walks": entry["walks"], "total": entry["total"],
+                         "cells": _cells(entry.get("coverage"), axes, index), "off_grid": entry["off_grid"]}
         doc = {"library": lib.path.name, **{k: s[k] for k in ("created", "generator_version", "git_commit",
                                                                "git_dirty", "robot_urdf_sha256")},
-               "n_gaits": s["n_gaits"], "counts": s["counts"], "families": fams}
+               "n_gaits": s["n_gaits"], "counts": s["counts"], "walks": s["walks"], "families": fams}
         v.memo["library"] = doc
     return doc
 
@@ -149,5 +154,6 @@ def blend_doc(b: Blend) -> dict[str, Any]:
     return {"family": b.family, "point": b.point, "rate_hz": b.rate_hz, "duration_s": b.duration,
             "speed_mps": b.speed, "stride": b.stride, "exact": b.exact,
             "sources": [{"gait_id": g, "weight": w} for g, w in b.sources],
+            "uncertified": [{"gait_id": g, "reason": why} for g, why in b.uncertified],
             "q_names": b.q_names, "u_names": b.u_names, "contact_names": b.contact_names,
             "t": b.t, "q": b.q, "v": b.v, "vdot": b.vdot, "u": b.u, "forces": b.forces, "feasibility": None}

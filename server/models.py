@@ -43,11 +43,24 @@ class CellOut(BaseModel):
     status: CellStatus
     gait_id: str | None
     reason: str
+    walked: bool | None = Field(description="It walked in its closed-loop simulation; false: it fell; null: not simulated")
+    usable: bool = Field(description="Solved (its check passed) and walked")
+    sim_reason: str = Field(description="Why it fell (\"\" unless walked is false)")
+
+
+class WalkCountsOut(BaseModel):
+    """Of the solved gaits: how many walked, fell, were never simulated; usable = walked."""
+
+    walked: int
+    fell: int
+    not_simulated: int
+    usable: int
 
 
 class FamilyOut(BaseModel):
     axes: list[AxisOut]
     counts: dict[str, int]
+    walks: WalkCountsOut
     total: int
     cells: list[CellOut]
     off_grid: list[str]
@@ -62,6 +75,7 @@ class LibraryOut(BaseModel):
     robot_urdf_sha256: str
     n_gaits: int
     counts: dict[str, int]
+    walks: WalkCountsOut
     families: dict[str, FamilyOut]
 
 
@@ -81,6 +95,8 @@ class GaitRow(BaseModel):
     speed_mps: float | None
     sim_success: bool | None
     sim_reason: str | None
+    walked: bool | None = Field(description="It walked in its closed-loop simulation; false: it fell; null: not simulated")
+    usable: bool = Field(description="Solved (its check passed) and walked")
 
 
 class GaitListOut(BaseModel):
@@ -132,6 +148,11 @@ class SourceOut(BaseModel):
     weight: float
 
 
+class UncertifiedOut(BaseModel):
+    gait_id: str
+    reason: str = Field(description="Why the corner is not usable: 'fell: ...' or 'not simulated'")
+
+
 class QueryOut(TrajectoryOut):
     family: str
     point: dict[str, float]
@@ -141,6 +162,8 @@ class QueryOut(TrajectoryOut):
     stride: list[float]
     exact: bool
     sources: list[SourceOut]
+    uncertified: list[UncertifiedOut] = Field(
+        description="Corners used that did not walk (only with allow_uncertified=true; else the query is a 409)")
     q_names: list[str]
     u_names: list[str]
     contact_names: list[str]

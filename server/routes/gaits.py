@@ -16,7 +16,7 @@ from gaitlib.server.state import app_state
 router = APIRouter()
 
 MAX_LIMIT = 10000
-LIST_PARAMS = ("family", "status", "sort", "order", "limit", "offset")
+LIST_PARAMS = ("family", "status", "walks", "sort", "order", "limit", "offset")
 
 
 def _check_list(fams: list[str], family: str | None, status: str | None, sort: str, order: str) -> None:
@@ -37,6 +37,8 @@ async def list_gaits(
     request: Request,
     family: str | None = Query(None, description="Only this family"),
     status: str | None = Query(None, description=f"Only this status: one of {list(STATUSES)}"),
+    walks: bool | None = Query(None, description="true: only the gaits that walked in their simulation; "
+                                                 "false: every other gait (fell, not simulated, not solved)"),
     sort: str = Query("gait_id", description=f"Sort by this row field: one of {list(ROW_FIELDS)}"),
     order: str = Query("asc", description="asc or desc"),
     limit: int = Query(1000, ge=1, le=MAX_LIMIT),
@@ -47,7 +49,7 @@ async def list_gaits(
     with app_state(request).holder.lease() as v:
         _check_list(v.library.families(), family, status, sort, order)
         found = [r for r in rows(v) if (family is None or r["family"] == family)
-                 and (status is None or r["status"] == status)]
+                 and (status is None or r["status"] == status) and (walks is None or (r["walked"] is True) == walks)]
         present = [r for r in found if r[sort] is not None]
         absent = [r for r in found if r[sort] is None]  # nulls last in both orders
         present.sort(key=lambda r: (r[sort], r["gait_id"]), reverse=order == "desc")

@@ -9,7 +9,7 @@ from fastapi import APIRouter, Depends, Query, Request
 from fastapi.responses import Response
 from gaitlib.generator import families
 from gaitlib.library.export import to_csv
-from gaitlib.library.interpolate import RATE_RANGE, Blend, CellNotSolved, QueryError, query
+from gaitlib.library.interpolate import RATE_RANGE, Blend, CellNotSolved, CornerNotCertified, QueryError, query
 from gaitlib.library.reader import LibraryError
 from gaitlib.server import models as M
 from gaitlib.server.documents import blend_doc, csv_response, encode, json_response
@@ -21,7 +21,7 @@ from starlette.concurrency import run_in_threadpool
 router = APIRouter()
 
 TERRAIN_AXES = families.terrain_axes()  # the query parameters besides speed, from the family registry
-QUERY_PARAMS = ("family", families.SPEED.name, *TERRAIN_AXES, "rate_hz", "feasibility")
+QUERY_PARAMS = ("family", families.SPEED.name, *TERRAIN_AXES, "rate_hz", "allow_uncertified", "feasibility")
 
 
 def _axis_description(axis: families.Axis) -> str:
@@ -37,7 +37,8 @@ def query_point(**point: Any) -> dict[str, Any]:
 
 
 def _point_parameters() -> list[inspect.Parameter]:
-    """family, speed, every family's terrain axis (from the registry), rate_hz: the query parameters."""
+    """family, speed, every family's terrain axis (from the registry), rate_hz, allow_uncertified: the
+    query parameters."""
     def param(name: str, annotation: Any, default: Any, description: str) -> inspect.Parameter:
         return inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, annotation=annotation,
                                  default=Query(default, description=description))
@@ -46,7 +47,9 @@ def _point_parameters() -> list[inspect.Parameter]:
     return [param("family", str | None, None, "The terrain family (see /api/library)"),
             param(speed.name, float | None, None, f"{speed.label().capitalize()}, within the family's speed axis"),
             *(param(a.name, float | None, None, _axis_description(a)) for a in TERRAIN_AXES.values()),
-            param("rate_hz", float, 100.0, f"Output rate, Hz, in [{RATE_RANGE[0]:g}, {RATE_RANGE[1]:g}]")]
+            param("rate_hz", float, 100.0, f"Output rate, Hz, in [{RATE_RANGE[0]:g}, {RATE_RANGE[1]:g}]"),
+            param("allow_uncertified", bool, False, "Blend corners that did not walk in their simulation (fell, "
+                                                    "or not simulated) instead of a 409; the answer lists them")]
 
 
 query_point.__signature__ = inspect.Signature(_point_parameters(), return_annotation=dict[str, Any])
@@ -65,7 +68,10 @@ def _blend(v: LoadedLibrary, point: dict[str, Any]) -> Blend:
         rng = f" (valid range [{axes[name].range[0]:g}, {axes[name].range[1]:g}] {unit})" if name in axes else ""
         raise ApiError(422, f"{name} is required{rng}", name)
     try:
-        return query(v.library, family, params, speed, point["rate_hz"])
+        return query(v.library, family, params, speed, point["rate_hz"],
+                     allow_uncertified=point["allow_uncertified"])
+    except CornerNotCertified as e:
+        raise ApiError(409, str(e), e.field) from None
     except CellNotSolved as e:
         raise ApiError(409, str(e)) from None
     except QueryError as e:
