@@ -29,14 +29,20 @@ def small_flat():
 
 @pytest.fixture(scope="session")
 def real_library(small_flat, tmp_path_factory):
-    """A small real library: flat at 0.50 m/s (``small_flat``) and 0.55 m/s (warm-started from it
-    and walked in simulation), and a stairs gait that failed (IPOPT stopped after 3 iterations),
+    """A small real library: flat at 0.50 m/s (``small_flat``, walked in simulation here) and 0.55 m/s
+    (warm-started from it and walked in simulation), and a stairs gait that failed (IPOPT stopped after 3 iterations),
     written by the library writer with the generator's provenance (about 10 s on top of ``small_flat``)."""
     from gaitlib.generator.build import solve_task
     from gaitlib.generator.pipeline import gait_provenance, solve_gait
     from gaitlib.library.writer import LibraryWriter
 
+    import copy
+
+    from gaitlib.generator.simulate import simulate_result
+
     result, samples = small_flat
+    result = copy.copy(result)  # small_flat is shared: its simulation figures go on a copy
+    assert simulate_result(result, samples).success, result.simulation["failure_reason"]
     spec = result.spec
     fast = solve_task(spec.with_(speed=0.55).to_dict(), "flat-speed0.550", [("flat-speed0.500", result)])
     assert fast["result"].status == "solved", fast["result"].reason

@@ -63,7 +63,7 @@ def test_library_axes_and_query_parameters_come_from_the_family_registry(http):
     assert lib["families"]["stairs"]["axes"][0] == {"name": "rise", "values": [0.03], "unit": "m"}
     params = {p["name"]: p for p in http.get("/openapi.json").json()["paths"]["/api/query"]["get"]["parameters"]}
     terrain = families.terrain_axes()
-    assert [p for p in params if p != "feasibility"] == ["family", "speed", *terrain, "rate_hz"]
+    assert [p for p in params if p != "feasibility"] == ["family", "speed", *terrain, "rate_hz", "allow_uncertified"]
     for name, axis in terrain.items():
         assert axis.label() in params[name]["description"]
 
@@ -80,8 +80,10 @@ def test_list_filter_sort_page(http):
     row = next(g for g in rows.gaits if g.gait_id == FLAT_B)
     assert row.solve_time_s > 0 and row.peak_torque_nm > 0 and row.max_dynamics_residual < 1e-4
     assert row.sim_success is True and abs(row.speed_mps - 0.55) < 1e-6
+    assert row.walked is True and row.usable is True
     failed = next(g for g in rows.gaits if g.gait_id == STAIRS)
     assert failed.status == "failed" and failed.sim_success is None and failed.reason
+    assert failed.walked is None and failed.usable is False
 
 
 @pytest.mark.parametrize("params, field, words", [
@@ -189,6 +191,70 @@ def test_query_errors(http, params, status, field, words):
         assert body["field"] == field, body
         for w in words:
             assert w in body["detail"], body
+
+
+# ------------------------------------------------------------------ a corner that fell
+@pytest.fixture(scope="module")
+def fallen(real_library, tmp_path_factory):
+    """``real_library`` with FLAT_B's simulation figures rewritten as a fall (through the writer),
+    served on its own server."""
+    import dataclasses
+
+    from gaitlib.library.writer import LibraryWriter
+
+    path = tmp_path_factory.mktemp("fallen") / "fallen.h5"
+    with Library(real_library) as lib:
+        prov = {k: v for k, v in lib.provenance.items() if k != "schema_version"}
+        b = lib.get(FLAT_B)
+        with LibraryWriter(path, prov) as w:
+            for fam in lib.families():
+                w.add_family(fam, [a.to_dict() for a in lib.axes(fam)])
+            w.add_from_file(real_library, [FLAT_A, STAIRS])
+            fell = dataclasses.replace(b, simulation={**b.simulation, "success": False,
+                                                      "failure_reason": "base fell below 0.3 m at t=1.2 s"})
+            w.add_gait(FLAT_B, fell, b.samples, "flat", b.grid)
+    with BackgroundServer(path) as srv, httpx.Client(base_url=srv.url, timeout=30) as c:
+        yield c
+
+
+def test_a_fallen_corner_is_a_409_unless_allow_uncertified(fallen):
+    for path in ("/api/query", "/api/query.csv"):
+        for params in ({"family": "flat", "speed": 0.52}, {"family": "flat", "speed": 0.55}):
+            body = error_of(fallen.get(path, params=params), 409)
+            assert body["field"] == "allow_uncertified", body
+            for w in (FLAT_B, "fell", "base fell below 0.3 m"):
+                assert w in body["detail"], body
+        ok = fallen.get(path, params={"family": "flat", "speed": 0.52, "allow_uncertified": "true"})
+        assert ok.status_code == 200, ok.text
+    doc = M.QueryOut.model_validate(fallen.get("/api/query", params={"family": "flat", "speed": 0.52,
+                                                                      "allow_uncertified": True}).json())
+    assert [u.gait_id for u in doc.uncertified] == [FLAT_B] and "base fell" in doc.uncertified[0].reason
+    exact = fallen.get("/api/query", params={"family": "flat", "speed": 0.5}).json()  # the walking corner alone
+    assert exact["exact"] and exact["uncertified"] == []
+    body = error_of(fallen.get("/api/query", params={"family": "flat", "speed": 0.52, "allow_uncertified": "maybe"}),
+                    422)
+    assert body["field"] == "allow_uncertified" and "maybe" in body["detail"], body
+
+
+def test_walks_filter_rows_and_coverage_say_what_fell(fallen):
+    walks = fallen.get("/api/gaits", params={"walks": "true"}).json()
+    assert [g["gait_id"] for g in walks["gaits"]] == [FLAT_A]
+    others = fallen.get("/api/gaits", params={"walks": "false"}).json()
+    assert sorted(g["gait_id"] for g in others["gaits"]) == sorted([FLAT_B, STAIRS])
+    b = next(M.GaitRow.model_validate(g) for g in others["gaits"] if g["gait_id"] == FLAT_B)
+    assert b.status == "solved" and b.walked is False and b.usable is False and b.sim_success is False
+    body = error_of(fallen.get("/api/gaits", params={"walks": "often"}), 422)
+    assert body["field"] == "walks"
+    lib = M.LibraryOut.model_validate(fallen.get("/api/library").json())
+    flat = lib.families["flat"]
+    assert flat.walks.model_dump() == {"walked": 1, "fell": 1, "not_simulated": 0, "usable": 1}
+    assert lib.walks.fell == 1 and lib.walks.walked == 1
+    cell_a, cell_b = flat.cells
+    assert cell_a.walked is True and cell_a.usable and cell_a.sim_reason == ""
+    assert cell_b.status == "solved" and cell_b.walked is False and not cell_b.usable
+    assert "base fell" in cell_b.sim_reason
+    (stairs,) = lib.families["stairs"].cells
+    assert stairs.walked is None and not stairs.usable
 
 
 # ------------------------------------------------------------------ page, viewer, schema
