@@ -80,7 +80,8 @@ def make(rise: float = 0.0, speed: float = 0.5, status: str = "solved", reason: 
                   contact_names=tuple(CONTACTS), solver={"time_s": 1.5, "iterations": 42, "cost": 3.25,
                                                          "exit": "optimal"},
                   check={"max_dynamics_residual": 1e-7, "passed": status == "solved", "bad": float("nan")},
-                  simulation=None if status != "solved" else {"fell": False, "max_tracking_error": 0.01},
+                  simulation=None if status != "solved" else {"success": True, "failure_reason": "",
+                                                                 "max_tracking_error": 0.01},
                   slacks={"s0": 0.1}, warm_start="neighbour:x")
     if not arrays:
         return Record(**common, stance=[], t=np.zeros(0)), None
@@ -521,6 +522,63 @@ def test_failed_corner_is_reported(lib):
         query(lib, "stairs", {"rise": 0.05}, 0.65)
     # the same cell's other edges are fine where the failed corner has zero weight
     assert query(lib, "stairs", {"rise": 0.05}, 0.5).sources
+
+
+def _walk_library(path: Path) -> Path:
+    """flat at 0.3 (walked), 0.5 (fell), 0.7 (never simulated): one corner "falls" by its stored figures."""
+    with LibraryWriter(path, PROV) as w:
+        w.add_family("flat", {"speed": SPEEDS})
+        for s, sim in ((0.3, {"success": True, "failure_reason": ""}),
+                       (0.5, {"success": False, "failure_reason": "left toe struck a riser at t=0.31 s"}),
+                       (0.7, None)):
+            rec, smp = make(0.0, s)
+            rec.simulation = sim
+            w.add_gait(f"flat-v{s:.2f}", rec, smp, "flat", {"speed": s})
+    return path
+
+
+def test_walked_and_usable_are_derived_and_a_fall_never_counts_as_walking(tmp_path):
+    from gaitlib.library.reader import unusable_reason, walk_of
+
+    assert walk_of(None) == (None, "") and walk_of({"success": True}) == (True, "")
+    assert walk_of({"success": False}) == (False, "no reason given")
+    assert walk_of({"success": "yes"})[0] is False  # only a true success walks
+    assert unusable_reason("failed", "IPOPT", True, "") == "failed: IPOPT"
+    with Library(_walk_library(tmp_path / "w.h5")) as L:
+        by_id = {i.gait_id: i for i in L.list()}
+        a, b, c = (by_id[f"flat-v{s:.2f}"] for s in SPEEDS)
+        assert (a.walked, a.usable, a.why_unusable) == (True, True, "")
+        assert (b.walked, b.usable) == (False, False) and b.why_unusable == "fell: left toe struck a riser at t=0.31 s"
+        assert (c.walked, c.usable, c.why_unusable) == (None, False, "not simulated")
+        assert b.to_dict()["walked"] is False and b.to_dict()["usable"] is False
+        g = L.get(b.gait_id)
+        assert g.solved and g.walked is False and not g.usable and g.info() == b
+        assert [i.gait_id for i in L.list(walks=True)] == [a.gait_id]
+        assert [i.gait_id for i in L.list(walks=False)] == [b.gait_id, c.gait_id]
+        s = L.summary()
+        assert s["families"]["flat"]["walks"] == {"walked": 1, "fell": 1, "not_simulated": 1, "usable": 1}
+        assert s["walks"] == s["families"]["flat"]["walks"]
+        assert s["families"]["flat"]["coverage"]["walked"] == [True, False, None]
+
+
+def test_an_uncertified_corner_is_refused_unless_allowed(tmp_path):
+    from gaitlib.library.interpolate import CornerNotCertified
+
+    with Library(_walk_library(tmp_path / "w.h5")) as L:
+        for speed, gaits, why in ((0.4, ["flat-v0.50"], "fell: left toe struck a riser"),
+                                  (0.5, ["flat-v0.50"], "fell"), (0.7, ["flat-v0.70"], "not simulated"),
+                                  (0.6, ["flat-v0.50", "flat-v0.70"], "fell.*not simulated")):
+            with pytest.raises(CornerNotCertified, match=why) as e:
+                query(L, "flat", {}, speed)
+            assert isinstance(e.value, QueryError) and e.value.field == "allow_uncertified"
+            assert all(g in str(e.value) for g in gaits) and [g for g, _ in e.value.corners] == gaits
+        b = query(L, "flat", {}, 0.6, allow_uncertified=True)
+        assert sorted(g for g, _ in b.sources) == ["flat-v0.50", "flat-v0.70"]
+        assert b.uncertified == [("flat-v0.50", "fell: left toe struck a riser at t=0.31 s"),
+                                 ("flat-v0.70", "not simulated")]
+        ok = query(L, "flat", {}, 0.3)
+        assert ok.exact and ok.uncertified == []
+        assert query(L, "flat", {}, 0.5, allow_uncertified=True).uncertified[0][0] == "flat-v0.50"
 
 
 def test_bad_inputs(lib):
