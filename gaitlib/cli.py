@@ -1,7 +1,9 @@
 """The ``gaitlib`` command: solve, simulate, build, info, query, serve.
 
 Every subcommand validates its options and exits with status 2 and a message naming
-the bad option and the valid values; a failed solve exits 1 and leaves no file.
+the bad option and the valid values; a failed solve exits 1 and leaves no file; a query
+whose grid cell has a corner that did not walk in its simulation exits 1 naming it
+(unless ``--allow-uncertified``).
 """
 
 from __future__ import annotations
@@ -219,7 +221,8 @@ def _open_library(path: str):
 
 
 def library_info(lib) -> dict:
-    """Counts (total, solved, failed = not solved) overall and per family, failures, figures."""
+    """Counts (total, solved, failed = not solved; of the solved: walked, fell, not simulated)
+    overall and per family, failures (not solved, or fell), figures."""
     import statistics
 
     summ = lib.summary()
@@ -239,8 +242,10 @@ def library_info(lib) -> dict:
             warm += g.warm_start not in ("", "default")
         fams[fam] = {
             "total": len(infos), "solved": len(solved), "failed": len(infos) - len(solved),
+            **entry["walks"],
             "counts": entry["counts"], "axes": entry.get("axes"), "coverage": entry.get("coverage"),
             "failures": [i.to_dict() for i in infos if i.status != "solved"],
+            "falls": [{**i.to_dict(), "sim_reason": i.sim_reason} for i in solved if i.walked is False],
             "warm_started": warm,
             "median_solve_time_s": statistics.median(times) if times else None,
             "max_dynamics_residual": max(resid) if resid else None,
@@ -250,7 +255,7 @@ def library_info(lib) -> dict:
     solved = sum(f["solved"] for f in fams.values())
     prov = {k: summ.get(k) for k in ("created", "generator_version", "git_commit", "git_dirty", "schema_version")
             if k in summ}
-    return {"path": str(lib.path), "total": total, "solved": solved, "failed": total - solved,
+    return {"path": str(lib.path), "total": total, "solved": solved, "failed": total - solved, **summ["walks"],
             "counts": summ["counts"], **prov, "families": fams}
 
 
@@ -260,22 +265,29 @@ def cmd_info(args) -> int:
     if args.json:
         print(json.dumps(info, default=_jsonable))
         return 0
-    print(f"{info['path']}: {info['solved']}/{info['total']} solved, {info['failed']} not solved "
-          f"(generator {info.get('generator_version')}, commit {info.get('git_commit')}, created {info.get('created')})")
+    print(f"{info['path']}: {info['solved']}/{info['total']} solved, {info['failed']} not solved; "
+          f"{_walks(info)} (generator {info.get('generator_version')}, commit {info.get('git_commit')}, created {info.get('created')})")
     fmt = lambda x, f: "-" if x is None else format(x, f)
     for fam, f in info["families"].items():
         axes = ", ".join(f"{a['name']} {a['values'][0]:g}..{a['values'][-1]:g} ({len(a['values'])})"
                          for a in (f["axes"] or []))
-        print(f"  {fam}: {f['solved']}/{f['total']} solved; axes {axes}; warm-started {f['warm_started']}; "
+        print(f"  {fam}: {f['solved']}/{f['total']} solved, {_walks(f)}; axes {axes}; warm-started {f['warm_started']}; "
               f"median solve {fmt(f['median_solve_time_s'], '.2f')} s; max residual "
               f"{fmt(f['max_dynamics_residual'], '.2e')}; peak torque {fmt(f['peak_torque_nm'], '.1f')} N m")
         for x in f["failures"]:
             print(f"    {x['status']:<10} {x['gait_id']}: {x['reason'][:160]}")
+        for x in f["falls"]:
+            print(f"    {'fell':<10} {x['gait_id']}: {x['sim_reason'][:160]}")
     return 0
 
 
+def _walks(counts: dict) -> str:
+    """``3 walked, 1 fell, 0 not simulated`` (of the solved gaits)."""
+    return f"{counts['walked']} walked, {counts['fell']} fell, {counts['not_simulated']} not simulated"
+
+
 def cmd_query(args) -> int:
-    from gaitlib.library.interpolate import QueryError, query
+    from gaitlib.library.interpolate import CornerNotCertified, QueryError, query
 
     axes = terrain_axes()
     params = {name: getattr(args, _dest(a)) for name, a in axes.items() if getattr(args, _dest(a)) is not None}
@@ -290,13 +302,18 @@ def cmd_query(args) -> int:
             if name != SPEED.name and name not in params:
                 raise UsageError(f"--{name} is required for family {args.family!r} (its axes: {names})")
         try:
-            b = query(lib, args.family, params, args.speed, args.rate)
+            b = query(lib, args.family, params, args.speed, args.rate, allow_uncertified=args.allow_uncertified)
+        except CornerNotCertified as e:  # valid input, but a corner did not walk: cannot answer
+            print(f"gaitlib query: error: {e}".replace("allow_uncertified=true", "--allow-uncertified"),
+                  file=sys.stderr)
+            return EXIT_FAILED
         except QueryError as e:
             raise UsageError(str(e)) from None
     from gaitlib.generator.check import trajectory_residual
 
     out = {"family": b.family, "point": b.point, "exact": b.exact, "rate_hz": b.rate_hz, "samples": len(b.t),
            "duration_s": b.duration, "speed_mps": b.speed, "sources": [{"gait_id": g, "weight": w} for g, w in b.sources],
+           "uncertified": [{"gait_id": g, "reason": why} for g, why in b.uncertified],
            "feasibility": trajectory_residual(b.q_names, b.u_names, b.q, b.v, b.vdot, b.u, b.forces)}
     if args.csv:
         from gaitlib.library.export import to_csv
@@ -362,6 +379,8 @@ def _add_library_commands(sub) -> None:
     q.add_argument(SPEED.option, type=float, required=True, help=SPEED.unit)
     q.add_argument("--rate", type=float, default=100.0, help="output rate, Hz")
     q.add_argument("--csv", help="write the trajectory here (t, q, v, u, forces)")
+    q.add_argument("--allow-uncertified", action="store_true",
+                   help="blend corners that did not walk in their simulation (else: exit 1 naming them)")
     q.add_argument("--json", action="store_true", help="print one JSON object")
     q.set_defaults(func=cmd_query)
 

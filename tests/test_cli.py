@@ -125,3 +125,29 @@ def test_serve_end_to_end(real_library):
         proc.send_signal(signal.SIGINT)
         rc = proc.wait(timeout=30)
     assert rc == 0
+
+
+def test_info_counts_walks_and_query_refuses_a_fallen_corner(tmp_path):
+    from tests.test_library import SPEEDS, _walk_library
+
+    lib = str(_walk_library(tmp_path / "w.h5"))  # flat 0.3 walked, 0.5 fell, 0.7 not simulated
+    r = run("info", lib, "--json")
+    assert r.returncode == 0, r.stderr
+    info = json.loads(r.stdout)
+    flat = info["families"]["flat"]
+    assert (flat["walked"], flat["fell"], flat["not_simulated"], flat["usable"]) == (1, 1, 1, 1)
+    assert info["walked"] == 1 and info["fell"] == 1 and info["solved"] == len(SPEEDS)
+    assert [x["gait_id"] for x in flat["falls"]] == ["flat-v0.50"] and "riser" in flat["falls"][0]["sim_reason"]
+    r = run("info", lib)
+    assert r.returncode == 0 and "1 walked, 1 fell, 1 not simulated" in r.stdout
+    assert "fell" in r.stdout and "flat-v0.50: left toe struck a riser" in r.stdout
+
+    r = run("query", lib, "--family", "flat", "--speed", "0.4", "--json")
+    assert r.returncode == 1 and r.stdout == ""
+    assert "flat-v0.50" in r.stderr and "fell: left toe struck a riser" in r.stderr and "--allow-uncertified" in r.stderr
+    r = run("query", lib, "--family", "flat", "--speed", "0.4", "--json", "--allow-uncertified")
+    assert r.returncode == 0, r.stderr
+    q = json.loads(r.stdout)
+    assert [u["gait_id"] for u in q["uncertified"]] == ["flat-v0.50"] and len(q["sources"]) == 2
+    r = run("query", lib, "--family", "flat", "--speed", "0.3", "--json")
+    assert r.returncode == 0 and json.loads(r.stdout)["uncertified"] == [], r.stderr
