@@ -32,13 +32,12 @@ def real_library(small_flat, tmp_path_factory):
     """A small real library: flat at 0.50 m/s (``small_flat``, walked in simulation here) and 0.55 m/s
     (warm-started from it and walked in simulation), and a stairs gait that failed (IPOPT stopped after 3 iterations),
     written by the library writer with the generator's provenance (about 10 s on top of ``small_flat``)."""
-    from gaitlib.generator.build import solve_task
-    from gaitlib.generator.pipeline import gait_provenance, solve_gait
-    from gaitlib.library.writer import LibraryWriter
-
     import copy
 
+    from gaitlib.generator.build import solve_task
+    from gaitlib.generator.pipeline import gait_provenance, solve_gait
     from gaitlib.generator.simulate import simulate_result
+    from gaitlib.library.writer import LibraryWriter
 
     result, samples = small_flat
     result = copy.copy(result)  # small_flat is shared: its simulation figures go on a copy
