@@ -18,6 +18,7 @@ import json
 import os
 import threading
 from collections import OrderedDict
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -69,7 +70,7 @@ class Axis:
 def walk_of(simulation: Any) -> tuple[bool | None, str]:
     """(walked, why it fell) from a gait's ``simulation`` figures: True when the closed-loop run
     succeeded, False when it fell (with its ``failure_reason``), None when never simulated."""
-    if not isinstance(simulation, dict) or "success" not in simulation:
+    if not isinstance(simulation, Mapping) or "success" not in simulation:
         return None, ""
     if simulation["success"] is True:
         return True, ""

@@ -195,6 +195,9 @@ def test_tiny_build_end_to_end_old_file_intact(tmp_path):
     assert checks > 0
     rep = json.loads(stdout)
     assert rep["total"] == 2 and rep["solved"] + rep["failed"] == 2
+    fam = rep["families"]["flat"]
+    assert fam["walked"] + fam["fell"] + fam["not_simulated"] == fam["solved"]  # the build simulates what solves
+    assert rep["walked"] == fam["walked"] and rep["fell"] == fam["fell"] == len(fam["falls"])
 
     with Library(out) as lib:
         ids = sorted(g.gait_id for g in lib.list())
@@ -288,6 +291,29 @@ def test_sigterm_writes_the_finished_gaits_to_a_partial_library_then_resume(tmp_
     with Library(out) as lib:
         assert len(lib.list()) == 3
     assert not partial_path(out).exists()  # the finished library holds its gaits: the partial one is gone
+
+
+def test_build_report_counts_walked_and_fell_per_family(tmp_path):
+    from gaitlib.generator.build import parse_sweep
+    from gaitlib.generator.build.run import BuildReport, _summarize
+    from gaitlib.library.record import PlainRecord
+
+    points = parse_sweep(TINY).points()
+    a, b = (p.gait_id for p in points)
+    recs = {a: PlainRecord(spec=points[0].spec, status="solved", simulation={"success": True}),
+            b: PlainRecord(spec=points[1].spec, status="solved",
+                           simulation={"success": False, "failure_reason": "swing toe struck the riser"})}
+    fams = _summarize(points, recs)
+    assert (fams["flat"]["walked"], fams["flat"]["fell"], fams["flat"]["not_simulated"]) == (1, 1, 0)
+    assert fams["flat"]["falls"] == [b]
+    rep = BuildReport(out=tmp_path / "lib.h5", total=2, solved=2, failed=0, resumed=0, solved_now=2, wall_s=1.0,
+                      families=fams)
+    assert rep.to_dict()["walked"] == 1 and rep.to_dict()["fell"] == 1
+    table = rep.table()
+    assert "of the solved 1 walked, 1 fell" in table and f"fell in simulation (1): {b}" in table
+    recs[b] = PlainRecord(spec=points[1].spec, status="solved")  # never simulated: not counted as walking
+    fams = _summarize(points, recs)
+    assert (fams["flat"]["walked"], fams["flat"]["fell"], fams["flat"]["not_simulated"]) == (1, 0, 1)
 
 
 def test_dask_local_cluster(tmp_path):

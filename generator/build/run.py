@@ -27,6 +27,7 @@ from gaitlib.generator.build.executors import Executor, make_executor
 from gaitlib.generator.build.planner import WARM_STARTS, Planner
 from gaitlib.generator.build.records import Record, failure_record, is_cold, is_solved, solve_time
 from gaitlib.generator.build.task import Solver, solve_task
+from gaitlib.library.reader import walk_of
 
 
 # Per attempt, on top of time_limit_s: the check and the simulation after a solve, one late
@@ -85,23 +86,35 @@ class BuildReport:
     def unfinished(self) -> int:
         return self.total - self.solved - self.failed
 
+    @property
+    def walked(self) -> int:
+        return sum(r["walked"] for r in self.families.values())
+
+    @property
+    def fell(self) -> int:
+        return sum(r["fell"] for r in self.families.values())
+
     def table(self) -> str:
-        head = f"{'family':<8} {'gaits':>5} {'solved':>6} {'failed':>6} {'median s':>8} {'warm':>5} {'cold':>5} " \
-               f"{'warm med s':>10} {'cold med s':>10}"
+        head = f"{'family':<8} {'gaits':>5} {'solved':>6} {'failed':>6} {'walked':>6} {'fell':>5} {'median s':>8} " \
+               f"{'warm':>5} {'cold':>5} {'warm med s':>10} {'cold med s':>10}"
         rows = [head, "-" * len(head)]
         f = lambda x: "-" if x is None else f"{x:.2f}"
         for fam, r in self.families.items():
-            rows.append(f"{fam:<8} {r['total']:>5} {r['solved']:>6} {r['failed']:>6} {f(r['median_solve_s']):>8} "
-                        f"{r['warm']:>5} {r['cold']:>5} {f(r['median_warm_s']):>10} {f(r['median_cold_s']):>10}")
-        rows.append(f"{self.solved}/{self.total} solved, {self.failed} not solved; {self.resumed} from checkpoints; "
-                    f"{self.wall_s:.1f} s wall")
+            rows.append(f"{fam:<8} {r['total']:>5} {r['solved']:>6} {r['failed']:>6} {r['walked']:>6} {r['fell']:>5} "
+                        f"{f(r['median_solve_s']):>8} {r['warm']:>5} {r['cold']:>5} {f(r['median_warm_s']):>10} "
+                        f"{f(r['median_cold_s']):>10}")
+        rows.append(f"{self.solved}/{self.total} solved, {self.failed} not solved; of the solved {self.walked} walked, "
+                    f"{self.fell} fell; {self.resumed} from checkpoints; {self.wall_s:.1f} s wall")
+        falls = [g for r in self.families.values() for g in r["falls"]]
+        if falls:
+            rows.append(f"fell in simulation ({len(falls)}): " + ", ".join(falls))
         if self.interrupted:
             rows.append(f"interrupted: {self.unfinished} gaits not finished; the same command resumes the build")
         return "\n".join(rows)
 
     def to_dict(self) -> dict:
         return {"out": str(self.out), "total": self.total, "solved": self.solved, "failed": self.failed,
-                "resumed": self.resumed, "solved_now": self.solved_now, "wall_s": self.wall_s,
+                "walked": self.walked, "fell": self.fell, "resumed": self.resumed, "solved_now": self.solved_now, "wall_s": self.wall_s,
                 "families": self.families, "interrupted": self.interrupted, "unfinished": self.unfinished}
 
 
@@ -114,11 +127,15 @@ def _summarize(points: list[GridPoint], recs: dict[str, Record]) -> dict[str, di
         recs_f = [recs[i] for i in ids if i in recs]
         st = [r.status for r in recs_f]
         solved = [r for r in recs_f if is_solved(r)]
+        walks = [walk_of(r.simulation)[0] for r in solved]
         warm = [r for r in solved if not is_cold(r)]
         cold = [r for r in solved if is_cold(r)]
         out[fam] = {
             "total": len(ids), "solved": len(solved), "failed": len(recs_f) - len(solved),
             "missing": len(ids) - len(recs_f),
+            # of the solved: walked in the closed-loop simulation, fell (ids listed), never simulated
+            "walked": walks.count(True), "fell": walks.count(False), "not_simulated": walks.count(None),
+            "falls": [i for i in ids if i in recs and is_solved(recs[i]) and walk_of(recs[i].simulation)[0] is False],
             "by_status": {s: st.count(s) for s in ("solved", "failed", "infeasible", "timeout")},
             "median_solve_s": med(times(solved)),
             "warm": len(warm), "cold": len(cold),
