@@ -71,7 +71,7 @@ def measure(lib: Library, family: str, centre: dict[str, float], corners: list[s
     corner = _nearest_corner(lib, family, centre, corners)
     spec = parse_sweep(lib.provenance["sweep"]).spec_at(family, centre)  # as the build would state it
     params = {k: v for k, v in centre.items() if k != "speed"}
-    blend = query(lib, family, params, centre["speed"], rate_hz=DEFAULT_RATE_HZ)
+    blend = query(lib, family, params, centre["speed"], rate_hz=DEFAULT_RATE_HZ, allow_uncertified=True)
     res_blend = trajectory_residual(blend.q_names, blend.u_names, blend.q, blend.v, blend.vdot, blend.u, blend.forces)
     d = Dircon(spec, default_robot())
     result, samples = solve_gait(spec, guess=guess_from_result(d, corner), warm_start=corner.gait_id, program=d)

@@ -218,7 +218,8 @@ def test_table_lists_every_gait_and_sorts(session, api):
         if r["sim_success"] is True:
             assert sim.inner_text() == "walked"
         elif r["sim_success"] is False:
-            assert sim.inner_text() == "failed" and (r["sim_reason"] or "") in sim.get_attribute("title")
+            assert sim.inner_text() == f"fell ({r['sim_reason'] or 'no reason given'})"
+            assert (r["sim_reason"] or "") in sim.get_attribute("title")
 
     def column(key: str) -> list[float | None]:
         cells = page.locator(f"#gaits-table tbody td.col-{key}")
@@ -334,6 +335,60 @@ def test_bad_query_shows_the_server_message(session, api, live_server):
         page.wait_for_function("document.querySelector('#query-error').textContent.includes('409')",
                                timeout=TIMEOUT_MS)
         assert cell["gait_id"] in box.inner_text()
+
+
+def test_a_gait_that_solved_but_fell_is_not_green(browser, live_server, api):
+    """The API answers (routed in the browser) with one solved gait that fell: its cell, badge and
+    sim column say so, never in the solved green; a blend that used it is flagged."""
+    name, cell = next((n, c) for n, f in api["library"]["families"].items() for c in f["cells"]
+                      if c["status"] == "solved")
+    why = "left toe struck a riser at t=0.31 s"
+    fell = {"walked": False, "usable": False}
+
+    def library(route):
+        doc = route.fetch().json()
+        for c in doc["families"][name]["cells"]:
+            if c["gait_id"] == cell["gait_id"]:
+                c.update(fell, sim_reason=why)
+        route.fulfill(json=doc)
+
+    def gaits(route):
+        doc = route.fetch().json()
+        for r in doc["gaits"]:
+            if r["gait_id"] == cell["gait_id"]:
+                r.update(fell, sim_success=False, sim_reason=why)
+        route.fulfill(json=doc)
+
+    def query(route):
+        doc = route.fetch().json()
+        doc["uncertified"] = [{"gait_id": cell["gait_id"], "reason": f"fell: {why}"}]
+        route.fulfill(json=doc)
+
+    ctx = browser.new_context(viewport={"width": 1280, "height": 900})
+    try:
+        ctx.route("**/api/library", library)
+        ctx.route("**/api/gaits?*", gaits)
+        ctx.route("**/api/query?*", query)
+        ctx.route(f"{live_server.viewer_url}**", lambda r: r.fulfill(status=200, content_type="text/html", body=""))
+        page = ctx.new_page()
+        page.goto(live_server.url + "/")
+        page.wait_for_selector("body[data-loaded=true]", timeout=TIMEOUT_MS)
+        green = page.evaluate("getComputedStyle(document.documentElement).getPropertyValue('--solved').trim()")
+        td = page.locator(f"#coverage-{name} td.cell[data-gait-id='{cell['gait_id']}']")
+        badge = page.locator(f"#gaits-table tbody tr[data-gait-id='{cell['gait_id']}'] td.col-status .badge")
+        colour = "e => getComputedStyle(e).getPropertyValue('--c').trim()"
+        assert td.get_attribute("data-walk") == "fell" and f"simulation: fell ({why})" in td.get_attribute("title")
+        assert td.evaluate(colour) != green and badge.evaluate(colour) != green and badge.inner_text() == "solved"
+        sim = page.locator(f"#gaits-table tbody tr[data-gait-id='{cell['gait_id']}'] td.col-sim_success")
+        assert sim.inner_text() == f"fell ({why})"
+        walked = page.locator("#coverage td.cell[data-walk='walked']")
+        assert walked.count() and walked.first.evaluate(colour) == green  # the others stay green
+        td.click()
+        page.wait_for_selector("#query-warning:not([hidden])", timeout=TIMEOUT_MS)
+        assert cell["gait_id"] in page.locator("#query-warning").inner_text()
+        assert page.locator(f"#query-summary li.uncertified[data-gait-id='{cell['gait_id']}']").count() == 1
+    finally:
+        ctx.close()
 
 
 def test_hot_reload_refetches_the_library(browser, live_server):

@@ -68,7 +68,7 @@ def make_gait(terrain: dict, speed: float, stride: tuple[float, float]) -> tuple
     qs = gait_q(ts / T, stride, speed)
     rec = dict(
         spec={"terrain": terrain, "speed": speed}, status="solved", reason="", q_names=Q_NAMES, u_names=U_NAMES,
-        contact_names=CONTACTS, solver={"time_s": 1.0}, check={"passed": True}, simulation=None, slacks={},
+        contact_names=CONTACTS, solver={"time_s": 1.0}, check={"passed": True}, simulation={"success": True}, slacks={},
         warm_start="default", stance=["left", "right", "left"], t=t, mode=np.repeat([0, 1, 2], 3),
         virtual=np.zeros(K, bool), q=q, v=np.zeros_like(q), vdot=np.zeros_like(q), u=q[:, 3:] * 10,
         forces=gait_forces(t / T), interval_knot=np.arange(K - 1), forces_c=np.zeros((K - 1, 4, 2)),

@@ -76,6 +76,7 @@ function init() {
   });
   $("#filter-family").addEventListener("change", renderTable);
   $("#filter-status").addEventListener("change", renderTable);
+  $("#filter-walks").addEventListener("change", renderTable);
   loadAll().finally(() => {
     document.body.dataset.loaded = "true";
   });

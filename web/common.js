@@ -100,6 +100,20 @@ export function fmtDate(iso) {
 export function plural(n, word) {
   return `${n} ${word}${n === 1 ? "" : "s"}`;
 }
-export function statusBadge(status) {
-  return el("span", { class: `badge status-${status}` }, status);
+/** What the simulation says of a solved gait or cell: "walked", "fell" or "not-simulated"
+ * (null when it is not solved). Only a gait that walked is usable; the page never shows the others green. */
+export function walkState(x) {
+  if (!x || x.status !== "solved") return null;
+  if (x.walked === true) return "walked";
+  if (x.walked === false) return "fell";
+  return "not-simulated";
+}
+/** "walked", "fell (reason)", "not simulated" ("" for null). */
+export function walkText(walk, reason) {
+  if (walk === "fell") return reason ? `fell (${reason})` : "fell";
+  return walk === "walked" ? "walked" : walk === "not-simulated" ? "not simulated" : "";
+}
+export function statusBadge(status, walk) {
+  const title = walk ? `${status}, ${walkText(walk)} in simulation` : null;
+  return el("span", { class: `badge status-${status}` + (walk ? ` walk-${walk}` : ""), title, dataset: walk ? { walk } : null }, status);
 }

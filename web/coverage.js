@@ -1,13 +1,20 @@
 /* gaitlib page: the coverage grids (one per family); a solved cell queries its point. */
 
-import { $, STATUSES, el, fmtAxis, fmtGrid, plural } from "./common.js";
+import { $, STATUSES, el, fmtAxis, fmtGrid, plural, walkState, walkText } from "./common.js";
 import { runQuery, setQueryForm } from "./query.js";
 import { highlightRow } from "./table.js";
+
+const LEGEND = [
+  ["status-solved walk-walked", "solved, walked"],
+  ["status-solved walk-fell", "solved, fell in simulation"],
+  ["status-solved walk-not-simulated", "solved, not simulated"],
+  ...STATUSES.filter((s) => s !== "solved").map((s) => [`status-${s}`, s]),
+];
 
 export function renderLegend() {
   const legend = $("#legend");
   legend.replaceChildren(
-    ...STATUSES.map((s) => el("span", { class: "legend-item" }, el("span", { class: `swatch status-${s}` }), s))
+    ...LEGEND.map(([cls, label]) => el("span", { class: "legend-item" }, el("span", { class: `swatch ${cls}` }), label))
   );
 }
 
@@ -15,6 +22,9 @@ function cellTitle(family, cell) {
   const lines = [`${family}: ${fmtGrid(cell.grid)}`, `status: ${cell.status}`];
   if (cell.gait_id) lines.push(`gait: ${cell.gait_id}`);
   if (cell.reason) lines.push(`reason: ${cell.reason}`);
+  const walk = walkState(cell);
+  if (walk) lines.push(`simulation: ${walkText(walk, cell.sim_reason)}`);
+  if (walk && walk !== "walked") lines.push("not usable: a query here needs \u201callow uncertified corners\u201d");
   return lines.join("\n");
 }
 
@@ -57,12 +67,14 @@ function renderFamilyCoverage(name, fam) {
         gait_id: null,
         reason: "",
       };
+      const walk = walkState(cell);
       const td = el("td", {
-        class: `cell status-${cell.status}` + (cell.status === "solved" ? " clickable" : ""),
+        class: `cell status-${cell.status}` + (walk ? ` walk-${walk}` : "") + (cell.status === "solved" ? " clickable" : ""),
         title: cellTitle(name, cell),
         tabindex: cell.status === "solved" ? "0" : null,
         dataset: {
           status: cell.status,
+          walk: walk || "",
           gaitId: cell.gait_id || "",
           grid: JSON.stringify(cell.grid),
           index: idx.join(","),
@@ -89,7 +101,9 @@ function renderFamilyCoverage(name, fam) {
   }
 
   const c = fam.counts || {};
-  const summary = STATUSES.filter((s) => c[s]).map((s) => `${c[s]} ${s}`).join(", ");
+  const w = fam.walks || {};
+  const walks = c.solved ? ` (${w.walked ?? 0} walked, ${w.fell ?? 0} fell, ${w.not_simulated ?? 0} not simulated)` : "";
+  const summary = STATUSES.filter((s) => c[s]).map((s) => `${c[s]} ${s}` + (s === "solved" ? walks : "")).join(", ");
   const extra = (fam.off_grid || []).length ? ` \u00b7 ${fam.off_grid.length} off-grid` : "";
   return el(
     "div",

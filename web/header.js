@@ -23,6 +23,12 @@ export function renderHeader(lib) {
     if (n === undefined) continue;
     counts.append(el("span", { class: `count status-${s}`, dataset: { status: s } }, `${n} ${s}`));
   }
+  const w = lib.walks || {};
+  for (const [key, walk, label] of [["walked", "walked", "walked"], ["fell", "fell", "fell"],
+    ["not_simulated", "not-simulated", "not simulated"]]) {
+    if (w[key] === undefined) continue;
+    counts.append(el("span", { class: `count status-solved walk-${walk}`, dataset: { walk } }, `${w[key]} ${label}`));
+  }
 }
 
 export function renderHealth(h, error) {

@@ -89,6 +89,7 @@ function queryParams() {
   p.set("family", $("#q-family").value);
   document.querySelectorAll("#q-axes input").forEach((i) => p.set(i.name, i.value.trim()));
   p.set("rate_hz", $("#q-rate").value.trim());
+  if ($("#q-allow-uncertified").checked) p.set("allow_uncertified", "true");
   if ($("#q-feasibility").checked) p.set("feasibility", "true");
   return p;
 }
@@ -99,6 +100,16 @@ function showQueryError(msg) {
   box.hidden = !msg;
 }
 
+/** The warning over a blend that used corners which did not walk ("" hides it). */
+function showQueryWarning(uncertified) {
+  const box = $("#query-warning");
+  const list = uncertified || [];
+  box.textContent = list.length
+    ? `Uncertified blend: ${list.map((u) => `${u.gait_id} (${u.reason})`).join("; ")}. Do not send it to a robot unchecked.`
+    : "";
+  box.hidden = !list.length;
+}
+
 let querySeq = 0;
 export async function runQuery() {
   const params = queryParams();
@@ -107,6 +118,7 @@ export async function runQuery() {
   btn.disabled = true;
   btn.textContent = "Querying\u2026";
   showQueryError("");
+  showQueryWarning([]);
   try {
     const res = await getJSON(`/api/query?${params}`);
     if (seq !== querySeq) return;
@@ -117,7 +129,8 @@ export async function runQuery() {
     $("#query-result").hidden = true;
     clearPlots();
     const where = e.field ? ` (field: ${e.field})` : "";
-    showQueryError(e.status ? `Error ${e.status}: ${e.message}${where}` : e.message);
+    const hint = e.field === "allow_uncertified" ? "\nTick \u201callow uncertified corners\u201d to blend it anyway." : "";
+    showQueryError(e.status ? `Error ${e.status}: ${e.message}${where}${hint}` : e.message);
   } finally {
     if (seq === querySeq) {
       btn.disabled = false;
@@ -136,11 +149,16 @@ function renderQueryResult(res, params) {
   if (Array.isArray(res.stride)) add("stride", `dx ${fmtFixed(res.stride[0], 3)} m, dz ${fmtFixed(res.stride[1], 3)} m`);
   add("samples", `${(res.t || []).length} at ${res.rate_hz} Hz`);
   add("kind", el("span", { class: `badge ${res.exact ? "exact" : "blend"}` }, res.exact ? "exact (grid point)" : "blend"));
+  const bad = new Map((res.uncertified || []).map((u) => [u.gait_id, u.reason]));
   const src = el("ul", { class: "sources" });
   for (const s of res.sources || []) {
-    src.append(el("li", { dataset: { gaitId: s.gait_id } }, el("code", null, s.gait_id), ` \u00d7 ${fmtFixed(s.weight, 3)}`));
+    const why = bad.get(s.gait_id);
+    src.append(el("li", { class: why ? "uncertified" : null, title: why ? `uncertified: ${why}` : null, dataset: { gaitId: s.gait_id } },
+      el("code", null, s.gait_id), ` \u00d7 ${fmtFixed(s.weight, 3)}`, why ? el("span", { class: "flag" }, " \u26a0 uncertified") : null));
   }
   add("sources", src);
+  if (bad.size) add("certified", el("span", { class: "badge uncertified" }, `no: ${bad.size} corner${bad.size === 1 ? "" : "s"} did not walk`));
+  showQueryWarning(res.uncertified);
   if (res.feasibility && isNum(res.feasibility.max_dynamics_residual)) {
     add("max dyn. residual", fmtSci(res.feasibility.max_dynamics_residual));
   }

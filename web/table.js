@@ -1,12 +1,12 @@
 /* gaitlib page: the gait table (columns, client-side sorting like the server's, filters). */
 
-import { $, STATUSES, el, fmtFixed, fmtGrid, fmtInt, fmtSci, isNum, state, statusBadge } from "./common.js";
+import { $, STATUSES, el, fmtFixed, fmtGrid, fmtInt, fmtSci, isNum, state, statusBadge, walkState, walkText } from "./common.js";
 
 const COLUMNS = [
   { key: "gait_id", label: "gait id", type: "str" },
   { key: "family", label: "family", type: "str" },
   { key: "grid", label: "grid point", type: "grid", render: (r) => fmtGrid(r.grid) },
-  { key: "status", label: "status", type: "str", render: (r) => statusBadge(r.status) },
+  { key: "status", label: "status", type: "str", render: (r) => statusBadge(r.status, walkState(r)) },
   { key: "solve_time_s", label: "solve time (s)", type: "num", render: (r) => fmtFixed(r.solve_time_s, 1) },
   { key: "iterations", label: "iterations", type: "num", render: (r) => fmtInt(r.iterations) },
   { key: "peak_torque_nm", label: "peak torque (N m)", type: "num", render: (r) => fmtFixed(r.peak_torque_nm, 1) },
@@ -17,9 +17,19 @@ const COLUMNS = [
 ];
 
 function renderSim(r) {
-  if (r.sim_success === null || r.sim_success === undefined) return el("span", { class: "muted", title: "not simulated" }, "\u2013");
-  if (r.sim_success) return el("span", { class: "sim-ok", title: r.sim_reason || "walked every stride" }, "walked");
-  return el("span", { class: "sim-fail", title: r.sim_reason || "failed (no reason given)" }, "failed");
+  const walk = walkState(r);
+  if (walk === "walked") return el("span", { class: "sim-ok", title: "walked every stride" }, "walked");
+  if (walk === "fell") {
+    const why = r.sim_reason || "no reason given";
+    return el("span", { class: "sim-fail", title: `fell: ${why}` }, walkText("fell", why));
+  }
+  if (walk === "not-simulated") return el("span", { class: "sim-none", title: "solved, but never simulated: not usable" }, "not simulated");
+  return el("span", { class: "muted", title: "not solved: not simulated" }, "\u2013");
+}
+
+/** The walks filter: "" all, "true" the gaits that walked, "false" every other one (as /api/gaits?walks). */
+function walksMatch(r, walks) {
+  return !walks || (r.walked === true) === (walks === "true");
 }
 
 function sortValue(row, col) {
@@ -97,13 +107,14 @@ export function renderTable() {
   renderTableHead();
   const fam = $("#filter-family").value;
   const st = $("#filter-status").value;
-  const rows = state.gaits.filter((r) => (!fam || r.family === fam) && (!st || r.status === st));
+  const walks = $("#filter-walks").value;
+  const rows = state.gaits.filter((r) => (!fam || r.family === fam) && (!st || r.status === st) && walksMatch(r, walks));
   const body = $("#gaits-table tbody");
   body.replaceChildren(
     ...sortedRows(rows).map((r) =>
       el(
         "tr",
-        { dataset: { gaitId: r.gait_id, status: r.status, family: r.family } },
+        { dataset: { gaitId: r.gait_id, status: r.status, family: r.family, walk: walkState(r) || "" } },
         COLUMNS.map((c) => {
           const content = c.render ? c.render(r) : r[c.key];
           const v = r[c.key];

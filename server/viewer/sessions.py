@@ -299,13 +299,14 @@ class Session:
         return True
 
     def play_interpolated(self, family_point: tuple[str, dict[str, float]]) -> bool:
-        """Query an interpolated gait and play it; a QueryError is shown in the picker, not raised."""
+        """Query an interpolated gait and play it (corners that did not walk are allowed, and named in a
+        warning); a QueryError is shown in the picker, not raised."""
         family, point = family_point
         lib = self._library()
         if lib is None:
             return False
         try:
-            blend = query(lib, family, point, rate_hz=INTERP_RATE_HZ)
+            blend = query(lib, family, point, rate_hz=INTERP_RATE_HZ, allow_uncertified=True)
             terrain = blend_terrain(gait_terrain(lib.get_shared(blend.sources[0][0]).spec),
                                     blend.point)
             clip = clip_from_blend(blend, terrain)
@@ -317,7 +318,8 @@ class Session:
             self.interp_msg.content = f"**Error:** {type(e).__name__}: {e}"
             self.last_error = str(e)
             return False
-        self.interp_msg.content = f"Blend of {', '.join(f'`{g}` ({w:.2f})' for g, w in blend.sources)}"
+        self.interp_msg.content = f"Blend of {', '.join(f'`{g}` ({w:.2f})' for g, w in blend.sources)}" + "".join(
+            f"\n\n**Warning:** corner `{g}` is uncertified: {why}" for g, why in blend.uncertified)
         self.set_clip(clip)
         return True
 
