@@ -127,21 +127,39 @@ def _open_gait(path: str, gait_id: str | None):
     return g
 
 
+def _perturbation(args):
+    """The --push/--mass-error/--terrain-error/--seed options as a Perturbation (each range checked)."""
+    from gaitlib.generator.sim_model import MASS_ERROR_RANGE, PUSH_RANGE, TERRAIN_ERROR_RANGE, Perturbation
+
+    for opt, val, (lo, hi), unit in (("--push", args.push, PUSH_RANGE, " N"),
+                                     ("--mass-error", args.mass_error, MASS_ERROR_RANGE, ""),
+                                     ("--terrain-error", args.terrain_error, TERRAIN_ERROR_RANGE, " m")):
+        if not math.isfinite(val) or not lo <= val <= hi:
+            raise UsageError(f"{opt} {val:g} is outside the valid range [{lo:g}, {hi:g}]{unit}")
+    if args.seed < 0:
+        raise UsageError(f"--seed {args.seed} is outside the valid range [0, inf)")
+    if args.push and args.strides < 2:
+        raise UsageError(f"--push acts at mid-stance of stride 2: it needs --strides >= 2, got {args.strides}")
+    return Perturbation(push_n=args.push, mass_error=args.mass_error, terrain_error_m=args.terrain_error,
+                        seed=args.seed)
+
+
 def cmd_simulate(args) -> int:
-    from gaitlib.generator.simulate import CONTROLLERS, SimulationError, plot_tracking, simulate
+    from gaitlib.generator.control import CONTROLLERS
+    from gaitlib.generator.sim_eval import plot_tracking
+    from gaitlib.generator.simulate import SimulationError, simulate
     from gaitlib.generator.terrain import terrain_from_dict
 
     if args.controller not in CONTROLLERS:
         raise UsageError(f"--controller {args.controller!r} is not one of {list(CONTROLLERS)}")
     if args.strides < 1 or args.strides > 100:
         raise UsageError(f"--strides {args.strides} is outside the valid range [1, 100]")
+    perturbation = _perturbation(args)
     g = _open_gait(args.gait_file, args.gait)
-    s = g.samples
-    samples = {"t": s.t, "q": s.q, "v": s.v, "u": s.u}
     try:
         rep = simulate(
-            samples, terrain_from_dict(g.spec["terrain"]), tuple(g.stride), strides=args.strides,
-            controller=args.controller, footholds=g.footholds, stance=g.stance,
+            g.samples, terrain_from_dict(g.spec["terrain"]), tuple(g.stride), strides=args.strides,
+            controller=args.controller, footholds=g.footholds, stance=g.stance, perturbation=perturbation,
         )
     except SimulationError as e:
         raise UsageError(str(e)) from None
@@ -158,6 +176,8 @@ def cmd_simulate(args) -> int:
         "peak_torque_nm": out["peak_torque_nm"],
         "failure_reason": out["failure_reason"],
         "controller": out["controller"],
+        "max_foothold_error_m": out["max_foothold_error_m"],
+        "perturbation": out["perturbation"],
         "wall_time_s": out["wall_time_s"],
     }
     if args.plot:
@@ -411,11 +431,20 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.set_defaults(func=cmd_solve)
 
-    m = sub.add_parser("simulate", help="walk a gait file in a Drake physics simulation under PD tracking")
+    m = sub.add_parser("simulate", help="walk a gait file in a Drake physics simulation under joint tracking control")
     m.add_argument("gait_file", metavar="GAIT_FILE")
     m.add_argument("--gait", help="gait id (when the file holds more than one)")
     m.add_argument("--strides", type=int, default=5, help="strides to walk, in [1, 100]")
-    m.add_argument("--controller", default="pd+ff", help="pd or pd+ff (PD plus planned torque)")
+    m.add_argument("--controller", default="phase",
+                   help="phase (default: PD + planned torque indexed by the robot's progress, steps switched on "
+                        "touchdown), pd+ff (the same on the clock) or pd (the paper's plain PD)")
+    m.add_argument("--push", type=float, default=0.0, metavar="NEWTONS",
+                   help="horizontal push on the torso for 0.1 s at mid-stance of stride 2, in [-500, 500] N")
+    m.add_argument("--mass-error", type=float, default=0.0, metavar="FRACTION",
+                   help="every link's mass scaled by 1 +- FRACTION (sign per link from --seed), in [0, 0.5]")
+    m.add_argument("--terrain-error", type=float, default=0.0, metavar="METRES",
+                   help="every tread's height offset by a seeded value within +- METRES, in [0, 0.05]")
+    m.add_argument("--seed", type=int, default=0, help="seed of the mass and terrain errors, >= 0")
     m.add_argument("--plot", metavar="DIR", help="write the tracking plots (PNG and SVG) here")
     m.add_argument("--json", action="store_true", help="print one JSON object")
     m.set_defaults(func=cmd_simulate)

@@ -4,18 +4,11 @@ import math
 
 import numpy as np
 import pytest
+from gaitlib.generator.control import CONTROLLERS
 from gaitlib.generator.robot import Robot
-from gaitlib.generator.simulate import (
-    CONTROLLERS,
-    Gains,
-    SimReport,
-    SimSettings,
-    link_poses,
-    plot_tracking,
-    simulate,
-    standing_samples,
-    terrain_boxes,
-)
+from gaitlib.generator.sim_eval import SimReport, plot_tracking
+from gaitlib.generator.sim_model import Gains, SimSettings, link_poses
+from gaitlib.generator.simulate import simulate, standing_samples, terrain_boxes
 from gaitlib.generator.terrain import Flat, Piles, Stairs
 
 ZERO = Gains(hip_kp=0, hip_kd=0, knee_kp=0, knee_kd=0, ankle_kp=0, ankle_kd=0)

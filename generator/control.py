@@ -1,0 +1,276 @@
+"""Tracking controllers of the closed-loop simulation: which planned instant the joints track.
+
+Every controller is joint PD on the six actuators (Drake's implicit PD actuators, gains in
+:class:`~gaitlib.generator.sim_model.Gains`), optionally plus the planned torque as feed-forward.
+They differ in the *reference instant* tau, the plan time whose q, v and u are tracked:
+
+* ``"pd"`` and ``"pd+ff"`` (the paper's plain PD, and PD plus the planned torque): tau = the
+  clock.  The reference runs on whether or not the robot keeps up, so a robot that drifts
+  behind or ahead of its plan is pulled by joints that no longer match its posture.
+* ``"phase"`` (the default): PD plus feed-forward indexed by a phase variable from the robot's
+  own progress, as hybrid-zero-dynamics controllers do (Westervelt, Grizzle et al. 2003/2007):
+  within a single-support step, tau is the plan instant at which the hip (the base frame) was as
+  far ahead of the stance foot as the robot's hip is now, theta = x_hip - x_stance_foot, read off
+  the plan's theta(tau) (made monotone) and never moving backwards.  The step ends on a *detected*
+  touchdown (the swing foot's contact force above ``touchdown_force_n``, after
+  ``min_step_fraction`` of the planned step), not at the planned time: tau then jumps to the next
+  step's start and the stance foot's measured position becomes the new origin of theta.  So the
+  swing leg's posture is a function of where the body is over its foot, and the foothold follows
+  from the geometry of the plan rather than from the clock; a touchdown that comes late (the robot
+  ahead of nothing to land on yet, e.g. a lower tread) lets the clock carry tau past the planned
+  touchdown, extrapolating the swing with its pre-impact velocity for up to ``max_late_s``.
+  A step whose planned hip progress is under ``min_progress_m`` (standing) is indexed by the time
+  since it began.  ``PhaseSettings(variable="clock")`` indexes every step that way (the mode's own
+  clock, reset at each detected touchdown), for comparison.
+
+The reference is the one periodic gait repeated ``strides`` times (:func:`make_plan`); its steps
+(runs of samples with one stance side) come from the samples' ``mode`` and the plan's stance list,
+or else from which foot carries the planned normal force.  :class:`PhaseReference` is the Drake
+system of the ``"phase"`` controller (discrete, updated every plant step; its outputs depend on its
+state only, so reading the plant's contact results makes no algebraic loop).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+from gaitlib.generator.robot import Robot
+from gaitlib.generator.sim_model import SIDES, SimulationError, link_poses
+
+CONTROLLERS = ("phase", "pd+ff", "pd")  # the default first
+TIME_INDEXED = ("pd", "pd+ff")
+PHASE_VARIABLES = ("hip", "clock")
+
+
+@dataclass(frozen=True)
+class PhaseSettings:
+    """Settings of the ``"phase"`` controller (see the module docstring)."""
+
+    variable: str = "hip"  # one of PHASE_VARIABLES: hip over stance foot, or the step's own clock
+    touchdown_force_n: float = 5.0  # N, swing-foot normal force that counts as a touchdown
+    min_step_fraction: float = 0.5  # of the planned step, before which a swing-foot contact is no touchdown
+    max_late_s: float = 0.1  # s, how far the swing is extrapolated past its planned touchdown
+    min_progress_m: float = 0.02  # m, a step whose planned hip progress is below this runs on its clock
+
+    def __post_init__(self) -> None:
+        if self.variable not in PHASE_VARIABLES:
+            raise SimulationError(f"phase.variable = {self.variable!r} is not one of {list(PHASE_VARIABLES)}")
+        for f in fields(self):
+            val = getattr(self, f.name)
+            if f.name == "variable":
+                continue
+            if not isinstance(val, (int, float)) or isinstance(val, bool) or not math.isfinite(val) or val < 0:
+                raise SimulationError(f"phase.{f.name} = {val!r} must be a finite number >= 0")
+        if self.min_step_fraction > 1:
+            raise SimulationError(f"phase.min_step_fraction = {self.min_step_fraction!r} must be in [0, 1]")
+
+
+@dataclass
+class Plan:
+    """The gait repeated ``strides`` times: samples and their single-support steps."""
+
+    T: float  # one gait's duration, s
+    t: np.ndarray  # (N,) plan time
+    q: np.ndarray  # (N, nq)
+    v: np.ndarray  # (N, nq)
+    u: np.ndarray  # (N, nu)
+    starts: np.ndarray  # (S,) first sample of each step; step j spans samples starts[j] .. ends[j]
+    ends: np.ndarray  # (S,) the next step's first sample (the planned touchdown), or N - 1
+    side: np.ndarray  # (S,) stance side index per step (0 left, 1 right; -1 unknown)
+    theta: list  # per step: (theta, tau) monotone hip-over-foot progress and its plan times, or None
+    foot_x: np.ndarray  # (S,) planned stance-foot centre x per step
+
+
+def sample_sides(s: dict, stance: list[str] | None) -> np.ndarray | None:
+    """Stance side index (0 left, 1 right) of every sample: from ``mode`` and ``stance``, or from
+    which foot carries the planned normal force; None when neither is known (or both feet carry)."""
+    if s.get("mode") is not None and stance is not None:
+        mode = np.asarray(s["mode"], dtype=int)
+        if mode.min() >= 0 and mode.max() < len(stance):
+            return np.array([SIDES.index(stance[m]) for m in mode])
+    f = s.get("forces")
+    if f is None:
+        return None
+    fn = np.asarray(f, dtype=float)[:, :, 1]
+    left, right = fn[:, 0] + fn[:, 1], fn[:, 2] + fn[:, 3]
+    if np.any((left > 1.0) & (right > 1.0)) or not np.any(left + right > 1.0):
+        return None  # double support (standing) or no forces: no single-support steps
+    side = np.where(right > left, 1, 0)
+    idle = left + right <= 1.0
+    for i in np.flatnonzero(idle):  # a sample with no force takes its neighbour's side
+        side[i] = side[i - 1] if i > 0 else side[min(i + 1, len(side) - 1)]
+    return side
+
+
+def _repeat(s: dict, stride: tuple[float, float], strides: int, robot: Robot):
+    """The gait repeated ``strides`` times, base x/z shifted by k * stride (one shared sample at
+    each seam): T, t, q, v, u and the per-sample stance side (or None)."""
+    T = float(s["t"][-1])
+    ix, iz = robot.q_index("base_x"), robot.q_index("base_z")
+    ts, qs, vs, us, sides = [], [], [], [], []
+    for k in range(strides):
+        sl = slice(0 if k == 0 else 1, None)
+        q = s["q"][sl].copy()
+        q[:, ix] += k * stride[0]
+        q[:, iz] += k * stride[1]
+        ts.append(s["t"][sl] + k * T)
+        qs.append(q)
+        vs.append(s["v"][sl])
+        us.append(s["u"][sl])
+        if s.get("side") is not None:
+            sides.append(s["side"][sl])
+    side = np.concatenate(sides) if sides else None
+    return T, np.concatenate(ts), np.concatenate(qs), np.concatenate(vs), np.concatenate(us), side
+
+
+def make_plan(s: dict, stride: tuple[float, float], strides: int, robot: Robot,
+              min_progress: float = PhaseSettings.min_progress_m) -> Plan:
+    """The repeated reference and its steps (one step over everything when the sides are unknown)."""
+    T, t, q, v, u, side = _repeat(s, stride, strides, robot)
+    n = len(t)
+    if side is None:
+        starts, step_side = np.array([0]), np.array([-1])
+    else:
+        starts = np.r_[0, np.flatnonzero(np.diff(side) != 0) + 1]
+        step_side = side[starts]
+    ends = np.r_[starts[1:], n - 1]
+    poses = link_poses(robot, q)
+    ix = robot.q_index("base_x")
+    theta, foot_x = [], np.zeros(len(starts))
+    for j, (a, b, sd) in enumerate(zip(starts, ends, step_side)):
+        if sd < 0:
+            foot_x[j] = float(np.mean([poses[f][0][a] for s_ in SIDES for f in robot.contact_frames[s_]]))
+            theta.append(None)
+            continue
+        centre = np.mean([poses[f][0][a:b + 1] for f in robot.contact_frames[SIDES[sd]]], axis=0)
+        foot_x[j] = float(centre[0])
+        th = np.maximum.accumulate(q[a:b + 1, ix] - foot_x[j])
+        theta.append((th, t[a:b + 1]) if th[-1] - th[0] >= min_progress else None)
+    return Plan(T, t, q, v, u, starts, ends, step_side, theta, foot_x)
+
+
+def interp(t_plan: np.ndarray, y: np.ndarray, t: np.ndarray, hold: str = "linear") -> np.ndarray:
+    """``y`` (N, k) sampled at ``t_plan``, held linearly or zero-order at times ``t``."""
+    if hold == "zoh":
+        idx = np.clip(np.searchsorted(t_plan, t, side="right") - 1, 0, len(t_plan) - 1)
+        return y[idx]
+    return np.stack([np.interp(t, t_plan, y[:, j]) for j in range(y.shape[1])], axis=1)
+
+
+# --------------------------------------------------------------------------- the phase controller
+def _phase_system_class():
+    """The Drake LeafSystem class (built lazily: pydrake is imported only when simulating)."""
+    from pydrake.common.value import AbstractValue
+    from pydrake.multibody.plant import ContactResults
+    from pydrake.systems.framework import EventStatus, LeafSystem
+
+    class PhaseReference(LeafSystem):
+        """Desired [q; v] and feed-forward u of the actuated joints at the reference instant tau.
+
+        Discrete state: tau, step index, sim time the step began, measured stance-foot x."""
+
+        def __init__(self, plan: Plan, robot: Robot, jq, ju, pos, vel, body_side, settings: PhaseSettings,
+                     time_step: float, hold: str):
+            super().__init__()
+            self.plan, self.robot, self.settings, self.dt, self.hold = plan, robot, settings, time_step, hold
+            self.pos, self.vel, self.body_side = np.asarray(pos), np.asarray(vel), body_side
+            self.ref = np.hstack([plan.q[:, jq], plan.v[:, jq], plan.u[:, ju]])
+            self.vq = plan.v[:, jq]
+            self.na = len(jq)
+            self.ix = robot.q_index("base_x")
+            self.state_in = self.DeclareVectorInputPort("plant_state", len(pos) + len(vel))
+            self.contact_in = self.DeclareAbstractInputPort("contacts", AbstractValue.Make(ContactResults()))
+            self.DeclareDiscreteState(np.array([0.0, 0.0, 0.0, plan.foot_x[0]]))
+            self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
+            ticket = {self.xd_ticket()}
+            self.desired_out = self.DeclareVectorOutputPort("desired_state", 2 * self.na, self._desired, ticket)
+            self.ff_out = self.DeclareVectorOutputPort("feedforward", self.na, self._ff, ticket)
+            self._succeeded = EventStatus.Succeeded
+            self._last = (None, None)
+
+        def _swing_force(self, context, side: int) -> float:
+            cr = self.contact_in.Eval(context)
+            f = 0.0
+            for i in range(cr.num_point_pair_contacts()):
+                info = cr.point_pair_contact_info(i)
+                s = self.body_side.get(int(info.bodyB_index()), self.body_side.get(int(info.bodyA_index())))
+                if s is not None and s != side:
+                    f += abs(float(info.contact_force()[2]))
+            return f
+
+        def _foot_x(self, q: np.ndarray, side: int) -> float:
+            poses = link_poses(self.robot, q[None])
+            return float(np.mean([poses[f][0][0] for f in self.robot.contact_frames[SIDES[side]]]))
+
+        def _update(self, context, discrete_state):
+            p, st = self.plan, self.settings
+            tau, j, t0, fx = discrete_state.get_vector().CopyToVector()
+            j = int(j)
+            now = context.get_time()
+            x = self.state_in.Eval(context)
+            q = x[self.pos]
+            a, b, last = p.starts[j], p.ends[j], j == len(p.starts) - 1
+            ta, tb = p.t[a], p.t[b]
+            if not last and tau >= ta + st.min_step_fraction * (tb - ta) and \
+                    self._swing_force(context, int(p.side[j])) > st.touchdown_force_n:
+                new = [tb, j + 1, now, self._foot_x(q, int(p.side[j + 1]))]
+            else:
+                th = p.theta[j]
+                if th is None or st.variable == "clock":
+                    tau_new = ta + (now - t0)
+                else:
+                    tau_new = float(np.interp(q[self.ix] - fx, th[0], th[1]))
+                    if tau >= tb - 1e-12:
+                        tau_new = max(tau_new, tau + self.dt)  # past the planned touchdown: the clock goes on
+                tau = max(tau, tau_new)
+                if last:
+                    new = [min(tau, p.t[-1]), j, t0, fx]
+                elif tau > tb + st.max_late_s:  # no touchdown: the next step starts anyway
+                    new = [tb, j + 1, now, self._foot_x(q, int(p.side[j + 1]))]
+                else:
+                    new = [tau, j, t0, fx]
+            discrete_state.get_mutable_vector().SetFromVector(np.asarray(new, dtype=float))
+            return self._succeeded()
+
+        def reference(self, tau: float, j: int) -> np.ndarray:
+            """[q; v; u] of the actuated joints at tau in step j (extrapolated past a late touchdown)."""
+            if self._last[0] == (tau, j):
+                return self._last[1]
+            p = self.plan
+            a, b = int(p.starts[j]), int(p.ends[j])
+            if tau > p.t[b] and j < len(p.starts) - 1:
+                r = self.ref[b].copy()
+                r[: self.na] += self.vq[b - 1] * (tau - p.t[b])
+                r[self.na: 2 * self.na] = self.vq[b - 1]
+                r[2 * self.na:] = self.ref[b - 1, 2 * self.na:]
+            else:
+                i = min(max(int(np.searchsorted(p.t, tau, side="right")) - 1, a), max(a, b - 1))
+                if self.hold == "zoh" or i >= b:
+                    r = self.ref[i]
+                else:
+                    w = (tau - p.t[i]) / (p.t[i + 1] - p.t[i])
+                    r = (1 - w) * self.ref[i] + w * self.ref[i + 1]
+            self._last = ((tau, j), r)
+            return r
+
+        def _desired(self, context, out):
+            x = context.get_discrete_state_vector().get_value()
+            out.SetFromVector(self.reference(float(x[0]), int(x[1]))[: 2 * self.na])
+
+        def _ff(self, context, out):
+            x = context.get_discrete_state_vector().get_value()
+            out.SetFromVector(self.reference(float(x[0]), int(x[1]))[2 * self.na:])
+
+    return PhaseReference
+
+
+_PHASE_CLASS = []
+
+
+def phase_reference(*args, **kwargs):
+    """A :class:`PhaseReference` system (the class is built on first use)."""
+    if not _PHASE_CLASS:
+        _PHASE_CLASS.append(_phase_system_class())
+    return _PHASE_CLASS[0](*args, **kwargs)
