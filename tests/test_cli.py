@@ -90,10 +90,17 @@ def test_simulate_cli(small_gait, tmp_path):
     for key in ("success", "strides", "distance_m", "planned_distance_m", "tracking_rms_rad",
                 "max_tracking_error_rad", "peak_torque_nm", "failure_reason"):
         assert key in s
-    assert p.returncode == (0 if s["success"] else 1)
+    assert p.returncode == 0 and s["success"] is True, s["failure_reason"]  # the coarse flat gait walks
+    assert s["controller"] == "phase" and s["strides_completed"] == 2
     assert any(f.endswith(".png") for f in s["plots"]) and any(f.endswith(".svg") for f in s["plots"])
     bad = run("simulate", str(out), "--controller", "lqr")
     assert bad.returncode == 2 and "pd+ff" in bad.stderr
+    pushed = run("simulate", str(out), "--strides", "2", "--push", "400", "--json")
+    assert pushed.returncode == 1 and json.loads(pushed.stdout)["success"] is False  # a large push: it falls
+    for opt, val, words in (("--push", "900", "[-500, 500]"), ("--mass-error", "0.7", "[0, 0.5]"),
+                            ("--terrain-error", "-0.01", "[0, 0.05]"), ("--seed", "-2", "--seed")):
+        bad = run("simulate", str(out), opt, val)
+        assert bad.returncode == 2 and opt in bad.stderr and words in bad.stderr, bad.stderr
 
 
 def test_serve_end_to_end(real_library):

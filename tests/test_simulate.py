@@ -7,7 +7,7 @@ import pytest
 from gaitlib.generator.control import CONTROLLERS
 from gaitlib.generator.robot import Robot
 from gaitlib.generator.sim_eval import SimReport, plot_tracking
-from gaitlib.generator.sim_model import Gains, SimSettings, link_poses
+from gaitlib.generator.sim_model import Gains, Perturbation, SimSettings, link_poses
 from gaitlib.generator.simulate import simulate, standing_samples, terrain_boxes
 from gaitlib.generator.terrain import Flat, Piles, Stairs
 
@@ -233,19 +233,10 @@ def test_report_type(stand):
 
 # ----------------------------------------------------------------------------- a real gait (slow)
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    "controller",
-    [
-        "pd+ff",
-        # Gait-dependent: a flat gait with ~22 N m peaks walked 5 strides under PD alone, the
-        # current one (50 N m hip peak at touchdown, pitch at its +-0.15 band) tips over.
-        pytest.param("pd", marks=pytest.mark.xfail(reason="PD alone depends on the gait's torque peaks",
-                                                   strict=False)),
-    ],
-)
+@pytest.mark.parametrize("controller", CONTROLLERS)
 def test_solved_flat_gait_walks_five_strides(robot, controller, tmp_path):
-    """The paper's claim on flat ground: the solved gait walks under joint PD (with the planned
-    torque; without it, see the xfail) for 5 strides, every touchdown on its planned foothold."""
+    """The paper's claim on flat ground: the solved gait walks under joint PD (plain, with the
+    planned torque, and indexed by phase) for 5 strides, every touchdown on its planned foothold."""
     from gaitlib.generator.pipeline import solve_gait
     from gaitlib.generator.spec import experiment
 
@@ -257,7 +248,7 @@ def test_solved_flat_gait_walks_five_strides(robot, controller, tmp_path):
     assert len([d for d in r.touchdowns if d["ok"]]) >= 10
     assert r.distance_m == pytest.approx(r.planned_distance_m, rel=0.15)
     assert r.peak_torque_nm <= robot.u_max.max() + 1e-9
-    assert max(r.tracking_max_rad.values()) < (0.05 if controller == "pd+ff" else 0.15)
+    assert max(r.tracking_max_rad.values()) < (0.15 if controller == "pd" else 0.05)
     assert r.wall_time_s < 10.0
     plot_tracking(r, tmp_path)
 
@@ -274,16 +265,83 @@ def _flat_gait(solve_gait, experiment):
 
 
 # ----------------------------------------------------------------------------- a real (coarse) gait
-def test_small_solved_gait_walks_and_scrambled_falls(small_flat):
-    """The coarse flat gait walks under PD + feed-forward; scrambled in time it does not."""
+@pytest.mark.parametrize("controller", ["phase", "pd+ff"])
+def test_small_solved_gait_walks_and_scrambled_falls(small_flat, controller):
+    """The coarse flat gait walks; scrambled in time it does not, and is never counted as walking."""
     from gaitlib.generator.simulate import simulate_result
 
     result, samples = small_flat
-    rep = simulate_result(result, samples, strides=3, controller="pd+ff")
+    rep = simulate_result(result, samples, strides=3, controller=controller)
     assert rep.success, rep.failure_reason
     assert abs(rep.distance_m - rep.planned_distance_m) < 0.1
+    assert rep.touchdowns_planned == 6 and sum(d["ok"] for d in rep.touchdowns) >= 6
     rng = np.random.default_rng(0)
     order = np.r_[0, 1 + rng.permutation(len(samples["t"]) - 2), len(samples["t"]) - 1]
     scrambled = dict(samples, q=samples["q"][order], v=samples["v"][order], u=samples["u"][order])
-    bad = simulate_result(result, scrambled, strides=3, controller="pd+ff")
+    bad = simulate_result(result, scrambled, strides=3, controller=controller)
     assert not bad.success and bad.failure_reason
+    assert result.simulation["success"] is False  # what the library would store
+
+
+# ----------------------------------------------------------------------------- robustness options
+def _standing(robot, **kw):
+    return simulate(standing_samples(duration=0.6, robot=robot), Flat(), (0.0, 0.0), strides=2, **kw)
+
+
+def test_a_large_push_makes_the_robot_fall_and_a_small_one_moves_it(robot):
+    nominal = _standing(robot)
+    assert nominal.success, nominal.failure_reason
+    small = _standing(robot, perturbation=Perturbation(push_n=20.0))
+    assert small.success, small.failure_reason
+    assert small.perturbation["push_time_s"] == pytest.approx(0.9)  # mid-stance of stride 2 (stride's middle)
+    ix = robot.q_index("base_x")
+    k = np.searchsorted(small.logs["t"], 1.0)
+    assert small.logs["q"][k, ix] > nominal.logs["q"][k, ix] + 1e-4  # pushed forward
+    for push in (400.0, -400.0):
+        big = _standing(robot, perturbation=Perturbation(push_n=push))
+        assert not big.success and big.failure_reason
+        assert big.sim_time_s > 0.9  # it stood until the push
+
+
+def test_mass_and_terrain_errors_change_the_simulation(robot):
+    nominal = _standing(robot)
+    heavy = _standing(robot, perturbation=Perturbation(mass_error=0.2, seed=3))
+    factors = heavy.perturbation["mass_factors"]
+    assert factors and set(np.round(list(factors.values()), 6)) <= {0.8, 1.2}
+    assert not np.allclose(heavy.logs["u"][-1], nominal.logs["u"][-1], atol=0.05)  # other torques hold it
+    assert heavy.perturbation["mass_factors"] == _standing(robot, perturbation=Perturbation(mass_error=0.2, seed=3)
+                                                           ).perturbation["mass_factors"]  # seeded
+    bumpy = _standing(robot, perturbation=Perturbation(terrain_error_m=0.005, seed=1))
+    assert not np.allclose(bumpy.logs["q"][-1], nominal.logs["q"][-1], atol=1e-4)
+
+
+def test_terrain_error_moves_every_tread(robot):
+    from gaitlib.generator.simulate import _perturbed_boxes
+
+    stairs = Stairs(rise=0.03, run=0.22)
+    nominal = terrain_boxes(stairs, 0.0, 2.0)
+    boxes, offsets = _perturbed_boxes(stairs, 0.0, 2.0, 0.005, Perturbation(seed=4).rng("terrain"))
+    dz = np.array([b[2] - n[2] for b, n in zip(boxes, nominal)])
+    assert len(boxes) == len(nominal) and np.all(np.abs(dz) <= 0.005) and np.std(dz) > 1e-4
+    assert offsets.at(np.array([nominal[3][0] + 0.01]))[0] == pytest.approx(dz[3])
+
+
+@pytest.mark.parametrize(
+    "kw, words",
+    [
+        ({"push_n": 600.0}, ["perturbation.push_n", "[-500, 500]"]),
+        ({"mass_error": -0.1}, ["perturbation.mass_error", "[0, 0.5]"]),
+        ({"terrain_error_m": 0.2}, ["perturbation.terrain_error_m", "[0, 0.05]"]),
+        ({"seed": -1}, ["perturbation.seed", ">= 0"]),
+    ],
+)
+def test_bad_perturbations_name_the_field(kw, words):
+    with pytest.raises(ValueError) as e:
+        Perturbation(**kw)
+    for w in words:
+        assert w in str(e.value)
+
+
+def test_push_needs_a_second_stride(stand):
+    with pytest.raises(ValueError, match=r"push needs strides >= 2"):
+        simulate(stand, Flat(), (0.0, 0.0), strides=1, perturbation=Perturbation(push_n=10.0))
