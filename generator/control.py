@@ -20,7 +20,8 @@ They differ in the *reference instant* tau, the plan time whose q, v and u are t
   ahead of nothing to land on yet, e.g. a lower tread) lets the clock carry tau past the planned
   touchdown, extrapolating the swing with its pre-impact velocity for up to ``max_late_s``.
   A step whose planned hip progress is under ``min_progress_m`` (standing) is indexed by the time
-  since it began.  ``PhaseSettings(variable="clock")`` indexes every step that way (the mode's own
+  since it began.  tau advances at most ``max_rate`` times as fast as the clock (a robot thrown
+  forward cannot skip through its plan).  ``PhaseSettings(variable="clock")`` indexes every step that way (the mode's own
   clock, reset at each detected touchdown), for comparison.
 
 The reference is the one periodic gait repeated ``strides`` times (:func:`make_plan`); its steps
@@ -53,6 +54,7 @@ class PhaseSettings:
     min_step_fraction: float = 0.5  # of the planned step, before which a swing-foot contact is no touchdown
     max_late_s: float = 0.1  # s, how far the swing is extrapolated past its planned touchdown
     min_progress_m: float = 0.02  # m, a step whose planned hip progress is below this runs on its clock
+    max_rate: float = 2.0  # the reference instant advances at most this much faster than the clock
 
     def __post_init__(self) -> None:
         if self.variable not in PHASE_VARIABLES:
@@ -224,7 +226,7 @@ def _phase_system_class():
                     tau_new = float(np.interp(q[self.ix] - fx, th[0], th[1]))
                     if tau >= tb - 1e-12:
                         tau_new = max(tau_new, tau + self.dt)  # past the planned touchdown: the clock goes on
-                tau = max(tau, tau_new)
+                tau = min(max(tau, tau_new), tau + st.max_rate * self.dt)
                 if last:
                     new = [min(tau, p.t[-1]), j, t0, fx]
                 elif tau > tb + st.max_late_s:  # no touchdown: the next step starts anyway

@@ -32,7 +32,7 @@ class SimReport:
     strides: int  # strides commanded
     strides_completed: int  # whole strides before the first failure (all of them on success)
     sim_time_s: float  # simulated time reached
-    planned_time_s: float  # strides * gait duration
+    planned_time_s: float  # strides * gait duration (the run goes on settle_strides more: SimSettings)
     distance_m: float  # base x, end - start
     planned_distance_m: float  # strides * stride[0]
     tracking_rms_rad: dict[str, float]  # per actuated joint, simulated vs the reference tracked
@@ -196,14 +196,15 @@ def _failures(run: _Run, stop_reason, stop_time, tds, n_planned, t_plan_end) -> 
 
 
 def evaluate(robot, terrain, settings, gains, controller, logs, stop_reason, stop_time, T, stride, strides,
-             footholds, stance, radius, offsets=None) -> SimReport:
+             footholds, stance, radius, offsets=None, t_stop: float | None = None) -> SimReport:
     """The report of one run: its failures (the earliest is the reason) and its figures."""
     t, q, u, tau = logs["t"], logs["q"], logs["u"], logs["tau"]
     run = _Run(robot, terrain, settings, logs, link_poses(robot, q), radius, offsets)
     tds = _touchdowns(run, _planned_footholds(footholds, stance, stride, strides))
     n_changes = None if stance is None else sum(1 for m in range(1, len(stance)) if stance[m] != stance[m - 1])
     n_planned = None if n_changes is None else strides * n_changes
-    failures = _failures(run, stop_reason, stop_time, tds, n_planned, float(logs["t_plan"][-1]))
+    t_stop = float(logs["t_plan"][-1]) if t_stop is None else t_stop
+    failures = _failures(run, stop_reason, stop_time, tds, n_planned, t_stop)
     reason = failures[0][1] if failures else ""
     # Tracking of the actuated joints against the reference tracked (the plan at tau).
     q_ref = interp(logs["t_plan"], logs["q_plan"], tau)

@@ -80,6 +80,7 @@ class SimSettings:
     body_clearance: float = 0.002  # m, legs and soles (but toe/heel) may not go below the terrain by more
     grounded_clearance: float = 0.002  # m, a foot this close to the terrain at t=0 starts grounded
     max_time_factor: float = 1.5  # "phase": the run stops after this times the planned time (a stalled robot fails)
+    settle_strides: float = 0.5  # a periodic gait is walked (and judged) this many strides past its last one
 
     def __post_init__(self) -> None:
         for f in fields(self):

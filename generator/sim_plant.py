@@ -146,8 +146,8 @@ class Sim:
                 out[body.name()] = 1.0 + s * f
         return out
 
-    def run(self, q0: np.ndarray, v0: np.ndarray, t_end: float):
-        """Simulate from (q0, v0) until t_end, a fall, or (phase) the end of the plan:
+    def run(self, q0: np.ndarray, v0: np.ndarray, t_end: float, t_stop: float):
+        """Simulate from (q0, v0) until t_end, a fall, or (phase) the reference reaching t_stop:
         logs, stop reason ("" unless a fall), stop time, wall time of the stepping."""
         from pydrake.systems.analysis import Simulator
 
@@ -159,7 +159,7 @@ class Sim:
         x0[self.pos], x0[self.vel] = q0, v0
         plant.SetPositionsAndVelocities(pc, x0)
         self.mass_factors = self._set_masses(pc)
-        logs, state, monitor = self._monitor(root, pc)
+        logs, state, monitor = self._monitor(root, pc, t_stop)
         simulator.set_monitor(monitor)
         w0 = time.perf_counter()
         simulator.Initialize()
@@ -174,7 +174,7 @@ class Sim:
                     u_names=list(self.robot.u_names))
         return logs, state["reason"], state["time"], sim_wall
 
-    def _monitor(self, root, pc):
+    def _monitor(self, root, pc, t_stop: float):
         """The per-step monitor (logging and fall checks) and what it fills."""
         from pydrake.systems.framework import EventStatus
 
@@ -186,7 +186,6 @@ class Sim:
         bodies = [plant.GetBodyByName(f) for s in SIDES for f in robot.contact_frames[s]]
         i_pitch, i_z = robot.q_index("base_pitch"), robot.q_index("base_z")
         ctrl_ctx = None if self.controller is None else self.controller.GetMyContextFromRoot(root)
-        t_last = float(self.plan.t[-1])
         logs = {"t": [], "q": [], "v": [], "u": [], "tau": [], "contacts": []}
         state = {"reason": "", "time": None, "done": False}
         side_of = self.side_of
@@ -214,9 +213,9 @@ class Sim:
             if why:
                 state["reason"], state["time"] = why, t
                 return EventStatus.ReachedTermination(diagram, why)
-            if ctrl_ctx is not None and tau >= t_last - 1e-9:
+            if ctrl_ctx is not None and tau >= t_stop - 1e-9:
                 state["done"] = True
-                return EventStatus.ReachedTermination(diagram, "the reference reached the end of the plan")
+                return EventStatus.ReachedTermination(diagram, "the reference reached the end of the run")
             return EventStatus.Succeeded()
 
         return logs, state, monitor

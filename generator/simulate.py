@@ -183,6 +183,14 @@ def _check_periodic(s: dict[str, np.ndarray], stride: tuple[float, float], robot
             )
 
 
+def _periodic(s: dict[str, np.ndarray], stride: tuple[float, float], robot: Robot) -> bool:
+    try:
+        _check_periodic(s, stride, robot)
+    except SimulationError:
+        return False
+    return True
+
+
 # --------------------------------------------------------------------------- terrain
 
 def terrain_boxes(terrain: Terrain, x_lo: float, x_hi: float, min_count: int = MIN_TREADS) -> list[tuple[float, ...]]:
@@ -325,16 +333,20 @@ def simulate(
     if strides > 1:
         _check_periodic(s, stride, robot)
     s["side"] = sample_sides(s, stance)
-    plan = make_plan(s, stride, strides, robot, phase.min_progress_m)
+    # A periodic gait is walked settle_strides past its last stride (and judged there too): a robot
+    # that ends its strides falling, or thrown ahead of its plan, has not walked them.
+    extend = strides > 1 or _periodic(s, stride, robot)
+    plan = make_plan(s, stride, strides + (1 if extend else 0), robot, phase.min_progress_m)
+    t_stop = (strides + (settings.settle_strides if extend else 0.0)) * plan.T
     push_time = _push_time(plan, strides) if perturbation.push_n else None
     x_lo, x_hi = float(plan.q[:, 0].min()) - 1.0, float(plan.q[:, 0].max()) + 1.0
     boxes, offsets = _perturbed_boxes(terrain, x_lo, x_hi, perturbation.terrain_error_m, perturbation.rng("terrain"))
     sim = Sim(robot, boxes, settings, gains, controller, plan, phase, perturbation, push_time)
-    t_end = plan.t[-1] * (settings.max_time_factor if controller == "phase" else 1.0)
-    logs, stop_reason, stop_time, sim_wall = sim.run(s["q"][0], s["v"][0], t_end)
+    t_end = t_stop * (settings.max_time_factor if controller == "phase" else 1.0)
+    logs, stop_reason, stop_time, sim_wall = sim.run(s["q"][0], s["v"][0], t_end, t_stop)
     report = evaluate(
         robot, terrain, settings, gains, controller, logs, stop_reason, stop_time, plan.T, stride, strides,
-        footholds, stance, sim.contact_radius, offsets,
+        footholds, stance, sim.contact_radius, offsets, t_stop,
     )
     report.perturbation = {**perturbation.__dict__, "push_time_s": push_time, "mass_factors": sim.mass_factors}
     report.sim_wall_time_s = sim_wall
