@@ -1,4 +1,4 @@
-"""Session script: re-solve one diag gait with larger riser margins (Limits), write it as a one-gait file."""
+"""Session script: re-solve one gait of a library (cold) with larger riser margins (Limits), write it as a one-gait file."""
 import sys
 from gaitlib.generator.pipeline import solve_gait
 from gaitlib.generator.spec import GaitSpec, Limits
@@ -6,10 +6,10 @@ from gaitlib.library.reader import Library
 from gaitlib.library.writer import LibraryWriter
 from gaitlib.generator.pipeline import gait_provenance
 
-src, out = sys.argv[1], sys.argv[2]
-changes = dict(kv.split("=") for kv in sys.argv[3:])
+src, gid, out = sys.argv[1], sys.argv[2], sys.argv[3]
+changes = dict(kv.split("=") for kv in sys.argv[4:])
 lib = Library(src)
-g = lib.get(lib.list()[0].gait_id)
+g = lib.get(gid)
 spec = GaitSpec.from_dict(g.spec) if hasattr(GaitSpec, "from_dict") else None
 lim = Limits(**{**spec.limits.__dict__, **{k: float(v) for k, v in changes.items()}})
 spec = spec.with_(limits=lim)

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
+from gaitlib.generator.clearance import dense_riser_rows
 from gaitlib.generator.robot import Robot
 from gaitlib.generator.spec import GaitSpec
 from gaitlib.generator.terrain import Riser
@@ -302,7 +303,8 @@ class RowBuilder:
         qlo, qhi = _q_bounds(r, lim)
         box_lb = np.r_[-vmax, qlo[joints], -lim.pitch_band]
         box_ub = np.r_[vmax, qhi[joints], lim.pitch_band]
-        ineq = ca.vertcat(*self._swing_rows(shape, p, qc, s, interior, apex=False, clear=clear, lifting=lifting))
+        ineq = ca.vertcat(*self._swing_rows(shape, p, qc, s, interior, apex=False, clear=clear, lifting=lifting),
+                          *dense_riser_rows(self, shape, p, q0, v0, q1, v1, h, s, interior, COMPLEMENTARITY_SCALE))
         z = ca.vertcat(q0, v0, a0, q1, v1, a1, u0, u1, lam, gam, h, s)
         g = ca.vertcat(eq, box, ineq)
         f = ca.Function("interval", [z, p], [g, ca.densify(ca.jacobian(g, z))])

@@ -1,0 +1,38 @@
+"""Dense riser clearance: the swing foot's step-up rows (eq. 10) between collocation points too.
+
+The transcription asks (x - e + s0)(z - d*) >= 0 of the swing toe and heel at every knot and
+collocation midpoint; between them the restored cubic is free, and in the simulation a toe that
+cleared a riser's corner at those points by 3 mm cut it between them and struck it (issue 17,
+stairs +6 cm).  :func:`dense_riser_rows` adds the same rows, on the same slack and with the same
+safe height d* (riser top + ``limits.edge_margin``, the margin the tracking error has to stay
+within), at ``DENSE_FRACTIONS`` of every interior interval, on the Hermite-Simpson cubic the
+solver enforces (the restored trajectory is exactly that cubic).  Only risers stepped up get
+them; flat ground, piles and steps down are unchanged.
+"""
+
+from __future__ import annotations
+
+DENSE_FRACTIONS = (0.25, 0.75)  # of each interval, besides its knots (0, 1) and midpoint (0.5)
+
+
+def hermite_q(q0, v0, q1, v1, h, s: float):
+    """q at fraction ``s`` of an interval on the cubic Hermite through (q0, v0) and (q1, v1)."""
+    s2, s3 = s * s, s * s * s
+    return ((2 * s3 - 3 * s2 + 1) * q0 + (s3 - 2 * s2 + s) * h * v0
+            + (-2 * s3 + 3 * s2) * q1 + (s3 - s2) * h * v1)
+
+
+def dense_riser_rows(builder, shape: tuple, p, q0, v0, q1, v1, h, slacks, interior: bool, scale: float) -> list:
+    """Rows >= 0: for every riser stepped up, (x - e + s)(z - d*) * ``scale`` of the swing toe and
+    heel at each of ``DENSE_FRACTIONS`` of the interval (none unless ``interior``)."""
+    ups = shape[2]
+    if not interior or not any(ups):
+        return []
+    rows = builder._unpack(p, shape)[4]
+    out = []
+    for frac in DENSE_FRACTIONS:
+        pts = builder.swing_fun[shape[1]](hermite_q(q0, v0, q1, v1, h, frac))
+        for i in range(2):
+            x, z = pts[2 * i], pts[2 * i + 1]
+            out += [scale * (x - e + slacks[j]) * (z - dstar) for j, ((e, dstar), up) in enumerate(zip(rows, ups)) if up]
+    return out
