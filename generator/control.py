@@ -55,6 +55,8 @@ class PhaseSettings:
     max_late_s: float = 0.1  # s, how far the swing is extrapolated past its planned touchdown
     min_progress_m: float = 0.02  # m, a step whose planned hip progress is below this runs on its clock
     max_rate: float = 2.0  # the reference instant advances at most this much faster than the clock
+    foothold_gain: float = 1.0  # stride-to-stride foothold correction: fraction of the stance foot's error undone
+    max_correction_m: float = 0.05  # m, bound on that correction
 
     def __post_init__(self) -> None:
         if self.variable not in PHASE_VARIABLES:
@@ -83,6 +85,7 @@ class Plan:
     side: np.ndarray  # (S,) stance side index per step (0 left, 1 right; -1 unknown)
     theta: list  # per step: (theta, tau) monotone hip-over-foot progress and its plan times, or None
     foot_x: np.ndarray  # (S,) planned stance-foot centre x per step
+    reach: np.ndarray  # (S,) d(swing foot centre x)/d(swing hip angle) at the step's planned touchdown, m/rad
 
 
 def sample_sides(s: dict, stance: list[str] | None) -> np.ndarray | None:
@@ -150,7 +153,22 @@ def make_plan(s: dict, stride: tuple[float, float], strides: int, robot: Robot,
         foot_x[j] = float(centre[0])
         th = np.maximum.accumulate(q[a:b + 1, ix] - foot_x[j])
         theta.append((th, t[a:b + 1]) if th[-1] - th[0] >= min_progress else None)
-    return Plan(T, t, q, v, u, starts, ends, step_side, theta, foot_x)
+    return Plan(T, t, q, v, u, starts, ends, step_side, theta, foot_x, _reach(robot, q, ends, step_side))
+
+
+def _reach(robot: Robot, q: np.ndarray, ends: np.ndarray, side: np.ndarray, dq: float = 1e-4) -> np.ndarray:
+    """Per step, how far the swing foot's centre moves forward per radian of its hip at touchdown."""
+    out = np.zeros(len(ends))
+    for j, (b, sd) in enumerate(zip(ends, side)):
+        if sd < 0:
+            continue
+        swing = SIDES[1 - sd]
+        qs = np.repeat(q[b][None], 2, axis=0)
+        qs[1, robot.q_index(f"{swing}_hip")] += dq
+        poses = link_poses(robot, qs)
+        x = np.mean([poses[f][0] for f in robot.contact_frames[swing]], axis=0)
+        out[j] = (x[1] - x[0]) / dq
+    return out
 
 
 def interp(t_plan: np.ndarray, y: np.ndarray, t: np.ndarray, hold: str = "linear") -> np.ndarray:
@@ -171,7 +189,8 @@ def _phase_system_class():
     class PhaseReference(LeafSystem):
         """Desired [q; v] and feed-forward u of the actuated joints at the reference instant tau.
 
-        Discrete state: tau, step index, sim time the step began, measured stance-foot x."""
+        Discrete state: tau, step index, sim time the step began, measured stance-foot x, and the
+        foothold correction of the current swing (m)."""
 
         def __init__(self, plan: Plan, robot: Robot, jq, ju, pos, vel, body_side, settings: PhaseSettings,
                      time_step: float, hold: str):
@@ -184,13 +203,16 @@ def _phase_system_class():
             self.ix = robot.q_index("base_x")
             self.state_in = self.DeclareVectorInputPort("plant_state", len(pos) + len(vel))
             self.contact_in = self.DeclareAbstractInputPort("contacts", AbstractValue.Make(ContactResults()))
-            self.DeclareDiscreteState(np.array([0.0, 0.0, 0.0, plan.foot_x[0]]))
+            names = [robot.q_names[i] for i in jq]
+            self.col = {n: k for k, n in enumerate(names)}
+            self.DeclareDiscreteState(np.array([0.0, 0.0, 0.0, plan.foot_x[0], 0.0]))
             self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
             ticket = {self.xd_ticket()}
             self.desired_out = self.DeclareVectorOutputPort("desired_state", 2 * self.na, self._desired, ticket)
             self.ff_out = self.DeclareVectorOutputPort("feedforward", self.na, self._ff, ticket)
             self._succeeded = EventStatus.Succeeded
             self._last = (None, None)
+            self._corr = 0.0
 
         def _swing_force(self, context, side: int) -> float:
             cr = self.contact_in.Eval(context)
@@ -206,9 +228,17 @@ def _phase_system_class():
             poses = link_poses(self.robot, q[None])
             return float(np.mean([poses[f][0][0] for f in self.robot.contact_frames[SIDES[side]]]))
 
+        def _next_step(self, q: np.ndarray, j: int, tb: float, now: float) -> list[float]:
+            """The state at the start of step j + 1: its stance foot measured, and the correction of
+            the coming swing that undoes ``foothold_gain`` of that foot's error against the plan."""
+            p, st = self.plan, self.settings
+            fx = self._foot_x(q, int(p.side[j + 1]))
+            corr = float(np.clip(-st.foothold_gain * (fx - p.foot_x[j + 1]), -st.max_correction_m, st.max_correction_m))
+            return [tb, j + 1, now, fx, corr]
+
         def _update(self, context, discrete_state):
             p, st = self.plan, self.settings
-            tau, j, t0, fx = discrete_state.get_vector().CopyToVector()
+            tau, j, t0, fx, corr = discrete_state.get_vector().CopyToVector()
             j = int(j)
             now = context.get_time()
             x = self.state_in.Eval(context)
@@ -217,7 +247,7 @@ def _phase_system_class():
             ta, tb = p.t[a], p.t[b]
             if not last and tau >= ta + st.min_step_fraction * (tb - ta) and \
                     self._swing_force(context, int(p.side[j])) > st.touchdown_force_n:
-                new = [tb, j + 1, now, self._foot_x(q, int(p.side[j + 1]))]
+                new = self._next_step(q, j, tb, now)
             else:
                 th = p.theta[j]
                 if th is None or st.variable == "clock":
@@ -228,11 +258,11 @@ def _phase_system_class():
                         tau_new = max(tau_new, tau + self.dt)  # past the planned touchdown: the clock goes on
                 tau = min(max(tau, tau_new), tau + st.max_rate * self.dt)
                 if last:
-                    new = [min(tau, p.t[-1]), j, t0, fx]
+                    new = [min(tau, p.t[-1]), j, t0, fx, corr]
                 elif tau > tb + st.max_late_s:  # no touchdown: the next step starts anyway
-                    new = [tb, j + 1, now, self._foot_x(q, int(p.side[j + 1]))]
+                    new = self._next_step(q, j, tb, now)
                 else:
-                    new = [tau, j, t0, fx]
+                    new = [tau, j, t0, fx, corr]
             discrete_state.get_mutable_vector().SetFromVector(np.asarray(new, dtype=float))
             return self._succeeded()
 
@@ -254,15 +284,33 @@ def _phase_system_class():
                 else:
                     w = (tau - p.t[i]) / (p.t[i + 1] - p.t[i])
                     r = (1 - w) * self.ref[i] + w * self.ref[i + 1]
+            corr = self._corr
+            if corr and p.side[j] >= 0 and p.reach[j] and j < len(p.starts) - 1:
+                r = self._corrected(r, tau, j, corr)
             self._last = ((tau, j), r)
+            return r
+
+        def _corrected(self, r: np.ndarray, tau: float, j: int, corr: float) -> np.ndarray:
+            """The swing foot reaching ``corr`` m further at touchdown: its hip turned by corr / reach
+            and its ankle back by as much (the foot's pitch unchanged), blended in over the step."""
+            p = self.plan
+            ta, tb = p.t[p.starts[j]], p.t[p.ends[j]]
+            w = min(max((tau - ta) / max(tb - ta, 1e-9), 0.0), 1.0)
+            dq = (3 * w * w - 2 * w * w * w) * corr / p.reach[j]
+            swing = SIDES[1 - int(p.side[j])]
+            r = r.copy()
+            r[self.col[f"{swing}_hip"]] += dq
+            r[self.col[f"{swing}_ankle"]] -= dq
             return r
 
         def _desired(self, context, out):
             x = context.get_discrete_state_vector().get_value()
+            self._corr = float(x[4])
             out.SetFromVector(self.reference(float(x[0]), int(x[1]))[: 2 * self.na])
 
         def _ff(self, context, out):
             x = context.get_discrete_state_vector().get_value()
+            self._corr = float(x[4])
             out.SetFromVector(self.reference(float(x[0]), int(x[1]))[2 * self.na:])
 
     return PhaseReference
