@@ -20,7 +20,13 @@ They differ in the *reference instant* tau, the plan time whose q, v and u are t
   ahead of nothing to land on yet, e.g. a lower tread) lets the clock carry tau past the planned
   touchdown, extrapolating the swing with its pre-impact velocity for up to ``max_late_s``.
   A step whose planned hip progress is under ``min_progress_m`` (standing) is indexed by the time
-  since it began.  tau advances at most ``max_rate`` times as fast as the clock (a robot thrown
+  since it began.  A stride-to-stride foothold correction (event-based, in the spirit of Raibert's
+  foot placement) keeps the footholds on the plan's absolute positions, which piles and stairs
+  need: at each detected touchdown the new stance foot's error e against its planned foothold is
+  measured, and the coming swing lands ``foothold_gain * e`` the other way (its hip turned by that
+  over the plan's d(foot x)/d(hip), its ankle back by as much, blended in over the step).  Without
+  it small tracking lags add up (2-3 mm short per step on stairs -6 cm, a foot on a riser corner
+  after 4 strides).  tau advances at most ``max_rate`` times as fast as the clock (a robot thrown
   forward cannot skip through its plan).  ``PhaseSettings(variable="clock")`` indexes every step that way (the mode's own
   clock, reset at each detected touchdown), for comparison.
 
@@ -39,6 +45,9 @@ from dataclasses import dataclass, fields
 import numpy as np
 from gaitlib.generator.robot import Robot
 from gaitlib.generator.sim_model import SIDES, SimulationError, link_poses
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.plant import ContactResults
+from pydrake.systems.framework import EventStatus, LeafSystem
 
 CONTROLLERS = ("phase", "pd+ff", "pd")  # the default first
 TIME_INDEXED = ("pd", "pd+ff")
@@ -180,147 +189,128 @@ def interp(t_plan: np.ndarray, y: np.ndarray, t: np.ndarray, hold: str = "linear
 
 
 # --------------------------------------------------------------------------- the phase controller
-def _phase_system_class():
-    """The Drake LeafSystem class (built lazily: pydrake is imported only when simulating)."""
-    from pydrake.common.value import AbstractValue
-    from pydrake.multibody.plant import ContactResults
-    from pydrake.systems.framework import EventStatus, LeafSystem
+class PhaseReference(LeafSystem):
+    """Desired [q; v] and feed-forward u of the actuated joints at the reference instant tau.
 
-    class PhaseReference(LeafSystem):
-        """Desired [q; v] and feed-forward u of the actuated joints at the reference instant tau.
+    Discrete state: tau, step index, sim time the step began, measured stance-foot x, and the
+    foothold correction of the current swing (m)."""
 
-        Discrete state: tau, step index, sim time the step began, measured stance-foot x, and the
-        foothold correction of the current swing (m)."""
+    def __init__(self, plan: Plan, robot: Robot, jq, ju, pos, vel, body_side, settings: PhaseSettings,
+                 time_step: float, hold: str):
+        super().__init__()
+        self.plan, self.robot, self.settings, self.dt, self.hold = plan, robot, settings, time_step, hold
+        self.pos, self.vel, self.body_side = np.asarray(pos), np.asarray(vel), body_side
+        self.ref = np.hstack([plan.q[:, jq], plan.v[:, jq], plan.u[:, ju]])
+        self.vq = plan.v[:, jq]
+        self.na = len(jq)
+        self.ix = robot.q_index("base_x")
+        self.state_in = self.DeclareVectorInputPort("plant_state", len(pos) + len(vel))
+        self.contact_in = self.DeclareAbstractInputPort("contacts", AbstractValue.Make(ContactResults()))
+        names = [robot.q_names[i] for i in jq]
+        self.col = {n: k for k, n in enumerate(names)}
+        self.DeclareDiscreteState(np.array([0.0, 0.0, 0.0, plan.foot_x[0], 0.0]))
+        self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
+        ticket = {self.xd_ticket()}
+        self.desired_out = self.DeclareVectorOutputPort("desired_state", 2 * self.na, self._desired, ticket)
+        self.ff_out = self.DeclareVectorOutputPort("feedforward", self.na, self._ff, ticket)
+        self._last = (None, None)
+        self._corr = 0.0
 
-        def __init__(self, plan: Plan, robot: Robot, jq, ju, pos, vel, body_side, settings: PhaseSettings,
-                     time_step: float, hold: str):
-            super().__init__()
-            self.plan, self.robot, self.settings, self.dt, self.hold = plan, robot, settings, time_step, hold
-            self.pos, self.vel, self.body_side = np.asarray(pos), np.asarray(vel), body_side
-            self.ref = np.hstack([plan.q[:, jq], plan.v[:, jq], plan.u[:, ju]])
-            self.vq = plan.v[:, jq]
-            self.na = len(jq)
-            self.ix = robot.q_index("base_x")
-            self.state_in = self.DeclareVectorInputPort("plant_state", len(pos) + len(vel))
-            self.contact_in = self.DeclareAbstractInputPort("contacts", AbstractValue.Make(ContactResults()))
-            names = [robot.q_names[i] for i in jq]
-            self.col = {n: k for k, n in enumerate(names)}
-            self.DeclareDiscreteState(np.array([0.0, 0.0, 0.0, plan.foot_x[0], 0.0]))
-            self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
-            ticket = {self.xd_ticket()}
-            self.desired_out = self.DeclareVectorOutputPort("desired_state", 2 * self.na, self._desired, ticket)
-            self.ff_out = self.DeclareVectorOutputPort("feedforward", self.na, self._ff, ticket)
-            self._succeeded = EventStatus.Succeeded
-            self._last = (None, None)
-            self._corr = 0.0
+    def _swing_force(self, context, side: int) -> float:
+        cr = self.contact_in.Eval(context)
+        f = 0.0
+        for i in range(cr.num_point_pair_contacts()):
+            info = cr.point_pair_contact_info(i)
+            s = self.body_side.get(int(info.bodyB_index()), self.body_side.get(int(info.bodyA_index())))
+            if s is not None and s != side:
+                f += abs(float(info.contact_force()[2]))
+        return f
 
-        def _swing_force(self, context, side: int) -> float:
-            cr = self.contact_in.Eval(context)
-            f = 0.0
-            for i in range(cr.num_point_pair_contacts()):
-                info = cr.point_pair_contact_info(i)
-                s = self.body_side.get(int(info.bodyB_index()), self.body_side.get(int(info.bodyA_index())))
-                if s is not None and s != side:
-                    f += abs(float(info.contact_force()[2]))
-            return f
+    def _foot_x(self, q: np.ndarray, side: int) -> float:
+        poses = link_poses(self.robot, q[None])
+        return float(np.mean([poses[f][0][0] for f in self.robot.contact_frames[SIDES[side]]]))
 
-        def _foot_x(self, q: np.ndarray, side: int) -> float:
-            poses = link_poses(self.robot, q[None])
-            return float(np.mean([poses[f][0][0] for f in self.robot.contact_frames[SIDES[side]]]))
+    def _next_step(self, q: np.ndarray, j: int, tb: float, now: float) -> list[float]:
+        """The state at the start of step j + 1: its stance foot measured, and the correction of
+        the coming swing that undoes ``foothold_gain`` of that foot's error against the plan."""
+        p, st = self.plan, self.settings
+        fx = self._foot_x(q, int(p.side[j + 1]))
+        corr = float(np.clip(-st.foothold_gain * (fx - p.foot_x[j + 1]), -st.max_correction_m, st.max_correction_m))
+        return [tb, j + 1, now, fx, corr]
 
-        def _next_step(self, q: np.ndarray, j: int, tb: float, now: float) -> list[float]:
-            """The state at the start of step j + 1: its stance foot measured, and the correction of
-            the coming swing that undoes ``foothold_gain`` of that foot's error against the plan."""
-            p, st = self.plan, self.settings
-            fx = self._foot_x(q, int(p.side[j + 1]))
-            corr = float(np.clip(-st.foothold_gain * (fx - p.foot_x[j + 1]), -st.max_correction_m, st.max_correction_m))
-            return [tb, j + 1, now, fx, corr]
-
-        def _update(self, context, discrete_state):
-            p, st = self.plan, self.settings
-            tau, j, t0, fx, corr = discrete_state.get_vector().CopyToVector()
-            j = int(j)
-            now = context.get_time()
-            x = self.state_in.Eval(context)
-            q = x[self.pos]
-            a, b, last = p.starts[j], p.ends[j], j == len(p.starts) - 1
-            ta, tb = p.t[a], p.t[b]
-            if not last and tau >= ta + st.min_step_fraction * (tb - ta) and \
-                    self._swing_force(context, int(p.side[j])) > st.touchdown_force_n:
+    def _update(self, context, discrete_state):
+        p, st = self.plan, self.settings
+        tau, j, t0, fx, corr = discrete_state.get_vector().CopyToVector()
+        j = int(j)
+        now = context.get_time()
+        x = self.state_in.Eval(context)
+        q = x[self.pos]
+        a, b, last = p.starts[j], p.ends[j], j == len(p.starts) - 1
+        ta, tb = p.t[a], p.t[b]
+        if not last and tau >= ta + st.min_step_fraction * (tb - ta) and \
+                self._swing_force(context, int(p.side[j])) > st.touchdown_force_n:
+            new = self._next_step(q, j, tb, now)
+        else:
+            th = p.theta[j]
+            if th is None or st.variable == "clock":
+                tau_new = ta + (now - t0)
+            else:
+                tau_new = float(np.interp(q[self.ix] - fx, th[0], th[1]))
+                if tau >= tb - 1e-12:
+                    tau_new = max(tau_new, tau + self.dt)  # past the planned touchdown: the clock goes on
+            tau = min(max(tau, tau_new), tau + st.max_rate * self.dt)
+            if last:
+                new = [min(tau, p.t[-1]), j, t0, fx, corr]
+            elif tau > tb + st.max_late_s:  # no touchdown: the next step starts anyway
                 new = self._next_step(q, j, tb, now)
             else:
-                th = p.theta[j]
-                if th is None or st.variable == "clock":
-                    tau_new = ta + (now - t0)
-                else:
-                    tau_new = float(np.interp(q[self.ix] - fx, th[0], th[1]))
-                    if tau >= tb - 1e-12:
-                        tau_new = max(tau_new, tau + self.dt)  # past the planned touchdown: the clock goes on
-                tau = min(max(tau, tau_new), tau + st.max_rate * self.dt)
-                if last:
-                    new = [min(tau, p.t[-1]), j, t0, fx, corr]
-                elif tau > tb + st.max_late_s:  # no touchdown: the next step starts anyway
-                    new = self._next_step(q, j, tb, now)
-                else:
-                    new = [tau, j, t0, fx, corr]
-            discrete_state.get_mutable_vector().SetFromVector(np.asarray(new, dtype=float))
-            return self._succeeded()
+                new = [tau, j, t0, fx, corr]
+        discrete_state.get_mutable_vector().SetFromVector(np.asarray(new, dtype=float))
+        return EventStatus.Succeeded()
 
-        def reference(self, tau: float, j: int) -> np.ndarray:
-            """[q; v; u] of the actuated joints at tau in step j (extrapolated past a late touchdown)."""
-            if self._last[0] == (tau, j):
-                return self._last[1]
-            p = self.plan
-            a, b = int(p.starts[j]), int(p.ends[j])
-            if tau > p.t[b] and j < len(p.starts) - 1:
-                r = self.ref[b].copy()
-                r[: self.na] += self.vq[b - 1] * (tau - p.t[b])
-                r[self.na: 2 * self.na] = self.vq[b - 1]
-                r[2 * self.na:] = self.ref[b - 1, 2 * self.na:]
+    def reference(self, tau: float, j: int) -> np.ndarray:
+        """[q; v; u] of the actuated joints at tau in step j (extrapolated past a late touchdown)."""
+        if self._last[0] == (tau, j):
+            return self._last[1]
+        p = self.plan
+        a, b = int(p.starts[j]), int(p.ends[j])
+        if tau > p.t[b] and j < len(p.starts) - 1:
+            r = self.ref[b].copy()
+            r[: self.na] += self.vq[b - 1] * (tau - p.t[b])
+            r[self.na: 2 * self.na] = self.vq[b - 1]
+            r[2 * self.na:] = self.ref[b - 1, 2 * self.na:]
+        else:
+            i = min(max(int(np.searchsorted(p.t, tau, side="right")) - 1, a), max(a, b - 1))
+            if self.hold == "zoh" or i >= b:
+                r = self.ref[i]
             else:
-                i = min(max(int(np.searchsorted(p.t, tau, side="right")) - 1, a), max(a, b - 1))
-                if self.hold == "zoh" or i >= b:
-                    r = self.ref[i]
-                else:
-                    w = (tau - p.t[i]) / (p.t[i + 1] - p.t[i])
-                    r = (1 - w) * self.ref[i] + w * self.ref[i + 1]
-            corr = self._corr
-            if corr and p.side[j] >= 0 and p.reach[j] and j < len(p.starts) - 1:
-                r = self._corrected(r, tau, j, corr)
-            self._last = ((tau, j), r)
-            return r
+                w = (tau - p.t[i]) / (p.t[i + 1] - p.t[i])
+                r = (1 - w) * self.ref[i] + w * self.ref[i + 1]
+        corr = self._corr
+        if corr and p.side[j] >= 0 and p.reach[j] and j < len(p.starts) - 1:
+            r = self._corrected(r, tau, j, corr)
+        self._last = ((tau, j), r)
+        return r
 
-        def _corrected(self, r: np.ndarray, tau: float, j: int, corr: float) -> np.ndarray:
-            """The swing foot reaching ``corr`` m further at touchdown: its hip turned by corr / reach
-            and its ankle back by as much (the foot's pitch unchanged), blended in over the step."""
-            p = self.plan
-            ta, tb = p.t[p.starts[j]], p.t[p.ends[j]]
-            w = min(max((tau - ta) / max(tb - ta, 1e-9), 0.0), 1.0)
-            dq = (3 * w * w - 2 * w * w * w) * corr / p.reach[j]
-            swing = SIDES[1 - int(p.side[j])]
-            r = r.copy()
-            r[self.col[f"{swing}_hip"]] += dq
-            r[self.col[f"{swing}_ankle"]] -= dq
-            return r
+    def _corrected(self, r: np.ndarray, tau: float, j: int, corr: float) -> np.ndarray:
+        """The swing foot reaching ``corr`` m further at touchdown: its hip turned by corr / reach
+        and its ankle back by as much (the foot's pitch unchanged), blended in over the step."""
+        p = self.plan
+        ta, tb = p.t[p.starts[j]], p.t[p.ends[j]]
+        w = min(max((tau - ta) / max(tb - ta, 1e-9), 0.0), 1.0)
+        dq = (3 * w * w - 2 * w * w * w) * corr / p.reach[j]
+        swing = SIDES[1 - int(p.side[j])]
+        r = r.copy()
+        r[self.col[f"{swing}_hip"]] += dq
+        r[self.col[f"{swing}_ankle"]] -= dq
+        return r
 
-        def _desired(self, context, out):
-            x = context.get_discrete_state_vector().get_value()
-            self._corr = float(x[4])
-            out.SetFromVector(self.reference(float(x[0]), int(x[1]))[: 2 * self.na])
+    def _desired(self, context, out):
+        x = context.get_discrete_state_vector().get_value()
+        self._corr = float(x[4])
+        out.SetFromVector(self.reference(float(x[0]), int(x[1]))[: 2 * self.na])
 
-        def _ff(self, context, out):
-            x = context.get_discrete_state_vector().get_value()
-            self._corr = float(x[4])
-            out.SetFromVector(self.reference(float(x[0]), int(x[1]))[2 * self.na:])
-
-    return PhaseReference
-
-
-_PHASE_CLASS = []
-
-
-def phase_reference(*args, **kwargs):
-    """A :class:`PhaseReference` system (the class is built on first use)."""
-    if not _PHASE_CLASS:
-        _PHASE_CLASS.append(_phase_system_class())
-    return _PHASE_CLASS[0](*args, **kwargs)
+    def _ff(self, context, out):
+        x = context.get_discrete_state_vector().get_value()
+        self._corr = float(x[4])
+        out.SetFromVector(self.reference(float(x[0]), int(x[1]))[2 * self.na:])

@@ -12,7 +12,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from gaitlib.generator.control import TIME_INDEXED, PhaseSettings, Plan, phase_reference
+from gaitlib.generator.control import TIME_INDEXED, PhaseReference, PhaseSettings, Plan
 from gaitlib.generator.sim_model import PUSH_S, SIDES, Gains, Perturbation, SimSettings
 
 
@@ -107,7 +107,7 @@ class Sim:
                 ff = builder.AddSystem(ConstantVectorSource(np.zeros(len(ju))))
             builder.Connect(ff.get_output_port(), actuation)
             return
-        ctrl = builder.AddSystem(phase_reference(p, robot, jq, ju, self.pos, self.vel, self.side_of, phase,
+        ctrl = builder.AddSystem(PhaseReference(p, robot, jq, ju, self.pos, self.vel, self.side_of, phase,
                                                  self.settings.time_step, gains.hold))
         builder.Connect(plant.get_state_output_port(), ctrl.state_in)
         builder.Connect(plant.get_contact_results_output_port(), ctrl.contact_in)
