@@ -64,7 +64,7 @@ class PhaseSettings:
     max_late_s: float = 0.1  # s, how far the swing is extrapolated past its planned touchdown
     min_progress_m: float = 0.02  # m, a step whose planned hip progress is below this runs on its clock
     max_rate: float = 2.0  # the reference instant advances at most this much faster than the clock
-    foothold_gain: float = 1.0  # stride-to-stride foothold correction: fraction of the stance foot's error undone
+    foothold_gain: float = 0.4  # stride-to-stride foothold correction: fraction of the stance foot's error undone
     max_correction_m: float = 0.05  # m, bound on that correction
 
     def __post_init__(self) -> None:

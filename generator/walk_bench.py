@@ -1,6 +1,6 @@
 """Walking benchmark: simulate every solved gait of a library under each controller, count walked/fell per regime.
 
-    python -m gaitlib.generator.walk_bench LIB.h5 [--controllers phase,pd+ff,pd] [--strides 5,10]
+    python -m gaitlib.generator.walk_bench LIB.h5 [LIB.h5 ...] [--controllers phase,pd+ff,pd] [--strides 5,10]
         [--gaits ID,ID] [--push N] [--mass-error F] [--terrain-error M] [--seed S] [--workers 2] [--json OUT]
 
 Regimes: flat, piles, stairs level / up / down (by the rise's sign).  Prints one table row per
@@ -42,14 +42,14 @@ def _run_one(path: str, gait_id: str, controller: str, strides: int, perturbatio
                "max_foothold_error_m": rep.max_foothold_error_m, "sim_wall_s": rep.sim_wall_time_s}
     except Exception as e:  # a benchmark row, not a crash
         out = {"success": False, "reason": f"error: {type(e).__name__}: {e}", "strides_completed": 0}
-    out.update(gait_id=gait_id, regime=regime(g.family, g.grid), grid=g.grid, controller=controller,
+    out.update(library=path, gait_id=gait_id, regime=regime(g.family, g.grid), grid=g.grid, controller=controller,
                strides=strides, wall_s=time.perf_counter() - w0)
     return out
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("library")
+    p.add_argument("library", nargs="+")
     p.add_argument("--controllers", default="phase,pd+ff")
     p.add_argument("--strides", default="5")
     p.add_argument("--gaits", help="comma-separated gait ids (default: every solved gait)")
@@ -62,10 +62,13 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     from gaitlib.library.reader import Library
 
-    with Library(a.library) as lib:
-        ids = a.gaits.split(",") if a.gaits else [i.gait_id for i in lib.list(status="solved")]
+    gaits = []
+    for path in a.library:
+        with Library(path) as lib:
+            gaits += [(path, i.gait_id) for i in lib.list(status="solved")
+                      if not a.gaits or i.gait_id in a.gaits.split(",")]
     pert = {"push_n": a.push, "mass_error": a.mass_error, "terrain_error_m": a.terrain_error, "seed": a.seed}
-    jobs = [(a.library, gid, c, int(n), pert) for gid in ids for c in a.controllers.split(",")
+    jobs = [(path, gid, c, int(n), pert) for path, gid in gaits for c in a.controllers.split(",")
             for n in a.strides.split(",")]
     w0 = time.perf_counter()
     with ProcessPoolExecutor(a.workers, mp_context=get_context("spawn")) as ex:

@@ -346,3 +346,16 @@ def test_bad_perturbations_name_the_field(kw, words):
 def test_push_needs_a_second_stride(stand):
     with pytest.raises(ValueError, match=r"push needs strides >= 2"):
         simulate(stand, Flat(), (0.0, 0.0), strides=1, perturbation=Perturbation(push_n=10.0))
+
+
+def test_phase_settings_and_the_clock_variable(robot):
+    from gaitlib.generator.control import PhaseSettings
+
+    with pytest.raises(ValueError, match=r"phase.variable = 'time' is not one of \['hip', 'clock'\]"):
+        PhaseSettings(variable="time")
+    with pytest.raises(ValueError, match=r"phase.foothold_gain = -1.*>= 0"):
+        PhaseSettings(foothold_gain=-1)
+    s = standing_samples(duration=0.3, robot=robot)
+    r = simulate(s, Flat(), (0.0, 0.0), strides=2, phase=PhaseSettings(variable="clock"))
+    assert r.success and r.controller == "phase"
+    assert np.allclose(r.logs["tau"], r.logs["t"], atol=2e-3)  # standing: the reference runs on its clock
