@@ -33,7 +33,7 @@ class SimReport:
     strides_completed: int  # whole strides before the first failure (all of them on success)
     sim_time_s: float  # simulated time reached
     planned_time_s: float  # strides * gait duration (the run goes on settle_strides more: SimSettings)
-    distance_m: float  # base x, end - start
+    distance_m: float  # base x at the end of the strides (the settle excluded) - start
     planned_distance_m: float  # strides * stride[0]
     tracking_rms_rad: dict[str, float]  # per actuated joint, simulated vs the reference tracked
     tracking_max_rad: dict[str, float]
@@ -219,6 +219,7 @@ def evaluate(robot, terrain, settings, gains, controller, logs, stop_reason, sto
     hip = q[:, robot.q_index("base_z")] - low
     ix = robot.q_index("base_x")
     errs = [d["foothold_error"] for d in tds if "foothold_error" in d]
+    k_end = min(int(np.searchsorted(tau, strides * T - 1e-9)), len(t) - 1) if len(t) else 0  # the strides' end
     if failures:
         k = int(np.clip(np.searchsorted(t, failures[0][0]), 0, len(t) - 1)) if len(t) else 0
         completed = min(strides, math.floor(float(tau[k]) / T + 1e-9)) if len(t) else 0
@@ -232,7 +233,7 @@ def evaluate(robot, terrain, settings, gains, controller, logs, stop_reason, sto
         strides_completed=completed,
         sim_time_s=float(t[-1]) if len(t) else 0.0,
         planned_time_s=strides * T,
-        distance_m=float(q[-1, ix] - q[0, ix]) if len(t) else 0.0,
+        distance_m=float(q[k_end, ix] - q[0, ix]) if len(t) else 0.0,
         planned_distance_m=strides * stride[0],
         tracking_rms_rad={n: float(v) for n, v in zip(robot.u_names, rms)},
         tracking_max_rad={n: float(v) for n, v in zip(robot.u_names, mx)},

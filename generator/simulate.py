@@ -333,9 +333,9 @@ def simulate(
     if strides > 1:
         _check_periodic(s, stride, robot)
     s["side"] = sample_sides(s, stance)
-    # A periodic gait is walked settle_strides past its last stride (and judged there too): a robot
+    # A periodic walking gait is walked settle_strides past its last stride (and judged there too): a robot
     # that ends its strides falling, or thrown ahead of its plan, has not walked them.
-    extend = strides > 1 or _periodic(s, stride, robot)
+    extend = s["side"] is not None and (strides > 1 or _periodic(s, stride, robot))
     plan = make_plan(s, stride, strides + (1 if extend else 0), robot, phase.min_progress_m)
     t_stop = (strides + (settings.settle_strides if extend else 0.0)) * plan.T
     push_time = _push_time(plan, strides) if perturbation.push_n else None

@@ -44,8 +44,7 @@ def test_standing_still_stays_up(robot, stand, controller):
     assert r.success, r.failure_reason
     assert r.failure_reason == ""
     assert r.strides_completed == 1
-    assert r.planned_time_s == pytest.approx(2.0)
-    assert r.sim_time_s == pytest.approx(2.0 * (1 + SimSettings().settle_strides), abs=2e-3)  # and it settles
+    assert r.sim_time_s == pytest.approx(2.0, abs=2e-3)
     assert abs(r.distance_m) < 0.01 and r.planned_distance_m == 0.0
     assert r.touchdowns == []  # both feet grounded from the start
     assert r.peak_torque_nm <= robot.u_max.max() + 1e-9
@@ -152,7 +151,7 @@ def test_repeated_strides_shift_the_base(robot):
     s = standing_samples(duration=0.3, robot=robot)
     r = simulate(s, Flat(), (0.0, 0.0), strides=3)
     assert r.success and r.strides_completed == 3
-    assert r.sim_time_s == pytest.approx(0.3 * (3 + SimSettings().settle_strides), abs=2e-3)
+    assert r.sim_time_s == pytest.approx(0.9, abs=2e-3)
     tp, qp = r.logs["t_plan"], r.logs["q_plan"]
     assert np.all(np.diff(tp) > 0) and qp.shape == (len(tp), robot.nq)
 
