@@ -16,8 +16,8 @@ They differ in the *reference instant* tau, the plan time whose q, v and u are t
   ``min_step_fraction`` of the planned step), not at the planned time: tau then jumps to the next
   step's start and the stance foot's measured position becomes the new origin of theta.  So the
   swing leg's posture is a function of where the body is over its foot, and the foothold follows
-  from the geometry of the plan rather than from the clock; a touchdown that comes late (the robot
-  ahead of nothing to land on yet, e.g. a lower tread) lets the clock carry tau past the planned
+  from the geometry of the plan rather than from the clock; a touchdown that comes late (no ground
+  under the swing foot yet, e.g. a lower tread) lets the clock carry tau past the planned
   touchdown, extrapolating the swing with its pre-impact velocity for up to ``max_late_s``.
   A step whose planned hip progress is under ``min_progress_m`` (standing) is indexed by the time
   since it began.  A stride-to-stride foothold correction (event-based, in the spirit of Raibert's
@@ -27,8 +27,8 @@ They differ in the *reference instant* tau, the plan time whose q, v and u are t
   over the plan's d(foot x)/d(hip), its ankle back by as much, blended in over the step).  Without
   it small tracking lags add up (2-3 mm short per step on stairs -6 cm, a foot on a riser corner
   after 4 strides).  tau advances at most ``max_rate`` times as fast as the clock (a robot thrown
-  forward cannot skip through its plan).  ``PhaseSettings(variable="clock")`` indexes every step that way (the mode's own
-  clock, reset at each detected touchdown), for comparison.
+  forward cannot skip through its plan).  ``PhaseSettings(variable="clock")`` indexes every step by
+  the time since its detected touchdown instead (the mode's own clock), for comparison.
 
 The reference is the one periodic gait repeated ``strides`` times (:func:`make_plan`); its steps
 (runs of samples with one stance side) come from the samples' ``mode`` and the plan's stance list,
