@@ -1,10 +1,10 @@
 """Session script: re-solve one gait of a library (cold) with larger riser margins (Limits), write it as a one-gait file."""
 import sys
-from gaitlib.generator.pipeline import solve_gait
+
+from gaitlib.generator.pipeline import gait_provenance, solve_gait
 from gaitlib.generator.spec import GaitSpec, Limits
 from gaitlib.library.reader import Library
 from gaitlib.library.writer import LibraryWriter
-from gaitlib.generator.pipeline import gait_provenance
 
 src, gid, out = sys.argv[1], sys.argv[2], sys.argv[3]
 changes = dict(kv.split("=") for kv in sys.argv[4:])
