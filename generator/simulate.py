@@ -343,7 +343,10 @@ def simulate(
     boxes, offsets = _perturbed_boxes(terrain, x_lo, x_hi, perturbation.terrain_error_m, perturbation.rng("terrain"))
     sim = Sim(robot, boxes, settings, gains, controller, plan, phase, perturbation, push_time)
     t_end = t_stop * (settings.max_time_factor if controller == "phase" else 1.0)
-    logs, stop_reason, stop_time, sim_wall = sim.run(s["q"][0], s["v"][0], t_end, t_stop)
+    q0 = s["q"][0].copy()
+    if offsets is not None:  # the robot starts standing on its (raised or lowered) first tread
+        q0[robot.q_index("base_z")] += float(offsets.at(np.array([plan.foot_x[0]]))[0])
+    logs, stop_reason, stop_time, sim_wall = sim.run(q0, s["v"][0], t_end, t_stop)
     report = evaluate(
         robot, terrain, settings, gains, controller, logs, stop_reason, stop_time, plan.T, stride, strides,
         footholds, stance, sim.contact_radius, offsets, t_stop,
