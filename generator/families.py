@@ -133,6 +133,13 @@ class Family:
         level 0, down -1, which have different swing-foot constraints)."""
         return self.name, self.regime_rule(grid)
 
+    def regime_label(self, grid: Grid) -> str:
+        """The regime in words, for reports: the family's name, and where its regime follows the
+        sign of its terrain axis (stairs) "up", "down" or "level" after it."""
+        if self.regime_rule is _one_regime:
+            return self.name
+        return f"{self.name} " + {1: "up", -1: "down", 0: "level"}[self.regime_rule(grid)]
+
     def to_dict(self) -> dict:
         """Plain data (names, ranges, units) for the API and the page."""
         return {"name": self.name, "terrain": self.terrain.__name__, "speed_mode": self.speed_mode,

@@ -19,10 +19,9 @@ from multiprocessing import get_context
 
 
 def regime(family: str, grid: dict) -> str:
-    if family != "stairs":
-        return family
-    rise = float(grid.get("rise", 0.0))
-    return "stairs level" if abs(rise) < 1e-9 else ("stairs up" if rise > 0 else "stairs down")
+    from gaitlib.generator.families import family as registry_family
+
+    return registry_family(family).regime_label(grid)
 
 
 def _run_one(path: str, gait_id: str, controller: str, strides: int, perturbation: dict) -> dict:
