@@ -1,6 +1,7 @@
 """Closed-loop validation (generator/simulate.py): the checks can pass, and they can fail."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -276,8 +277,8 @@ def test_small_solved_gait_walks_and_scrambled_falls(small_flat, controller):
     assert abs(rep.distance_m - rep.planned_distance_m) < 0.1
     assert rep.touchdowns_planned == 6 and sum(d["ok"] for d in rep.touchdowns) >= 6
     rng = np.random.default_rng(0)
-    order = np.r_[0, 1 + rng.permutation(len(samples["t"]) - 2), len(samples["t"]) - 1]
-    scrambled = dict(samples, q=samples["q"][order], v=samples["v"][order], u=samples["u"][order])
+    order = np.r_[0, 1 + rng.permutation(len(samples.t) - 2), len(samples.t) - 1]
+    scrambled = replace(samples, q=samples.q[order], v=samples.v[order], u=samples.u[order])
     bad = simulate_result(result, scrambled, strides=3, controller=controller)
     assert not bad.success and bad.failure_reason
     assert result.simulation["success"] is False  # what the library would store
