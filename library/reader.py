@@ -1,10 +1,15 @@
 """Read a gait library: validate it on open, list and summarize it, fetch one gait.
 
-``Library(path)`` opens the file read-only and checks it is an HDF5 file of this
-schema version with every required root attribute; otherwise it raises
+``Library(path)`` opens the file read-only and checks it is an HDF5 file of a readable
+schema version (1 or 2) with every required root attribute; otherwise it raises
 ``LibraryError`` saying what is wrong (missing, empty, not HDF5, truncated or corrupt,
-not a gait library, wrong schema version).  Opening reads only the root and family
-attributes; the per-gait index (family, grid, status, reason) is read on first use.
+not a gait library, wrong schema version).  Opening reads the root and family
+attributes and the per-gait index; in a v2 file it checks the index digest
+(``IntegrityError`` when the file is damaged, or a v2 file lacks its digests), and in
+every file that each gait's grid agrees with its id and spec and no two gaits share a
+grid point (``ConsistencyError``).  A gait's own digest is checked on its first read;
+``verify()`` reads and checks everything.  A v1 file has no digests: it reads, but
+``verify()`` reports it as not verifiable.
 The file handle stays open, so a library replaced on disk (``os.replace``) keeps
 serving the old contents until it is re-opened.
 
@@ -15,6 +20,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass, field
@@ -23,14 +29,26 @@ from typing import Any
 
 import h5py
 import numpy as np
+from gaitlib.library import integrity
 from gaitlib.library import schema as S
 from gaitlib.library.trajectory import Trajectory, touchdowns_from_knots
 
-__all__ = ["Axis", "Gait", "GaitInfo", "GaitNotFound", "Library", "LibraryError"]
+__all__ = ["Axis", "ConsistencyError", "Gait", "GaitInfo", "GaitNotFound", "IntegrityError", "Library",
+           "LibraryError"]
 
 
 class LibraryError(Exception):
     """The library file is unusable (or a stored gait is unreadable); the message says why."""
+
+
+class IntegrityError(LibraryError):
+    """The file is damaged: an object does not match its digest or fails its checksum, or a
+    schema v2 file lacks its digests.  The message names the object."""
+
+
+class ConsistencyError(LibraryError):
+    """The file disagrees with itself: a gait's grid, id and spec differ, or two gaits claim
+    one grid point.  The message names the gaits."""
 
 
 class GaitNotFound(LibraryError, KeyError):
@@ -144,6 +162,32 @@ class Gait:
 
 
 # ------------------------------------------------------------------ helpers
+_ID_NUMBER = r"([+-]?\d+(?:\.(\d+))?)"
+
+
+def _disagreement(gait_id: str, family: str, grid: dict[str, float], spec: Any) -> str | None:
+    """Why a gait's grid disagrees with its spec (speed, terrain values) or with an id of the
+    registry's form ``family-nameVALUE-...`` (axes in ``grid``'s order, values at the id's
+    precision); None when they agree.
+    Ids of other forms and spec fields that are absent are not judged."""
+    def off(a: float, b: float, tol: float) -> bool:
+        return not abs(a - b) <= tol
+
+    if isinstance(spec, dict):
+        terrain = spec.get("terrain") if isinstance(spec.get("terrain"), dict) else {}
+        for k, v in grid.items():
+            s = spec.get(k) if k == "speed" else terrain.get(k)
+            if isinstance(s, (int, float)) and off(float(s), v, 1e-9 * max(1.0, abs(v))):
+                return f"grid {k} = {v!r} but its spec says {s!r}"
+    m = re.fullmatch(re.escape(family) + "".join(f"-{re.escape(k)}{_ID_NUMBER}" for k in grid), gait_id)
+    if m:
+        for i, (k, v) in enumerate(grid.items()):
+            text, decimals = m.group(2 * i + 1), m.group(2 * i + 2)
+            if off(float(text), v, 0.5 * 10.0 ** -len(decimals or "") + 1e-12):
+                return f"grid {k} = {v!r} but its id says {text}"
+    return None
+
+
 def _loads(text: Any, what: str) -> Any:
     try:
         return json.loads(text)
@@ -197,6 +241,19 @@ class Library:
         self._off_grid: dict[str, list[str]] = {}
         self._cache: OrderedDict[str, Gait] = OrderedDict()
         self._lock = threading.Lock()
+        self._digests: dict[str, str] = {}  # gait id -> its stored digest (v2; pinned by the index digest)
+        self._verified: set[str] = set()  # gaits whose digest matched (checked once, on first read)
+        try:
+            self._check_index()
+            self._check_consistency()
+        except BaseException:
+            self._f.close()
+            raise
+
+    @property
+    def verifiable(self) -> bool:
+        """Whether the file carries digests (schema v2); a v1 file is read unverified."""
+        return self.schema_version >= 2
 
     # -------------------------------------------------------------- opening
     @staticmethod
@@ -226,11 +283,10 @@ class Library:
             if "schema_version" not in a:
                 raise LibraryError(f"{where} is not a gait library: root attribute 'schema_version' is missing")
             sv = a["schema_version"]
-            if not isinstance(sv, (int, np.integer)) or int(sv) != S.SCHEMA_VERSION:
+            if not isinstance(sv, (int, np.integer)) or int(sv) not in S.READABLE_VERSIONS:
                 shown = int(sv) if isinstance(sv, (int, np.integer)) else (sv.tolist() if hasattr(sv, "tolist") else sv)
-                raise LibraryError(
-                    f"{where} has schema_version {shown!r}; this reader reads schema_version {S.SCHEMA_VERSION}"
-                )
+                readable = " or ".join(str(v) for v in S.READABLE_VERSIONS)
+                raise LibraryError(f"{where} has schema_version {shown!r}; this reader reads schema_version {readable}")
             missing = [k for k in S.ROOT_ATTRS if k not in a]
             if missing:
                 raise LibraryError(f"{where} lacks required root attribute(s) {missing}")
@@ -261,6 +317,107 @@ class Library:
         except Exception as e:
             raise LibraryError(f"{self.path}: cannot read /families (corrupt file?): {e}") from None
         return out
+
+    # -------------------------------------------------------------- integrity (SCHEMA.md "Integrity")
+    def _check_index(self) -> None:
+        """v2: the root's index digest matches the root, families and gait index; every gait has a digest."""
+        if not self.verifiable:
+            return
+        where = str(self.path)
+        a = self._f.attrs
+        if S.INDEX_DIGEST_ATTR not in a:
+            raise IntegrityError(f"{where} is a schema v2 file without its '{S.INDEX_DIGEST_ATTR}': refused "
+                                 "(every v2 file carries digests; the file is damaged or was not written by gaitlib)")
+        try:
+            actual = integrity.index_digest(self._f)
+            stored = str(a[S.INDEX_DIGEST_ATTR])
+            digests = {gid: g.attrs.get(S.DIGEST_ATTR) for gid, g in self._f[S.GAITS].items()}
+        except integrity.UnreadableObject as e:
+            raise IntegrityError(f"{where} is damaged: {e.name} does not read ({e.error})") from None
+        except Exception as e:
+            raise IntegrityError(f"{where} is damaged: its gait index does not read ({type(e).__name__}: {e})") from None
+        if actual != stored:
+            raise IntegrityError(f"{where} is damaged: its index (root attributes, families and gait index) "
+                                 f"does not match its index digest")
+        missing = sorted(gid for gid, d in digests.items() if d is None)
+        if missing:
+            raise IntegrityError(f"{where} is a schema v2 file whose gait(s) {missing[:5]} lack their "
+                                 f"'{S.DIGEST_ATTR}': refused")
+        self._digests = {gid: str(d) for gid, d in digests.items()}
+
+    def _check_consistency(self) -> None:
+        """Each gait's grid agrees with its id and spec, and no grid point holds two gaits."""
+        where = str(self.path)
+        for info in self._gait_index().values():
+            try:
+                spec = json.loads(self._f[S.GAITS][info.gait_id].attrs["spec"])
+            except Exception as e:
+                raise IntegrityError(f"{where}: gait {info.gait_id!r} attribute 'spec' does not read "
+                                     f"({type(e).__name__}: {e}): the file is damaged") from None
+            order = [a.name for a in self._axes.get(info.family, [])]
+            grid = {k: info.grid[k] for k in order} if set(order) == set(info.grid) else info.grid
+            why = _disagreement(info.gait_id, info.family, grid, spec)
+            if why:
+                raise ConsistencyError(f"{where}: gait {info.gait_id!r}: {why}")
+        for fam, points in self._grid().items():
+            for ids in points.values():
+                if len(ids) > 1:
+                    raise ConsistencyError(f"{where}: gaits {sorted(ids)} of family {fam!r} claim one grid point "
+                                           f"{self._gait_index()[ids[0]].grid}")
+
+    def _verify_gait(self, gait_id: str, g: h5py.Group) -> None:
+        """v2, once per gait: its contents match its digest (IntegrityError naming the object otherwise)."""
+        if not self.verifiable or gait_id in self._verified:
+            return
+        try:
+            actual = integrity.gait_digest(g)
+        except integrity.UnreadableObject as e:
+            raise self._unreadable(gait_id, e) from None
+        if actual != self._digests.get(gait_id):
+            raise IntegrityError(f"gait {gait_id!r} in {self.path} is damaged: its contents do not match its digest")
+        self._verified.add(gait_id)
+
+    def _unreadable(self, gait_id: str, e: integrity.UnreadableObject) -> IntegrityError:
+        kind = "attribute" if "@" in e.name else "dataset"
+        return IntegrityError(f"gait {gait_id!r} in {self.path} is unreadable: {kind} {e.name!r} fails to read "
+                              f"({type(e.error).__name__}: {e.error}): the file is damaged")
+
+    def _damaged(self, gait_id: str, g: h5py.Group, error: Exception) -> LibraryError:
+        """The named error for a gait whose read raised ``error``: the object that does not read, if found."""
+        try:
+            integrity.read_all(g)
+        except integrity.UnreadableObject as e:
+            return self._unreadable(gait_id, e)
+        except Exception:
+            pass
+        return LibraryError(f"gait {gait_id!r} in {self.path} is unreadable: {type(error).__name__}: {error}")
+
+    def verify(self) -> dict[str, Any]:
+        """Read every gait's every attribute and dataset and check every digest (v2).
+
+        Returns ``{path, schema_version, verifiable, gaits, damaged: [{object, error}], intact}``;
+        the index digest and consistency were checked on open (a failure there raised).
+        """
+        damaged = []
+        try:
+            integrity.read_all(self._f[S.FAMILIES])
+        except integrity.UnreadableObject as e:
+            damaged.append({"object": f"/{S.FAMILIES}/{e.name}", "error": str(e)})
+        gaits = self._f[S.GAITS]
+        for gid in sorted(gaits):
+            g = gaits[gid]
+            try:
+                if self.verifiable:
+                    self._verified.discard(gid)
+                    self._verify_gait(gid, g)
+                else:
+                    integrity.read_all(g)
+            except integrity.UnreadableObject as e:
+                damaged.append({"object": f"/{S.GAITS}/{gid}", "error": str(self._unreadable(gid, e))})
+            except LibraryError as e:
+                damaged.append({"object": f"/{S.GAITS}/{gid}", "error": str(e)})
+        return {"path": str(self.path), "schema_version": self.schema_version, "verifiable": self.verifiable,
+                "gaits": len(gaits), "damaged": damaged, "intact": not damaged}
 
     # -------------------------------------------------------------- lifetime
     def close(self) -> None:
@@ -390,11 +547,12 @@ class Library:
         if not isinstance(g, h5py.Group):
             raise GaitNotFound(f"no gait {gait_id!r} in {self.path}")
         try:
+            self._verify_gait(gait_id, g)
             return self._read_gait(gait_id, g, arrays)
         except LibraryError:
             raise
         except Exception as e:
-            raise LibraryError(f"gait {gait_id!r} in {self.path} is unreadable: {type(e).__name__}: {e}") from None
+            raise self._damaged(gait_id, g, e) from None
 
     def get_shared(self, gait_id: str) -> Gait:
         """Like ``get`` but cached (the last ``CACHE_SIZE`` gaits) and with read-only arrays.

@@ -1,4 +1,4 @@
-"""The gait library file layout (schema version 1): names, dtypes and shapes in one place.
+"""The gait library file layout (schema version 2): names, dtypes and shapes in one place.
 
 The writer and the reader both take every group, dataset and attribute name from here,
 so the layout is defined once.  ``SCHEMA.md`` beside this file is the written form for
@@ -13,7 +13,10 @@ import re
 
 import numpy as np
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # written; v2 adds the digests (library/integrity.py, SCHEMA.md "Integrity")
+READABLE_VERSIONS = (1, 2)  # read; v1 files have no digests ("schema v1: not verifiable")
+DIGEST_ATTR = "digest"  # v2: on each /gaits/<gait_id> group, "sha256:" + 64 hex digits
+INDEX_DIGEST_ATTR = "index_digest"  # v2: on the root, same form
 
 # ----------------------------------------------------------------- root attributes
 ROOT_ATTRS = (

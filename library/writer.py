@@ -33,6 +33,7 @@ from typing import Any
 import h5py
 import numpy as np
 from gaitlib.library import schema as S
+from gaitlib.library.integrity import seal
 from gaitlib.library.record import GaitRecord, as_record, plain
 from gaitlib.library.trajectory import Trajectory
 
@@ -540,6 +541,7 @@ class LibraryWriter:
         """Close, fsync and atomically replace the target; returns the target path."""
         f = self.file
         try:
+            seal(f)  # schema v2: every gait's digest, then the index digest (SCHEMA.md "Integrity")
             f.flush()
             f.close()
             self._file = None
