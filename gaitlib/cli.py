@@ -1,4 +1,4 @@
-"""The ``gaitlib`` command: solve, simulate, build, info, query, serve.
+"""The ``gaitlib`` command: solve, simulate, build, info, query, verify, serve.
 
 Every subcommand validates its options and exits with status 2 and a message naming
 the bad option and the valid values; a failed solve exits 1 and leaves no file.
@@ -257,11 +257,14 @@ def library_info(lib) -> dict:
 def cmd_info(args) -> int:
     with _open_library(args.library) as lib:
         info = library_info(lib)
+        info["verifiable"] = lib.verifiable  # schema v2 carries digests; v1: not verifiable
     if args.json:
         print(json.dumps(info, default=_jsonable))
         return 0
     print(f"{info['path']}: {info['solved']}/{info['total']} solved, {info['failed']} not solved "
           f"(generator {info.get('generator_version')}, commit {info.get('git_commit')}, created {info.get('created')})")
+    if not info["verifiable"]:
+        print(f"  schema v{info.get('schema_version')}: not verifiable (no digests)")
     fmt = lambda x, f: "-" if x is None else format(x, f)
     for fam, f in info["families"].items():
         axes = ", ".join(f"{a['name']} {a['values'][0]:g}..{a['values'][-1]:g} ({len(a['values'])})"
@@ -314,6 +317,32 @@ def cmd_query(args) -> int:
     return 0
 
 
+def cmd_verify(args) -> int:
+    """Read every dataset and check every digest: exit 0 intact, 1 damaged (named), 2 usage."""
+    from gaitlib.library.reader import Library, LibraryError
+
+    p = Path(args.library)
+    if not p.is_file():
+        raise UsageError(f"LIB {args.library!r} does not exist or is not a file")
+    try:
+        with Library(p) as lib:
+            rep = lib.verify()
+    except LibraryError as e:  # the index, a digest at open, consistency, or not a library at all
+        rep = {"path": str(p), "schema_version": None, "verifiable": None, "gaits": None,
+               "damaged": [{"object": "/", "error": str(e)}], "intact": False}
+    if args.json:
+        print(json.dumps(rep))
+    elif rep["intact"]:
+        what = ("every digest matches" if rep["verifiable"]
+                else f"schema v{rep['schema_version']}: not verifiable (no digests); every dataset reads")
+        print(f"{rep['path']}: intact: {rep['gaits']} gaits, {what}")
+    else:
+        print(f"{rep['path']}: DAMAGED: {len(rep['damaged'])} object(s)")
+        for d in rep["damaged"]:
+            print(f"  {d['object']}: {d['error']}")
+    return 0 if rep["intact"] else EXIT_FAILED
+
+
 def cmd_serve(args) -> int:
     for opt, port in (("--port", args.port), ("--viser-port", args.viser_port)):
         if not 1 <= port <= 65535:
@@ -364,6 +393,11 @@ def _add_library_commands(sub) -> None:
     q.add_argument("--csv", help="write the trajectory here (t, q, v, u, forces)")
     q.add_argument("--json", action="store_true", help="print one JSON object")
     q.set_defaults(func=cmd_query)
+
+    c = sub.add_parser("verify", help="read every dataset and check every digest (exit 0 intact, 1 damaged)")
+    c.add_argument("library", metavar="LIB.h5")
+    c.add_argument("--json", action="store_true", help="print one JSON object")
+    c.set_defaults(func=cmd_verify)
 
     v = sub.add_parser("serve", help="serve a library: REST API, browser page and 3D viewer")
     v.add_argument("library", metavar="LIB.h5")
@@ -435,6 +469,13 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as e:
         print(f"gaitlib {args.command}: error: {e}", file=sys.stderr)
         return EXIT_USAGE
+    except Exception as e:  # a damaged library met after opening (a gait's digest or checksum): a named error
+        from gaitlib.library.reader import LibraryError
+
+        if not isinstance(e, LibraryError):
+            raise
+        print(f"gaitlib {args.command}: error: {type(e).__name__}: {e}", file=sys.stderr)
+        return EXIT_FAILED
 
 
 if __name__ == "__main__":

@@ -3,9 +3,12 @@
 The nightly build replaces the library with ``os.replace`` (an atomic rename), so the
 path names a new inode while the server's open handle still reads the old one.
 ``LibraryHolder.lease()`` stats the path (a few microseconds), and when the file's
-identity (device, inode, size, mtime) changed it opens the new file; if that file is
-not a valid library (missing, truncated, another schema), the previous one keeps
-serving and ``reload_error`` says why, until the file changes again.
+identity (device, inode, size, mtime) changed it starts a validation of the new file in
+a worker thread and keeps serving the current version meanwhile.  The validation is
+complete (``Library.verify``: the index digest, every gait's digest, every dataset
+read); only a file that passes, and is still the file that was validated, is swapped
+in.  If it is not a valid library (missing, truncated, another schema, damaged), the
+previous one keeps serving and ``reload_error`` says why, until the file changes again.
 
 A request takes a lease on the version it started with and keeps it to the end, so a
 swap never pulls a file from under a request in flight; a retired version is closed
@@ -112,6 +115,8 @@ class LibraryHolder:
         sig = _signature(self.path)
         self._current = LoadedLibrary(Library(self.path), 1, sig)  # LibraryError if not a valid library
         self._bad_signature: tuple | None = None
+        self._checking: tuple | None = None  # the signature being validated by the worker
+        self._worker: threading.Thread | None = None
         self.reload_error: str | None = None
         self._warm(self._current)
 
@@ -149,19 +154,44 @@ class LibraryHolder:
         if sig is None:
             self.reload_error = f"{self.path} is missing; still serving the file loaded at {cur.loaded_at}"
             return
-        with self._reload_lock:  # one thread re-opens; the others keep the current version meanwhile
-            if self._current is not cur:
+        with self._reload_lock:  # one worker validates; every request keeps the current version meanwhile
+            if self._current is not cur or self._checking is not None:
                 return
+            self._checking = sig
+            self._worker = threading.Thread(target=self._validate_and_swap, args=(sig, cur),
+                                            name="library-validate", daemon=True)
+            self._worker.start()
+
+    def _open_validated(self, sig: tuple) -> Library | None:
+        """The file at ``path`` opened and checked completely; None if it changed meanwhile."""
+        if _signature(self.path) != sig:
+            return None
+        lib = Library(self.path)
+        try:
+            lib.validate()  # the index of every gait and the grid
+            rep = lib.verify()  # every gait's digest, every dataset read
+            if not rep["intact"]:
+                raise LibraryError("; ".join(d["error"] for d in rep["damaged"][:3])
+                                   + (f" (and {len(rep['damaged']) - 3} more)" if len(rep["damaged"]) > 3 else ""))
+            if _signature(self.path) != sig:  # replaced again while we checked: the next lease retries
+                lib.close()
+                return None
+        except BaseException:
+            lib.close()
+            raise
+        return lib
+
+    def _validate_and_swap(self, sig: tuple, cur: LoadedLibrary) -> None:
+        """The worker: validate the file of signature ``sig``; swap it in, or record why not."""
+        try:
             try:
-                lib = Library(self.path)
-                try:  # the index of every gait and the grid must read too, before the swap
-                    lib.validate()
-                except BaseException:
-                    lib.close()
-                    raise
-            except LibraryError as e:
+                lib = self._open_validated(sig)
+            except Exception as e:  # LibraryError, or an OS error reading it
+                msg = str(e) if isinstance(e, LibraryError) else f"{type(e).__name__}: {e}"
                 self._bad_signature = sig
-                self.reload_error = f"{e}; still serving the file loaded at {cur.loaded_at}"
+                self.reload_error = f"{msg}; still serving the file loaded at {cur.loaded_at}"
+                return
+            if lib is None:
                 return
             new = LoadedLibrary(lib, cur.generation + 1, sig)
             with self._lock:
@@ -169,6 +199,9 @@ class LibraryHolder:
                 old.retired_at = time.monotonic()
             self._bad_signature = None
             self.reload_error = None
+        finally:
+            with self._reload_lock:
+                self._checking = None
         self._warm(new)
         timer = threading.Timer(self.RETIRE_GRACE_S, self._close_if_done, args=(old,))
         timer.daemon = True
@@ -182,6 +215,12 @@ class LibraryHolder:
                 v.closed = True
         if done:
             v.library.close()
+
+    def wait_reload(self, timeout: float | None = 30.0) -> None:
+        """Wait for a validation in progress (if any) to finish: swapped in, or refused."""
+        w = self._worker
+        if w is not None:
+            w.join(timeout)
 
     # ------------------------------------------------------------------ use
     @contextmanager

@@ -76,7 +76,7 @@ def test_solve_small_gait_end_to_end(small_gait):
     assert s["peak_torque_nm"] <= 50.0
     assert abs(s["speed_mps"] - 0.5) < 1e-6
     with h5py.File(out, "r") as f:
-        assert f.attrs["schema_version"] == 1
+        assert f.attrs["schema_version"] == 2 and f.attrs["index_digest"].startswith("sha256:")
         (gid,) = list(f["gaits"])
         g = f["gaits"][gid]
         assert g.attrs["status"] == "solved"

@@ -240,11 +240,15 @@ def test_schemathesis_finds_no_server_error(live_server):
 
 # ------------------------------------------------------------------ hot reload
 def _variant(src, dst, drop: str) -> None:
-    """A copy of ``src`` without gait ``drop`` (written beside ``dst`` and renamed over it)."""
+    """A copy of ``src`` without gait ``drop`` (written beside ``dst`` and renamed over it; its digests
+    re-sealed, as the writer would)."""
+    from gaitlib.library.integrity import seal
+
     tmp = dst.with_suffix(".tmp.h5")
     shutil.copy(src, tmp)
     with h5py.File(tmp, "a") as f:
         del f[f"gaits/{drop}"]
+        seal(f)
     os.replace(tmp, dst)
 
 
@@ -328,6 +332,7 @@ def test_holder_refuses_a_library_with_a_damaged_index(holder, real_library, tmp
     os.replace(bad, holder.path)
     with holder.lease() as v:
         assert v.generation == 1 and v.library.get(FLAT_A).grid == {"speed": 0.5}
+    holder.wait_reload()  # the replacement is validated in a worker thread
     assert "gait index" in holder.reload_error
 
 
