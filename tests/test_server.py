@@ -252,6 +252,16 @@ def _variant(src, dst, drop: str) -> None:
     os.replace(tmp, dst)
 
 
+def _health_once(url: str, done, timeout: float = 15.0) -> dict:
+    """/api/health, polled until ``done(health)`` (a replacement is validated in a worker thread)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        time.sleep(0.1)
+        h = httpx.get(f"{url}/api/health").json()
+        if done(h) or time.monotonic() > deadline:
+            return h
+
+
 def test_hot_reload_under_concurrent_requests(real_library, tmp_path):
     path = tmp_path / "served.h5"
     shutil.copy(real_library, path)
@@ -283,14 +293,12 @@ def test_hot_reload_under_concurrent_requests(real_library, tmp_path):
             shutil.copy(src, tmp)
             os.utime(tmp, ns=(time.time_ns(), time.time_ns() + k))  # a distinct mtime even if sizes match
             os.replace(tmp, path)
-            time.sleep(0.3)
-            h = httpx.get(f"{s.url}/api/health").json()
+            h = _health_once(s.url, lambda h, k=k: h["generation"] >= k + 2)  # validated in a worker thread
             gens.append((h["generation"], h["n_gaits"]))
         # a bad file replaces the library: the old one keeps serving and health says why
         (tmp_path / ".bad").write_bytes(b"not a library")
         os.replace(tmp_path / ".bad", path)
-        time.sleep(0.3)
-        h = httpx.get(f"{s.url}/api/health").json()
+        h = _health_once(s.url, lambda h: h["reload_error"] is not None)
         stop.set()
         for t in threads:
             t.join()
