@@ -278,8 +278,8 @@ class Library:
 
     def _root_attrs(self) -> dict[str, Any]:
         where = str(self.path)
-        a = self._f.attrs
         try:
+            a = self._f.attrs  # the root group's header is read here: damage surfaces here too
             if "schema_version" not in a:
                 raise LibraryError(f"{where} is not a gait library: root attribute 'schema_version' is missing")
             sv = a["schema_version"]

@@ -11,6 +11,9 @@
   is removed and the target is left as it was.
 * ``write_single_gait_file`` is the CLI's one-gait file: the same layout, one gait.
 * ``provenance()`` fills the root attributes (time, versions, git commit and dirty flag).
+* Schema v2: ``LibraryWriter.commit()`` seals the file (``library.integrity.seal``: every
+  gait's digest, then the index digest) as its last step before the rename; a file put
+  together by hand with ``write_gait`` must be sealed the same way, or readers refuse it.
 
 Everything is validated before anything is written, and errors name the field.
 Imports only numpy, h5py and the standard library (never ``generator/``).
