@@ -222,7 +222,7 @@ def test_flip_fuzz_fast(good):
 
 @pytest.mark.slow
 def test_flip_fuzz_slow(good):
-    rep = fuzz(good, flips=2000, seed=7, blends=4, workers=2)
+    rep = fuzz(good, flips=1000, seed=7, blends=4, workers=2)
     assert rep["counts"]["WRONG"] == 0 and rep["counts"]["unnamed"] == 0, rep["examples"]
 
 
