@@ -11,6 +11,9 @@
   is removed and the target is left as it was.
 * ``write_single_gait_file`` is the CLI's one-gait file: the same layout, one gait.
 * ``provenance()`` fills the root attributes (time, versions, git commit and dirty flag).
+* Schema v2: ``LibraryWriter.commit()`` seals the file (``library.integrity.seal``: every
+  gait's digest, then the index digest) as its last step before the rename; a file put
+  together by hand with ``write_gait`` must be sealed the same way, or readers refuse it.
 
 Everything is validated before anything is written, and errors name the field.
 Imports only numpy, h5py and the standard library (never ``generator/``).
@@ -33,6 +36,7 @@ from typing import Any
 import h5py
 import numpy as np
 from gaitlib.library import schema as S
+from gaitlib.library.integrity import seal
 from gaitlib.library.record import GaitRecord, as_record, plain
 from gaitlib.library.trajectory import Trajectory
 
@@ -540,6 +544,7 @@ class LibraryWriter:
         """Close, fsync and atomically replace the target; returns the target path."""
         f = self.file
         try:
+            seal(f)  # schema v2: every gait's digest, then the index digest (SCHEMA.md "Integrity")
             f.flush()
             f.close()
             self._file = None

@@ -306,12 +306,26 @@ def test_schemathesis_finds_no_server_error(live_server):
 
 # ------------------------------------------------------------------ hot reload
 def _variant(src, dst, drop: str) -> None:
-    """A copy of ``src`` without gait ``drop`` (written beside ``dst`` and renamed over it)."""
+    """A copy of ``src`` without gait ``drop`` (written beside ``dst`` and renamed over it; its digests
+    re-sealed, as the writer would)."""
+    from gaitlib.library.integrity import seal
+
     tmp = dst.with_suffix(".tmp.h5")
     shutil.copy(src, tmp)
     with h5py.File(tmp, "a") as f:
         del f[f"gaits/{drop}"]
+        seal(f)
     os.replace(tmp, dst)
+
+
+def _health_once(url: str, done, timeout: float = 15.0) -> dict:
+    """/api/health, polled until ``done(health)`` (a replacement is validated in a worker thread)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        time.sleep(0.1)
+        h = httpx.get(f"{url}/api/health").json()
+        if done(h) or time.monotonic() > deadline:
+            return h
 
 
 def test_hot_reload_under_concurrent_requests(real_library, tmp_path):
@@ -345,14 +359,12 @@ def test_hot_reload_under_concurrent_requests(real_library, tmp_path):
             shutil.copy(src, tmp)
             os.utime(tmp, ns=(time.time_ns(), time.time_ns() + k))  # a distinct mtime even if sizes match
             os.replace(tmp, path)
-            time.sleep(0.3)
-            h = httpx.get(f"{s.url}/api/health").json()
+            h = _health_once(s.url, lambda h, k=k: h["generation"] >= k + 2)  # validated in a worker thread
             gens.append((h["generation"], h["n_gaits"]))
         # a bad file replaces the library: the old one keeps serving and health says why
         (tmp_path / ".bad").write_bytes(b"not a library")
         os.replace(tmp_path / ".bad", path)
-        time.sleep(0.3)
-        h = httpx.get(f"{s.url}/api/health").json()
+        h = _health_once(s.url, lambda h: h["reload_error"] is not None)
         stop.set()
         for t in threads:
             t.join()
@@ -394,6 +406,7 @@ def test_holder_refuses_a_library_with_a_damaged_index(holder, real_library, tmp
     os.replace(bad, holder.path)
     with holder.lease() as v:
         assert v.generation == 1 and v.library.get(FLAT_A).grid == {"speed": 0.5}
+    holder.wait_reload()  # the replacement is validated in a worker thread
     assert "gait index" in holder.reload_error
 
 
