@@ -6,13 +6,24 @@ The file layout is documented in ``library/SCHEMA.md``.
 """
 
 from gaitlib.library.interpolate import Blend, QueryError, query
-from gaitlib.library.reader import Axis, Gait, GaitInfo, GaitNotFound, Library, LibraryError
+from gaitlib.library.reader import (
+    Axis,
+    ConsistencyError,
+    Gait,
+    GaitInfo,
+    GaitNotFound,
+    IntegrityError,
+    Library,
+    LibraryError,
+)
 from gaitlib.library.record import GaitRecord, PlainRecord
 from gaitlib.library.schema import SCHEMA_VERSION
 from gaitlib.library.trajectory import Trajectory
 from gaitlib.library.writer import LibraryWriter, provenance, write_gait, write_single_gait_file
 
 __all__ = [
+    "ConsistencyError",
+    "IntegrityError",
     "SCHEMA_VERSION",
     "Axis",
     "Blend",
