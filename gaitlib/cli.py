@@ -403,10 +403,18 @@ def cmd_serve(args) -> int:
     return 0
 
 
+def _reading_command(sub, name: str, help: str, func) -> None:
+    """A subcommand that reads one library and prints text or, with ``--json``, one JSON object."""
+    c = sub.add_parser(name, help=help)
+    c.add_argument("library", metavar="LIB.h5")
+    c.add_argument("--json", action="store_true", help="print one JSON object")
+    c.set_defaults(func=func)
+
+
 def _add_library_commands(sub) -> None:
     b = sub.add_parser("build", help="solve a sweep (TOML file or preset) into a gait library")
     b.add_argument("sweep", nargs="?", metavar="SWEEP.toml", help="the sweep definition")
-    b.add_argument("--preset", help="a shipped sweep: quick or nightly")
+    b.add_argument("--preset", help="a shipped sweep (library/presets/): quick, nightly, walk_sample, ...")
     b.add_argument("--out", required=True, help="the library file to write (replaced atomically)")
     b.add_argument("--workers", type=int, help="local worker processes (default 1)")
     b.add_argument("--scheduler", help="Dask scheduler address, or 'local' for a LocalCluster")
@@ -417,10 +425,7 @@ def _add_library_commands(sub) -> None:
     b.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     b.set_defaults(func=cmd_build)
 
-    i = sub.add_parser("info", help="coverage, failures and figures of a library")
-    i.add_argument("library", metavar="LIB.h5")
-    i.add_argument("--json", action="store_true", help="print one JSON object")
-    i.set_defaults(func=cmd_info)
+    _reading_command(sub, "info", "coverage, failures and figures of a library", cmd_info)
 
     q = sub.add_parser("query", help="an interpolated gait from a library")
     q.add_argument("library", metavar="LIB.h5")
@@ -435,10 +440,7 @@ def _add_library_commands(sub) -> None:
     q.add_argument("--json", action="store_true", help="print one JSON object")
     q.set_defaults(func=cmd_query)
 
-    c = sub.add_parser("verify", help="read every dataset and check every digest (exit 0 intact, 1 damaged)")
-    c.add_argument("library", metavar="LIB.h5")
-    c.add_argument("--json", action="store_true", help="print one JSON object")
-    c.set_defaults(func=cmd_verify)
+    _reading_command(sub, "verify", "read every dataset and check every digest (exit 0 intact, 1 damaged)", cmd_verify)
 
     v = sub.add_parser("serve", help="serve a library: REST API, browser page and 3D viewer")
     v.add_argument("library", metavar="LIB.h5")
