@@ -185,10 +185,14 @@ def test_tiny_build_end_to_end_old_file_intact(tmp_path):
     proc = _popen("build", str(sweep), "--out", str(out), "--workers", "1", "--no-progress", "--json")
     checks = 0
     while proc.poll() is None:  # while the build runs, the served file is the old one, whole
+        before = _sha(out)
         with Library(out) as lib:
-            if [g.gait_id for g in lib.list()] == ["old"]:
-                assert _sha(out) == sha
-                checks += 1
+            ids = [g.gait_id for g in lib.list()]
+        # judged only when the path held one file throughout (the build's atomic replace may
+        # land between the two hashes: then the open handle still read the old inode)
+        if _sha(out) == before and ids == ["old"]:
+            assert before == sha
+            checks += 1
         time.sleep(0.5)
     stdout, stderr = proc.communicate()
     assert proc.returncode == 0, stderr
