@@ -260,3 +260,23 @@ def experiment(name: str) -> GaitSpec:
         return EXPERIMENTS[name]
     except KeyError:
         raise SpecError(f"unknown experiment {name!r}; valid: {sorted(EXPERIMENTS)}") from None
+
+
+# The walk retry (issue 17): a gait that solves but falls in its closed-loop simulation is solved
+# again, warm from itself, with these margins (m) before it is stored as "solved, fell".  They
+# answer the falls read in the nightlies: the swing toe striking a riser's corner between knots
+# (edge margins, the lead off the riser behind), a foot landing near a tread's or pile's end after
+# the tracking drifted (foothold margin), the sole brushing a tread mid-swing (swing clearance).
+ROBUST_LIMITS: dict[str, float] = {"edge_margin": 0.025, "edge_margin_down": 0.02, "edge_lead": 0.01,
+                                   "foothold_margin": 0.03, "swing_clearance": 0.02}
+
+
+def robust(spec: GaitSpec, margins: dict[str, float] | None = None) -> GaitSpec:
+    """``spec`` with every margin of ``margins`` (default ``ROBUST_LIMITS``) at least that large:
+    a margin the spec already sets larger is kept.  SpecError names a key that is not a margin."""
+    margins = ROBUST_LIMITS if margins is None else margins
+    bad = set(margins) - set(ROBUST_LIMITS)
+    if bad:
+        raise SpecError(f"robust margins: unknown field(s) {sorted(bad)}; valid: {sorted(ROBUST_LIMITS)}")
+    lim = spec.limits
+    return spec.with_(limits=replace(lim, **{k: max(float(v), getattr(lim, k)) for k, v in margins.items()}))

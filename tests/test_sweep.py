@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -558,7 +559,7 @@ class _ScriptedSolver(dict):
     def warm(self, spec, neighbour_id, neighbour, *, predict, rate_hz, time_limit_s):
         return self._solve(neighbour_id)
 
-    def simulate(self, result, samples):
+    def simulate(self, result, samples, *, strides):
         pass
 
 
@@ -639,8 +640,8 @@ def test_wall_limit_counts_every_attempt():
     from gaitlib.generator.build.run import _wall_limit
 
     (p,) = parse_sweep("[families.flat]\nspeed = [0.5]\ntime_limit_s = 100\n").points()
-    assert _wall_limit(p, [], 10.0) == 110.0
-    assert _wall_limit(p, ["a", "b"], 10.0) == 330.0
+    assert _wall_limit(p, [], 10.0) == 220.0  # the cold solve and the walk retry
+    assert _wall_limit(p, ["a", "b"], 10.0) == 440.0
 
 
 def test_reuse_refuses_gaits_solved_under_another_spec(real_library):
@@ -652,3 +653,95 @@ def test_reuse_refuses_gaits_solved_under_another_spec(real_library):
     with Library(real_library) as lib:
         text = lib.provenance["sweep"]
     assert "solved under another spec" in reusable(parse_sweep(text), real_library)
+
+
+class _FallingSolver(_ScriptedSolver):
+    """Scripted solves; a gait walks only if solved with foothold margin >= ``walks_from`` (the walk
+    retry's margins walk, the sweep's falls), or never (``walks_from`` None)."""
+
+    walks_from: float | None = 0.03
+    retry_status = "solved"
+
+    def warm(self, spec, neighbour_id, neighbour, *, predict, rate_hz, time_limit_s):
+        if neighbour_id.startswith("flat-"):  # the walk retry, warm from the gait itself
+            res, smp = _FakeResult(self.retry_status, neighbour_id), {"t": [0.0]}
+        else:
+            res, smp = self._solve(neighbour_id)
+        res.spec = spec
+        return res, smp
+
+    def cold(self, spec, *, rate_hz, time_limit_s):
+        res, smp = self._solve("default")
+        res.spec = spec
+        return res, smp
+
+    def simulate(self, result, samples, *, strides):
+        self.strides = strides
+        ok = self.walks_from is not None and result.spec.limits.foothold_margin >= self.walks_from
+        result.simulation = {"success": ok, "failure_reason": "" if ok else "a foot overhangs a tread at 1.2 s"}
+
+
+def test_a_gait_that_falls_is_resolved_with_wider_margins():
+    """Issue 17 item 4: solved but fell -> re-solved warm from itself under generator.spec.robust's
+    margins and walked again (same strides); kept when it walks, else the first is stored as fell."""
+    from gaitlib.generator.build import solve_task
+    from gaitlib.generator.spec import EXPERIMENTS, ROBUST_LIMITS, robust
+    from gaitlib.library.reader import walk_of
+
+    spec = EXPERIMENTS["flat"]
+    s = _FallingSolver({"default": "solved"})
+
+    def run(**kw):
+        return solve_task(spec.to_dict(), "flat-speed0.500", [], time_limit_s=1.0, solver=s, walk_strides=7, **kw)
+
+    out = run(retry=dict(ROBUST_LIMITS))
+    r = out["result"]
+    assert walk_of(r.simulation) == (True, "") and s.strides == 7
+    assert r.spec == robust(spec) and r.spec.limits.foothold_margin == ROBUST_LIMITS["foothold_margin"]
+    assert r.warm_start == "default"  # the continuation it came from, not itself
+    assert r.solver["walk_retry"]["kept"] == "robust" and "overhangs" in r.solver["walk_retry"]["first_fell"]
+    assert [a["warm_start"] for a in r.solver["attempts"]] == ["default", "robust:flat-speed0.500"]
+    # the re-solve falls too: the first solve is stored, fell, with the retry's story
+    s.walks_from = None
+    r = run(retry=dict(ROBUST_LIMITS))["result"]
+    assert r.spec == spec and walk_of(r.simulation)[0] is False
+    assert r.solver["walk_retry"] | {"margins": None} == {
+        "first_fell": "a foot overhangs a tread at 1.2 s", "margins": None, "status": "solved", "walked": False,
+        "fell": "a foot overhangs a tread at 1.2 s", "kept": "first"}
+    # the re-solve does not solve: the first is kept
+    s.walks_from, s.retry_status = 0.03, "infeasible"
+    r = run(retry=dict(ROBUST_LIMITS))["result"]
+    assert r.spec == spec and r.solver["walk_retry"]["status"] == "infeasible" and r.solver["walk_retry"]["walked"] is None
+    # no retry asked: no re-solve
+    r = run(retry=None)["result"]
+    assert "walk_retry" not in r.solver and len(r.solver["attempts"]) == 1
+
+
+def test_robust_margins_only_widen():
+    from gaitlib.generator.spec import EXPERIMENTS, ROBUST_LIMITS, SpecError, robust
+
+    spec = EXPERIMENTS["piles"]
+    wide = spec.with_(limits=replace(spec.limits, foothold_margin=0.05))
+    assert robust(wide).limits.foothold_margin == 0.05  # a spec's wider margin is kept
+    assert robust(spec).limits.edge_margin == ROBUST_LIMITS["edge_margin"] > spec.limits.edge_margin
+    assert robust(spec).limits.torque_margin == spec.limits.torque_margin  # not a margin: untouched
+    with pytest.raises(SpecError, match="knee_min"):
+        robust(spec, {"knee_min": 0.5})
+
+
+def test_walk_settings_of_a_sweep():
+    base = "[families.flat]\nspeed = [0.5]\n"
+    sw = parse_sweep(base)
+    assert sw.walk_strides == 10 and sw.retry_margins()["foothold_margin"] == 0.03
+    assert parse_sweep("walk_retry = false\n" + base).retry is None
+    custom = parse_sweep("walk_strides = 4\nwalk_retry = {foothold_margin = 0.05}\n" + base)
+    assert custom.walk_strides == 4 and custom.retry_margins()["foothold_margin"] == 0.05
+    assert custom.retry_margins()["edge_margin"] == 0.025  # the other margins: the defaults
+    assert len({sw.hash, custom.hash, parse_sweep("walk_retry = false\n" + base).hash}) == 3
+    for bad, msg in [("walk_strides = 0", r"walk_strides: 0 must be an integer in \[1, 100\]"),
+                     ("walk_strides = 2.5", "walk_strides"),
+                     ("walk_retry = 3", "walk_retry: must be true, false or a table"),
+                     ("walk_retry = {knee_min = 0.4}", r"unknown field\(s\) \['knee_min'\]"),
+                     ("walk_retry = {edge_margin = 0.5}", r"walk_retry.edge_margin: value 0.5 outside")]:
+        with pytest.raises(SweepError, match=msg):
+            parse_sweep(bad + "\n" + base)

@@ -96,7 +96,7 @@ def reusable(sweep: Sweep, out: str | os.PathLike) -> str | None:
             if missing:
                 return f"{out} lacks {len(missing)} of the sweep's gaits (e.g. {missing[0]})"
             for p in points:  # as this version states them (new limits, changed defaults)
-                if lib.get(p.gait_id, arrays=False).spec != json.loads(p.spec.to_json()):
+                if lib.get(p.gait_id, arrays=False).spec not in [json.loads(s.to_json()) for s in sweep.stored_specs(p)]:
                     return f"{out} holds {p.gait_id} solved under another spec (an older gaitlib's defaults?)"
     except LibraryError as e:
         return str(e)

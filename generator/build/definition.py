@@ -15,6 +15,9 @@ TOML layout (every key but the families optional)::
     solver = "ipopt"            # or "snopt", "ipopt-lbfgs" (generator.spec.SOLVERS)
     weights = {smooth = 0.02}   # cost weights (generator.spec.Weights); default: the planner's
     limits = {apex_clearance = 0.04}  # gait-shaping limits (generator.spec.Limits); the same
+    walk_strides = 10           # strides each solved gait walks in the closed-loop simulation
+    walk_retry = true           # re-solve a gait that falls with generator.spec.ROBUST_LIMITS' margins;
+                                # false: no retry; a table ({foothold_margin = 0.04}) overrides those margins
     [families.flat]
     speed = [0.4, 0.5, 0.6]     # or {start = 0.3, stop = 0.8, step = 0.05} / {start, stop, num}
     [families.stairs]
@@ -47,7 +50,7 @@ from typing import Any
 
 import gaitlib.library
 from gaitlib.generator.families import FAMILIES, family
-from gaitlib.generator.spec import SOLVERS, GaitSpec, Limits, SpecError, Weights
+from gaitlib.generator.spec import ROBUST_LIMITS, SOLVERS, GaitSpec, Limits, SpecError, Weights, robust
 from gaitlib.generator.terrain import TerrainError
 
 PRESET_DIR = Path(gaitlib.library.__file__).resolve().parent / "presets"
@@ -55,7 +58,10 @@ TIME_LIMIT_RANGE = (1.0, 36000.0)
 MAX_POINTS = 100000
 DEFAULT_TIME_LIMIT_S = 600.0
 WARM_GUESSES = ("predict", "copy")
-_TOP_KEYS = {"name", "knots", "duration", "time_limit_s", "warm_guess", "solver", "weights", "limits", "families"}
+_TOP_KEYS = {"name", "knots", "duration", "time_limit_s", "warm_guess", "solver", "weights", "limits", "families",
+             "walk_strides", "walk_retry"}
+DEFAULT_WALK_STRIDES = 10
+WALK_STRIDES_RANGE = (1, 100)
 # the keys of a family's table besides its terrain axis and fixed parameter
 _FAMILY_KEYS = {"speed", "knots", "duration", "time_limit_s", "speed_mode", "warm_guess", "solver", "weights", "limits"}
 _SHAPING = (("weights", Weights), ("limits", Limits))
@@ -102,6 +108,17 @@ class Sweep:
     name: str
     families: tuple[FamilySweep, ...]
     text: str = field(repr=False)  # the TOML it was read from (stored in the library)
+    walk_strides: int = DEFAULT_WALK_STRIDES  # strides each solved gait walks in the simulation
+    # the walk retry's margins (generator.spec.robust); None: a gait that falls is not re-solved
+    retry: tuple[tuple[str, float], ...] | None = tuple(sorted(ROBUST_LIMITS.items()))
+
+    def retry_margins(self) -> dict[str, float] | None:
+        return None if self.retry is None else dict(self.retry)
+
+    def stored_specs(self, p: GridPoint) -> list[GaitSpec]:
+        """The specs a gait of this sweep at ``p`` may be stored under: the point's, and its walk
+        retry's (a gait that fell and walked after the re-solve with wider margins)."""
+        return [p.spec] + ([robust(p.spec, self.retry_margins())] if self.retry is not None else [])
 
     def spec_at(self, family: str, grid: dict[str, float]) -> GaitSpec:
         """The spec this sweep gives ``family`` at ``grid`` (on or off the grid's points)."""
@@ -117,6 +134,8 @@ class Sweep:
         for p in self.points():
             extra = "" if p.warm_guess == "predict" else f":{p.warm_guess}"  # hashes of older sweeps stay valid
             h.update(f"{p.gait_id}:{p.spec.key()}{extra};".encode())
+        if (self.walk_strides, self.retry) != (DEFAULT_WALK_STRIDES, Sweep.retry):  # older hashes stay valid
+            h.update(f"walk:{self.walk_strides}:{self.retry};".encode())
         return h.hexdigest()[:16]
 
     def points(self) -> list[GridPoint]:
@@ -292,6 +311,26 @@ def _parse_family(name: str, body: Any, base: dict[str, Any]) -> FamilySweep:
                        solver=s["solver"])
 
 
+def _walk(d: dict) -> dict[str, Any]:
+    """``walk_strides`` and ``walk_retry`` (see the module docstring) as Sweep fields."""
+    n = d.get("walk_strides", DEFAULT_WALK_STRIDES)
+    lo, hi = WALK_STRIDES_RANGE
+    if isinstance(n, bool) or not isinstance(n, int) or not lo <= n <= hi:
+        raise SweepError(f"walk_strides: {n!r} must be an integer in [{lo}, {hi}]")
+    r = d.get("walk_retry", True)
+    if r is False:
+        return {"walk_strides": n, "retry": None}
+    if r is True:
+        r = {}
+    if not isinstance(r, dict):
+        raise SweepError(f"walk_retry: must be true, false or a table of margins {sorted(ROBUST_LIMITS)}, got {r!r}")
+    bad = set(r) - set(ROBUST_LIMITS)
+    if bad:
+        raise SweepError(f"walk_retry: unknown field(s) {sorted(bad)}; valid: {sorted(ROBUST_LIMITS)}")
+    margins = {k: _number(f"walk_retry.{k}", v, 0.0, 0.2) for k, v in r.items()}
+    return {"walk_strides": n, "retry": tuple(sorted({**ROBUST_LIMITS, **margins}.items()))}
+
+
 def parse_sweep(text: str, name: str = "sweep") -> Sweep:
     try:
         d = tomllib.loads(text)
@@ -310,7 +349,8 @@ def parse_sweep(text: str, name: str = "sweep") -> Sweep:
     fams_d = d.get("families")
     if not isinstance(fams_d, dict) or not fams_d:
         raise SweepError(f"families: must be a table with at least one of {sorted(FAMILIES)}")
-    sw = Sweep(name=name, families=tuple(_parse_family(f, body, base) for f, body in fams_d.items()), text=text)
+    sw = Sweep(name=name, families=tuple(_parse_family(f, body, base) for f, body in fams_d.items()), text=text,
+               **_walk(d))
     n = sum(math.prod(len(v) for _, v in fam.axes) for fam in sw.families)
     if n > MAX_POINTS:
         raise SweepError(f"families: {n} grid points, more than {MAX_POINTS}")

@@ -17,6 +17,7 @@ import signal
 import statistics
 import sys
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -46,8 +47,8 @@ def _wall_margin() -> float:
 def _wall_limit(p: GridPoint, neighbours: list[str], margin: float) -> float:
     """The driver's safety net for one task: ``time_limit_s`` per attempt (each warm start,
     then cold) is enforced inside the worker; a task still running past this (``margin``
-    more per attempt) is killed."""
-    return (len(neighbours) + 1) * (p.time_limit_s + margin)
+    more per attempt, and one attempt more for the walk retry) is killed."""
+    return (len(neighbours) + 2) * (p.time_limit_s + margin)
 
 
 def _sigterm_interrupts():
@@ -105,6 +106,11 @@ class BuildReport:
                         f"{f(r['median_cold_s']):>10}")
         rows.append(f"{self.solved}/{self.total} solved, {self.failed} not solved; of the solved {self.walked} walked, "
                     f"{self.fell} fell; {self.resumed} from checkpoints; {self.wall_s:.1f} s wall")
+        retried = sum(r["retried"] for r in self.families.values())
+        if retried:
+            rescued = sum(r["rescued"] for r in self.families.values())
+            rows.append(f"walk retry: {retried} fell at first and were re-solved with wider margins; "
+                        f"{rescued} of them walked then")
         falls = [g for r in self.families.values() for g in r["falls"]]
         if falls:
             rows.append(f"fell in simulation ({len(falls)}): " + ", ".join(falls))
@@ -116,6 +122,12 @@ class BuildReport:
         return {"out": str(self.out), "total": self.total, "solved": self.solved, "failed": self.failed,
                 "walked": self.walked, "fell": self.fell, "resumed": self.resumed, "solved_now": self.solved_now, "wall_s": self.wall_s,
                 "families": self.families, "interrupted": self.interrupted, "unfinished": self.unfinished}
+
+
+def _retry(r: Record) -> dict | None:
+    """The walk retry's story of a record (``generator.build.task``), None if it had none."""
+    story = r.solver.get("walk_retry") if isinstance(r.solver, Mapping) else None
+    return story if isinstance(story, Mapping) else None
 
 
 def _summarize(points: list[GridPoint], recs: dict[str, Record]) -> dict[str, dict[str, Any]]:
@@ -136,6 +148,9 @@ def _summarize(points: list[GridPoint], recs: dict[str, Record]) -> dict[str, di
             # of the solved: walked in the closed-loop simulation, fell (ids listed), never simulated
             "walked": walks.count(True), "fell": walks.count(False), "not_simulated": walks.count(None),
             "falls": [i for i in ids if i in recs and is_solved(recs[i]) and walk_of(recs[i].simulation)[0] is False],
+            # fell at first, re-solved with wider margins (the walk retry): walked then / fell again
+            "retried": sum(1 for r in solved if _retry(r) is not None),
+            "rescued": sum(1 for r in solved if (_retry(r) or {}).get("kept") == "robust"),
             "by_status": {s: st.count(s) for s in ("solved", "failed", "infeasible", "timeout")},
             "median_solve_s": med(times(solved)),
             "warm": len(warm), "cold": len(cold),
@@ -228,7 +243,7 @@ class _Run:
             nbs = self.planner.neighbours(gid, WARM_STARTS) if nb else []  # nearest first: nbs[0] == nb
             fut = self.ex.submit(solve_task, p.spec.to_dict(), gid, [(g, self.records[g]) for g in nbs],
                                  self.rate_hz, str(self.piddir), p.time_limit_s, p.warm_guess == "predict",
-                                 self.solver)
+                                 self.solver, self.sweep.walk_strides, self.sweep.retry_margins())
             self.planner.start(gid)
             self.inflight[fut] = _Flight(gid, nbs, time.monotonic())
 

@@ -1,9 +1,15 @@
-"""The worker task: one grid point solved warm from its neighbours, then cold.
+"""The worker task: one grid point solved warm from its neighbours, then cold, then walked.
 
 ``solve_task`` runs in a worker process (pool or Dask) and returns a picklable dict; the
 solver is passed in (``Solver``: a cold solve, a warm solve from a neighbour's record, the
 closed-loop simulation), ``DirconSolver`` by default, so a test can script the solves
 without patching modules.
+
+A solved gait is walked ``walk_strides`` strides in the closed-loop simulation.  One that
+falls is solved again, warm from itself, with wider margins (``generator.spec.robust``:
+the walk retry, issue 17) and walked again under the same controller and conditions; the
+re-solve is kept when it solved and walked, else the first solve is stored as "solved,
+fell".  Either way ``result.solver["walk_retry"]`` tells the story.
 """
 
 from __future__ import annotations
@@ -16,7 +22,8 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from gaitlib.generator.build.records import Record, failure_record, is_cold
-from gaitlib.generator.spec import GaitSpec, stepping_stone
+from gaitlib.generator.spec import GaitSpec, robust, stepping_stone
+from gaitlib.library.reader import walk_of
 from gaitlib.library.record import PlainRecord
 
 
@@ -31,8 +38,8 @@ class Solver(Protocol):
              time_limit_s: float | None) -> tuple[Any, Any]:
         """Solve ``spec`` from the solved ``neighbour`` (moved by the kinematic guess if ``predict``)."""
 
-    def simulate(self, result: Any, samples: Any) -> None:
-        """Walk a solved gait in closed loop; the figures go into ``result.simulation``."""
+    def simulate(self, result: Any, samples: Any, *, strides: int) -> None:
+        """Walk a solved gait ``strides`` strides in closed loop; the figures go into ``result.simulation``."""
 
 
 class DirconSolver:
@@ -56,10 +63,10 @@ class DirconSolver:
         return solve_gait(spec, guess=guess, warm_start=neighbour_id, rate_hz=rate_hz, program=program,
                           time_limit_s=time_limit_s)
 
-    def simulate(self, result: Any, samples: Any) -> None:
+    def simulate(self, result: Any, samples: Any, *, strides: int) -> None:
         from gaitlib.generator.simulate import simulate_result
 
-        simulate_result(result, samples)
+        simulate_result(result, samples, strides=strides)
 
 
 def _cold_repeats_a_warm_start(spec: GaitSpec, neighbours: list[tuple[str, Record]]) -> bool:
@@ -119,12 +126,15 @@ def _write_pid(pid_dir: str | None, gait_id: str) -> None:
 
 def solve_task(spec_dict: dict, gait_id: str, neighbours: list[tuple[str, Record]],
                rate_hz: float = 100.0, pid_dir: str | None = None, time_limit_s: float | None = None,
-               predict: bool = True, solver: Solver | None = None) -> dict:
+               predict: bool = True, solver: Solver | None = None, walk_strides: int = 10,
+               retry: dict[str, float] | None = None) -> dict:
     """Solve one grid point (runs in a worker): warm from each of ``neighbours`` ((gait id,
     solved record), nearest first) until one solves, then cold if none did.  Each attempt
     gets ``time_limit_s`` of solver time (stopped inside the worker); a point whose every
-    attempt ran out is returned as a ``timeout`` record.  Returns a picklable dict
-    (result, samples, figures)."""
+    attempt ran out is returned as a ``timeout`` record.  A solved gait is walked
+    ``walk_strides`` strides; one that falls is re-solved with the margins ``retry``
+    (None: no retry; see the module docstring).  Returns a picklable dict (result, samples,
+    figures)."""
     _write_pid(pid_dir, gait_id)
     from gaitlib.generator.transcription import SolveTimeLimit
 
@@ -150,10 +160,46 @@ def solve_task(spec_dict: dict, gait_id: str, neighbours: list[tuple[str, Record
         # else: keep the first warm attempt's unsolved result (its reason says why), with every attempt
     result.solver["attempts"] = tries.log
     if result.status == "solved" and samples is not None:
-        # The closed-loop figures (issue 3) go into the library with the gait.
-        try:
-            solver.simulate(result, samples)
-        except Exception as e:  # a simulation error must not lose the solved gait
-            result.simulation = {"success": False, "failure_reason": f"simulation error: {type(e).__name__}: {e}"}
+        _walk(solver, result, samples, walk_strides)
+        if retry is not None and walk_of(result.simulation)[0] is False:
+            result, samples = _walk_retry(solver, tries, spec, gait_id, result, samples, retry, walk_strides,
+                                          rate_hz=rate_hz, time_limit_s=time_limit_s)
     result.solver["wall_s"] = time.perf_counter() - t0
     return {"gait_id": gait_id, "result": result, "samples": samples}
+
+
+def _walk(solver: Solver, result: Any, samples: Any, strides: int) -> None:
+    """The closed-loop figures (issue 3) go into the library with the gait."""
+    try:
+        solver.simulate(result, samples, strides=strides)
+    except Exception as e:  # a simulation error must not lose the solved gait
+        result.simulation = {"success": False, "failure_reason": f"simulation error: {type(e).__name__}: {e}"}
+
+
+def _walk_retry(solver: Solver, tries: _Attempts, spec: GaitSpec, gait_id: str, first: Any, first_samples: Any,
+                margins: dict[str, float], strides: int, *, rate_hz: float,
+                time_limit_s: float | None) -> tuple[Any, Any]:
+    """Re-solve a gait that fell with the margins ``margins`` (``generator.spec.robust``), warm from
+    itself, and walk it again; the re-solve if it solved and walked, else the first result.  The
+    record kept carries every attempt and ``solver["walk_retry"]``."""
+    robust_spec = robust(spec, margins)
+    fell = walk_of(first.simulation)[1]
+    res, smp = tries.run(f"robust:{gait_id}", lambda: solver.warm(
+        robust_spec, gait_id, first, predict=False, rate_hz=rate_hz, time_limit_s=time_limit_s))
+    story = {"first_fell": fell, "margins": dict(margins), "status": "failed" if res is None else res.status,
+             "walked": None, "kept": "first"}
+    if res is not None and res.status == "solved" and smp is not None:
+        _walk(solver, res, smp, strides)
+        walked, why = walk_of(res.simulation)
+        story["walked"] = walked
+        if not walked:
+            story["fell"] = why
+        if walked:
+            story["kept"] = "robust"
+            res.warm_start = first.warm_start  # the continuation it came from (solver["walk_retry"]: then itself)
+            res.solver["attempts"] = tries.log
+            res.solver["walk_retry"] = story
+            return res, smp
+    first.solver["attempts"] = tries.log
+    first.solver["walk_retry"] = story
+    return first, first_samples
