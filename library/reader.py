@@ -31,7 +31,7 @@ from typing import Any
 
 import h5py
 import numpy as np
-from gaitlib.library import integrity
+from gaitlib.library import certificates, integrity
 from gaitlib.library import schema as S
 from gaitlib.library.trajectory import Trajectory, touchdowns_from_knots
 
@@ -295,6 +295,7 @@ class Library:
         self._lock = threading.Lock()
         self._digests: dict[str, str] = {}  # gait id -> its stored digest (v2; pinned by the index digest)
         self._verified: set[str] = set()  # gaits whose digest matched (checked once, on first read)
+        self._certs: dict[str, dict | None] = {}  # family -> its cell certificates (read on first use)
         try:
             self._check_index()
             self._check_consistency()
@@ -539,6 +540,25 @@ class Library:
             return list(self._axes[family])
         except KeyError:
             raise ValueError(f"unknown family {family!r}; valid: {self.families()}") from None
+
+    def certificates(self, family: str) -> dict[tuple[int, ...], certificates.Certificate] | None:
+        """The cell certificates of ``family`` by cell (``library.certificates``), None when the
+        library is not certified; read once (the index digest covers them)."""
+        self.axes(family)
+        if family not in self._certs:
+            attrs = self._f[S.FAMILIES][family].attrs
+            text = attrs.get(certificates.CERTIFICATES_ATTR)
+            try:
+                self._certs[family] = None if text is None else certificates.from_json(str(text))
+            except ValueError as e:
+                raise LibraryError(f"{self.path}: /families/{family} {e}") from None
+        return self._certs[family]
+
+    def certified(self, family: str) -> dict[str, Any] | None:
+        """How ``family``'s cells were certified (thresholds, strides, controller, when), or None."""
+        self.axes(family)
+        text = self._f[S.FAMILIES][family].attrs.get(certificates.CERTIFIED_ATTR)
+        return None if text is None else _loads(text, f"{self.path}: /families/{family} attribute 'certified'")
 
     def list(self, family: str | None = None, status: str | None = None,
              walks: bool | None = None) -> list[GaitInfo]:

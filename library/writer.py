@@ -35,6 +35,7 @@ from typing import Any
 
 import h5py
 import numpy as np
+from gaitlib.library import certificates as C
 from gaitlib.library import schema as S
 from gaitlib.library.integrity import seal
 from gaitlib.library.record import GaitRecord, as_record, plain
@@ -513,6 +514,15 @@ class LibraryWriter:
             raise ValueError(f"grid point {grid} of family {family!r} already holds gait {self._points[key]!r}")
         return key
 
+    def set_certificates(self, family: str, certificates_json: str, certified_json: str) -> None:
+        """Store a declared family's cell certificates and how they were judged
+        (``library.certificates``: JSON texts; the index digest covers them)."""
+        if family not in self._families:
+            raise ValueError(f"family {family!r} is not declared (declared: {sorted(self._families)})")
+        g = self.file[S.FAMILIES][family]
+        g.attrs[C.CERTIFICATES_ATTR] = certificates_json
+        g.attrs[C.CERTIFIED_ATTR] = certified_json
+
     def gait_ids(self) -> list[str]:
         """The gaits written so far."""
         return sorted(self.file[S.GAITS].keys())
@@ -575,6 +585,23 @@ class LibraryWriter:
             self.commit()
         else:
             self.abort()
+
+
+def rewrite_with_certificates(path: str | os.PathLike, certificates: Mapping[str, tuple[str, str]]) -> Path:
+    """Replace the library at ``path`` atomically by a copy whose families carry ``certificates``
+    ({family: (certificates JSON, certified JSON)}); every gait, family and root attribute is kept
+    (``created`` included), the digests are sealed anew.  The old file stays intact on any error."""
+    path = Path(path)
+    with h5py.File(path, "r") as src:
+        prov = {k: (src.attrs[k] if k == "library_versions" else str(src.attrs[k])) for k in S.ROOT_ATTRS[1:]}
+        fams = {name: json.loads(g.attrs[S.AXES]) for name, g in src[S.FAMILIES].items()}
+    with LibraryWriter(path, prov) as w:
+        for name, axes in fams.items():
+            w.add_family(name, axes)
+        w.add_from_file(path)
+        for name, (certs, meta) in certificates.items():
+            w.set_certificates(name, certs, meta)
+    return path
 
 
 def _default_family_grid(record: GaitRecord | Mapping[str, Any]) -> tuple[str, dict[str, float]]:

@@ -1,0 +1,71 @@
+"""Cell certificates (issue 16 item 3): cells, check points, storage under the digests, answers."""
+
+from __future__ import annotations
+
+import shutil
+
+import h5py
+import pytest
+
+from gaitlib.library.certificates import Certificate, answer_certificate, cell_corners, cells, check_points
+
+
+def test_cells_corners_and_check_points():
+    assert cells([3, 2]) == [(0, 0), (1, 0)]
+    assert cells([1, 4]) == [(0, 0), (0, 1), (0, 2)]  # an axis of one value is not divided
+    assert cell_corners((1, 0), [3, 2]) == [(1, 0), (1, 1), (2, 0), (2, 1)]
+    assert cell_corners((0, 2), [1, 4]) == [(0, 2), (0, 3)]
+    pts = dict(check_points((0, 0), [[0.0, 0.02], [0.3, 0.4]]))
+    assert pts["centre"] == pytest.approx([0.01, 0.35])
+    assert pts["edge 0=lo"] == pytest.approx([0.0, 0.35]) and pts["edge 1=hi"] == pytest.approx([0.01, 0.4])
+    assert len(pts) == 5
+    assert list(dict(check_points((1,), [[0.3, 0.4, 0.5]]))) == ["centre"]  # 1 divided axis: no edges
+
+
+def test_answer_certificate_is_the_worst_cell_a_point_touches():
+    values, tols = [[0.0, 0.02, 0.04], [0.3, 0.4]], [1e-9, 1e-9]
+    stored = {(0, 0): Certificate(kind="cell", passed=True, cell=(0, 0)),
+              (1, 0): Certificate(kind="cell", passed=False, cell=(1, 0), failures=("centre: residual 8e-3 > 5e-3",))}
+    inside = answer_certificate(stored, [0.01, 0.33], values, tols)
+    assert inside.passed and inside.cells == ((0, 0),)
+    edge = answer_certificate(stored, [0.02, 0.33], values, tols)  # on the face between the two cells
+    assert not edge.passed and edge.cells == ((0, 0), (1, 0)) and "residual" in edge.failures[0]
+    assert not answer_certificate(stored, [0.03, 0.33], values, tols).passed
+    grid = answer_certificate(stored, [0.02, 0.3], values, tols, grid_gait=(True, ""))
+    assert grid.passed and grid.kind == "gait"  # a grid point: its own gait
+    fell = answer_certificate(stored, [0.02, 0.3], values, tols, grid_gait=(False, "fell: a foot slipped"))
+    assert not fell.passed and fell.failures == ("fell: a foot slipped",)
+    none = answer_certificate(None, [0.01, 0.33], values, tols)
+    assert not none.passed and "not certified" in none.failures[0]
+    missing = answer_certificate({}, [0.01, 0.33], values, tols)
+    assert not missing.passed and "no certificate" in missing.failures[0]
+
+
+def test_certificates_stored_under_the_index_digest(real_library, tmp_path):
+    from gaitlib.library.certificates import to_json
+    from gaitlib.library.reader import IntegrityError, Library
+    from gaitlib.library.writer import rewrite_with_certificates
+
+    lib_path = tmp_path / "lib.h5"
+    shutil.copy(real_library, lib_path)
+    with Library(lib_path) as lib:
+        assert lib.certificates("flat") is None and lib.certified("flat") is None
+        before = {i.gait_id: lib.get(i.gait_id).samples.q.copy() for i in lib.list(status="solved")}
+        created = lib.provenance["created"]
+    cert = Certificate(kind="cell", passed=False, cell=(0,), failures=("centre {'speed': 0.525}: fell",),
+                       checks=({"label": "centre", "point": {"speed": 0.525}, "passed": True, "worst": {}},),
+                       walked=False, walk_reason="fell")
+    rewrite_with_certificates(lib_path, {"flat": (to_json([cert]), '{"strides": 10}')})
+    with Library(lib_path) as lib:
+        report = lib.verify()
+        assert report["intact"] and report["verifiable"] and report["gaits"] == 3, report
+        assert lib.certificates("flat") == {(0,): cert}
+        assert lib.certified("flat") == {"strides": 10} and lib.certificates("stairs") is None
+        assert lib.provenance["created"] == created
+        for gid, q in before.items():
+            assert (lib.get(gid).samples.q == q).all()
+    with h5py.File(lib_path, "r+") as f:  # a certificate flipped to "passed" behind the digests' back
+        a = f["families/flat"].attrs
+        a["certificates"] = str(a["certificates"]).replace('"passed":false', '"passed":true')
+    with pytest.raises(IntegrityError, match="index digest"):
+        Library(lib_path)
