@@ -18,6 +18,7 @@ TOML layout (every key but the families optional)::
     walk_strides = 10           # strides each solved gait walks in the closed-loop simulation
     walk_retry = true           # re-solve a gait that falls with generator.spec.ROBUST_LIMITS' margins;
                                 # false: no retry; a table ({foothold_margin = 0.04}) overrides those margins
+    certify = true              # after assembly, certify every cell (generator.certify; walk_strides strides)
     [families.flat]
     speed = [0.4, 0.5, 0.6]     # or {start = 0.3, stop = 0.8, step = 0.05} / {start, stop, num}
     [families.stairs]
@@ -59,7 +60,7 @@ MAX_POINTS = 100000
 DEFAULT_TIME_LIMIT_S = 600.0
 WARM_GUESSES = ("predict", "copy")
 _TOP_KEYS = {"name", "knots", "duration", "time_limit_s", "warm_guess", "solver", "weights", "limits", "families",
-             "walk_strides", "walk_retry"}
+             "walk_strides", "walk_retry", "certify"}
 DEFAULT_WALK_STRIDES = 10
 WALK_STRIDES_RANGE = (1, 100)
 # the keys of a family's table besides its terrain axis and fixed parameter
@@ -111,6 +112,7 @@ class Sweep:
     walk_strides: int = DEFAULT_WALK_STRIDES  # strides each solved gait walks in the simulation
     # the walk retry's margins (generator.spec.robust); None: a gait that falls is not re-solved
     retry: tuple[tuple[str, float], ...] | None = tuple(sorted(ROBUST_LIMITS.items()))
+    certify: bool = True  # certify every cell after assembly (generator.certify)
 
     def retry_margins(self) -> dict[str, float] | None:
         return None if self.retry is None else dict(self.retry)
@@ -312,14 +314,17 @@ def _parse_family(name: str, body: Any, base: dict[str, Any]) -> FamilySweep:
 
 
 def _walk(d: dict) -> dict[str, Any]:
-    """``walk_strides`` and ``walk_retry`` (see the module docstring) as Sweep fields."""
+    """``walk_strides``, ``walk_retry`` and ``certify`` (see the module docstring) as Sweep fields."""
     n = d.get("walk_strides", DEFAULT_WALK_STRIDES)
     lo, hi = WALK_STRIDES_RANGE
     if isinstance(n, bool) or not isinstance(n, int) or not lo <= n <= hi:
         raise SweepError(f"walk_strides: {n!r} must be an integer in [{lo}, {hi}]")
+    certify = d.get("certify", True)
+    if not isinstance(certify, bool):
+        raise SweepError(f"certify: {certify!r} must be true or false")
     r = d.get("walk_retry", True)
     if r is False:
-        return {"walk_strides": n, "retry": None}
+        return {"walk_strides": n, "retry": None, "certify": certify}
     if r is True:
         r = {}
     if not isinstance(r, dict):
@@ -328,7 +333,7 @@ def _walk(d: dict) -> dict[str, Any]:
     if bad:
         raise SweepError(f"walk_retry: unknown field(s) {sorted(bad)}; valid: {sorted(ROBUST_LIMITS)}")
     margins = {k: _number(f"walk_retry.{k}", v, 0.0, 0.2) for k, v in r.items()}
-    return {"walk_strides": n, "retry": tuple(sorted({**ROBUST_LIMITS, **margins}.items()))}
+    return {"walk_strides": n, "retry": tuple(sorted({**ROBUST_LIMITS, **margins}.items())), "certify": certify}
 
 
 def parse_sweep(text: str, name: str = "sweep") -> Sweep:

@@ -82,6 +82,7 @@ class BuildReport:
     wall_s: float
     families: dict[str, dict[str, Any]]
     interrupted: bool = False  # stopped by Ctrl-C / SIGTERM: ``out`` is the partial library
+    certified: dict | None = None  # generator.certify's report (None: not certified)
 
     @property
     def unfinished(self) -> int:
@@ -116,12 +117,16 @@ class BuildReport:
             rows.append(f"fell in simulation ({len(falls)}): " + ", ".join(falls))
         if self.interrupted:
             rows.append(f"interrupted: {self.unfinished} gaits not finished; the same command resumes the build")
+        if self.certified is not None:
+            c = self.certified
+            rows.append(f"certified: {c['passed']}/{c['cells']} cells passed ({c['wall_s']:.1f} s)")
         return "\n".join(rows)
 
     def to_dict(self) -> dict:
         return {"out": str(self.out), "total": self.total, "solved": self.solved, "failed": self.failed,
                 "walked": self.walked, "fell": self.fell, "resumed": self.resumed, "solved_now": self.solved_now, "wall_s": self.wall_s,
-                "families": self.families, "interrupted": self.interrupted, "unfinished": self.unfinished}
+                "families": self.families, "interrupted": self.interrupted, "unfinished": self.unfinished,
+                "certified": self.certified}
 
 
 def _retry(r: Record) -> dict | None:
@@ -350,9 +355,12 @@ class _Run:
 def build(
     sweep: Sweep, out: str | os.PathLike, *, workers: int = 1, scheduler: str | None = None,
     resume: bool = False, progress: bool = True, rate_hz: float = 100.0, log=None, solver: Solver | None = None,
+    certify: bool | None = None,
 ) -> BuildReport:
     """Solve ``sweep`` into the library ``out`` (see the module docstring); ``solver``: what the
-    workers solve with (``generator.build.task.DirconSolver`` by default; picklable)."""
+    workers solve with (``generator.build.task.DirconSolver`` by default; picklable).  A finished
+    build then certifies every cell (``generator.certify``) unless ``certify`` (default: the
+    sweep's ``certify``) is false."""
     log = log or (lambda msg: print(msg, file=sys.stderr))
     t_start = time.perf_counter()
     out = Path(out)
@@ -362,6 +370,12 @@ def build(
     written = run.assemble(interrupted)
     fams = _summarize(run.points, run.records)
     solved = sum(f["solved"] for f in fams.values())
+    certified = None
+    if not interrupted and (sweep.certify if certify is None else certify):
+        from gaitlib.generator.certify import certify_library
+
+        certified = certify_library(str(written), strides=sweep.walk_strides, workers=workers,
+                                    progress=progress).to_dict()
     return BuildReport(out=written, total=len(run.points), solved=solved, failed=len(run.records) - solved,
                        resumed=run.resumed, solved_now=run.solved_now, wall_s=time.perf_counter() - t_start,
-                       families=fams, interrupted=interrupted)
+                       families=fams, interrupted=interrupted, certified=certified)
