@@ -24,7 +24,6 @@ from multiprocessing import get_context
 from typing import Any
 
 import numpy as np
-
 from gaitlib.library.certificates import Certificate, cell_corners, cells, check_points, to_json
 
 __all__ = ["CertifyReport", "Thresholds", "certify_cell", "certify_library"]

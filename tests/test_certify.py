@@ -6,7 +6,6 @@ import shutil
 
 import h5py
 import pytest
-
 from gaitlib.library.certificates import Certificate, answer_certificate, cell_corners, cells, check_points
 
 

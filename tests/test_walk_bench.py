@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import pytest
-
 from gaitlib.generator.walk_bench import condition, sample
 
 
