@@ -382,6 +382,20 @@ def cmd_verify(args) -> int:
     return 0 if rep["intact"] else EXIT_FAILED
 
 
+def cmd_certify(args) -> int:
+    """Certify every cell of a library (generator.certify): exit 0 every cell passed, 1 some failed."""
+    if not 1 <= args.strides <= 100:
+        raise UsageError(f"--strides {args.strides} is outside the valid range [1, 100]")
+    if not 1 <= args.workers <= 64:
+        raise UsageError(f"--workers {args.workers} is outside the valid range [1, 64]")
+    _open_library(args.library).close()  # a clear error before any work
+    from gaitlib.generator.certify import certify_library
+
+    rep = certify_library(args.library, strides=args.strides, workers=args.workers, progress=not args.json)
+    print(json.dumps(rep.to_dict()) if args.json else rep.table())
+    return 0 if rep.passed == rep.cells else EXIT_FAILED
+
+
 def cmd_serve(args) -> int:
     for opt, port in (("--port", args.port), ("--viser-port", args.viser_port)):
         if not 1 <= port <= 65535:
@@ -441,6 +455,14 @@ def _add_library_commands(sub) -> None:
     q.set_defaults(func=cmd_query)
 
     _reading_command(sub, "verify", "read every dataset and check every digest (exit 0 intact, 1 damaged)", cmd_verify)
+
+    c = sub.add_parser("certify", help="check the blends of every grid cell and store the certificates "
+                                       "(exit 0 all passed, 1 some failed)")
+    c.add_argument("library", metavar="LIB.h5")
+    c.add_argument("--strides", type=int, default=10, help="strides the centre of each cell walks (default 10)")
+    c.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    c.add_argument("--json", action="store_true", help="print one JSON object")
+    c.set_defaults(func=cmd_certify)
 
     v = sub.add_parser("serve", help="serve a library: REST API, browser page and 3D viewer")
     v.add_argument("library", metavar="LIB.h5")
