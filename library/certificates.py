@@ -148,3 +148,18 @@ def answer_certificate(stored: Mapping[tuple[int, ...], Certificate] | None, poi
         elif not cert.passed:
             failures += [f"cell {list(c)}: {f}" for f in cert.failures] or [f"cell {list(c)} failed"]
     return Certificate(kind="answer", passed=not failures, cells=tuple(cs), failures=tuple(failures))
+
+
+def of_answer(library: Any, family: str, point: Mapping[str, float]) -> Certificate:
+    """The certificate of an answer of ``library`` (a ``library.reader.Library``) at ``point``
+    ({axis: value}) in ``family``: ``answer_certificate`` with the family's stored certificates,
+    or the grid point's gait when the point is one."""
+    axes = library.axes(family)
+    idx = [a.index_of(point[a.name]) for a in axes]
+    grid_gait = None
+    if all(i is not None for i in idx):
+        info = library.at(family, tuple(idx))
+        grid_gait = (False, "no gait is stored at this grid point") if info is None else (info.usable,
+                                                                                       info.why_unusable)
+    return answer_certificate(library.certificates(family), [point[a.name] for a in axes],
+                              [a.values for a in axes], [a.tol for a in axes], grid_gait)

@@ -68,3 +68,18 @@ def test_certificates_stored_under_the_index_digest(real_library, tmp_path):
         a["certificates"] = str(a["certificates"]).replace('"passed":false', '"passed":true')
     with pytest.raises(IntegrityError, match="index digest"):
         Library(lib_path)
+
+
+def test_the_answer_of_a_library_point(real_library):
+    from gaitlib.library.certificates import of_answer
+    from gaitlib.library.reader import Library
+
+    with Library(real_library) as lib:
+        on = of_answer(lib, "flat", {"speed": 0.5})
+        assert on.kind == "gait" and on.passed  # the 0.50 gait walked (the fixture asserts it)
+        failed = of_answer(lib, "stairs", {"rise": 0.03, "speed": 0.5})
+        info = lib.at("stairs", (0, 0))
+        assert failed.kind == "gait" and not failed.passed and failed.failures == (info.why_unusable,)
+        assert info.why_unusable.startswith(info.status + ":")
+        between = of_answer(lib, "flat", {"speed": 0.52})
+        assert between.kind == "answer" and not between.passed and "not certified" in between.failures[0]
