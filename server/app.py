@@ -8,9 +8,13 @@ their bodies with ``server/documents.py``.  Design points:
 
 * Hot reload: every request leases the current version from ``LibraryHolder``, which
   re-opens the file when it was replaced on disk (see ``server/holder.py``).
-* Speed: the hot endpoints are ``async`` (no thread hop) and encode with orjson
-  straight from numpy; encoded answers are cached per library version, so a repeated
-  lookup costs a dict hit.  The pydantic models in ``server/models.py`` document the
+* Isolation: every library read (HDF5, and the blends and encoding built on it) runs in
+  a bounded thread pool with a deadline per request (``server/reads.py``), never on the
+  event loop: a slow or damaged file costs its requests a 503 with Retry-After, and
+  ``/api/health`` (which reads nothing) keeps answering.
+* Speed: the routes are ``async`` and encode with orjson straight from numpy; encoded
+  answers are cached per library version, so a repeated lookup costs a dict hit on the
+  event loop (no thread hop).  The pydantic models in ``server/models.py`` document the
   shapes.  The optional feasibility figure (Drake's plant, tens of ms) runs in the
   thread pool.
 * Errors (``server/errors.py``): every 4xx is ``{"detail", "field"}`` and names the
@@ -32,6 +36,7 @@ from fastapi import FastAPI
 from gaitlib.server.documents import preload
 from gaitlib.server.errors import install_error_handlers
 from gaitlib.server.holder import LibraryHolder
+from gaitlib.server.reads import Reads
 from gaitlib.server.routes import gaits, health, library, query, viewer
 from gaitlib.server.routes.page import mount_page
 from gaitlib.server.state import AppState
@@ -57,15 +62,20 @@ def _lifespan(state: AppState, viewer_port: int | None) -> Callable[[FastAPI], A
             if state.viewer is not None:
                 state.viewer.stop()
                 state.viewer = None
+            state.reads.close()
             state.holder.close()
 
     return lifespan
 
 
 def create_app(path: str | os.PathLike, viewer_port: int | None = 8080, host: str = "127.0.0.1",
-               web_dir: str | os.PathLike = WEB_DIR) -> FastAPI:
-    """The app serving the library at ``path`` (see the module docstring)."""
-    state = AppState(LibraryHolder(path, on_load=preload), host=host)
+               web_dir: str | os.PathLike = WEB_DIR, read_deadline_s: float = 5.0,
+               settle_s: float | None = None) -> FastAPI:
+    """The app serving the library at ``path`` (see the module docstring); ``read_deadline_s`` bounds
+    a request's library reads, ``settle_s`` how long a changed file must stay unchanged before it is
+    validated (``LibraryHolder.SETTLE_S`` by default)."""
+    holder = LibraryHolder(path, on_load=preload, settle_s=settle_s)
+    state = AppState(holder, Reads(holder, deadline_s=read_deadline_s), host=host)
     app = FastAPI(
         title="gaitlib", version="0.1.0", lifespan=_lifespan(state, viewer_port),
         description="Gait library lookups: coverage, gaits with their figures, interpolated gaits and CSV "

@@ -18,7 +18,7 @@ from gaitlib.generator import families
 from gaitlib.library.interpolate import Blend
 from gaitlib.library.reader import Gait, GaitInfo, LibraryError
 from gaitlib.server import models as M
-from gaitlib.server.holder import LoadedLibrary
+from gaitlib.server.holder import LoadedLibrary, public_text
 
 __all__ = ["ROW_FIELDS", "axis_unit", "blend_doc", "csv_response", "encode", "gait_doc", "gait_row", "json_response",
            "library_doc", "preload", "rows"]
@@ -76,7 +76,7 @@ def rows(v: LoadedLibrary) -> list[dict[str, Any]]:
                 out.append(gait_row(lib.get(info.gait_id, arrays=False)))
             except LibraryError as e:  # listed with why, rather than failing the whole table
                 out.append({**{k: None for k in ROW_FIELDS}, **info.to_dict(), "warm_start": "",
-                            "status": info.status, "reason": f"unreadable: {e}"})
+                            "status": info.status, "reason": f"unreadable: {public_text(str(e), lib.path)}"})
         v.memo["rows"] = out
     return out
 

@@ -2,7 +2,8 @@
 
 ``detail`` says what was wrong and what is valid, ``field`` names the parameter to
 blame (or is null).  Unknown query parameters are refused (:func:`only`), a damaged
-library file is a 503, an unknown path a 404 pointing at /docs.
+library file is a 503, a file being changed in place or too slow a 503 with Retry-After,
+an unknown path a 404 pointing at /docs.  No answer names a file-system path.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from fastapi.responses import Response
 from gaitlib.library.reader import LibraryError
 from gaitlib.server import models as M
 from gaitlib.server.documents import json_response
+from gaitlib.server.holder import FileChanged
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 __all__ = ["ERRORS", "ApiError", "error_response", "install_error_handlers", "only"]
@@ -23,13 +25,21 @@ ERRORS = {s: {"model": M.ErrorOut} for s in (404, 409, 422, 503)}
 class ApiError(Exception):
     """A request that cannot be answered: HTTP ``status``, a message and the field to blame."""
 
-    def __init__(self, status: int, detail: str, field: str | None = None) -> None:
+    def __init__(self, status: int, detail: str, field: str | None = None, retry_after: int | None = None) -> None:
         super().__init__(detail)
-        self.status, self.detail, self.field = status, detail, field
+        self.status, self.detail, self.field, self.retry_after = status, detail, field, retry_after
 
 
-def error_response(status: int, detail: str, field: str | None = None) -> Response:
-    return json_response({"detail": detail, "field": field}, status)
+def error_response(status: int, detail: str, field: str | None = None, retry_after: int | None = None) -> Response:
+    r = json_response({"detail": detail, "field": field}, status)
+    if retry_after is not None:
+        r.headers["Retry-After"] = str(retry_after)
+    return r
+
+
+def _public(request: Request, text: str) -> str:
+    """``text`` without the library's file-system path (see ``LibraryHolder.public``)."""
+    return request.app.state.gaitlib.holder.public(text)
 
 
 def only(request: Request, allowed: tuple[str, ...]) -> None:
@@ -40,11 +50,15 @@ def only(request: Request, allowed: tuple[str, ...]) -> None:
 
 
 async def _api_error(request: Request, exc: ApiError) -> Response:
-    return error_response(exc.status, exc.detail, exc.field)
+    return error_response(exc.status, _public(request, exc.detail), exc.field, exc.retry_after)
 
 
 async def _damaged(request: Request, exc: LibraryError) -> Response:
-    return error_response(503, f"the library file is damaged: {exc}")
+    return error_response(503, _public(request, f"the library file is damaged: {exc}"))
+
+
+async def _changed(request: Request, exc: FileChanged) -> Response:
+    return error_response(503, str(exc), None, retry_after=1)
 
 
 async def _validation(request: Request, exc: RequestValidationError) -> Response:
@@ -68,5 +82,6 @@ def install_error_handlers(app: FastAPI) -> None:
     """Answer every error of ``app`` as ``{"detail", "field"}``."""
     app.add_exception_handler(ApiError, _api_error)
     app.add_exception_handler(LibraryError, _damaged)
+    app.add_exception_handler(FileChanged, _changed)
     app.add_exception_handler(RequestValidationError, _validation)
     app.add_exception_handler(StarletteHTTPException, _http)

@@ -2,13 +2,24 @@
 
 The nightly build replaces the library with ``os.replace`` (an atomic rename), so the
 path names a new inode while the server's open handle still reads the old one.
-``LibraryHolder.lease()`` stats the path (a few microseconds), and when the file's
-identity (device, inode, size, mtime) changed it starts a validation of the new file in
-a worker thread and keeps serving the current version meanwhile.  The validation is
-complete (``Library.verify``: the index digest, every gait's digest, every dataset
-read); only a file that passes, and is still the file that was validated, is swapped
-in.  If it is not a valid library (missing, truncated, another schema, damaged), the
-previous one keeps serving and ``reload_error`` says why, until the file changes again.
+``LibraryHolder.lease()`` stats the path (a few microseconds); when the file's
+signature (device, inode, size, mtime) changed, it waits for the file to settle
+(the same signature for ``settle_s``), then validates it in a worker thread and keeps
+serving the current version meanwhile.  The validation is complete (``Library.verify``:
+the index digest, every gait's digest, every dataset read); only a file that passes,
+and is still the file that was validated, is swapped in.  If it is not a valid library
+(missing, truncated, another schema, damaged), the previous one keeps serving and
+``reload_error`` says why, until the file changes again.
+
+A file overwritten in place (``cp other.h5 lib.h5``, a chunked ``dd``) keeps its inode,
+so the open handle would read a mix of both files.  Each version holds its own
+descriptor of the inode it validated and compares ``fstat`` with its signature around
+every read (:meth:`LibraryHolder.guarded`): once its file changed, the version is
+*tainted* for good and a read from it raises :class:`FileChanged` (the server answers
+503 with Retry-After), while answers it had already computed stay valid (they were
+computed before the first write: a write updates mtime before the data).
+Before the changed inode is re-opened, the tainted handle is closed, because HDF5 shares
+one open file (and its metadata cache) between opens of the same inode.
 
 A request takes a lease on the version it started with and keeps it to the end, so a
 swap never pulls a file from under a request in flight; a retired version is closed
@@ -30,23 +41,48 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from gaitlib.library.reader import Library, LibraryError
 
-__all__ = ["LibraryHolder", "LoadedLibrary", "LruCache"]
+__all__ = ["FileChanged", "LibraryHolder", "LoadedLibrary", "LruCache", "Signature", "public_text"]
+
+Signature = tuple[int, int, int, int]  # device, inode, size, mtime_ns
+T = TypeVar("T")
+
+
+class FileChanged(Exception):
+    """The file a version reads was changed in place (or closed for that) since it was loaded:
+    what it would read now may mix two files, so the read is refused."""
+
+
+def public_text(text: str, path: Path) -> str:
+    """``text`` with the file-system path ``path`` shown as its file name (answers name no paths)."""
+    for p in sorted({str(path.resolve()), str(path)}, key=len, reverse=True):
+        text = text.replace(p, path.name)
+    return text
 
 
 def _now() -> str:
     return datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
-def _signature(path: Path) -> tuple[int, int, int, int] | None:
+def _of_stat(st: os.stat_result) -> Signature:
+    return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+
+
+def _signature(path: Path) -> Signature | None:
     try:
-        st = path.stat()
+        return _of_stat(path.stat())
     except OSError:
         return None
-    return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+
+
+def _fd_stat(fd: int) -> os.stat_result | None:
+    try:
+        return os.fstat(fd)
+    except OSError:
+        return None
 
 
 class LruCache:
@@ -60,15 +96,26 @@ class LruCache:
         self._d: OrderedDict[Hashable, Any] = OrderedDict()
         self._lock = threading.Lock()
 
-    def get_or_make(self, key: Hashable, make: Callable[[], Any]) -> Any:
+    def get(self, key: Hashable) -> Any:
+        """The value under ``key`` (None if absent)."""
         with self._lock:
             if key in self._d:
                 self._d.move_to_end(key)
                 return self._d[key]
-        value = make()  # outside the lock: two threads may both make it; the values are equal
+        return None
+
+    def get_or_make(self, key: Hashable, make: Callable[[], Any]) -> Any:
+        value = self.get(key)
+        if value is None:
+            value = make()  # outside the lock: two threads may both make it; the values are equal
+            self.put(key, value)
+        return value
+
+    def put(self, key: Hashable, value: Any) -> None:
+        """Keep ``value`` under ``key`` (a value larger than ``max_bytes`` is not kept)."""
         size = len(value) if isinstance(value, bytes) else 0
         if size > self.max_bytes:
-            return value
+            return
         with self._lock:
             if key in self._d:
                 self.nbytes -= self._bytes(self._d[key])
@@ -77,7 +124,6 @@ class LruCache:
             while len(self._d) > self.size or self.nbytes > self.max_bytes:
                 _, old = self._d.popitem(last=False)
                 self.nbytes -= self._bytes(old)
-        return value
 
     @staticmethod
     def _bytes(value: Any) -> int:
@@ -93,11 +139,14 @@ class LoadedLibrary:
 
     library: Library
     generation: int
-    signature: tuple[int, int, int, int] | None
+    signature: Signature | None
+    fd: int | None = None  # a descriptor of the inode validated: fstat tells whether it changed
+    n_gaits: int = 0
     loaded_at: str = field(default_factory=_now)
     leases: int = 0
     retired_at: float | None = None  # time.monotonic() when a newer version replaced it
     closed: bool = False
+    tainted: bool = False  # its file changed in place: never read from it again
     cache: LruCache = field(default_factory=lambda: LruCache(512))
     memo: dict[str, Any] = field(default_factory=dict)  # whole-library values (rows, summary)
 
@@ -106,19 +155,40 @@ class LibraryHolder:
     """Serves the library at ``path``; see the module docstring."""
 
     RETIRE_GRACE_S = 30.0
+    SETTLE_S = 1.0  # a changed file is validated once its signature has not changed for this long
 
-    def __init__(self, path: str | os.PathLike, on_load: Callable[[LoadedLibrary], None] | None = None) -> None:
+    def __init__(self, path: str | os.PathLike, on_load: Callable[[LoadedLibrary], None] | None = None,
+                 settle_s: float | None = None) -> None:
         self.path = Path(path)
         self.on_load = on_load  # run in a background thread for each version loaded (cache warm-up)
+        self.settle_s = self.SETTLE_S if settle_s is None else settle_s
         self._lock = threading.Lock()
         self._reload_lock = threading.Lock()
         sig = _signature(self.path)
-        self._current = LoadedLibrary(Library(self.path), 1, sig)  # LibraryError if not a valid library
-        self._bad_signature: tuple | None = None
-        self._checking: tuple | None = None  # the signature being validated by the worker
+        lib = Library(self.path)  # LibraryError if not a valid library
+        self._current = self._loaded(lib, 1, sig)
+        self._bad_signature: Signature | None = None
+        self._pending: tuple[Signature, float] | None = None  # a changed signature and since when it holds
+        self._checking: Signature | None = None  # the signature being validated by the worker
         self._worker: threading.Thread | None = None
         self.reload_error: str | None = None
         self._warm(self._current)
+
+    def _loaded(self, lib: Library, generation: int, sig: Signature | None) -> LoadedLibrary:
+        """A version of ``lib`` (validated at signature ``sig``) with its own descriptor of that inode."""
+        try:
+            fd = os.open(self.path, os.O_RDONLY)
+        except OSError:
+            fd = None
+        st = _fd_stat(fd) if fd is not None else None
+        if fd is not None and (st is None or _of_stat(st) != sig):  # replaced meanwhile: stale at once
+            os.close(fd)
+            fd = None
+        return LoadedLibrary(lib, generation, sig, fd=fd, n_gaits=len(lib), tainted=fd is None)
+
+    def public(self, text: str) -> str:
+        """``text`` with the library's file-system path shown as its file name (answers name no paths)."""
+        return public_text(text, self.path)
 
     def _warm(self, v: LoadedLibrary) -> None:
         if self.on_load is None:
@@ -126,21 +196,38 @@ class LibraryHolder:
 
         def run() -> None:
             try:
-                with self._lock:
-                    if v.closed:
-                        return
-                    v.leases += 1
-                try:
-                    self.on_load(v)
-                finally:
-                    with self._lock:
-                        v.leases -= 1
-                    if v.retired_at is not None:
-                        self._close_if_done(v)
+                with self.lease_of(v):
+                    self.guarded(v, lambda: self.on_load(v))
             except Exception:  # a warm-up is an optimization: requests compute what they need
                 pass
 
         threading.Thread(target=run, name="library-warm-up", daemon=True).start()
+
+    # ------------------------------------------------------------------ in-place changes
+    def changed(self, v: LoadedLibrary) -> bool:
+        """Whether ``v`` may no longer be read: its inode's size or mtime changed since it was
+        validated (sticky; a rename or a link changes neither)."""
+        if not v.tainted and not v.closed:
+            st = _fd_stat(v.fd)
+            v.tainted = st is None or _of_stat(st) != v.signature
+        return v.tainted or v.closed
+
+    def guarded(self, v: LoadedLibrary, read: Callable[[], T]) -> T:
+        """``read()`` of version ``v``, refused (:class:`FileChanged`) if its file changed in place
+        before or during the read (the answer may then mix two files)."""
+        why = (f"{self.path.name} is being changed in place (its size or mtime differs from the "
+               f"file loaded at {v.loaded_at}); it is read again once it has settled and passed validation")
+        if self.changed(v):
+            raise FileChanged(why)
+        try:
+            out = read()
+        except Exception:
+            if self.changed(v):
+                raise FileChanged(why) from None
+            raise
+        if self.changed(v):
+            raise FileChanged(why)
+        return out
 
     # ------------------------------------------------------------------ reload
     def _maybe_reload(self) -> None:
@@ -148,11 +235,24 @@ class LibraryHolder:
         cur = self._current
         if sig == cur.signature:
             self.reload_error = None  # e.g. the file is back after a moment of absence
+            self._pending = None
             return
         if sig is not None and sig == self._bad_signature:
             return
         if sig is None:
-            self.reload_error = f"{self.path} is missing; still serving the file loaded at {cur.loaded_at}"
+            self.reload_error = f"{self.path.name} is missing; still serving the file loaded at {cur.loaded_at}"
+            return
+        now = time.monotonic()
+        pending = self._pending
+        if pending is None or pending[0] != sig:
+            self._pending = (sig, now)
+            in_place = cur.signature is not None and sig[:2] == cur.signature[:2]
+            self.reload_error = (f"{self.path.name} is being changed in place" if in_place else
+                                 f"{self.path.name} was replaced") + (
+                f"; it is validated once unchanged for {self.settle_s:g} s (still serving the file loaded at "
+                f"{cur.loaded_at}{', answers not already computed are refused' if in_place else ''})")
+            return
+        if now - pending[1] < self.settle_s:
             return
         with self._reload_lock:  # one worker validates; every request keeps the current version meanwhile
             if self._current is not cur or self._checking is not None:
@@ -162,10 +262,12 @@ class LibraryHolder:
                                             name="library-validate", daemon=True)
             self._worker.start()
 
-    def _open_validated(self, sig: tuple) -> Library | None:
+    def _open_validated(self, sig: Signature, cur: LoadedLibrary) -> Library | None:
         """The file at ``path`` opened and checked completely; None if it changed meanwhile."""
         if _signature(self.path) != sig:
             return None
+        if cur.signature is not None and sig[:2] == cur.signature[:2]:
+            self._close_now(cur)  # the same inode: HDF5 would hand us the old handle and its cached metadata
         lib = Library(self.path)
         try:
             lib.validate()  # the index of every gait and the grid
@@ -181,23 +283,26 @@ class LibraryHolder:
             raise
         return lib
 
-    def _validate_and_swap(self, sig: tuple, cur: LoadedLibrary) -> None:
+    def _validate_and_swap(self, sig: Signature, cur: LoadedLibrary) -> None:
         """The worker: validate the file of signature ``sig``; swap it in, or record why not."""
         try:
             try:
-                lib = self._open_validated(sig)
+                lib = self._open_validated(sig, cur)
             except Exception as e:  # LibraryError, or an OS error reading it
-                msg = str(e) if isinstance(e, LibraryError) else f"{type(e).__name__}: {e}"
+                msg = self.public(str(e) if isinstance(e, LibraryError) else f"{type(e).__name__}: {e}")
                 self._bad_signature = sig
-                self.reload_error = f"{msg}; still serving the file loaded at {cur.loaded_at}"
+                self.reload_error = (f"{msg}; still serving the file loaded at {cur.loaded_at}" if not cur.tainted else
+                                     f"{msg}; the file loaded at {cur.loaded_at} was overwritten in place, so only "
+                                     f"answers already computed from it are served until a valid file is in place")
                 return
             if lib is None:
                 return
-            new = LoadedLibrary(lib, cur.generation + 1, sig)
+            new = self._loaded(lib, cur.generation + 1, sig)
             with self._lock:
                 old, self._current = self._current, new
                 old.retired_at = time.monotonic()
             self._bad_signature = None
+            self._pending = None
             self.reload_error = None
         finally:
             with self._reload_lock:
@@ -207,6 +312,16 @@ class LibraryHolder:
         timer.daemon = True
         timer.start()
 
+    def _close_now(self, v: LoadedLibrary) -> None:
+        """Close ``v`` even while leased (its file changed in place: reads of it are refused anyway)."""
+        with self._lock:
+            if v.closed:
+                return
+            v.tainted = v.closed = True
+        v.library.close()
+        if v.fd is not None:
+            os.close(v.fd)
+
     def _close_if_done(self, v: LoadedLibrary) -> None:
         with self._lock:
             done = (not v.closed and v.retired_at is not None and v.leases == 0
@@ -215,28 +330,44 @@ class LibraryHolder:
                 v.closed = True
         if done:
             v.library.close()
+            if v.fd is not None:
+                os.close(v.fd)
 
     def wait_reload(self, timeout: float | None = 30.0) -> None:
-        """Wait for a validation in progress (if any) to finish: swapped in, or refused."""
-        w = self._worker
-        if w is not None:
-            w.join(timeout)
+        """Wait until the file on disk is the version served or was refused (settling and validation
+        included), or ``timeout`` s have passed."""
+        deadline = time.monotonic() + (float("inf") if timeout is None else timeout)
+        while time.monotonic() < deadline:
+            self._maybe_reload()
+            w = self._worker
+            if w is not None and w.is_alive():
+                w.join(min(1.0, max(0.0, deadline - time.monotonic())))
+                continue
+            sig = _signature(self.path)
+            if sig is None or sig == self._current.signature or sig == self._bad_signature:
+                return
+            time.sleep(0.02)
 
     # ------------------------------------------------------------------ use
+    @contextmanager
+    def lease_of(self, v: LoadedLibrary) -> Iterator[LoadedLibrary]:
+        """Keep version ``v`` open until the block ends."""
+        with self._lock:
+            v.leases += 1
+        try:
+            yield v
+        finally:
+            with self._lock:
+                v.leases -= 1
+            if v.retired_at is not None:
+                self._close_if_done(v)
+
     @contextmanager
     def lease(self) -> Iterator[LoadedLibrary]:
         """The current version (re-opened first if the file changed), kept open until the block ends."""
         self._maybe_reload()
-        with self._lock:
-            cur = self._current
-            cur.leases += 1
-        try:
-            yield cur
-        finally:
-            with self._lock:
-                cur.leases -= 1
-            if cur.retired_at is not None:
-                self._close_if_done(cur)
+        with self.lease_of(self._current) as v:
+            yield v
 
     def current(self) -> Library:
         """The current library (for callers that hold no lease, e.g. the viewer between user actions).
@@ -248,9 +379,4 @@ class LibraryHolder:
 
     def close(self) -> None:
         """Close the current version (at shutdown, once no request runs)."""
-        with self._lock:
-            v = self._current
-            if v.closed:
-                return
-            v.closed = True
-        v.library.close()
+        self._close_now(self._current)

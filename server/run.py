@@ -11,6 +11,7 @@ import socket
 import sys
 import threading
 import time
+from typing import Any
 
 import uvicorn
 from gaitlib.server.app import create_app
@@ -66,10 +67,11 @@ class BackgroundServer:
     """The app on a free port in a background thread: ``with BackgroundServer(path) as s: s.url``."""
 
     def __init__(self, path: str | os.PathLike, viewer: bool = False, host: str = "127.0.0.1",
-                 port: int | None = None, viser_port: int | None = None) -> None:
+                 port: int | None = None, viser_port: int | None = None, **app_options: Any) -> None:
         self.host = host
         self.port = port or free_port(host)
-        self.app = create_app(path, viewer_port=(viser_port or free_port(host)) if viewer else None, host=host)
+        self.app = create_app(path, viewer_port=(viser_port or free_port(host)) if viewer else None, host=host,
+                              **app_options)
         config = uvicorn.Config(self.app, host=host, port=self.port, log_level="warning", access_log=False)
         self.server = uvicorn.Server(config)
         self.thread = threading.Thread(target=self.server.run, daemon=True)

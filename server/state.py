@@ -1,9 +1,10 @@
 """The app's typed state: what every route reads, held on ``app.state.gaitlib``.
 
 One :class:`AppState` per app, made by ``create_app``: the library holder (hot
-reload), the host name the viewer URL falls back to, the running viser viewer (set
-and cleared by the lifespan) and the slots that bound the CPU-bound feasibility
-checks.  Routes get it with :func:`app_state`.
+reload), the thread pool every library read runs in (``server/reads.py``), the host name
+the viewer URL falls back to, the running viser viewer (set and cleared by the lifespan)
+and the slots that bound the CPU-bound feasibility checks.  Routes get it with
+:func:`app_state`.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from typing import TYPE_CHECKING
 
 from fastapi import Request
 from gaitlib.server.holder import LibraryHolder
+from gaitlib.server.reads import Reads
 
 if TYPE_CHECKING:
     from gaitlib.server.viewer.viser_app import Viewer
@@ -28,6 +30,7 @@ class AppState:
     """The state shared by the routes of one app (see the module docstring)."""
 
     holder: LibraryHolder
+    reads: Reads
     host: str = "127.0.0.1"
     viewer: Viewer | None = None
     checker_slots: asyncio.Semaphore = field(default_factory=lambda: asyncio.Semaphore(CHECKER_SLOTS))

@@ -364,7 +364,8 @@ def test_hot_reload_under_concurrent_requests(real_library, tmp_path):
         # a bad file replaces the library: the old one keeps serving and health says why
         (tmp_path / ".bad").write_bytes(b"not a library")
         os.replace(tmp_path / ".bad", path)
-        h = _health_once(s.url, lambda h: h["reload_error"] is not None)
+        # (while it settles, reload_error says it waits; then why it was refused)
+        h = _health_once(s.url, lambda h: "not an HDF5" in (h["reload_error"] or ""))
         stop.set()
         for t in threads:
             t.join()

@@ -8,7 +8,7 @@ from gaitlib.library.export import to_csv
 from gaitlib.library.reader import Gait, GaitNotFound, LibraryError
 from gaitlib.library.schema import STATUSES
 from gaitlib.server import models as M
-from gaitlib.server.documents import ROW_FIELDS, csv_response, encode, gait_doc, json_response, rows
+from gaitlib.server.documents import ROW_FIELDS, csv_response, encode, gait_doc, rows
 from gaitlib.server.errors import ERRORS, ApiError, only
 from gaitlib.server.holder import LoadedLibrary
 from gaitlib.server.state import app_state
@@ -46,15 +46,20 @@ async def list_gaits(
 ) -> Response:
     """Gaits with their figures (solve time, peak torque, residual, simulation result)."""
     only(request, LIST_PARAMS)
-    with app_state(request).holder.lease() as v:
+    st = app_state(request)
+    with st.holder.lease() as v:
         _check_list(v.library.families(), family, status, sort, order)
-        found = [r for r in rows(v) if (family is None or r["family"] == family)
-                 and (status is None or r["status"] == status) and (walks is None or (r["walked"] is True) == walks)]
-        present = [r for r in found if r[sort] is not None]
-        absent = [r for r in found if r[sort] is None]  # nulls last in both orders
-        present.sort(key=lambda r: (r[sort], r["gait_id"]), reverse=order == "desc")
-        found = present + absent
-        return json_response({"total": len(found), "gaits": found[offset:offset + limit]})
+
+        def table() -> bytes:
+            found = [r for r in rows(v) if (family is None or r["family"] == family) and (
+                status is None or r["status"] == status) and (walks is None or (r["walked"] is True) == walks)]
+            present = [r for r in found if r[sort] is not None]
+            absent = [r for r in found if r[sort] is None]  # nulls last in both orders
+            present.sort(key=lambda r: (r[sort], r["gait_id"]), reverse=order == "desc")
+            found = present + absent
+            return encode({"total": len(found), "gaits": found[offset:offset + limit]})
+
+        return Response(await st.reads.run(v, table), media_type="application/json")
 
 
 def _gait(v: LoadedLibrary, gait_id: str) -> Gait:
@@ -73,11 +78,9 @@ def _gait(v: LoadedLibrary, gait_id: str) -> Gait:
 async def get_gait(request: Request, gait_id: str) -> Response:
     """One gait in full: spec, figures, knots and the uniformly sampled trajectory."""
     only(request, ())
-    with app_state(request).holder.lease() as v:
-        def make() -> bytes:
-            return encode(gait_doc(_gait(v, gait_id)))
-
-        body = v.cache.get_or_make(("gait", gait_id), make)
+    st = app_state(request)
+    with st.holder.lease() as v:
+        body = await st.reads.cached(v, ("gait", gait_id), lambda: encode(gait_doc(_gait(v, gait_id))))
         return Response(body, media_type="application/json")
 
 
@@ -86,14 +89,17 @@ async def get_gait(request: Request, gait_id: str) -> Response:
 async def get_gait_csv(request: Request, gait_id: str) -> Response:
     """The stored samples of a gait as CSV (columns in server/API.md)."""
     only(request, ())
-    with app_state(request).holder.lease() as v:
+    st = app_state(request)
+
+    def make() -> str:
         g = _gait(v, gait_id)
         if g.samples is None:
             raise ApiError(409, f"gait {gait_id!r} is {g.status} and has no samples stored"
                            + (f": {g.reason}" if g.reason else ""), "gait_id")
-        s = g.samples
         try:
-            text = to_csv(s)
+            return to_csv(g.samples)
         except ValueError as e:
             raise ApiError(503, f"gait {gait_id!r} is stored inconsistently: {e}", "gait_id") from None
-        return csv_response(text, gait_id)
+
+    with st.holder.lease() as v:
+        return csv_response(await st.reads.run(v, make), gait_id)

@@ -17,8 +17,8 @@ async def health(request: Request) -> Response:
     """Liveness and which version of the library file is served."""
     only(request, ())
     st = app_state(request)
-    with st.holder.lease() as v:
+    with st.holder.lease() as v:  # reads nothing from the file: it answers while a read is stuck
         p = v.library.provenance
-        return json_response({"status": "ok", "library": v.library.path.name, "n_gaits": len(v.library),
+        return json_response({"status": "ok", "library": v.library.path.name, "n_gaits": v.n_gaits,
                               "generation": v.generation, "loaded_at": v.loaded_at, "created": p["created"],
                               "reload_error": st.holder.reload_error, "viewer_url": st.viewer_url(request)})

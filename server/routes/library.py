@@ -16,5 +16,7 @@ router = APIRouter()
 async def library_summary(request: Request) -> Response:
     """Provenance, counts per status and the coverage of every family's grid (with failure reasons)."""
     only(request, ())
-    with app_state(request).holder.lease() as v:
-        return json_response(library_doc(v))
+    st = app_state(request)
+    with st.holder.lease() as v:
+        doc = v.memo.get("library")
+        return json_response(doc if doc is not None else await st.reads.run(v, lambda: library_doc(v)))

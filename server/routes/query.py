@@ -98,9 +98,9 @@ async def query_gait(
     with st.holder.lease() as v:
         key = ("query", *point.values())
         if not feasibility:
-            return Response(v.cache.get_or_make(key, lambda: encode(blend_doc(_blend(v, point)))),
+            return Response(await st.reads.cached(v, key, lambda: encode(blend_doc(_blend(v, point)))),
                             media_type="application/json")
-        b = _blend(v, point)
+        b = await st.reads.run(v, lambda: _blend(v, point))
     doc = blend_doc(b)
     async with st.checker_slots:  # the checker is CPU-bound: at most two at a time
         try:
@@ -116,11 +116,16 @@ async def query_gait(
 async def query_csv(request: Request, point: Annotated[dict, Depends(query_point)]) -> Response:
     """The interpolated gait as CSV for controllers (columns in server/API.md)."""
     only(request, QUERY_PARAMS[:-1])
-    with app_state(request).holder.lease() as v:
+    st = app_state(request)
+
+    def make() -> tuple[Blend, str]:
         b = _blend(v, point)
-    try:
-        text = to_csv(b)
-    except ValueError as e:
-        raise ApiError(503, f"the gaits of this cell are stored inconsistently: {e}") from None
+        try:
+            return b, to_csv(b)
+        except ValueError as e:
+            raise ApiError(503, f"the gaits of this cell are stored inconsistently: {e}") from None
+
+    with st.holder.lease() as v:
+        b, text = await st.reads.run(v, make)
     name = "-".join([b.family] + [f"{k}{x:g}" for k, x in b.point.items()] + [f"{b.rate_hz:g}hz"])
     return csv_response(text, name)
