@@ -115,6 +115,22 @@ def _scenarios(lib_path: Path) -> dict:
     }, {"family": fam, "gait": gid, "speed_range": [lo, hi], **fixed}
 
 
+def start_server(lib_path: Path, host: str, port: int) -> subprocess.Popen:
+    """``gaitlib serve LIB --no-viewer`` in its own process, returned once /api/health answers."""
+    cmd = [sys.executable, "-m", "gaitlib", "serve", str(lib_path), "--host", host, "--port", str(port), "--no-viewer"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=dict(os.environ))
+    for _ in range(300):
+        try:
+            urllib.request.urlopen(f"http://{host}:{port}/api/health", timeout=1).read()
+            return proc
+        except OSError:
+            if proc.poll() is not None:
+                raise SystemExit(f"the server exited: {proc.stderr.read().decode()}") from None
+            time.sleep(0.1)
+    proc.terminate()
+    raise SystemExit(f"the server did not answer on {host}:{port}")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m gaitlib.server.bench", description=__doc__.splitlines()[0])
     ap.add_argument("library", metavar="LIB.h5")
@@ -127,18 +143,8 @@ def main(argv: list[str] | None = None) -> int:
     lib_path = Path(args.library)
     scenarios, what = _scenarios(lib_path)
     host, port = "127.0.0.1", free_port()
-    gaitlib = Path(sys.executable).with_name("gaitlib")
-    cmd = [str(gaitlib), "serve", str(lib_path), "--port", str(port), "--no-viewer"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=dict(os.environ))
+    proc = start_server(lib_path, host, port)
     try:
-        for _ in range(300):
-            try:
-                urllib.request.urlopen(f"http://{host}:{port}/api/health", timeout=1).read()
-                break
-            except OSError:
-                if proc.poll() is not None:
-                    raise SystemExit(f"the server exited: {proc.stderr.read().decode()}") from None
-                time.sleep(0.1)
         results: dict[str, list[dict]] = {}
         for r in range(args.repeats):
             for name, paths in scenarios.items():

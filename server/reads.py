@@ -27,12 +27,13 @@ T = TypeVar("T")
 class Reads:
     """The thread pool that runs a request's library reads, with its deadline (see the module docstring)."""
 
-    def __init__(self, holder: LibraryHolder, threads: int = 4, max_pending: int = 64,
+    def __init__(self, holder: LibraryHolder, threads: int = 2, max_pending: int = 64,
                  deadline_s: float = 5.0) -> None:
         self.holder = holder
         self.deadline_s = deadline_s
         self.max_pending = max_pending
         self.pending = 0  # touched on the event loop only
+        self._inflight: dict[tuple[int, Hashable], asyncio.Future] = {}  # cache misses being computed
         self._pool = concurrent.futures.ThreadPoolExecutor(threads, thread_name_prefix="library-read")
 
     def _done(self, fut: asyncio.Future) -> None:
@@ -57,11 +58,23 @@ class Reads:
 
     async def cached(self, v: LoadedLibrary, key: Hashable, make: Callable[[], bytes]) -> bytes:
         """The encoded answer under ``key`` in ``v``'s cache, made in the pool on a miss (and kept only
-        when the read was not refused, so no answer of a changing file is cached)."""
+        when the read was not refused, so no answer of a changing file is cached).  Concurrent misses
+        of one key wait for one computation (after a reload, every client misses at once)."""
         body = v.cache.get(key)
-        if body is None:
-            body = await self.run(v, make)
-            v.cache.put(key, body)
+        if body is not None:
+            return body
+        flight = (id(v), key)
+        running = self._inflight.get(flight)
+        if running is not None:
+            return await asyncio.shield(running)
+        task = asyncio.ensure_future(self.run(v, make))
+        self._inflight[flight] = task
+        try:
+            body = await asyncio.shield(task)
+        finally:
+            if self._inflight.get(flight) is task:
+                del self._inflight[flight]
+        v.cache.put(key, body)
         return body
 
     def close(self) -> None:

@@ -18,6 +18,10 @@ from gaitlib.server.app import create_app
 
 __all__ = ["BackgroundServer", "free_port", "port_free", "serve"]
 
+# The GIL switch interval of a serving process (Python's default is 5 ms): library reads run in
+# threads (server/reads.py), and the event loop should not wait 5 ms for the GIL at every step.
+SWITCH_INTERVAL_S = 0.001
+
 
 def free_port(host: str = "127.0.0.1") -> int:
     with socket.socket() as s:
@@ -42,6 +46,7 @@ def serve(path: str | os.PathLike, host: str = "127.0.0.1", port: int = 8000, vi
     if not port_free(host, port):
         raise OSError(f"port {port} on {host} is in use; choose another with --port")
     app = create_app(path, viewer_port=viser_port, host=host)
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
 
     config = uvicorn.Config(app, host=host, port=port, log_level="warning", access_log=access_log)
     server = uvicorn.Server(config)
