@@ -3,7 +3,8 @@
 Both take ``submit(fn, *args)`` and return futures; the build waits with ``wait_any``,
 reads each finished future with ``outcome`` (``"ok"``, ``"lost"``: requeue, ``"error"``),
 stops a task past its wall limit with ``kill`` and, where a kill breaks the other tasks
-too (``kill_breaks_others``: the pool), requeues them and calls ``recover``.
+too (``kill_breaks_others``: the pool), requeues them and calls ``recover``.  Local worker
+processes (the pool's, a ``local`` Dask cluster's) die with the driver (``lifeline.py``).
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ import os
 import signal
 from pathlib import Path
 from typing import Any, Protocol
+
+from gaitlib.generator.build import lifeline
 
 
 class Executor(Protocol):
@@ -44,7 +47,11 @@ class PoolExecutor:
 
         self.workers = workers
         self._ctx = mp.get_context("spawn")
-        self._pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=self._ctx)
+        self._pool = self._new_pool()
+
+    def _new_pool(self) -> cf.ProcessPoolExecutor:
+        return cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=self._ctx,
+                                      initializer=lifeline.die_with_parent)
 
     def submit(self, fn, *args):
         return self._pool.submit(fn, *args)
@@ -74,7 +81,7 @@ class PoolExecutor:
     def recover(self) -> None:
         """After a kill the pool is broken: make a fresh one."""
         self._pool.shutdown(wait=False, cancel_futures=True)
-        self._pool = cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=self._ctx)
+        self._pool = self._new_pool()
 
     def close(self, wait: bool = True) -> None:
         self._pool.shutdown(wait=wait, cancel_futures=True)
@@ -93,8 +100,9 @@ class DaskExecutor:
         root = str(Path(__file__).resolve().parents[2])  # the checkout, as before the build package
         os.environ["PYTHONPATH"] = root + (os.pathsep + os.environ["PYTHONPATH"] if os.environ.get("PYTHONPATH") else "")
         if scheduler == "local":
+            hook = [lifeline.__name__]  # its nannies and workers die with this driver
             self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                         dashboard_address=None)
+                                         dashboard_address=None, preload=hook, preload_nanny=hook)
             self.client = Client(self._cluster)
         else:
             self.client = Client(scheduler)
