@@ -27,6 +27,26 @@ class UsageError(Exception):
     """Bad command-line input; the message names the option and the valid values."""
 
 
+def writable_path(opt: str, path: str) -> Path:
+    """``path`` for an output option: its folder made if missing, and proven writable by creating a
+    file there (a UsageError naming ``opt`` and why otherwise, before any work)."""
+    import tempfile
+
+    p = Path(path)
+    if p.is_dir():
+        raise UsageError(f"{opt} {path!r} is a directory; give a file name")
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise UsageError(f"{opt} {path!r}: cannot make the folder {str(p.parent)!r}: {e.strerror or e}") from None
+    try:
+        with tempfile.NamedTemporaryFile(dir=p.parent, prefix=f".{p.name}.probe."):
+            pass
+    except OSError as e:
+        raise UsageError(f"{opt} {path!r}: the folder {str(p.parent)!r} is not writable: {e.strerror or e}") from None
+    return p
+
+
 def _floats(text: str, n: int, name: str) -> tuple[float, ...]:
     parts = [p for p in text.split(",") if p.strip()]
     try:
@@ -88,9 +108,7 @@ def cmd_solve(args) -> int:
     spec = spec_from_args(args)
     if not math.isfinite(args.rate) or not 1 <= args.rate <= 10000:
         raise UsageError(f"--rate {args.rate} is outside the valid range [1, 10000] Hz")
-    out = Path(args.out) if args.out else None
-    if out is not None and not out.parent.exists():
-        out.parent.mkdir(parents=True, exist_ok=True)
+    out = writable_path("--out", args.out) if args.out else None
     from gaitlib.generator.pipeline import gait_provenance, solve_gait
 
     result, samples = solve_gait(spec, rate_hz=args.rate, simulate=args.simulate)
@@ -198,18 +216,26 @@ def cmd_simulate(args) -> int:
 # ------------------------------------------------------------------ build / info / query
 def cmd_build(args) -> int:
     from gaitlib.generator.build import SweepError, build, load_preset, load_sweep, reusable
+    from gaitlib.generator.build.checkpoints import CheckpointError
+    from gaitlib.generator.build.executors import SchedulerUnreachable
 
     if (args.sweep is None) == (args.preset is None):
         raise UsageError("give a SWEEP.toml file or --preset NAME (exactly one)")
     if args.workers is not None and not 1 <= args.workers <= 256:
         raise UsageError(f"--workers {args.workers} is outside the valid range [1, 256]")
-    out = Path(args.out)
-    if out.exists() and out.is_dir():
+    if Path(args.out).is_dir():
         raise UsageError(f"--out {args.out!r} is a directory; give a file name such as lib.h5")
+    what = "--preset" if args.preset else "SWEEP"
     try:
         sweep = load_preset(args.preset) if args.preset else load_sweep(args.sweep)
     except SweepError as e:
-        raise UsageError(f"{'--preset' if args.preset else 'SWEEP'}: {e}") from None
+        raise UsageError(f"{what}: {e}") from None
+    except UnicodeDecodeError as e:
+        raise UsageError(f"{what} {args.sweep!r} is not UTF-8 text (byte 0x{e.object[e.start]:02x} at offset "
+                         f"{e.start}): a sweep is a TOML file") from None
+    except OSError as e:
+        raise UsageError(f"{what} {args.sweep!r} cannot be read: {e.strerror or e}") from None
+    out = writable_path("--out", args.out)
     if args.reuse:
         why = reusable(sweep, out)
         if why is None:
@@ -219,8 +245,11 @@ def cmd_build(args) -> int:
     try:
         rep = build(sweep, out, workers=args.workers or 1, scheduler=args.scheduler, resume=args.resume,
                     progress=not args.no_progress)
-    except SweepError as e:
+    except (SweepError, SchedulerUnreachable) as e:
         raise UsageError(str(e)) from None
+    except CheckpointError as e:
+        print(f"gaitlib build: error: {e}", file=sys.stderr)
+        return EXIT_FAILED
     if args.json:
         print(json.dumps(rep.to_dict(), default=_jsonable))
     else:
@@ -316,6 +345,7 @@ def cmd_query(args) -> int:
 
     axes = terrain_axes()
     params = {name: getattr(args, _dest(a)) for name, a in axes.items() if getattr(args, _dest(a)) is not None}
+    csv_path = writable_path("--csv", args.csv) if args.csv else None
     with _open_library(args.library) as lib:
         if args.family not in lib.families():
             raise UsageError(f"--family {args.family!r} is not in {args.library}; valid: {lib.families()}")
@@ -340,15 +370,17 @@ def cmd_query(args) -> int:
            "duration_s": b.duration, "speed_mps": b.speed, "sources": [{"gait_id": g, "weight": w} for g, w in b.sources],
            "uncertified": [{"gait_id": g, "reason": why} for g, why in b.uncertified],
            "feasibility": trajectory_residual(b.q_names, b.u_names, b.q, b.v, b.vdot, b.u, b.forces)}
-    if args.csv:
+    if csv_path is not None:
         from gaitlib.library.export import to_csv
 
-        p = Path(args.csv)
-        p.parent.mkdir(parents=True, exist_ok=True)
+        p = csv_path
         tmp = p.with_name(f".{p.name}.tmp.{os.getpid()}")
         try:  # written beside and renamed: an interrupted export never leaves a half file in place
             tmp.write_text(to_csv(b))
             os.replace(tmp, p)
+        except OSError as e:
+            print(f"gaitlib query: error: cannot write --csv {args.csv!r}: {e.strerror or e}", file=sys.stderr)
+            return EXIT_FAILED
         finally:
             tmp.unlink(missing_ok=True)
         out["csv"] = str(p)
@@ -521,10 +553,10 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as e:
         print(f"gaitlib {args.command}: error: {e}", file=sys.stderr)
         return EXIT_USAGE
-    except Exception as e:  # a damaged library met after opening (a gait's digest or checksum): a named error
-        from gaitlib.library.reader import LibraryError
+    except Exception as e:  # a damaged library met after opening (a gait's digest or checksum), or the
+        from gaitlib.library.reader import LibraryError  # system refusing a read or a write: a named error
 
-        if not isinstance(e, LibraryError):
+        if not isinstance(e, (LibraryError, OSError)):
             raise
         print(f"gaitlib {args.command}: error: {type(e).__name__}: {e}", file=sys.stderr)
         return EXIT_FAILED

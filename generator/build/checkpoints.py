@@ -1,19 +1,86 @@
 """A build's checkpoints: ``<out>.parts/``, one file per finished gait, and where a run goes.
 
 Each finished gait (solved or not) is written at once to ``<out>.parts/<gait_id>.h5``
-(atomic tmp + rename) beside ``sweep.json`` (the sweep's hash), so a build killed at any
-moment resumes without re-solving; ``.running/<gait_id>.pid`` names the worker process
-solving a gait.  ``reusable`` says whether a finished library can stand for a sweep.
+(atomic tmp + fsync + rename, by the library writer) beside ``sweep.json`` (the sweep's
+hash, fsynced too), so a build killed at any moment resumes without re-solving; a
+checkpoint that cannot be written (disk full, permissions) stops the build with a
+:class:`CheckpointError` naming the file.  ``.running/<gait_id>.pid`` names the worker
+process solving a gait.  ``remove_stale_temporaries`` clears what a killed assembly left
+beside ``out``.  ``reusable`` says whether a finished library can stand for a sweep.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import re
 from pathlib import Path
 from typing import Any
 
 from gaitlib.generator.build.definition import GridPoint, Sweep, SweepError
+
+
+class CheckpointError(OSError):
+    """A checkpoint (or the sweep manifest) could not be written; the message names the file and why."""
+
+
+def _write_synced(path: Path, text: str) -> None:
+    """``text`` to ``path`` atomically and durably: a temporary fsynced, renamed, the folder fsynced."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+        dfd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(dfd)
+        finally:
+            os.close(dfd)
+    except OSError as e:
+        tmp.unlink(missing_ok=True)
+        raise CheckpointError(f"cannot write {path}: {e.strerror or e}") from None
+
+
+def write_checkpoint(path: Path, record: Any, samples: Any, prov: dict, **where: Any) -> None:
+    """One finished gait to ``path`` (the writer's atomic, fsynced single-gait file); a
+    ``CheckpointError`` naming the file when the disk refuses it (a ``ValueError`` from the writer,
+    a record it cannot store, passes through)."""
+    from gaitlib.library.writer import write_single_gait_file
+
+    try:
+        write_single_gait_file(path, record, samples, prov, **where)
+    except OSError as e:
+        raise CheckpointError(f"cannot write the checkpoint {path}: {e.strerror or e}; the gaits finished "
+                              f"so far are kept in {path.parent} and the same command resumes") from None
+
+
+def remove_stale_temporaries(out: Path) -> list[Path]:
+    """Remove the writer's temporaries of ``out`` (``.NAME.tmp.PID.HEX``) whose process is gone (a
+    killed assembly); returns those removed."""
+    pat = re.compile(re.escape(f".{out.name}.tmp.") + r"(\d+)\.[0-9a-f]+")
+    removed = []
+    for f in out.parent.glob(f".{out.name}.tmp.*"):
+        m = pat.fullmatch(f.name)
+        if m is None or _alive(int(m.group(1))):
+            continue
+        try:
+            f.unlink()
+            removed.append(f)
+        except OSError:
+            pass
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # exists, owned by someone else
+        return True
+    return True
 
 
 def parts_dir(out: str | os.PathLike) -> Path:
@@ -33,19 +100,23 @@ def open_parts(sweep: Sweep, n_points: int, out: Path, resume: bool, log) -> Pat
     pdir = parts_dir(out)
     manifest = pdir / "sweep.json"
     if pdir.exists() and manifest.exists():
-        old = json.loads(manifest.read_text()).get("hash")
+        try:
+            old = json.loads(manifest.read_text(encoding="utf-8")).get("hash")
+        except (OSError, ValueError, AttributeError) as e:
+            raise SweepError(f"{manifest} is unreadable ({e}); delete {pdir} to start afresh") from None
         if old != sweep.hash:
             raise SweepError(f"{pdir} holds checkpoints of another sweep (hash {old}, this one {sweep.hash}); "
                              "delete it or choose another --out")
         log(f"resuming from {pdir}")
     elif resume:
         log(f"--resume: no checkpoints in {pdir}, starting afresh")
-    pdir.mkdir(parents=True, exist_ok=True)
+    try:
+        pdir.mkdir(parents=True, exist_ok=True)
+        (pdir / ".running").mkdir(exist_ok=True)
+    except OSError as e:
+        raise CheckpointError(f"cannot make the checkpoint folder {pdir}: {e.strerror or e}") from None
     if not manifest.exists():
-        tmp = pdir / ".sweep.json.tmp"
-        tmp.write_text(json.dumps({"hash": sweep.hash, "name": sweep.name, "n": n_points}))
-        os.replace(tmp, manifest)
-    (pdir / ".running").mkdir(exist_ok=True)
+        _write_synced(manifest, json.dumps({"hash": sweep.hash, "name": sweep.name, "n": n_points}))
     return pdir
 
 

@@ -17,6 +17,33 @@ from typing import Any, Protocol
 
 from gaitlib.generator.build import lifeline
 
+CONNECT_TIMEOUT_S = 5.0  # how long a build waits for its Dask scheduler before it gives up
+
+
+class SchedulerUnreachable(OSError):
+    """The Dask scheduler at the address given does not answer; the message names the address."""
+
+
+def _check_reachable(address: str) -> None:
+    """Refuse at once a TCP address where nothing listens (Dask itself would retry for 30 s)."""
+    import socket
+
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    try:
+        proto, loc = parse_address(address)
+        host, port = parse_host_port(loc)
+    except (ValueError, TypeError) as e:
+        raise SchedulerUnreachable(f"--scheduler {address!r} is not a scheduler address such as "
+                                   f"tcp://HOST:8786 ({e})") from None
+    if proto not in ("tcp", "tls"):
+        return
+    try:
+        socket.create_connection((host, port), timeout=CONNECT_TIMEOUT_S).close()
+    except OSError as e:
+        raise SchedulerUnreachable(f"--scheduler {address!r}: nothing answers at {host}:{port} "
+                                   f"({e.strerror or e}); is the Dask scheduler running?") from None
+
 
 class Executor(Protocol):
     kind: str  # "pool" | "dask"
@@ -105,7 +132,12 @@ class DaskExecutor:
                                          dashboard_address=None, preload=hook, preload_nanny=hook)
             self.client = Client(self._cluster)
         else:
-            self.client = Client(scheduler)
+            _check_reachable(scheduler)
+            try:
+                self.client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+            except (OSError, TimeoutError) as e:
+                raise SchedulerUnreachable(f"--scheduler {scheduler!r}: no Dask scheduler answered within "
+                                           f"{CONNECT_TIMEOUT_S:g} s ({e})") from None
         self.workers = max(1, sum(w.get("nthreads", 1) for w in self.client.scheduler_info()["workers"].values()))
 
     def submit(self, fn, *args):

@@ -21,9 +21,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from gaitlib.generator.build.checkpoints import load_parts, open_parts, partial_path, worker_pid
+from gaitlib.generator.build.checkpoints import (
+    load_parts,
+    open_parts,
+    partial_path,
+    parts_dir,
+    remove_stale_temporaries,
+    worker_pid,
+    write_checkpoint,
+)
 from gaitlib.generator.build.definition import GridPoint, Sweep, SweepError
-from gaitlib.generator.build.executors import Executor, make_executor
+from gaitlib.generator.build.executors import Executor, SchedulerUnreachable, make_executor
 from gaitlib.generator.build.planner import WARM_STARTS, Planner
 from gaitlib.generator.build.records import Record, failure_record, is_cold, is_solved, solve_time
 from gaitlib.generator.build.task import Solver, solve_task
@@ -186,17 +194,15 @@ class _Run:
     # -------------------------------------------------------------- bookkeeping
     def persist(self, p: GridPoint, record: Record, samples: Any) -> None:
         """Checkpoint one finished gait; a record the writer refuses is stored as failed, with why."""
-        from gaitlib.library.writer import write_single_gait_file
-
         path = self.pdir / f"{p.gait_id}.h5"
-        try:
-            write_single_gait_file(path, record, samples, self.prov, gait_id=p.gait_id, family=p.family,
-                                   grid=p.grid_dict())
+        try:  # a disk that refuses it: CheckpointError (named), the build stops
+            write_checkpoint(path, record, samples, self.prov, gait_id=p.gait_id, family=p.family,
+                             grid=p.grid_dict())
         except ValueError as e:
             record = failure_record(p.spec, "failed", f"could not store the result: {e}",
                                     record.warm_start or "default", solve_time(record) or 0.0)
-            write_single_gait_file(path, record, None, self.prov, gait_id=p.gait_id, family=p.family,
-                                   grid=p.grid_dict())
+            write_checkpoint(path, record, None, self.prov, gait_id=p.gait_id, family=p.family,
+                             grid=p.grid_dict())
         self.records[p.gait_id] = record
 
     def finished(self, gid: str, solved: bool) -> None:
@@ -342,8 +348,16 @@ def build(
     t_start = time.perf_counter()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
+    for f in remove_stale_temporaries(out):  # a killed assembly of this output left it
+        log(f"removed {f.name}, left by a build that was killed while writing {out.name}")
+    fresh = not parts_dir(out).exists()
     run = _Run(sweep, out, resume=resume, progress=progress, rate_hz=rate_hz, log=log, solver=solver)
-    interrupted = run.solve_all(workers, scheduler)
+    try:
+        interrupted = run.solve_all(workers, scheduler)
+    except SchedulerUnreachable:  # failed before any work: leave nothing behind
+        if fresh:
+            shutil.rmtree(run.pdir, ignore_errors=True)
+        raise
     written = run.assemble(interrupted)
     fams = _summarize(run.points, run.records)
     solved = sum(f["solved"] for f in fams.values())
