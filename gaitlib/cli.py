@@ -161,7 +161,7 @@ def _perturbation(args):
                                      ("--mass-error", args.mass_error, MASS_ERROR_RANGE, ""),
                                      ("--terrain-error", args.terrain_error, TERRAIN_ERROR_RANGE, " m")):
         if not math.isfinite(val) or not lo <= val <= hi:
-            raise UsageError(f"{opt} {val:g} is outside the valid range [{lo:g}, {hi:g}]{unit}")
+            raise UsageError(f"{opt} {val!r} is outside the valid range [{lo:g}, {hi:g}]{unit}")
     if args.seed < 0:
         raise UsageError(f"--seed {args.seed} is outside the valid range [0, inf)")
     if args.push and args.strides < 2:
@@ -236,6 +236,8 @@ def cmd_build(args) -> int:
     except OSError as e:
         raise UsageError(f"{what} {args.sweep!r} cannot be read: {e.strerror or e}") from None
     out = writable_path("--out", args.out)
+    if not args.reuse and not _confirmed(sweep, out, args):
+        return EXIT_USAGE
     if args.reuse:
         why = reusable(sweep, out)
         if why is None:
@@ -257,6 +259,25 @@ def cmd_build(args) -> int:
         print(f"library: {rep.out}" + (f" (the gaits finished so far; {out} is left as it was)"
                                         if rep.interrupted else ""))
     return EXIT_INTERRUPTED if rep.interrupted else 0
+
+
+def _confirmed(sweep, out: Path, args) -> bool:
+    """A sweep over the size threshold (``generator.build.run.CONFIRM_*``) starts only with ``--yes``;
+    either way its estimated time is printed."""
+    from gaitlib.generator.build.run import CONFIRM_GAITS, CONFIRM_HOURS, WORKER_S_PER_GAIT, estimate
+
+    e = estimate(sweep, out, args.workers or 1)
+    if not e["ask"]:
+        return True
+    where = "on the Dask scheduler" if args.scheduler else f"with {e['workers']} worker(s)"
+    print(f"gaitlib build: sweep {sweep.name!r} has {e['gaits']} gaits ({e['left']} to solve): about "
+          f"{e['hours']:.1f} h {where} at {WORKER_S_PER_GAIT:g} s of one worker per gait (the nightly preset's rate)",
+          file=sys.stderr)
+    if args.yes:
+        return True
+    print(f"gaitlib build: error: more than {CONFIRM_GAITS} gaits or {CONFIRM_HOURS:g} h: pass --yes to start it "
+          "(or --workers N to spread it)", file=sys.stderr)
+    return False
 
 
 def _open_library(path: str):
@@ -427,7 +448,7 @@ def cmd_serve(args) -> int:
         raise UsageError(f"the server needs the web stack: pip install 'gaitlib[server]' ({e})") from None
     try:
         serve(args.library, host=args.host, port=args.port, viser_port=None if args.no_viewer else args.viser_port,
-              access_log=args.access_log)
+              access_log=args.access_log, allowed_host=args.allowed_host or ())
     except OSError as e:
         raise UsageError(str(e)) from None
     except KeyboardInterrupt:  # uvicorn re-raises Ctrl-C after its graceful shutdown
@@ -454,6 +475,8 @@ def _add_library_commands(sub) -> None:
     b.add_argument("--reuse", action="store_true",
                    help="keep --out as it is if it is a valid library of this sweep for this robot")
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
+    b.add_argument("--yes", action="store_true",
+                   help="start a sweep over 2000 gaits or 12 h estimated (else: print the estimate and exit 2)")
     b.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     b.set_defaults(func=cmd_build)
 
@@ -481,6 +504,9 @@ def _add_library_commands(sub) -> None:
     v.add_argument("--viser-port", type=int, default=8080, help="port of the viser 3D viewer")
     v.add_argument("--no-viewer", action="store_true", help="serve the API and the page without the 3D viewer")
     v.add_argument("--access-log", action="store_true", help="log every request")
+    v.add_argument("--allowed-host", action="append", metavar="NAME",
+                   help="a host name clients may use (the Host header; repeatable). Default: localhost, 127.0.0.1, "
+                        "::1 and --host; others get a 400 (against DNS rebinding). '*': any")
     v.set_defaults(func=cmd_serve)
 
 

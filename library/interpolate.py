@@ -113,7 +113,7 @@ def cell_weights(axes: list[Axis], point: Mapping[str, float]) -> list[tuple[tup
         x = point[a.name]
         lo, hi = a.range
         if x < lo - a.tol or x > hi + a.tol:
-            raise QueryError(f"{a.name} = {x:g} is outside the grid: valid range {_rng(a)}", field=a.name)
+            raise QueryError(f"{a.name} = {float(x)!r} is outside the grid: valid range {_rng(a)}", field=a.name)
         i = a.index_of(x)
         if i is not None:
             per_axis.append([(i, 1.0)])
@@ -255,7 +255,7 @@ def query(
     lo_r, hi_r = RATE_RANGE
     rate = _number("rate_hz", rate_hz, f"[{lo_r:g}, {hi_r:g}] Hz")
     if not lo_r <= rate <= hi_r:
-        raise QueryError(f"rate_hz = {rate:g} is outside the valid range [{lo_r:g}, {hi_r:g}] Hz", field="rate_hz")
+        raise QueryError(f"rate_hz = {float(rate)!r} is outside the valid range [{lo_r:g}, {hi_r:g}] Hz", field="rate_hz")
     axes, point = _point(library, family, params, speed)
     corners = cell_weights(axes, point)
 

@@ -18,7 +18,10 @@ their bodies with ``server/documents.py``.  Design points:
   shapes.  The optional feasibility figure (Drake's plant, tens of ms) runs in the
   thread pool.
 * Errors (``server/errors.py``): every 4xx is ``{"detail", "field"}`` and names the
-  parameter and what is valid; unknown parameters are refused rather than ignored.  A
+  parameter and what is valid; unknown and repeated parameters are refused rather than
+  guessed at.  HEAD is answered wherever GET is, and a ``Host`` off the allow-list is a
+  400 (``server/guards.py``).  The OpenAPI schema is as strict as the server: required
+  parameters required, enums and ranges (:func:`strict_openapi`).  A
   corrupt gait in the file is a 503 naming it, never a 500.
 * The viewer (``server/viewer/``) runs in the lifespan, on its own port, reading the
   same holder; ``viewer_port=None`` leaves it out.
@@ -27,7 +30,7 @@ their bodies with ``server/documents.py``.  Design points:
 from __future__ import annotations
 
 import os
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator, Callable, Iterable
 from contextlib import AbstractAsyncContextManager, asynccontextmanager
 from pathlib import Path
 
@@ -35,6 +38,7 @@ import gaitlib.web
 from fastapi import FastAPI
 from gaitlib.server.documents import preload
 from gaitlib.server.errors import install_error_handlers
+from gaitlib.server.guards import HeadAsGet, HostGuard, allowed_hosts
 from gaitlib.server.holder import LibraryHolder
 from gaitlib.server.reads import Reads
 from gaitlib.server.routes import gaits, health, library, query, viewer
@@ -68,12 +72,33 @@ def _lifespan(state: AppState, viewer_port: int | None) -> Callable[[FastAPI], A
     return lifespan
 
 
+def strict_openapi(app: FastAPI) -> None:
+    """Mark in the OpenAPI schema what the routes check themselves (to name the field and the valid
+    values in their 422s): ``family`` and ``speed`` are required by the interpolated lookups."""
+    default = app.openapi
+
+    def openapi() -> dict:
+        if app.openapi_schema is None:
+            schema = default()
+            for path in ("/api/query", "/api/query.csv"):
+                for prm in schema["paths"][path]["get"]["parameters"]:
+                    if prm["name"] in ("family", "speed"):
+                        prm["required"] = True
+                        prm["schema"].pop("anyOf", None)
+                        prm["schema"].update({"type": "string" if prm["name"] == "family" else "number"})
+                        prm["schema"].pop("default", None)
+        return app.openapi_schema
+
+    app.openapi = openapi
+
+
 def create_app(path: str | os.PathLike, viewer_port: int | None = 8080, host: str = "127.0.0.1",
                web_dir: str | os.PathLike = WEB_DIR, read_deadline_s: float = 5.0,
-               settle_s: float | None = None) -> FastAPI:
+               settle_s: float | None = None, allowed_host: Iterable[str] = ()) -> FastAPI:
     """The app serving the library at ``path`` (see the module docstring); ``read_deadline_s`` bounds
     a request's library reads, ``settle_s`` how long a changed file must stay unchanged before it is
-    validated (``LibraryHolder.SETTLE_S`` by default)."""
+    validated (``LibraryHolder.SETTLE_S`` by default), ``allowed_host`` adds names to the Host
+    allow-list (loopback names and ``host`` by default; ``"*"``: any)."""
     holder = LibraryHolder(path, on_load=preload, settle_s=settle_s)
     state = AppState(holder, Reads(holder, deadline_s=read_deadline_s), host=host)
     app = FastAPI(
@@ -86,4 +111,7 @@ def create_app(path: str | os.PathLike, viewer_port: int | None = 8080, host: st
     for part in (health, library, gaits, query, viewer):
         app.include_router(part.router)
     mount_page(app, Path(web_dir))
+    app.add_middleware(HeadAsGet)
+    app.add_middleware(HostGuard, allowed=allowed_hosts(host, allowed_host))  # outermost: checked first
+    strict_openapi(app)
     return app

@@ -43,10 +43,16 @@ def _public(request: Request, text: str) -> str:
 
 
 def only(request: Request, allowed: tuple[str, ...]) -> None:
-    """Refuse query parameters other than ``allowed`` (422 naming the first unknown one)."""
+    """Refuse query parameters other than ``allowed`` (422 naming the first unknown one), and a
+    parameter given more than once (which value would count is not for the server to guess)."""
     extra = sorted(set(request.query_params) - set(allowed))
     if extra:
         raise ApiError(422, f"unknown parameter(s) {extra}; valid: {list(allowed)}", extra[0])
+    keys = [k for k, _ in request.query_params.multi_items()]
+    repeated = sorted({k for k in keys if keys.count(k) > 1})
+    if repeated:
+        k = repeated[0]
+        raise ApiError(422, f"parameter {k!r} is given {keys.count(k)} times; give it once", k)
 
 
 async def _api_error(request: Request, exc: ApiError) -> Response:
@@ -73,9 +79,18 @@ async def _validation(request: Request, exc: RequestValidationError) -> Response
 
 async def _http(request: Request, exc: StarletteHTTPException) -> Response:
     detail = exc.detail if isinstance(exc.detail, str) else str(exc.detail)
+    headers = dict(exc.headers or {})  # e.g. Allow on a 405
     if exc.status_code == 404:
         detail = f"no such path {request.url.path!r}; the API is listed at /docs"
-    return error_response(exc.status_code, detail)
+    if exc.status_code == 405:
+        allow = [m.strip() for m in headers.get("Allow", "").split(",") if m.strip()]
+        if "GET" in allow and "HEAD" not in allow:  # HEAD is answered wherever GET is (head_as_get)
+            allow.append("HEAD")
+        headers["Allow"] = ", ".join(allow)
+        detail = f"{request.method} is not allowed on {request.url.path!r}; allowed: {headers['Allow']}"
+    r = error_response(exc.status_code, detail)
+    r.headers.update(headers)
+    return r
 
 
 def install_error_handlers(app: FastAPI) -> None:

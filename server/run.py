@@ -6,17 +6,19 @@ Access logs are off by default (they cost more than a cached lookup).
 
 from __future__ import annotations
 
+import errno
 import os
 import socket
 import sys
 import threading
 import time
+from collections.abc import Iterable
 from typing import Any
 
 import uvicorn
 from gaitlib.server.app import create_app
 
-__all__ = ["BackgroundServer", "free_port", "port_free", "serve"]
+__all__ = ["BackgroundServer", "bind_error", "free_port", "port_free", "serve"]
 
 # The GIL switch interval of a serving process (Python's default is 5 ms): library reads run in
 # threads (server/reads.py), and the event loop should not wait 5 ms for the GIL at every step.
@@ -29,23 +31,44 @@ def free_port(host: str = "127.0.0.1") -> int:
         return s.getsockname()[1]
 
 
-def port_free(host: str, port: int) -> bool:
-    """Nobody listens on ``port`` (connections in TIME_WAIT do not count, as for any server)."""
-    with socket.socket() as s:
+def bind_error(host: str, port: int, option: str = "--port") -> str | None:
+    """Why ``host:port`` cannot be served (None if it can): an invalid host, an address that is
+    not this machine's, a port in use (TIME_WAIT does not count, as for any server) or refused."""
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
+    except (socket.gaierror, UnicodeError) as e:
+        return f"--host {host!r} is not a valid host name or address ({getattr(e, 'strerror', None) or e})"
+    family, kind, proto, _, addr = infos[0]
+    with socket.socket(family, kind, proto) as s:
         s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
-            s.bind((host, port))
-        except OSError:
-            return False
-    return True
+            s.bind(addr)
+        except OSError as e:
+            if e.errno == errno.EADDRINUSE:
+                return f"port {port} on {host} is in use; choose another with {option}"
+            if e.errno == errno.EADDRNOTAVAIL:
+                return f"--host {host!r} is not an address of this machine ({e.strerror})"
+            if e.errno == errno.EACCES:
+                return f"{option} {port} on {host}: permission denied (ports below 1024 need privileges)"
+            return f"cannot listen on {host}:{port}: {e.strerror or e}"
+    return None
+
+
+def port_free(host: str, port: int) -> bool:
+    """Nobody listens on ``port`` of a valid ``host`` (see :func:`bind_error`)."""
+    return bind_error(host, port) is None
 
 
 def serve(path: str | os.PathLike, host: str = "127.0.0.1", port: int = 8000, viser_port: int | None = 8080,
-          access_log: bool = False) -> None:
-    """Serve the library at ``path`` until interrupted; prints the URLs once listening."""
-    if not port_free(host, port):
-        raise OSError(f"port {port} on {host} is in use; choose another with --port")
-    app = create_app(path, viewer_port=viser_port, host=host)
+          access_log: bool = False, allowed_host: Iterable[str] = ()) -> None:
+    """Serve the library at ``path`` until interrupted; prints the URLs once listening.  ``allowed_host``:
+    names besides the loopback ones and ``host`` that the Host header may carry."""
+    why = bind_error(host, port)
+    if why is None and viser_port is not None:
+        why = bind_error(host, viser_port, "--viser-port")
+    if why is not None:
+        raise OSError(why)
+    app = create_app(path, viewer_port=viser_port, host=host, allowed_host=allowed_host)
     sys.setswitchinterval(SWITCH_INTERVAL_S)
 
     config = uvicorn.Config(app, host=host, port=port, log_level="warning", access_log=access_log)

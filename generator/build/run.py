@@ -338,6 +338,26 @@ class _Run:
         return out
 
 
+# A sweep this large asks for ``gaitlib build --yes`` first (and says how long it would take).
+CONFIRM_GAITS = 2000
+CONFIRM_HOURS = 12.0
+# Worker-seconds per gait, for the estimate: the nightly preset, 308 gaits in 78.2 min on 2
+# workers (BENCHMARKS.md), so about 30 s of one worker per gait.
+WORKER_S_PER_GAIT = 30.0
+
+
+def estimate(sweep: Sweep, out: str | os.PathLike, workers: int) -> dict[str, Any]:
+    """The gaits left to solve (the sweep's, less the checkpoints in ``out``'s parts folder), the
+    estimated wall time on ``workers`` workers, and whether that is large enough to ask first."""
+    pdir = parts_dir(Path(out))
+    ids = {p.gait_id for p in sweep.points()}
+    done = sum(1 for f in pdir.glob("*.h5") if f.stem in ids) if pdir.is_dir() else 0
+    left = len(ids) - done
+    hours = left * WORKER_S_PER_GAIT / max(1, workers) / 3600.0
+    return {"gaits": len(ids), "left": left, "workers": max(1, workers), "hours": hours,
+            "ask": left > CONFIRM_GAITS or hours > CONFIRM_HOURS}
+
+
 def build(
     sweep: Sweep, out: str | os.PathLike, *, workers: int = 1, scheduler: str | None = None,
     resume: bool = False, progress: bool = True, rate_hz: float = 100.0, log=None, solver: Solver | None = None,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Query, Request
 from fastapi.responses import Response
+from gaitlib.generator.families import FAMILIES
 from gaitlib.library.export import to_csv
 from gaitlib.library.reader import Gait, GaitNotFound, LibraryError
 from gaitlib.library.schema import STATUSES
@@ -17,6 +18,7 @@ router = APIRouter()
 
 MAX_LIMIT = 10000
 LIST_PARAMS = ("family", "status", "walks", "sort", "order", "limit", "offset")
+SORTABLE = tuple(f for f in ROW_FIELDS if f != "grid")  # a grid is a dict: no order
 
 
 def _check_list(fams: list[str], family: str | None, status: str | None, sort: str, order: str) -> None:
@@ -25,9 +27,8 @@ def _check_list(fams: list[str], family: str | None, status: str | None, sort: s
         raise ApiError(422, f"family {family!r} is unknown; valid: {fams}", "family")
     if status is not None and status not in STATUSES:
         raise ApiError(422, f"status {status!r} is unknown; valid: {list(STATUSES)}", "status")
-    if sort not in ROW_FIELDS or sort == "grid":
-        valid = [f for f in ROW_FIELDS if f != "grid"]
-        raise ApiError(422, f"sort {sort!r} is not a sortable field; valid: {valid}", "sort")
+    if sort not in SORTABLE:
+        raise ApiError(422, f"sort {sort!r} is not a sortable field; valid: {list(SORTABLE)}", "sort")
     if order not in ("asc", "desc"):
         raise ApiError(422, f"order {order!r} must be 'asc' or 'desc'", "order")
 
@@ -35,12 +36,14 @@ def _check_list(fams: list[str], family: str | None, status: str | None, sort: s
 @router.get("/api/gaits", response_model=M.GaitListOut, responses=ERRORS, tags=["gaits"])
 async def list_gaits(
     request: Request,
-    family: str | None = Query(None, description="Only this family"),
-    status: str | None = Query(None, description=f"Only this status: one of {list(STATUSES)}"),
+    family: str | None = Query(None, description="Only this family", json_schema_extra={"enum": list(FAMILIES)}),
+    status: str | None = Query(None, description=f"Only this status: one of {list(STATUSES)}",
+                               json_schema_extra={"enum": list(STATUSES)}),
     walks: bool | None = Query(None, description="true: only the gaits that walked in their simulation; "
                                                  "false: every other gait (fell, not simulated, not solved)"),
-    sort: str = Query("gait_id", description=f"Sort by this row field: one of {list(ROW_FIELDS)}"),
-    order: str = Query("asc", description="asc or desc"),
+    sort: str = Query("gait_id", description=f"Sort by this row field: one of {list(SORTABLE)}",
+                      json_schema_extra={"enum": list(SORTABLE)}),
+    order: str = Query("asc", description="asc or desc", json_schema_extra={"enum": ["asc", "desc"]}),
     limit: int = Query(1000, ge=1, le=MAX_LIMIT),
     offset: int = Query(0, ge=0),
 ) -> Response:

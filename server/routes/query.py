@@ -39,15 +39,16 @@ def query_point(**point: Any) -> dict[str, Any]:
 def _point_parameters() -> list[inspect.Parameter]:
     """family, speed, every family's terrain axis (from the registry), rate_hz, allow_uncertified: the
     query parameters."""
-    def param(name: str, annotation: Any, default: Any, description: str) -> inspect.Parameter:
+    def param(name: str, annotation: Any, default: Any, description: str, **schema: Any) -> inspect.Parameter:
         return inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, annotation=annotation,
-                                 default=Query(default, description=description))
+                                 default=Query(default, description=description, json_schema_extra=schema or None))
 
     speed = families.SPEED
-    return [param("family", str | None, None, "The terrain family (see /api/library)"),
+    return [param("family", str | None, None, "The terrain family (see /api/library)", enum=list(families.FAMILIES)),
             param(speed.name, float | None, None, f"{speed.label().capitalize()}, within the family's speed axis"),
             *(param(a.name, float | None, None, _axis_description(a)) for a in TERRAIN_AXES.values()),
-            param("rate_hz", float, 100.0, f"Output rate, Hz, in [{RATE_RANGE[0]:g}, {RATE_RANGE[1]:g}]"),
+            param("rate_hz", float, 100.0, f"Output rate, Hz, in [{RATE_RANGE[0]:g}, {RATE_RANGE[1]:g}]",
+                  minimum=RATE_RANGE[0], maximum=RATE_RANGE[1]),
             param("allow_uncertified", bool, False, "Blend corners that did not walk in their simulation (fell, "
                                                     "or not simulated) instead of a 409; the answer lists them")]
 
