@@ -27,6 +27,26 @@ class UsageError(Exception):
     """Bad command-line input; the message names the option and the valid values."""
 
 
+def writable_path(opt: str, path: str) -> Path:
+    """``path`` for an output option: its folder made if missing, and proven writable by creating a
+    file there (a UsageError naming ``opt`` and why otherwise, before any work)."""
+    import tempfile
+
+    p = Path(path)
+    if p.is_dir():
+        raise UsageError(f"{opt} {path!r} is a directory; give a file name")
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise UsageError(f"{opt} {path!r}: cannot make the folder {str(p.parent)!r}: {e.strerror or e}") from None
+    try:
+        with tempfile.NamedTemporaryFile(dir=p.parent, prefix=f".{p.name}.probe."):
+            pass
+    except OSError as e:
+        raise UsageError(f"{opt} {path!r}: the folder {str(p.parent)!r} is not writable: {e.strerror or e}") from None
+    return p
+
+
 def _floats(text: str, n: int, name: str) -> tuple[float, ...]:
     parts = [p for p in text.split(",") if p.strip()]
     try:
@@ -88,9 +108,7 @@ def cmd_solve(args) -> int:
     spec = spec_from_args(args)
     if not math.isfinite(args.rate) or not 1 <= args.rate <= 10000:
         raise UsageError(f"--rate {args.rate} is outside the valid range [1, 10000] Hz")
-    out = Path(args.out) if args.out else None
-    if out is not None and not out.parent.exists():
-        out.parent.mkdir(parents=True, exist_ok=True)
+    out = writable_path("--out", args.out) if args.out else None
     from gaitlib.generator.pipeline import gait_provenance, solve_gait
 
     result, samples = solve_gait(spec, rate_hz=args.rate, simulate=args.simulate)
@@ -143,7 +161,7 @@ def _perturbation(args):
                                      ("--mass-error", args.mass_error, MASS_ERROR_RANGE, ""),
                                      ("--terrain-error", args.terrain_error, TERRAIN_ERROR_RANGE, " m")):
         if not math.isfinite(val) or not lo <= val <= hi:
-            raise UsageError(f"{opt} {val:g} is outside the valid range [{lo:g}, {hi:g}]{unit}")
+            raise UsageError(f"{opt} {val!r} is outside the valid range [{lo:g}, {hi:g}]{unit}")
     if args.seed < 0:
         raise UsageError(f"--seed {args.seed} is outside the valid range [0, inf)")
     if args.push and args.strides < 2:
@@ -198,18 +216,28 @@ def cmd_simulate(args) -> int:
 # ------------------------------------------------------------------ build / info / query
 def cmd_build(args) -> int:
     from gaitlib.generator.build import SweepError, build, load_preset, load_sweep, reusable
+    from gaitlib.generator.build.checkpoints import CheckpointError
+    from gaitlib.generator.build.executors import SchedulerUnreachable
 
     if (args.sweep is None) == (args.preset is None):
         raise UsageError("give a SWEEP.toml file or --preset NAME (exactly one)")
     if args.workers is not None and not 1 <= args.workers <= 256:
         raise UsageError(f"--workers {args.workers} is outside the valid range [1, 256]")
-    out = Path(args.out)
-    if out.exists() and out.is_dir():
+    if Path(args.out).is_dir():
         raise UsageError(f"--out {args.out!r} is a directory; give a file name such as lib.h5")
+    what = "--preset" if args.preset else "SWEEP"
     try:
         sweep = load_preset(args.preset) if args.preset else load_sweep(args.sweep)
     except SweepError as e:
-        raise UsageError(f"{'--preset' if args.preset else 'SWEEP'}: {e}") from None
+        raise UsageError(f"{what}: {e}") from None
+    except UnicodeDecodeError as e:
+        raise UsageError(f"{what} {args.sweep!r} is not UTF-8 text (byte 0x{e.object[e.start]:02x} at offset "
+                         f"{e.start}): a sweep is a TOML file") from None
+    except OSError as e:
+        raise UsageError(f"{what} {args.sweep!r} cannot be read: {e.strerror or e}") from None
+    out = writable_path("--out", args.out)
+    if not args.reuse and not _confirmed(sweep, out, args):
+        return EXIT_USAGE
     if args.reuse:
         why = reusable(sweep, out)
         if why is None:
@@ -219,8 +247,11 @@ def cmd_build(args) -> int:
     try:
         rep = build(sweep, out, workers=args.workers or 1, scheduler=args.scheduler, resume=args.resume,
                     progress=not args.no_progress)
-    except SweepError as e:
+    except (SweepError, SchedulerUnreachable) as e:
         raise UsageError(str(e)) from None
+    except CheckpointError as e:
+        print(f"gaitlib build: error: {e}", file=sys.stderr)
+        return EXIT_FAILED
     if args.json:
         print(json.dumps(rep.to_dict(), default=_jsonable))
     else:
@@ -228,6 +259,25 @@ def cmd_build(args) -> int:
         print(f"library: {rep.out}" + (f" (the gaits finished so far; {out} is left as it was)"
                                         if rep.interrupted else ""))
     return EXIT_INTERRUPTED if rep.interrupted else 0
+
+
+def _confirmed(sweep, out: Path, args) -> bool:
+    """A sweep over the size threshold (``generator.build.run.CONFIRM_*``) starts only with ``--yes``;
+    either way its estimated time is printed."""
+    from gaitlib.generator.build.run import CONFIRM_GAITS, CONFIRM_HOURS, WORKER_S_PER_GAIT, estimate
+
+    e = estimate(sweep, out, args.workers or 1)
+    if not e["ask"]:
+        return True
+    where = "on the Dask scheduler" if args.scheduler else f"with {e['workers']} worker(s)"
+    print(f"gaitlib build: sweep {sweep.name!r} has {e['gaits']} gaits ({e['left']} to solve): about "
+          f"{e['hours']:.1f} h {where} at {WORKER_S_PER_GAIT:g} s of one worker per gait (the nightly preset's rate)",
+          file=sys.stderr)
+    if args.yes:
+        return True
+    print(f"gaitlib build: error: more than {CONFIRM_GAITS} gaits or {CONFIRM_HOURS:g} h: pass --yes to start it "
+          "(or --workers N to spread it)", file=sys.stderr)
+    return False
 
 
 def _open_library(path: str):
@@ -316,6 +366,7 @@ def cmd_query(args) -> int:
 
     axes = terrain_axes()
     params = {name: getattr(args, _dest(a)) for name, a in axes.items() if getattr(args, _dest(a)) is not None}
+    csv_path = writable_path("--csv", args.csv) if args.csv else None
     with _open_library(args.library) as lib:
         if args.family not in lib.families():
             raise UsageError(f"--family {args.family!r} is not in {args.library}; valid: {lib.families()}")
@@ -340,15 +391,17 @@ def cmd_query(args) -> int:
            "duration_s": b.duration, "speed_mps": b.speed, "sources": [{"gait_id": g, "weight": w} for g, w in b.sources],
            "uncertified": [{"gait_id": g, "reason": why} for g, why in b.uncertified],
            "feasibility": trajectory_residual(b.q_names, b.u_names, b.q, b.v, b.vdot, b.u, b.forces)}
-    if args.csv:
+    if csv_path is not None:
         from gaitlib.library.export import to_csv
 
-        p = Path(args.csv)
-        p.parent.mkdir(parents=True, exist_ok=True)
+        p = csv_path
         tmp = p.with_name(f".{p.name}.tmp.{os.getpid()}")
         try:  # written beside and renamed: an interrupted export never leaves a half file in place
             tmp.write_text(to_csv(b))
             os.replace(tmp, p)
+        except OSError as e:
+            print(f"gaitlib query: error: cannot write --csv {args.csv!r}: {e.strerror or e}", file=sys.stderr)
+            return EXIT_FAILED
         finally:
             tmp.unlink(missing_ok=True)
         out["csv"] = str(p)
@@ -409,7 +462,7 @@ def cmd_serve(args) -> int:
         raise UsageError(f"the server needs the web stack: pip install 'gaitlib[server]' ({e})") from None
     try:
         serve(args.library, host=args.host, port=args.port, viser_port=None if args.no_viewer else args.viser_port,
-              access_log=args.access_log)
+              access_log=args.access_log, allowed_host=args.allowed_host or ())
     except OSError as e:
         raise UsageError(str(e)) from None
     except KeyboardInterrupt:  # uvicorn re-raises Ctrl-C after its graceful shutdown
@@ -436,6 +489,8 @@ def _add_library_commands(sub) -> None:
     b.add_argument("--reuse", action="store_true",
                    help="keep --out as it is if it is a valid library of this sweep for this robot")
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
+    b.add_argument("--yes", action="store_true",
+                   help="start a sweep over 2000 gaits or 12 h estimated (else: print the estimate and exit 2)")
     b.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     b.set_defaults(func=cmd_build)
 
@@ -471,6 +526,9 @@ def _add_library_commands(sub) -> None:
     v.add_argument("--viser-port", type=int, default=8080, help="port of the viser 3D viewer")
     v.add_argument("--no-viewer", action="store_true", help="serve the API and the page without the 3D viewer")
     v.add_argument("--access-log", action="store_true", help="log every request")
+    v.add_argument("--allowed-host", action="append", metavar="NAME",
+                   help="a host name clients may use (the Host header; repeatable). Default: localhost, 127.0.0.1, "
+                        "::1 and --host; others get a 400 (against DNS rebinding). '*': any")
     v.set_defaults(func=cmd_serve)
 
 
@@ -543,10 +601,10 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as e:
         print(f"gaitlib {args.command}: error: {e}", file=sys.stderr)
         return EXIT_USAGE
-    except Exception as e:  # a damaged library met after opening (a gait's digest or checksum): a named error
-        from gaitlib.library.reader import LibraryError
+    except Exception as e:  # a damaged library met after opening (a gait's digest or checksum), or the
+        from gaitlib.library.reader import LibraryError  # system refusing a read or a write: a named error
 
-        if not isinstance(e, LibraryError):
+        if not isinstance(e, (LibraryError, OSError)):
             raise
         print(f"gaitlib {args.command}: error: {type(e).__name__}: {e}", file=sys.stderr)
         return EXIT_FAILED

@@ -22,9 +22,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from gaitlib.generator.build.checkpoints import load_parts, open_parts, partial_path, worker_pid
+from gaitlib.generator.build.checkpoints import (
+    load_parts,
+    open_parts,
+    partial_path,
+    parts_dir,
+    remove_stale_temporaries,
+    worker_pid,
+    write_checkpoint,
+)
 from gaitlib.generator.build.definition import GridPoint, Sweep, SweepError
-from gaitlib.generator.build.executors import Executor, make_executor
+from gaitlib.generator.build.executors import Executor, SchedulerUnreachable, make_executor
 from gaitlib.generator.build.planner import WARM_STARTS, Planner
 from gaitlib.generator.build.records import Record, failure_record, is_cold, is_solved, solve_time
 from gaitlib.generator.build.task import Solver, solve_task
@@ -206,17 +214,15 @@ class _Run:
     # -------------------------------------------------------------- bookkeeping
     def persist(self, p: GridPoint, record: Record, samples: Any) -> None:
         """Checkpoint one finished gait; a record the writer refuses is stored as failed, with why."""
-        from gaitlib.library.writer import write_single_gait_file
-
         path = self.pdir / f"{p.gait_id}.h5"
-        try:
-            write_single_gait_file(path, record, samples, self.prov, gait_id=p.gait_id, family=p.family,
-                                   grid=p.grid_dict())
+        try:  # a disk that refuses it: CheckpointError (named), the build stops
+            write_checkpoint(path, record, samples, self.prov, gait_id=p.gait_id, family=p.family,
+                             grid=p.grid_dict())
         except ValueError as e:
             record = failure_record(p.spec, "failed", f"could not store the result: {e}",
                                     record.warm_start or "default", solve_time(record) or 0.0)
-            write_single_gait_file(path, record, None, self.prov, gait_id=p.gait_id, family=p.family,
-                                   grid=p.grid_dict())
+            write_checkpoint(path, record, None, self.prov, gait_id=p.gait_id, family=p.family,
+                             grid=p.grid_dict())
         self.records[p.gait_id] = record
 
     def finished(self, gid: str, solved: bool) -> None:
@@ -352,6 +358,26 @@ class _Run:
         return out
 
 
+# A sweep this large asks for ``gaitlib build --yes`` first (and says how long it would take).
+CONFIRM_GAITS = 2000
+CONFIRM_HOURS = 12.0
+# Worker-seconds per gait, for the estimate: the nightly preset, 308 gaits in 78.2 min on 2
+# workers (BENCHMARKS.md), so about 30 s of one worker per gait.
+WORKER_S_PER_GAIT = 30.0
+
+
+def estimate(sweep: Sweep, out: str | os.PathLike, workers: int) -> dict[str, Any]:
+    """The gaits left to solve (the sweep's, less the checkpoints in ``out``'s parts folder), the
+    estimated wall time on ``workers`` workers, and whether that is large enough to ask first."""
+    pdir = parts_dir(Path(out))
+    ids = {p.gait_id for p in sweep.points()}
+    done = sum(1 for f in pdir.glob("*.h5") if f.stem in ids) if pdir.is_dir() else 0
+    left = len(ids) - done
+    hours = left * WORKER_S_PER_GAIT / max(1, workers) / 3600.0
+    return {"gaits": len(ids), "left": left, "workers": max(1, workers), "hours": hours,
+            "ask": left > CONFIRM_GAITS or hours > CONFIRM_HOURS}
+
+
 def build(
     sweep: Sweep, out: str | os.PathLike, *, workers: int = 1, scheduler: str | None = None,
     resume: bool = False, progress: bool = True, rate_hz: float = 100.0, log=None, solver: Solver | None = None,
@@ -365,8 +391,16 @@ def build(
     t_start = time.perf_counter()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
+    for f in remove_stale_temporaries(out):  # a killed assembly of this output left it
+        log(f"removed {f.name}, left by a build that was killed while writing {out.name}")
+    fresh = not parts_dir(out).exists()
     run = _Run(sweep, out, resume=resume, progress=progress, rate_hz=rate_hz, log=log, solver=solver)
-    interrupted = run.solve_all(workers, scheduler)
+    try:
+        interrupted = run.solve_all(workers, scheduler)
+    except SchedulerUnreachable:  # failed before any work: leave nothing behind
+        if fresh:
+            shutil.rmtree(run.pdir, ignore_errors=True)
+        raise
     written = run.assemble(interrupted)
     fams = _summarize(run.points, run.records)
     solved = sum(f["solved"] for f in fams.values())

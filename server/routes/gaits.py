@@ -4,11 +4,12 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Query, Request
 from fastapi.responses import Response
+from gaitlib.generator.families import FAMILIES
 from gaitlib.library.export import to_csv
 from gaitlib.library.reader import Gait, GaitNotFound, LibraryError
 from gaitlib.library.schema import STATUSES
 from gaitlib.server import models as M
-from gaitlib.server.documents import ROW_FIELDS, csv_response, encode, gait_doc, json_response, rows
+from gaitlib.server.documents import ROW_FIELDS, csv_response, encode, gait_doc, rows
 from gaitlib.server.errors import ERRORS, ApiError, only
 from gaitlib.server.holder import LoadedLibrary
 from gaitlib.server.state import app_state
@@ -17,6 +18,7 @@ router = APIRouter()
 
 MAX_LIMIT = 10000
 LIST_PARAMS = ("family", "status", "walks", "sort", "order", "limit", "offset")
+SORTABLE = tuple(f for f in ROW_FIELDS if f != "grid")  # a grid is a dict: no order
 
 
 def _check_list(fams: list[str], family: str | None, status: str | None, sort: str, order: str) -> None:
@@ -25,9 +27,8 @@ def _check_list(fams: list[str], family: str | None, status: str | None, sort: s
         raise ApiError(422, f"family {family!r} is unknown; valid: {fams}", "family")
     if status is not None and status not in STATUSES:
         raise ApiError(422, f"status {status!r} is unknown; valid: {list(STATUSES)}", "status")
-    if sort not in ROW_FIELDS or sort == "grid":
-        valid = [f for f in ROW_FIELDS if f != "grid"]
-        raise ApiError(422, f"sort {sort!r} is not a sortable field; valid: {valid}", "sort")
+    if sort not in SORTABLE:
+        raise ApiError(422, f"sort {sort!r} is not a sortable field; valid: {list(SORTABLE)}", "sort")
     if order not in ("asc", "desc"):
         raise ApiError(422, f"order {order!r} must be 'asc' or 'desc'", "order")
 
@@ -35,26 +36,33 @@ def _check_list(fams: list[str], family: str | None, status: str | None, sort: s
 @router.get("/api/gaits", response_model=M.GaitListOut, responses=ERRORS, tags=["gaits"])
 async def list_gaits(
     request: Request,
-    family: str | None = Query(None, description="Only this family"),
-    status: str | None = Query(None, description=f"Only this status: one of {list(STATUSES)}"),
+    family: str | None = Query(None, description="Only this family", json_schema_extra={"enum": list(FAMILIES)}),
+    status: str | None = Query(None, description=f"Only this status: one of {list(STATUSES)}",
+                               json_schema_extra={"enum": list(STATUSES)}),
     walks: bool | None = Query(None, description="true: only the gaits that walked in their simulation; "
                                                  "false: every other gait (fell, not simulated, not solved)"),
-    sort: str = Query("gait_id", description=f"Sort by this row field: one of {list(ROW_FIELDS)}"),
-    order: str = Query("asc", description="asc or desc"),
+    sort: str = Query("gait_id", description=f"Sort by this row field: one of {list(SORTABLE)}",
+                      json_schema_extra={"enum": list(SORTABLE)}),
+    order: str = Query("asc", description="asc or desc", json_schema_extra={"enum": ["asc", "desc"]}),
     limit: int = Query(1000, ge=1, le=MAX_LIMIT),
     offset: int = Query(0, ge=0),
 ) -> Response:
     """Gaits with their figures (solve time, peak torque, residual, simulation result)."""
     only(request, LIST_PARAMS)
-    with app_state(request).holder.lease() as v:
+    st = app_state(request)
+    with st.holder.lease() as v:
         _check_list(v.library.families(), family, status, sort, order)
-        found = [r for r in rows(v) if (family is None or r["family"] == family)
-                 and (status is None or r["status"] == status) and (walks is None or (r["walked"] is True) == walks)]
-        present = [r for r in found if r[sort] is not None]
-        absent = [r for r in found if r[sort] is None]  # nulls last in both orders
-        present.sort(key=lambda r: (r[sort], r["gait_id"]), reverse=order == "desc")
-        found = present + absent
-        return json_response({"total": len(found), "gaits": found[offset:offset + limit]})
+
+        def table() -> bytes:
+            found = [r for r in rows(v) if (family is None or r["family"] == family) and (
+                status is None or r["status"] == status) and (walks is None or (r["walked"] is True) == walks)]
+            present = [r for r in found if r[sort] is not None]
+            absent = [r for r in found if r[sort] is None]  # nulls last in both orders
+            present.sort(key=lambda r: (r[sort], r["gait_id"]), reverse=order == "desc")
+            found = present + absent
+            return encode({"total": len(found), "gaits": found[offset:offset + limit]})
+
+        return Response(await st.reads.run(v, table), media_type="application/json")
 
 
 def _gait(v: LoadedLibrary, gait_id: str) -> Gait:
@@ -73,11 +81,9 @@ def _gait(v: LoadedLibrary, gait_id: str) -> Gait:
 async def get_gait(request: Request, gait_id: str) -> Response:
     """One gait in full: spec, figures, knots and the uniformly sampled trajectory."""
     only(request, ())
-    with app_state(request).holder.lease() as v:
-        def make() -> bytes:
-            return encode(gait_doc(_gait(v, gait_id)))
-
-        body = v.cache.get_or_make(("gait", gait_id), make)
+    st = app_state(request)
+    with st.holder.lease() as v:
+        body = await st.reads.cached(v, ("gait", gait_id), lambda: encode(gait_doc(_gait(v, gait_id))))
         return Response(body, media_type="application/json")
 
 
@@ -86,14 +92,17 @@ async def get_gait(request: Request, gait_id: str) -> Response:
 async def get_gait_csv(request: Request, gait_id: str) -> Response:
     """The stored samples of a gait as CSV (columns in server/API.md)."""
     only(request, ())
-    with app_state(request).holder.lease() as v:
+    st = app_state(request)
+
+    def make() -> str:
         g = _gait(v, gait_id)
         if g.samples is None:
             raise ApiError(409, f"gait {gait_id!r} is {g.status} and has no samples stored"
                            + (f": {g.reason}" if g.reason else ""), "gait_id")
-        s = g.samples
         try:
-            text = to_csv(s)
+            return to_csv(g.samples)
         except ValueError as e:
             raise ApiError(503, f"gait {gait_id!r} is stored inconsistently: {e}", "gait_id") from None
-        return csv_response(text, gait_id)
+
+    with st.holder.lease() as v:
+        return csv_response(await st.reads.run(v, make), gait_id)

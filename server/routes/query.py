@@ -39,15 +39,16 @@ def query_point(**point: Any) -> dict[str, Any]:
 def _point_parameters() -> list[inspect.Parameter]:
     """family, speed, every family's terrain axis (from the registry), rate_hz, allow_uncertified: the
     query parameters."""
-    def param(name: str, annotation: Any, default: Any, description: str) -> inspect.Parameter:
+    def param(name: str, annotation: Any, default: Any, description: str, **schema: Any) -> inspect.Parameter:
         return inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, annotation=annotation,
-                                 default=Query(default, description=description))
+                                 default=Query(default, description=description, json_schema_extra=schema or None))
 
     speed = families.SPEED
-    return [param("family", str | None, None, "The terrain family (see /api/library)"),
+    return [param("family", str | None, None, "The terrain family (see /api/library)", enum=list(families.FAMILIES)),
             param(speed.name, float | None, None, f"{speed.label().capitalize()}, within the family's speed axis"),
             *(param(a.name, float | None, None, _axis_description(a)) for a in TERRAIN_AXES.values()),
-            param("rate_hz", float, 100.0, f"Output rate, Hz, in [{RATE_RANGE[0]:g}, {RATE_RANGE[1]:g}]"),
+            param("rate_hz", float, 100.0, f"Output rate, Hz, in [{RATE_RANGE[0]:g}, {RATE_RANGE[1]:g}]",
+                  minimum=RATE_RANGE[0], maximum=RATE_RANGE[1]),
             param("allow_uncertified", bool, False, "Blend corners that did not walk in their simulation (fell, "
                                                     "or not simulated) instead of a 409; the answer lists them")]
 
@@ -98,9 +99,9 @@ async def query_gait(
     with st.holder.lease() as v:
         key = ("query", *point.values())
         if not feasibility:
-            return Response(v.cache.get_or_make(key, lambda: encode(blend_doc(_blend(v, point)))),
+            return Response(await st.reads.cached(v, key, lambda: encode(blend_doc(_blend(v, point)))),
                             media_type="application/json")
-        b = _blend(v, point)
+        b = await st.reads.run(v, lambda: _blend(v, point))
     doc = blend_doc(b)
     async with st.checker_slots:  # the checker is CPU-bound: at most two at a time
         try:
@@ -116,11 +117,16 @@ async def query_gait(
 async def query_csv(request: Request, point: Annotated[dict, Depends(query_point)]) -> Response:
     """The interpolated gait as CSV for controllers (columns in server/API.md)."""
     only(request, QUERY_PARAMS[:-1])
-    with app_state(request).holder.lease() as v:
+    st = app_state(request)
+
+    def make() -> tuple[Blend, str]:
         b = _blend(v, point)
-    try:
-        text = to_csv(b)
-    except ValueError as e:
-        raise ApiError(503, f"the gaits of this cell are stored inconsistently: {e}") from None
+        try:
+            return b, to_csv(b)
+        except ValueError as e:
+            raise ApiError(503, f"the gaits of this cell are stored inconsistently: {e}") from None
+
+    with st.holder.lease() as v:
+        b, text = await st.reads.run(v, make)
     name = "-".join([b.family] + [f"{k}{x:g}" for k, x in b.point.items()] + [f"{b.rate_hz:g}hz"])
     return csv_response(text, name)
