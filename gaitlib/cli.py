@@ -20,6 +20,11 @@ from gaitlib.generator.families import FAMILIES, SPEED, Axis, Param, family, nam
 EXIT_FAILED = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130  # a build stopped by Ctrl-C or SIGTERM (it wrote LIB.partial.h5)
+# The optional dependencies by top-level module, and the pyproject extra that installs each:
+# a command that meets one missing says which extra to install (exit 2).
+EXTRAS = {"pydrake": "solve", "casadi": "solve", "tqdm": "solve", "matplotlib": "solve",
+          "fastapi": "server", "uvicorn": "server", "viser": "server", "orjson": "server", "starlette": "server",
+          "yourdfpy": "server", "dask": "dask", "distributed": "dask"}
 TERRAIN_DURATION = [0.6, 1.2]  # s: ``solve --terrain`` on a family with a terrain axis, unless --duration
 
 
@@ -334,12 +339,10 @@ def cmd_query(args) -> int:
             return EXIT_FAILED
         except QueryError as e:
             raise UsageError(str(e)) from None
-    from gaitlib.generator.check import trajectory_residual
-
     out = {"family": b.family, "point": b.point, "exact": b.exact, "rate_hz": b.rate_hz, "samples": len(b.t),
            "duration_s": b.duration, "speed_mps": b.speed, "sources": [{"gait_id": g, "weight": w} for g, w in b.sources],
            "uncertified": [{"gait_id": g, "reason": why} for g, why in b.uncertified],
-           "feasibility": trajectory_residual(b.q_names, b.u_names, b.q, b.v, b.vdot, b.u, b.forces)}
+           "feasibility": _feasibility(b)}
     if args.csv:
         from gaitlib.library.export import to_csv
 
@@ -354,6 +357,17 @@ def cmd_query(args) -> int:
         out["csv"] = str(p)
     print(json.dumps(out, default=_jsonable) if args.json else _human(out))
     return 0
+
+
+def _feasibility(b) -> dict | str:
+    """The blend's dynamics residual on Drake's plant, or why it is not computed (no solve extra)."""
+    try:
+        from gaitlib.generator.check import trajectory_residual
+    except ModuleNotFoundError as e:
+        if (e.name or "").split(".")[0] not in EXTRAS:
+            raise
+        return "not computed: the feasibility check needs the solve extra (pip install 'gaitlib[solve]')"
+    return trajectory_residual(b.q_names, b.u_names, b.q, b.v, b.vdot, b.u, b.forces)
 
 
 def cmd_verify(args) -> int:
@@ -465,7 +479,10 @@ def _human(summary: dict) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from gaitlib.generator.spec import SOLVERS
+    try:
+        from gaitlib.generator.spec import SOLVERS
+    except ImportError:  # the reader-only install: ``solve`` names the extra when it runs
+        SOLVERS = None
 
     p = argparse.ArgumentParser(prog="gaitlib", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
@@ -484,7 +501,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--speed-mode", choices=["equal", "min"], help="speed as equality or lower bound")
     s.add_argument("--knots", help="knots per mode, e.g. 10,20,10")
     s.add_argument("--duration", help="total duration bounds, s, e.g. 0.6,1.0")
-    s.add_argument("--solver", choices=list(SOLVERS))
+    s.add_argument("--solver", choices=list(SOLVERS) if SOLVERS else None)
     s.add_argument("--max-iterations", type=int)
     s.add_argument("--rate", type=float, default=100.0, help="sample rate of the stored gait, Hz")
     s.add_argument("--simulate", action="store_true", help="also run the closed-loop simulation check")
@@ -518,6 +535,13 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
+    except ModuleNotFoundError as e:
+        extra = EXTRAS.get((e.name or "").split(".")[0])
+        if extra is None:
+            raise
+        print(f"gaitlib {args.command} needs the {extra} extra: pip install 'gaitlib[{extra}]' "
+              f"({e.name} is not installed)", file=sys.stderr)
+        return EXIT_USAGE
     except UsageError as e:
         print(f"gaitlib {args.command}: error: {e}", file=sys.stderr)
         return EXIT_USAGE

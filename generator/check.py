@@ -145,7 +145,7 @@ def check(result, terrain=None) -> dict:
     splines = mode_splines(result)
     fig = _collocation_figures(result, ev, splines, mg)
     T0, T1 = result.t[0], result.t[-1]
-    dense = evaluate(result, np.linspace(T0, T1, int((T1 - T0) * DENSE_RATE_HZ) + 1), splines)
+    dense = evaluate(result, np.linspace(T0, T1, int((T1 - T0) * DENSE_RATE_HZ) + 1))
     fig.update(_dense_figures(result, ev, terrain, dense, foot, mg))
     fig.update(_impact_figures(result, ev, mg))
     fig.update(_friction_figures(result, ev, mg))

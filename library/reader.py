@@ -33,6 +33,7 @@ import h5py
 import numpy as np
 from gaitlib.library import integrity
 from gaitlib.library import schema as S
+from gaitlib.library.piecewise import PiecewiseTrajectory
 from gaitlib.library.trajectory import Trajectory, touchdowns_from_knots
 
 __all__ = ["Axis", "ConsistencyError", "Gait", "GaitInfo", "GaitNotFound", "IntegrityError", "Library",
@@ -199,6 +200,13 @@ class Gait:
     def usable(self) -> bool:
         """Its check passed and it walked."""
         return self.info().usable
+
+    def trajectory(self) -> PiecewiseTrajectory:
+        """The exact trajectory from the knots (``library.piecewise``): ``.sample(t)``, ``.at(rate_hz)``,
+        ``.to_drake()``; ValueError for a gait stored without arrays (or read with ``arrays=False``)."""
+        if self.forces is None:
+            raise ValueError(f"gait {self.gait_id!r} ({self.status}) has no knot arrays: it has no trajectory")
+        return PiecewiseTrajectory.from_record(self)
 
     def info(self) -> GaitInfo:
         walked, why = walk_of(self.simulation)
