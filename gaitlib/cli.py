@@ -1,4 +1,4 @@
-"""The ``gaitlib`` command: solve, simulate, build, info, query, verify, serve.
+"""The ``gaitlib`` command: solve, simulate, build, info, query, export, verify, serve.
 
 Every subcommand validates its options and exits with status 2 and a message naming
 the bad option and the valid values; a failed solve exits 1 and leaves no file; a query
@@ -316,21 +316,64 @@ def _walks(counts: dict) -> str:
     return f"{counts['walked']} walked, {counts['fell']} fell, {counts['not_simulated']} not simulated"
 
 
+def _query_point(args, lib) -> dict[str, float]:
+    """The terrain-axis values of ``--family``'s point from the options (UsageError naming a
+    missing one, one that does not apply, or an unknown family)."""
+    axes = terrain_axes()
+    params = {name: getattr(args, _dest(a)) for name, a in axes.items() if getattr(args, _dest(a)) is not None}
+    if args.family not in lib.families():
+        raise UsageError(f"--family {args.family!r} is not in {args.library}; valid: {lib.families()}")
+    names = [a.name for a in lib.axes(args.family)]
+    for name, a in axes.items():
+        if name in params and name not in names:
+            raise UsageError(f"{a.option} does not apply to family {args.family!r} (its axes: {names})")
+    for name in names:
+        if name != SPEED.name and name not in params:
+            raise UsageError(f"--{name} is required for family {args.family!r} (its axes: {names})")
+    return params
+
+
+def cmd_export(args) -> int:
+    """A stored gait's exact trajectory, or an interpolated blend, in a controller format (library.export)."""
+    from gaitlib.library.export import ExportError, select, write
+    from gaitlib.library.interpolate import CornerNotCertified, QueryError
+
+    if (args.gait is None) == (args.family is None):
+        raise UsageError("give --gait ID or --family F with its point (--speed V, ...): exactly one")
+    if args.gait is not None and (args.speed is not None or any(
+            getattr(args, _dest(a)) is not None for a in terrain_axes().values())):
+        raise UsageError("--gait exports a stored gait: the point options (--speed, ...) go with --family")
+    if not math.isfinite(args.rate) or not 1 <= args.rate <= 10000:
+        raise UsageError(f"--rate {args.rate:g} is outside the valid range [1, 10000] Hz")
+    with _open_library(args.library) as lib:
+        try:
+            if args.gait is not None:
+                traj, meta = select(lib, gait=args.gait, rate_hz=args.rate)
+            else:
+                if args.speed is None:
+                    raise UsageError(f"--speed is required with --family (the axes of {args.family!r}: "
+                                     f"{[a.name for a in lib.axes(args.family)] if args.family in lib.families() else '?'})")
+                traj, meta = select(lib, family=args.family, params=_query_point(args, lib), speed=args.speed,
+                                    rate_hz=args.rate, allow_uncertified=args.allow_uncertified)
+        except CornerNotCertified as e:
+            print(f"gaitlib export: error: {e}".replace("allow_uncertified=true", "--allow-uncertified"),
+                  file=sys.stderr)
+            return EXIT_FAILED
+        except (ExportError, QueryError) as e:
+            field = {"gait": "--gait", "rate_hz": "--rate", "format": "--format"}.get(e.field or "", e.field)
+            raise UsageError(f"{field}: {e}" if field else str(e)) from None
+        path = write(args.out, traj, args.format, meta)
+    out = {"out": str(path), "format": args.format, "rate_hz": traj.rate_hz, "samples": traj.n,
+           "duration_s": traj.duration, "sources": meta["sources"]}
+    print(json.dumps(out, default=_jsonable) if args.json else _human(out))
+    return 0
+
+
 def cmd_query(args) -> int:
     from gaitlib.library.interpolate import CornerNotCertified, QueryError, query
 
-    axes = terrain_axes()
-    params = {name: getattr(args, _dest(a)) for name, a in axes.items() if getattr(args, _dest(a)) is not None}
     with _open_library(args.library) as lib:
-        if args.family not in lib.families():
-            raise UsageError(f"--family {args.family!r} is not in {args.library}; valid: {lib.families()}")
-        names = [a.name for a in lib.axes(args.family)]
-        for name, a in axes.items():
-            if name in params and name not in names:
-                raise UsageError(f"{a.option} does not apply to family {args.family!r} (its axes: {names})")
-        for name in names:
-            if name != SPEED.name and name not in params:
-                raise UsageError(f"--{name} is required for family {args.family!r} (its axes: {names})")
+        params = _query_point(args, lib)
         try:
             b = query(lib, args.family, params, args.speed, args.rate, allow_uncertified=args.allow_uncertified)
         except CornerNotCertified as e:  # valid input, but a corner did not walk: cannot answer
@@ -426,6 +469,7 @@ def _reading_command(sub, name: str, help: str, func) -> None:
 
 
 def _add_library_commands(sub) -> None:
+    from gaitlib.library.export import FORMATS
     b = sub.add_parser("build", help="solve a sweep (TOML file or preset) into a gait library")
     b.add_argument("sweep", nargs="?", metavar="SWEEP.toml", help="the sweep definition")
     b.add_argument("--preset", help="a shipped sweep (library/presets/): quick, nightly, walk_sample, ...")
@@ -453,6 +497,23 @@ def _add_library_commands(sub) -> None:
                    help="blend corners that did not walk in their simulation (else: exit 1 naming them)")
     q.add_argument("--json", action="store_true", help="print one JSON object")
     q.set_defaults(func=cmd_query)
+
+    e = sub.add_parser("export", help="a gait or an interpolated blend in a controller format "
+                                      "(ROS 2 JointTrajectory JSON, CSV with units, .npz, MATLAB .mat)")
+    e.add_argument("library", metavar="LIB.h5")
+    e.add_argument("--gait", help="a stored gait id (its exact trajectory)")
+    e.add_argument("--family", help="a family, with its point: an interpolated blend")
+    for a in terrain_axes().values():
+        e.add_argument(a.option, type=float, dest=_dest(a), help=a.label())
+    e.add_argument(SPEED.option, type=float, help=f"{SPEED.unit} (with --family)")
+    e.add_argument("--format", required=True, choices=list(FORMATS),
+                   help="the output format (library/export.py)")
+    e.add_argument("--rate", type=float, default=100.0, help="sample rate, Hz, in [1, 10000] (blends: [1, 2000])")
+    e.add_argument("--out", required=True, help="the file to write (written beside and renamed)")
+    e.add_argument("--allow-uncertified", action="store_true",
+                   help="blend corners that did not walk in their simulation (else: exit 1 naming them)")
+    e.add_argument("--json", action="store_true", help="print one JSON object")
+    e.set_defaults(func=cmd_export)
 
     _reading_command(sub, "verify", "read every dataset and check every digest (exit 0 intact, 1 damaged)", cmd_verify)
 
