@@ -14,9 +14,10 @@ impacts (the start of every mode after the first) as breaks:
   between knots at the solver's level (METHOD.md pitfalls).
 
 A time on a touchdown instant takes the post-impact mode; times outside the gait are
-clamped to its ends.  ``sample(times)`` and ``at(rate_hz)`` give a ``Trajectory``;
-``to_drake()`` the same pieces as Drake ``PiecewisePolynomial``s (Drake imported there
-only).  ``generator.restore`` builds a solve's samples with this module.
+clamped to its ends.  ``sample(times)`` and ``at(rate_hz)`` give a ``Trajectory``.
+``generator.restore`` builds a solve's samples with this module, and its ``to_drake(traj)``
+gives the same pieces as Drake ``PiecewisePolynomial``s (there, since ``library/`` never
+imports Drake, not even lazily: ARCHITECTURE.md).
 
 Imports only numpy and the standard library.
 """
@@ -145,7 +146,7 @@ class PiecewiseTrajectory:
 
     @property
     def breaks(self) -> np.ndarray:
-        """Every knot time once (each impact once): the breaks of ``to_drake``'s q, v and u."""
+        """Every knot time once (each impact once): the breaks of q, v and u over the whole gait."""
         return np.concatenate([self.modes[0].t] + [p.t[1:] for p in self.modes[1:]])
 
     def sample(self, times: Any, rate_hz: float | None = None) -> Trajectory:
@@ -173,28 +174,6 @@ class PiecewiseTrajectory:
         return self.sample(uniform_times(self.start, self.end, rate_hz), rate_hz=float(rate_hz))
 
     __call__ = sample
-
-    def to_drake(self) -> dict[str, Any]:
-        """The same pieces as Drake ``PiecewisePolynomial``s over the whole gait: ``q``, ``v``,
-        ``vdot`` (v's derivative), ``u`` and ``forces`` (rows: contact x (x, z)); every knot time
-        is a break, the impacts too (a time on one evaluates post-impact); ``modes`` holds the
-        same per mode.  Needs Drake (the ``solve`` extra)."""
-        import copy
-
-        from pydrake.trajectories import PiecewisePolynomial as PP
-
-        modes = [{"q": PP.CubicHermite(p.t, p.q.T, p.v.T), "v": PP.CubicHermite(p.t, p.v.T, p.vdot.T),
-                  "u": PP.FirstOrderHold(p.t, p.u.T), "forces": PP.FirstOrderHold(p.force_t, p.forces.T)}
-                 for p in self.modes]
-        for d in modes:
-            d["vdot"] = d["v"].derivative(1)
-        out: dict[str, Any] = {"modes": modes}
-        for key in ("q", "v", "vdot", "u", "forces"):
-            whole = copy.copy(modes[0][key])
-            for d in modes[1:]:
-                whole.ConcatenateInTime(d[key])
-            out[key] = whole
-        return out
 
     def __repr__(self) -> str:
         return (f"PiecewiseTrajectory({len(self.modes)} modes {self.stance}, "

@@ -202,8 +202,9 @@ class Gait:
         return self.info().usable
 
     def trajectory(self) -> PiecewiseTrajectory:
-        """The exact trajectory from the knots (``library.piecewise``): ``.sample(t)``, ``.at(rate_hz)``,
-        ``.to_drake()``; ValueError for a gait stored without arrays (or read with ``arrays=False``)."""
+        """The exact trajectory from the knots (``library.piecewise``): ``.sample(t)``, ``.at(rate_hz)``
+        (Drake splines: ``generator.restore.to_drake``); ValueError for a gait stored without arrays
+        (or read with ``arrays=False``)."""
         if self.forces is None:
             raise ValueError(f"gait {self.gait_id!r} ({self.status}) has no knot arrays: it has no trajectory")
         return PiecewiseTrajectory.from_record(self)

@@ -10,6 +10,7 @@ from gaitlib.library.schema import STATUSES
 from gaitlib.server import models as M
 from gaitlib.server.documents import ROW_FIELDS, csv_response, encode, gait_doc, json_response, rows
 from gaitlib.server.errors import ERRORS, ApiError, only
+from gaitlib.server.exports import FORMAT_DOC, check_format, gait_export
 from gaitlib.server.holder import LoadedLibrary
 from gaitlib.server.state import app_state
 
@@ -70,10 +71,14 @@ def _gait(v: LoadedLibrary, gait_id: str) -> Gait:
 
 
 @router.get("/api/gaits/{gait_id}", response_model=M.GaitOut, responses=ERRORS, tags=["gaits"])
-async def get_gait(request: Request, gait_id: str) -> Response:
-    """One gait in full: spec, figures, knots and the uniformly sampled trajectory."""
-    only(request, ())
+async def get_gait(request: Request, gait_id: str, fmt: str | None = Query(None, alias="format", description=FORMAT_DOC),
+                   rate_hz: float = Query(100.0, description="With format: the rate, Hz, in [1, 10000]")) -> Response:
+    """One gait in full: spec, figures, knots and the uniformly sampled trajectory (or, with
+    ``format``, its exact trajectory at ``rate_hz`` in that controller format)."""
+    only(request, ("format", "rate_hz") if check_format(fmt) else ())
     with app_state(request).holder.lease() as v:
+        if fmt is not None:
+            return gait_export(v.library, _gait(v, gait_id), fmt, rate_hz)
         def make() -> bytes:
             return encode(gait_doc(_gait(v, gait_id)))
 

@@ -14,6 +14,7 @@ from gaitlib.library.reader import LibraryError
 from gaitlib.server import models as M
 from gaitlib.server.documents import blend_doc, csv_response, encode, json_response
 from gaitlib.server.errors import ERRORS, ApiError, only
+from gaitlib.server.exports import FORMAT_DOC, blend_export, check_format
 from gaitlib.server.holder import LoadedLibrary
 from gaitlib.server.state import app_state
 from starlette.concurrency import run_in_threadpool
@@ -91,11 +92,15 @@ async def query_gait(
     request: Request,
     point: Annotated[dict, Depends(query_point)],
     feasibility: bool = Query(False, description="Also compute the blend's dynamics residual (slower)"),
+    fmt: str | None = Query(None, alias="format", description=FORMAT_DOC),
 ) -> Response:
-    """An interpolated gait: the solved gaits at the corners of the grid cell, blended in phase."""
-    only(request, QUERY_PARAMS)
+    """An interpolated gait: the solved gaits at the corners of the grid cell, blended in phase
+    (with ``format``: in that controller format, a grid point as its gait's exact trajectory)."""
+    only(request, (*QUERY_PARAMS, "format"))
     st = app_state(request)
     with st.holder.lease() as v:
+        if check_format(fmt) is not None:
+            return blend_export(v.library, _blend(v, point), fmt)
         key = ("query", *point.values())
         if not feasibility:
             return Response(v.cache.get_or_make(key, lambda: encode(blend_doc(_blend(v, point)))),
