@@ -140,3 +140,21 @@ def test_the_installed_wheel_runs_outside_the_checkout(wheel, tmp_path):
     assert not outside, f"imported from outside {target}: {outside}"
     assert Path(got["urdf"]).resolve().is_relative_to(target.resolve())
     assert all(not Path(p).resolve().is_relative_to(ROOT) for p in got["path"]), got["path"]
+
+
+def test_the_wheel_requires_numpy_and_h5py_only_and_names_the_extras(wheel):
+    """``pip install gaitlib`` brings numpy and h5py only (the reader, interpolation, exports); the
+    solver and the web stack come with the extras ``solve``, ``server`` (and ``all``)."""
+    with zipfile.ZipFile(wheel) as z:
+        (meta,) = [n for n in z.namelist() if n.endswith(".dist-info/METADATA")]
+        text = z.read(meta).decode()
+    requires = [v.strip() for k, v in (ln.split(":", 1) for ln in text.splitlines() if ":" in ln)
+                if k == "Requires-Dist"]
+    core = sorted(re.split(r"[<>=!~ ;\[]", r)[0].lower() for r in requires if "extra ==" not in r)
+    assert core == ["h5py", "numpy"], requires
+    extras = {v.strip() for k, v in (ln.split(":", 1) for ln in text.splitlines() if ":" in ln)
+              if k == "Provides-Extra"}
+    assert {"solve", "server", "all", "dev"} <= extras, extras
+    of = lambda extra: {re.split(r"[<>=!~ ;\[]", r)[0].lower() for r in requires if f'extra == "{extra}"' in r}
+    assert {"drake", "casadi", "matplotlib", "tqdm"} <= of("solve") and {"fastapi", "uvicorn", "viser"} <= of("server")
+    assert of("all") == {"gaitlib"}  # gaitlib[solve,server,dask]
