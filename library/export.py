@@ -46,15 +46,15 @@ from typing import Any
 import h5py
 import numpy as np
 from gaitlib.library.trajectory import Trajectory
+from gaitlib.library.units import coordinate_unit
 
 __all__ = ["FORMATS", "MEDIA_TYPES", "SUFFIXES", "ExportError", "csv_columns", "export", "export_meta", "select", "joint_trajectory_json",
-           "to_controller_csv", "to_csv", "to_joint_trajectory", "to_mat", "to_npz", "units_of", "write"]
+           "to_controller_csv", "to_csv", "to_joint_trajectory", "to_mat", "to_npz", "write"]
 
 FORMATS = ("joint_trajectory", "csv", "npz", "mat")
 SUFFIXES = {"joint_trajectory": ".json", "csv": ".csv", "npz": ".npz", "mat": ".mat"}
 MEDIA_TYPES = {"joint_trajectory": "application/json", "csv": "text/csv", "npz": "application/octet-stream",
                "mat": "application/x-matlab-data"}
-BASE_UNITS = {"base_x": "m", "base_z": "m", "base_pitch": "rad"}  # the planar floating base; joints are rad
 MAT_HEADER_BYTES = 512
 DIGITS = 9  # significant digits of the numbers in the text formats (CSV, JointTrajectory JSON)
 NUMBER = f"%.{DIGITS}g"
@@ -68,12 +68,6 @@ class ExportError(ValueError):
     def __init__(self, message: str, field: str | None = None):
         super().__init__(message)
         self.field = field
-
-
-def units_of(name: str, order: int = 0) -> str:
-    """The unit of coordinate ``name``'s ``order``-th time derivative (m, m/s, ... or rad, rad/s, ...)."""
-    base = BASE_UNITS.get(name, "rad")
-    return base + ("", "/s", "/s^2")[order]
 
 
 def check_format(fmt: Any) -> str:
@@ -153,7 +147,7 @@ def _jt_document(traj: Trajectory, meta: dict[str, Any] | None, points: Any, bas
     msg = {"header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""}, "joint_names": list(traj.u_names),
            "points": points}
     sidecar = {
-        "base": {"names": names, "units": [units_of(n) for n in names],
+        "base": {"names": names, "units": [coordinate_unit(n) for n in names],
                  "frame": "world: x forward, z up; pitch about y", **base},
         "contact_schedule": _schedule(traj), "mode": traj.mode.tolist(),
         "stance": traj.stance_of_sample.tolist() if traj.stance else [],
@@ -214,8 +208,8 @@ def joint_trajectory_json(traj: Trajectory, meta: dict[str, Any] | None = None) 
 
 def _columns(traj: Trajectory) -> list[str]:
     qn = traj.q_names
-    return (["t[s]", "mode", "stance"] + [f"q_{n}[{units_of(n)}]" for n in qn] + [f"v_{n}[{units_of(n, 1)}]" for n in qn]
-            + [f"vdot_{n}[{units_of(n, 2)}]" for n in qn] + [f"u_{n}[N m]" for n in traj.u_names]
+    return (["t[s]", "mode", "stance"] + [f"q_{n}[{coordinate_unit(n)}]" for n in qn] + [f"v_{n}[{coordinate_unit(n, 1)}]" for n in qn]
+            + [f"vdot_{n}[{coordinate_unit(n, 2)}]" for n in qn] + [f"u_{n}[N m]" for n in traj.u_names]
             + [f"f_{c}_{k}[N]" for c in traj.contact_names for k in ("x", "z")])
 
 

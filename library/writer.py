@@ -39,6 +39,7 @@ from gaitlib.library import schema as S
 from gaitlib.library.integrity import seal
 from gaitlib.library.record import GaitRecord, as_record, plain
 from gaitlib.library.trajectory import Trajectory
+from gaitlib.library.units import dataset_attrs
 
 __all__ = [
     "LibraryWriter",
@@ -239,6 +240,13 @@ def _dataset(g: h5py.Group, path: str, data: Any) -> h5py.Dataset:
     return g.create_dataset(path, data=data, chunks=data.shape, fletcher32=True)
 
 
+def _describe(ds: h5py.Dataset, path: str, names: Mapping[str, list[str]]) -> None:
+    """The ``units``, ``dims``, ``columns`` (and ``components``) attributes of a gait dataset
+    (``library.units``), so HDFView and MATLAB users read it without SCHEMA.md."""
+    for k, v in dataset_attrs(path, names).items():
+        ds.attrs[k] = v
+
+
 # ------------------------------------------------------------------ file-level pieces
 def write_root_attrs(f: h5py.File, prov: Mapping[str, Any] | None) -> None:
     """Write the root attributes; fills what ``prov`` lacks ("unknown", "", now, sha256)."""
@@ -340,14 +348,15 @@ def write_gait(
         for k, v in attrs.items():
             g.attrs[k] = v
         if arrays is not None:
+            names = {"q": arrays["names/q"], "u": arrays["names/u"], "contacts": arrays["names/contacts"]}
             for path, data in arrays.items():
                 if not path.startswith("_"):
-                    _dataset(g, path, data)
+                    _describe(_dataset(g, path, data), path, names)
         if samp is not None:
             sg = g.create_group(S.SAMPLES)
             sg.attrs[S.RATE_HZ] = samp[S.RATE_HZ]
             for name, *_ in S.SAMPLE_DATASETS:
-                _dataset(sg, name, samp[name])
+                _describe(_dataset(sg, name, samp[name]), f"{S.SAMPLES}/{name}", names)
     except BaseException:
         del gaits[gait_id]
         raise

@@ -327,3 +327,26 @@ def test_the_reader_commands_work_without_the_solver_and_the_web_stack(real_libr
         assert f"gaitlib {args[0]} needs the {extra} extra: pip install 'gaitlib[{extra}]'" in r.stderr, r.stderr
     r = _cli("serve", lib, env=env)
     assert r.returncode == 2 and "pip install 'gaitlib[server]'" in r.stderr and "Traceback" not in r.stderr
+
+
+# ------------------------------------------------------------------ self-describing HDF5
+def test_every_dataset_carries_units_and_its_axis_names_and_the_file_verifies(real_library, lib):
+    seen = []
+    with h5py.File(real_library, "r") as f:
+        for gid, g in f["gaits"].items():
+            def look(name, obj, gid=gid):
+                if isinstance(obj, h5py.Dataset):
+                    assert {"units", "dims"} <= set(obj.attrs), (gid, name, dict(obj.attrs))
+                    assert len(obj.attrs["dims"].split(",")) == obj.ndim, (gid, name)
+                    seen.append(name)
+            g.visititems(look)
+        a = f["gaits"][FLAT_A]
+        names = list(a["names/q"].asstr()[()])
+        assert a["knots/q"].attrs["columns"].split(",") == names == a["samples/v"].attrs["columns"].split(",")
+        assert a["knots/q"].attrs["units"].split(",")[:4] == ["m", "m", "rad", "rad"]
+        assert a["samples/vdot"].attrs["units"].split(",")[0] == "m/s^2" and a["knots/u"].attrs["units"] == "N m"
+        assert a["knots/forces"].attrs["columns"] == "left_toe,left_heel,right_toe,right_heel"
+        assert a["knots/forces"].attrs["components"] == "x,z" and a["impacts/impulses"].attrs["units"] == "N s"
+        assert a["samples/t"].attrs["units"] == "s" and a["stride"].attrs["columns"] == "dx,dz"
+    assert {"knots/q", "collocation/gamma", "names/q", "stance", "samples/forces"} <= set(seen)
+    assert lib.verify()["intact"]
