@@ -362,7 +362,10 @@ def cmd_export(args) -> int:
         except (ExportError, QueryError) as e:
             field = {"gait": "--gait", "rate_hz": "--rate", "format": "--format"}.get(e.field or "", e.field)
             raise UsageError(f"{field}: {e}" if field else str(e)) from None
-        path = write(args.out, traj, args.format, meta)
+        try:
+            path = write(args.out, traj, args.format, meta, degree=args.degree)
+        except ExportError as e:
+            raise UsageError(f"--{e.field or 'format'}: {e}".replace("--rate_hz", "--rate")) from None
     out = {"out": str(path), "format": args.format, "rate_hz": traj.rate_hz, "samples": traj.n,
            "duration_s": traj.duration, "sources": meta["sources"]}
     print(json.dumps(out, default=_jsonable) if args.json else _human(out))
@@ -498,8 +501,8 @@ def _add_library_commands(sub) -> None:
     q.add_argument("--json", action="store_true", help="print one JSON object")
     q.set_defaults(func=cmd_query)
 
-    e = sub.add_parser("export", help="a gait or an interpolated blend in a controller format "
-                                      "(ROS 2 JointTrajectory JSON, CSV with units, .npz, MATLAB .mat)")
+    e = sub.add_parser("export", help="a gait or an interpolated blend in a controller format (ROS 2 "
+                                      "JointTrajectory JSON, CSV with units, .npz, MATLAB .mat, Bezier per mode)")
     e.add_argument("library", metavar="LIB.h5")
     e.add_argument("--gait", help="a stored gait id (its exact trajectory)")
     e.add_argument("--family", help="a family, with its point: an interpolated blend")
@@ -509,6 +512,7 @@ def _add_library_commands(sub) -> None:
     e.add_argument("--format", required=True, choices=list(FORMATS),
                    help="the output format (library/export.py)")
     e.add_argument("--rate", type=float, default=100.0, help="sample rate, Hz, in [1, 10000] (blends: [1, 2000])")
+    e.add_argument("--degree", type=int, default=5, help="bezier: the polynomials' degree, in [1, 12]")
     e.add_argument("--out", required=True, help="the file to write (written beside and renamed)")
     e.add_argument("--allow-uncertified", action="store_true",
                    help="blend corners that did not walk in their simulation (else: exit 1 naming them)")

@@ -28,6 +28,9 @@ Every format is made from a ``Trajectory`` (a gait's exact trajectory sampled at
   order: ``load`` and ``h5read(file, '/q')`` both give N x nq; plain HDF5 readers in C order
   (h5py) see the transpose.
 
+* ``bezier``: JSON, per mode the joint angles as Bezier polynomials (degree 5 by default) over
+  the ``phase`` controller's phase variable, with the fit error (``library.bezier``).
+
 ``to_csv`` is the older plain CSV (``t, q_*, v_*, u_*, f_*``, no units) of ``gaitlib query --csv``
 and the server's ``/csv`` routes.  Imports only numpy, h5py and the standard library.
 """
@@ -45,16 +48,17 @@ from typing import Any
 
 import h5py
 import numpy as np
+from gaitlib.library.bezier import DEFAULT_DEGREE, check_degree, fit
 from gaitlib.library.trajectory import Trajectory
 from gaitlib.library.units import coordinate_unit
 
 __all__ = ["FORMATS", "MEDIA_TYPES", "SUFFIXES", "ExportError", "csv_columns", "export", "export_meta", "select", "joint_trajectory_json",
-           "to_controller_csv", "to_csv", "to_joint_trajectory", "to_mat", "to_npz", "write"]
+           "to_bezier", "to_controller_csv", "to_csv", "to_joint_trajectory", "to_mat", "to_npz", "write"]
 
-FORMATS = ("joint_trajectory", "csv", "npz", "mat")
-SUFFIXES = {"joint_trajectory": ".json", "csv": ".csv", "npz": ".npz", "mat": ".mat"}
+FORMATS = ("joint_trajectory", "csv", "npz", "mat", "bezier")
+SUFFIXES = {"joint_trajectory": ".json", "csv": ".csv", "npz": ".npz", "mat": ".mat", "bezier": ".bezier.json"}
 MEDIA_TYPES = {"joint_trajectory": "application/json", "csv": "text/csv", "npz": "application/octet-stream",
-               "mat": "application/x-matlab-data"}
+               "mat": "application/x-matlab-data", "bezier": "application/json"}
 MAT_HEADER_BYTES = 512
 DIGITS = 9  # significant digits of the numbers in the text formats (CSV, JointTrajectory JSON)
 NUMBER = f"%.{DIGITS}g"
@@ -77,16 +81,32 @@ def check_format(fmt: Any) -> str:
 
 
 # ------------------------------------------------------------------ selection and metadata
-def export_meta(library: Any, traj: Trajectory, gait_id: str | None = None) -> dict[str, Any]:
+def _blended_footholds(library: Any, sources: list[tuple[str, float]]) -> list[list[float]] | None:
+    """The weighted mean of the source gaits' footholds (as q blends), None when they differ in shape."""
+    try:
+        arrays = [(np.asarray(library.get_shared(g).footholds, dtype=float), w) for g, w in sources]
+    except Exception:  # a source without arrays, or no library to ask
+        return None
+    if not arrays or any(a.shape != arrays[0][0].shape for a, _ in arrays):
+        return None
+    return sum(w * a for a, w in arrays).tolist()
+
+
+def export_meta(library: Any, traj: Trajectory, gait_id: str | None = None,
+                footholds: Any = None) -> dict[str, Any]:
     """Where an export came from: the library file and commit, the source gaits and weights
-    (a ``Blend``'s ``sources``, else ``gait_id`` alone), family and point, the rate."""
+    (a ``Blend``'s ``sources``, else ``gait_id`` alone), family and point, the rate, and the
+    planned ``footholds`` (m, (x, z) of the stance foot's centre per mode; a blend's: the
+    weighted mean of its sources'; the Bezier phase needs them)."""
     prov = getattr(library, "provenance", {}) or {}
     sources = getattr(traj, "sources", None) or ([(gait_id, 1.0)] if gait_id else [])
+    held = np.asarray(footholds, dtype=float).tolist() if footholds is not None else _blended_footholds(library,
+                                                                                                        sources)
     return {"library": str(getattr(library, "path", "")), "library_commit": prov.get("git_commit", "unknown"),
             "library_created": prov.get("created", "unknown"), "generator_version": prov.get("generator_version"),
             "sources": [{"gait_id": g, "weight": float(w)} for g, w in sources],
             "family": getattr(traj, "family", None), "point": getattr(traj, "point", None),
-            "exact": bool(getattr(traj, "exact", gait_id is not None)), "rate_hz": traj.rate_hz}
+            "exact": bool(getattr(traj, "exact", gait_id is not None)), "rate_hz": traj.rate_hz, "footholds": held}
 
 
 def select(library: Any, *, gait: str | None = None, family: str | None = None,
@@ -114,7 +134,7 @@ def select(library: Any, *, gait: str | None = None, family: str | None = None,
         traj = g.trajectory().at(rate_hz)
     except ValueError as e:
         raise ExportError(str(e), "rate_hz") from None
-    return traj, export_meta(library, traj, gait)
+    return traj, export_meta(library, traj, gait, g.footholds)
 
 
 # ------------------------------------------------------------------ the formats
@@ -281,18 +301,39 @@ def to_mat(traj: Trajectory, meta: dict[str, Any] | None = None) -> bytes:
         os.unlink(tmp)
 
 
-_MAKERS = {"joint_trajectory": lambda tr, m: joint_trajectory_json(tr, m).encode(),
-           "csv": lambda tr, m: to_controller_csv(tr, m).encode(), "npz": to_npz, "mat": to_mat}
+def to_bezier(traj: Trajectory, meta: dict[str, Any] | None = None, degree: int = DEFAULT_DEGREE) -> dict[str, Any]:
+    """The per-mode Bezier coefficients over phase with their fit error (``library.bezier``), and
+    ``meta``; the phase needs ``meta["footholds"]`` (``export_meta`` gives them)."""
+    footholds = (meta or {}).get("footholds")
+    if footholds is None:
+        raise ExportError("format 'bezier' needs the footholds of the gait (meta['footholds']: export_meta gives "
+                          "them)", "format")
+    try:
+        degree = check_degree(degree)
+    except ValueError as e:
+        raise ExportError(str(e), "degree") from None
+    try:
+        return {**fit(traj, footholds, degree), "meta": meta}
+    except ValueError as e:
+        raise ExportError(str(e), "rate_hz") from None
 
 
-def export(traj: Trajectory, fmt: str, meta: dict[str, Any] | None = None) -> bytes:
-    """The bytes of ``traj`` in format ``fmt`` (one of ``FORMATS``; ExportError naming ``format`` otherwise)."""
-    return _MAKERS[check_format(fmt)](traj, meta)
+_MAKERS = {"joint_trajectory": lambda tr, m, d: joint_trajectory_json(tr, m).encode(),
+           "csv": lambda tr, m, d: to_controller_csv(tr, m).encode(), "npz": lambda tr, m, d: to_npz(tr, m),
+           "mat": lambda tr, m, d: to_mat(tr, m),
+           "bezier": lambda tr, m, d: json.dumps(to_bezier(tr, m, d), allow_nan=False).encode()}
 
 
-def write(path: str | os.PathLike, traj: Trajectory, fmt: str, meta: dict[str, Any] | None = None) -> Path:
+def export(traj: Trajectory, fmt: str, meta: dict[str, Any] | None = None, degree: int = DEFAULT_DEGREE) -> bytes:
+    """The bytes of ``traj`` in format ``fmt`` (one of ``FORMATS``; ExportError naming ``format`` otherwise);
+    ``degree``: of the ``bezier`` format's polynomials."""
+    return _MAKERS[check_format(fmt)](traj, meta, degree)
+
+
+def write(path: str | os.PathLike, traj: Trajectory, fmt: str, meta: dict[str, Any] | None = None,
+          degree: int = DEFAULT_DEGREE) -> Path:
     """Write the export to ``path``, beside and renamed (an interrupted export leaves no half file)."""
-    data, p = export(traj, fmt, meta), Path(path)
+    data, p = export(traj, fmt, meta, degree), Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     tmp = p.with_name(f".{p.name}.tmp.{os.getpid()}")
     try:

@@ -20,7 +20,7 @@ from gaitlib.server.errors import ApiError
 __all__ = ["FORMAT_DOC", "blend_export", "check_format", "download", "gait_export"]
 
 FORMAT_DOC = (f"Answer in a controller format instead of JSON: one of {list(X.FORMATS)} (ROS 2 JointTrajectory "
-              "JSON with a sidecar, CSV with units, .npz, MATLAB v7.3 .mat; server/API.md)")
+              "JSON with a sidecar, CSV with units, .npz, MATLAB v7.3 .mat, degree-5 Bezier per mode; server/API.md)")
 
 
 def check_format(fmt: str | None) -> str | None:
@@ -34,8 +34,8 @@ def download(traj: Trajectory, fmt: str, meta: dict[str, Any], name: str) -> Res
     """``traj`` in format ``fmt`` as an attachment ``name<suffix>``."""
     try:
         body = X.export(traj, fmt, meta)
-    except X.ExportError as e:
-        raise ApiError(422 if e.field == "format" else 503, str(e), e.field) from None
+    except X.ExportError as e:  # e.g. too few samples per mode for the Bezier fit: rate_hz
+        raise ApiError(422, str(e), e.field) from None
     return Response(body, media_type=X.MEDIA_TYPES[fmt],
                     headers={"Content-Disposition": f'attachment; filename="{name}{X.SUFFIXES[fmt]}"'})
 
@@ -49,7 +49,7 @@ def gait_export(library: Any, g: Gait, fmt: str, rate_hz: float) -> Response:
     if not lo <= rate_hz <= hi:
         raise ApiError(422, f"rate_hz = {rate_hz:g} is outside the valid range [{lo:g}, {hi:g}] Hz", "rate_hz")
     traj = g.trajectory().at(rate_hz)
-    return download(traj, fmt, X.export_meta(library, traj, g.gait_id), f"{g.gait_id}-{rate_hz:g}hz")
+    return download(traj, fmt, X.export_meta(library, traj, g.gait_id, g.footholds), f"{g.gait_id}-{rate_hz:g}hz")
 
 
 def blend_export(library: Any, b: Blend, fmt: str) -> Response:

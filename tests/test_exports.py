@@ -200,6 +200,43 @@ def test_mat_is_matlab_v73_and_round_trips_in_column_major_order(traj_meta, tmp_
         assert f["q_names"].attrs["MATLAB_class"] == b"char" and json.loads(chars("meta"))["rate_hz"] == 1000.0
 
 
+def test_bezier_per_mode_round_trips_within_its_reported_fit_error(traj_meta, lib):
+    from gaitlib.library import bezier
+
+    traj, meta = traj_meta
+    doc = json.loads(X.export(traj, "bezier", meta))
+    assert doc["degree"] == 5 and doc["joint_names"] == traj.u_names and len(doc["modes"]) == traj.n_modes
+    j = _joints(traj)
+    g = lib.get(FLAT_A)
+    for m, mode in enumerate(doc["modes"]):
+        assert mode["stance"] == traj.stance[m] and mode["variable"] == "hip"
+        assert np.array(mode["coefficients"]).shape == (len(j), 6)
+        idx = np.flatnonzero(traj.mode == m)  # the phase: hip over the stance foot's centre, normalized
+        theta = np.maximum.accumulate(traj.q[idx, 0] - g.footholds[m, 0])
+        assert theta[0] == pytest.approx(mode["theta_start"]) and theta[-1] == pytest.approx(mode["theta_end"])
+        s = (theta - theta[0]) / (theta[-1] - theta[0])
+        err = np.abs(bezier.evaluate(mode["coefficients"], s) - traj.q[idx][:, j])
+        np.testing.assert_allclose(err.max(axis=0), mode["max_error_rad"], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(np.sqrt((err**2).mean(axis=0)), mode["rms_error_rad"], rtol=1e-9, atol=1e-12)
+    assert 0 < doc["max_error_rad"] < 0.05 and doc["meta"]["footholds"] == g.footholds.tolist()
+    finer = X.to_bezier(traj, meta, degree=9)
+    assert finer["max_error_rad"] < doc["max_error_rad"]
+    blend, bmeta = X.select(lib, family="flat", speed=0.525, rate_hz=500.0)
+    both = 0.5 * (lib.get(FLAT_A).footholds + lib.get(FLAT_B).footholds)
+    np.testing.assert_allclose(bmeta["footholds"], both)
+    assert X.to_bezier(blend, bmeta)["max_error_rad"] < 0.05
+    for kwargs, field in (({"degree": 0}, "degree"), ({"degree": 2.5}, "degree")):
+        with pytest.raises(X.ExportError) as e:
+            X.export(traj, "bezier", meta, **kwargs)
+        assert e.value.field == field
+    with pytest.raises(X.ExportError) as e:
+        X.export(traj, "bezier", {})
+    assert e.value.field == "format" and "footholds" in str(e.value)
+    with pytest.raises(X.ExportError) as e:
+        X.export(lib.get(FLAT_A).trajectory().at(5.0), "bezier", meta)
+    assert e.value.field == "rate_hz"
+
+
 def test_an_exported_grid_point_is_the_gaits_exact_trajectory(lib):
     traj, meta = X.select(lib, family="flat", speed=0.5, rate_hz=250.0)
     exact = lib.get(FLAT_A).trajectory().at(250.0)
@@ -247,6 +284,7 @@ def test_cli_export_writes_each_format_and_names_bad_input(real_library, lib, tm
     for args, words in ((["--gait", "nope", "--format", "csv"], ["--gait", "nope"]),
                         (["--gait", FLAT_A, "--format", "xml"], ["--format", "xml"]),
                         (["--gait", FLAT_A, "--format", "csv", "--rate", "0"], ["--rate", "[1, 10000]"]),
+                        (["--gait", FLAT_A, "--format", "bezier", "--degree", "40"], ["--degree", "[1, 12]"]),
                         (["--family", "flat", "--speed", "0.9", "--format", "csv"], ["speed", "[0.5, 0.55]"]),
                         (["--format", "csv"], ["--gait", "--family"])):
         r = _cli("export", str(real_library), *args, "--out", str(tmp_path / "x"))
