@@ -1,4 +1,4 @@
-"""The ``gaitlib`` command: solve, simulate, build, info, query, verify, serve.
+"""The ``gaitlib`` command: solve, simulate, build, info, query, export, verify, serve.
 
 Every subcommand validates its options and exits with status 2 and a message naming
 the bad option and the valid values; a failed solve exits 1 and leaves no file; a query
@@ -20,6 +20,11 @@ from gaitlib.generator.families import FAMILIES, SPEED, Axis, Param, family, nam
 EXIT_FAILED = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130  # a build stopped by Ctrl-C or SIGTERM (it wrote LIB.partial.h5)
+# The optional dependencies by top-level module, and the pyproject extra that installs each:
+# a command that meets one missing says which extra to install (exit 2).
+EXTRAS = {"pydrake": "solve", "casadi": "solve", "tqdm": "solve", "matplotlib": "solve",
+          "fastapi": "server", "uvicorn": "server", "viser": "server", "orjson": "server", "starlette": "server",
+          "yourdfpy": "server", "dask": "dask", "distributed": "dask"}
 TERRAIN_DURATION = [0.6, 1.2]  # s: ``solve --terrain`` on a family with a terrain axis, unless --duration
 
 
@@ -361,22 +366,68 @@ def _walks(counts: dict) -> str:
     return f"{counts['walked']} walked, {counts['fell']} fell, {counts['not_simulated']} not simulated"
 
 
+def _query_point(args, lib) -> dict[str, float]:
+    """The terrain-axis values of ``--family``'s point from the options (UsageError naming a
+    missing one, one that does not apply, or an unknown family)."""
+    axes = terrain_axes()
+    params = {name: getattr(args, _dest(a)) for name, a in axes.items() if getattr(args, _dest(a)) is not None}
+    if args.family not in lib.families():
+        raise UsageError(f"--family {args.family!r} is not in {args.library}; valid: {lib.families()}")
+    names = [a.name for a in lib.axes(args.family)]
+    for name, a in axes.items():
+        if name in params and name not in names:
+            raise UsageError(f"{a.option} does not apply to family {args.family!r} (its axes: {names})")
+    for name in names:
+        if name != SPEED.name and name not in params:
+            raise UsageError(f"--{name} is required for family {args.family!r} (its axes: {names})")
+    return params
+
+
+def cmd_export(args) -> int:
+    """A stored gait's exact trajectory, or an interpolated blend, in a controller format (library.export)."""
+    from gaitlib.library.export import ExportError, select, write
+    from gaitlib.library.interpolate import CornerNotCertified, QueryError
+
+    if (args.gait is None) == (args.family is None):
+        raise UsageError("give --gait ID or --family F with its point (--speed V, ...): exactly one")
+    if args.gait is not None and (args.speed is not None or any(
+            getattr(args, _dest(a)) is not None for a in terrain_axes().values())):
+        raise UsageError("--gait exports a stored gait: the point options (--speed, ...) go with --family")
+    if not math.isfinite(args.rate) or not 1 <= args.rate <= 10000:
+        raise UsageError(f"--rate {args.rate:g} is outside the valid range [1, 10000] Hz")
+    with _open_library(args.library) as lib:
+        try:
+            if args.gait is not None:
+                traj, meta = select(lib, gait=args.gait, rate_hz=args.rate)
+            else:
+                if args.speed is None:
+                    raise UsageError(f"--speed is required with --family (the axes of {args.family!r}: "
+                                     f"{[a.name for a in lib.axes(args.family)] if args.family in lib.families() else '?'})")
+                traj, meta = select(lib, family=args.family, params=_query_point(args, lib), speed=args.speed,
+                                    rate_hz=args.rate, allow_uncertified=args.allow_uncertified)
+        except CornerNotCertified as e:
+            print(f"gaitlib export: error: {e}".replace("allow_uncertified=true", "--allow-uncertified"),
+                  file=sys.stderr)
+            return EXIT_FAILED
+        except (ExportError, QueryError) as e:
+            field = {"gait": "--gait", "rate_hz": "--rate", "format": "--format"}.get(e.field or "", e.field)
+            raise UsageError(f"{field}: {e}" if field else str(e)) from None
+        try:
+            path = write(args.out, traj, args.format, meta, degree=args.degree)
+        except ExportError as e:
+            raise UsageError(f"--{e.field or 'format'}: {e}".replace("--rate_hz", "--rate")) from None
+    out = {"out": str(path), "format": args.format, "rate_hz": traj.rate_hz, "samples": traj.n,
+           "duration_s": traj.duration, "sources": meta["sources"]}
+    print(json.dumps(out, default=_jsonable) if args.json else _human(out))
+    return 0
+
+
 def cmd_query(args) -> int:
     from gaitlib.library.interpolate import CornerNotCertified, QueryError, query
 
-    axes = terrain_axes()
-    params = {name: getattr(args, _dest(a)) for name, a in axes.items() if getattr(args, _dest(a)) is not None}
     csv_path = writable_path("--csv", args.csv) if args.csv else None
     with _open_library(args.library) as lib:
-        if args.family not in lib.families():
-            raise UsageError(f"--family {args.family!r} is not in {args.library}; valid: {lib.families()}")
-        names = [a.name for a in lib.axes(args.family)]
-        for name, a in axes.items():
-            if name in params and name not in names:
-                raise UsageError(f"{a.option} does not apply to family {args.family!r} (its axes: {names})")
-        for name in names:
-            if name != SPEED.name and name not in params:
-                raise UsageError(f"--{name} is required for family {args.family!r} (its axes: {names})")
+        params = _query_point(args, lib)
         try:
             b = query(lib, args.family, params, args.speed, args.rate, allow_uncertified=args.allow_uncertified)
         except CornerNotCertified as e:  # valid input, but a corner did not walk: cannot answer
@@ -385,12 +436,10 @@ def cmd_query(args) -> int:
             return EXIT_FAILED
         except QueryError as e:
             raise UsageError(str(e)) from None
-    from gaitlib.generator.check import trajectory_residual
-
     out = {"family": b.family, "point": b.point, "exact": b.exact, "rate_hz": b.rate_hz, "samples": len(b.t),
            "duration_s": b.duration, "speed_mps": b.speed, "sources": [{"gait_id": g, "weight": w} for g, w in b.sources],
            "uncertified": [{"gait_id": g, "reason": why} for g, why in b.uncertified],
-           "feasibility": trajectory_residual(b.q_names, b.u_names, b.q, b.v, b.vdot, b.u, b.forces)}
+           "feasibility": _feasibility(b)}
     if csv_path is not None:
         from gaitlib.library.export import to_csv
 
@@ -407,6 +456,17 @@ def cmd_query(args) -> int:
         out["csv"] = str(p)
     print(json.dumps(out, default=_jsonable) if args.json else _human(out))
     return 0
+
+
+def _feasibility(b) -> dict | str:
+    """The blend's dynamics residual on Drake's plant, or why it is not computed (no solve extra)."""
+    try:
+        from gaitlib.generator.check import trajectory_residual
+    except ModuleNotFoundError as e:
+        if (e.name or "").split(".")[0] not in EXTRAS:
+            raise
+        return "not computed: the feasibility check needs the solve extra (pip install 'gaitlib[solve]')"
+    return trajectory_residual(b.q_names, b.u_names, b.q, b.v, b.vdot, b.u, b.forces)
 
 
 def cmd_verify(args) -> int:
@@ -479,6 +539,7 @@ def _reading_command(sub, name: str, help: str, func) -> None:
 
 
 def _add_library_commands(sub) -> None:
+    from gaitlib.library.export import FORMATS
     b = sub.add_parser("build", help="solve a sweep (TOML file or preset) into a gait library")
     b.add_argument("sweep", nargs="?", metavar="SWEEP.toml", help="the sweep definition")
     b.add_argument("--preset", help="a shipped sweep (library/presets/): quick, nightly, walk_sample, ...")
@@ -508,6 +569,24 @@ def _add_library_commands(sub) -> None:
                    help="blend corners that did not walk in their simulation (else: exit 1 naming them)")
     q.add_argument("--json", action="store_true", help="print one JSON object")
     q.set_defaults(func=cmd_query)
+
+    e = sub.add_parser("export", help="a gait or an interpolated blend in a controller format (ROS 2 "
+                                      "JointTrajectory JSON, CSV with units, .npz, MATLAB .mat, Bezier per mode)")
+    e.add_argument("library", metavar="LIB.h5")
+    e.add_argument("--gait", help="a stored gait id (its exact trajectory)")
+    e.add_argument("--family", help="a family, with its point: an interpolated blend")
+    for a in terrain_axes().values():
+        e.add_argument(a.option, type=float, dest=_dest(a), help=a.label())
+    e.add_argument(SPEED.option, type=float, help=f"{SPEED.unit} (with --family)")
+    e.add_argument("--format", required=True, choices=list(FORMATS),
+                   help="the output format (library/export.py)")
+    e.add_argument("--rate", type=float, default=100.0, help="sample rate, Hz, in [1, 10000] (blends: [1, 2000])")
+    e.add_argument("--degree", type=int, default=5, help="bezier: the polynomials' degree, in [1, 12]")
+    e.add_argument("--out", required=True, help="the file to write (written beside and renamed)")
+    e.add_argument("--allow-uncertified", action="store_true",
+                   help="blend corners that did not walk in their simulation (else: exit 1 naming them)")
+    e.add_argument("--json", action="store_true", help="print one JSON object")
+    e.set_defaults(func=cmd_export)
 
     _reading_command(sub, "verify", "read every dataset and check every digest (exit 0 intact, 1 damaged)", cmd_verify)
 
@@ -545,7 +624,10 @@ def _human(summary: dict) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from gaitlib.generator.spec import SOLVERS
+    try:
+        from gaitlib.generator.spec import SOLVERS
+    except ImportError:  # the reader-only install: ``solve`` names the extra when it runs
+        SOLVERS = None
 
     p = argparse.ArgumentParser(prog="gaitlib", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
@@ -564,7 +646,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--speed-mode", choices=["equal", "min"], help="speed as equality or lower bound")
     s.add_argument("--knots", help="knots per mode, e.g. 10,20,10")
     s.add_argument("--duration", help="total duration bounds, s, e.g. 0.6,1.0")
-    s.add_argument("--solver", choices=list(SOLVERS))
+    s.add_argument("--solver", choices=list(SOLVERS) if SOLVERS else None)
     s.add_argument("--max-iterations", type=int)
     s.add_argument("--rate", type=float, default=100.0, help="sample rate of the stored gait, Hz")
     s.add_argument("--simulate", action="store_true", help="also run the closed-loop simulation check")
@@ -598,6 +680,13 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
+    except ModuleNotFoundError as e:
+        extra = EXTRAS.get((e.name or "").split(".")[0])
+        if extra is None:
+            raise
+        print(f"gaitlib {args.command} needs the {extra} extra: pip install 'gaitlib[{extra}]' "
+              f"({e.name} is not installed)", file=sys.stderr)
+        return EXIT_USAGE
     except UsageError as e:
         print(f"gaitlib {args.command}: error: {e}", file=sys.stderr)
         return EXIT_USAGE
