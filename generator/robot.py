@@ -16,84 +16,17 @@ rows slow SNOPT), so the tangential force of a foot is carried on the toe row.
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 
 import casadi as ca
 import numpy as np
+from gaitlib.library.kinematics import PlanarChain, parse_urdf
 from gaitlib.models import robot_config
 
 GRAVITY = 9.81
 SIDES = ("left", "right")
-
-
-class ModelError(ValueError):
-    """The URDF is not a planar (sagittal) robot this module can model."""
-
-
-@dataclass
-class _Joint:
-    name: str
-    kind: str  # prismatic | revolute | continuous | fixed
-    parent: str
-    child: str
-    origin: tuple[float, float]  # (x, z) in the parent frame
-    axis: str  # "x", "z" (prismatic) or "y" (revolute)
-    lateral: float = 0.0  # y of the origin in the parent frame (constant: the model is sagittal)
-
-
-@dataclass
-class _Link:
-    name: str
-    mass: float = 0.0
-    com: tuple[float, float] = (0.0, 0.0)
-    iyy: float = 0.0
-
-
-def _vec(text: str | None) -> list[float]:
-    return [float(t) for t in (text or "0 0 0").split()]
-
-
-def _parse(urdf_text: str) -> tuple[dict[str, _Link], list[_Joint]]:
-    root = ET.fromstring(urdf_text)
-    links: dict[str, _Link] = {}
-    for el in root.findall("link"):
-        link = _Link(el.get("name"))
-        inertial = el.find("inertial")
-        if inertial is not None:
-            o = inertial.find("origin")
-            if o is not None and any(abs(a) > 1e-12 for a in _vec(o.get("rpy"))):
-                raise ModelError(f"link {link.name}: rotated inertial frames are not supported")
-            xyz = _vec(o.get("xyz") if o is not None else None)
-            link.mass = float(inertial.find("mass").get("value"))
-            link.com = (xyz[0], xyz[2])
-            link.iyy = float(inertial.find("inertia").get("iyy"))
-        links[link.name] = link
-    joints = []
-    for el in root.findall("joint"):
-        o = el.find("origin")
-        if o is not None and any(abs(a) > 1e-12 for a in _vec(o.get("rpy"))):
-            raise ModelError(f"joint {el.get('name')}: rotated joint origins are not supported")
-        xyz = _vec(o.get("xyz") if o is not None else None)
-        kind = el.get("type")
-        axis_v = _vec(el.find("axis").get("xyz")) if el.find("axis") is not None else [1, 0, 0]
-        if kind == "prismatic":
-            axis = {(1, 0, 0): "x", (0, 0, 1): "z"}.get(tuple(int(a) for a in axis_v))
-        elif kind in ("revolute", "continuous"):
-            axis = "y" if tuple(int(a) for a in axis_v) == (0, 1, 0) else None
-        elif kind == "fixed":
-            axis = "-"
-        else:
-            axis = None
-        if axis is None:
-            raise ModelError(f"joint {el.get('name')}: type {kind} with axis {axis_v} is not sagittal")
-        joints.append(
-            _Joint(el.get("name"), kind, el.find("parent").get("link"), el.find("child").get("link"), (xyz[0], xyz[2]), axis,
-                   xyz[1])
-        )
-    return links, joints
 
 
 def _rot(theta, x, z, cos=ca.cos, sin=ca.sin):
@@ -111,7 +44,7 @@ class Robot:
 
     def __post_init__(self) -> None:
         self.cfg = robot_config(self.name)
-        self.links, self.joints = _parse(self.cfg["urdf_text"])
+        self.links, self.joints = parse_urdf(self.cfg["urdf_text"])
         movable = [j for j in self.joints if j.kind != "fixed"]
         self.q_names: list[str] = [j.name for j in movable]
         self.u_names: list[str] = list(self.cfg["actuated"])
@@ -120,20 +53,18 @@ class Robot:
         self.mass = sum(link.mass for link in self.links.values())
         self.mg = self.mass * GRAVITY
         self.friction = float(self.cfg["friction"])
-        root = ET.fromstring(self.cfg["urdf_text"])
         lo, hi, vmax, umax = (np.full(self.nq, v) for v in (-np.inf, np.inf, np.inf, 0.0))
-        for el in root.findall("joint"):
-            lim = el.find("limit")
-            if el.get("name") in self.q_names and lim is not None and el.get("type") == "revolute":
-                i = self.q_names.index(el.get("name"))
-                lo[i], hi[i] = float(lim.get("lower")), float(lim.get("upper"))
-                vmax[i], umax[i] = float(lim.get("velocity")), float(lim.get("effort"))
+        for j in self.joints:
+            if j.name in self.q_names and j.kind == "revolute" and j.lower is not None:
+                i = self.q_names.index(j.name)
+                lo[i], hi[i], vmax[i], umax[i] = j.lower, j.upper, j.velocity, j.effort
         self.q_lower, self.q_upper, self.v_max = lo, hi, vmax
         self.u_max = np.array([umax[self.q_names.index(n)] for n in self.u_names])
         self.B = np.zeros((self.nq, self.nu))
         for k, n in enumerate(self.u_names):
             self.B[self.q_names.index(n), k] = 1.0
         self.contact_frames = {s: list(self.cfg["contacts"][s]) for s in SIDES}
+        self.chain = PlanarChain(self.cfg["urdf_text"], self.q_names)
         self._build()
 
     # ----------------------------------------------------------------- symbolic model
@@ -141,15 +72,10 @@ class Robot:
         """World pose (x, z, theta) of every link: CasADi expressions of q, or (``numeric``)
         numpy arrays for a batch of configurations q of shape (N, nq)."""
         if numeric:
-            q = np.atleast_2d(q)
-            zero = np.zeros(q.shape[0])
-            pose = {"world": (zero, zero, zero)}
-            col = lambda i: q[:, i]
-            rot = lambda th, x, z: _rot(th, x, z, np.cos, np.sin)
-        else:
-            pose = {"world": (0.0, 0.0, 0.0)}
-            col = lambda i: q[i]
-            rot = _rot
+            return self.chain.poses(q)
+        pose = {"world": (0.0, 0.0, 0.0)}
+        col = lambda i: q[i]
+        rot = _rot
         pending = list(self.joints)
         while pending:
             for j in list(pending):

@@ -1,0 +1,242 @@
+"""Planar (sagittal) kinematics of a URDF robot, in numpy.
+
+The one reader of the robot's URDF (``parse_urdf``: links with their inertia, joints
+with their origins, axes and limits) and the numeric forward kinematics of its chain
+(``PlanarChain``: link poses, point positions, point Jacobians and ``Jdot v``) for
+batches of configurations.  The planner's CasADi model (``generator.robot``) builds its
+expressions on the same parse; the interpolation (``library.interpolate``) uses the
+chain to put a blend's stance foot on its foothold.
+
+Conventions (as ``generator.robot``): every joint axis is x or z (prismatic) or y
+(revolute), the model is sagittal, angles rotate about +y, so the rotation of the
+vector (x, z) by theta is ``(c x + s z, -s x + c z)`` and its derivative in theta is
+``(z', -x')`` of the rotated vector.  Imports only numpy and the standard library.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Joint", "Link", "ModelError", "PlanarChain", "parse_urdf", "rotate"]
+
+
+class ModelError(ValueError):
+    """The URDF is not a planar (sagittal) robot this module can model."""
+
+
+@dataclass
+class Joint:
+    """A URDF joint: ``origin`` (x, z) in the parent frame, ``axis`` "x"/"z" (prismatic), "y"
+    (revolute) or "-" (fixed), ``lateral`` the origin's y; limits as in the URDF (None when
+    the joint has no ``<limit>``)."""
+
+    name: str
+    kind: str  # prismatic | revolute | continuous | fixed
+    parent: str
+    child: str
+    origin: tuple[float, float]
+    axis: str
+    lateral: float = 0.0
+    lower: float | None = None
+    upper: float | None = None
+    velocity: float | None = None
+    effort: float | None = None
+
+
+@dataclass
+class Link:
+    """A URDF link's inertia in the sagittal plane (com (x, z) in the link frame)."""
+
+    name: str
+    mass: float = 0.0
+    com: tuple[float, float] = (0.0, 0.0)
+    iyy: float = 0.0
+
+
+def _vec(text: str | None) -> list[float]:
+    return [float(t) for t in (text or "0 0 0").split()]
+
+
+def _link(el: ET.Element) -> Link:
+    link = Link(el.get("name"))
+    inertial = el.find("inertial")
+    if inertial is not None:
+        o = inertial.find("origin")
+        if o is not None and any(abs(a) > 1e-12 for a in _vec(o.get("rpy"))):
+            raise ModelError(f"link {link.name}: rotated inertial frames are not supported")
+        xyz = _vec(o.get("xyz") if o is not None else None)
+        link.mass = float(inertial.find("mass").get("value"))
+        link.com = (xyz[0], xyz[2])
+        link.iyy = float(inertial.find("inertia").get("iyy"))
+    return link
+
+
+def _joint(el: ET.Element) -> Joint:
+    o = el.find("origin")
+    if o is not None and any(abs(a) > 1e-12 for a in _vec(o.get("rpy"))):
+        raise ModelError(f"joint {el.get('name')}: rotated joint origins are not supported")
+    xyz = _vec(o.get("xyz") if o is not None else None)
+    kind = el.get("type")
+    axis_v = _vec(el.find("axis").get("xyz")) if el.find("axis") is not None else [1, 0, 0]
+    if kind == "prismatic":
+        axis = {(1, 0, 0): "x", (0, 0, 1): "z"}.get(tuple(int(a) for a in axis_v))
+    elif kind in ("revolute", "continuous"):
+        axis = "y" if tuple(int(a) for a in axis_v) == (0, 1, 0) else None
+    elif kind == "fixed":
+        axis = "-"
+    else:
+        axis = None
+    if axis is None:
+        raise ModelError(f"joint {el.get('name')}: type {kind} with axis {axis_v} is not sagittal")
+    j = Joint(el.get("name"), kind, el.find("parent").get("link"), el.find("child").get("link"), (xyz[0], xyz[2]),
+              axis, xyz[1])
+    lim = el.find("limit")
+    if lim is not None:
+        for k in ("lower", "upper", "velocity", "effort"):
+            if lim.get(k) is not None:
+                setattr(j, k, float(lim.get(k)))
+    return j
+
+
+def parse_urdf(urdf_text: str) -> tuple[dict[str, Link], list[Joint]]:
+    """The links (by name) and joints (in file order) of a sagittal URDF; ModelError otherwise."""
+    try:
+        root = ET.fromstring(urdf_text)
+    except ET.ParseError as e:
+        raise ModelError(f"the URDF is not valid XML: {e}") from None
+    links = {link.name: link for link in map(_link, root.findall("link"))}
+    return links, [_joint(el) for el in root.findall("joint")]
+
+
+def rotate(theta, x, z):
+    """The sagittal vector (x, z) rotated by ``theta`` about +y (numpy, broadcasting)."""
+    c, s = np.cos(theta), np.sin(theta)
+    return c * x + s * z, -s * x + c * z
+
+
+class PlanarChain:
+    """Numeric forward kinematics of a parsed URDF, with coordinates ordered as ``q_names``
+    (default: the movable joints in file order).  Every method takes a batch q of shape
+    (N, nq) (or (nq,), treated as N = 1)."""
+
+    def __init__(self, urdf_text: str, q_names: list[str] | None = None) -> None:
+        self.links, self.joints = parse_urdf(urdf_text)
+        movable = [j.name for j in self.joints if j.kind != "fixed"]
+        self.q_names = list(movable if q_names is None else q_names)
+        missing = sorted(set(movable) ^ set(self.q_names))
+        if missing:
+            raise ModelError(f"the URDF's movable joints {movable} and the coordinates {self.q_names} differ "
+                             f"in {missing}")
+        self.nq = len(self.q_names)
+        self._by_child = {j.child: j for j in self.joints}
+        self._order = self._topological()
+
+    def _topological(self) -> list[Joint]:
+        done, out, pending = {"world"} | (set(self.links) - set(self._by_child)), [], list(self.joints)
+        while pending:
+            ready = [j for j in pending if j.parent in done]
+            if not ready:
+                raise ModelError(f"joints {[j.name for j in pending]} do not hang from the root link")
+            for j in ready:
+                out.append(j)
+                done.add(j.child)
+                pending.remove(j)
+        return out
+
+    def path(self, link: str) -> list[Joint]:
+        """The joints from the root down to ``link``, root first."""
+        if link not in self.links and link not in self._by_child:
+            raise ModelError(f"unknown link {link!r}")
+        out = []
+        while link in self._by_child:
+            j = self._by_child[link]
+            out.append(j)
+            link = j.parent
+        return out[::-1]
+
+    def poses(self, q: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """World pose (x, z, theta) of every link, each an (N,) array."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        zero = np.zeros(q.shape[0])
+        pose = {"world": (zero, zero, zero)}
+        for root in set(self.links) - set(self._by_child):
+            pose[root] = (zero, zero, zero)
+        for j in self._order:
+            px, pz, pt = pose[j.parent]
+            ox, oz = rotate(pt, *j.origin)
+            x, z, t = px + ox, pz + oz, pt
+            if j.kind != "fixed":
+                qi = q[:, self.q_names.index(j.name)]
+                if j.axis == "y":
+                    t = t + qi
+                else:
+                    dx, dz = rotate(pt, qi, 0.0) if j.axis == "x" else rotate(pt, 0.0, qi)
+                    x, z = x + dx, z + dz
+            pose[j.child] = (x, z, t)
+        return pose
+
+    def point(self, q: np.ndarray, link: str, local: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+        """(N, 2) world (x, z) of the point ``local`` of ``link``."""
+        x, z, t = self.poses(q)[link]
+        dx, dz = rotate(t, *local)
+        return np.stack([x + dx, z + dz], axis=-1)
+
+    def angle_row(self, link: str) -> np.ndarray:
+        """(nq,) the link's world angle is ``angle_row @ q`` (the revolute joints above it)."""
+        row = np.zeros(self.nq)
+        for j in self.path(link):
+            if j.axis == "y":
+                row[self.q_names.index(j.name)] = 1.0
+        return row
+
+    def jacobian(self, q: np.ndarray, link: str, local: tuple[float, float] = (0.0, 0.0),
+                 v: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+        """(N, 2, nq) Jacobian of the point's world (x, z) w.r.t. q; with ``v`` (N, nq) also
+        (N, 2) ``Jdot v``, the point's acceleration at zero ``vdot``."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        pose = self.poses(q)
+        p = self.point(q, link, local)
+        J = np.zeros((q.shape[0], 2, self.nq))
+        path = self.path(link)
+        for j in path:
+            if j.kind == "fixed":
+                continue
+            i = self.q_names.index(j.name)
+            cx, cz, ct = pose[j.child]
+            if j.axis == "y":  # d p / d q_i = perp(p - joint), perp(a, b) = (b, -a)
+                J[:, 0, i], J[:, 1, i] = p[:, 1] - cz, -(p[:, 0] - cx)
+            else:
+                J[:, 0, i], J[:, 1, i] = rotate(ct, 1.0, 0.0) if j.axis == "x" else rotate(ct, 0.0, 1.0)
+        if v is None:
+            return J, None
+        return J, self._bias(np.atleast_2d(v), J, path)
+
+    def _bias(self, v: np.ndarray, J: np.ndarray, path: list[Joint]) -> np.ndarray:
+        """``Jdot v``.  A revolute column ``perp(p - c)`` (c: the joint) changes as
+        ``perp(pdot - cdot)``, and ``pdot - cdot`` is the sum of the columns at and below the
+        joint plus the rotation of the links above it; a prismatic axis turns with its link."""
+        n = v.shape[0]
+        out = np.zeros((n, 2))
+        cols = [(j, self.q_names.index(j.name)) for j in path if j.kind != "fixed"]
+        omega = np.zeros(n)  # angular rate of the links above the current joint
+        for k, (j, i) in enumerate(cols):
+            if j.axis == "y":
+                rel = J[:, :, i] * omega[:, None]
+                for _, i2 in cols[k:]:
+                    rel = rel + J[:, :, i2] * v[:, i2, None]
+                out += np.stack([rel[:, 1], -rel[:, 0]], axis=-1) * v[:, i, None]
+                omega = omega + v[:, i]
+            else:
+                out += np.stack([J[:, 1, i], -J[:, 0, i]], axis=-1) * (omega * v[:, i])[:, None]
+        return out
+
+    def flat_angle(self, link: str, a: tuple[float, float], b: tuple[float, float]) -> float:
+        """The world angle of ``link`` at which its local points ``a`` and ``b`` are level."""
+        dx, dz = b[0] - a[0], b[1] - a[1]
+        if abs(dx) < 1e-12:
+            raise ModelError(f"link {link!r}: points {a} and {b} are one above the other: no level pose")
+        return math.atan2(dz, dx) if dx > 0 else math.atan2(-dz, -dx)
