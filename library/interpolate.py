@@ -1,47 +1,69 @@
-"""Interpolated lookups: blend the solved gaits at the corners of a grid cell.
+"""Interpolated lookups: blend the solved gaits at the corners of a grid cell, mode by mode.
 
 ``query(library, family, params, speed, rate_hz)`` places the query point on the
 family's grid axes, takes the cell around it and multilinear weights over the axes
 (corners of zero weight are dropped, so a point on a grid value only uses the gaits on
-that value, and the blend is continuous across cell boundaries).  Each corner gait's
-samples are re-timed to phase ``phi = (t - t0) / T`` in [0, 1] and blended at the same
-phase; the blended duration is ``T = sum w_i T_i`` and the result is resampled at
-``rate_hz`` over ``[t0, t0 + T]`` (both ends included).
+that value, and the blend is continuous across cell boundaries).
 
-* q, u, forces: ``sum w_i x_i(phi)``.
-* v, vdot: the time derivatives of the blended q, i.e. ``sum w_i (T_i / T) v_i(phi)``
-  and ``sum w_i (T_i / T)^2 vdot_i(phi)``; at a grid point these are the gait's own.
-* ``exact`` is True when the point is a grid point; then the blend is that gait's
-  samples (bit for bit when ``rate_hz`` is the stored rate, else linearly resampled).
-* The hybrid structure: the corners' stance sequences must agree; each touchdown is
-  placed at the corners' weighted mean touchdown phase, and each sample's mode follows
-  from it (the blend is in one global phase, so near a touchdown the corners' contact
-  forces are smeared; mode-aligned blending is issue 16).
+**Mode-aligned blending** (issue 16).  The corners must share their stance sequence
+(else ``ModeMismatch``).  Mode ``m`` of the blend lasts ``T_m = sum w_i T_m^i`` (the
+corners' mode durations, from their knots), so the blend's touchdowns are the blended
+instants and every corner touches down there: at local phase ``p`` of mode ``m`` corner
+``i`` is evaluated at ``tau_i = s_m^i + p T_m^i`` within its own mode ``m``, restored
+exactly from its knots as ``generator.restore`` restores a solve (cubic Hermite q and v,
+first-order hold u, forces through the knots and collocation points), never across a
+touchdown.  A sample at a touchdown instant belongs to the post-impact mode
+(``trajectory.modes_at``).
+
+* joints, u, forces: ``sum w_i x_i(tau_i)``; joint v and vdot the time derivatives of the
+  blended joints, ``sum w_i r_i v_i`` and ``sum w_i r_i^2 vdot_i`` with ``r_i = T_m^i / T_m``.
+  u and forces are blended like the motion, never recomputed by inverse dynamics.
+* forces on the foot that is not in stance are exactly 0.0.
+* **projection**: the floating base (x, z, pitch) is not blended.  It follows from the
+  stance foot: flat (its two contact points level), the centre of its points on the
+  blended foothold of the mode ``sum w_i foothold_m^i`` (its height is the query terrain's
+  tread height, since tread heights are affine in the terrain axis), and at rest:
+  ``J v = 0`` and ``J vdot + Jdot v = 0`` give the base velocity and acceleration
+  (``library.kinematics`` on the library's ``robot_urdf``).
+* the swing foot is not adjusted: whether it clears the terrain is the judge's to say
+  (``generator.blend_check``).
+
+``exact`` is True at a grid point; then the blend is that gait's samples (bit for bit when
+``rate_hz`` is the stored rate, else the gait restored exactly from its knots at the new
+times, ``method`` "restored").  ``Blend.method`` says how an answer was made; a library
+whose ``robot_urdf`` models no joints at all (synthetic test files) cannot be projected and
+gets the pre-issue-16 blend in one global phase (``method`` "global-phase": touchdowns at
+the corners' mean touchdown phase, contact forces smeared near them).
 
 Outside the grid, at an unsolved corner, or on bad input, ``QueryError`` (a
 ValueError) names the field and the valid range or the failed gait and its reason.
 A corner that is solved but not usable (it fell in its closed-loop simulation, or was
 never simulated: ``GaitInfo.usable``) raises ``CornerNotCertified`` naming it and why,
 unless ``allow_uncertified=True``; then the blend lists it in ``Blend.uncertified``.
-A blend of feasible gaits is not itself feasible: the caller that has the checker
-computes the blend's dynamics residual.  Imports only numpy and the standard library.
+A blend of feasible gaits is not itself feasible: ``generator.blend_check`` judges it on
+Drake's plant.  Imports only numpy and the standard library.
 """
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
+import weakref
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from gaitlib.library.kinematics import ModelError, PlanarChain, parse_urdf
 from gaitlib.library.reader import Axis, Gait, GaitInfo, Library
-from gaitlib.library.trajectory import Trajectory
+from gaitlib.library.trajectory import SIDES, Trajectory, modes_at
 
-__all__ = ["RATE_RANGE", "Blend", "CellNotSolved", "CornerNotCertified", "QueryError", "cell_weights", "query"]
+__all__ = ["METHODS", "RATE_RANGE", "Blend", "CellNotSolved", "CornerNotCertified", "ModeMismatch", "QueryError",
+           "cell_weights", "query"]
 
 RATE_RANGE = (1.0, 2000.0)  # Hz, the valid output rates
+METHODS = ("samples", "restored", "mode-aligned", "global-phase")  # Blend.method, see the module docstring
 
 
 class QueryError(ValueError):
@@ -60,6 +82,11 @@ class CellNotSolved(QueryError):
     """The inputs are valid, but a corner of the grid cell is not solved (or cannot be blended)."""
 
 
+class ModeMismatch(CellNotSolved):
+    """The corners of the cell have different hybrid structures (stance sequences): no mode-aligned
+    blend exists."""
+
+
 class CornerNotCertified(QueryError):
     """Every corner is solved, but some did not walk (fell, or never simulated) and the caller did
     not pass ``allow_uncertified=True``; ``corners`` holds (gait_id, why) of each, ``field`` is
@@ -72,10 +99,11 @@ class CornerNotCertified(QueryError):
 
 @dataclass(kw_only=True)
 class Blend(Trajectory):
-    """A blended gait sampled at ``rate_hz``: a ``Trajectory`` (its touchdowns at the corners'
-    weighted mean touchdown phase) with where it came from; ``sources`` are the
-    (gait_id, weight) pairs used, ``exact`` whether the point is a grid point, ``uncertified``
-    the (gait_id, why) of each corner used that is not usable (only with ``allow_uncertified``)."""
+    """A blended gait sampled at ``rate_hz``: a ``Trajectory`` (its touchdowns at the blended
+    instants) with where it came from; ``sources`` are the (gait_id, weight) pairs used,
+    ``exact`` whether the point is a grid point, ``uncertified`` the (gait_id, why) of each
+    corner used that is not usable (only with ``allow_uncertified``), ``footholds`` the
+    blended stance-foot centre (x, z) of each mode, ``method`` how it was made (``METHODS``)."""
 
     family: str
     point: dict[str, float]  # the query point on the family's axes
@@ -83,6 +111,8 @@ class Blend(Trajectory):
     sources: list[tuple[str, float]]
     exact: bool
     uncertified: list[tuple[str, str]] = field(default_factory=list)
+    footholds: np.ndarray | None = None  # (M, 2) m
+    method: str = "mode-aligned"
 
     @property
     def speed(self) -> float:
@@ -232,9 +262,225 @@ def _corner_gaits(library: Library, family: str, axes: list[Axis], point: dict[s
             if getattr(g, attr) != getattr(ref, attr):
                 raise CellNotSolved(f"gaits {ref.gait_id!r} and {g.gait_id!r} have different {attr}: cannot blend")
         if g.samples.stance != ref.samples.stance:
-            raise CellNotSolved(f"gaits {ref.gait_id!r} and {g.gait_id!r} have different stance sequences "
+            raise ModeMismatch(f"gaits {ref.gait_id!r} and {g.gait_id!r} have different stance sequences "
                                 f"({ref.samples.stance} and {g.samples.stance}): cannot blend")
     return gaits, uncertified
+
+
+# ------------------------------------------------------------------ the exact restore of a corner
+@dataclass
+class _Knots:
+    """A corner's knots arranged for its exact restore at any time of a mode (as
+    ``generator.restore``: per mode, cubic Hermite q (with v) and v (with vdot), vdot the
+    derivative of the v cubic, first-order hold u, and forces by first-order hold through the
+    knots and the collocation points)."""
+
+    starts: np.ndarray  # (M,) s, first knot time of each mode
+    ends: np.ndarray  # (M,) s, last knot time of each mode
+    t: np.ndarray  # (K,) knot times
+    first: np.ndarray  # (M,) index of each mode's first knot
+    last: np.ndarray  # (M,) index of each mode's last knot
+    q: np.ndarray
+    v: np.ndarray
+    vdot: np.ndarray
+    u: np.ndarray
+    ft: np.ndarray  # (F,) force break times, mode after mode (knots and collocation points)
+    fv: np.ndarray  # (F, nc * 2)
+    ffirst: np.ndarray  # (M,)
+    flast: np.ndarray  # (M,)
+    footholds: np.ndarray  # (M, 2)
+
+
+_KNOTS: dict[int, tuple[weakref.ref, _Knots]] = {}
+
+
+def _knots(g: Gait) -> _Knots:
+    """The corner's ``_Knots``, cached while the (shared, read-only) gait lives."""
+    hit = _KNOTS.get(id(g))
+    if hit is not None and hit[0]() is g:
+        return hit[1]
+    n_modes = len(g.stance)
+    first = np.array([np.flatnonzero(g.mode == m)[0] for m in range(n_modes)])
+    last = np.array([np.flatnonzero(g.mode == m)[-1] for m in range(n_modes)])
+    if np.any(last <= first):
+        raise CellNotSolved(f"gait {g.gait_id!r} has a mode with a single knot: cannot restore it")
+    ft, fv, ffirst, flast = [], [], [], []
+    mid = 0.5 * (g.t[g.interval_knot] + g.t[g.interval_knot + 1])
+    for m in range(n_modes):
+        idx = np.arange(first[m], last[m] + 1)
+        ci = np.flatnonzero(np.isin(g.interval_knot, idx))
+        tf = np.concatenate([g.t[idx], mid[ci]])
+        ff = np.concatenate([g.forces[idx].reshape(len(idx), -1), g.forces_c[ci].reshape(len(ci), -1)])
+        order = np.argsort(tf, kind="stable")
+        ffirst.append(sum(len(x) for x in ft))
+        ft.append(tf[order])
+        fv.append(ff[order])
+        flast.append(ffirst[-1] + len(tf) - 1)
+    k = _Knots(starts=g.t[first], ends=g.t[last], t=np.asarray(g.t, float), first=first, last=last, q=g.q, v=g.v,
+               vdot=g.vdot, u=g.u, ft=np.concatenate(ft), fv=np.concatenate(fv), ffirst=np.array(ffirst),
+               flast=np.array(flast), footholds=np.asarray(g.footholds, float))
+    key = id(g)
+    _KNOTS[key] = (weakref.ref(g, lambda _r: _KNOTS.pop(key, None)), k)
+    return k
+
+
+def _interval(t: np.ndarray, tau: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Left break index (within [lo, hi - 1] of the sample's mode) and local parameter in [0, 1]."""
+    j = np.clip(np.searchsorted(t, tau, side="right") - 1, lo, hi - 1)
+    return j, (tau - t[j]) / (t[j + 1] - t[j])
+
+
+def _restore(k: _Knots, mode: np.ndarray, tau: np.ndarray) -> dict[str, np.ndarray]:
+    """The corner restored exactly at times ``tau``, each in its mode ``mode`` (post-impact at a
+    touchdown), as ``generator.restore.evaluate`` does."""
+    j, s = _interval(k.t, tau, k.first[mode], k.last[mode])
+    h = (k.t[j + 1] - k.t[j])[:, None]
+    s = s[:, None]
+    s2, s3 = s * s, s * s * s
+    h00, h10, h01, h11 = 2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s, -2 * s3 + 3 * s2, s3 - s2
+    d00, d10, d01, d11 = 6 * s2 - 6 * s, 3 * s2 - 4 * s + 1, -6 * s2 + 6 * s, 3 * s2 - 2 * s
+    q0, q1, v0, v1, a0, a1 = k.q[j], k.q[j + 1], k.v[j], k.v[j + 1], k.vdot[j], k.vdot[j + 1]
+    out = {"q": h00 * q0 + h10 * h * v0 + h01 * q1 + h11 * h * v1,
+           "v": h00 * v0 + h10 * h * a0 + h01 * v1 + h11 * h * a1,
+           "vdot": (d00 * v0 + d10 * h * a0 + d01 * v1 + d11 * h * a1) / h,
+           "u": (1.0 - s) * k.u[j] + s * k.u[j + 1]}
+    jf, sf = _interval(k.ft, tau, k.ffirst[mode], k.flast[mode])
+    sf = sf[:, None]
+    out["forces"] = ((1.0 - sf) * k.fv[jf] + sf * k.fv[jf + 1]).reshape(len(tau), -1, 2)
+    return out
+
+
+# ------------------------------------------------------------------ the projection
+class _Stance:
+    """The robot's geometry the projection needs, from the library's URDF: the floating base
+    (two prismatic coordinates at the root, then one revolute), and per side the two contact
+    points of the foot and the foot angle at which they are level."""
+
+    def __init__(self, urdf: str, q_names: tuple[str, ...], u_names: tuple[str, ...],
+                 contact_names: tuple[str, ...]) -> None:
+        self.chain = c = PlanarChain(urdf, list(q_names))
+        base = [n for n in q_names if n not in u_names]
+        by_name = {j.name: j for j in c.joints}
+        kinds = {n: by_name[n].axis for n in base}
+        if sorted(kinds.values()) != ["x", "y", "z"] or any(
+                by_name[n].axis != "y" and any(j.axis == "y" for j in c.path(by_name[n].child)) for n in base):
+            raise ModelError(f"the floating base {kinds} is not prismatic x and z at the root then one revolute")
+        self.ix, self.iz, self.ipitch = (q_names.index(next(n for n in base if kinds[n] == a)) for a in "xzy")
+        self.foot, self.rest_row, self.flat = {}, {}, {}
+        for side in SIDES:
+            pts = [n for n in contact_names if n.startswith(side + "_")]
+            if len(pts) != 2:
+                raise ModelError(f"the {side} foot has contact points {pts}: the projection needs two")
+            (la, a), (lb, b) = (c.attached(p) for p in pts)
+            row = c.angle_row(la)
+            if la != lb or row[self.ipitch] != 1.0:
+                raise ModelError(f"contact points {pts} are not on one link below the base pitch")
+            self.foot[side] = (la, (0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])))
+            self.rest_row[side] = np.where(np.arange(len(q_names)) == self.ipitch, 0.0, row)
+            self.flat[side] = c.flat_angle(la, a, b)
+        self.rest = [i for i in range(len(q_names)) if i not in (self.ix, self.iz)]
+
+    def project(self, q: np.ndarray, v: np.ndarray, vdot: np.ndarray, side: str, foothold: np.ndarray) -> None:
+        """In place: the base of samples standing on ``side`` so that its foot lies flat with the
+        centre of its two points at ``foothold`` (N, 2), at rest (J v = 0, J vdot + Jdot v = 0)."""
+        c, ix, iz, ip, row = self.chain, self.ix, self.iz, self.ipitch, self.rest_row[side]
+        q[:, ip] = self.flat[side] - q @ row
+        v[:, ip] = -(v @ row)
+        vdot[:, ip] = -(vdot @ row)
+        q[:, ix] = q[:, iz] = 0.0
+        foot, local = self.foot[side]
+        pose = c.poses(q, (foot,))
+        centre = c.point(q, foot, local, pose=pose)
+        q[:, ix], q[:, iz] = foothold[:, 0] - centre[:, 0], foothold[:, 1] - centre[:, 1]
+        J = c.jacobian(q, foot, local, pose=pose)[:, :, self.rest]
+        vel = -np.einsum("nij,nj->ni", J, v[:, self.rest])
+        v[:, ix], v[:, iz] = vel[:, 0], vel[:, 1]
+        acc = -np.einsum("nij,nj->ni", J, vdot[:, self.rest]) - c.bias(q, v, foot, local, pose=pose)
+        vdot[:, ix], vdot[:, iz] = acc[:, 0], acc[:, 1]
+
+
+@functools.lru_cache(maxsize=8)
+def _stance_model(urdf: str, q_names: tuple[str, ...], u_names: tuple[str, ...],
+                  contact_names: tuple[str, ...]) -> _Stance | None:
+    """The projection's model of the library's robot; None when its URDF models no joints at all
+    (a synthetic test file: such a library is blended without the projection, see ``Blend``)."""
+    try:
+        _, joints = parse_urdf(urdf)
+    except ModelError:
+        joints = []
+    if not any(j.kind != "fixed" for j in joints):
+        return None
+    return _Stance(urdf, q_names, u_names, contact_names)
+
+
+# ------------------------------------------------------------------ blending
+def _mode_aligned(gaits: list[tuple[Gait, float]], rate: float, stance: _Stance | None) -> dict[str, Any]:
+    """Blend the corners mode by mode, each restored exactly from its knots (see the module
+    docstring), and project the result onto its stance feet with ``stance`` (None: one corner,
+    the gait itself, nothing to project)."""
+    ref = gaits[0][0]
+    ks = [_knots(g) for g, _ in gaits]
+    starts, ends = np.array([k.starts for k in ks]), np.array([k.ends for k in ks])
+    w = np.array([x for _, x in gaits])
+    lengths = ends - starts  # (corners, M)
+    T_m = w @ lengths
+    if np.any(T_m <= 0.0):
+        raise CellNotSolved(f"gaits {[g.gait_id for g, _ in gaits]} have a mode of zero duration: cannot blend")
+    t0 = float(w @ starts[:, 0])
+    mode_start = t0 + np.r_[0.0, np.cumsum(T_m)[:-1]]
+    t = _times(t0, float(T_m.sum()), rate)
+    touchdowns = mode_start[1:]
+    mode = modes_at(touchdowns, t)
+    p = np.clip((t - mode_start[mode]) / T_m[mode], 0.0, 1.0)
+    out = {k: 0.0 for k in ("q", "v", "vdot", "u", "forces")}
+    for c, (_, wc) in enumerate(gaits):
+        tau = starts[c, mode] + p * lengths[c, mode]
+        r = (lengths[c, mode] / T_m[mode])[:, None]  # d tau / dt
+        x = _restore(ks[c], mode, tau)
+        out["q"] = out["q"] + wc * x["q"]
+        out["v"] = out["v"] + wc * r * x["v"]
+        out["vdot"] = out["vdot"] + wc * (r * r) * x["vdot"]
+        out["u"] = out["u"] + wc * x["u"]
+        out["forces"] = out["forces"] + wc * x["forces"]
+    side = np.asarray(ref.samples.stance)[mode]
+    on_side = np.array([[n.startswith(sd + "_") for n in ref.contact_names] for sd in ref.samples.stance])
+    out["forces"][~on_side[mode]] = 0.0  # a foot not in stance carries no force
+    footholds = sum(wc * k.footholds for k, (_, wc) in zip(ks, gaits))
+    if stance is not None:
+        for sd in SIDES:
+            sel = side == sd
+            if np.any(sel):
+                q, v, vd = out["q"][sel], out["v"][sel], out["vdot"][sel]
+                stance.project(q, v, vd, sd, footholds[mode[sel]])
+                out["q"][sel], out["v"][sel], out["vdot"][sel] = q, v, vd
+    return {"t": t, "touchdowns": touchdowns, "mode": mode, "footholds": footholds, **out}
+
+
+def _global_phase(gaits: list[tuple[Gait, float]], rate: float) -> dict[str, Any]:
+    """The blend before issue 16, in one global phase (kept for ``generator.blend_bench --old``):
+    every corner re-timed to ``phi = (t - t0) / T_i``, touchdowns at the mean touchdown phase."""
+    spans = [float(g.samples.t[-1] - g.samples.t[0]) for g, _ in gaits]
+    for (g, _), T in zip(gaits, spans):
+        if not T > 0.0:
+            raise CellNotSolved(f"gait {g.gait_id!r} has samples spanning {T:g} s: cannot blend")
+    duration = sum(w * T for (_, w), T in zip(gaits, spans))
+    t0 = sum(w * float(g.samples.t[0]) for g, w in gaits)
+    t = _times(t0, duration, rate)
+    at = (t - t0) / duration
+    out = {k: 0.0 for k in ("q", "v", "vdot", "u", "forces")}
+    td_phase = np.zeros(len(gaits[0][0].samples.touchdowns))
+    for (g, w), T in zip(gaits, spans):
+        s = g.samples
+        phase = (s.t - s.t[0]) / T
+        r = T / duration  # d(phase)/dt of this gait relative to the blend's
+        where = _weights(phase, at)
+        out["q"] = out["q"] + w * _resample(phase, at, s.q, where)
+        out["v"] = out["v"] + (w * r) * _resample(phase, at, s.v, where)
+        out["vdot"] = out["vdot"] + (w * r * r) * _resample(phase, at, s.vdot, where)
+        out["u"] = out["u"] + w * _resample(phase, at, s.u, where)
+        out["forces"] = out["forces"] + w * _resample(phase, at, s.forces, where)
+        td_phase = td_phase + w * (s.touchdowns - s.t[0]) / T
+    return {"t": t, "touchdowns": t0 + td_phase * duration, "mode": None, "footholds": None, **out}
 
 
 def query(
@@ -245,12 +491,14 @@ def query(
     rate_hz: float = 100.0,
     *,
     allow_uncertified: bool = False,
+    _method: str = "mode-aligned",
 ) -> Blend:
     """Blend the solved gaits around ``params`` (+ ``speed``) of ``family``, sampled at ``rate_hz``.
 
     ``params`` holds the family's terrain axes (e.g. ``{"rise": 0.03}``); ``speed`` is the
     speed axis (it may be given in ``params`` instead).  A corner that did not walk raises
     ``CornerNotCertified`` unless ``allow_uncertified``.  See the module docstring.
+    (``_method="global-phase"``: the old blend, for the benchmark only.)
     """
     lo_r, hi_r = RATE_RANGE
     rate = _number("rate_hz", rate_hz, f"[{lo_r:g}, {hi_r:g}] Hz")
@@ -265,34 +513,27 @@ def query(
     exact = len(gaits) == 1
     names = {"q_names": list(ref.q_names), "u_names": list(ref.u_names), "contact_names": list(ref.contact_names),
              "stance": list(ref.samples.stance)}
+    common = {"rate_hz": rate, "family": family, "point": point, "sources": sources, "exact": exact,
+              "uncertified": uncertified, **names}
     if exact and abs(ref.samples.rate_hz - rate) <= 1e-9 * rate:
         s = ref.samples
         return Blend(t=s.t.copy(), q=s.q.copy(), v=s.v.copy(), vdot=s.vdot.copy(), u=s.u.copy(),
-                     forces=s.forces.copy(), touchdowns=s.touchdowns.copy(), mode=s.mode.copy(), rate_hz=rate,
-                     family=family, point=point, stride=np.asarray(ref.stride, float).copy(), sources=sources,
-                     exact=True, uncertified=uncertified, **names)
-
-    spans = [float(g.samples.t[-1] - g.samples.t[0]) for g, _ in gaits]
-    for (g, _), T in zip(gaits, spans):
-        if not T > 0.0:
-            raise CellNotSolved(f"gait {g.gait_id!r} has samples spanning {T:g} s: cannot blend")
-    duration = sum(w * T for (_, w), T in zip(gaits, spans))
-    t0 = sum(w * float(g.samples.t[0]) for g, w in gaits)
-    t = _times(t0, duration, rate)
-    at = (t - t0) / duration
-    out = {k: 0.0 for k in ("q", "v", "vdot", "u", "forces")}
-    td_phase = np.zeros(len(ref.samples.touchdowns))
-    for (g, w), T in zip(gaits, spans):
-        s = g.samples
-        phase = (s.t - s.t[0]) / T
-        r = T / duration  # d(phase)/dt of this gait relative to the blend's
-        where = _weights(phase, at)
-        out["q"] = out["q"] + w * _resample(phase, at, s.q, where)
-        out["v"] = out["v"] + (w * r) * _resample(phase, at, s.v, where)
-        out["vdot"] = out["vdot"] + (w * r * r) * _resample(phase, at, s.vdot, where)
-        out["u"] = out["u"] + w * _resample(phase, at, s.u, where)
-        out["forces"] = out["forces"] + w * _resample(phase, at, s.forces, where)
-        td_phase = td_phase + w * (s.touchdowns - s.t[0]) / T
+                     forces=s.forces.copy(), touchdowns=s.touchdowns.copy(), mode=s.mode.copy(),
+                     stride=np.asarray(ref.stride, float).copy(),
+                     footholds=None if ref.footholds is None else np.array(ref.footholds, float),
+                     method="samples", **common)
     stride = sum(w * np.asarray(g.stride, float) for g, w in gaits)
-    return Blend(t=t, touchdowns=t0 + td_phase * duration, rate_hz=rate, family=family, point=point, stride=stride,
-                 sources=sources, exact=exact, uncertified=uncertified, **out, **names)
+    stance = None if _method == "global-phase" else _robot(library, ref)
+    if stance is None:  # the old blend: asked for, or a library without a robot model
+        return Blend(**_global_phase(gaits, rate), stride=stride, method="global-phase", **common)
+    out = _mode_aligned(gaits, rate, None if exact else stance)
+    return Blend(**out, stride=stride, method="restored" if exact else "mode-aligned", **common)
+
+
+def _robot(library: Library, ref: Gait) -> _Stance | None:
+    """The projection's model of ``library``'s robot (None: its URDF models no joints)."""
+    try:
+        return _stance_model(library.provenance["robot_urdf"], tuple(ref.q_names), tuple(ref.u_names),
+                             tuple(ref.contact_names))
+    except ModelError as e:
+        raise CellNotSolved(f"cannot blend: the library's robot_urdf does not fit its gaits: {e}") from None

@@ -132,11 +132,14 @@ class PlanarChain:
             raise ModelError(f"the URDF's movable joints {movable} and the coordinates {self.q_names} differ "
                              f"in {missing}")
         self.nq = len(self.q_names)
+        self._index = {n: i for i, n in enumerate(self.q_names)}
         self._by_child = {j.child: j for j in self.joints}
+        self._roots = ["world"] + sorted(set(self.links) - set(self._by_child) - {"world"})
         self._order = self._topological()
+        self._paths: dict[tuple[str, ...], list[Joint]] = {}
 
     def _topological(self) -> list[Joint]:
-        done, out, pending = {"world"} | (set(self.links) - set(self._by_child)), [], list(self.joints)
+        done, out, pending = set(self._roots), [], list(self.joints)
         while pending:
             ready = [j for j in pending if j.parent in done]
             if not ready:
@@ -158,19 +161,18 @@ class PlanarChain:
             link = j.parent
         return out[::-1]
 
-    def poses(self, q: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
-        """World pose (x, z, theta) of every link, each an (N,) array."""
+    def poses(self, q: np.ndarray, links: tuple[str, ...] | None = None) -> dict[str, tuple[np.ndarray, ...]]:
+        """World pose (x, z, theta) of every link (or only of ``links`` and the links above
+        them), each an (N,) array."""
         q = np.atleast_2d(np.asarray(q, dtype=float))
         zero = np.zeros(q.shape[0])
-        pose = {"world": (zero, zero, zero)}
-        for root in set(self.links) - set(self._by_child):
-            pose[root] = (zero, zero, zero)
-        for j in self._order:
+        pose = {root: (zero, zero, zero) for root in self._roots}
+        for j in self._order if links is None else self._joints_to(links):
             px, pz, pt = pose[j.parent]
             ox, oz = rotate(pt, *j.origin)
             x, z, t = px + ox, pz + oz, pt
             if j.kind != "fixed":
-                qi = q[:, self.q_names.index(j.name)]
+                qi = q[:, self._index[j.name]]
                 if j.axis == "y":
                     t = t + qi
                 else:
@@ -179,9 +181,19 @@ class PlanarChain:
             pose[j.child] = (x, z, t)
         return pose
 
-    def point(self, q: np.ndarray, link: str, local: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
-        """(N, 2) world (x, z) of the point ``local`` of ``link``."""
-        x, z, t = self.poses(q)[link]
+    def _joints_to(self, links: tuple[str, ...]) -> list[Joint]:
+        """The joints above ``links``, in evaluation order (cached per tuple)."""
+        hit = self._paths.get(links)
+        if hit is None:
+            want = {j.name for link in links for j in self.path(link)}
+            hit = self._paths[links] = [j for j in self._order if j.name in want]
+        return hit
+
+    def point(self, q: np.ndarray, link: str, local: tuple[float, float] = (0.0, 0.0),
+              pose: dict | None = None) -> np.ndarray:
+        """(N, 2) world (x, z) of the point ``local`` of ``link`` (``pose``: ``poses(q)`` when
+        already computed)."""
+        x, z, t = (self.poses(q, (link,)) if pose is None else pose)[link]
         dx, dz = rotate(t, *local)
         return np.stack([x + dx, z + dz], axis=-1)
 
@@ -190,49 +202,62 @@ class PlanarChain:
         row = np.zeros(self.nq)
         for j in self.path(link):
             if j.axis == "y":
-                row[self.q_names.index(j.name)] = 1.0
+                row[self._index[j.name]] = 1.0
         return row
 
     def jacobian(self, q: np.ndarray, link: str, local: tuple[float, float] = (0.0, 0.0),
-                 v: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
-        """(N, 2, nq) Jacobian of the point's world (x, z) w.r.t. q; with ``v`` (N, nq) also
-        (N, 2) ``Jdot v``, the point's acceleration at zero ``vdot``."""
+                 pose: dict | None = None) -> np.ndarray:
+        """(N, 2, nq) Jacobian of the point's world (x, z) w.r.t. q (``pose``: ``poses(q)`` when
+        already computed)."""
         q = np.atleast_2d(np.asarray(q, dtype=float))
-        pose = self.poses(q)
-        p = self.point(q, link, local)
+        pose = self.poses(q) if pose is None else pose
+        x, z, t = pose[link]
+        dx, dz = rotate(t, *local)
+        px, pz = x + dx, z + dz
         J = np.zeros((q.shape[0], 2, self.nq))
-        path = self.path(link)
-        for j in path:
+        for j in self.path(link):
             if j.kind == "fixed":
                 continue
-            i = self.q_names.index(j.name)
+            i = self._index[j.name]
             cx, cz, ct = pose[j.child]
             if j.axis == "y":  # d p / d q_i = perp(p - joint), perp(a, b) = (b, -a)
-                J[:, 0, i], J[:, 1, i] = p[:, 1] - cz, -(p[:, 0] - cx)
+                J[:, 0, i], J[:, 1, i] = pz - cz, -(px - cx)
             else:
                 J[:, 0, i], J[:, 1, i] = rotate(ct, 1.0, 0.0) if j.axis == "x" else rotate(ct, 0.0, 1.0)
-        if v is None:
-            return J, None
-        return J, self._bias(np.atleast_2d(v), J, path)
+        return J
 
-    def _bias(self, v: np.ndarray, J: np.ndarray, path: list[Joint]) -> np.ndarray:
-        """``Jdot v``.  A revolute column ``perp(p - c)`` (c: the joint) changes as
-        ``perp(pdot - cdot)``, and ``pdot - cdot`` is the sum of the columns at and below the
-        joint plus the rotation of the links above it; a prismatic axis turns with its link."""
-        n = v.shape[0]
-        out = np.zeros((n, 2))
-        cols = [(j, self.q_names.index(j.name)) for j in path if j.kind != "fixed"]
-        omega = np.zeros(n)  # angular rate of the links above the current joint
-        for k, (j, i) in enumerate(cols):
-            if j.axis == "y":
-                rel = J[:, :, i] * omega[:, None]
-                for _, i2 in cols[k:]:
-                    rel = rel + J[:, :, i2] * v[:, i2, None]
-                out += np.stack([rel[:, 1], -rel[:, 0]], axis=-1) * v[:, i, None]
-                omega = omega + v[:, i]
-            else:
-                out += np.stack([J[:, 1, i], -J[:, 0, i]], axis=-1) * (omega * v[:, i])[:, None]
-        return out
+    def bias(self, q: np.ndarray, v: np.ndarray, link: str, local: tuple[float, float] = (0.0, 0.0),
+             pose: dict | None = None) -> np.ndarray:
+        """(N, 2) ``Jdot v``: the point's acceleration at zero ``vdot``.
+
+        The point is the sum of segments r (each joint's child frame from its parent's, then the
+        local point), each turning with the angular rate w of the link it hangs from, so
+        ``Jdot v = -sum r w^2``, plus ``2 perp(a) qdot w`` for a prismatic joint of axis a
+        (perp(x, z) = (z, -x), the derivative of a rotation in theta)."""
+        q, v = np.atleast_2d(np.asarray(q, dtype=float)), np.atleast_2d(np.asarray(v, dtype=float))
+        pose = self.poses(q, (link,)) if pose is None else pose
+        bx, bz, w = 0.0, 0.0, 0.0
+        for j in self.path(link):
+            (px, pz, pt), (cx, cz, _) = pose[j.parent], pose[j.child]
+            if j.kind != "fixed" and j.axis != "y":
+                ax, az = rotate(pt, 1.0, 0.0) if j.axis == "x" else rotate(pt, 0.0, 1.0)
+                vi = v[:, self._index[j.name]]
+                bx, bz = bx + 2.0 * az * vi * w, bz - 2.0 * ax * vi * w
+            w2 = w * w
+            bx, bz = bx - (cx - px) * w2, bz - (cz - pz) * w2
+            if j.kind != "fixed" and j.axis == "y":
+                w = w + v[:, self._index[j.name]]
+        rx, rz = rotate(pose[link][2], *local)
+        w2 = w * w
+        return np.stack([bx - rx * w2, bz - rz * w2], axis=-1) + np.zeros((q.shape[0], 2))
+
+    def attached(self, link: str) -> tuple[str, tuple[float, float]]:
+        """The link that ``link`` is welded to (through fixed joints) and its origin in that link."""
+        x, z = 0.0, 0.0
+        while link in self._by_child and self._by_child[link].kind == "fixed":
+            j = self._by_child[link]
+            x, z, link = x + j.origin[0], z + j.origin[1], j.parent
+        return link, (x, z)
 
     def flat_angle(self, link: str, a: tuple[float, float], b: tuple[float, float]) -> float:
         """The world angle of ``link`` at which its local points ``a`` and ``b`` are level."""
