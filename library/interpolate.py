@@ -55,7 +55,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from gaitlib.library.kinematics import ModelError, PlanarChain, parse_urdf
+from gaitlib.library.kinematics import ModelError, PlanarChain, parse_urdf, segment_kinematics
 from gaitlib.library.reader import Axis, Gait, GaitInfo, Library
 from gaitlib.library.trajectory import SIDES, Trajectory, modes_at
 
@@ -281,9 +281,7 @@ class _Knots:
     first: np.ndarray  # (M,) index of each mode's first knot
     last: np.ndarray  # (M,) index of each mode's last knot
     q: np.ndarray
-    v: np.ndarray
-    vdot: np.ndarray
-    u: np.ndarray
+    x: np.ndarray  # (K, 3 nq + nu): q, v, vdot, u side by side
     ft: np.ndarray  # (F,) force break times, mode after mode (knots and collocation points)
     fv: np.ndarray  # (F, nc * 2)
     ffirst: np.ndarray  # (M,)
@@ -316,8 +314,8 @@ def _knots(g: Gait) -> _Knots:
         ft.append(tf[order])
         fv.append(ff[order])
         flast.append(ffirst[-1] + len(tf) - 1)
-    k = _Knots(starts=g.t[first], ends=g.t[last], t=np.asarray(g.t, float), first=first, last=last, q=g.q, v=g.v,
-               vdot=g.vdot, u=g.u, ft=np.concatenate(ft), fv=np.concatenate(fv), ffirst=np.array(ffirst),
+    k = _Knots(starts=g.t[first], ends=g.t[last], t=np.asarray(g.t, float), first=first, last=last, q=g.q,
+               x=np.hstack([g.q, g.v, g.vdot, g.u]), ft=np.concatenate(ft), fv=np.concatenate(fv), ffirst=np.array(ffirst),
                flast=np.array(flast), footholds=np.asarray(g.footholds, float))
     key = id(g)
     _KNOTS[key] = (weakref.ref(g, lambda _r: _KNOTS.pop(key, None)), k)
@@ -330,43 +328,55 @@ def _interval(t: np.ndarray, tau: np.ndarray, lo: np.ndarray, hi: np.ndarray) ->
     return j, (tau - t[j]) / (t[j + 1] - t[j])
 
 
-def _restore(k: _Knots, mode: np.ndarray, tau: np.ndarray) -> dict[str, np.ndarray]:
-    """The corner restored exactly at times ``tau``, each in its mode ``mode`` (post-impact at a
-    touchdown), as ``generator.restore.evaluate`` does."""
-    j, s = _interval(k.t, tau, k.first[mode], k.last[mode])
-    h = (k.t[j + 1] - k.t[j])[:, None]
-    s = s[:, None]
-    s2, s3 = s * s, s * s * s
-    h00, h10, h01, h11 = 2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s, -2 * s3 + 3 * s2, s3 - s2
-    d00, d10, d01, d11 = 6 * s2 - 6 * s, 3 * s2 - 4 * s + 1, -6 * s2 + 6 * s, 3 * s2 - 2 * s
-    q0, q1, v0, v1, a0, a1 = k.q[j], k.q[j + 1], k.v[j], k.v[j + 1], k.vdot[j], k.vdot[j + 1]
-    out = {"q": h00 * q0 + h10 * h * v0 + h01 * q1 + h11 * h * v1,
-           "v": h00 * v0 + h10 * h * a0 + h01 * v1 + h11 * h * a1,
-           "vdot": (d00 * v0 + d10 * h * a0 + d01 * v1 + d11 * h * a1) / h,
-           "u": (1.0 - s) * k.u[j] + s * k.u[j + 1]}
-    jf, sf = _interval(k.ft, tau, k.ffirst[mode], k.flast[mode])
-    sf = sf[:, None]
-    out["forces"] = ((1.0 - sf) * k.fv[jf] + sf * k.fv[jf + 1]).reshape(len(tau), -1, 2)
-    return out
+def _restore(ks: list[_Knots], mode: np.ndarray, tau: np.ndarray) -> dict[str, np.ndarray]:
+    """Every corner restored exactly at its times ``tau[c]`` (C, N), each sample in its mode
+    ``mode`` (post-impact at a touchdown), as ``generator.restore.evaluate`` does; arrays (C, N, ...).
+    The corners are evaluated in one pass over their knots laid end to end."""
+    n_c, n = tau.shape
+    nq = ks[0].q.shape[1]
+    kof = np.cumsum([0] + [len(k.t) for k in ks])[:-1, None]  # (C, 1) offset of each corner's knots
+    fof = np.cumsum([0] + [len(k.ft) for k in ks])[:-1, None]
+    t, x = np.concatenate([k.t for k in ks]), np.concatenate([k.x for k in ks])
+    ft, fv = np.concatenate([k.ft for k in ks]), np.concatenate([k.fv for k in ks])
+    first, last = np.stack([k.first for k in ks]) + kof, np.stack([k.last for k in ks]) + kof
+    ffirst, flast = np.stack([k.ffirst for k in ks]) + fof, np.stack([k.flast for k in ks]) + fof
+    j = np.concatenate([np.searchsorted(k.t, tc, side="right") for k, tc in zip(ks, tau)]) - 1
+    jf = np.concatenate([np.searchsorted(k.ft, tc, side="right") for k, tc in zip(ks, tau)]) - 1
+    tau = tau.reshape(-1)
+    j = np.clip(j + np.repeat(kof[:, 0], n), first[:, mode].reshape(-1), last[:, mode].reshape(-1) - 1)
+    jf = np.clip(jf + np.repeat(fof[:, 0], n), ffirst[:, mode].reshape(-1), flast[:, mode].reshape(-1) - 1)
+    x0, x1 = x[j], x[j + 1]  # (q, v, vdot, u) at the interval's ends
+    h = (t[j + 1] - t[j])[:, None]
+    s = ((tau - t[j]) / h[:, 0])[:, None]
+    s2 = s * s
+    s3 = s2 * s
+    # cubic Hermite of (q, v) with slopes (v, vdot); vdot the derivative of the v cubic
+    qv = ((2 * s3 - 3 * s2 + 1) * x0[:, :2 * nq] + (s3 - 2 * s2 + s) * h * x0[:, nq:3 * nq]
+          + (3 * s2 - 2 * s3) * x1[:, :2 * nq] + (s3 - s2) * h * x1[:, nq:3 * nq])
+    vdot = ((6 * s2 - 6 * s) / h * (x0[:, nq:2 * nq] - x1[:, nq:2 * nq]) + (3 * s2 - 4 * s + 1) * x0[:, 2 * nq:3 * nq]
+            + (3 * s2 - 2 * s) * x1[:, 2 * nq:3 * nq])
+    sf = ((tau - ft[jf]) / (ft[jf + 1] - ft[jf]))[:, None]
+    out = {"q": qv[:, :nq], "v": qv[:, nq:], "vdot": vdot, "u": (1.0 - s) * x0[:, 3 * nq:] + s * x1[:, 3 * nq:],
+           "forces": (1.0 - sf) * fv[jf] + sf * fv[jf + 1]}
+    return {k: a.reshape(n_c, n, *((-1, 2) if k == "forces" else (-1,))) for k, a in out.items()}
 
 
 # ------------------------------------------------------------------ the projection
 class _Stance:
     """The robot's geometry the projection needs, from the library's URDF: the floating base
-    (two prismatic coordinates at the root, then one revolute), and per side the two contact
-    points of the foot and the foot angle at which they are level."""
+    (prismatic x and z at the root, then one revolute pitch), and per side the centre of the
+    foot's two contact points (as chain segments) and the foot angle at which they are level."""
 
     def __init__(self, urdf: str, q_names: tuple[str, ...], u_names: tuple[str, ...],
                  contact_names: tuple[str, ...]) -> None:
-        self.chain = c = PlanarChain(urdf, list(q_names))
+        c = PlanarChain(urdf, list(q_names))
         base = [n for n in q_names if n not in u_names]
         by_name = {j.name: j for j in c.joints}
         kinds = {n: by_name[n].axis for n in base}
-        if sorted(kinds.values()) != ["x", "y", "z"] or any(
-                by_name[n].axis != "y" and any(j.axis == "y" for j in c.path(by_name[n].child)) for n in base):
-            raise ModelError(f"the floating base {kinds} is not prismatic x and z at the root then one revolute")
+        if sorted(kinds.values()) != ["x", "y", "z"]:
+            raise ModelError(f"the floating base {kinds} is not prismatic x and z then one revolute")
         self.ix, self.iz, self.ipitch = (q_names.index(next(n for n in base if kinds[n] == a)) for a in "xzy")
-        self.foot, self.rest_row, self.flat = {}, {}, {}
+        segs, rows, flat = [], [], []
         for side in SIDES:
             pts = [n for n in contact_names if n.startswith(side + "_")]
             if len(pts) != 2:
@@ -375,27 +385,34 @@ class _Stance:
             row = c.angle_row(la)
             if la != lb or row[self.ipitch] != 1.0:
                 raise ModelError(f"contact points {pts} are not on one link below the base pitch")
-            self.foot[side] = (la, (0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])))
-            self.rest_row[side] = np.where(np.arange(len(q_names)) == self.ipitch, 0.0, row)
-            self.flat[side] = c.flat_angle(la, a, b)
+            seg = c.segments(la, (0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])))
+            if sorted(seg.slides) != sorted([(self.ix, 0), (self.iz, 1)]):
+                raise ModelError(f"the {side} foot does not hang from the base's x and z at the root")
+            segs.append(seg)
+            rows.append(np.where(np.arange(len(q_names)) == self.ipitch, 0.0, row))
+            flat.append(c.flat_angle(la, a, b))
+        k = max(len(sg.rows) for sg in segs)  # pad the shorter leg with empty segments
+        self.seg_rows = np.stack([np.pad(sg.rows, ((0, k - len(sg.rows)), (0, 0))) for sg in segs])
+        self.seg_offsets = np.stack([np.pad(sg.offsets, ((0, k - len(sg.rows)), (0, 0))) for sg in segs])
+        self.rest_row, self.flat = np.stack(rows), np.array(flat)  # per side, in SIDES order
         self.rest = [i for i in range(len(q_names)) if i not in (self.ix, self.iz)]
 
-    def project(self, q: np.ndarray, v: np.ndarray, vdot: np.ndarray, side: str, foothold: np.ndarray) -> None:
-        """In place: the base of samples standing on ``side`` so that its foot lies flat with the
-        centre of its two points at ``foothold`` (N, 2), at rest (J v = 0, J vdot + Jdot v = 0)."""
-        c, ix, iz, ip, row = self.chain, self.ix, self.iz, self.ipitch, self.rest_row[side]
-        q[:, ip] = self.flat[side] - q @ row
-        v[:, ip] = -(v @ row)
-        vdot[:, ip] = -(vdot @ row)
+    def project(self, q: np.ndarray, v: np.ndarray, vdot: np.ndarray, side: np.ndarray, foothold: np.ndarray) -> None:
+        """In place: the base of every sample (``side``: index in ``SIDES`` of its stance foot) so
+        that its stance foot lies flat with the centre of its points at ``foothold`` (N, 2), at
+        rest (J v = 0, J vdot + Jdot v = 0)."""
+        ix, iz, ip, rest = self.ix, self.iz, self.ipitch, self.rest
+        row = self.rest_row[side]
+        q[:, ip] = self.flat[side] - (q * row).sum(axis=1)
+        v[:, ip] = -(v * row).sum(axis=1)
+        vdot[:, ip] = -(vdot * row).sum(axis=1)
         q[:, ix] = q[:, iz] = 0.0
-        foot, local = self.foot[side]
-        pose = c.poses(q, (foot,))
-        centre = c.point(q, foot, local, pose=pose)
+        centre, J, bias = segment_kinematics(self.seg_rows[side], self.seg_offsets[side], q, v)
         q[:, ix], q[:, iz] = foothold[:, 0] - centre[:, 0], foothold[:, 1] - centre[:, 1]
-        J = c.jacobian(q, foot, local, pose=pose)[:, :, self.rest]
-        vel = -np.einsum("nij,nj->ni", J, v[:, self.rest])
+        J = J[:, :, rest]
+        vel = -np.einsum("nij,nj->ni", J, v[:, rest])
         v[:, ix], v[:, iz] = vel[:, 0], vel[:, 1]
-        acc = -np.einsum("nij,nj->ni", J, vdot[:, self.rest]) - c.bias(q, v, foot, local, pose=pose)
+        acc = -np.einsum("nij,nj->ni", J, vdot[:, rest]) - bias
         vdot[:, ix], vdot[:, iz] = acc[:, 0], acc[:, 1]
 
 
@@ -432,27 +449,19 @@ def _mode_aligned(gaits: list[tuple[Gait, float]], rate: float, stance: _Stance 
     touchdowns = mode_start[1:]
     mode = modes_at(touchdowns, t)
     p = np.clip((t - mode_start[mode]) / T_m[mode], 0.0, 1.0)
-    out = {k: 0.0 for k in ("q", "v", "vdot", "u", "forces")}
-    for c, (_, wc) in enumerate(gaits):
-        tau = starts[c, mode] + p * lengths[c, mode]
-        r = (lengths[c, mode] / T_m[mode])[:, None]  # d tau / dt
-        x = _restore(ks[c], mode, tau)
-        out["q"] = out["q"] + wc * x["q"]
-        out["v"] = out["v"] + wc * r * x["v"]
-        out["vdot"] = out["vdot"] + wc * (r * r) * x["vdot"]
-        out["u"] = out["u"] + wc * x["u"]
-        out["forces"] = out["forces"] + wc * x["forces"]
-    side = np.asarray(ref.samples.stance)[mode]
+    tau = starts[:, mode] + p * lengths[:, mode]  # (C, N) each corner's time in its own mode
+    r = lengths[:, mode] / T_m[mode]  # d tau / dt
+    x = _restore(ks, mode, tau)
+    wn = np.broadcast_to(w[:, None], r.shape)
+    out = {"q": np.einsum("cn,cnj->nj", wn, x["q"]), "v": np.einsum("cn,cnj->nj", wn * r, x["v"]),
+           "vdot": np.einsum("cn,cnj->nj", wn * r * r, x["vdot"]), "u": np.einsum("cn,cnj->nj", wn, x["u"]),
+           "forces": np.einsum("cn,cnjk->njk", wn, x["forces"])}
+    side_index = np.array([SIDES.index(sd) for sd in ref.samples.stance])
     on_side = np.array([[n.startswith(sd + "_") for n in ref.contact_names] for sd in ref.samples.stance])
     out["forces"][~on_side[mode]] = 0.0  # a foot not in stance carries no force
     footholds = sum(wc * k.footholds for k, (_, wc) in zip(ks, gaits))
     if stance is not None:
-        for sd in SIDES:
-            sel = side == sd
-            if np.any(sel):
-                q, v, vd = out["q"][sel], out["v"][sel], out["vdot"][sel]
-                stance.project(q, v, vd, sd, footholds[mode[sel]])
-                out["q"][sel], out["v"][sel], out["vdot"][sel] = q, v, vd
+        stance.project(out["q"], out["v"], out["vdot"], side_index[mode], footholds[mode])
     return {"t": t, "touchdowns": touchdowns, "mode": mode, "footholds": footholds, **out}
 
 

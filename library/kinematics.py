@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Joint", "Link", "ModelError", "PlanarChain", "parse_urdf", "rotate"]
+__all__ = ["Joint", "Link", "ModelError", "PlanarChain", "Segments", "parse_urdf", "rotate", "segment_kinematics"]
 
 
 class ModelError(ValueError):
@@ -118,6 +118,45 @@ def rotate(theta, x, z):
     return c * x + s * z, -s * x + c * z
 
 
+@dataclass
+class Segments:
+    """A point of a chain as ``p = sum_k R(phi_k) o_k`` plus the root's prismatic coordinates,
+    with ``phi = q @ rows.T`` (each segment turns with the link it hangs from).  Then
+    ``dp/dq = rows^T perp(r)`` (perp(x, z) = (z, -x), the derivative of a rotation) and
+    ``Jdot v = -sum_k r_k (rows_k v)^2``: a few array operations for a whole batch
+    (``segment_kinematics``)."""
+
+    rows: np.ndarray  # (K, nq) angle of each segment's link
+    offsets: np.ndarray  # (K, 2) segment in its link's frame
+    slides: list[tuple[int, int]]  # (coordinate, 0 for x / 1 for z) of the root's prismatic joints
+
+    def evaluate(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(N, 2) world position, (N, 2, nq) Jacobian and (N, 2) ``Jdot v`` at a batch (q, v)."""
+        q, v = np.atleast_2d(q), np.atleast_2d(v)
+        n = q.shape[0]
+        p, J, bias = segment_kinematics(np.broadcast_to(self.rows, (n, *self.rows.shape)),
+                                        np.broadcast_to(self.offsets, (n, *self.offsets.shape)), q, v)
+        for i, a in self.slides:
+            p[:, a] += q[:, i]
+            J[:, a, i] += 1.0
+        return p, J, bias
+
+
+def segment_kinematics(rows: np.ndarray, offsets: np.ndarray, q: np.ndarray,
+                       v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``Segments.evaluate`` without the prismatic root, with per-sample segments: ``rows``
+    (N, K, nq), ``offsets`` (N, K, 2); returns the point relative to the root translation, the
+    Jacobian (zero in the root's prismatic columns) and ``Jdot v``."""
+    phi = np.einsum("nkj,nj->nk", rows, q)
+    c, s = np.cos(phi), np.sin(phi)
+    ox, oz = offsets[..., 0], offsets[..., 1]
+    rx, rz = c * ox + s * oz, c * oz - s * ox
+    p = np.stack([rx.sum(axis=1), rz.sum(axis=1)], axis=-1)
+    J = np.stack([np.einsum("nk,nkj->nj", rz, rows), -np.einsum("nk,nkj->nj", rx, rows)], axis=1)
+    w2 = np.einsum("nkj,nj->nk", rows, v) ** 2
+    return p, J, -np.stack([(rx * w2).sum(axis=1), (rz * w2).sum(axis=1)], axis=-1)
+
+
 class PlanarChain:
     """Numeric forward kinematics of a parsed URDF, with coordinates ordered as ``q_names``
     (default: the movable joints in file order).  Every method takes a batch q of shape
@@ -205,51 +244,23 @@ class PlanarChain:
                 row[self._index[j.name]] = 1.0
         return row
 
-    def jacobian(self, q: np.ndarray, link: str, local: tuple[float, float] = (0.0, 0.0),
-                 pose: dict | None = None) -> np.ndarray:
-        """(N, 2, nq) Jacobian of the point's world (x, z) w.r.t. q (``pose``: ``poses(q)`` when
-        already computed)."""
-        q = np.atleast_2d(np.asarray(q, dtype=float))
-        pose = self.poses(q) if pose is None else pose
-        x, z, t = pose[link]
-        dx, dz = rotate(t, *local)
-        px, pz = x + dx, z + dz
-        J = np.zeros((q.shape[0], 2, self.nq))
+    def segments(self, link: str, local: tuple[float, float] = (0.0, 0.0)) -> Segments:
+        """The point ``local`` of ``link`` as a sum of rotated segments (``Segments``), for its fast
+        position, Jacobian and ``Jdot v``; ModelError when a prismatic joint hangs below a revolute one."""
+        rows, offsets, slides = [], [], []
+        row = np.zeros(self.nq)
         for j in self.path(link):
-            if j.kind == "fixed":
-                continue
-            i = self._index[j.name]
-            cx, cz, ct = pose[j.child]
-            if j.axis == "y":  # d p / d q_i = perp(p - joint), perp(a, b) = (b, -a)
-                J[:, 0, i], J[:, 1, i] = pz - cz, -(px - cx)
-            else:
-                J[:, 0, i], J[:, 1, i] = rotate(ct, 1.0, 0.0) if j.axis == "x" else rotate(ct, 0.0, 1.0)
-        return J
-
-    def bias(self, q: np.ndarray, v: np.ndarray, link: str, local: tuple[float, float] = (0.0, 0.0),
-             pose: dict | None = None) -> np.ndarray:
-        """(N, 2) ``Jdot v``: the point's acceleration at zero ``vdot``.
-
-        The point is the sum of segments r (each joint's child frame from its parent's, then the
-        local point), each turning with the angular rate w of the link it hangs from, so
-        ``Jdot v = -sum r w^2``, plus ``2 perp(a) qdot w`` for a prismatic joint of axis a
-        (perp(x, z) = (z, -x), the derivative of a rotation in theta)."""
-        q, v = np.atleast_2d(np.asarray(q, dtype=float)), np.atleast_2d(np.asarray(v, dtype=float))
-        pose = self.poses(q, (link,)) if pose is None else pose
-        bx, bz, w = 0.0, 0.0, 0.0
-        for j in self.path(link):
-            (px, pz, pt), (cx, cz, _) = pose[j.parent], pose[j.child]
             if j.kind != "fixed" and j.axis != "y":
-                ax, az = rotate(pt, 1.0, 0.0) if j.axis == "x" else rotate(pt, 0.0, 1.0)
-                vi = v[:, self._index[j.name]]
-                bx, bz = bx + 2.0 * az * vi * w, bz - 2.0 * ax * vi * w
-            w2 = w * w
-            bx, bz = bx - (cx - px) * w2, bz - (cz - pz) * w2
+                if row.any():
+                    raise ModelError(f"joint {j.name}: a prismatic joint below a revolute one is not supported")
+                slides.append((self._index[j.name], 0 if j.axis == "x" else 1))
+            rows.append(row.copy())
+            offsets.append(j.origin)
             if j.kind != "fixed" and j.axis == "y":
-                w = w + v[:, self._index[j.name]]
-        rx, rz = rotate(pose[link][2], *local)
-        w2 = w * w
-        return np.stack([bx - rx * w2, bz - rz * w2], axis=-1) + np.zeros((q.shape[0], 2))
+                row[self._index[j.name]] = 1.0
+        rows.append(row.copy())
+        offsets.append(local)
+        return Segments(np.array(rows), np.array(offsets, dtype=float), slides)
 
     def attached(self, link: str) -> tuple[str, tuple[float, float]]:
         """The link that ``link`` is welded to (through fixed joints) and its origin in that link."""

@@ -1,0 +1,154 @@
+"""Blend quality: seeded random off-grid lookups judged densely on Drake's plant (issue 16).
+
+    python -m gaitlib.generator.blend_bench LIB.h5 [--points N] [--seed S] [--family F ...]
+                                                   [--old] [--allow-uncertified] [--json OUT]
+
+For each family, ``--points`` seeded random points inside the grid and off every grid value
+are looked up (``library.interpolate.query`` at 100 Hz) and judged by
+``generator.blend_check.judge`` against its ``THRESHOLDS`` (stance drift <= 1 mm, stance-foot
+speed <= 1 cm/s, <= 1 N on a non-stance foot, penetration >= -1 mm, residual <= 5e-3, friction,
+torque and joint-speed limits).  Every point asked counts: a refused lookup (a 409 in the
+REST API: a corner not solved or not walked, or corners that cannot be blended) or an error
+is a failure.  ``--old`` judges the pre-issue-16 blend in one global phase instead.  Printed:
+per family the pass count, the refusals, how often each figure failed and its worst value
+(where: point, time, which); then the in-process lookup time (p50, p90) of the mode-aligned
+and of the global-phase blend over the same points.  The default seed is used by no test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections import Counter
+
+import numpy as np
+from gaitlib.generator.blend_check import THRESHOLDS, judge, terrain_of
+from gaitlib.library.interpolate import QueryError, query
+from gaitlib.library.reader import Library
+
+DEFAULT_SEED = 160_016
+RATE_HZ = 100.0
+
+
+def points(lib: Library, family: str, n: int, rng: np.random.Generator) -> list[dict[str, float]]:
+    """``n`` uniform random points of ``family``'s grid, none on a grid value of an axis of more
+    than one value (an axis of one value is held at it)."""
+    axes = lib.axes(family)
+    out: list[dict[str, float]] = []
+    while len(out) < n:
+        pt = {}
+        for a in axes:
+            lo, hi = a.range
+            pt[a.name] = float(rng.uniform(lo, hi)) if hi > lo else float(lo)
+        if all(len(a.values) == 1 or a.index_of(pt[a.name]) is None for a in axes):
+            out.append(pt)
+    return out
+
+
+def _lookup(lib: Library, family: str, pt: dict[str, float], method: str, allow: bool):
+    params = {k: v for k, v in pt.items() if k != "speed"}
+    return query(lib, family, params, pt.get("speed"), RATE_HZ, allow_uncertified=allow, _method=method)
+
+
+def measure(lib: Library, family: str, pts: list[dict[str, float]], method: str, allow: bool) -> dict:
+    """Judge every point; returns the family's row (counts, failed figures, worst figures)."""
+    row = {"family": family, "method": method, "points": len(pts), "passed": 0, "refused": 0, "errors": 0,
+           "failed": Counter(), "worst": {}, "refusals": Counter()}
+    for pt in pts:
+        try:
+            b = _lookup(lib, family, pt, method, allow)
+        except QueryError as e:  # a 409 (or 422) in the REST API
+            row["refused"] += 1
+            row["refusals"][type(e).__name__] += 1
+            continue
+        try:
+            v = judge(b, terrain_of(lib, b))
+        except Exception as e:  # one bad point must not lose the others' figures
+            row["errors"] += 1
+            row["refusals"][f"{type(e).__name__}: {e}"] += 1
+            continue
+        row["passed"] += v.passed
+        row["failed"].update(v.failures)
+        for name, w in v.figures.items():
+            sense = THRESHOLDS[name][1]
+            cur = row["worst"].get(name)
+            if cur is None or (w.value > cur["value"] if sense == "max" else w.value < cur["value"]):
+                row["worst"][name] = {"value": w.value, "t": w.t, "which": w.which, "point": pt}
+    return row
+
+
+def lookup_times(lib: Library, family: str, pts: list[dict[str, float]], method: str) -> list[float]:
+    """Wall time (s) of each lookup (without any check), after one warm-up lookup per point."""
+    out = []
+    for pt in pts:
+        try:
+            _lookup(lib, family, pt, method, True)
+        except QueryError:
+            continue
+        t0 = time.perf_counter()
+        _lookup(lib, family, pt, method, True)
+        out.append(time.perf_counter() - t0)
+    return out
+
+
+def _fmt_point(pt: dict[str, float]) -> str:
+    return " ".join(f"{k} {v:.4g}" for k, v in pt.items())
+
+
+def report(rows: list[dict], times: dict[str, list[float]]) -> None:
+    print("| family | blend | passed | refused (409) / errors | failed figures | worst figures (point, t, which) |")
+    print("|---|---|---|---|---|---|")
+    for r in rows:
+        failed = ", ".join(f"{k} {n}" for k, n in r["failed"].most_common()) or "-"
+        worst = "; ".join(
+            f"{k} {w['value']:.3g} ({_fmt_point(w['point'])}, t={w['t']:.2f}{', ' + w['which'] if w['which'] else ''})"
+            for k, w in r["worst"].items() if k in ("residual", "stance_drift", "stance_speed", "swing_force",
+                                                   "penetration", "friction", "torque", "joint_speed"))
+        print(f"| {r['family']} | {r['method']} | {r['passed']}/{r['points']} | {r['refused']} / {r['errors']} | "
+              f"{failed} | {worst or '-'} |")
+        for why, n in r["refusals"].items():
+            print(f"  {r['family']}: {n} x {why}", file=sys.stderr)
+    for method, ts in times.items():
+        if ts:
+            ms = np.asarray(ts) * 1e3
+            print(f"lookup ({method}, {RATE_HZ:g} Hz, no check): p50 {np.percentile(ms, 50):.3f} ms, "
+                  f"p90 {np.percentile(ms, 90):.3f} ms over {len(ms)} lookups")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m gaitlib.generator.blend_bench", description=__doc__.split("\n\n")[0])
+    ap.add_argument("library")
+    ap.add_argument("--points", type=int, default=50, help="random off-grid points per family (default 50)")
+    ap.add_argument("--seed", type=int, default=DEFAULT_SEED, help=f"random seed (default {DEFAULT_SEED})")
+    ap.add_argument("--family", action="append", help="families to measure (default: all)")
+    ap.add_argument("--old", action="store_true", help="judge the old global-phase blend instead")
+    ap.add_argument("--allow-uncertified", action="store_true",
+                    help="blend corners that did not walk instead of counting the point as refused")
+    ap.add_argument("--json", help="write the rows to this file")
+    a = ap.parse_args(argv)
+    if a.points < 1:
+        ap.error(f"--points = {a.points} must be >= 1")
+    method = "global-phase" if a.old else "mode-aligned"
+    rng = np.random.default_rng(a.seed)
+    rows, times = [], {"mode-aligned": [], "global-phase": []}
+    with Library(a.library) as lib:
+        fams = a.family or lib.families()
+        bad = [f for f in fams if f not in lib.families()]
+        if bad:
+            ap.error(f"--family {bad[0]!r} is not in the library; valid: {lib.families()}")
+        for fam in fams:
+            pts = points(lib, fam, a.points, rng)
+            rows.append(measure(lib, fam, pts, method, a.allow_uncertified))
+            for m in times:
+                times[m] += lookup_times(lib, fam, pts, m)
+    report(rows, times)
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump({"rows": rows, "lookup_s": times, "seed": a.seed}, f, indent=1, default=dict)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

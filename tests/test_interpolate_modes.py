@@ -1,0 +1,176 @@
+"""Mode-aligned blends with projection (issue 16), the planar kinematics and the dense judge.
+
+The corners are the session's real flat solve (``small_flat``) and a copy of it re-timed mode
+by mode (mode 0 1.4x longer, the others shorter: its touchdowns sit at phases about 0.14
+apart from the original's, as the quick library's stairs corners do) -- a real stairs solve
+costs about a minute.  The library carries the real robot URDF, so the blend is projected.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+from gaitlib.generator.blend_check import THRESHOLDS, judge
+from gaitlib.generator.pipeline import gait_provenance
+from gaitlib.generator.restore import sample
+from gaitlib.generator.robot import default_robot
+from gaitlib.generator.terrain import Flat
+from gaitlib.library import Library, LibraryWriter, Trajectory
+from gaitlib.library.interpolate import ModeMismatch, _robot, query
+from gaitlib.library.kinematics import PlanarChain
+from gaitlib.library.trajectory import SIDES, modes_at
+
+FACTORS = (1.4, 0.85)  # modes 0 and 1 of the re-timed copy; mode 2 makes up its 0.55 m/s duration
+
+
+def _retimed(result, speed: float):
+    """``result`` with each mode's time stretched (v / a, vdot / a^2), to the duration of ``speed``."""
+    r = copy.copy(result)
+    starts = np.array([result.t[result.mode == m][0] for m in range(3)])
+    ends = np.array([result.t[result.mode == m][-1] for m in range(3)])
+    lengths = ends - starts
+    total = float(result.stride[0]) / speed
+    a = np.array([FACTORS[0], FACTORS[1], (total - FACTORS[0] * lengths[0] - FACTORS[1] * lengths[1]) / lengths[2]])
+    assert a[2] > 0.2
+    new_starts = result.t[0] + np.r_[0.0, np.cumsum(a * lengths)[:-1]]
+    am = a[result.mode][:, None]
+    r.t = new_starts[result.mode] + a[result.mode] * (result.t - starts[result.mode])
+    r.v, r.vdot = result.v / am, result.vdot / am**2
+    r.spec = result.spec.with_(speed=speed)
+    return r
+
+
+@pytest.fixture(scope="module")
+def mode_library(small_flat, tmp_path_factory):
+    result, samples = small_flat
+    slow = _retimed(result, 0.55)
+    path = tmp_path_factory.mktemp("modes") / "modes.h5"
+    with LibraryWriter(path, gait_provenance()) as w:
+        w.add_family("flat", {"speed": [0.5, 0.55]})
+        w.add_gait("flat-speed0.500", result, samples, "flat", {"speed": 0.5})
+        w.add_gait("flat-speed0.550", slow, sample(slow), "flat", {"speed": 0.55})
+    with Library(path) as lib:
+        yield lib
+
+
+def _stance_points(b: Trajectory) -> np.ndarray:
+    """(N, 2, 2) world (x, z) of the stance foot's two contact points of every sample."""
+    chain = PlanarChain(default_robot().cfg["urdf_text"], b.q_names)
+    out = np.zeros((b.n, 2, 2))
+    for i, side in enumerate(b.stance_of_sample):
+        for k, name in enumerate(n for n in b.contact_names if n.startswith(side + "_")):
+            out[i, k] = chain.point(b.q[i], name)[0]
+    return out
+
+
+def test_touchdowns_far_apart_blend_at_the_blended_instant_with_the_stance_foot_fixed(mode_library):
+    lib = mode_library
+    a, c = (lib.get(g) for g in ("flat-speed0.500", "flat-speed0.550"))
+    phase = [g.samples.touchdowns / g.duration for g in (a, c)]
+    assert abs(phase[0][0] - phase[1][0]) > 0.1  # the corners touch down far apart in phase
+    b = query(lib, "flat", {}, 0.53, allow_uncertified=True)
+    w = dict(b.sources)
+    assert b.method == "mode-aligned" and not b.exact and w["flat-speed0.550"] == pytest.approx(0.6)
+    # each mode lasts the blended duration, so the touchdowns are the blended instants
+    def lengths(g):
+        starts = [g.t[g.mode == m][0] for m in range(3)]
+        return np.diff(np.r_[starts, g.t[-1]])
+    T = w["flat-speed0.500"] * lengths(a) + w["flat-speed0.550"] * lengths(c)
+    np.testing.assert_allclose(b.touchdowns, np.cumsum(T)[:2], rtol=0, atol=1e-12)
+    assert b.duration == pytest.approx(T.sum(), abs=1e-12)
+    np.testing.assert_array_equal(b.mode, modes_at(b.touchdowns, b.t))
+    # the stance foot stays exactly where it touched down, flat on the ground, on the blended foothold
+    pts = _stance_points(b)
+    for m in range(3):
+        sel = b.mode == m
+        assert np.max(np.abs(pts[sel] - pts[sel][0])) < 1e-9
+        assert np.max(np.abs(pts[sel][:, :, 1])) < 1e-9  # flat, on the tread (height 0)
+        np.testing.assert_allclose(pts[sel][0].mean(axis=0), b.footholds[m], atol=1e-9)
+    # the foot that swings carries exactly no force
+    for i, side in enumerate(b.stance_of_sample):
+        for k, name in enumerate(b.contact_names):
+            if not name.startswith(side + "_"):
+                assert np.all(b.forces[i, k] == 0.0)
+    # and the projected base velocity keeps the stance foot at rest
+    v = judge(b, Flat())
+    assert v["stance_drift"].value < 1e-9 and v["stance_speed"].value < 1e-9 and v["swing_force"].value == 0.0
+
+
+def test_the_old_global_phase_blend_smears_the_touchdown(mode_library):
+    old = query(mode_library, "flat", {}, 0.53, allow_uncertified=True, _method="global-phase")
+    v = judge(old, Flat())
+    assert old.method == "global-phase"
+    assert {"stance_drift", "swing_force"} <= set(v.failures), v.summary()
+
+
+def test_projection_is_the_identity_on_a_solved_gait(mode_library):
+    g = mode_library.get("flat-speed0.500")
+    model = _robot(mode_library, g)
+    q, v, vd = g.q.copy(), g.v.copy(), g.vdot.copy()  # the knots: the solver's constraints hold there
+    model.project(q, v, vd, np.array([SIDES.index(s) for s in g.stance])[g.mode], g.footholds[g.mode])
+    assert np.max(np.abs(q - g.q)) < 1e-8
+    assert np.max(np.abs(v - g.v)) < 1e-6
+    assert np.max(np.abs(vd - g.vdot)) < 1e-4
+    # a grid point at its stored rate is the gait's own samples; at another rate, restored exactly
+    b = query(mode_library, "flat", {}, 0.5, 250.0, allow_uncertified=True)
+    assert b.exact and b.method == "restored"
+    on = np.isin(np.round(b.t * 1e6), np.round(g.samples.t * 1e6))
+    idx = np.searchsorted(g.samples.t, b.t[on] - 1e-9)
+    np.testing.assert_allclose(b.q[on], g.samples.q[idx], atol=1e-12)
+    np.testing.assert_allclose(b.forces[on], g.samples.forces[idx], atol=1e-9)
+
+
+def test_corners_with_other_stance_sequences_are_refused_by_name(small_flat, tmp_path):
+    result, samples = small_flat
+    other = copy.copy(result)
+    other.stance = ["right", "left", "right"]
+    other.spec = result.spec.with_(speed=0.55)
+    path = tmp_path / "mixed.h5"
+    with LibraryWriter(path, gait_provenance()) as w:
+        w.add_family("flat", {"speed": [0.5, 0.55]})
+        w.add_gait("flat-speed0.500", result, samples, "flat", {"speed": 0.5})
+        w.add_gait("flat-speed0.550", other, samples, "flat", {"speed": 0.55})
+    with Library(path) as lib, pytest.raises(ModeMismatch, match="different stance sequences"):
+        query(lib, "flat", {}, 0.52, allow_uncertified=True)
+
+
+def test_the_judge_passes_a_solved_gait_and_flags_a_broken_one(mode_library):
+    s = mode_library.get("flat-speed0.500").samples
+    ok = judge(s, Flat())
+    # the coarse (5+9+5 knots) solve's own residual between knots is about 6e-3: only that may fail
+    assert set(ok.failures) <= {"residual"} and ok["residual"].value < 0.01, ok.summary()
+    assert set(ok.figures) == set(THRESHOLDS) and ok.to_dict()["passed"] is ok.passed
+    broken = copy.deepcopy(s)
+    mid = np.flatnonzero(broken.mode == 1)[len(np.flatnonzero(broken.mode == 1)) // 2]
+    broken.q[mid, 0] += 0.005  # the base, so the stance foot, jumps 5 mm forward
+    right_toe = broken.contact_names.index("right_toe")
+    left = np.flatnonzero(broken.stance_of_sample == "left")[3]
+    broken.forces[left, right_toe, 1] = 20.0  # 20 N on the swinging right foot
+    bad = judge(broken, Flat())
+    assert {"stance_drift", "swing_force", "residual"} <= set(bad.failures), bad.summary()
+    assert bad["residual"].value > 0.1 and bad["residual"].t in (broken.t[mid], broken.t[left])
+    assert bad["stance_drift"].value == pytest.approx(0.005, abs=1e-4) and bad["stance_drift"].t == broken.t[mid]
+    assert bad["swing_force"].which == "right_toe" and bad["swing_force"].value == pytest.approx(20.0)
+
+
+def test_planar_kinematics_matches_the_planner_model_and_finite_differences():
+    robot = default_robot()
+    chain = PlanarChain(robot.cfg["urdf_text"], robot.q_names)
+    rng = np.random.default_rng(3)
+    q, v = rng.normal(size=(4, robot.nq)) * 0.5, rng.normal(size=(4, robot.nq))
+    names = list(robot.sx_points)
+    pts = np.array([np.array(robot.f_points(x)).reshape(-1, 2) for x in q])
+    for k, frame in enumerate(names):
+        np.testing.assert_allclose(chain.point(q, frame), pts[:, k], atol=1e-12)
+        link, local = chain.attached(frame)
+        seg = chain.segments(link, local)
+        p, J, bias = seg.evaluate(q, v)
+        np.testing.assert_allclose(p, pts[:, k], atol=1e-12)
+        eps = 1e-6
+        Jn = np.stack([(seg.evaluate(q + eps * e, v)[0] - seg.evaluate(q - eps * e, v)[0]) / (2 * eps)
+                       for e in np.eye(robot.nq)], axis=-1)
+        np.testing.assert_allclose(J, Jn, atol=1e-8)
+        Jdot = (seg.evaluate(q + eps * v, v)[1] - seg.evaluate(q - eps * v, v)[1]) / (2 * eps)
+        np.testing.assert_allclose(bias, np.einsum("nij,nj->ni", Jdot, v), atol=1e-7)
