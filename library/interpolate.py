@@ -416,6 +416,23 @@ class _Stance:
         vdot[:, ix], vdot[:, iz] = acc[:, 0], acc[:, 1]
 
 
+    def land(self, q: np.ndarray, side: int, target: np.ndarray) -> np.ndarray:
+        """(nq,) the change of the ``side`` leg's joints that puts its foot flat on ``target``
+        (x, z) in the configuration ``q`` (base fixed): three Newton steps on its three joints."""
+        legs = np.flatnonzero(self.rest_row[side])
+        q = q[None].copy()
+        delta = np.zeros(q.shape[1])
+        for _ in range(3):
+            p, J, _ = segment_kinematics(self.seg_rows[side][None], self.seg_offsets[side][None], q, q * 0.0)
+            p = p[0] + q[0, [self.ix, self.iz]]
+            err = np.r_[p - target, q[0] @ self.rest_row[side] + q[0, self.ipitch] - self.flat[side]]
+            A = np.vstack([J[0][:, legs], self.rest_row[side][legs]])
+            step = -np.linalg.solve(A, err)
+            q[0, legs] += step
+            delta[legs] += step
+        return delta
+
+
 @functools.lru_cache(maxsize=8)
 def _stance_model(urdf: str, q_names: tuple[str, ...], u_names: tuple[str, ...],
                   contact_names: tuple[str, ...]) -> _Stance | None:
@@ -461,8 +478,35 @@ def _mode_aligned(gaits: list[tuple[Gait, float]], rate: float, stance: _Stance 
     out["forces"][~on_side[mode]] = 0.0  # a foot not in stance carries no force
     footholds = sum(wc * k.footholds for k, (_, wc) in zip(ks, gaits))
     if stance is not None:
+        _land_exactly(stance, out, ks, w, side_index, footholds, mode, p, T_m)
         stance.project(out["q"], out["v"], out["vdot"], side_index[mode], footholds[mode])
     return {"t": t, "touchdowns": touchdowns, "mode": mode, "footholds": footholds, **out}
+
+
+def _land_exactly(stance: _Stance, out: dict[str, np.ndarray], ks: list[_Knots], w: np.ndarray,
+                  side_index: np.ndarray, footholds: np.ndarray, mode: np.ndarray, p: np.ndarray,
+                  T_m: np.ndarray) -> None:
+    """In place: correct the legs so each swing foot lands exactly on its blended foothold.
+
+    At touchdown ``k`` (mode m -> m + 1) the blended joints, with the base on mode m's foot, put
+    the landing foot a little off its foothold (the blend is not linear in the pose).  Its leg's
+    joints get the IK change ``d`` that lands it flat on ``footholds[m + 1]``, faded in over its
+    swing (mode m) and out over its stance (mode m + 1) by the quintic ``s(p)`` (zero slope and
+    curvature at both ends); so at every touchdown both feet stand exactly on their footholds
+    and the configuration is one from either foot (q is continuous)."""
+    n_modes = len(T_m)
+    sig = ((6 * p - 15) * p + 10) * p**3
+    dsig = 30 * p * p * (p - 1) ** 2
+    ddsig = 60 * p * (2 * p - 1) * (p - 1)
+    for m in range(n_modes - 1):
+        q_td = sum(wc * k.q[k.last[m]] for k, wc in zip(ks, w))[None].copy()
+        stance.project(q_td, np.zeros_like(q_td), np.zeros_like(q_td), side_index[[m]], footholds[[m]])
+        d = stance.land(q_td[0], int(side_index[m + 1]), footholds[m + 1])
+        for mm, sign, ramp in ((m, 1.0, sig), (m + 1, -1.0, 1.0 - sig)):
+            sel = mode == mm
+            out["q"][sel] += ramp[sel, None] * d
+            out["v"][sel] += (sign * dsig[sel] / T_m[mm])[:, None] * d
+            out["vdot"][sel] += (sign * ddsig[sel] / T_m[mm] ** 2)[:, None] * d
 
 
 def _global_phase(gaits: list[tuple[Gait, float]], rate: float) -> dict[str, Any]:

@@ -156,4 +156,6 @@ def blend_doc(b: Blend) -> dict[str, Any]:
             "sources": [{"gait_id": g, "weight": w} for g, w in b.sources],
             "uncertified": [{"gait_id": g, "reason": why} for g, why in b.uncertified],
             "q_names": b.q_names, "u_names": b.u_names, "contact_names": b.contact_names,
+            "method": b.method, "stance": b.stance, "touchdowns": b.touchdowns, "mode": b.mode,
+            "footholds": b.footholds,
             "t": b.t, "q": b.q, "v": b.v, "vdot": b.vdot, "u": b.u, "forces": b.forces, "feasibility": None}

@@ -167,6 +167,11 @@ class QueryOut(TrajectoryOut):
     q_names: list[str]
     u_names: list[str]
     contact_names: list[str]
+    method: str = Field(description="How the answer was made: samples, restored, mode-aligned or global-phase")
+    stance: list[str] = Field(description="Stance side of each mode")
+    touchdowns: list[float] = Field(description="The start time of every mode after the first, s")
+    mode: list[int] = Field(description="Mode of each sample (post-impact at a touchdown)")
+    footholds: list[list[float]] | None = Field(description="Stance-foot centre (x, z) of each mode, m")
     feasibility: dict[str, float | int] | None = Field(
         description="The blend's dynamics residual on Drake's plant, normalized by m g (when asked for)")
 

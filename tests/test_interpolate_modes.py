@@ -93,9 +93,15 @@ def test_touchdowns_far_apart_blend_at_the_blended_instant_with_the_stance_foot_
         for k, name in enumerate(b.contact_names):
             if not name.startswith(side + "_"):
                 assert np.all(b.forces[i, k] == 0.0)
-    # and the projected base velocity keeps the stance foot at rest
+    # and the projected base velocity keeps the stance foot at rest; the swing foot lands exactly
     v = judge(b, Flat())
     assert v["stance_drift"].value < 1e-9 and v["stance_speed"].value < 1e-9 and v["swing_force"].value == 0.0
+    assert v["penetration"].value > -1e-9
+    # q is continuous across the touchdowns (no jump of the base when the stance foot changes)
+    steps = np.max(np.abs(np.diff(b.q, axis=0)), axis=1)
+    for td in b.touchdowns:
+        i = int(np.searchsorted(b.t, td))
+        assert steps[i - 1] < 2.0 * max(steps[i - 2], steps[i]), (td, steps[i - 2:i + 1])
 
 
 def test_the_old_global_phase_blend_smears_the_touchdown(mode_library):
@@ -174,3 +180,16 @@ def test_planar_kinematics_matches_the_planner_model_and_finite_differences():
         np.testing.assert_allclose(J, Jn, atol=1e-8)
         Jdot = (seg.evaluate(q + eps * v, v)[1] - seg.evaluate(q - eps * v, v)[1]) / (2 * eps)
         np.testing.assert_allclose(bias, np.einsum("nij,nj->ni", Jdot, v), atol=1e-7)
+
+
+def test_the_rest_answer_carries_the_hybrid_structure(live_server, real_library):
+    import httpx
+
+    with httpx.Client(base_url=live_server.url, timeout=30) as c:
+        doc = c.get("/api/query", params={"family": "flat", "speed": 0.525}).json()
+    with Library(real_library) as lib:
+        b = query(lib, "flat", {}, 0.525)
+    assert doc["method"] == "mode-aligned" and doc["stance"] == b.stance == ["left", "right", "left"]
+    np.testing.assert_allclose(doc["touchdowns"], b.touchdowns, rtol=0, atol=1e-12)
+    assert doc["mode"] == b.mode.tolist() and len(doc["mode"]) == len(doc["t"])
+    np.testing.assert_allclose(doc["footholds"], b.footholds, atol=1e-12)
