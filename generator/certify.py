@@ -23,21 +23,9 @@ from dataclasses import asdict, dataclass, field
 from multiprocessing import get_context
 from typing import Any
 
-import numpy as np
 from gaitlib.library.certificates import Certificate, cell_corners, cells, check_points, to_json
 
-__all__ = ["CertifyReport", "Thresholds", "certify_cell", "certify_library"]
-
-
-@dataclass(frozen=True)
-class Thresholds:
-    """What an answer between grid points must meet (issue 16; the dense check's normalization)."""
-
-    stance_drift_m: float = 1e-3  # the stance foot's drift from where it touched down
-    stance_speed_mps: float = 1e-2  # the stance foot's speed
-    swing_force_n: float = 1.0  # force on a foot that is not in stance
-    penetration_m: float = -1e-3  # lowest foot point against the treads and riser corners
-    residual: float = 5e-3  # dense dynamics residual, normalized by m g
+__all__ = ["CertifyReport", "certify_cell", "certify_library"]
 
 
 @dataclass
@@ -59,35 +47,15 @@ class CertifyReport:
         return asdict(self)
 
 
-def _terrain(lib, family_name: str, corner_gait, point: dict[str, float]):
-    """The terrain at ``point``: the family's terrain with the corner's fixed parameter."""
-    from gaitlib.generator.families import family
-    from gaitlib.generator.terrain import terrain_from_dict
-
-    fam = family(family_name)
-    corner = terrain_from_dict(corner_gait.spec["terrain"])
-    if fam.axis is None:
-        return corner
-    return fam.terrain_at(point, getattr(corner, fam.fixed.name))
-
-
-def _footholds(lib, sources: list[tuple[str, float]]) -> np.ndarray | None:
-    """The blend's footholds: the corners' weighted (the blend puts its stance feet there)."""
-    fh = [(lib.get_shared(gid).footholds, w) for gid, w in sources]
-    if any(f is None for f, _ in fh):
-        return None
-    return sum(w * np.asarray(f, float) for f, w in fh)
-
-
 def certify_cell(path: str, family_name: str, cell: tuple[int, ...], strides: int,
-                 thresholds: Thresholds = Thresholds(), judge: Callable | None = None,
                  walk: Callable | None = None) -> Certificate:
-    """The certificate of one cell of ``family_name`` in the library at ``path`` (runs in a worker)."""
+    """The certificate of one cell of ``family_name`` in the library at ``path`` (runs in a worker;
+    ``walk(blend, terrain, strides) -> (walked, why)``, the Drake simulation by default)."""
+    from gaitlib.generator.blend_check import judge, terrain_of
     from gaitlib.library.interpolate import QueryError, query
     from gaitlib.library.reader import Library
 
-    judge = judge or _default_judge
-    walk = walk or _default_walk
+    walk = walk or _walk
     with Library(path) as lib:
         axes = lib.axes(family_name)
         sizes = [len(a.values) for a in axes]
@@ -108,33 +76,33 @@ def certify_cell(path: str, family_name: str, cell: tuple[int, ...], strides: in
             except QueryError as e:
                 failures.append(f"{label} {point}: cannot blend: {e}")
                 continue
-            terrain = _terrain(lib, family_name, lib.get_shared(blend.sources[0][0]), point)
-            ok, why, worst = judge(blend, terrain, thresholds)
-            checks.append({"label": label, "point": point, "passed": bool(ok), "worst": worst})
-            failures += [f"{label} {point}: {w}" for w in why]
+            terrain = terrain_of(lib, blend)
+            verdict = judge(blend, terrain)
+            checks.append({"label": label, "point": point, "passed": verdict.passed,
+                           "worst": verdict.to_dict()["figures"]})
+            failures += [f"{label} {point}: {name} {verdict[name].value:.3g} at t={verdict[name].t:.3f} s"
+                         + (f" ({verdict[name].which})" if verdict[name].which else "")
+                         + f" beyond {verdict.thresholds[name][0]:g}" for name in verdict.failures]
             if label == "centre":
                 centre = (blend, terrain, point)
         walked, walk_reason = None, ""
         if centre is not None:
             blend, terrain, point = centre
-            walked, walk_reason = walk(blend, terrain, _footholds(lib, blend.sources), strides)
+            walked, walk_reason = walk(blend, terrain, strides)
             if not walked:
                 failures.append(f"centre {point}: fell in the simulation ({strides} strides): {walk_reason}")
     return Certificate(kind="cell", passed=not failures, cell=tuple(cell), failures=tuple(failures),
                        checks=tuple(checks), walked=walked, walk_reason=walk_reason)
 
 
-def _default_judge(blend, terrain, thresholds: Thresholds) -> tuple[bool, list[str], dict]:
-    from gaitlib.generator.blend_check import judge
-
-    return judge(blend, terrain, thresholds)
-
-
-def _default_walk(blend, terrain, footholds, strides: int) -> tuple[bool, str]:
+def _walk(blend, terrain, strides: int) -> tuple[bool, str]:
+    """Walk a blend ``strides`` strides in the Drake simulation (the default controller, as the
+    grid gaits), its stance feet planned on the blend's footholds."""
     from gaitlib.generator.simulate import simulate
 
     try:
-        rep = simulate(blend, terrain, tuple(blend.stride), strides=strides, footholds=footholds, stance=blend.stance)
+        rep = simulate(blend, terrain, tuple(blend.stride), strides=strides, footholds=blend.footholds,
+                       stance=blend.stance)
     except Exception as e:  # a blend the simulation refuses does not walk
         return False, f"simulation error: {type(e).__name__}: {e}"
     return bool(rep.success), rep.failure_reason or ""
@@ -144,10 +112,10 @@ def _cell_job(path: str, family_name: str, cell: tuple[int, ...], strides: int) 
     return certify_cell(path, family_name, cell, strides).to_dict()
 
 
-def certify_library(path: str, *, strides: int = 10, workers: int = 1, progress: bool = False,
-                    thresholds: Thresholds = Thresholds()) -> CertifyReport:
+def certify_library(path: str, *, strides: int = 10, workers: int = 1, progress: bool = False) -> CertifyReport:
     """Certify every cell of the library at ``path`` and store the certificates in it (atomically)."""
-    from gaitlib.generator.control import DEFAULT_CONTROLLER
+    from gaitlib.generator.blend_check import THRESHOLDS
+    from gaitlib.generator.simulate import DEFAULT_CONTROLLER
     from gaitlib.library.reader import Library
     from gaitlib.library.writer import rewrite_with_certificates
 
@@ -173,7 +141,7 @@ def certify_library(path: str, *, strides: int = 10, workers: int = 1, progress:
         ex.shutdown()
     if bar is not None:
         bar.close()
-    meta = json.dumps({"thresholds": asdict(thresholds), "strides": strides, "controller": DEFAULT_CONTROLLER,
+    meta = json.dumps({"thresholds": {k: v[0] for k, v in THRESHOLDS.items()}, "strides": strides, "controller": DEFAULT_CONTROLLER,
                        "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}, sort_keys=True)
     rewrite_with_certificates(path, {fam: (to_json(cs), meta) for fam, cs in results.items()})
     report = CertifyReport(path=str(path), cells=len(jobs), passed=sum(c.passed for cs in results.values() for c in cs),
