@@ -439,6 +439,7 @@ def cmd_query(args) -> int:
     out = {"family": b.family, "point": b.point, "exact": b.exact, "rate_hz": b.rate_hz, "samples": len(b.t),
            "duration_s": b.duration, "speed_mps": b.speed, "sources": [{"gait_id": g, "weight": w} for g, w in b.sources],
            "uncertified": [{"gait_id": g, "reason": why} for g, why in b.uncertified],
+           "certificate": None if b.certificate is None else b.certificate.to_dict(),
            "feasibility": _feasibility(b)}
     if csv_path is not None:
         from gaitlib.library.export import to_csv

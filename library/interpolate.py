@@ -55,11 +55,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from gaitlib.library.certificates import Certificate, of_answer
 from gaitlib.library.kinematics import ModelError, PlanarChain, parse_urdf, segment_kinematics
 from gaitlib.library.reader import Axis, Gait, GaitInfo, Library
 from gaitlib.library.trajectory import SIDES, Trajectory, modes_at
 
-__all__ = ["METHODS", "RATE_RANGE", "Blend", "CellNotSolved", "CornerNotCertified", "ModeMismatch", "QueryError",
+__all__ = ["METHODS", "RATE_RANGE", "Blend", "CellNotCertified", "CellNotSolved", "CornerNotCertified", "ModeMismatch", "QueryError",
            "cell_weights", "query"]
 
 RATE_RANGE = (1.0, 2000.0)  # Hz, the valid output rates
@@ -97,6 +98,16 @@ class CornerNotCertified(QueryError):
         self.corners = corners
 
 
+class CellNotCertified(CornerNotCertified):
+    """Every corner is usable, but the answer's cell certificate (``library.certificates``) did not
+    pass, or the library is not certified, and the caller did not pass ``allow_uncertified=True``;
+    ``certificate`` says what failed where."""
+
+    def __init__(self, message: str, certificate: Certificate):
+        super().__init__(message, [])
+        self.certificate = certificate
+
+
 @dataclass(kw_only=True)
 class Blend(Trajectory):
     """A blended gait sampled at ``rate_hz``: a ``Trajectory`` (its touchdowns at the blended
@@ -113,6 +124,7 @@ class Blend(Trajectory):
     uncertified: list[tuple[str, str]] = field(default_factory=list)
     footholds: np.ndarray | None = None  # (M, 2) m
     method: str = "mode-aligned"
+    certificate: Certificate | None = None  # the answer's (library.certificates.of_answer)
 
     @property
     def speed(self) -> float:
@@ -561,13 +573,18 @@ def query(
     corners = cell_weights(axes, point)
 
     gaits, uncertified = _corner_gaits(library, family, axes, point, corners, bool(allow_uncertified))
+    certificate = of_answer(library, family, point)
+    if not certificate.passed and not allow_uncertified:
+        raise CellNotCertified(f"cannot answer at {point} in family {family!r}: its cell is not certified: "
+                               + "; ".join(certificate.failures)
+                               + " (allow_uncertified=true answers anyway, with the certificate)", certificate)
     ref = gaits[0][0]
     sources = [(g.gait_id, float(w)) for g, w in gaits]
     exact = len(gaits) == 1
     names = {"q_names": list(ref.q_names), "u_names": list(ref.u_names), "contact_names": list(ref.contact_names),
              "stance": list(ref.samples.stance)}
     common = {"rate_hz": rate, "family": family, "point": point, "sources": sources, "exact": exact,
-              "uncertified": uncertified, **names}
+              "uncertified": uncertified, "certificate": certificate, **names}
     if exact and abs(ref.samples.rate_hz - rate) <= 1e-9 * rate:
         s = ref.samples
         return Blend(t=s.t.copy(), q=s.q.copy(), v=s.v.copy(), vdot=s.vdot.copy(), u=s.u.copy(),

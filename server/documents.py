@@ -158,4 +158,5 @@ def blend_doc(b: Blend) -> dict[str, Any]:
             "q_names": b.q_names, "u_names": b.u_names, "contact_names": b.contact_names,
             "method": b.method, "stance": b.stance, "touchdowns": b.touchdowns, "mode": b.mode,
             "footholds": b.footholds,
+            "certificate": None if b.certificate is None else b.certificate.to_dict(),
             "t": b.t, "q": b.q, "v": b.v, "vdot": b.vdot, "u": b.u, "forces": b.forces, "feasibility": None}

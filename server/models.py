@@ -167,6 +167,10 @@ class QueryOut(TrajectoryOut):
     q_names: list[str]
     u_names: list[str]
     contact_names: list[str]
+    certificate: dict[str, Any] | None = Field(
+        description="The answer's certificate: kind (gait: a grid point, judged by its gait; answer: the worse "
+                    "of the cells it lies in or on), passed, failures, cells (library/SCHEMA.md, Cell certificates); "
+                    "a failed one is a 409 unless allow_uncertified=true")
     method: str = Field(description="How the answer was made: samples, restored, mode-aligned or global-phase")
     stance: list[str] = Field(description="Stance side of each mode")
     touchdowns: list[float] = Field(description="The start time of every mode after the first, s")
