@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 
 import h5py
@@ -83,3 +84,41 @@ def test_the_answer_of_a_library_point(real_library):
         assert info.why_unusable.startswith(info.status + ":")
         between = of_answer(lib, "flat", {"speed": 0.52})
         assert between.kind == "answer" and not between.passed and "not certified" in between.failures[0]
+
+
+def test_certify_a_real_library_end_to_end(real_library, tmp_path):
+    """gaitlib certify on the real library: each cell judged by generator.blend_check and walked; the
+    stairs cell (its one gait failed) fails naming that corner; the certificates reach the answers."""
+    from gaitlib.generator.blend_check import THRESHOLDS
+    from gaitlib.library.interpolate import CellNotCertified, query
+    from gaitlib.library.reader import Library
+
+    path = tmp_path / "lib.h5"
+    shutil.copy(real_library, path)
+    r = _cli("certify", str(path), "--strides", "3", "--json")
+    assert r.returncode in (0, 1), r.stderr
+    rep = json.loads(r.stdout)
+    assert rep["cells"] == 2 and {f: v["cells"] for f, v in rep["families"].items()} == {"flat": 1, "stairs": 1}
+    assert r.returncode == (0 if rep["passed"] == rep["cells"] else 1) and rep["passed"] <= 1  # stairs fails
+    (stairs_fail,) = rep["families"]["stairs"]["failed"]
+    assert "stairs-rise+0.030-speed0.500 is not usable" in stairs_fail["failures"][0]
+    with Library(path) as lib:
+        assert lib.verify()["intact"]
+        flat = lib.certificates("flat")[(0,)]
+        (centre,) = flat.checks
+        assert centre["label"] == "centre" and centre["point"] == {"speed": pytest.approx(0.525)}
+        assert set(centre["worst"]) == set(THRESHOLDS) and isinstance(flat.walked, bool)
+        assert flat.passed == (not flat.failures) == (centre["passed"] and flat.walked)
+        assert lib.certified("flat")["strides"] == 3
+        b = query(lib, "flat", {}, 0.52, allow_uncertified=True)
+        assert b.certificate.passed == flat.passed and b.certificate.cells == ((0,),)
+        if not flat.passed:
+            with pytest.raises(CellNotCertified, match="cell \\[0\\]"):
+                query(lib, "flat", {}, 0.52)
+
+
+def _cli(*args):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "gaitlib", *args], capture_output=True, text=True, timeout=900)

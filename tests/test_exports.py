@@ -221,7 +221,7 @@ def test_bezier_per_mode_round_trips_within_its_reported_fit_error(traj_meta, li
     assert 0 < doc["max_error_rad"] < 0.05 and doc["meta"]["footholds"] == g.footholds.tolist()
     finer = X.to_bezier(traj, meta, degree=9)
     assert finer["max_error_rad"] < doc["max_error_rad"]
-    blend, bmeta = X.select(lib, family="flat", speed=0.525, rate_hz=500.0)
+    blend, bmeta = X.select(lib, family="flat", speed=0.525, rate_hz=500.0, allow_uncertified=True)
     both = 0.5 * (lib.get(FLAT_A).footholds + lib.get(FLAT_B).footholds)
     np.testing.assert_allclose(bmeta["footholds"], both)
     assert X.to_bezier(blend, bmeta)["max_error_rad"] < 0.05
@@ -242,7 +242,7 @@ def test_an_exported_grid_point_is_the_gaits_exact_trajectory(lib):
     exact = lib.get(FLAT_A).trajectory().at(250.0)
     np.testing.assert_array_equal(traj.q, exact.q)
     assert meta["sources"] == [{"gait_id": FLAT_A, "weight": 1.0}] and meta["family"] == "flat"
-    blend, meta = X.select(lib, family="flat", speed=0.525, rate_hz=250.0)
+    blend, meta = X.select(lib, family="flat", speed=0.525, rate_hz=250.0, allow_uncertified=True)
     assert [s["weight"] for s in meta["sources"]] == pytest.approx([0.5, 0.5]) and not meta["exact"]
     assert X.export(blend, "csv", meta).decode().count("\n") > blend.n
 
@@ -279,6 +279,9 @@ def test_cli_export_writes_each_format_and_names_bad_input(real_library, lib, tm
         assert z["rate_hz"] == 500.0
     r = _cli("export", str(real_library), "--family", "flat", "--speed", "0.525", "--format", "csv", "--out",
              str(tmp_path / "b.csv"))
+    assert r.returncode == 1 and "not certified" in r.stderr, r.stderr  # the real library holds no certificates
+    r = _cli("export", str(real_library), "--family", "flat", "--speed", "0.525", "--format", "csv", "--out",
+             str(tmp_path / "b.csv"), "--allow-uncertified")
     assert r.returncode == 0, r.stderr
     assert "flat-speed0.550" in (tmp_path / "b.csv").read_text()
     for args, words in ((["--gait", "nope", "--format", "csv"], ["--gait", "nope"]),
@@ -296,14 +299,14 @@ def test_rest_format_on_the_gait_and_query_routes(real_library):
     from fastapi.testclient import TestClient
     from gaitlib.server.app import create_app
 
-    with TestClient(create_app(real_library, viewer_port=None)) as c:
+    with TestClient(create_app(real_library, viewer_port=None), base_url="http://127.0.0.1") as c:
         r = c.get(f"/api/gaits/{FLAT_A}", params={"format": "joint_trajectory", "rate_hz": 200})
         assert r.status_code == 200 and f'filename="{FLAT_A}-200hz.json"' in r.headers["content-disposition"]
         doc = r.json()
         assert len(doc["joint_trajectory"]["points"]) == len(Library(real_library).get(FLAT_A).trajectory().at(200).t)
         r = c.get(f"/api/gaits/{FLAT_A}", params={"format": "mat"})
         assert r.status_code == 200 and r.content.startswith(b"MATLAB 7.3")
-        r = c.get("/api/query", params={"family": "flat", "speed": 0.525, "format": "csv"})
+        r = c.get("/api/query", params={"family": "flat", "speed": 0.525, "format": "csv", "allow_uncertified": "true"})
         assert r.status_code == 200 and r.text.startswith("# library") and "stance" in r.text
         r = c.get("/api/query", params={"family": "flat", "speed": 0.5, "format": "npz", "rate_hz": 300})
         with np.load(io.BytesIO(r.content)) as z:
@@ -349,14 +352,14 @@ def test_the_reader_commands_work_without_the_solver_and_the_web_stack(real_libr
     probe = subprocess.run([sys.executable, "-c", "import pydrake"], env=env, capture_output=True, text=True)
     assert probe.returncode == 1 and "ModuleNotFoundError" in probe.stderr  # the blocker is in force
     lib = str(real_library)
-    for args in (["info", lib], ["verify", lib], ["query", lib, "--family", "flat", "--speed", "0.525", "--json"],
+    for args in (["info", lib], ["verify", lib], ["query", lib, "--family", "flat", "--speed", "0.525", "--json", "--allow-uncertified"],
                  ["export", lib, "--gait", FLAT_A, "--format", "mat", "--rate", "1000", "--out", str(tmp_path / "a")],
                  ["export", lib, "--family", "flat", "--speed", "0.52", "--format", "joint_trajectory",
-                  "--out", str(tmp_path / "b")]):
+                  "--out", str(tmp_path / "b"), "--allow-uncertified"]):
         r = _cli(*args, env=env)
         assert r.returncode == 0 and "Traceback" not in r.stderr, (args, r.stderr)
     assert "needs the solve extra" in json.loads(_cli("query", lib, "--family", "flat", "--speed", "0.525", "--json",
-                                                      env=env).stdout)["feasibility"]
+                                                      "--allow-uncertified", env=env).stdout)["feasibility"]
     for args, extra in ((["build", "--preset", "quick", "--out", str(tmp_path / "q.h5")], "solve"),
                         (["solve", "--experiment", "flat"], "solve"),
                         (["simulate", lib, "--gait", FLAT_A], "solve")):

@@ -186,9 +186,11 @@ def test_the_rest_answer_carries_the_hybrid_structure(live_server, real_library)
     import httpx
 
     with httpx.Client(base_url=live_server.url, timeout=30) as c:
-        doc = c.get("/api/query", params={"family": "flat", "speed": 0.525}).json()
-    with Library(real_library) as lib:
-        b = query(lib, "flat", {}, 0.525)
+        doc = c.get("/api/query", params={"family": "flat", "speed": 0.525, "allow_uncertified": "true"}).json()
+    with Library(real_library) as lib:  # not certified: the answer says so, and is given when allowed
+        b = query(lib, "flat", {}, 0.525, allow_uncertified=True)
+    assert doc["certificate"] == b.certificate.to_dict() and not doc["certificate"]["passed"]
+    assert "not certified" in doc["certificate"]["failures"][0]
     assert doc["method"] == "mode-aligned" and doc["stance"] == b.stance == ["left", "right", "left"]
     np.testing.assert_allclose(doc["touchdowns"], b.touchdowns, rtol=0, atol=1e-12)
     assert doc["mode"] == b.mode.tolist() and len(doc["mode"]) == len(doc["t"])

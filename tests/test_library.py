@@ -121,10 +121,25 @@ def gid(rise: float, speed: float) -> str:
     return f"stairs-r{rise:.3f}-v{speed:.2f}"
 
 
-def build(path: Path, failed: set[tuple[float, float]] = frozenset(), prov: dict = PROV) -> Path:
+def certify_all(w: LibraryWriter, family: str, sizes: list[int], failing: set[tuple[int, ...]] = frozenset()) -> None:
+    """Certificates for the synthetic gaits' cells (their figures are made up like the gaits): every
+    cell passes but those in ``failing``.  The real certification is generator.certify (test_certify)."""
+    from gaitlib.library.certificates import Certificate, cells, to_json
+
+    certs = [Certificate(kind="cell", passed=c not in failing, cell=c,
+                         failures=("centre: residual 0.02 beyond 0.005",) if c in failing else ())
+             for c in cells(sizes)]
+    w.set_certificates(family, to_json(certs), '{"synthetic": true}')
+
+
+def build(path: Path, failed: set[tuple[float, float]] = frozenset(), prov: dict = PROV,
+          certified: bool = True) -> Path:
     with LibraryWriter(path, prov) as w:
         w.add_family("stairs", {"rise": RISES, "speed": SPEEDS})
         w.add_family("flat", [{"name": "speed", "values": SPEEDS}])
+        if certified:
+            certify_all(w, "stairs", [len(RISES), len(SPEEDS)])
+            certify_all(w, "flat", [len(SPEEDS)])
         for r in RISES:
             for s in SPEEDS:
                 if (r, s) in failed:
@@ -581,6 +596,36 @@ def test_an_uncertified_corner_is_refused_unless_allowed(tmp_path):
         assert query(L, "flat", {}, 0.5, allow_uncertified=True).uncertified[0][0] == "flat-v0.50"
 
 
+def test_a_cell_without_a_passing_certificate_is_refused_unless_allowed(tmp_path):
+    """Issue 16: every answer carries its certificate; a failed cell, a face it bounds, or an uncertified
+    library answers CellNotCertified (the 409) unless allow_uncertified; a grid point is its gait's."""
+    from gaitlib.library.interpolate import CellNotCertified, CornerNotCertified
+
+    path = tmp_path / "c.h5"
+    with LibraryWriter(path, PROV) as w:
+        w.add_family("flat", {"speed": SPEEDS})
+        for s in SPEEDS:
+            w.add_gait(f"flat-v{s:.2f}", *make(0.0, s), "flat", {"speed": s})
+        certify_all(w, "flat", [len(SPEEDS)], failing={(1,)})
+    with Library(path) as L:
+        ok = query(L, "flat", {}, 0.4)
+        assert ok.certificate.passed and ok.certificate.cells == ((0,),)
+        for speed in (0.6, 0.69):
+            with pytest.raises(CellNotCertified, match=r"cell \[1\]: centre: residual 0.02") as e:
+                query(L, "flat", {}, speed)
+            assert isinstance(e.value, CornerNotCertified) and e.value.field == "allow_uncertified"
+            assert not e.value.certificate.passed
+        anyway = query(L, "flat", {}, 0.6, allow_uncertified=True)
+        assert not anyway.certificate.passed and anyway.certificate.failures
+        on_grid = query(L, "flat", {}, 0.5)  # a grid point bounding the failed cell: judged by its own gait
+        assert on_grid.exact and on_grid.certificate.kind == "gait" and on_grid.certificate.passed
+    bare = build(tmp_path / "bare.h5", certified=False)
+    with Library(bare) as L:
+        with pytest.raises(CellNotCertified, match="the library is not certified"):
+            query(L, "stairs", {"rise": 0.01}, 0.45)
+        assert query(L, "stairs", {"rise": 0.03}, 0.5).certificate.kind == "gait"
+
+
 def test_bad_inputs(lib):
     cases = [
         (("moon", {}, 0.5, RATE), r"family 'moon' is unknown; valid: \['flat', 'stairs'\]"),
@@ -589,7 +634,7 @@ def test_bad_inputs(lib):
         (("stairs", {}, 0.5, RATE), r"rise is required.*\[0, 0.06\]"),
         (("stairs", {"rise": 0.0}, None, RATE), r"speed is required.*\[0.3, 0.7\]"),
         (("stairs", {"rise": 0.0}, 0.5, 0.5), r"rate_hz = 0.5 is outside the valid range \[1, 2000\] Hz"),
-        (("stairs", {"rise": 0.0}, 0.5, 5000), r"rate_hz = 5000 is outside the valid range \[1, 2000\] Hz"),
+        (("stairs", {"rise": 0.0}, 0.5, 5000), r"rate_hz = 5000.0 is outside the valid range \[1, 2000\] Hz"),
         (("stairs", {"rise": 0.0}, 0.5, float("nan")), r"rate_hz must be a finite number"),
         (("stairs", {"rise": "low"}, 0.5, RATE), r"rise must be a finite number"),
         (("stairs", {"rise": 0.0, "speed": 0.3}, 0.5, RATE), r"speed is given twice"),
