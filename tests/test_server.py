@@ -63,7 +63,7 @@ def test_library_axes_and_query_parameters_come_from_the_family_registry(http):
     assert lib["families"]["stairs"]["axes"][0] == {"name": "rise", "values": [0.03], "unit": "m"}
     params = {p["name"]: p for p in http.get("/openapi.json").json()["paths"]["/api/query"]["get"]["parameters"]}
     terrain = families.terrain_axes()
-    assert [p for p in params if p != "feasibility"] == ["family", "speed", *terrain, "rate_hz", "allow_uncertified"]
+    assert [p for p in params if p not in ("feasibility", "format")] == ["family", "speed", *terrain, "rate_hz", "allow_uncertified"]
     for name, axis in terrain.items():
         assert axis.label() in params[name]["description"]
 
@@ -149,7 +149,13 @@ def test_query_exact_and_blend(http, real_library):
     exact = M.QueryOut.model_validate(http.get("/api/query", params={"family": "flat", "speed": 0.5}).json())
     assert exact.exact and exact.sources[0].gait_id == FLAT_A
     np.testing.assert_array_equal(np.array(exact.q), a.samples.q)
-    mid = http.get("/api/query", params={"family": "flat", "speed": 0.525, "rate_hz": 50}).json()
+    refused = http.get("/api/query", params={"family": "flat", "speed": 0.525})  # the library is not certified
+    body = error_of(refused, 409)
+    assert body["field"] == "allow_uncertified" and "not certified" in body["detail"]
+    mid = http.get("/api/query", params={"family": "flat", "speed": 0.525, "rate_hz": 50,
+                                         "allow_uncertified": "true"}).json()
+    assert not mid["certificate"]["passed"] and mid["certificate"]["cells"] == [[0]]
+    assert exact.certificate["kind"] == "gait" and exact.certificate["passed"]
     assert not mid["exact"] and [s["weight"] for s in mid["sources"]] == pytest.approx([0.5, 0.5])
     T = 0.5 * (a.duration + b.duration)
     assert mid["duration_s"] == pytest.approx(T) and len(mid["t"]) == int(np.floor(T * 50 + 1e-9)) + 1 + (
@@ -159,10 +165,11 @@ def test_query_exact_and_blend(http, real_library):
 
 
 def test_query_feasibility_and_csv(http):
-    r = http.get("/api/query", params={"family": "flat", "speed": 0.52, "feasibility": "true"}).json()
+    r = http.get("/api/query", params={"family": "flat", "speed": 0.52, "feasibility": "true",
+                                       "allow_uncertified": "true"}).json()
     f = r["feasibility"]
     assert f["samples"] == len(r["t"]) and 0 < f["max_dynamics_residual"] < 0.5
-    c = http.get("/api/query.csv", params={"family": "flat", "speed": 0.52, "rate_hz": 200})
+    c = http.get("/api/query.csv", params={"family": "flat", "speed": 0.52, "rate_hz": 200, "allow_uncertified": "true"})
     assert c.status_code == 200 and "attachment" in c.headers["content-disposition"]
     rows = list(csv.reader(io.StringIO(c.text)))
     t = np.array([float(x[0]) for x in rows[1:]])
@@ -341,7 +348,8 @@ def test_hot_reload_under_concurrent_requests(real_library, tmp_path):
                 i = 0
                 while not stop.is_set():
                     i += 1
-                    r = c.get("/api/query", params={"family": "flat", "speed": 0.5 + 0.0001 * (i % 50)}) \
+                    r = c.get("/api/query", params={"family": "flat", "speed": 0.5 + 0.0001 * (i % 50),
+                                                    "allow_uncertified": "true"}) \
                         if i % 2 else c.get("/api/gaits")
                     if r.status_code != 200:
                         errors.append((r.status_code, r.text[:200]))

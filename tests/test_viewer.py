@@ -182,7 +182,7 @@ def test_frame_at_sample_times_gives_the_samples_and_interpolates_between():
 def test_frame_at_plays_a_blend(lib):
     from gaitlib.library import query
 
-    blend = query(lib, "flat", {"speed": 0.45})
+    blend = query(lib, "flat", {"speed": 0.45}, allow_uncertified=True)
     clip = clip_from_blend(blend, {"kind": "flat"})
     assert clip.trajectory is blend  # a Blend is a Trajectory: nothing is copied into another shape
     q, u, f, k = frame_at(clip, blend.duration * 1.5, strides=2)
