@@ -79,17 +79,20 @@ def measure(lib: Library, family: str, pts: list[dict[str, float]], method: str,
     return row
 
 
-def lookup_times(lib: Library, family: str, pts: list[dict[str, float]], method: str) -> list[float]:
-    """Wall time (s) of each lookup (without any check), after one warm-up lookup per point."""
+def lookup_times(lib: Library, family: str, pts: list[dict[str, float]], method: str,
+                 repeats: int = 5) -> list[tuple[float, float]]:
+    """(wall s, CPU s of this process) of each lookup (without any check), ``repeats`` per point
+    after one warm-up lookup (the CPU time is the steadier figure on a busy machine)."""
     out = []
     for pt in pts:
         try:
             _lookup(lib, family, pt, method, True)
         except QueryError:
             continue
-        t0 = time.perf_counter()
-        _lookup(lib, family, pt, method, True)
-        out.append(time.perf_counter() - t0)
+        for _ in range(repeats):
+            t0, c0 = time.perf_counter(), time.process_time()
+            _lookup(lib, family, pt, method, True)
+            out.append((time.perf_counter() - t0, time.process_time() - c0))
     return out
 
 
@@ -113,8 +116,9 @@ def report(rows: list[dict], times: dict[str, list[float]]) -> None:
     for method, ts in times.items():
         if ts:
             ms = np.asarray(ts) * 1e3
-            print(f"lookup ({method}, {RATE_HZ:g} Hz, no check): p50 {np.percentile(ms, 50):.3f} ms, "
-                  f"p90 {np.percentile(ms, 90):.3f} ms over {len(ms)} lookups")
+            print(f"lookup ({method}, {RATE_HZ:g} Hz, no check): wall p50 {np.percentile(ms[:, 0], 50):.3f} ms, "
+                  f"p90 {np.percentile(ms[:, 0], 90):.3f} ms; CPU p50 {np.percentile(ms[:, 1], 50):.3f} ms "
+                  f"over {len(ms)} lookups")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -416,21 +416,38 @@ class _Stance:
         vdot[:, ix], vdot[:, iz] = acc[:, 0], acc[:, 1]
 
 
-    def land(self, q: np.ndarray, side: int, target: np.ndarray) -> np.ndarray:
-        """(nq,) the change of the ``side`` leg's joints that puts its foot flat on ``target``
-        (x, z) in the configuration ``q`` (base fixed): three Newton steps on its three joints."""
-        legs = np.flatnonzero(self.rest_row[side])
-        q = q[None].copy()
-        delta = np.zeros(q.shape[1])
+    def land(self, q: np.ndarray, side: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """(B, nq) the change of each configuration's ``side`` leg joints (B configurations ``q``,
+        base fixed) that puts its foot flat on ``target`` (B, 2): three Newton steps on the leg's
+        three joints."""
+        q = q.copy()
+        rows, offsets, row = self.seg_rows[side], self.seg_offsets[side], self.rest_row[side]
+        legs = np.stack([np.flatnonzero(r) for r in row])  # (B, 3) the leg's joints
+        b = np.arange(len(q))[:, None]
+        delta = np.zeros_like(q)
         for _ in range(3):
-            p, J, _ = segment_kinematics(self.seg_rows[side][None], self.seg_offsets[side][None], q, q * 0.0)
-            p = p[0] + q[0, [self.ix, self.iz]]
-            err = np.r_[p - target, q[0] @ self.rest_row[side] + q[0, self.ipitch] - self.flat[side]]
-            A = np.vstack([J[0][:, legs], self.rest_row[side][legs]])
-            step = -np.linalg.solve(A, err)
-            q[0, legs] += step
-            delta[legs] += step
+            p, J, _ = segment_kinematics(rows, offsets, q, q)
+            p = p + q[:, [self.ix, self.iz]]
+            err = np.concatenate([p - target, ((q * row).sum(axis=1) + q[:, self.ipitch] - self.flat[side])[:, None]],
+                                 axis=1)
+            A = np.concatenate([J[b, :, legs].transpose(0, 2, 1), row[b, legs][:, None, :]], axis=1)
+            step = -_solve3(A, err)
+            q[b, legs] += step
+            delta[b, legs] += step
         return delta
+
+
+def _solve3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x = b`` for a batch of 3 x 3 systems (B, 3, 3) by Cramer's rule (no LAPACK call)."""
+    det = np.einsum("bi,bi->b", a[:, 0], np.cross(a[:, 1], a[:, 2]))
+    if np.any(np.abs(det) < 1e-12):
+        raise CellNotSolved("a landing leg is singular (stretched): cannot put its foot on the foothold")
+    out = np.empty_like(b)
+    for i in range(3):
+        c = a.copy()
+        c[:, :, i] = b
+        out[:, i] = np.einsum("bi,bi->b", c[:, 0], np.cross(c[:, 1], c[:, 2]))
+    return out / det[:, None]
 
 
 @functools.lru_cache(maxsize=8)
@@ -495,18 +512,20 @@ def _land_exactly(stance: _Stance, out: dict[str, np.ndarray], ks: list[_Knots],
     curvature at both ends); so at every touchdown both feet stand exactly on their footholds
     and the configuration is one from either foot (q is continuous)."""
     n_modes = len(T_m)
+    if n_modes < 2:
+        return
+    q_td = sum(wc * k.q[k.last[:-1]] for k, wc in zip(ks, w))  # (M - 1, nq) at each touchdown
+    zero = np.zeros_like(q_td)
+    stance.project(q_td, zero.copy(), zero.copy(), side_index[:-1], footholds[:-1])
+    d = np.zeros((n_modes + 1, q_td.shape[1]))  # d[m + 1]: the landing change at the end of mode m
+    d[1:n_modes] = stance.land(q_td, side_index[1:], footholds[1:])
+    up, down = d[mode + 1], d[mode]  # the leg landing at this mode's end, the one that landed at its start
     sig = ((6 * p - 15) * p + 10) * p**3
-    dsig = 30 * p * p * (p - 1) ** 2
-    ddsig = 60 * p * (2 * p - 1) * (p - 1)
-    for m in range(n_modes - 1):
-        q_td = sum(wc * k.q[k.last[m]] for k, wc in zip(ks, w))[None].copy()
-        stance.project(q_td, np.zeros_like(q_td), np.zeros_like(q_td), side_index[[m]], footholds[[m]])
-        d = stance.land(q_td[0], int(side_index[m + 1]), footholds[m + 1])
-        for mm, sign, ramp in ((m, 1.0, sig), (m + 1, -1.0, 1.0 - sig)):
-            sel = mode == mm
-            out["q"][sel] += ramp[sel, None] * d
-            out["v"][sel] += (sign * dsig[sel] / T_m[mm])[:, None] * d
-            out["vdot"][sel] += (sign * ddsig[sel] / T_m[mm] ** 2)[:, None] * d
+    dsig = (30 * p * p * (p - 1) ** 2 / T_m[mode])[:, None]
+    ddsig = (60 * p * (2 * p - 1) * (p - 1) / T_m[mode] ** 2)[:, None]
+    out["q"] += sig[:, None] * up + (1.0 - sig)[:, None] * down
+    out["v"] += dsig * (up - down)
+    out["vdot"] += ddsig * (up - down)
 
 
 def _global_phase(gaits: list[tuple[Gait, float]], rate: float) -> dict[str, Any]:
