@@ -418,36 +418,23 @@ class _Stance:
 
     def land(self, q: np.ndarray, side: np.ndarray, target: np.ndarray) -> np.ndarray:
         """(B, nq) the change of each configuration's ``side`` leg joints (B configurations ``q``,
-        base fixed) that puts its foot flat on ``target`` (B, 2): three Newton steps on the leg's
-        three joints."""
+        base fixed) that puts its foot flat on ``target`` (B, 2): Newton steps on the leg's three
+        joints (the first error is millimetres: two steps leave ~1e-12 m)."""
         q = q.copy()
         rows, offsets, row = self.seg_rows[side], self.seg_offsets[side], self.rest_row[side]
         legs = np.stack([np.flatnonzero(r) for r in row])  # (B, 3) the leg's joints
         b = np.arange(len(q))[:, None]
         delta = np.zeros_like(q)
-        for _ in range(3):
+        for _ in range(2):
             p, J, _ = segment_kinematics(rows, offsets, q, q)
             p = p + q[:, [self.ix, self.iz]]
             err = np.concatenate([p - target, ((q * row).sum(axis=1) + q[:, self.ipitch] - self.flat[side])[:, None]],
                                  axis=1)
             A = np.concatenate([J[b, :, legs].transpose(0, 2, 1), row[b, legs][:, None, :]], axis=1)
-            step = -_solve3(A, err)
+            step = -np.linalg.solve(A, err[:, :, None])[:, :, 0]
             q[b, legs] += step
             delta[b, legs] += step
         return delta
-
-
-def _solve3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a x = b`` for a batch of 3 x 3 systems (B, 3, 3) by Cramer's rule (no LAPACK call)."""
-    det = np.einsum("bi,bi->b", a[:, 0], np.cross(a[:, 1], a[:, 2]))
-    if np.any(np.abs(det) < 1e-12):
-        raise CellNotSolved("a landing leg is singular (stretched): cannot put its foot on the foothold")
-    out = np.empty_like(b)
-    for i in range(3):
-        c = a.copy()
-        c[:, :, i] = b
-        out[:, i] = np.einsum("bi,bi->b", c[:, 0], np.cross(c[:, 1], c[:, 2]))
-    return out / det[:, None]
 
 
 @functools.lru_cache(maxsize=8)
