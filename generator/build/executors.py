@@ -127,9 +127,9 @@ class DaskExecutor:
         root = str(Path(__file__).resolve().parents[2])  # the checkout, as before the build package
         os.environ["PYTHONPATH"] = root + (os.pathsep + os.environ["PYTHONPATH"] if os.environ.get("PYTHONPATH") else "")
         if scheduler == "local":
-            hook = [lifeline.__name__]  # its nannies and workers die with this driver
+            # its worker processes die with this driver (the nannies run in this process: not them)
             self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                         dashboard_address=None, preload=hook, preload_nanny=hook)
+                                         dashboard_address=None, preload=[lifeline.__name__])
             self.client = Client(self._cluster)
         else:
             _check_reachable(scheduler)

@@ -6,8 +6,8 @@ them: each would finish its solve at full CPU and then idle forever.  ``die_with
 runs first in each worker: on Linux it asks the kernel for SIGKILL when the parent dies
 (``prctl(PR_SET_PDEATHSIG)``, through ctypes), and on every OS it starts a watchdog thread
 that kills the process once ``os.getppid()`` changes (the parent died and the process was
-re-parented).  ``dask_setup`` is the Dask preload hook that does the same in a nanny and
-in its worker (a worker's parent is its nanny, so the chain unwinds from the driver down).
+re-parented).  ``dask_setup`` is the Dask preload hook that does the same in a ``local``
+cluster's workers (their nannies run inside the driver, so the workers are its children).
 Remote Dask workers belong to their cluster and are not touched.
 """
 
@@ -60,5 +60,5 @@ def die_with_parent() -> None:
 
 
 def dask_setup(server: Any) -> None:
-    """The Dask preload hook (``preload`` and ``preload_nanny`` of a LocalCluster)."""
+    """The Dask preload hook (``preload`` of a LocalCluster: its workers, never the driver)."""
     die_with_parent()
