@@ -119,7 +119,8 @@ def start_server(lib_path: Path, host: str, port: int) -> subprocess.Popen:
     """``gaitlib serve LIB --no-viewer`` in its own process, returned once /api/health answers."""
     cmd = [sys.executable, "-m", "gaitlib", "serve", str(lib_path), "--host", host, "--port", str(port), "--no-viewer"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=dict(os.environ))
-    for _ in range(300):
+    deadline = time.monotonic() + 180  # imports alone take half a minute on a loaded machine
+    while time.monotonic() < deadline:
         try:
             urllib.request.urlopen(f"http://{host}:{port}/api/health", timeout=1).read()
             return proc
