@@ -33,6 +33,7 @@ from pathlib import Path
 from urllib.parse import urlencode
 
 import h5py
+from gaitlib.generator.families import FLAT
 from gaitlib.library.integrity import seal
 from gaitlib.library.reader import Library
 from gaitlib.server.bench import start_server
@@ -44,7 +45,7 @@ def shifted_copy(src: Path, dst: Path, by: float = 0.01) -> Path:
     shutil.copy(src, dst)
     with h5py.File(dst, "a") as f:
         for g in f["gaits"].values():
-            if g.attrs["family"] == "flat":
+            if g.attrs["family"] == FLAT.name:
                 for name in ("samples/q", "knots/q"):
                     if name in g:
                         g[name][...] = g[name][()] + by
@@ -55,11 +56,11 @@ def shifted_copy(src: Path, dst: Path, by: float = 0.01) -> Path:
 def request_set(lib_path: Path) -> list[str]:
     """Exact and blended flat queries, every gait, the table and the summary."""
     with Library(lib_path) as lib:
-        speeds = [a for a in lib.axes("flat") if a.name == "speed"][0].values
+        speeds = [a for a in lib.axes(FLAT.name) if a.name == "speed"][0].values
         ids = [i.gait_id for i in lib.list()]
     lo, hi = speeds[0], speeds[-1]
     blends = [round(lo + (hi - lo) * k / 7, 6) for k in range(1, 7)]
-    q = lambda s: "/api/query?" + urlencode({"family": "flat", "speed": s})
+    q = lambda s: "/api/query?" + urlencode({"family": FLAT.name, "speed": s})
     return [q(s) for s in (*speeds, *blends)] + [f"/api/gaits/{g}" for g in ids] + ["/api/gaits", "/api/library"]
 
 
