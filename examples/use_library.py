@@ -85,8 +85,11 @@ def main(argv: list[str] | None = None) -> dict:
     with Library(args.library) as lib:  # 1. open: validated, index digest checked
         print(lib)
         params, speed = point_of(lib, args.family, args.speed, args.at)
-        # 2. query: the corners of the grid cell blended in phase, sampled at 200 Hz
-        blend = query(lib, args.family, params, speed, rate_hz=200.0)
+        # 2. query: the corners of the grid cell blended mode by mode, sampled at 200 Hz.  A cell whose
+        # certificate failed (or a library never certified) raises CellNotCertified; this example asks
+        # anyway and prints the certificate, as a controller must not.
+        blend = query(lib, args.family, params, speed, rate_hz=200.0, allow_uncertified=True)
+        print(f"certificate: passed={blend.certificate.passed} {list(blend.certificate.failures)}")
         print(f"blend of {blend.sources} at {blend.point}: {blend.duration:.3f} s, {blend.speed:.3f} m/s, "
               f"stance {blend.stance}")
         # each source gait's exact trajectory (the solver's polynomials) at the same rate

@@ -65,8 +65,10 @@ def ask(lib: Library, q: Question) -> str:
         parts = _arrays(g)
         return _h(*parts, *(_arrays(g.samples) if g.samples is not None else []))
     _, family, params, speed = q
-    b = query(lib, family, dict(params), speed, 100.0)
-    return _h(b.t, b.q, b.v, b.vdot, b.u, b.forces, b.stride, b.touchdowns, b.stance, b.sources, b.exact, b.point)
+    b = query(lib, family, dict(params), speed, 100.0, allow_uncertified=True)  # integrity, not certification
+    cert = None if b.certificate is None else json.dumps(b.certificate.to_dict(), sort_keys=True)
+    return _h(b.t, b.q, b.v, b.vdot, b.u, b.forces, b.stride, b.touchdowns, b.stance, b.sources, b.exact, b.point,
+              cert)
 
 
 def questions(lib: Library, blends: int, rng: np.random.Generator) -> list[Question]:

@@ -270,11 +270,14 @@ def _blend_point(lib: dict) -> tuple[str, dict, list[str]]:
     pytest.skip("no two solved neighbours on a speed axis to blend")
 
 
-def _fill_query(page, family: str, point: dict, rate: str = "100") -> None:
+def _fill_query(page, family: str, point: dict, rate: str = "100", allow_uncertified: bool = True) -> None:
+    """Ask the page's query form; the test library is not certified, so blends between its grid
+    points need the "allow uncertified" box (ticked unless told otherwise)."""
     page.select_option("#q-family", family)
     for axis, v in point.items():
         page.fill(f"#q-axis-{axis}", str(v))
     page.fill("#q-rate", rate)
+    page.set_checked("#q-allow-uncertified", allow_uncertified)
     page.click("#q-submit")
 
 

@@ -25,12 +25,16 @@ def test_use_library_opens_queries_plots_exports_and_walks(real_library, tmp_pat
     assert [s[0] for s in rep["sources"]] == ["flat-speed0.500", "flat-speed0.550"]
     png = Path(rep["plot"])
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
-    files = {Path(p).suffix: Path(p) for p in rep["exports"]}
-    assert set(files) == {".json", ".csv", ".npz", ".mat"}
+    from gaitlib.library.export import FORMATS, SUFFIXES
+
+    files = {f: Path(p) for f, p in zip(FORMATS, rep["exports"])}
+    assert all(p.name == f"blend{SUFFIXES[f]}" and p.stat().st_size > 0 for f, p in files.items())
+    files = {SUFFIXES[f]: p for f, p in files.items()}
     assert len(json.loads(files[".json"].read_text())["joint_trajectory"]["points"]) == rep["samples"]
     with np.load(files[".npz"]) as z:
         assert len(z["t"]) == rep["samples"]
     walk = rep["walk"]
     assert set(walk) == {"walked", "strides_completed", "failure_reason", "distance_m"}
     assert walk["walked"] and walk["strides_completed"] == 2, walk
-    assert "blend of" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "blend of" in printed and "certificate: passed=False" in printed  # the test library is not certified

@@ -18,8 +18,8 @@ from gaitlib.server.run import BackgroundServer
 
 from tests.test_integrity import build, fid
 
-REQUESTS = ([f"/api/query?family=flat&speed={s}" for s in (0.45, 0.47, 0.5, 0.52, 0.55)]
-            + [f"/api/query?family=flat&speed={s}&rate_hz=50" for s in (0.46, 0.53)]
+REQUESTS = ([f"/api/query?family=flat&speed={s}&allow_uncertified=true" for s in (0.45, 0.47, 0.5, 0.52, 0.55)]
+            + [f"/api/query?family=flat&speed={s}&rate_hz=50&allow_uncertified=true" for s in (0.46, 0.53)]
             + [f"/api/gaits/{fid(0.5)}", f"/api/gaits/{fid(0.55)}", "/api/gaits", "/api/library"])
 
 

@@ -224,8 +224,13 @@ def test_tiny_build_end_to_end_old_file_intact(tmp_path):
     assert r.returncode == 2 and "0.5" in r.stderr and "0.55" in r.stderr
     if rep["solved"] == 2:
         csv = tmp_path / "q.csv"
-        r = _cli("query", str(out), "--family", "flat", "--speed", "0.52", "--json", "--csv", str(csv))
+        r = _cli("query", str(out), "--family", "flat", "--speed", "0.52", "--json", "--csv", str(csv),
+                 "--allow-uncertified")  # the build certified the cell; these coarse knots may fail it
         assert r.returncode == 0, r.stderr
+        cert = json.loads(r.stdout)["certificate"]
+        assert cert["kind"] == "answer" and cert["cells"] == [[0]] and cert["passed"] == (not cert["failures"])
+        with Library(out) as lib:
+            assert lib.certificates("flat")[(0,)].passed == cert["passed"]
         q = json.loads(r.stdout)
         assert len(q["sources"]) == 2 and csv.read_text().startswith("t,")
 
