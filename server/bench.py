@@ -42,6 +42,16 @@ from gaitlib.library.reader import Library
 from gaitlib.server.run import free_port
 
 
+async def http_get(reader, writer, host: str, path: str) -> tuple[int, bytes, bytes]:
+    """One GET on a kept-alive connection: (status, head, body)."""
+    writer.write(f"GET {path} HTTP/1.1\r\nHost: {host}\r\n\r\n".encode())
+    head = await reader.readuntil(b"\r\n\r\n")
+    status = int(head.split(b" ", 2)[1])
+    length = next(int(line.split(b":", 1)[1]) for line in head.split(b"\r\n")
+                  if line.lower().startswith(b"content-length:"))
+    return status, head, await reader.readexactly(length)
+
+
 async def _client(host: str, port: int, paths, t_end: float, lat: list[float], errors: list[str],
                   interval: float | None = None, phase: float = 0.0) -> None:
     reader, writer = await asyncio.open_connection(host, port)
@@ -55,12 +65,7 @@ async def _client(host: str, port: int, paths, t_end: float, lat: list[float], e
                 due += interval
             else:
                 t0 = time.perf_counter()
-            writer.write(f"GET {path} HTTP/1.1\r\nHost: {host}\r\n\r\n".encode())
-            head = await reader.readuntil(b"\r\n\r\n")
-            status = int(head.split(b" ", 2)[1])
-            length = next(int(line.split(b":", 1)[1]) for line in head.split(b"\r\n")
-                          if line.lower().startswith(b"content-length:"))
-            await reader.readexactly(length)
+            status, _, _ = await http_get(reader, writer, host, path)
             lat.append(time.perf_counter() - t0)
             if status != 200:
                 errors.append(f"{status} {path}")

@@ -36,7 +36,7 @@ import h5py
 from gaitlib.generator.families import FLAT, SPEED
 from gaitlib.library.integrity import seal
 from gaitlib.library.reader import Library
-from gaitlib.server.bench import start_server
+from gaitlib.server.bench import http_get, start_server
 from gaitlib.server.run import free_port
 
 
@@ -99,12 +99,7 @@ async def _client(host: str, port: int, paths: list[str], k: int, stop: asyncio.
                 t0, due = due, due + interval
             else:
                 t0 = time.perf_counter()
-            writer.write(f"GET {path} HTTP/1.1\r\nHost: {host}\r\n\r\n".encode())
-            head = await reader.readuntil(b"\r\n\r\n")
-            status = int(head.split(b" ", 2)[1])
-            length = next(int(line.split(b":", 1)[1]) for line in head.split(b"\r\n")
-                          if line.lower().startswith(b"content-length:"))
-            body = await reader.readexactly(length)
+            status, head, body = await http_get(reader, writer, host, path)
             out.append((time.monotonic(), path, status, (time.perf_counter() - t0) * 1e3, body, head))
     finally:
         writer.close()
