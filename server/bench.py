@@ -111,7 +111,10 @@ def _scenarios(lib_path: Path) -> dict:
         return paths
 
     mid = round(0.5 * (lo + hi), 6)
-    q = lambda s: "/api/query?" + urlencode({"family": fam, **fixed, "speed": s, "rate_hz": 100})
+    # the blend's cost is what is measured: asked with allow_uncertified, so a library whose cell
+    # failed its certificate (or holds none) answers it rather than a 409
+    q = lambda s: "/api/query?" + urlencode({"family": fam, **fixed, "speed": s, "rate_hz": 100,
+                                             "allow_uncertified": "true"})
     rng = random.Random(0)
     return {
         "fetch": forever(lambda i, k: f"/api/gaits/{gid}"),
