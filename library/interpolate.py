@@ -57,6 +57,7 @@ from typing import Any
 import numpy as np
 from gaitlib.library.certificates import Certificate, of_answer
 from gaitlib.library.kinematics import ModelError, PlanarChain, parse_urdf, segment_kinematics
+from gaitlib.library.piecewise import mode_pieces
 from gaitlib.library.reader import Axis, Gait, GaitInfo, Library
 from gaitlib.library.trajectory import SIDES, Trajectory, modes_at
 
@@ -315,17 +316,12 @@ def _knots(g: Gait) -> _Knots:
     if np.any(last <= first):
         raise CellNotSolved(f"gait {g.gait_id!r} has a mode with a single knot: cannot restore it")
     ft, fv, ffirst, flast = [], [], [], []
-    mid = 0.5 * (g.t[g.interval_knot] + g.t[g.interval_knot + 1])
-    for m in range(n_modes):
-        idx = np.arange(first[m], last[m] + 1)
-        ci = np.flatnonzero(np.isin(g.interval_knot, idx))
-        tf = np.concatenate([g.t[idx], mid[ci]])
-        ff = np.concatenate([g.forces[idx].reshape(len(idx), -1), g.forces_c[ci].reshape(len(ci), -1)])
-        order = np.argsort(tf, kind="stable")
+    for m in range(n_modes):  # the force breaks of each mode, as the exact trajectory lays them out
+        pieces = mode_pieces(g, m)
         ffirst.append(sum(len(x) for x in ft))
-        ft.append(tf[order])
-        fv.append(ff[order])
-        flast.append(ffirst[-1] + len(tf) - 1)
+        ft.append(pieces.force_t)
+        fv.append(pieces.forces)
+        flast.append(ffirst[-1] + len(pieces.force_t) - 1)
     k = _Knots(starts=g.t[first], ends=g.t[last], t=np.asarray(g.t, float), first=first, last=last, q=g.q,
                x=np.hstack([g.q, g.v, g.vdot, g.u]), ft=np.concatenate(ft), fv=np.concatenate(fv), ffirst=np.array(ffirst),
                flast=np.array(flast), footholds=np.asarray(g.footholds, float))

@@ -93,7 +93,8 @@ class ModePieces:
         return float(self.t[-1])
 
 
-def _mode_pieces(rec: Any, m: int) -> ModePieces:
+def mode_pieces(rec: Any, m: int) -> ModePieces:
+    """The pieces of mode ``m`` of a record with knot arrays (ValueError naming what is wrong)."""
     idx = np.flatnonzero(np.asarray(rec.mode) == m)
     if idx.size < 2:
         raise ValueError(f"mode {m} has {idx.size} knot(s): a piecewise trajectory needs at least 2 per mode")
@@ -129,7 +130,7 @@ class PiecewiseTrajectory:
         """From a record with knot arrays (``Gait``, ``GaitResult``); ValueError when it has none."""
         if getattr(rec, "t", None) is None or getattr(rec, "q", None) is None or not len(rec.stance):
             raise ValueError("this gait has no knot arrays: it has no trajectory")
-        modes = [_mode_pieces(rec, m) for m in range(len(rec.stance))]
+        modes = [mode_pieces(rec, m) for m in range(len(rec.stance))]
         return cls(modes, list(rec.q_names), list(rec.u_names), list(rec.contact_names), list(rec.stance))
 
     @property
