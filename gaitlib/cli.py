@@ -273,7 +273,7 @@ def cmd_serve(args) -> int:
         raise UsageError(f"the server needs the web stack: pip install 'gaitlib[server]' ({e})") from None
     try:
         serve(args.library, host=args.host, port=args.port, viser_port=None if args.no_viewer else args.viser_port,
-              access_log=args.access_log, allowed_host=args.allowed_host or ())
+              access_log=args.access_log, allowed_host=args.allowed_host or (), warm_solvers=not args.cold_solvers)
     except OSError as e:
         raise UsageError(str(e)) from None
     except KeyboardInterrupt:  # uvicorn re-raises Ctrl-C after its graceful shutdown
@@ -318,6 +318,12 @@ def _add_library_commands(sub) -> None:
     q.add_argument("--csv", help="write the trajectory here (t, q, v, u, forces)")
     q.add_argument("--allow-uncertified", action="store_true",
                    help="blend corners that did not walk in their simulation (else: exit 1 naming them)")
+    q.add_argument("--check", action="store_true",
+                   help="run the independent dense check on the answer at its exact point (solve extra)")
+    q.add_argument("--polish", action="store_true",
+                   help="solve DIRCON at the exact point, warm-started from the blend, and answer with that gait "
+                        "once its check passed (seconds; solve extra); exit 1 saying why when it cannot")
+    q.add_argument("--time-limit", type=float, default=60.0, help="polish: seconds for all warm starts together")
     q.add_argument("--json", action="store_true", help="print one JSON object")
     q.set_defaults(func=cmd_query)
 
@@ -355,6 +361,8 @@ def _add_library_commands(sub) -> None:
     v.add_argument("--port", type=int, default=8000, help="HTTP port of the API and the page")
     v.add_argument("--viser-port", type=int, default=8080, help="port of the viser 3D viewer")
     v.add_argument("--no-viewer", action="store_true", help="serve the API and the page without the 3D viewer")
+    v.add_argument("--cold-solvers", action="store_true",
+                   help="do not build the polish solvers at start (the first polish of each family builds its own)")
     v.add_argument("--access-log", action="store_true", help="log every request")
     v.add_argument("--allowed-host", action="append", metavar="NAME",
                    help="a host name clients may use (the Host header; repeatable). Default: localhost, 127.0.0.1, "

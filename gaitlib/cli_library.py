@@ -141,21 +141,33 @@ def cmd_query(args) -> int:
     from gaitlib.library.interpolate import CornerNotCertified, QueryError, query
 
     csv_path = writable_path("--csv", args.csv) if args.csv else None
+    if args.polish and not args.time_limit > 0:
+        raise UsageError(f"--time-limit = {args.time_limit!r} must be > 0 s")
+    polish = None
     with _open_library(args.library) as lib:
         params = _query_point(args, lib)
         try:
-            b = query(lib, args.family, params, args.speed, args.rate, allow_uncertified=args.allow_uncertified)
+            if args.polish:
+                polish = _polish(lib, args, params)
+                if isinstance(polish, str):
+                    print(f"gaitlib query: error: {polish}", file=sys.stderr)
+                    return EXIT_FAILED
+                b = polish.answer
+            else:
+                b = query(lib, args.family, params, args.speed, args.rate, allow_uncertified=args.allow_uncertified)
         except CornerNotCertified as e:  # valid input, but a corner did not walk: cannot answer
             print(f"gaitlib query: error: {e}".replace("allow_uncertified=true", "--allow-uncertified"),
                   file=sys.stderr)
             return EXIT_FAILED
         except QueryError as e:
             raise UsageError(str(e)) from None
-    out = {"family": b.family, "point": b.point, "exact": b.exact, "rate_hz": b.rate_hz, "samples": len(b.t),
-           "duration_s": b.duration, "speed_mps": b.speed, "sources": [{"gait_id": g, "weight": w} for g, w in b.sources],
+        check = _check(lib, b) if args.check else None
+    out = {"family": b.family, "point": b.point, "exact": b.exact, "method": b.method, "rate_hz": b.rate_hz,
+           "samples": len(b.t), "duration_s": b.duration, "speed_mps": b.speed,
+           "sources": [{"gait_id": g, "weight": w} for g, w in b.sources],
            "uncertified": [{"gait_id": g, "reason": why} for g, why in b.uncertified],
            "certificate": None if b.certificate is None else b.certificate.to_dict(),
-           "feasibility": _feasibility(b)}
+           "check": check, "polish": None if polish is None else polish.report}
     if csv_path is not None:
         from gaitlib.library.export import to_csv
 
@@ -174,15 +186,26 @@ def cmd_query(args) -> int:
     return 0
 
 
-def _feasibility(b) -> dict | str:
-    """The blend's dynamics residual on Drake's plant, or why it is not computed (no solve extra)."""
+def _check(lib, b) -> dict | str:
+    """The independent dense check of the answer, or why it is not run (no solve extra)."""
     try:
-        from gaitlib.generator.check import trajectory_residual
+        from gaitlib.generator.blend_check import judge, terrain_of
     except ModuleNotFoundError as e:
         if (e.name or "").split(".")[0] not in EXTRAS:
             raise
-        return "not computed: the feasibility check needs the solve extra (pip install 'gaitlib[solve]')"
-    return trajectory_residual(b.q_names, b.u_names, b.q, b.v, b.vdot, b.u, b.forces)
+        return "not run: the check needs the solve extra (pip install 'gaitlib[solve]')"
+    return judge(b, terrain_of(lib, b)).to_dict()
+
+
+def _polish(lib, args, params):
+    """The polished answer (``generator.polish``), or why there is none (a message); without the
+    solve extra the ModuleNotFoundError reaches ``main``, which names the extra (exit 2)."""
+    from gaitlib.generator.polish import PolishError, polish
+
+    try:
+        return polish(lib, args.family, params, args.speed, args.rate, time_limit_s=args.time_limit)
+    except PolishError as e:
+        return str(e)
 
 
 def cmd_verify(args) -> int:

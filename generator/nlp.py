@@ -48,6 +48,7 @@ WARM_OPTIONS = {
 _CACHE_SIZE = 8  # built solvers kept per process (one per program structure; a few hundred MB each)
 _SOLVERS: OrderedDict = OrderedDict()
 _VALUE: dict = {}
+_BUILD_LOCK = threading.Lock()
 
 
 @dataclass
@@ -238,6 +239,31 @@ def _in_own_thread(fn, *args):
     return out["value"]
 
 
+def _solver(lay: Layout, tolerance: float, max_iterations: int, warm: bool) -> tuple[ca.Function, _Deadline]:
+    """The built solver of ``lay``'s structure, built on a miss.  One build at a time per process
+    (``_BUILD_LOCK``), so two threads never build one structure twice (a server's warm-up and
+    a polish); a built solver is used by one solve at a time."""
+    key = (lay.key, tolerance, max_iterations, warm)
+    with _BUILD_LOCK:
+        entry = _SOLVERS.get(key)
+        if entry is None:
+            entry = _in_own_thread(lay.build, tolerance, max_iterations, warm)
+            _SOLVERS[key] = entry
+            while len(_SOLVERS) > _CACHE_SIZE:
+                _SOLVERS.popitem(last=False)
+        else:
+            _SOLVERS.move_to_end(key)
+    return entry
+
+
+def prebuild(prog, rows: list[tuple[ca.Function, np.ndarray]], tolerance: float, max_iterations: int) -> float:
+    """Build (and cache) the solver of ``prog``'s structure without solving, as a solve without
+    a neighbour's multipliers would use it; the seconds it took (0 when it was built already)."""
+    t0 = time.perf_counter()
+    _solver(Layout(prog, rows), tolerance, max_iterations, False)
+    return time.perf_counter() - t0
+
+
 def solve_exact(prog, rows: list[tuple[ca.Function, np.ndarray]], x0: np.ndarray, tolerance: float,
                 max_iterations: int, deadline: float | None = None, duals: dict | None = None) -> Outcome:
     """Solve ``prog`` (whose generic constraints are the CasADi ``rows``, in order) from ``x0``.
@@ -249,16 +275,7 @@ def solve_exact(prog, rows: list[tuple[ca.Function, np.ndarray]], x0: np.ndarray
     t0 = time.perf_counter()
     lay = Layout(prog, rows)
     warm = duals is not None and duals.get("key") == lay.key
-    key = (lay.key, tolerance, max_iterations, warm)
-    entry = _SOLVERS.get(key)
-    if entry is None:
-        entry = _in_own_thread(lay.build, tolerance, max_iterations, warm)
-        _SOLVERS[key] = entry
-        while len(_SOLVERS) > _CACHE_SIZE:
-            _SOLVERS.popitem(last=False)
-    else:
-        _SOLVERS.move_to_end(key)
-    solver, stop = entry
+    solver, stop = _solver(lay, tolerance, max_iterations, warm)
     build_s = time.perf_counter() - t0
     s = lay.scale
     args = dict(x0=np.asarray(x0, dtype=float) / s, p=lay.p, lbx=lay.lbx / s, ubx=lay.ubx / s, lbg=lay.lbg, ubg=lay.ubg)

@@ -173,6 +173,9 @@ class Gait:
     footholds: np.ndarray | None = None  # (M, 2)
     stride: np.ndarray | None = None  # (2,)
     samples: Trajectory | None = None  # uniform samples, with the hybrid structure from the knots
+    # IPOPT's multipliers {"key", "lam_x", "lam_g"} when stored (schema "duals"): a warm start of a
+    # solve of the same program structure (generator.polish) starts from them too
+    duals: dict[str, Any] | None = field(default=None, repr=False, compare=False)
 
     @property
     def has_arrays(self) -> bool:
@@ -689,6 +692,9 @@ class Library:
                 setattr(gait, attr, g[path][()])
             gait.virtual = gait.virtual.astype(bool)
             gait.stance = _strings(g[S.STANCE])
+        if S.DUALS in g:
+            d = g[S.DUALS]
+            gait.duals = {"key": str(d.attrs[S.DUALS_KEY]), **{name: d[name][()] for name, _ in S.DUAL_DATASETS}}
         if S.SAMPLES in g:
             s = g[S.SAMPLES]
             arrays = {name: s[name][()] for name, *_ in S.SAMPLE_DATASETS}

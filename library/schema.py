@@ -77,6 +77,13 @@ KNOT_DATASETS = (
 )
 STANCE = "stance"  # (M,) variable-length UTF-8 strings, "left" / "right"
 
+# Optional (v2): IPOPT's multipliers at the solution, for warm starts of solves near this gait
+# (a polish, a later build): the program's layout key, and the bound and row multipliers in the
+# program's variable and row order (only valid for a program of the same layout key).
+DUALS = "duals"  # group, attribute DUALS_KEY
+DUALS_KEY = "layout_key"  # 40-hex sha1 of the program's structure (generator.nlp.Layout.key)
+DUAL_DATASETS = (("lam_x", "(n,)"), ("lam_g", "(m,)"))  # float64
+
 SAMPLES = "samples"  # group, attribute RATE_HZ
 RATE_HZ = "rate_hz"
 SAMPLE_DATASETS = (

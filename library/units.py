@@ -31,6 +31,8 @@ _TABLE: dict[str, tuple[str | int, str, str | None]] = {
     "samples/t": ("s", "sample", None), "samples/q": (0, "sample,coordinate", "q"),
     "samples/v": (1, "sample,coordinate", "q"), "samples/vdot": (2, "sample,coordinate", "q"),
     "samples/u": ("N m", "sample,joint", "u"), "samples/forces": ("N", "sample,contact,component", "contacts"),
+    # IPOPT's multipliers, in the program's scaled variables and rows (dimensionless)
+    "duals/lam_x": ("", "program variable", None), "duals/lam_g": ("", "program row", None),
 }
 
 

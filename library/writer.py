@@ -27,6 +27,7 @@ import json
 import math
 import os
 import platform
+import re
 import secrets
 import subprocess
 from collections.abc import Iterable, Mapping
@@ -195,6 +196,21 @@ def _collect_arrays(record: GaitRecord) -> dict[str, Any]:
     return out
 
 
+def _collect_duals(duals: Any) -> dict[str, Any] | None:
+    """IPOPT's multipliers of a record (``{"key", "lam_x", "lam_g"}``), validated; None when it has none."""
+    if duals is None:
+        return None
+    if not isinstance(duals, Mapping) or not all(k in duals for k in ("key", "lam_x", "lam_g")):
+        raise ValueError("record.duals must be a mapping with 'key', 'lam_x' and 'lam_g'")
+    key = str(duals["key"])
+    if not re.fullmatch(r"[0-9a-f]{40}", key):
+        raise ValueError(f"record.duals['key'] = {key!r} must be 40 hex digits (a program layout key)")
+    out = {"key": key}
+    for name, _ in S.DUAL_DATASETS:
+        out[name] = _array(f"duals[{name!r}]", duals[name], np.float64, (None,))
+    return out
+
+
 def _collect_samples(samples: Trajectory | Mapping[str, Any], dims: tuple) -> dict[str, Any]:
     """Validate the sampled gait against the knot dimensions (nq, nu, time span)."""
     if isinstance(samples, Trajectory):
@@ -332,6 +348,7 @@ def write_gait(
     if samples is not None and arrays is None:  # the reader needs the knots' names and modes
         raise ValueError(f"gait {gait_id!r} has samples but no knot arrays (record.t is empty)")
     samp = _collect_samples(samples, arrays["_dims"]) if samples is not None else None
+    duals = _collect_duals(getattr(rec, "duals", None)) if arrays is not None else None
     if rec.status == "solved" and (arrays is None or samp is None):
         raise ValueError(f"gait {gait_id!r} is solved but has no {'arrays' if arrays is None else 'samples'}")
 
@@ -353,6 +370,11 @@ def write_gait(
             for path, data in arrays.items():
                 if not path.startswith("_"):
                     _describe(_dataset(g, path, data), path, names)
+        if duals is not None:
+            dg = g.create_group(S.DUALS)
+            dg.attrs[S.DUALS_KEY] = duals["key"]
+            for name, _ in S.DUAL_DATASETS:
+                _describe(_dataset(dg, name, duals[name]), f"{S.DUALS}/{name}", names)
         if samp is not None:
             sg = g.create_group(S.SAMPLES)
             sg.attrs[S.RATE_HZ] = samp[S.RATE_HZ]

@@ -50,11 +50,13 @@ __all__ = ["create_app"]
 WEB_DIR = Path(gaitlib.web.__file__).resolve().parent
 
 
-def _lifespan(state: AppState, viewer_port: int | None) -> Callable[[FastAPI], AbstractAsyncContextManager[None]]:
+def _lifespan(state: AppState, viewer_port: int | None,
+              warm_solvers: bool = True) -> Callable[[FastAPI], AbstractAsyncContextManager[None]]:
     """Start the viewer (if ``viewer_port``) with the app; stop it and close the library after."""
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        state.solvers.warm_up(state.holder.current if warm_solvers else None)
         if viewer_port is not None:
             from gaitlib.server.viewer.viser_app import Viewer
 
@@ -94,15 +96,16 @@ def strict_openapi(app: FastAPI) -> None:
 
 def create_app(path: str | os.PathLike, viewer_port: int | None = 8080, host: str = "127.0.0.1",
                web_dir: str | os.PathLike = WEB_DIR, read_deadline_s: float = 5.0,
-               settle_s: float | None = None, allowed_host: Iterable[str] = ()) -> FastAPI:
+               settle_s: float | None = None, allowed_host: Iterable[str] = (), warm_solvers: bool = True) -> FastAPI:
     """The app serving the library at ``path`` (see the module docstring); ``read_deadline_s`` bounds
     a request's library reads, ``settle_s`` how long a changed file must stay unchanged before it is
     validated (``LibraryHolder.SETTLE_S`` by default), ``allowed_host`` adds names to the Host
-    allow-list (loopback names and ``host`` by default; ``"*"``: any)."""
+    allow-list (loopback names and ``host`` by default; ``"*"``: any), ``warm_solvers`` whether the
+    polish solvers are built at start (``server/polish.py``)."""
     holder = LibraryHolder(path, on_load=preload, settle_s=settle_s)
     state = AppState(holder, Reads(holder, deadline_s=read_deadline_s), host=host)
     app = FastAPI(
-        title="gaitlib", version="0.1.0", lifespan=_lifespan(state, viewer_port),
+        title="gaitlib", version="0.1.0", lifespan=_lifespan(state, viewer_port, warm_solvers),
         description="Gait library lookups: coverage, gaits with their figures, interpolated gaits and CSV "
                     "trajectories for controllers. Errors are `{detail, field}` with a 4xx status.",
     )

@@ -125,7 +125,8 @@ def _scenarios(lib_path: Path) -> dict:
 
 def start_server(lib_path: Path, host: str, port: int) -> subprocess.Popen:
     """``gaitlib serve LIB --no-viewer`` in its own process, returned once /api/health answers."""
-    cmd = [sys.executable, "-m", "gaitlib", "serve", str(lib_path), "--host", host, "--port", str(port), "--no-viewer"]
+    cmd = [sys.executable, "-m", "gaitlib", "serve", str(lib_path), "--host", host, "--port", str(port), "--no-viewer",
+           "--cold-solvers"]  # no solver builds competing with the measurement
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=dict(os.environ))
     deadline = time.monotonic() + 180  # imports alone take half a minute on a loaded machine
     while time.monotonic() < deadline:

@@ -150,7 +150,7 @@ def gait_doc(g: Gait) -> dict[str, Any]:
 
 
 def blend_doc(b: Blend) -> dict[str, Any]:
-    """An interpolated gait (``M.QueryOut``), its feasibility not yet filled in."""
+    """An interpolated gait (``M.QueryOut``), its check and polish report not yet filled in."""
     return {"family": b.family, "point": b.point, "rate_hz": b.rate_hz, "duration_s": b.duration,
             "speed_mps": b.speed, "stride": b.stride, "exact": b.exact,
             "sources": [{"gait_id": g, "weight": w} for g, w in b.sources],
@@ -159,4 +159,4 @@ def blend_doc(b: Blend) -> dict[str, Any]:
             "method": b.method, "stance": b.stance, "touchdowns": b.touchdowns, "mode": b.mode,
             "footholds": b.footholds,
             "certificate": None if b.certificate is None else b.certificate.to_dict(),
-            "t": b.t, "q": b.q, "v": b.v, "vdot": b.vdot, "u": b.u, "forces": b.forces, "feasibility": None}
+            "t": b.t, "q": b.q, "v": b.v, "vdot": b.vdot, "u": b.u, "forces": b.forces, "check": None, "polish": None}

@@ -171,13 +171,18 @@ class QueryOut(TrajectoryOut):
         description="The answer's certificate: kind (gait: a grid point, judged by its gait; answer: the worse "
                     "of the cells it lies in or on), passed, failures, cells (library/SCHEMA.md, Cell certificates); "
                     "a failed one is a 409 unless allow_uncertified=true")
-    method: str = Field(description="How the answer was made: samples, restored, mode-aligned or global-phase")
+    method: str = Field(description="How the answer was made: samples, restored, mode-aligned, global-phase "
+                        "or polished")
     stance: list[str] = Field(description="Stance side of each mode")
     touchdowns: list[float] = Field(description="The start time of every mode after the first, s")
     mode: list[int] = Field(description="Mode of each sample (post-impact at a touchdown)")
     footholds: list[list[float]] | None = Field(description="Stance-foot centre (x, z) of each mode, m")
-    feasibility: dict[str, float | int] | None = Field(
-        description="The blend's dynamics residual on Drake's plant, normalized by m g (when asked for)")
+    check: dict[str, Any] | None = Field(
+        description="With check=true: the independent dense check of the answer at its exact point (passed, "
+                    "failures, samples, figures: each the worst value, its time and which point or joint)")
+    polish: dict[str, Any] | None = Field(
+        description="With polish=true: how the polished gait was solved (status, warm_start, attempts, wall_s, "
+                    "the check's figures)")
 
 
 class ViewerOut(BaseModel):

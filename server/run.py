@@ -60,15 +60,16 @@ def port_free(host: str, port: int) -> bool:
 
 
 def serve(path: str | os.PathLike, host: str = "127.0.0.1", port: int = 8000, viser_port: int | None = 8080,
-          access_log: bool = False, allowed_host: Iterable[str] = ()) -> None:
+          access_log: bool = False, allowed_host: Iterable[str] = (), warm_solvers: bool = True) -> None:
     """Serve the library at ``path`` until interrupted; prints the URLs once listening.  ``allowed_host``:
-    names besides the loopback ones and ``host`` that the Host header may carry."""
+    names besides the loopback ones and ``host`` that the Host header may carry; ``warm_solvers``:
+    build the polish solvers at start (``server/polish.py``)."""
     why = bind_error(host, port)
     if why is None and viser_port is not None:
         why = bind_error(host, viser_port, "--viser-port")
     if why is not None:
         raise OSError(why)
-    app = create_app(path, viewer_port=viser_port, host=host, allowed_host=allowed_host)
+    app = create_app(path, viewer_port=viser_port, host=host, allowed_host=allowed_host, warm_solvers=warm_solvers)
     sys.setswitchinterval(SWITCH_INTERVAL_S)
 
     config = uvicorn.Config(app, host=host, port=port, log_level="warning", access_log=access_log)
@@ -92,12 +93,15 @@ def serve(path: str | os.PathLike, host: str = "127.0.0.1", port: int = 8000, vi
 
 
 class BackgroundServer:
-    """The app on a free port in a background thread: ``with BackgroundServer(path) as s: s.url``."""
+    """The app on a free port in a background thread: ``with BackgroundServer(path) as s: s.url``.
+    Unlike ``serve`` it does not build the polish solvers at start unless ``warm_solvers=True``
+    is passed (a test server should not spend a core on them)."""
 
     def __init__(self, path: str | os.PathLike, viewer: bool = False, host: str = "127.0.0.1",
                  port: int | None = None, viser_port: int | None = None, **app_options: Any) -> None:
         self.host = host
         self.port = port or free_port(host)
+        app_options.setdefault("warm_solvers", False)
         self.app = create_app(path, viewer_port=(viser_port or free_port(host)) if viewer else None, host=host,
                               **app_options)
         config = uvicorn.Config(self.app, host=host, port=self.port, log_level="warning", access_log=False)

@@ -3,27 +3,24 @@
 One :class:`AppState` per app, made by ``create_app``: the library holder (hot
 reload), the thread pool every library read runs in (``server/reads.py``), the host name
 the viewer URL falls back to, the running viser viewer (set and cleared by the lifespan)
-and the slots that bound the CPU-bound feasibility checks.  Routes get it with
+and the solver stack of polish and check (``server/polish.py``).  Routes get it with
 :func:`app_state`.
 """
 
 from __future__ import annotations
 
-import asyncio
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from fastapi import Request
 from gaitlib.server.holder import LibraryHolder
+from gaitlib.server.polish import Solvers
 from gaitlib.server.reads import Reads
 
 if TYPE_CHECKING:
     from gaitlib.server.viewer.viser_app import Viewer
 
 __all__ = ["AppState", "app_state"]
-
-CHECKER_SLOTS = 2  # feasibility checks run at the same time, at most
-
 
 @dataclass
 class AppState:
@@ -33,7 +30,7 @@ class AppState:
     reads: Reads
     host: str = "127.0.0.1"
     viewer: Viewer | None = None
-    checker_slots: asyncio.Semaphore = field(default_factory=lambda: asyncio.Semaphore(CHECKER_SLOTS))
+    solvers: Solvers = field(default_factory=Solvers)  # polish and check (server/polish.py)
 
     def viewer_url(self, request: Request) -> str | None:
         """The viewer's URL as seen by the client of ``request`` (None without a viewer)."""

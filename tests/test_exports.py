@@ -359,7 +359,7 @@ def test_the_reader_commands_work_without_the_solver_and_the_web_stack(real_libr
         r = _cli(*args, env=env)
         assert r.returncode == 0 and "Traceback" not in r.stderr, (args, r.stderr)
     assert "needs the solve extra" in json.loads(_cli("query", lib, "--family", "flat", "--speed", "0.525", "--json",
-                                                      "--allow-uncertified", env=env).stdout)["feasibility"]
+                                                      "--allow-uncertified", "--check", env=env).stdout)["check"]
     for args, extra in ((["build", "--preset", "quick", "--out", str(tmp_path / "q.h5")], "solve"),
                         (["solve", "--experiment", "flat"], "solve"),
                         (["simulate", lib, "--gait", FLAT_A], "solve")):

@@ -63,7 +63,7 @@ def test_library_axes_and_query_parameters_come_from_the_family_registry(http):
     assert lib["families"]["stairs"]["axes"][0] == {"name": "rise", "values": [0.03], "unit": "m"}
     params = {p["name"]: p for p in http.get("/openapi.json").json()["paths"]["/api/query"]["get"]["parameters"]}
     terrain = families.terrain_axes()
-    assert [p for p in params if p not in ("feasibility", "format")] == ["family", "speed", *terrain, "rate_hz", "allow_uncertified"]
+    assert [p for p in params if p not in ("check", "polish", "format")] == ["family", "speed", *terrain, "rate_hz", "allow_uncertified"]
     for name, axis in terrain.items():
         assert axis.label() in params[name]["description"]
 
@@ -164,11 +164,12 @@ def test_query_exact_and_blend(http, real_library):
     assert 0.5 < mid["speed_mps"] < 0.55
 
 
-def test_query_feasibility_and_csv(http):
-    r = http.get("/api/query", params={"family": "flat", "speed": 0.52, "feasibility": "true",
+def test_query_check_and_csv(http):
+    r = http.get("/api/query", params={"family": "flat", "speed": 0.52, "check": "true",
                                        "allow_uncertified": "true"}).json()
-    f = r["feasibility"]
-    assert f["samples"] == len(r["t"]) and 0 < f["max_dynamics_residual"] < 0.5
+    f = r["check"]
+    assert f["samples"] == len(r["t"]) and 0 < f["figures"]["residual"]["value"] < 0.5
+    assert f["figures"]["swing_force"]["value"] == 0.0  # the blend's swinging foot carries no force
     c = http.get("/api/query.csv", params={"family": "flat", "speed": 0.52, "rate_hz": 200, "allow_uncertified": "true"})
     assert c.status_code == 200 and "attachment" in c.headers["content-disposition"]
     rows = list(csv.reader(io.StringIO(c.text)))

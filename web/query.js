@@ -90,7 +90,7 @@ function queryParams() {
   document.querySelectorAll("#q-axes input").forEach((i) => p.set(i.name, i.value.trim()));
   p.set("rate_hz", $("#q-rate").value.trim());
   if ($("#q-allow-uncertified").checked) p.set("allow_uncertified", "true");
-  if ($("#q-feasibility").checked) p.set("feasibility", "true");
+  if ($("#q-check").checked) p.set("check", "true");
   return p;
 }
 
@@ -159,12 +159,14 @@ function renderQueryResult(res, params) {
   add("sources", src);
   if (bad.size) add("certified", el("span", { class: "badge uncertified" }, `no: ${bad.size} corner${bad.size === 1 ? "" : "s"} did not walk`));
   showQueryWarning(res.uncertified);
-  if (res.feasibility && isNum(res.feasibility.max_dynamics_residual)) {
-    add("max dyn. residual", fmtSci(res.feasibility.max_dynamics_residual));
+  if (res.check && res.check.figures) {
+    add("dense check", el("span", { class: `badge ${res.check.passed ? "solved" : "uncertified"}` },
+      res.check.passed ? "passed" : `failed: ${res.check.failures.join(", ")}`));
+    add("max dyn. residual", fmtSci(res.check.figures.residual.value));
   }
   const link = $("#csv-link");
   const csvParams = new URLSearchParams(params);
-  csvParams.delete("feasibility"); // the CSV endpoint takes the trajectory parameters only
+  csvParams.delete("check"); // the CSV endpoint takes the trajectory parameters only
   link.href = `/api/query.csv?${csvParams}`;
   const name = `${res.family}-${Object.entries(res.point || {}).map(([k, v]) => `${k}${fmtAxis(k, v)}`).join("-")}.csv`;
   link.setAttribute("download", name);

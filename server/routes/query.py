@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import inspect
+from collections.abc import Iterator
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Query, Request
@@ -16,13 +18,14 @@ from gaitlib.server.documents import blend_doc, csv_response, encode, json_respo
 from gaitlib.server.errors import ERRORS, ApiError, only
 from gaitlib.server.exports import FORMAT_DOC, blend_export, check_format
 from gaitlib.server.holder import LoadedLibrary
+from gaitlib.server.polish import check_doc, terrain_at
 from gaitlib.server.state import app_state
-from starlette.concurrency import run_in_threadpool
 
 router = APIRouter()
 
 TERRAIN_AXES = families.terrain_axes()  # the query parameters besides speed, from the family registry
-QUERY_PARAMS = ("family", families.SPEED.name, *TERRAIN_AXES, "rate_hz", "allow_uncertified", "feasibility")
+QUERY_PARAMS = ("family", families.SPEED.name, *TERRAIN_AXES, "rate_hz", "allow_uncertified")
+ANSWER_PARAMS = ("check", "polish", "format")  # /api/query only
 
 
 def _axis_description(axis: families.Axis) -> str:
@@ -59,19 +62,32 @@ query_point.__signature__ = inspect.Signature(_point_parameters(), return_annota
 
 def _blend(v: LoadedLibrary, point: dict[str, Any]) -> Blend:
     """The blend at ``point`` (:func:`query_point`'s dict); ApiError naming the field otherwise."""
+    _required(v, point)
+    params = {k: point[k] for k in TERRAIN_AXES if point[k] is not None}
+    with _named_errors():
+        return query(v.library, point["family"], params, point[families.SPEED.name], point["rate_hz"],
+                     allow_uncertified=point["allow_uncertified"])
+
+
+def _required(v: LoadedLibrary, point: dict[str, Any]) -> None:
+    """422 naming ``family`` or ``speed`` when it is missing (with the valid values)."""
     fams = v.library.families()
     family, speed = point["family"], point[families.SPEED.name]
     if family is None:
         raise ApiError(422, f"family is required; valid: {fams}", "family")
-    params = {k: point[k] for k in TERRAIN_AXES if point[k] is not None}
     if speed is None:
         name, unit = families.SPEED.name, families.SPEED.unit
         axes = {a.name: a for a in v.library.axes(family)} if family in fams else {}
         rng = f" (valid range [{axes[name].range[0]:g}, {axes[name].range[1]:g}] {unit})" if name in axes else ""
         raise ApiError(422, f"{name} is required{rng}", name)
+
+
+@contextlib.contextmanager
+def _named_errors() -> Iterator[None]:
+    """A lookup's errors as the API answers them (409 not certified or not solved, 422 bad point,
+    503 damaged file)."""
     try:
-        return query(v.library, family, params, speed, point["rate_hz"],
-                     allow_uncertified=point["allow_uncertified"])
+        yield
     except CornerNotCertified as e:
         raise ApiError(409, str(e), e.field) from None
     except CellNotSolved as e:
@@ -82,46 +98,93 @@ def _blend(v: LoadedLibrary, point: dict[str, Any]) -> Blend:
         raise ApiError(503, f"the library file is damaged: {e}") from None
 
 
-def _feasibility(b: Blend) -> dict[str, Any]:
-    from gaitlib.generator.check import trajectory_residual
-
-    return trajectory_residual(b.q_names, b.u_names, b.q, b.v, b.vdot, b.u, b.forces)
-
-
 @router.get("/api/query", response_model=M.QueryOut, responses=ERRORS, tags=["query"])
 async def query_gait(
     request: Request,
     point: Annotated[dict, Depends(query_point)],
-    feasibility: bool = Query(False, description="Also compute the blend's dynamics residual (slower)"),
+    check: bool = Query(False, description="Also run the independent dense check (Drake's plant, every sample: "
+                                           "residual, stance drift and speed, swing-foot force, penetration, "
+                                           "friction, limits) on the answer at its exact point; slower"),
+    polish: bool = Query(False, description="Solve DIRCON at the exact point, warm-started from the blend, and "
+                                            "answer with that gait once its independent check passed (seconds; "
+                                            "method 'polished'); a 409 says why when it cannot"),
     fmt: str | None = Query(None, alias="format", description=FORMAT_DOC),
 ) -> Response:
     """An interpolated gait: the solved gaits at the corners of the grid cell, blended in phase
-    (with ``format``: in that controller format, a grid point as its gait's exact trajectory)."""
-    only(request, (*QUERY_PARAMS, "format"))
+    (with ``format``: in that controller format, a grid point as its gait's exact trajectory;
+    with ``polish``: a gait solved at the point itself)."""
+    only(request, (*QUERY_PARAMS, *ANSWER_PARAMS))
     st = app_state(request)
+    if polish:
+        return await _polished(st, point, check, fmt)
     with st.holder.lease() as v:
         if check_format(fmt) is not None:
             return await st.reads.run(v, lambda: blend_export(v.library, _blend(v, point), fmt))
         key = ("query", *point.values())
-        if not feasibility:
+        if not check:
             return Response(await st.reads.cached(v, key, lambda: encode(blend_doc(_blend(v, point)))),
                             media_type="application/json")
-        b = await st.reads.run(v, lambda: _blend(v, point))
+        await st.solvers.ensure("check")
+        b, terrain = await st.reads.run(v, lambda: _with_terrain(v, _blend(v, point)))
     doc = blend_doc(b)
-    async with st.checker_slots:  # the checker is CPU-bound: at most two at a time
-        try:
-            doc["feasibility"] = await run_in_threadpool(_feasibility, b)
-        except Exception as e:  # e.g. the solver stack is not installed, or names Drake does not know
-            raise ApiError(503, f"the feasibility check is unavailable: {type(e).__name__}: {e}",
-                           "feasibility") from None
+    doc["check"] = await st.solvers.check(lambda: check_doc(terrain, b))
     return json_response(doc)
+
+
+def _with_terrain(v: LoadedLibrary, b: Blend) -> tuple[Blend, Any]:
+    return b, terrain_at(v.library, b)
+
+
+async def _polished(st: Any, point: dict[str, Any], check: bool, fmt: str | None) -> Response:
+    """The polished answer (``server/polish.py``): cached per library version, never a 500."""
+    from_cache = fmt is None and not check
+    key = ("polish", *point.values())
+    await st.solvers.ensure("polish")
+    with st.holder.lease() as v:
+        hit = v.cache.get(key) if from_cache else None
+        if hit is not None:
+            return Response(hit, media_type="application/json")
+        job = await st.reads.run(v, lambda: _prepare(v, point))
+        terrain = await st.reads.run(v, lambda: terrain_at(v.library, job.blend)) if check else None
+        polished = await st.solvers.polish(lambda: _run_polish(job))
+        if check_format(fmt) is not None:
+            return await st.reads.run(v, lambda: blend_export(v.library, polished.answer, fmt))
+        doc = blend_doc(polished.answer)
+        doc["polish"] = polished.report
+        if check:
+            doc["check"] = await st.solvers.check(lambda: check_doc(terrain, polished.answer))
+        body = encode(doc)
+        if from_cache:
+            v.cache.put(key, body)
+    return Response(body, media_type="application/json")
+
+
+def _prepare(v: LoadedLibrary, point: dict[str, Any]) -> Any:
+    from gaitlib.generator.polish import PolishError, prepare
+
+    _required(v, point)
+    params = {k: point[k] for k in TERRAIN_AXES if point[k] is not None}
+    try:
+        with _named_errors():
+            return prepare(v.library, point["family"], params, point[families.SPEED.name], point["rate_hz"])
+    except PolishError as e:
+        raise ApiError(409, str(e), "polish") from None
+
+
+def _run_polish(job: Any) -> Any:
+    from gaitlib.generator.polish import PolishError, run
+
+    try:
+        return run(job)
+    except PolishError as e:
+        raise ApiError(409, str(e), "polish") from None
 
 
 @router.get("/api/query.csv", responses={200: {"content": {"text/csv": {}}}, **ERRORS},
             response_class=Response, tags=["query"])
 async def query_csv(request: Request, point: Annotated[dict, Depends(query_point)]) -> Response:
     """The interpolated gait as CSV for controllers (columns in server/API.md)."""
-    only(request, QUERY_PARAMS[:-1])
+    only(request, QUERY_PARAMS)
     st = app_state(request)
 
     def make() -> tuple[Blend, str]:
