@@ -163,7 +163,8 @@ def _attempt(spec, name: str, make_guess, rate_hz: float, time_limit_s: float) -
         row.update(status="time limit", reason=str(e), wall_s=time.perf_counter() - t0)
         return None, None, row
     row.update(status=result.status, reason=result.reason, wall_s=time.perf_counter() - t0,
-               iterations=result.solver.get("iterations"), solve_s=result.solver.get("time_s"))
+               iterations=result.solver.get("iterations"), solve_s=result.solver.get("time_s"),
+               warm_duals=bool(result.solver.get("warm_duals")))
     return result, samples, row
 
 

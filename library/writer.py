@@ -348,7 +348,8 @@ def write_gait(
     if samples is not None and arrays is None:  # the reader needs the knots' names and modes
         raise ValueError(f"gait {gait_id!r} has samples but no knot arrays (record.t is empty)")
     samp = _collect_samples(samples, arrays["_dims"]) if samples is not None else None
-    duals = _collect_duals(getattr(rec, "duals", None)) if arrays is not None else None
+    # the multipliers of a solution only: a failed solve's are of no use to a warm start
+    duals = _collect_duals(getattr(rec, "duals", None)) if arrays is not None and rec.status == "solved" else None
     if rec.status == "solved" and (arrays is None or samp is None):
         raise ValueError(f"gait {gait_id!r} is solved but has no {'arrays' if arrays is None else 'samples'}")
 

@@ -12,17 +12,19 @@ from __future__ import annotations
 import asyncio
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
 
+import h5py
 import httpx
 import numpy as np
 import pytest
 from gaitlib.generator import polish as P
 from gaitlib.generator.blend_check import judge, terrain_of
 from gaitlib.generator.check import trajectory_residual
-from gaitlib.library import Library
+from gaitlib.library import Library, LibraryError
 from gaitlib.server.errors import ApiError
 from gaitlib.server.polish import Solvers
 from gaitlib.server.run import BackgroundServer
@@ -39,6 +41,24 @@ def test_knot_blend_of_one_gait_is_its_knots(real_library):
         np.testing.assert_allclose(getattr(kb, k), getattr(g, k), rtol=0, atol=1e-12, err_msg=k)
     np.testing.assert_allclose(kb.t, g.t - g.t[0], atol=1e-12)
     np.testing.assert_array_equal(kb.mode, g.mode)
+
+
+def test_duals_are_stored_read_back_and_digested(real_library, small_flat, tmp_path):
+    result, _ = small_flat
+    with Library(real_library) as lib:
+        g = lib.get("flat-speed0.500")
+        assert lib.get("stairs-rise+0.030-speed0.500").duals is None  # a failed gait stores none
+        assert lib.verify()["intact"]
+    assert g.duals["key"] == result.duals["key"]
+    np.testing.assert_array_equal(g.duals["lam_x"], result.duals["lam_x"])
+    np.testing.assert_array_equal(g.duals["lam_g"], result.duals["lam_g"])
+    bad = tmp_path / "bad.h5"
+    shutil.copy(real_library, bad)
+    with h5py.File(bad, "r+") as f:
+        ds = f["gaits/flat-speed0.500/duals/lam_g"]
+        ds[0] = ds[0] + 1.0  # a valid HDF5 write: only the gait's digest can tell
+    with Library(bad) as lib, pytest.raises(LibraryError, match="flat-speed0.500"):
+        lib.get("flat-speed0.500")
 
 
 def test_knot_blend_halfway_blends_mode_durations_and_scales_velocities(real_library):
@@ -69,6 +89,7 @@ def test_polish_solves_at_the_exact_point(polished):
     assert out.report["status"] == "solved" and out.report["warm_start"] in ("blend", "flat-speed0.500",
                                                                              "flat-speed0.550")
     assert a.speed == pytest.approx(SPEED, abs=2e-3)  # the spec at 0.525 m/s, not a blend of 0.5 and 0.55
+    assert out.report["attempts"][-1]["warm_duals"]  # IPOPT started from the corners' stored multipliers
     res = trajectory_residual(a.q_names, a.u_names, a.q, a.v, a.vdot, a.u, a.forces)
     assert res["max_dynamics_residual"] < 2e-2  # a solved gait on coarse knots, judged densely on Drake's plant
     v = judge(a, terrain)
