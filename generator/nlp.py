@@ -256,11 +256,15 @@ def _solver(lay: Layout, tolerance: float, max_iterations: int, warm: bool) -> t
     return entry
 
 
-def prebuild(prog, rows: list[tuple[ca.Function, np.ndarray]], tolerance: float, max_iterations: int) -> float:
-    """Build (and cache) the solver of ``prog``'s structure without solving, as a solve without
-    a neighbour's multipliers would use it; the seconds it took (0 when it was built already)."""
+def prebuild(prog, rows: list[tuple[ca.Function, np.ndarray]], tolerance: float, max_iterations: int,
+             duals_key: str | None = None) -> float:
+    """Build (and cache) the solver of ``prog``'s structure without solving: the one a solve
+    from multipliers of layout ``duals_key`` uses when that is this structure's key
+    (``WARM_OPTIONS``), else the one a solve without them uses; the seconds it took (about 0
+    when it was built already)."""
     t0 = time.perf_counter()
-    _solver(Layout(prog, rows), tolerance, max_iterations, False)
+    lay = Layout(prog, rows)
+    _solver(lay, tolerance, max_iterations, duals_key is not None and duals_key == lay.key)
     return time.perf_counter() - t0
 
 

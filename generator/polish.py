@@ -79,7 +79,8 @@ def polish_spec(library: Library, family: str, point: dict[str, float]):
 def prebuild(library: Library, family: str) -> float:
     """Build the IPOPT solver of ``family``'s program structure at its grid's centre (the cost a
     first polish would otherwise pay: CasADi differentiates the Lagrangian twice), cached in the
-    process (``generator.nlp``); the seconds it took.  Points whose program has another
+    process (``generator.nlp``): the warm-start variant when the family's gaits store their
+    multipliers (a polish then starts from them), else the plain one; the seconds it took.  Points whose program has another
     structure (another count of swing-clearance rows) build theirs on first use."""
     from gaitlib.generator.nlp import prebuild as build
     from gaitlib.generator.robot import default_robot
@@ -88,7 +89,10 @@ def prebuild(library: Library, family: str) -> float:
     centre = {a.name: 0.5 * (a.values[0] + a.values[-1]) for a in library.axes(family)}
     spec = polish_spec(library, family, centre)
     program = Dircon(spec, default_robot())
-    return build(program.prog, program.casadi_rows, spec.tolerance, spec.max_iterations)
+    solved = library.list(family, status="solved")
+    duals = library.get(solved[0].gait_id).duals if solved else None  # a polish starts from stored ones
+    return build(program.prog, program.casadi_rows, spec.tolerance, spec.max_iterations,
+                 duals_key=None if duals is None else duals["key"])
 
 
 def _mode_knots(g: Gait, n_modes: int) -> list[np.ndarray]:

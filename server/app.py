@@ -15,8 +15,8 @@ their bodies with ``server/documents.py``.  Design points:
 * Speed: the routes are ``async`` and encode with orjson straight from numpy; encoded
   answers are cached per library version, so a repeated lookup costs a dict hit on the
   event loop (no thread hop).  The pydantic models in ``server/models.py`` document the
-  shapes.  The optional feasibility figure (Drake's plant, tens of ms) runs in the
-  thread pool.
+  shapes.  The optional dense check and the polish (``server/polish.py``) run in
+  threads of their own, bounded.
 * Errors (``server/errors.py``): every 4xx is ``{"detail", "field"}`` and names the
   parameter and what is valid; unknown and repeated parameters are refused rather than
   guessed at.  HEAD is answered wherever GET is, and a ``Host`` off the allow-list is a

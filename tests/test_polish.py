@@ -15,6 +15,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import h5py
@@ -129,7 +130,13 @@ def polish_server(real_library, polished):
 
 def test_rest_polish_check_and_cache(polish_server, monkeypatch):
     srv, http = polish_server
-    assert srv.app.state.gaitlib.solvers.ready.wait(120)
+    solvers = srv.app.state.gaitlib.solvers
+    assert solvers.ready.wait(120) and solvers.unavailable is None
+    for _ in range(600):  # the warm-up builds each family's solver in the background
+        if len(solvers.built) == 2:
+            break
+        time.sleep(0.5)
+    assert all(isinstance(solvers.built[f], float) for f in ("flat", "stairs")), solvers.built  # built at start
     params = {"family": "flat", "speed": SPEED, "polish": "true"}
     r = http.get("/api/query", params=params)
     assert r.status_code == 200, r.text
