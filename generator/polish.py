@@ -37,8 +37,9 @@ from typing import Any
 
 import numpy as np
 from gaitlib.library.certificates import Certificate
+from gaitlib.library.gait import Gait
 from gaitlib.library.interpolate import Blend, query
-from gaitlib.library.reader import Gait, Library
+from gaitlib.library.reader import Library
 
 __all__ = ["DEFAULT_TIME_LIMIT_S", "Job", "PolishError", "Polished", "knot_blend", "polish", "polish_spec", "prebuild",
            "prepare", "run"]

@@ -5,12 +5,11 @@ stack), so controllers and the server can read libraries without the solver inst
 The file layout is documented in ``library/SCHEMA.md``.
 """
 
+from gaitlib.library.gait import Gait, GaitInfo
 from gaitlib.library.interpolate import Blend, QueryError, query
 from gaitlib.library.reader import (
     Axis,
     ConsistencyError,
-    Gait,
-    GaitInfo,
     GaitNotFound,
     IntegrityError,
     Library,

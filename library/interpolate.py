@@ -56,9 +56,10 @@ from typing import Any
 
 import numpy as np
 from gaitlib.library.certificates import Certificate, of_answer
+from gaitlib.library.gait import Gait, GaitInfo
 from gaitlib.library.kinematics import ModelError, PlanarChain, parse_urdf, segment_kinematics
 from gaitlib.library.piecewise import mode_pieces
-from gaitlib.library.reader import Axis, Gait, GaitInfo, Library
+from gaitlib.library.reader import Axis, Library
 from gaitlib.library.trajectory import SIDES, Trajectory, modes_at
 
 __all__ = ["METHODS", "RATE_RANGE", "Blend", "CellNotCertified", "CellNotSolved", "CornerNotCertified", "ModeMismatch", "QueryError",

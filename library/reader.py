@@ -24,8 +24,7 @@ import os
 import re
 import threading
 from collections import OrderedDict
-from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -33,11 +32,10 @@ import h5py
 import numpy as np
 from gaitlib.library import certificates, integrity
 from gaitlib.library import schema as S
-from gaitlib.library.piecewise import PiecewiseTrajectory
+from gaitlib.library.gait import Gait, GaitInfo, freeze, walk_of
 from gaitlib.library.trajectory import Trajectory, touchdowns_from_knots
 
-__all__ = ["Axis", "ConsistencyError", "Gait", "GaitInfo", "GaitNotFound", "IntegrityError", "Library",
-           "LibraryError", "unusable_reason", "walk_of"]
+__all__ = ["Axis", "ConsistencyError", "GaitNotFound", "IntegrityError", "Library", "LibraryError"]
 
 
 class LibraryError(Exception):
@@ -84,137 +82,6 @@ class Axis:
 
     def to_dict(self) -> dict[str, Any]:
         return {"name": self.name, "values": list(self.values)}
-
-
-def walk_of(simulation: Any) -> tuple[bool | None, str]:
-    """(walked, why it fell) from a gait's ``simulation`` figures: True when the closed-loop run
-    succeeded, False when it fell (with its ``failure_reason``), None when never simulated."""
-    if not isinstance(simulation, Mapping) or "success" not in simulation:
-        return None, ""
-    if simulation["success"] is True:
-        return True, ""
-    return False, str(simulation.get("failure_reason") or "no reason given")
-
-
-def unusable_reason(status: str, reason: str, walked: bool | None, sim_reason: str) -> str:
-    """Why a gait is not usable ("" when it is): usable = its check passed (status ``solved``)
-    and it walked in the closed-loop simulation; a gait never simulated is not usable."""
-    if status != "solved":
-        return f"{status}: {reason or 'no reason given'}"
-    if walked is None:
-        return "not simulated"
-    return "" if walked else f"fell: {sim_reason}"
-
-
-@dataclass(frozen=True)
-class GaitInfo:
-    """The index entry of one gait (cheap: attributes only); ``walked`` as :func:`walk_of`."""
-
-    gait_id: str
-    family: str
-    grid: dict[str, float]
-    status: str
-    reason: str
-    walked: bool | None = None
-    sim_reason: str = ""  # why it fell ("" unless walked is False)
-
-    @property
-    def usable(self) -> bool:
-        """Its check passed and it walked (see :func:`unusable_reason`)."""
-        return not self.why_unusable
-
-    @property
-    def why_unusable(self) -> str:
-        return unusable_reason(self.status, self.reason, self.walked, self.sim_reason)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"gait_id": self.gait_id, "family": self.family, "grid": dict(self.grid),
-                "status": self.status, "reason": self.reason, "walked": self.walked, "usable": self.usable}
-
-
-@dataclass
-class Gait:
-    """One stored gait: metadata, names and (when it has them) its arrays.
-
-    Field names match ``generator.result.GaitResult`` so a ``Gait`` can be written back
-    with ``write_gait``.  For a gait stored without arrays (typically a failed one) the
-    array fields are None.
-    """
-
-    gait_id: str
-    family: str
-    grid: dict[str, float]
-    status: str
-    reason: str
-    spec: dict[str, Any]
-    warm_start: str
-    solver: dict[str, Any]
-    check: dict[str, Any]
-    simulation: dict[str, Any] | None
-    slacks: dict[str, Any] = field(default_factory=dict)
-    q_names: list[str] = field(default_factory=list)
-    u_names: list[str] = field(default_factory=list)
-    contact_names: list[str] = field(default_factory=list)
-    force_components: list[str] = field(default_factory=list)
-    stance: list[str] = field(default_factory=list)
-    t: np.ndarray | None = None  # (K,) s
-    mode: np.ndarray | None = None  # (K,) int
-    virtual: np.ndarray | None = None  # (K,) bool
-    q: np.ndarray | None = None  # (K, nq)
-    v: np.ndarray | None = None  # (K, nq)
-    vdot: np.ndarray | None = None  # (K, nq)
-    u: np.ndarray | None = None  # (K, nu)
-    forces: np.ndarray | None = None  # (K, 4, 2)
-    interval_knot: np.ndarray | None = None  # (C,)
-    forces_c: np.ndarray | None = None  # (C, 4, 2)
-    gamma_c: np.ndarray | None = None  # (C, 3)
-    impact_knot: np.ndarray | None = None  # (I,)
-    impulses: np.ndarray | None = None  # (I, 4, 2)
-    footholds: np.ndarray | None = None  # (M, 2)
-    stride: np.ndarray | None = None  # (2,)
-    samples: Trajectory | None = None  # uniform samples, with the hybrid structure from the knots
-    # IPOPT's multipliers {"key", "lam_x", "lam_g"} when stored (schema "duals"): a warm start of a
-    # solve of the same program structure (generator.polish) starts from them too
-    duals: dict[str, Any] | None = field(default=None, repr=False, compare=False)
-
-    @property
-    def has_arrays(self) -> bool:
-        return self.q is not None
-
-    @property
-    def solved(self) -> bool:
-        return self.status == "solved"
-
-    @property
-    def duration(self) -> float | None:
-        return float(self.t[-1] - self.t[0]) if self.t is not None and len(self.t) else None
-
-    @property
-    def speed(self) -> float | None:
-        d = self.duration
-        return float(self.stride[0] / d) if d else None
-
-    @property
-    def walked(self) -> bool | None:
-        """True when it walked in the closed-loop simulation, False when it fell, None when never simulated."""
-        return walk_of(self.simulation)[0]
-
-    @property
-    def usable(self) -> bool:
-        """Its check passed and it walked."""
-        return self.info().usable
-
-    def trajectory(self) -> PiecewiseTrajectory:
-        """The exact trajectory from the knots (``library.piecewise``): ``.sample(t)``, ``.at(rate_hz)``
-        (Drake splines: ``generator.restore.to_drake``); ValueError for a gait stored without arrays
-        (or read with ``arrays=False``)."""
-        if self.forces is None:
-            raise ValueError(f"gait {self.gait_id!r} ({self.status}) has no knot arrays: it has no trajectory")
-        return PiecewiseTrajectory.from_record(self)
-
-    def info(self) -> GaitInfo:
-        walked, why = walk_of(self.simulation)
-        return GaitInfo(self.gait_id, self.family, dict(self.grid), self.status, self.reason, walked, why)
 
 
 # ------------------------------------------------------------------ helpers
@@ -274,15 +141,6 @@ def _walk_counts(infos: Any) -> dict[str, int]:
     out = {"walked": sum(i.walked is True for i in solved), "fell": sum(i.walked is False for i in solved),
            "not_simulated": sum(i.walked is None for i in solved)}
     return {**out, "usable": out["walked"]}
-
-
-def _freeze(gait: Gait) -> None:
-    """Make every array of a gait read-only (it is shared through the cache)."""
-    holders = [gait] + ([gait.samples] if gait.samples is not None else [])
-    for h in holders:
-        for v in vars(h).values():
-            if isinstance(v, np.ndarray):
-                v.flags.writeable = False
 
 
 class Library:
@@ -660,7 +518,7 @@ class Library:
                 self._cache.move_to_end(gait_id)
                 return gait
         gait = self.get(gait_id)
-        _freeze(gait)
+        freeze(gait)
         with self._lock:
             self._cache[gait_id] = gait
             while len(self._cache) > self.CACHE_SIZE:

@@ -15,8 +15,9 @@ import numpy as np
 import orjson
 from fastapi.responses import Response
 from gaitlib.generator import families
+from gaitlib.library.gait import Gait, GaitInfo
 from gaitlib.library.interpolate import Blend
-from gaitlib.library.reader import Gait, GaitInfo, LibraryError
+from gaitlib.library.reader import LibraryError
 from gaitlib.server import models as M
 from gaitlib.server.holder import LoadedLibrary, public_text
 

@@ -11,9 +11,9 @@ from typing import Any
 
 from fastapi.responses import Response
 from gaitlib.library import export as X
+from gaitlib.library.gait import Gait
 from gaitlib.library.interpolate import Blend
 from gaitlib.library.piecewise import RATE_RANGE
-from gaitlib.library.reader import Gait
 from gaitlib.library.trajectory import Trajectory
 from gaitlib.server.errors import ApiError
 

@@ -553,7 +553,7 @@ def _walk_library(path: Path) -> Path:
 
 
 def test_walked_and_usable_are_derived_and_a_fall_never_counts_as_walking(tmp_path):
-    from gaitlib.library.reader import unusable_reason, walk_of
+    from gaitlib.library.gait import unusable_reason, walk_of
 
     assert walk_of(None) == (None, "") and walk_of({"success": True}) == (True, "")
     assert walk_of({"success": False}) == (False, "no reason given")

@@ -691,7 +691,7 @@ def test_a_gait_that_falls_is_resolved_with_wider_margins():
     margins and walked again (same strides); kept when it walks, else the first is stored as fell."""
     from gaitlib.generator.build import solve_task
     from gaitlib.generator.spec import EXPERIMENTS, ROBUST_LIMITS, robust
-    from gaitlib.library.reader import walk_of
+    from gaitlib.library.gait import walk_of
 
     spec = EXPERIMENTS["flat"]
     s = _FallingSolver({"default": "solved"})

@@ -36,7 +36,7 @@ from gaitlib.generator.build.executors import Executor, SchedulerUnreachable, ma
 from gaitlib.generator.build.planner import WARM_STARTS, Planner
 from gaitlib.generator.build.records import Record, failure_record, is_cold, is_solved, solve_time
 from gaitlib.generator.build.task import Solver, solve_task
-from gaitlib.library.reader import walk_of
+from gaitlib.library.gait import walk_of
 
 
 # Per attempt, on top of time_limit_s: the check and the simulation after a solve, one late

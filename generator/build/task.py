@@ -23,7 +23,7 @@ from typing import Any, Protocol
 
 from gaitlib.generator.build.records import Record, failure_record, is_cold
 from gaitlib.generator.spec import GaitSpec, robust, stepping_stone
-from gaitlib.library.reader import walk_of
+from gaitlib.library.gait import walk_of
 from gaitlib.library.record import PlainRecord
 
 

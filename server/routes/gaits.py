@@ -6,7 +6,8 @@ from fastapi import APIRouter, Query, Request
 from fastapi.responses import Response
 from gaitlib.generator.families import FAMILIES
 from gaitlib.library.export import to_csv
-from gaitlib.library.reader import Gait, GaitNotFound, LibraryError
+from gaitlib.library.gait import Gait
+from gaitlib.library.reader import GaitNotFound, LibraryError
 from gaitlib.library.schema import STATUSES
 from gaitlib.server import models as M
 from gaitlib.server.documents import ROW_FIELDS, csv_response, encode, gait_doc, rows
