@@ -14,7 +14,10 @@ impacts (the start of every mode after the first) as breaks:
   between knots at the solver's level (METHOD.md pitfalls).
 
 A time on a touchdown instant takes the post-impact mode; times outside the gait are
-clamped to its ends.  ``sample(times)`` and ``at(rate_hz)`` give a ``Trajectory``.
+clamped to its ends.  ``sample(times)`` and ``at(rate_hz)`` give a ``Trajectory``: the interface
+of every ``CallableTrajectory`` (a blend's too, ``interpolate.BlendTrajectory``, which is not a
+polynomial: it evaluates its corners' exact trajectories with the same ``evaluate``, the one
+batched Hermite / first-order-hold evaluator, and projects the result).
 ``generator.restore`` builds a solve's samples with this module, and its ``to_drake(traj)``
 gives the same pieces as Drake ``PiecewisePolynomial``s (there, since ``library/`` never
 imports Drake, not even lazily: ARCHITECTURE.md).
@@ -30,7 +33,8 @@ from typing import Any
 import numpy as np
 from gaitlib.library.trajectory import Trajectory, modes_at
 
-__all__ = ["RATE_RANGE", "ModePieces", "PiecewiseTrajectory", "uniform_times"]
+__all__ = ["RATE_RANGE", "CallableTrajectory", "Layout", "ModePieces", "PiecewiseTrajectory", "evaluate", "mode_pieces",
+           "uniform_times"]
 
 RATE_RANGE = (1.0, 10000.0)  # Hz: the rates ``at`` samples at
 
@@ -45,30 +49,6 @@ def uniform_times(t0: float, t1: float, rate_hz: float) -> np.ndarray:
     if t1 - times[-1] > 1e-9:
         times = np.r_[times, t1]
     return times
-
-
-def _segments(breaks: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """The piece of each time: [break_i, break_i+1), the last piece closed (Drake's rule)."""
-    return np.clip(np.searchsorted(breaks, t, side="right") - 1, 0, len(breaks) - 2)
-
-
-def _hermite(breaks: np.ndarray, y: np.ndarray, dy: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The cubic Hermite spline through (breaks, y) with slopes dy, and its time derivative, at t."""
-    i = _segments(breaks, t)
-    h = (breaks[i + 1] - breaks[i])[:, None]
-    s = ((t - breaks[i])[:, None]) / h
-    s2, s3 = s * s, s * s * s
-    y0, y1, m0, m1 = y[i], y[i + 1], dy[i] * h, dy[i + 1] * h
-    val = (2 * s3 - 3 * s2 + 1) * y0 + (s3 - 2 * s2 + s) * m0 + (3 * s2 - 2 * s3) * y1 + (s3 - s2) * m1
-    der = ((6 * s2 - 6 * s) * (y0 - y1) + (3 * s2 - 4 * s + 1) * m0 + (3 * s2 - 2 * s) * m1) / h
-    return val, der
-
-
-def _hold(breaks: np.ndarray, y: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """The first-order hold (piecewise linear) through (breaks, y), at t."""
-    i = _segments(breaks, t)
-    w = ((t - breaks[i]) / (breaks[i + 1] - breaks[i]))[:, None]
-    return (1.0 - w) * y[i] + w * y[i + 1]
 
 
 @dataclass(frozen=True)
@@ -113,7 +93,131 @@ def mode_pieces(rec: Any, m: int) -> ModePieces:
     return ModePieces(t, as_f(rec.q), as_f(rec.v), as_f(rec.vdot), as_f(rec.u), tf[order], ff[order])
 
 
-class PiecewiseTrajectory:
+@dataclass(frozen=True)
+class Layout:
+    """A trajectory's pieces laid end to end for ``evaluate``: every mode's knots in order (an
+    impact's time twice, once per mode), their (q, v, vdot, u) side by side, the force breaks
+    likewise, and the index of each mode's first and last knot and force break."""
+
+    t: np.ndarray  # (K,) s
+    x: np.ndarray  # (K, 3 nq + nu): q, v, vdot, u
+    first: np.ndarray  # (M,) index of each mode's first knot
+    last: np.ndarray  # (M,) and of its last
+    force_t: np.ndarray  # (F,) s
+    forces: np.ndarray  # (F, contacts x 2)
+    ffirst: np.ndarray  # (M,)
+    flast: np.ndarray  # (M,)
+    nq: int
+
+    @classmethod
+    def of(cls, modes: list[ModePieces]) -> Layout:
+        sizes, fsizes = np.array([len(p.t) for p in modes]), np.array([len(p.force_t) for p in modes])
+        first, ffirst = np.r_[0, np.cumsum(sizes)[:-1]], np.r_[0, np.cumsum(fsizes)[:-1]]
+        return cls(t=np.concatenate([p.t for p in modes]),
+                   x=np.concatenate([np.hstack([p.q, p.v, p.vdot, p.u]) for p in modes]),
+                   first=first, last=first + sizes - 1, force_t=np.concatenate([p.force_t for p in modes]),
+                   forces=np.concatenate([p.forces for p in modes]), ffirst=ffirst, flast=ffirst + fsizes - 1,
+                   nq=modes[0].q.shape[1])
+
+
+def _interval(t: np.ndarray, tau: np.ndarray, offset: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The left break of each ``tau[c]`` in its own ``t[c]``, shifted by ``offset[c]`` and clipped to
+    its mode's [lo, hi - 1] (a time on an impact thus stays in the mode asked for)."""
+    j = np.concatenate([np.searchsorted(tc, xc, side="right") for tc, xc in zip(t, tau)]) - 1
+    return np.clip(j + np.repeat(offset, tau.shape[1]), lo.reshape(-1), hi.reshape(-1) - 1)
+
+
+def evaluate(layouts: list[Layout], mode: np.ndarray, tau: np.ndarray) -> dict[str, np.ndarray]:
+    """Trajectory ``c`` (``layouts[c]``) at its times ``tau[c]`` (C, N), each within mode ``mode``
+    (N,): q and v cubic Hermite (slopes v and vdot), vdot the derivative of the v cubic, u and
+    forces first-order holds (module docstring); arrays (C, N, ...), forces (C, N, contacts, 2).
+
+    The one evaluator of exact trajectories: ``PiecewiseTrajectory.sample`` (C = 1) and the
+    mode-aligned blend (``library.interpolate``: every corner in its own time at once) use it.
+    ``tau`` must lie in its mode's span (``PiecewiseTrajectory.sample`` clamps it)."""
+    n_c, n = tau.shape
+    nq = layouts[0].nq
+    kof = np.cumsum([0] + [len(k.t) for k in layouts])[:-1]  # each trajectory's offset in the joined knots
+    fof = np.cumsum([0] + [len(k.force_t) for k in layouts])[:-1]
+    if n_c == 1:
+        k = layouts[0]
+        t, x, ft, fv = k.t, k.x, k.force_t, k.forces
+    else:
+        t, x = np.concatenate([k.t for k in layouts]), np.concatenate([k.x for k in layouts])
+        ft, fv = np.concatenate([k.force_t for k in layouts]), np.concatenate([k.forces for k in layouts])
+    first = np.stack([k.first for k in layouts]) + kof[:, None]
+    last = np.stack([k.last for k in layouts]) + kof[:, None]
+    ffirst = np.stack([k.ffirst for k in layouts]) + fof[:, None]
+    flast = np.stack([k.flast for k in layouts]) + fof[:, None]
+    j = _interval([k.t for k in layouts], tau, kof, first[:, mode], last[:, mode])
+    jf = _interval([k.force_t for k in layouts], tau, fof, ffirst[:, mode], flast[:, mode])
+    tau = tau.reshape(-1)
+    x0, x1 = x[j], x[j + 1]  # (q, v, vdot, u) at the interval's ends
+    h = (t[j + 1] - t[j])[:, None]
+    s = ((tau - t[j]) / h[:, 0])[:, None]
+    s2 = s * s
+    s3 = s2 * s
+    qv = ((2 * s3 - 3 * s2 + 1) * x0[:, :2 * nq] + (s3 - 2 * s2 + s) * h * x0[:, nq:3 * nq]
+          + (3 * s2 - 2 * s3) * x1[:, :2 * nq] + (s3 - s2) * h * x1[:, nq:3 * nq])
+    vdot = ((6 * s2 - 6 * s) / h * (x0[:, nq:2 * nq] - x1[:, nq:2 * nq]) + (3 * s2 - 4 * s + 1) * x0[:, 2 * nq:3 * nq]
+            + (3 * s2 - 2 * s) * x1[:, 2 * nq:3 * nq])
+    sf = ((tau - ft[jf]) / (ft[jf + 1] - ft[jf]))[:, None]
+    out = {"q": qv[:, :nq], "v": qv[:, nq:], "vdot": vdot, "u": (1.0 - s) * x0[:, 3 * nq:] + s * x1[:, 3 * nq:],
+           "forces": (1.0 - sf) * fv[jf] + sf * fv[jf + 1]}
+    return {k: a.reshape(n_c, n, *((-1, 2) if k == "forces" else (-1,))) for k, a in out.items()}
+
+
+class CallableTrajectory:
+    """What every continuous trajectory of gaitlib offers (a gait's ``PiecewiseTrajectory``, a
+    blend's ``interpolate.BlendTrajectory``): ``sample(times)`` (also ``traj(times)``) and
+    ``at(rate_hz)`` give a ``Trajectory`` (a time on a touchdown is post-impact; times outside
+    are clamped to the ends), ``mode_of`` and ``stance_of`` the hybrid structure at any time,
+    ``start``, ``end``, ``duration``, ``touchdowns``, ``breaks`` and the names.  Subclasses set
+    the attributes and implement ``sample``."""
+
+    q_names: list[str]
+    u_names: list[str]
+    contact_names: list[str]
+    stance: list[str]
+    touchdowns: np.ndarray  # (M - 1,) s
+
+    @property
+    def start(self) -> float:
+        raise NotImplementedError
+
+    @property
+    def end(self) -> float:
+        raise NotImplementedError
+
+    @property
+    def duration(self) -> float:
+        return self.end - self.start
+
+    def sample(self, times: Any, rate_hz: float | None = None) -> Trajectory:
+        raise NotImplementedError
+
+    def at(self, rate_hz: float) -> Trajectory:
+        """The trajectory sampled at ``rate_hz`` from its start, the end instant included
+        (ValueError naming ``rate_hz`` outside ``RATE_RANGE``)."""
+        return self.sample(uniform_times(self.start, self.end, rate_hz), rate_hz=float(rate_hz))
+
+    def __call__(self, times: Any, rate_hz: float | None = None) -> Trajectory:
+        return self.sample(times, rate_hz)
+
+    def mode_of(self, times: Any) -> np.ndarray:
+        """The mode index of each of ``times`` (post-impact at a touchdown)."""
+        return modes_at(self.touchdowns, times)
+
+    def stance_of(self, times: Any) -> np.ndarray:
+        """The stance side ("left"/"right") of each of ``times``."""
+        return np.asarray(self.stance, dtype=object)[self.mode_of(times)]
+
+    def __repr__(self) -> str:
+        return (f"{type(self).__name__}({len(self.stance)} modes {self.stance}, "
+                f"[{self.start:.6g}, {self.end:.6g}] s, touchdowns {self.touchdowns.round(6).tolist()})")
+
+
+class PiecewiseTrajectory(CallableTrajectory):
     """A gait's exact trajectory (see the module docstring); build it with ``from_record``."""
 
     def __init__(self, modes: list[ModePieces], q_names: list[str], u_names: list[str],
@@ -124,6 +228,9 @@ class PiecewiseTrajectory:
         self.q_names, self.u_names = [str(n) for n in q_names], [str(n) for n in u_names]
         self.contact_names = [str(n) for n in contact_names]
         self.touchdowns = np.array([p.start for p in modes[1:]], dtype=float)
+        self.layout = Layout.of(modes)
+        self._starts = np.array([p.start for p in modes])
+        self._ends = np.array([p.end for p in modes])
 
     @classmethod
     def from_record(cls, rec: Any) -> PiecewiseTrajectory:
@@ -142,8 +249,14 @@ class PiecewiseTrajectory:
         return self.modes[-1].end
 
     @property
-    def duration(self) -> float:
-        return self.end - self.start
+    def mode_starts(self) -> np.ndarray:
+        """(M,) the first knot time of each mode."""
+        return self._starts
+
+    @property
+    def mode_ends(self) -> np.ndarray:
+        """(M,) the last knot time of each mode."""
+        return self._ends
 
     @property
     def breaks(self) -> np.ndarray:
@@ -153,29 +266,9 @@ class PiecewiseTrajectory:
     def sample(self, times: Any, rate_hz: float | None = None) -> Trajectory:
         """The trajectory at ``times`` (post-impact at a touchdown), as a ``Trajectory``."""
         times = np.atleast_1d(np.asarray(times, dtype=float))
-        n, nq, nu, nc = len(times), len(self.q_names), len(self.u_names), len(self.contact_names)
-        q, v, vdot = np.empty((n, nq)), np.empty((n, nq)), np.empty((n, nq))
-        u, forces = np.empty((n, nu)), np.empty((n, nc * 2))
-        modes = modes_at(self.touchdowns, times)
-        for m, p in enumerate(self.modes):
-            sel = np.flatnonzero(modes == m)
-            if sel.size == 0:
-                continue
-            tt = np.clip(times[sel], p.start, p.end)
-            q[sel] = _hermite(p.t, p.q, p.v, tt)[0]
-            v[sel], vdot[sel] = _hermite(p.t, p.v, p.vdot, tt)
-            u[sel] = _hold(p.t, p.u, tt)
-            forces[sel] = _hold(p.force_t, p.forces, tt)
-        return Trajectory(times, q, v, vdot, u, forces.reshape(n, nc, 2), q_names=self.q_names,
+        modes = self.mode_of(times)
+        tau = np.clip(times, self._starts[modes], self._ends[modes])
+        x = {k: a[0] for k, a in evaluate([self.layout], modes, tau[None]).items()}
+        return Trajectory(times, x["q"], x["v"], x["vdot"], x["u"], x["forces"], q_names=self.q_names,
                           u_names=self.u_names, contact_names=self.contact_names, stance=self.stance,
                           touchdowns=self.touchdowns, mode=modes, rate_hz=rate_hz)
-
-    def at(self, rate_hz: float) -> Trajectory:
-        """The trajectory sampled at ``rate_hz`` from its start, the end instant included."""
-        return self.sample(uniform_times(self.start, self.end, rate_hz), rate_hz=float(rate_hz))
-
-    __call__ = sample
-
-    def __repr__(self) -> str:
-        return (f"PiecewiseTrajectory({len(self.modes)} modes {self.stance}, "
-                f"[{self.start:.6g}, {self.end:.6g}] s, touchdowns {self.touchdowns.round(6).tolist()})")
