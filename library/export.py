@@ -1,7 +1,8 @@
 """Gaits in the shapes controllers read: ROS 2 JointTrajectory JSON, CSV with units, .npz, MATLAB .mat.
 
 Every format is made from a ``Trajectory`` (a gait's exact trajectory sampled at a rate,
-``Gait.trajectory().at(rate_hz)``, or an interpolated ``Blend``) and a metadata dict
+``Gait.trajectory().at(rate_hz)``, or an interpolated blend sampled the same way,
+``Blend.trajectory().at(rate_hz)``, at any rate of ``piecewise.RATE_RANGE``) and a metadata dict
 (``export_meta``: the library, its commit, the source gaits and weights, the rate):
 
 * ``joint_trajectory``: ``{"joint_trajectory": <trajectory_msgs/msg/JointTrajectory>, "sidecar": {...}}``.
@@ -113,16 +114,16 @@ def select(library: Any, *, gait: str | None = None, family: str | None = None,
            params: dict[str, float] | None = None, speed: float | None = None, rate_hz: float = 100.0,
            allow_uncertified: bool = False) -> tuple[Trajectory, dict[str, Any]]:
     """A stored gait's exact trajectory at ``rate_hz`` (``gait``), or the interpolated blend at a
-    point of ``family`` (``library.interpolate.query``: its QueryError names the field), with
-    its ``export_meta``.  ExportError names ``gait`` or ``rate_hz`` when they are bad."""
+    point of ``family`` sampled at ``rate_hz`` through its trajectory
+    (``library.interpolate.blend_trajectory``: its QueryError names the field), with its
+    ``export_meta``.  ExportError names ``gait`` or ``rate_hz`` when they are bad."""
     if (gait is None) == (family is None):
         raise ExportError("give a gait id or a family and its point (exactly one)", "gait")
     if gait is None:
-        from gaitlib.library.interpolate import query
+        from gaitlib.library.interpolate import blend_trajectory
 
-        b = query(library, family, params or {}, speed, rate_hz, allow_uncertified=allow_uncertified)
-        if b.exact:  # a grid point: the gait's exact trajectory at the rate, not its samples resampled
-            return library.get(b.sources[0][0]).trajectory().at(rate_hz), export_meta(library, b)
+        tr = blend_trajectory(library, family, params or {}, speed, allow_uncertified=allow_uncertified)
+        b = _at(tr, rate_hz)  # a grid point: its gait's exact trajectory at the rate
         return b, export_meta(library, b)
     if gait not in library:
         ids = [i.gait_id for i in library.list()]
@@ -130,11 +131,17 @@ def select(library: Any, *, gait: str | None = None, family: str | None = None,
     g = library.get(gait)
     if g.status != "solved" or not g.has_arrays:
         raise ExportError(f"gait {gait!r} is {g.status} ({g.reason or 'no reason given'}): nothing to export", "gait")
+    traj = _at(g.trajectory(), rate_hz)
+    return traj, export_meta(library, traj, gait, g.footholds)
+
+
+def _at(traj: Any, rate_hz: float) -> Trajectory:
+    """``traj`` (a gait's or a blend's callable trajectory) sampled at ``rate_hz``; ExportError
+    naming ``rate_hz`` outside ``piecewise.RATE_RANGE``."""
     try:
-        traj = g.trajectory().at(rate_hz)
+        return traj.at(rate_hz)
     except ValueError as e:
         raise ExportError(str(e), "rate_hz") from None
-    return traj, export_meta(library, traj, gait, g.footholds)
 
 
 # ------------------------------------------------------------------ the formats

@@ -46,7 +46,6 @@ Drake's plant.  Imports only numpy and the standard library.
 
 from __future__ import annotations
 
-import functools
 import itertools
 import math
 import weakref
@@ -56,13 +55,14 @@ from typing import Any
 
 import numpy as np
 from gaitlib.library.certificates import Certificate, of_answer
-from gaitlib.library.kinematics import ModelError, PlanarChain, parse_urdf, segment_kinematics
-from gaitlib.library.piecewise import mode_pieces
+from gaitlib.library.kinematics import ModelError
+from gaitlib.library.piecewise import CallableTrajectory, PiecewiseTrajectory, evaluate
+from gaitlib.library.projection import StanceModel, stance_model
 from gaitlib.library.reader import Axis, Gait, GaitInfo, Library
 from gaitlib.library.trajectory import SIDES, Trajectory, modes_at
 
-__all__ = ["METHODS", "RATE_RANGE", "Blend", "CellNotCertified", "CellNotSolved", "CornerNotCertified", "ModeMismatch", "QueryError",
-           "cell_weights", "query"]
+__all__ = ["METHODS", "RATE_RANGE", "Blend", "BlendTrajectory", "CellNotCertified", "CellNotSolved", "CornerNotCertified", "ModeMismatch", "QueryError",
+           "blend_trajectory", "cell_weights", "query"]
 
 RATE_RANGE = (1.0, 2000.0)  # Hz, the valid output rates
 METHODS = ("samples", "restored", "mode-aligned", "global-phase")  # Blend.method, see the module docstring
@@ -126,6 +126,14 @@ class Blend(Trajectory):
     footholds: np.ndarray | None = None  # (M, 2) m
     method: str = "mode-aligned"
     certificate: Certificate | None = None  # the answer's (library.certificates.of_answer)
+    _trajectory: BlendTrajectory | None = field(default=None, repr=False, compare=False)
+
+    def trajectory(self) -> BlendTrajectory:
+        """The same blend at any time (``sample(times)``, ``at(rate_hz)``: the interface of
+        ``Gait.trajectory()``); ValueError for a Blend not made by ``query``."""
+        if self._trajectory is None:
+            raise ValueError("this Blend was not made by interpolate.query: it has no trajectory")
+        return self._trajectory
 
     @property
     def speed(self) -> float:
@@ -221,17 +229,6 @@ def _resample(phase: np.ndarray, at: np.ndarray, x: np.ndarray, where=None) -> n
     return x[j] * (1.0 - a) + x[j + 1] * a
 
 
-def _times(t0: float, duration: float, rate_hz: float) -> np.ndarray:
-    """``t0 + k / rate`` over [t0, t0 + duration], the end appended if it is not on the step."""
-    n = math.floor(duration * rate_hz + 1e-9)
-    rel = np.minimum(np.arange(n + 1) / rate_hz, duration)
-    if duration - rel[-1] > 1e-9 * max(1.0, duration):
-        rel = np.append(rel, duration)
-    else:
-        rel[-1] = duration
-    return t0 + rel
-
-
 def _uncertified(infos: list[tuple[GaitInfo, float]], point: dict[str, float], family: str,
                  allow: bool) -> list[tuple[str, str]]:
     """(gait_id, why) of the solved corners that are not usable; CornerNotCertified unless ``allow``."""
@@ -280,240 +277,49 @@ def _corner_gaits(library: Library, family: str, axes: list[Axis], point: dict[s
     return gaits, uncertified
 
 
-# ------------------------------------------------------------------ the exact restore of a corner
-@dataclass
-class _Knots:
-    """A corner's knots arranged for its exact restore at any time of a mode (as
-    ``generator.restore``: per mode, cubic Hermite q (with v) and v (with vdot), vdot the
-    derivative of the v cubic, first-order hold u, and forces by first-order hold through the
-    knots and the collocation points)."""
-
-    starts: np.ndarray  # (M,) s, first knot time of each mode
-    ends: np.ndarray  # (M,) s, last knot time of each mode
-    t: np.ndarray  # (K,) knot times
-    first: np.ndarray  # (M,) index of each mode's first knot
-    last: np.ndarray  # (M,) index of each mode's last knot
-    q: np.ndarray
-    x: np.ndarray  # (K, 3 nq + nu): q, v, vdot, u side by side
-    ft: np.ndarray  # (F,) force break times, mode after mode (knots and collocation points)
-    fv: np.ndarray  # (F, nc * 2)
-    ffirst: np.ndarray  # (M,)
-    flast: np.ndarray  # (M,)
-    footholds: np.ndarray  # (M, 2)
+# ------------------------------------------------------------------ the corners' exact trajectories
+_EXACT: dict[int, tuple[weakref.ref, PiecewiseTrajectory]] = {}
 
 
-_KNOTS: dict[int, tuple[weakref.ref, _Knots]] = {}
-
-
-def _knots(g: Gait) -> _Knots:
-    """The corner's ``_Knots``, cached while the (shared, read-only) gait lives."""
-    hit = _KNOTS.get(id(g))
+def _exact(g: Gait) -> PiecewiseTrajectory:
+    """The corner's exact trajectory (``Gait.trajectory()``), cached while the (shared, read-only)
+    gait lives; CellNotSolved when it cannot be restored (a mode with a single knot)."""
+    hit = _EXACT.get(id(g))
     if hit is not None and hit[0]() is g:
         return hit[1]
-    n_modes = len(g.stance)
-    first = np.array([np.flatnonzero(g.mode == m)[0] for m in range(n_modes)])
-    last = np.array([np.flatnonzero(g.mode == m)[-1] for m in range(n_modes)])
-    if np.any(last <= first):
-        raise CellNotSolved(f"gait {g.gait_id!r} has a mode with a single knot: cannot restore it")
-    ft, fv, ffirst, flast = [], [], [], []
-    for m in range(n_modes):  # the force breaks of each mode, as the exact trajectory lays them out
-        pieces = mode_pieces(g, m)
-        ffirst.append(sum(len(x) for x in ft))
-        ft.append(pieces.force_t)
-        fv.append(pieces.forces)
-        flast.append(ffirst[-1] + len(pieces.force_t) - 1)
-    k = _Knots(starts=g.t[first], ends=g.t[last], t=np.asarray(g.t, float), first=first, last=last, q=g.q,
-               x=np.hstack([g.q, g.v, g.vdot, g.u]), ft=np.concatenate(ft), fv=np.concatenate(fv), ffirst=np.array(ffirst),
-               flast=np.array(flast), footholds=np.asarray(g.footholds, float))
-    key = id(g)
-    _KNOTS[key] = (weakref.ref(g, lambda _r: _KNOTS.pop(key, None)), k)
-    return k
-
-
-def _interval(t: np.ndarray, tau: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Left break index (within [lo, hi - 1] of the sample's mode) and local parameter in [0, 1]."""
-    j = np.clip(np.searchsorted(t, tau, side="right") - 1, lo, hi - 1)
-    return j, (tau - t[j]) / (t[j + 1] - t[j])
-
-
-def _restore(ks: list[_Knots], mode: np.ndarray, tau: np.ndarray) -> dict[str, np.ndarray]:
-    """Every corner restored exactly at its times ``tau[c]`` (C, N), each sample in its mode
-    ``mode`` (post-impact at a touchdown), as ``generator.restore.evaluate`` does; arrays (C, N, ...).
-    The corners are evaluated in one pass over their knots laid end to end."""
-    n_c, n = tau.shape
-    nq = ks[0].q.shape[1]
-    kof = np.cumsum([0] + [len(k.t) for k in ks])[:-1, None]  # (C, 1) offset of each corner's knots
-    fof = np.cumsum([0] + [len(k.ft) for k in ks])[:-1, None]
-    t, x = np.concatenate([k.t for k in ks]), np.concatenate([k.x for k in ks])
-    ft, fv = np.concatenate([k.ft for k in ks]), np.concatenate([k.fv for k in ks])
-    first, last = np.stack([k.first for k in ks]) + kof, np.stack([k.last for k in ks]) + kof
-    ffirst, flast = np.stack([k.ffirst for k in ks]) + fof, np.stack([k.flast for k in ks]) + fof
-    j = np.concatenate([np.searchsorted(k.t, tc, side="right") for k, tc in zip(ks, tau)]) - 1
-    jf = np.concatenate([np.searchsorted(k.ft, tc, side="right") for k, tc in zip(ks, tau)]) - 1
-    tau = tau.reshape(-1)
-    j = np.clip(j + np.repeat(kof[:, 0], n), first[:, mode].reshape(-1), last[:, mode].reshape(-1) - 1)
-    jf = np.clip(jf + np.repeat(fof[:, 0], n), ffirst[:, mode].reshape(-1), flast[:, mode].reshape(-1) - 1)
-    x0, x1 = x[j], x[j + 1]  # (q, v, vdot, u) at the interval's ends
-    h = (t[j + 1] - t[j])[:, None]
-    s = ((tau - t[j]) / h[:, 0])[:, None]
-    s2 = s * s
-    s3 = s2 * s
-    # cubic Hermite of (q, v) with slopes (v, vdot); vdot the derivative of the v cubic
-    qv = ((2 * s3 - 3 * s2 + 1) * x0[:, :2 * nq] + (s3 - 2 * s2 + s) * h * x0[:, nq:3 * nq]
-          + (3 * s2 - 2 * s3) * x1[:, :2 * nq] + (s3 - s2) * h * x1[:, nq:3 * nq])
-    vdot = ((6 * s2 - 6 * s) / h * (x0[:, nq:2 * nq] - x1[:, nq:2 * nq]) + (3 * s2 - 4 * s + 1) * x0[:, 2 * nq:3 * nq]
-            + (3 * s2 - 2 * s) * x1[:, 2 * nq:3 * nq])
-    sf = ((tau - ft[jf]) / (ft[jf + 1] - ft[jf]))[:, None]
-    out = {"q": qv[:, :nq], "v": qv[:, nq:], "vdot": vdot, "u": (1.0 - s) * x0[:, 3 * nq:] + s * x1[:, 3 * nq:],
-           "forces": (1.0 - sf) * fv[jf] + sf * fv[jf + 1]}
-    return {k: a.reshape(n_c, n, *((-1, 2) if k == "forces" else (-1,))) for k, a in out.items()}
-
-
-# ------------------------------------------------------------------ the projection
-class _Stance:
-    """The robot's geometry the projection needs, from the library's URDF: the floating base
-    (prismatic x and z at the root, then one revolute pitch), and per side the centre of the
-    foot's two contact points (as chain segments) and the foot angle at which they are level."""
-
-    def __init__(self, urdf: str, q_names: tuple[str, ...], u_names: tuple[str, ...],
-                 contact_names: tuple[str, ...]) -> None:
-        c = PlanarChain(urdf, list(q_names))
-        base = [n for n in q_names if n not in u_names]
-        by_name = {j.name: j for j in c.joints}
-        kinds = {n: by_name[n].axis for n in base}
-        if sorted(kinds.values()) != ["x", "y", "z"]:
-            raise ModelError(f"the floating base {kinds} is not prismatic x and z then one revolute")
-        self.ix, self.iz, self.ipitch = (q_names.index(next(n for n in base if kinds[n] == a)) for a in "xzy")
-        segs, rows, flat = [], [], []
-        for side in SIDES:
-            pts = [n for n in contact_names if n.startswith(side + "_")]
-            if len(pts) != 2:
-                raise ModelError(f"the {side} foot has contact points {pts}: the projection needs two")
-            (la, a), (lb, b) = (c.attached(p) for p in pts)
-            row = c.angle_row(la)
-            if la != lb or row[self.ipitch] != 1.0:
-                raise ModelError(f"contact points {pts} are not on one link below the base pitch")
-            seg = c.segments(la, (0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])))
-            if sorted(seg.slides) != sorted([(self.ix, 0), (self.iz, 1)]):
-                raise ModelError(f"the {side} foot does not hang from the base's x and z at the root")
-            segs.append(seg)
-            rows.append(np.where(np.arange(len(q_names)) == self.ipitch, 0.0, row))
-            flat.append(c.flat_angle(la, a, b))
-        k = max(len(sg.rows) for sg in segs)  # pad the shorter leg with empty segments
-        self.seg_rows = np.stack([np.pad(sg.rows, ((0, k - len(sg.rows)), (0, 0))) for sg in segs])
-        self.seg_offsets = np.stack([np.pad(sg.offsets, ((0, k - len(sg.rows)), (0, 0))) for sg in segs])
-        self.rest_row, self.flat = np.stack(rows), np.array(flat)  # per side, in SIDES order
-        self.rest = [i for i in range(len(q_names)) if i not in (self.ix, self.iz)]
-
-    def project(self, q: np.ndarray, v: np.ndarray, vdot: np.ndarray, side: np.ndarray, foothold: np.ndarray) -> None:
-        """In place: the base of every sample (``side``: index in ``SIDES`` of its stance foot) so
-        that its stance foot lies flat with the centre of its points at ``foothold`` (N, 2), at
-        rest (J v = 0, J vdot + Jdot v = 0)."""
-        ix, iz, ip, rest = self.ix, self.iz, self.ipitch, self.rest
-        row = self.rest_row[side]
-        q[:, ip] = self.flat[side] - (q * row).sum(axis=1)
-        v[:, ip] = -(v * row).sum(axis=1)
-        vdot[:, ip] = -(vdot * row).sum(axis=1)
-        q[:, ix] = q[:, iz] = 0.0
-        centre, J, bias = segment_kinematics(self.seg_rows[side], self.seg_offsets[side], q, v)
-        q[:, ix], q[:, iz] = foothold[:, 0] - centre[:, 0], foothold[:, 1] - centre[:, 1]
-        J = J[:, :, rest]
-        vel = -np.einsum("nij,nj->ni", J, v[:, rest])
-        v[:, ix], v[:, iz] = vel[:, 0], vel[:, 1]
-        acc = -np.einsum("nij,nj->ni", J, vdot[:, rest]) - bias
-        vdot[:, ix], vdot[:, iz] = acc[:, 0], acc[:, 1]
-
-
-    def land(self, q: np.ndarray, side: np.ndarray, target: np.ndarray) -> np.ndarray:
-        """(B, nq) the change of each configuration's ``side`` leg joints (B configurations ``q``,
-        base fixed) that puts its foot flat on ``target`` (B, 2): Newton steps on the leg's three
-        joints (the first error is millimetres: two steps leave ~1e-12 m)."""
-        q = q.copy()
-        rows, offsets, row = self.seg_rows[side], self.seg_offsets[side], self.rest_row[side]
-        legs = np.stack([np.flatnonzero(r) for r in row])  # (B, 3) the leg's joints
-        b = np.arange(len(q))[:, None]
-        delta = np.zeros_like(q)
-        for _ in range(2):
-            p, J, _ = segment_kinematics(rows, offsets, q, q)
-            p = p + q[:, [self.ix, self.iz]]
-            err = np.concatenate([p - target, ((q * row).sum(axis=1) + q[:, self.ipitch] - self.flat[side])[:, None]],
-                                 axis=1)
-            A = np.concatenate([J[b, :, legs].transpose(0, 2, 1), row[b, legs][:, None, :]], axis=1)
-            step = -np.linalg.solve(A, err[:, :, None])[:, :, 0]
-            q[b, legs] += step
-            delta[b, legs] += step
-        return delta
-
-
-@functools.lru_cache(maxsize=8)
-def _stance_model(urdf: str, q_names: tuple[str, ...], u_names: tuple[str, ...],
-                  contact_names: tuple[str, ...]) -> _Stance | None:
-    """The projection's model of the library's robot; None when its URDF models no joints at all
-    (a synthetic test file: such a library is blended without the projection, see ``Blend``)."""
     try:
-        _, joints = parse_urdf(urdf)
-    except ModelError:
-        joints = []
-    if not any(j.kind != "fixed" for j in joints):
-        return None
-    return _Stance(urdf, q_names, u_names, contact_names)
+        tr = g.trajectory()
+    except ValueError as e:
+        raise CellNotSolved(f"gait {g.gait_id!r} cannot be restored: {e}") from None
+    key = id(g)
+    _EXACT[key] = (weakref.ref(g, lambda _r: _EXACT.pop(key, None)), tr)
+    return tr
 
 
-# ------------------------------------------------------------------ blending
-def _mode_aligned(gaits: list[tuple[Gait, float]], rate: float, stance: _Stance | None) -> dict[str, Any]:
-    """Blend the corners mode by mode, each restored exactly from its knots (see the module
-    docstring), and project the result onto its stance feet with ``stance`` (None: one corner,
-    the gait itself, nothing to project)."""
-    ref = gaits[0][0]
-    ks = [_knots(g) for g, _ in gaits]
-    starts, ends = np.array([k.starts for k in ks]), np.array([k.ends for k in ks])
-    w = np.array([x for _, x in gaits])
-    lengths = ends - starts  # (corners, M)
-    T_m = w @ lengths
-    if np.any(T_m <= 0.0):
-        raise CellNotSolved(f"gaits {[g.gait_id for g, _ in gaits]} have a mode of zero duration: cannot blend")
-    t0 = float(w @ starts[:, 0])
-    mode_start = t0 + np.r_[0.0, np.cumsum(T_m)[:-1]]
-    t = _times(t0, float(T_m.sum()), rate)
-    touchdowns = mode_start[1:]
-    mode = modes_at(touchdowns, t)
-    p = np.clip((t - mode_start[mode]) / T_m[mode], 0.0, 1.0)
-    tau = starts[:, mode] + p * lengths[:, mode]  # (C, N) each corner's time in its own mode
-    r = lengths[:, mode] / T_m[mode]  # d tau / dt
-    x = _restore(ks, mode, tau)
-    wn = np.broadcast_to(w[:, None], r.shape)
-    out = {"q": np.einsum("cn,cnj->nj", wn, x["q"]), "v": np.einsum("cn,cnj->nj", wn * r, x["v"]),
-           "vdot": np.einsum("cn,cnj->nj", wn * r * r, x["vdot"]), "u": np.einsum("cn,cnj->nj", wn, x["u"]),
-           "forces": np.einsum("cn,cnjk->njk", wn, x["forces"])}
-    side_index = np.array([SIDES.index(sd) for sd in ref.samples.stance])
-    on_side = np.array([[n.startswith(sd + "_") for n in ref.contact_names] for sd in ref.samples.stance])
-    out["forces"][~on_side[mode]] = 0.0  # a foot not in stance carries no force
-    footholds = sum(wc * k.footholds for k, (_, wc) in zip(ks, gaits))
-    if stance is not None:
-        _land_exactly(stance, out, ks, w, side_index, footholds, mode, p, T_m)
-        stance.project(out["q"], out["v"], out["vdot"], side_index[mode], footholds[mode])
-    return {"t": t, "touchdowns": touchdowns, "mode": mode, "footholds": footholds, **out}
+def _landing_changes(model: StanceModel, corners: list[PiecewiseTrajectory], w: np.ndarray, side_index: np.ndarray,
+                     footholds: np.ndarray) -> np.ndarray:
+    """(M + 1, nq) ``d[m + 1]``: the change of the leg landing at the end of mode m that puts it
+    flat on ``footholds[m + 1]`` (``d[0]``, ``d[M]``: zero).
 
-
-def _land_exactly(stance: _Stance, out: dict[str, np.ndarray], ks: list[_Knots], w: np.ndarray,
-                  side_index: np.ndarray, footholds: np.ndarray, mode: np.ndarray, p: np.ndarray,
-                  T_m: np.ndarray) -> None:
-    """In place: correct the legs so each swing foot lands exactly on its blended foothold.
-
-    At touchdown ``k`` (mode m -> m + 1) the blended joints, with the base on mode m's foot, put
-    the landing foot a little off its foothold (the blend is not linear in the pose).  Its leg's
-    joints get the IK change ``d`` that lands it flat on ``footholds[m + 1]``, faded in over its
-    swing (mode m) and out over its stance (mode m + 1) by the quintic ``s(p)`` (zero slope and
-    curvature at both ends); so at every touchdown both feet stand exactly on their footholds
-    and the configuration is one from either foot (q is continuous)."""
-    n_modes = len(T_m)
+    At touchdown ``m`` -> ``m + 1`` the blended joints, with the base on mode m's foot, put the
+    landing foot a little off its foothold (the blend is not linear in the pose); its leg's
+    joints get the IK change, faded in over its swing (mode m) and out over its stance (mode
+    m + 1) by ``_land`` (so at every touchdown both feet stand exactly on their footholds and
+    the configuration is one from either foot: q is continuous)."""
+    n_modes = len(side_index)
+    d = np.zeros((n_modes + 1, len(corners[0].q_names)))
     if n_modes < 2:
-        return
-    q_td = sum(wc * k.q[k.last[:-1]] for k, wc in zip(ks, w))  # (M - 1, nq) at each touchdown
+        return d
+    q_td = sum(wc * np.array([p.q[-1] for p in c.modes[:-1]]) for c, wc in zip(corners, w))  # at each touchdown
     zero = np.zeros_like(q_td)
-    stance.project(q_td, zero.copy(), zero.copy(), side_index[:-1], footholds[:-1])
-    d = np.zeros((n_modes + 1, q_td.shape[1]))  # d[m + 1]: the landing change at the end of mode m
-    d[1:n_modes] = stance.land(q_td, side_index[1:], footholds[1:])
+    model.project(q_td, zero.copy(), zero.copy(), side_index[:-1], footholds[:-1])
+    d[1:n_modes] = model.land(q_td, side_index[1:], footholds[1:])
+    return d
+
+
+def _land(out: dict[str, np.ndarray], d: np.ndarray, mode: np.ndarray, p: np.ndarray, T_m: np.ndarray) -> None:
+    """In place: the landing changes ``d`` (``_landing_changes``) faded by the quintic ``s(p)`` of
+    the local phase (zero slope and curvature at both ends), with its time derivatives."""
     up, down = d[mode + 1], d[mode]  # the leg landing at this mode's end, the one that landed at its start
     sig = ((6 * p - 15) * p + 10) * p**3
     dsig = (30 * p * p * (p - 1) ** 2 / T_m[mode])[:, None]
@@ -523,31 +329,168 @@ def _land_exactly(stance: _Stance, out: dict[str, np.ndarray], ks: list[_Knots],
     out["vdot"] += ddsig * (up - down)
 
 
-def _global_phase(gaits: list[tuple[Gait, float]], rate: float) -> dict[str, Any]:
-    """The blend before issue 16, in one global phase (kept for ``generator.blend_bench --old``):
-    every corner re-timed to ``phi = (t - t0) / T_i``, touchdowns at the mean touchdown phase."""
-    spans = [float(g.samples.t[-1] - g.samples.t[0]) for g, _ in gaits]
-    for (g, _), T in zip(gaits, spans):
-        if not T > 0.0:
-            raise CellNotSolved(f"gait {g.gait_id!r} has samples spanning {T:g} s: cannot blend")
-    duration = sum(w * T for (_, w), T in zip(gaits, spans))
-    t0 = sum(w * float(g.samples.t[0]) for g, w in gaits)
-    t = _times(t0, duration, rate)
-    at = (t - t0) / duration
-    out = {k: 0.0 for k in ("q", "v", "vdot", "u", "forces")}
-    td_phase = np.zeros(len(gaits[0][0].samples.touchdowns))
-    for (g, w), T in zip(gaits, spans):
-        s = g.samples
-        phase = (s.t - s.t[0]) / T
-        r = T / duration  # d(phase)/dt of this gait relative to the blend's
-        where = _weights(phase, at)
-        out["q"] = out["q"] + w * _resample(phase, at, s.q, where)
-        out["v"] = out["v"] + (w * r) * _resample(phase, at, s.v, where)
-        out["vdot"] = out["vdot"] + (w * r * r) * _resample(phase, at, s.vdot, where)
-        out["u"] = out["u"] + w * _resample(phase, at, s.u, where)
-        out["forces"] = out["forces"] + w * _resample(phase, at, s.forces, where)
-        td_phase = td_phase + w * (s.touchdowns - s.t[0]) / T
-    return {"t": t, "touchdowns": t0 + td_phase * duration, "mode": None, "footholds": None, **out}
+# ------------------------------------------------------------------ the blend as a function of time
+class BlendTrajectory(CallableTrajectory):
+    """A blend at any time (``Blend.trajectory()``, ``blend_trajectory``): the interface of
+    ``PiecewiseTrajectory`` (``sample(times)`` / ``traj(times)``, ``at(rate_hz)``, ``mode_of``,
+    ``stance_of``, ``touchdowns``: the blended instants), but sampling gives a ``Blend``.
+
+    ``method`` "mode-aligned": the corners' exact trajectories evaluated in the blend's per-mode
+    phase and projected (module docstring); it is not a polynomial, so ``breaks`` are the
+    instants where the corners' pieces meet (their knots mapped into blend time: the start, the
+    touchdowns, the end included).  "restored" (a grid point): its gait's exact trajectory
+    itself.  "global-phase": the pre-issue-16 blend (linear in its corners' samples)."""
+
+    def __init__(self, gaits: list[tuple[Gait, float]], model: StanceModel | None, method: str,
+                 info: dict[str, Any]) -> None:
+        ref = gaits[0][0]
+        self.q_names, self.u_names = list(ref.q_names), list(ref.u_names)
+        self.contact_names, self.stance = list(ref.contact_names), list(ref.samples.stance)
+        self.method, self._info, self._ref = method, info, ref
+        self._w = np.array([w for _, w in gaits])
+        self.footholds: np.ndarray | None = None
+        if method == "global-phase":
+            self._init_global(gaits)
+            return
+        self._corners = [_exact(g) for g, _ in gaits]
+        self._starts = np.array([c.mode_starts for c in self._corners])  # (C, M)
+        self._lengths = np.array([c.mode_ends for c in self._corners]) - self._starts
+        self._T = self._w @ self._lengths  # (M,) the blended mode durations
+        if np.any(self._T <= 0.0):
+            raise CellNotSolved(f"gaits {[g.gait_id for g, _ in gaits]} have a mode of zero duration: cannot blend")
+        self._t0 = float(self._w @ self._starts[:, 0])
+        self._mode_start = self._t0 + np.r_[0.0, np.cumsum(self._T)[:-1]]
+        self._t1 = self._t0 + float(self._T.sum())
+        self.touchdowns = self._mode_start[1:]
+        self._side = np.array([SIDES.index(sd) for sd in self.stance])
+        self._on_side = np.array([[n.startswith(sd + "_") for n in self.contact_names] for sd in self.stance])
+        missing = [g.gait_id for g, _ in gaits if g.footholds is None]
+        if missing and method == "mode-aligned":
+            raise CellNotSolved(f"gaits {missing} store no footholds: cannot project a blend of them")
+        self.footholds = None if missing else sum(wc * np.asarray(g.footholds, float) for g, wc in gaits)
+        self._model = None if method == "restored" else model
+        self._landing = None if self._model is None else _landing_changes(self._model, self._corners, self._w,
+                                                                           self._side, self.footholds)
+
+    def _init_global(self, gaits: list[tuple[Gait, float]]) -> None:
+        spans = [float(g.samples.t[-1] - g.samples.t[0]) for g, _ in gaits]
+        for (g, _), T in zip(gaits, spans):
+            if not T > 0.0:
+                raise CellNotSolved(f"gait {g.gait_id!r} has samples spanning {T:g} s: cannot blend")
+        self._spans, self._samples = spans, [g.samples for g, _ in gaits]
+        duration = float(self._w @ spans)
+        self._t0 = float(sum(w * float(g.samples.t[0]) for g, w in gaits))
+        self._t1 = self._t0 + duration
+        td = sum(w * (g.samples.touchdowns - g.samples.t[0]) / T for (g, w), T in zip(gaits, spans))
+        self.touchdowns = self._t0 + np.asarray(td, float).reshape(-1) * duration
+
+    @property
+    def start(self) -> float:
+        return self._corners[0].start if self.method == "restored" else self._t0
+
+    @property
+    def end(self) -> float:
+        return self._corners[0].end if self.method == "restored" else self._t1
+
+    @property
+    def exact(self) -> bool:
+        return bool(self._info["exact"])
+
+    @property
+    def breaks(self) -> np.ndarray:
+        """The instants where the corners' pieces meet, in blend time (see the class docstring)."""
+        if self.method == "restored":
+            return self._corners[0].breaks
+        if self.method == "global-phase":
+            rel = [(s.t - s.t[0]) / T for s, T in zip(self._samples, self._spans)]
+            return np.unique(np.clip(self._t0 + np.concatenate(rel) * (self._t1 - self._t0), self._t0, self._t1))
+        inner = [self._mode_start[m] + (p.t[1:-1] - self._starts[c, m]) / self._lengths[c, m] * self._T[m]
+                 for c, tr in enumerate(self._corners) for m, p in enumerate(tr.modes)]
+        return np.unique(np.concatenate([self._mode_start, [self._t1], *inner]))
+
+    def sample(self, times: Any, rate_hz: float | None = None) -> Blend:
+        """The blend at ``times`` (post-impact at a touchdown; clamped to its span), as a ``Blend``."""
+        times = np.atleast_1d(np.asarray(times, dtype=float))
+        if self.method == "restored":
+            tr = self._corners[0].sample(times)
+            x = {k: getattr(tr, k) for k in ("q", "v", "vdot", "u", "forces")}
+            mode = tr.mode
+        else:
+            mode, x = (self._global if self.method == "global-phase" else self._mode_aligned)(times)
+        return self._blend(times, x, mode, rate_hz)
+
+    def _blend(self, t: np.ndarray, x: dict[str, np.ndarray], mode: np.ndarray, rate_hz: float | None,
+               method: str | None = None) -> Blend:
+        i = self._info
+        return Blend(t=t, **x, touchdowns=self.touchdowns.copy(), mode=mode, rate_hz=rate_hz,
+                     q_names=list(self.q_names), u_names=list(self.u_names), contact_names=list(self.contact_names),
+                     stance=list(self.stance), family=i["family"], point=dict(i["point"]),
+                     stride=i["stride"].copy(), sources=list(i["sources"]), exact=self.exact,
+                     uncertified=list(i["uncertified"]), certificate=i["certificate"], method=method or self.method,
+                     footholds=None if self.footholds is None else self.footholds.copy(), _trajectory=self)
+
+    def _stored(self) -> Blend:
+        """A grid point's stored samples, bit for bit (``method`` "samples")."""
+        s = self._ref.samples
+        x = {k: getattr(s, k).copy() for k in ("q", "v", "vdot", "u", "forces")}
+        return self._blend(s.t.copy(), x, s.mode.copy(), self._info["rate_hz"], "samples")
+
+    def _mode_aligned(self, t: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """The mode-aligned blend at ``t`` (module docstring): each corner at its own time of the
+        sample's mode, blended, the non-stance forces zeroed, landed and projected."""
+        mode = modes_at(self.touchdowns, t)
+        T = self._T[mode]
+        p = np.clip((t - self._mode_start[mode]) / T, 0.0, 1.0)
+        tau = self._starts[:, mode] + p * self._lengths[:, mode]  # (C, N) each corner's time in its own mode
+        r = self._lengths[:, mode] / T  # d tau / dt
+        x = evaluate([c.layout for c in self._corners], mode, tau)
+        wn = np.broadcast_to(self._w[:, None], r.shape)
+        out = {"q": np.einsum("cn,cnj->nj", wn, x["q"]), "v": np.einsum("cn,cnj->nj", wn * r, x["v"]),
+               "vdot": np.einsum("cn,cnj->nj", wn * r * r, x["vdot"]), "u": np.einsum("cn,cnj->nj", wn, x["u"]),
+               "forces": np.einsum("cn,cnjk->njk", wn, x["forces"])}
+        out["forces"][~self._on_side[mode]] = 0.0  # a foot not in stance carries no force
+        if self._model is not None:
+            _land(out, self._landing, mode, p, self._T)
+            self._model.project(out["q"], out["v"], out["vdot"], self._side[mode], self.footholds[mode])
+        return mode, out
+
+    def _global(self, t: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """The blend before issue 16, in one global phase (kept for ``generator.blend_bench --old``):
+        every corner re-timed to ``phi = (t - t0) / T_i``, touchdowns at the mean touchdown phase."""
+        duration = self._t1 - self._t0
+        at = np.clip((t - self._t0) / duration, 0.0, 1.0)
+        out: dict[str, Any] = {k: 0.0 for k in ("q", "v", "vdot", "u", "forces")}
+        for s, w, T in zip(self._samples, self._w, self._spans):
+            phase = (s.t - s.t[0]) / T
+            r = T / duration  # d(phase)/dt of this gait relative to the blend's
+            where = _weights(phase, at)
+            for k, f in (("q", w), ("v", w * r), ("vdot", w * r * r), ("u", w), ("forces", w)):
+                out[k] = out[k] + f * _resample(phase, at, getattr(s, k), where)
+        return modes_at(self.touchdowns, t), out
+
+
+def blend_trajectory(library: Library, family: str, params: Mapping[str, Any] | None, speed: float | None = None,
+                     *, allow_uncertified: bool = False, _method: str = "mode-aligned",
+                     _rate_hz: float | None = None) -> BlendTrajectory:
+    """The blend around ``params`` (+ ``speed``) of ``family`` as a function of time (``query``
+    samples it; the exports sample it at any rate).  Raises as ``query``."""
+    axes, point = _point(library, family, params, speed)
+    corners = cell_weights(axes, point)
+    gaits, uncertified = _corner_gaits(library, family, axes, point, corners, bool(allow_uncertified))
+    certificate = of_answer(library, family, point)
+    if not certificate.passed and not allow_uncertified:
+        raise CellNotCertified(f"cannot answer at {point} in family {family!r}: its cell is not certified: "
+                               + "; ".join(certificate.failures)
+                               + " (allow_uncertified=true answers anyway, with the certificate)", certificate)
+    ref = gaits[0][0]
+    exact = len(gaits) == 1
+    info = {"family": family, "point": point, "sources": [(g.gait_id, float(w)) for g, w in gaits], "exact": exact,
+            "uncertified": uncertified, "certificate": certificate, "rate_hz": _rate_hz,
+            "stride": sum(w * np.asarray(g.stride, float) for g, w in gaits)}
+    model = None if _method == "global-phase" else _robot(library, ref)
+    if model is None:  # the old blend: asked for, or a library without a robot model
+        return BlendTrajectory(gaits, None, "global-phase", info)
+    return BlendTrajectory(gaits, model, "restored" if exact else "mode-aligned", info)
 
 
 def query(
@@ -564,48 +507,25 @@ def query(
 
     ``params`` holds the family's terrain axes (e.g. ``{"rise": 0.03}``); ``speed`` is the
     speed axis (it may be given in ``params`` instead).  A corner that did not walk raises
-    ``CornerNotCertified`` unless ``allow_uncertified``.  See the module docstring.
+    ``CornerNotCertified`` unless ``allow_uncertified``.  See the module docstring; the answer's
+    ``trajectory()`` evaluates the same blend at any time.
     (``_method="global-phase"``: the old blend, for the benchmark only.)
     """
     lo_r, hi_r = RATE_RANGE
     rate = _number("rate_hz", rate_hz, f"[{lo_r:g}, {hi_r:g}] Hz")
     if not lo_r <= rate <= hi_r:
         raise QueryError(f"rate_hz = {float(rate)!r} is outside the valid range [{lo_r:g}, {hi_r:g}] Hz", field="rate_hz")
-    axes, point = _point(library, family, params, speed)
-    corners = cell_weights(axes, point)
-
-    gaits, uncertified = _corner_gaits(library, family, axes, point, corners, bool(allow_uncertified))
-    certificate = of_answer(library, family, point)
-    if not certificate.passed and not allow_uncertified:
-        raise CellNotCertified(f"cannot answer at {point} in family {family!r}: its cell is not certified: "
-                               + "; ".join(certificate.failures)
-                               + " (allow_uncertified=true answers anyway, with the certificate)", certificate)
-    ref = gaits[0][0]
-    sources = [(g.gait_id, float(w)) for g, w in gaits]
-    exact = len(gaits) == 1
-    names = {"q_names": list(ref.q_names), "u_names": list(ref.u_names), "contact_names": list(ref.contact_names),
-             "stance": list(ref.samples.stance)}
-    common = {"rate_hz": rate, "family": family, "point": point, "sources": sources, "exact": exact,
-              "uncertified": uncertified, "certificate": certificate, **names}
-    if exact and abs(ref.samples.rate_hz - rate) <= 1e-9 * rate:
-        s = ref.samples
-        return Blend(t=s.t.copy(), q=s.q.copy(), v=s.v.copy(), vdot=s.vdot.copy(), u=s.u.copy(),
-                     forces=s.forces.copy(), touchdowns=s.touchdowns.copy(), mode=s.mode.copy(),
-                     stride=np.asarray(ref.stride, float).copy(),
-                     footholds=None if ref.footholds is None else np.array(ref.footholds, float),
-                     method="samples", **common)
-    stride = sum(w * np.asarray(g.stride, float) for g, w in gaits)
-    stance = None if _method == "global-phase" else _robot(library, ref)
-    if stance is None:  # the old blend: asked for, or a library without a robot model
-        return Blend(**_global_phase(gaits, rate), stride=stride, method="global-phase", **common)
-    out = _mode_aligned(gaits, rate, None if exact else stance)
-    return Blend(**out, stride=stride, method="restored" if exact else "mode-aligned", **common)
+    tr = blend_trajectory(library, family, params, speed, allow_uncertified=allow_uncertified, _method=_method,
+                          _rate_hz=rate)
+    if tr.exact and abs(tr._ref.samples.rate_hz - rate) <= 1e-9 * rate:
+        return tr._stored()
+    return tr.at(rate)
 
 
-def _robot(library: Library, ref: Gait) -> _Stance | None:
+def _robot(library: Library, ref: Gait) -> StanceModel | None:
     """The projection's model of ``library``'s robot (None: its URDF models no joints)."""
     try:
-        return _stance_model(library.provenance["robot_urdf"], tuple(ref.q_names), tuple(ref.u_names),
-                             tuple(ref.contact_names))
+        return stance_model(library.provenance["robot_urdf"], tuple(ref.q_names), tuple(ref.u_names),
+                            tuple(ref.contact_names))
     except ModelError as e:
         raise CellNotSolved(f"cannot blend: the library's robot_urdf does not fit its gaits: {e}") from None

@@ -27,6 +27,7 @@ Imports only numpy and the standard library.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -40,14 +41,21 @@ RATE_RANGE = (1.0, 10000.0)  # Hz: the rates ``at`` samples at
 
 
 def uniform_times(t0: float, t1: float, rate_hz: float) -> np.ndarray:
-    """``t0 + i / rate_hz`` up to ``t1``, and ``t1`` itself (so the last step may be shorter)."""
+    """``t0 + i / rate_hz`` up to ``t1``, the last one ``t1`` itself: appended when the last step
+    falls more than 1e-9 of the span short of it (so the last step may be shorter, never
+    degenerate), else put exactly on it.  ValueError naming ``rate_hz`` outside ``RATE_RANGE``."""
     if isinstance(rate_hz, bool) or not isinstance(rate_hz, (int, float, np.number)) or not np.isfinite(rate_hz) \
             or not RATE_RANGE[0] <= rate_hz <= RATE_RANGE[1]:
         raise ValueError(f"rate_hz = {rate_hz!r} is outside the valid range [{RATE_RANGE[0]:g}, {RATE_RANGE[1]:g}] Hz")
-    n = int(np.floor((t1 - t0) * rate_hz + 1e-9)) + 1
-    times = t0 + np.arange(n) / rate_hz
-    if t1 - times[-1] > 1e-9:
-        times = np.r_[times, t1]
+    span = t1 - t0
+    n = math.floor(span * rate_hz + 1e-9)
+    rel = np.minimum(np.arange(n + 1) / rate_hz, span)
+    if span - rel[-1] > 1e-9 * max(1.0, span):
+        rel = np.append(rel, span)
+    else:
+        rel[-1] = span
+    times = t0 + rel
+    times[-1] = t1
     return times
 
 
@@ -109,6 +117,14 @@ class Layout:
     flast: np.ndarray  # (M,)
     nq: int
 
+    @property
+    def bounds(self) -> np.ndarray:
+        """(4, M) ``first``, ``last``, ``ffirst``, ``flast``."""
+        return self._bounds
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_bounds", np.stack([self.first, self.last, self.ffirst, self.flast]))
+
     @classmethod
     def of(cls, modes: list[ModePieces]) -> Layout:
         sizes, fsizes = np.array([len(p.t) for p in modes]), np.array([len(p.force_t) for p in modes])
@@ -145,12 +161,11 @@ def evaluate(layouts: list[Layout], mode: np.ndarray, tau: np.ndarray) -> dict[s
     else:
         t, x = np.concatenate([k.t for k in layouts]), np.concatenate([k.x for k in layouts])
         ft, fv = np.concatenate([k.force_t for k in layouts]), np.concatenate([k.forces for k in layouts])
-    first = np.stack([k.first for k in layouts]) + kof[:, None]
-    last = np.stack([k.last for k in layouts]) + kof[:, None]
-    ffirst = np.stack([k.ffirst for k in layouts]) + fof[:, None]
-    flast = np.stack([k.flast for k in layouts]) + fof[:, None]
-    j = _interval([k.t for k in layouts], tau, kof, first[:, mode], last[:, mode])
-    jf = _interval([k.force_t for k in layouts], tau, fof, ffirst[:, mode], flast[:, mode])
+    bounds = np.stack([k.bounds for k in layouts])[:, :, mode]  # (C, 4, N)
+    bounds[:, :2] += kof[:, None, None]
+    bounds[:, 2:] += fof[:, None, None]
+    j = _interval([k.t for k in layouts], tau, kof, bounds[:, 0], bounds[:, 1])
+    jf = _interval([k.force_t for k in layouts], tau, fof, bounds[:, 2], bounds[:, 3])
     tau = tau.reshape(-1)
     x0, x1 = x[j], x[j + 1]  # (q, v, vdot, u) at the interval's ends
     h = (t[j + 1] - t[j])[:, None]

@@ -53,7 +53,8 @@ def gait_export(library: Any, g: Gait, fmt: str, rate_hz: float) -> Response:
 
 
 def blend_export(library: Any, b: Blend, fmt: str) -> Response:
-    """An interpolated blend in ``fmt``; at a grid point its gait's exact trajectory at the blend's rate."""
-    traj = library.get_shared(b.sources[0][0]).trajectory().at(b.rate_hz) if b.exact else b
+    """An interpolated blend in ``fmt``, sampled through its trajectory at the blend's rate (at a
+    grid point: its gait's exact trajectory, not the stored samples)."""
+    traj = b.trajectory().at(b.rate_hz) if b.method == "samples" else b
     name = "-".join([b.family] + [f"{k}{x:g}" for k, x in b.point.items()] + [f"{b.rate_hz:g}hz"])
     return download(traj, fmt, X.export_meta(library, b), name)
