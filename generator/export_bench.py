@@ -1,16 +1,23 @@
-"""Exports (issue 20): how fast, and how exact the exact trajectory is.
+"""Exports (issue 20): how fast, and how exact the exact trajectory and a blend's trajectory are.
 
     python -m gaitlib.generator.export_bench LIB.h5 [--gait ID] [--rate 1000] [--repeats 9] [--json OUT.json]
+    python -m gaitlib.generator.export_bench LIB.h5 --family F [--at AXIS=VALUE ...] [--rate 1000] ...
 
-For one solved gait (the first, unless ``--gait``):
+For one solved gait (the first, unless ``--gait``), or with ``--family`` one blend (at
+``--at``; by default the centre of the family's first cell whose certificate passed):
 
-* the time of ``library.export.select`` + ``export`` of its exact trajectory at ``--rate``, per
-  format, from an open library (median and min wall time, and median CPU time of this process, of
-  ``--repeats`` runs; the first read of the gait, which checks its digest, is left out);
-* the dense dynamics residual (/ m g, ``generator.check.trajectory_residual``) of the exact
-  trajectory (``Gait.trajectory()``) at 1 kHz and other rates, against the check's figure on the
-  solver's own trajectory (``check.max_dense_dynamics_residual``) and against a linear resample
-  of the stored samples to 1 kHz (what other rates were before issue 20).
+* the time of ``library.export.select`` + ``export`` at ``--rate``, per format, from an open
+  library (median and min wall time, and median CPU time of this process, of ``--repeats``
+  runs; the first read of a gait, which checks its digest, is left out), and in the same run
+  the median wall time of a fixed reference operation (``np.savetxt`` of a 1001 x 40 array,
+  ``reference_ms``) and each format's ratio to it (``ratio``: steadier than the wall time on a
+  shared machine);
+* the dense dynamics residual (/ m g, ``generator.check.trajectory_residual``) of the
+  trajectory (``Gait.trajectory()`` or ``Blend.trajectory()``) at several rates, against the
+  check's figure on the solver's own trajectory (``check.max_dense_dynamics_residual``; for a
+  blend, each corner's) and, for a gait, against a linear resample of the stored samples to
+  1 kHz (what other rates were before issue 20); for a blend also the dense judge
+  (``generator.blend_check``) at 1 kHz and the cell's certificate.
 
 Results go in BENCHMARKS.md ("Exports (issue 20)").
 """
@@ -18,15 +25,21 @@ Results go in BENCHMARKS.md ("Exports (issue 20)").
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import statistics
 import time
+from typing import Any
 
 import numpy as np
 from gaitlib.generator.check import trajectory_residual
 from gaitlib.library import export as X
+from gaitlib.library.certificates import cells, check_points
+from gaitlib.library.interpolate import blend_trajectory
 from gaitlib.library.reader import Library
 from gaitlib.library.trajectory import Trajectory
+
+RATES = (100.0, 333.0, 1000.0, 2000.0, 5000.0)
 
 
 def _residual(tr: Trajectory) -> dict[str, float]:
@@ -43,45 +56,99 @@ def linear_resample(s: Trajectory, times: np.ndarray) -> Trajectory:
                       touchdowns=s.touchdowns)
 
 
-def timings(lib: Library, gait_id: str, rate: float, repeats: int) -> dict[str, dict[str, float]]:
-    lib.get(gait_id)  # the first read checks the gait's digest: not part of an export's cost
-    out = {}
+def reference_ms(repeats: int) -> float:
+    """Median wall time of the reference operation: ``np.savetxt`` of a fixed 1001 x 40 array."""
+    a = np.random.default_rng(0).normal(size=(1001, 40))
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        np.savetxt(io.StringIO(), a, delimiter=",", fmt="%.9g")
+        ts.append(time.perf_counter() - t0)
+    return 1e3 * statistics.median(ts)
+
+
+def timings(lib: Library, what: dict[str, Any], rate: float, repeats: int) -> dict[str, Any]:
+    """Per format the time of ``select(**what)`` + ``export`` (module docstring), with the reference."""
+    X.select(lib, rate_hz=rate, **what)  # the first read checks the gaits' digests: not part of an export's cost
+    out: dict[str, Any] = {}
     for fmt in X.FORMATS:
         ts, cpu, size = [], [], 0
         for _ in range(repeats):
             t0, c0 = time.perf_counter(), time.process_time()
-            traj, meta = X.select(lib, gait=gait_id, rate_hz=rate)
+            traj, meta = X.select(lib, rate_hz=rate, **what)
             size = len(X.export(traj, fmt, meta))
             ts.append(time.perf_counter() - t0)
             cpu.append(time.process_time() - c0)
         out[fmt] = {"median_ms": 1e3 * statistics.median(ts), "min_ms": 1e3 * min(ts),
                     "median_cpu_ms": 1e3 * statistics.median(cpu), "bytes": size}
+    ref = reference_ms(max(repeats, 9))
+    for row in out.values():
+        row["ratio"] = row["median_ms"] / ref
+    out["reference_ms"] = ref
     return out
+
+
+def certified_centre(lib: Library, family: str) -> dict[str, float]:
+    """The centre of ``family``'s first cell whose certificate passed (ValueError when none did)."""
+    axes = lib.axes(family)
+    stored = lib.certificates(family) or {}
+    for c in cells([len(a.values) for a in axes]):
+        if c in stored and stored[c].passed:
+            _, values = check_points(c, [a.values for a in axes])[0]  # ("centre", point)
+            return {a.name: float(v) for a, v in zip(axes, values)}
+    raise ValueError(f"no cell of family {family!r} has a certificate that passed")
+
+
+def gait_report(lib: Library, gid: str, rate: float, repeats: int) -> dict[str, Any]:
+    g = lib.get(gid)
+    exact = g.trajectory()
+    return {"gait": gid, "duration_s": g.duration, "knots": len(g.t), "rate_hz": rate,
+            "export": timings(lib, {"gait": gid}, rate, repeats),
+            "residual": {"solver_check": g.check.get("max_dense_dynamics_residual"),
+                         **{f"exact_{r:g}hz": _residual(exact.at(r)) for r in RATES},
+                         f"linear_from_{g.samples.rate_hz:g}hz_to_1000hz": _residual(
+                             linear_resample(g.samples, exact.at(1000.0).t))}}
+
+
+def blend_report(lib: Library, family: str, point: dict[str, float], rate: float, repeats: int) -> dict[str, Any]:
+    from gaitlib.generator.blend_check import judge, terrain_of
+
+    params = {k: v for k, v in point.items() if k != "speed"}
+    what = {"family": family, "params": params, "speed": point.get("speed"), "allow_uncertified": True}
+    tr = blend_trajectory(lib, family, params, point.get("speed"), allow_uncertified=True)
+    dense = tr.at(1000.0)
+    verdict = judge(dense, terrain_of(lib, dense))
+    return {"family": family, "point": point, "sources": dense.sources, "duration_s": dense.duration,
+            "rate_hz": rate, "certificate": dense.certificate.to_dict(),
+            "export": timings(lib, what, rate, repeats),
+            "residual": {"corners_solver_check": {g: lib.get(g).check.get("max_dense_dynamics_residual")
+                                                  for g, _ in dense.sources},
+                         **{f"blend_{r:g}hz": _residual(tr.at(r)) for r in RATES}},
+            "judge_1000hz": {k: w.value for k, w in verdict.figures.items()}, "judge_passed": verdict.passed}
 
 
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("library", metavar="LIB.h5")
     p.add_argument("--gait", help="a solved gait id (default: the first)")
+    p.add_argument("--family", help="measure a blend of this family instead of a gait")
+    p.add_argument("--at", action="append", default=[], metavar="AXIS=VALUE",
+                   help="the blend's point (default: the centre of the first certified cell)")
     p.add_argument("--rate", type=float, default=1000.0, help="export rate, Hz")
     p.add_argument("--repeats", type=int, default=9)
     p.add_argument("--json", help="also write the figures here")
     args = p.parse_args(argv)
     with Library(args.library) as lib:
-        gid = args.gait or lib.list(status="solved")[0].gait_id
-        g = lib.get(gid)
-        exact = g.trajectory()
-        dense = exact.at(1000.0)
-        rep = {"gait": gid, "duration_s": g.duration, "knots": len(g.t), "rate_hz": args.rate,
-               "export": timings(lib, gid, args.rate, args.repeats),
-               "residual": {"solver_check": g.check.get("max_dense_dynamics_residual"),
-                            **{f"exact_{r:g}hz": _residual(exact.at(r)) for r in (1000.0, 2000.0, 333.0)},
-                            f"linear_from_{g.samples.rate_hz:g}hz_to_1000hz": _residual(
-                                linear_resample(g.samples, dense.t))}}
-    print(json.dumps(rep, indent=2))
+        if args.family:
+            point = ({k: float(v) for k, v in (a.split("=", 1) for a in args.at)} if args.at
+                     else certified_centre(lib, args.family))
+            rep = blend_report(lib, args.family, point, args.rate, args.repeats)
+        else:
+            rep = gait_report(lib, args.gait or lib.list(status="solved")[0].gait_id, args.rate, args.repeats)
+    print(json.dumps(rep, indent=2, default=str))
     if args.json:
         with open(args.json, "w") as f:
-            json.dump(rep, f, indent=2)
+            json.dump(rep, f, indent=2, default=str)
     return rep
 
 

@@ -9,10 +9,10 @@ that value, and the blend is continuous across cell boundaries).
 (else ``ModeMismatch``).  Mode ``m`` of the blend lasts ``T_m = sum w_i T_m^i`` (the
 corners' mode durations, from their knots), so the blend's touchdowns are the blended
 instants and every corner touches down there: at local phase ``p`` of mode ``m`` corner
-``i`` is evaluated at ``tau_i = s_m^i + p T_m^i`` within its own mode ``m``, restored
-exactly from its knots as ``generator.restore`` restores a solve (cubic Hermite q and v,
-first-order hold u, forces through the knots and collocation points), never across a
-touchdown.  A sample at a touchdown instant belongs to the post-impact mode
+``i`` is evaluated at ``tau_i = s_m^i + p T_m^i`` within its own mode ``m``, through its exact
+trajectory (``Gait.trajectory()``: cubic Hermite q and v, first-order hold u, forces through
+the knots and collocation points; ``piecewise.evaluate`` takes every corner at once), never
+across a touchdown.  A sample at a touchdown instant belongs to the post-impact mode
 (``trajectory.modes_at``).
 
 * joints, u, forces: ``sum w_i x_i(tau_i)``; joint v and vdot the time derivatives of the
@@ -24,13 +24,20 @@ touchdown.  A sample at a touchdown instant belongs to the post-impact mode
   blended foothold of the mode ``sum w_i foothold_m^i`` (its height is the query terrain's
   tread height, since tread heights are affine in the terrain axis), and at rest:
   ``J v = 0`` and ``J vdot + Jdot v = 0`` give the base velocity and acceleration
-  (``library.kinematics`` on the library's ``robot_urdf``).
+  (``library.projection`` on the library's ``robot_urdf``).
 * the swing foot is not adjusted: whether it clears the terrain is the judge's to say
   (``generator.blend_check``).
 
+**A function of time.**  The blend is defined at every instant, not only at samples:
+``Blend.trajectory()`` (or ``blend_trajectory``, which ``query`` samples) is a
+``BlendTrajectory`` with the interface of ``Gait.trajectory()`` (``sample(times)``,
+``at(rate_hz)`` up to ``piecewise.RATE_RANGE``, ``mode_of``, ``stance_of``, the blended
+touchdowns); the exports sample it at any rate.  It is not a polynomial (the projection is
+not), so it has no Drake form.
+
 ``exact`` is True at a grid point; then the blend is that gait's samples (bit for bit when
-``rate_hz`` is the stored rate, else the gait restored exactly from its knots at the new
-times, ``method`` "restored").  ``Blend.method`` says how an answer was made; a library
+``rate_hz`` is the stored rate, else its exact trajectory at the new times, ``method``
+"restored").  ``Blend.method`` says how an answer was made; a library
 whose ``robot_urdf`` models no joints at all (synthetic test files) cannot be projected and
 gets the pre-issue-16 blend in one global phase (``method`` "global-phase": touchdowns at
 the corners' mean touchdown phase, contact forces smeared near them).
