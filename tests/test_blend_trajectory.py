@@ -38,14 +38,10 @@ SPEED = 0.5237  # off the grid: a real blend of both flat gaits
 
 
 @pytest.fixture(scope="module")
-def lib(real_library):
-    with Library(real_library) as L:
-        yield L
-
-
-@pytest.fixture(scope="module")
-def blend(lib):
-    return query(lib, "flat", {}, SPEED, 100.0, allow_uncertified=True)
+def opened(real_library):
+    """The library, open, and the blend at ``SPEED`` sampled at the stored 100 Hz."""
+    with Library(real_library) as lib:
+        yield lib, query(lib, "flat", {}, SPEED, 100.0, allow_uncertified=True)
 
 
 def _definition(lib: Library, b: Blend, t: np.ndarray) -> dict[str, np.ndarray]:
@@ -81,7 +77,8 @@ def _definition(lib: Library, b: Blend, t: np.ndarray) -> dict[str, np.ndarray]:
 
 
 # ------------------------------------------------------------------ the interface
-def test_a_blend_trajectory_has_the_interface_of_a_gaits(lib, blend):
+def test_a_blend_trajectory_has_the_interface_of_a_gaits(opened):
+    lib, blend = opened
     tr = blend.trajectory()
     assert isinstance(tr, BlendTrajectory) and isinstance(tr, CallableTrajectory)
     assert isinstance(lib.get("flat-speed0.500").trajectory(), CallableTrajectory)
@@ -110,9 +107,10 @@ def test_a_blend_trajectory_has_the_interface_of_a_gaits(lib, blend):
                                                  "sources", "exact")}).trajectory()
 
 
-def test_the_trajectory_at_the_sample_times_is_the_blend_and_its_definition(lib, blend):
+def test_the_trajectory_at_the_sample_times_is_the_blend_and_its_definition(opened):
     """Behaviour preserved: at the blend's own times the trajectory gives its arrays, and both are
     the blend as defined (each corner in its own per-mode time, blended, zeroed, landed, projected)."""
+    lib, blend = opened
     tr = blend.trajectory()
     again = tr.sample(blend.t, rate_hz=blend.rate_hz)
     assert again.mode.tolist() == blend.mode.tolist() and again.method == blend.method == "mode-aligned"
@@ -133,7 +131,8 @@ def test_the_trajectory_at_the_sample_times_is_the_blend_and_its_definition(lib,
     assert _exact(lib.get_shared("flat-speed0.500")) is _exact(lib.get_shared("flat-speed0.500"))  # cached
 
 
-def test_a_blend_at_1khz_and_at_the_stored_rate_agree_at_the_shared_times(lib, blend):
+def test_a_blend_at_1khz_and_at_the_stored_rate_agree_at_the_shared_times(opened):
+    lib, blend = opened
     fine = blend.trajectory().at(1000.0)
     assert fine.rate_hz == 1000.0 and fine.t[0] == blend.t[0] and fine.t[-1] == blend.t[-1]
     idx = np.flatnonzero(np.isin(np.round(fine.t * 1e9), np.round(blend.t * 1e9)))
@@ -151,8 +150,9 @@ def test_a_blend_at_1khz_and_at_the_stored_rate_agree_at_the_shared_times(lib, b
         assert np.all(fine.forces[i, off] == 0.0)
 
 
-def test_a_blend_sampled_beyond_the_lookups_rate_range(lib, blend):
+def test_a_blend_sampled_beyond_the_lookups_rate_range(opened):
     """query answers up to 2 kHz; the trajectory (and the exports) at any rate of the gait's range."""
+    lib, blend = opened
     tr = blend_trajectory(lib, "flat", {}, SPEED, allow_uncertified=True)
     dense = tr.at(5000.0)
     np.testing.assert_array_equal(dense.t, uniform_times(blend.t[0], blend.t[-1], 5000.0))
@@ -162,7 +162,8 @@ def test_a_blend_sampled_beyond_the_lookups_rate_range(lib, blend):
 
 
 # ------------------------------------------------------------------ the exports of a blend
-def test_a_blend_export_round_trips_in_every_format(lib, tmp_path):
+def test_a_blend_export_round_trips_in_every_format(opened, tmp_path):
+    lib, _ = opened
     traj, meta = X.select(lib, family="flat", speed=SPEED, rate_hz=1000.0, allow_uncertified=True)
     assert isinstance(traj, Blend) and traj.n > 900
     paths = {f: X.write(tmp_path / f"b{X.SUFFIXES[f]}", traj, f, meta) for f in X.FORMATS}
@@ -195,7 +196,8 @@ def test_a_blend_export_round_trips_in_every_format(lib, tmp_path):
     np.testing.assert_allclose(bez["meta"]["footholds"], traj.footholds, atol=1e-12)
 
 
-def test_bad_rates_and_formats_of_a_blend_export_are_named(lib, blend, real_library, tmp_path):
+def test_bad_rates_and_formats_of_a_blend_export_are_named(opened, real_library, tmp_path):
+    lib, blend = opened
     for rate in (0.0, 2e4, float("nan")):
         with pytest.raises(X.ExportError) as e:
             X.select(lib, family="flat", speed=SPEED, rate_hz=rate, allow_uncertified=True)
@@ -218,7 +220,8 @@ def test_bad_rates_and_formats_of_a_blend_export_are_named(lib, blend, real_libr
         assert not (tmp_path / "x").exists()
 
 
-def test_rest_format_samples_a_blend_through_its_trajectory(real_library, lib):
+def test_rest_format_samples_a_blend_through_its_trajectory(opened, real_library):
+    lib, _ = opened
     from fastapi.testclient import TestClient
     from gaitlib.server.app import create_app
 

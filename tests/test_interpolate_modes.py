@@ -195,3 +195,26 @@ def test_the_rest_answer_carries_the_hybrid_structure(live_server, real_library)
     np.testing.assert_allclose(doc["touchdowns"], b.touchdowns, rtol=0, atol=1e-12)
     assert doc["mode"] == b.mode.tolist() and len(doc["mode"]) == len(doc["t"])
     np.testing.assert_allclose(doc["footholds"], b.footholds, atol=1e-12)
+
+
+def test_the_blends_trajectory_keeps_its_guarantees_at_any_time(mode_library):
+    """Between the stored samples too (issue 20): at 1 kHz and at random times the stance foot
+    stays on its blended foothold, the swinging foot carries no force, the touchdowns fall at
+    the blended instants."""
+    b = query(mode_library, "flat", {}, 0.53, allow_uncertified=True)
+    tr = b.trajectory()
+    rng = np.random.default_rng(20)
+    for s in (tr.at(1000.0), tr.sample(np.sort(rng.uniform(tr.start, tr.end, 300))), tr.at(2000.0)):
+        np.testing.assert_array_equal(s.touchdowns, b.touchdowns)
+        np.testing.assert_array_equal(s.mode, modes_at(b.touchdowns, s.t))
+        pts = _stance_points(s)
+        for m in range(3):
+            sel = s.mode == m
+            np.testing.assert_allclose(pts[sel].mean(axis=1), np.broadcast_to(b.footholds[m], (sel.sum(), 2)),
+                                       rtol=0, atol=1e-9)
+            assert np.max(np.abs(pts[sel][:, :, 1])) < 1e-9
+        for i, side in enumerate(s.stance_of_sample):
+            off = [k for k, n in enumerate(s.contact_names) if not n.startswith(side + "_")]
+            assert np.all(s.forces[i, off] == 0.0)
+    v = judge(tr.at(1000.0), Flat())
+    assert v["stance_drift"].value < 1e-9 and v["stance_speed"].value < 1e-9 and v["swing_force"].value == 0.0
