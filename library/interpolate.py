@@ -421,12 +421,11 @@ class BlendTrajectory(CallableTrajectory):
         if self.method == "restored":
             tr = self._corners[0].sample(times)
             x = {k: getattr(tr, k) for k in ("q", "v", "vdot", "u", "forces")}
-            mode = tr.mode
         else:
-            mode, x = (self._global if self.method == "global-phase" else self._mode_aligned)(times)
-        return self._blend(times, x, mode, rate_hz)
+            x = (self._global if self.method == "global-phase" else self._mode_aligned)(times)[1]
+        return self._blend(times, x, None, rate_hz)  # the Blend derives the mode of each time (post-impact)
 
-    def _blend(self, t: np.ndarray, x: dict[str, np.ndarray], mode: np.ndarray, rate_hz: float | None,
+    def _blend(self, t: np.ndarray, x: dict[str, np.ndarray], mode: np.ndarray | None, rate_hz: float | None,
                method: str | None = None) -> Blend:
         i = self._info
         return Blend(t=t, **x, touchdowns=self.touchdowns.copy(), mode=mode, rate_hz=rate_hz,
