@@ -8,10 +8,11 @@ For one solved gait (the first, unless ``--gait``), or with ``--family`` one ble
 
 * the time of ``library.export.select`` + ``export`` at ``--rate``, per format, from an open
   library (median and min wall time, and median CPU time of this process, of ``--repeats``
-  runs; the first read of a gait, which checks its digest, is left out), and in the same run
-  the median wall time of a fixed reference operation (``np.savetxt`` of a 1001 x 40 array,
-  ``reference_ms``) and each format's ratio to it (``ratio``: steadier than the wall time on a
-  shared machine);
+  runs; the first read of a gait, which checks its digest, is left out), each run paired with
+  one of a fixed reference operation just before it (``np.savetxt`` of a 1001 x 40 array:
+  ``reference_ms``, ``reference_cpu_ms``) and ``ratio`` the median of the pairs' wall-time
+  ratios (steadier than the wall time on a shared machine: ``ratio x reference_cpu_ms``
+  estimates the export's wall time on an idle one);
 * the dense dynamics residual (/ m g, ``generator.check.trajectory_residual``) of the
   trajectory (``Gait.trajectory()`` or ``Blend.trajectory()``) at several rates, against the
   check's figure on the solver's own trajectory (``check.max_dense_dynamics_residual``; for a
@@ -56,35 +57,47 @@ def linear_resample(s: Trajectory, times: np.ndarray) -> Trajectory:
                       touchdowns=s.touchdowns)
 
 
-def reference_ms(repeats: int) -> float:
-    """Median wall time of the reference operation: ``np.savetxt`` of a fixed 1001 x 40 array."""
-    a = np.random.default_rng(0).normal(size=(1001, 40))
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        np.savetxt(io.StringIO(), a, delimiter=",", fmt="%.9g")
-        ts.append(time.perf_counter() - t0)
-    return 1e3 * statistics.median(ts)
+REFERENCE = np.random.default_rng(0).normal(size=(1001, 40))
+
+
+def reference() -> None:
+    """The reference operation: ``np.savetxt`` of a fixed 1001 x 40 array (a formatting load like
+    the text exports', single-threaded)."""
+    np.savetxt(io.StringIO(), REFERENCE, delimiter=",", fmt="%.9g")
+
+
+def _timed(fn: Any) -> tuple[float, float, Any]:
+    t0, c0 = time.perf_counter(), time.process_time()
+    out = fn()
+    return time.perf_counter() - t0, time.process_time() - c0, out
+
+
+def _export(lib: Library, what: dict[str, Any], rate: float, fmt: str) -> int:
+    traj, meta = X.select(lib, rate_hz=rate, **what)
+    return len(X.export(traj, fmt, meta))
 
 
 def timings(lib: Library, what: dict[str, Any], rate: float, repeats: int) -> dict[str, Any]:
-    """Per format the time of ``select(**what)`` + ``export`` (module docstring), with the reference."""
+    """Per format the time of ``select(**what)`` + ``export`` (module docstring); each run is paired
+    with a run of ``reference`` just before it, and ``ratio`` is the median of the pairs' ratios."""
     X.select(lib, rate_hz=rate, **what)  # the first read checks the gaits' digests: not part of an export's cost
     out: dict[str, Any] = {}
+    ref_wall, ref_cpu = [], []
     for fmt in X.FORMATS:
-        ts, cpu, size = [], [], 0
+        ts, cpu, ratios, size = [], [], [], 0
         for _ in range(repeats):
-            t0, c0 = time.perf_counter(), time.process_time()
-            traj, meta = X.select(lib, rate_hz=rate, **what)
-            size = len(X.export(traj, fmt, meta))
-            ts.append(time.perf_counter() - t0)
-            cpu.append(time.process_time() - c0)
+            rw, rc, _ = _timed(reference)
+            w, c, size = _timed(lambda fmt=fmt: _export(lib, what, rate, fmt))
+            ts.append(w)
+            cpu.append(c)
+            ratios.append(w / rw)
+            ref_wall.append(rw)
+            ref_cpu.append(rc)
         out[fmt] = {"median_ms": 1e3 * statistics.median(ts), "min_ms": 1e3 * min(ts),
-                    "median_cpu_ms": 1e3 * statistics.median(cpu), "bytes": size}
-    ref = reference_ms(max(repeats, 9))
-    for row in out.values():
-        row["ratio"] = row["median_ms"] / ref
-    out["reference_ms"] = ref
+                    "median_cpu_ms": 1e3 * statistics.median(cpu), "bytes": size,
+                    "ratio": statistics.median(ratios)}
+    out["reference_ms"] = 1e3 * statistics.median(ref_wall)
+    out["reference_cpu_ms"] = 1e3 * statistics.median(ref_cpu)
     return out
 
 

@@ -50,6 +50,7 @@ from typing import Any
 import h5py
 import numpy as np
 from gaitlib.library.bezier import DEFAULT_DEGREE, check_degree, fit
+from gaitlib.library.piecewise import shared_trajectory
 from gaitlib.library.trajectory import Trajectory
 from gaitlib.library.units import coordinate_unit
 
@@ -128,10 +129,10 @@ def select(library: Any, *, gait: str | None = None, family: str | None = None,
     if gait not in library:
         ids = [i.gait_id for i in library.list()]
         raise ExportError(f"gait {gait!r} is not in {library.path} ({len(ids)} gaits, e.g. {ids[:5]})", "gait")
-    g = library.get(gait)
+    g = library.get_shared(gait)
     if g.status != "solved" or not g.has_arrays:
         raise ExportError(f"gait {gait!r} is {g.status} ({g.reason or 'no reason given'}): nothing to export", "gait")
-    traj = _at(g.trajectory(), rate_hz)
+    traj = _at(shared_trajectory(g), rate_hz)
     return traj, export_meta(library, traj, gait, g.footholds)
 
 

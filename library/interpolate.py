@@ -55,7 +55,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import weakref
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -63,7 +62,7 @@ from typing import Any
 import numpy as np
 from gaitlib.library.certificates import Certificate, of_answer
 from gaitlib.library.kinematics import ModelError
-from gaitlib.library.piecewise import CallableTrajectory, PiecewiseTrajectory, evaluate
+from gaitlib.library.piecewise import CallableTrajectory, PiecewiseTrajectory, evaluate, shared_trajectory
 from gaitlib.library.projection import StanceModel, stance_model
 from gaitlib.library.reader import Axis, Gait, GaitInfo, Library
 from gaitlib.library.trajectory import SIDES, Trajectory, modes_at
@@ -285,22 +284,13 @@ def _corner_gaits(library: Library, family: str, axes: list[Axis], point: dict[s
 
 
 # ------------------------------------------------------------------ the corners' exact trajectories
-_EXACT: dict[int, tuple[weakref.ref, PiecewiseTrajectory]] = {}
-
-
 def _exact(g: Gait) -> PiecewiseTrajectory:
-    """The corner's exact trajectory (``Gait.trajectory()``), cached while the (shared, read-only)
-    gait lives; CellNotSolved when it cannot be restored (a mode with a single knot)."""
-    hit = _EXACT.get(id(g))
-    if hit is not None and hit[0]() is g:
-        return hit[1]
+    """The corner's exact trajectory (``Gait.trajectory()``, cached while the shared gait lives);
+    CellNotSolved when it cannot be restored (a mode with a single knot)."""
     try:
-        tr = g.trajectory()
+        return shared_trajectory(g)
     except ValueError as e:
         raise CellNotSolved(f"gait {g.gait_id!r} cannot be restored: {e}") from None
-    key = id(g)
-    _EXACT[key] = (weakref.ref(g, lambda _r: _EXACT.pop(key, None)), tr)
-    return tr
 
 
 def _landing_changes(model: StanceModel, corners: list[PiecewiseTrajectory], w: np.ndarray, side_index: np.ndarray,

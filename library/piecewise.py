@@ -28,6 +28,7 @@ Imports only numpy and the standard library.
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,7 +36,7 @@ import numpy as np
 from gaitlib.library.trajectory import Trajectory, modes_at
 
 __all__ = ["RATE_RANGE", "CallableTrajectory", "Layout", "ModePieces", "PiecewiseTrajectory", "evaluate", "mode_pieces",
-           "uniform_times"]
+           "shared_trajectory", "uniform_times"]
 
 RATE_RANGE = (1.0, 10000.0)  # Hz: the rates ``at`` samples at
 
@@ -287,3 +288,19 @@ class PiecewiseTrajectory(CallableTrajectory):
         return Trajectory(times, x["q"], x["v"], x["vdot"], x["u"], x["forces"], q_names=self.q_names,
                           u_names=self.u_names, contact_names=self.contact_names, stance=self.stance,
                           touchdowns=self.touchdowns, mode=modes, rate_hz=rate_hz)
+
+
+_SHARED: dict[int, tuple[weakref.ref, PiecewiseTrajectory]] = {}
+
+
+def shared_trajectory(rec: Any) -> PiecewiseTrajectory:
+    """``PiecewiseTrajectory.from_record(rec)``, cached while ``rec`` lives: for shared, read-only
+    records only (``Library.get_shared``: the blends' corners, the exports), never one that
+    changes.  ValueError as ``from_record``."""
+    hit = _SHARED.get(id(rec))
+    if hit is not None and hit[0]() is rec:
+        return hit[1]
+    tr = PiecewiseTrajectory.from_record(rec)
+    key = id(rec)
+    _SHARED[key] = (weakref.ref(rec, lambda _r: _SHARED.pop(key, None)), tr)
+    return tr
