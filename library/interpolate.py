@@ -53,6 +53,7 @@ Drake's plant.  Imports only numpy and the standard library.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from collections.abc import Mapping
@@ -293,6 +294,16 @@ def _exact(g: Gait) -> PiecewiseTrajectory:
         raise CellNotSolved(f"gait {g.gait_id!r} cannot be restored: {e}") from None
 
 
+@functools.lru_cache(maxsize=64)
+def _sides(stance: tuple[str, ...], contact_names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """(M,) the index in ``SIDES`` of each mode's stance side, and (M, contacts) whether each contact
+    point is on it (read-only: shared by every blend of these names)."""
+    side = np.array([SIDES.index(sd) for sd in stance])
+    on = np.array([[n.startswith(sd + "_") for n in contact_names] for sd in stance])
+    side.flags.writeable = on.flags.writeable = False
+    return side, on
+
+
 def _landing_changes(model: StanceModel, corners: list[PiecewiseTrajectory], w: np.ndarray, side_index: np.ndarray,
                      footholds: np.ndarray) -> np.ndarray:
     """(M + 1, nq) ``d[m + 1]``: the change of the leg landing at the end of mode m that puts it
@@ -356,11 +367,10 @@ class BlendTrajectory(CallableTrajectory):
         if np.any(self._T <= 0.0):
             raise CellNotSolved(f"gaits {[g.gait_id for g, _ in gaits]} have a mode of zero duration: cannot blend")
         self._t0 = float(self._w @ self._starts[:, 0])
-        self._mode_start = self._t0 + np.r_[0.0, np.cumsum(self._T)[:-1]]
+        self._mode_start = self._t0 + np.concatenate([[0.0], np.cumsum(self._T)[:-1]])
         self._t1 = self._t0 + float(self._T.sum())
         self.touchdowns = self._mode_start[1:]
-        self._side = np.array([SIDES.index(sd) for sd in self.stance])
-        self._on_side = np.array([[n.startswith(sd + "_") for n in self.contact_names] for sd in self.stance])
+        self._side, self._on_side = _sides(tuple(self.stance), tuple(self.contact_names))
         missing = [g.gait_id for g, _ in gaits if g.footholds is None]
         if missing and method == "mode-aligned":
             raise CellNotSolved(f"gaits {missing} store no footholds: cannot project a blend of them")
@@ -441,8 +451,9 @@ class BlendTrajectory(CallableTrajectory):
         r = self._lengths[:, mode] / T  # d tau / dt
         x = evaluate([c.layout for c in self._corners], mode, tau)
         wn = np.broadcast_to(self._w[:, None], r.shape)
-        out = {"q": np.einsum("cn,cnj->nj", wn, x["q"]), "v": np.einsum("cn,cnj->nj", wn * r, x["v"]),
-               "vdot": np.einsum("cn,cnj->nj", wn * r * r, x["vdot"]), "u": np.einsum("cn,cnj->nj", wn, x["u"]),
+        wr = wn * r
+        out = {"q": np.einsum("cn,cnj->nj", wn, x["q"]), "v": np.einsum("cn,cnj->nj", wr, x["v"]),
+               "vdot": np.einsum("cn,cnj->nj", wr * r, x["vdot"]), "u": np.einsum("cn,cnj->nj", wn, x["u"]),
                "forces": np.einsum("cn,cnjk->njk", wn, x["forces"])}
         out["forces"][~self._on_side[mode]] = 0.0  # a foot not in stance carries no force
         if self._model is not None:

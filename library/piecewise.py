@@ -140,8 +140,9 @@ class Layout:
 def _interval(t: np.ndarray, tau: np.ndarray, offset: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """The left break of each ``tau[c]`` in its own ``t[c]``, shifted by ``offset[c]`` and clipped to
     its mode's [lo, hi - 1] (a time on an impact thus stays in the mode asked for)."""
-    j = np.concatenate([np.searchsorted(tc, xc, side="right") for tc, xc in zip(t, tau)]) - 1
-    return np.clip(j + np.repeat(offset, tau.shape[1]), lo.reshape(-1), hi.reshape(-1) - 1)
+    j = np.stack([np.searchsorted(tc, xc, side="right") for tc, xc in zip(t, tau)])
+    j += offset[:, None] - 1
+    return np.clip(j, lo, hi - 1, out=j).reshape(-1)
 
 
 def evaluate(layouts: list[Layout], mode: np.ndarray, tau: np.ndarray) -> dict[str, np.ndarray]:
