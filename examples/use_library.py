@@ -95,9 +95,12 @@ def main(argv: list[str] | None = None) -> dict:
         # each source gait's exact trajectory (the solver's polynomials) at the same rate
         corners = [(gid, lib.get(gid).trajectory().at(200.0)) for gid, _ in blend.sources]
         report["plot"] = str(plot(blend, corners, out / "blend.png"))  # 3. plot
-        meta = X.export_meta(lib, blend)  # 4. export, in every controller format
-        report["exports"] = [str(X.write(out / f"blend{X.SUFFIXES[f]}", blend, f, meta)) for f in X.FORMATS]
-        report["sources"], report["samples"] = blend.sources, blend.n
+        # 4. export, in every controller format, at 1 kHz: the blend is a function of time
+        # (blend.trajectory(), the interface of a gait's exact trajectory), sampled at any rate
+        dense = blend.trajectory().at(1000.0)
+        meta = X.export_meta(lib, dense)
+        report["exports"] = [str(X.write(out / f"blend{X.SUFFIXES[f]}", dense, f, meta)) for f in X.FORMATS]
+        report["sources"], report["samples"] = blend.sources, dense.n
         if not args.no_walk:  # 5. walk it
             report["walk"] = walk(lib, blend, args.strides)
     print(json.dumps(report, indent=2))

@@ -32,7 +32,7 @@ def test_use_library_opens_queries_plots_exports_and_walks(real_library, tmp_pat
     files = {SUFFIXES[f]: p for f, p in files.items()}
     assert len(json.loads(files[".json"].read_text())["joint_trajectory"]["points"]) == rep["samples"]
     with np.load(files[".npz"]) as z:
-        assert len(z["t"]) == rep["samples"]
+        assert len(z["t"]) == rep["samples"] and float(z["rate_hz"]) == 1000.0  # the blend sampled at 1 kHz
     walk = rep["walk"]
     assert set(walk) == {"walked", "strides_completed", "failure_reason", "distance_m"}
     assert walk["walked"] and walk["strides_completed"] == 2, walk
