@@ -28,8 +28,15 @@ ROW_FIELDS = tuple(M.GaitRow.model_fields)
 
 
 def encode(obj: Any) -> bytes:
-    """JSON bytes, numpy arrays included (non-finite numbers become null)."""
-    return orjson.dumps(obj, option=orjson.OPT_SERIALIZE_NUMPY)
+    """JSON bytes, numpy arrays included (non-finite numbers become null; an array that is a
+    strided view, e.g. one column block of a trajectory's evaluation, is copied first)."""
+    return orjson.dumps(obj, option=orjson.OPT_SERIALIZE_NUMPY, default=_contiguous)
+
+
+def _contiguous(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray) and not obj.flags.c_contiguous:
+        return np.ascontiguousarray(obj)
+    raise TypeError(f"{type(obj).__name__} is not JSON serializable")
 
 
 def json_response(obj: Any, status: int = 200) -> Response:
