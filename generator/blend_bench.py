@@ -47,6 +47,35 @@ def points(lib: Library, family: str, n: int, rng: np.random.Generator) -> list[
     return out
 
 
+def point_parser(module: str, doc: str, points: int, seed: int) -> argparse.ArgumentParser:
+    """The arguments every seeded off-grid benchmark over a library takes: LIB.h5, ``--points``,
+    ``--seed``, ``--family`` (repeatable) and ``--json``."""
+    ap = argparse.ArgumentParser(prog=f"python -m gaitlib.generator.{module}", description=doc.split("\n\n")[0])
+    ap.add_argument("library")
+    ap.add_argument("--points", type=int, default=points, help=f"random off-grid points per family (default {points})")
+    ap.add_argument("--seed", type=int, default=seed, help=f"random seed (default {seed})")
+    ap.add_argument("--family", action="append", help="families to measure (default: all)")
+    ap.add_argument("--json", help="write the rows to this file")
+    return ap
+
+
+def families_asked(ap: argparse.ArgumentParser, lib: Library, asked: list[str] | None) -> list[str]:
+    """The ``--family`` values (all the library's when none), or the parser's error naming a
+    family the library does not hold (shared by the benchmarks over a library)."""
+    fams = asked or lib.families()
+    bad = [f for f in fams if f not in lib.families()]
+    if bad:
+        ap.error(f"--family {bad[0]!r} is not in the library; valid: {lib.families()}")
+    return fams
+
+
+def dump_json(path: str | None, obj: dict) -> None:
+    """Write a benchmark's rows to ``path`` (nothing when None)."""
+    if path:
+        with open(path, "w") as f:
+            json.dump(obj, f, indent=1, default=str)
+
+
 def _lookup(lib: Library, family: str, pt: dict[str, float], method: str, allow: bool):
     params = {k: v for k, v in pt.items() if k != "speed"}
     return query(lib, family, params, pt.get("speed"), RATE_HZ, allow_uncertified=allow, _method=method)
@@ -122,15 +151,10 @@ def report(rows: list[dict], times: dict[str, list[float]]) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m gaitlib.generator.blend_bench", description=__doc__.split("\n\n")[0])
-    ap.add_argument("library")
-    ap.add_argument("--points", type=int, default=50, help="random off-grid points per family (default 50)")
-    ap.add_argument("--seed", type=int, default=DEFAULT_SEED, help=f"random seed (default {DEFAULT_SEED})")
-    ap.add_argument("--family", action="append", help="families to measure (default: all)")
+    ap = point_parser("blend_bench", __doc__, 50, DEFAULT_SEED)
     ap.add_argument("--old", action="store_true", help="judge the old global-phase blend instead")
     ap.add_argument("--allow-uncertified", action="store_true",
                     help="blend corners that did not walk instead of counting the point as refused")
-    ap.add_argument("--json", help="write the rows to this file")
     a = ap.parse_args(argv)
     if a.points < 1:
         ap.error(f"--points = {a.points} must be >= 1")
@@ -138,19 +162,13 @@ def main(argv: list[str] | None = None) -> int:
     rng = np.random.default_rng(a.seed)
     rows, times = [], {"mode-aligned": [], "global-phase": []}
     with Library(a.library) as lib:
-        fams = a.family or lib.families()
-        bad = [f for f in fams if f not in lib.families()]
-        if bad:
-            ap.error(f"--family {bad[0]!r} is not in the library; valid: {lib.families()}")
-        for fam in fams:
+        for fam in families_asked(ap, lib, a.family):
             pts = points(lib, fam, a.points, rng)
             rows.append(measure(lib, fam, pts, method, a.allow_uncertified))
             for m in times:
                 times[m] += lookup_times(lib, fam, pts, m)
     report(rows, times)
-    if a.json:
-        with open(a.json, "w") as f:
-            json.dump({"rows": rows, "lookup_s": times, "seed": a.seed}, f, indent=1, default=dict)
+    dump_json(a.json, {"rows": rows, "lookup_s": times, "seed": a.seed})
     return 0
 
 

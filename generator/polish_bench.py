@@ -17,14 +17,13 @@ solved and whether it started from stored multipliers.  The default seed is used
 
 from __future__ import annotations
 
-import argparse
 import json
 import statistics
 import sys
 import time
 
 import numpy as np
-from gaitlib.generator.blend_bench import points
+from gaitlib.generator.blend_bench import dump_json, families_asked, point_parser, points
 from gaitlib.generator.blend_check import judge, terrain_of
 from gaitlib.generator.polish import DEFAULT_TIME_LIMIT_S, PolishError, polish, prebuild
 from gaitlib.library.interpolate import QueryError
@@ -77,14 +76,9 @@ def report(rows: list[dict], builds: dict[str, float]) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m gaitlib.generator.polish_bench", description=__doc__.split("\n\n")[0])
-    ap.add_argument("library")
-    ap.add_argument("--points", type=int, default=10, help="random off-grid points per family (default 10)")
-    ap.add_argument("--seed", type=int, default=DEFAULT_SEED, help=f"random seed (default {DEFAULT_SEED})")
-    ap.add_argument("--family", action="append", help="families to measure (default: all)")
+    ap = point_parser("polish_bench", __doc__, 10, DEFAULT_SEED)
     ap.add_argument("--time-limit", type=float, default=DEFAULT_TIME_LIMIT_S,
                     help=f"seconds per point for all warm starts (default {DEFAULT_TIME_LIMIT_S:g})")
-    ap.add_argument("--json", help="write the rows to this file")
     a = ap.parse_args(argv)
     if a.points < 1:
         ap.error(f"--points = {a.points} must be >= 1")
@@ -93,19 +87,13 @@ def main(argv: list[str] | None = None) -> int:
     rng = np.random.default_rng(a.seed)
     rows, builds = [], {}
     with Library(a.library) as lib:
-        fams = a.family or lib.families()
-        bad = [f for f in fams if f not in lib.families()]
-        if bad:
-            ap.error(f"--family {bad[0]!r} is not in the library; valid: {lib.families()}")
-        for fam in fams:
+        for fam in families_asked(ap, lib, a.family):
             builds[fam] = prebuild(lib, fam)
             for pt in points(lib, fam, a.points, rng):
                 rows.append(_one(lib, fam, pt, a.time_limit))
                 print(json.dumps(rows[-1], default=str), file=sys.stderr, flush=True)
     report(rows, builds)
-    if a.json:
-        with open(a.json, "w") as f:
-            json.dump({"rows": rows, "builds_s": builds, "seed": a.seed}, f, indent=1, default=str)
+    dump_json(a.json, {"rows": rows, "builds_s": builds, "seed": a.seed})
     return 0
 
 
