@@ -177,3 +177,15 @@ def test_cli_polish_errors(real_library):
     out = json.loads(r.stdout)
     assert out["method"] == "samples" and out["polish"]["attempts"] == []
     assert out["check"]["figures"]["stance_drift"]["value"] < 1e-3 and out["check"]["samples"] == out["samples"]
+
+
+def test_polish_bench_runs_and_names_bad_input(real_library, polished, capsys):
+    from gaitlib.generator import polish_bench
+
+    assert polish_bench.main([str(real_library), "--points", "2", "--family", "flat", "--seed", "3"]) == 0
+    table = capsys.readouterr().out
+    assert "| flat | 2 | 2 | " in table  # both points polished (the judge's count follows)
+    for args, words in ((["--points", "0"], "--points = 0"), (["--family", "nope"], "'nope' is not in the library")):
+        with pytest.raises(SystemExit) as e:
+            polish_bench.main([str(real_library), *args])
+        assert e.value.code == 2 and words in capsys.readouterr().err
