@@ -189,11 +189,33 @@ def interp(t_plan: np.ndarray, y: np.ndarray, t: np.ndarray, hold: str = "linear
 
 
 # --------------------------------------------------------------------------- the phase controller
+def read_contacts(cr, side_of: dict[int, int]) -> tuple[list[tuple[int, float, float, float, float]], list[float]]:
+    """The contacts of ``ContactResults`` ``cr`` on the robot's toe/heel bodies (``side_of``: body
+    index -> side index): rows (side, x, z, |n_z|, normal force) and the |f_z| summed per side."""
+    rows, fz = [], [0.0, 0.0]
+    for i in range(cr.num_point_pair_contacts()):
+        info = cr.point_pair_contact_info(i)
+        si = side_of.get(int(info.bodyB_index()), side_of.get(int(info.bodyA_index())))
+        if si is None:
+            continue
+        p, n, f = info.contact_point(), info.point_pair().nhat_BA_W, info.contact_force()
+        rows.append((si, p[0], p[2], abs(n[2]), abs(f[0] * n[0] + f[1] * n[1] + f[2] * n[2])))
+        fz[si] += abs(float(f[2]))
+    return rows, fz
+
+
 class PhaseReference(LeafSystem):
     """Desired [q; v] and feed-forward u of the actuated joints at the reference instant tau.
 
-    Discrete state: tau, step index, sim time the step began, measured stance-foot x, and the
-    foothold correction of the current swing (m)."""
+    Discrete state: group 0 is tau, step index, sim time the step began, measured stance-foot x
+    and the foothold correction of the current swing (m); group 1 is the reference [q; v; u] at
+    that state, computed in the update and read by ``reference_out`` in C++ (a state output port:
+    no Python call per output evaluation).  ``on_step(t, x, tau, contact_rows)``, when set, is
+    called at the end of every update (the run's logging and fall checks: one Python call per
+    step) with what a monitor would see after the step: the discrete plant takes its step before
+    this update (Drake runs the plant's sampled-port step as an unrestricted update), so the plant
+    state and contacts the update reads are those of the step's end, t + dt, and tau is the new
+    one; a non-empty string it returns ends the simulation there."""
 
     def __init__(self, plan: Plan, robot: Robot, jq, ju, pos, vel, body_side, settings: PhaseSettings,
                  time_step: float, hold: str):
@@ -209,22 +231,10 @@ class PhaseReference(LeafSystem):
         names = [robot.q_names[i] for i in jq]
         self.col = {n: k for k, n in enumerate(names)}
         self.DeclareDiscreteState(np.array([0.0, 0.0, 0.0, plan.foot_x[0], 0.0]))
+        ref_group = self.DeclareDiscreteState(self.reference(0.0, 0, 0.0))
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
-        ticket = {self.xd_ticket()}
-        self.desired_out = self.DeclareVectorOutputPort("desired_state", 2 * self.na, self._desired, ticket)
-        self.ff_out = self.DeclareVectorOutputPort("feedforward", self.na, self._ff, ticket)
-        self._last = (None, None)
-        self._corr = 0.0
-
-    def _swing_force(self, context, side: int) -> float:
-        cr = self.contact_in.Eval(context)
-        f = 0.0
-        for i in range(cr.num_point_pair_contacts()):
-            info = cr.point_pair_contact_info(i)
-            s = self.body_side.get(int(info.bodyB_index()), self.body_side.get(int(info.bodyA_index())))
-            if s is not None and s != side:
-                f += abs(float(info.contact_force()[2]))
-        return f
+        self.reference_out = self.DeclareStateOutputPort("reference", ref_group)
+        self.on_step = None
 
     def _foot_x(self, q: np.ndarray, side: int) -> float:
         poses = link_poses(self.robot, q[None])
@@ -240,15 +250,16 @@ class PhaseReference(LeafSystem):
 
     def _update(self, context, discrete_state):
         p, st = self.plan, self.settings
-        tau, j, t0, fx, corr = discrete_state.get_vector().CopyToVector()
+        tau, j, t0, fx, corr = context.get_discrete_state(0).get_value()
         j = int(j)
         now = context.get_time()
         x = self.state_in.Eval(context)
+        rows, fz = read_contacts(self.contact_in.Eval(context), self.body_side)
         q = x[self.pos]
         a, b, last = p.starts[j], p.ends[j], j == len(p.starts) - 1
         ta, tb = p.t[a], p.t[b]
         if not last and tau >= ta + st.min_step_fraction * (tb - ta) and \
-                self._swing_force(context, int(p.side[j])) > st.touchdown_force_n:
+                fz[1 - int(p.side[j])] > st.touchdown_force_n:
             new = self._next_step(q, j, tb, now)
         else:
             th = p.theta[j]
@@ -265,13 +276,17 @@ class PhaseReference(LeafSystem):
                 new = self._next_step(q, j, tb, now)
             else:
                 new = [tau, j, t0, fx, corr]
-        discrete_state.get_mutable_vector().SetFromVector(np.asarray(new, dtype=float))
+        discrete_state.get_mutable_vector(0).SetFromVector(np.asarray(new, dtype=float))
+        discrete_state.get_mutable_vector(1).SetFromVector(self.reference(new[0], int(new[1]), new[4]))
+        if self.on_step is not None:
+            stop = self.on_step((round(now / self.dt) + 1) * self.dt, x, float(new[0]), rows)
+            if stop:
+                return EventStatus.ReachedTermination(self, stop)
         return EventStatus.Succeeded()
 
-    def reference(self, tau: float, j: int) -> np.ndarray:
-        """[q; v; u] of the actuated joints at tau in step j (extrapolated past a late touchdown)."""
-        if self._last[0] == (tau, j):
-            return self._last[1]
+    def reference(self, tau: float, j: int, corr: float = 0.0) -> np.ndarray:
+        """[q; v; u] of the actuated joints at tau in step j (extrapolated past a late touchdown),
+        the swing's foothold correction ``corr`` (m) applied."""
         p = self.plan
         a, b = int(p.starts[j]), int(p.ends[j])
         if tau > p.t[b] and j < len(p.starts) - 1:
@@ -286,10 +301,8 @@ class PhaseReference(LeafSystem):
             else:
                 w = (tau - p.t[i]) / (p.t[i + 1] - p.t[i])
                 r = (1 - w) * self.ref[i] + w * self.ref[i + 1]
-        corr = self._corr
         if corr and p.side[j] >= 0 and p.reach[j] and j < len(p.starts) - 1:
             r = self._corrected(r, tau, j, corr)
-        self._last = ((tau, j), r)
         return r
 
     def _corrected(self, r: np.ndarray, tau: float, j: int, corr: float) -> np.ndarray:
@@ -304,13 +317,3 @@ class PhaseReference(LeafSystem):
         r[self.col[f"{swing}_hip"]] += dq
         r[self.col[f"{swing}_ankle"]] -= dq
         return r
-
-    def _desired(self, context, out):
-        x = context.get_discrete_state_vector().get_value()
-        self._corr = float(x[4])
-        out.SetFromVector(self.reference(float(x[0]), int(x[1]))[: 2 * self.na])
-
-    def _ff(self, context, out):
-        x = context.get_discrete_state_vector().get_value()
-        self._corr = float(x[4])
-        out.SetFromVector(self.reference(float(x[0]), int(x[1]))[2 * self.na:])

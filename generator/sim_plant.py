@@ -12,7 +12,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from gaitlib.generator.control import TIME_INDEXED, PhaseReference, PhaseSettings, Plan
+from gaitlib.generator.control import TIME_INDEXED, PhaseReference, PhaseSettings, Plan, read_contacts
 from gaitlib.generator.sim_model import PUSH_S, SIDES, Gains, Perturbation, SimSettings
 
 
@@ -90,7 +90,7 @@ class Sim:
 
     def _add_controller(self, builder, controller: str, gains: Gains, phase: PhaseSettings) -> None:
         """The reference: desired [q; v] of the actuated joints (actuator order) and feed-forward u."""
-        from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
+        from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, TrajectorySource
         from pydrake.trajectories import PiecewisePolynomial
 
         plant, robot, p, model = self.plant, self.robot, self.plan, self.model
@@ -109,10 +109,12 @@ class Sim:
             return
         ctrl = builder.AddSystem(PhaseReference(p, robot, jq, ju, self.pos, self.vel, self.side_of, phase,
                                                  self.settings.time_step, gains.hold))
+        split = builder.AddSystem(Demultiplexer([2 * len(jq), len(ju)]))
         builder.Connect(plant.get_state_output_port(), ctrl.state_in)
         builder.Connect(plant.get_contact_results_output_port(), ctrl.contact_in)
-        builder.Connect(ctrl.desired_out, desired)
-        builder.Connect(ctrl.ff_out, actuation)
+        builder.Connect(ctrl.reference_out, split.get_input_port())
+        builder.Connect(split.get_output_port(0), desired)
+        builder.Connect(split.get_output_port(1), actuation)
         self.controller = ctrl
 
     def _add_push(self, builder, t0: float, force: float) -> None:
@@ -150,22 +152,39 @@ class Sim:
         """Simulate from (q0, v0) until t_end, a fall, or (phase) the reference reaching t_stop:
         logs, stop reason ("" unless a fall), stop time, wall time of the stepping."""
         from pydrake.systems.analysis import Simulator
+        from pydrake.systems.framework import EventStatus
 
-        plant = self.plant
-        simulator = Simulator(self.diagram)
+        plant, diagram, ctrl = self.plant, self.diagram, self.controller
+        simulator = Simulator(diagram)
         root = simulator.get_mutable_context()
         pc = plant.GetMyMutableContextFromRoot(root)
         x0 = np.zeros(plant.num_multibody_states())
         x0[self.pos], x0[self.vel] = q0, v0
         plant.SetPositionsAndVelocities(pc, x0)
         self.mass_factors = self._set_masses(pc)
-        logs, state, monitor = self._monitor(root, pc, t_stop)
-        simulator.set_monitor(monitor)
+        logs, state, record = self._recorder(pc, t_stop)
+        contact_port = plant.get_contact_results_output_port()
+
+        def sample(ctx=None) -> str:
+            """Record the plant as it is now (what the controller's update reads at this instant)."""
+            t = root.get_time()
+            tau = t if ctrl is None else ctrl.GetMyContextFromRoot(root).get_discrete_state(0).GetAtIndex(0)
+            return record(t, plant.GetPositionsAndVelocities(pc), tau, read_contacts(contact_port.Eval(pc), self.side_of)[0])
+
+        if ctrl is None:  # time-indexed: a monitor after every step
+            simulator.set_monitor(lambda ctx: EventStatus.ReachedTermination(diagram, why)
+                                  if (why := sample()) else EventStatus.Succeeded())
+        else:  # the controller's update records every step's end: one Python call per step
+            ctrl.on_step = record
         w0 = time.perf_counter()
         simulator.Initialize()
+        if ctrl is not None:
+            sample()  # the initial instant (a monitor's call in Initialize)
         if not state["reason"] and not state["done"]:
             simulator.AdvanceTo(t_end)
         sim_wall = time.perf_counter() - w0
+        if ctrl is not None:
+            ctrl.on_step = None
         for key in ("t", "q", "v", "u", "tau"):
             logs[key] = np.asarray(logs[key])
         logs["contacts"] = np.asarray(logs["contacts"], dtype=float).reshape(-1, 6)  # t, side, x, z, |n_z|, f_n
@@ -174,51 +193,41 @@ class Sim:
                     u_names=list(self.robot.u_names))
         return logs, state["reason"], state["time"], sim_wall
 
-    def _monitor(self, root, pc, t_stop: float):
-        """The per-step monitor (logging and fall checks) and what it fills."""
-        from pydrake.systems.framework import EventStatus
-
-        plant, robot, st, diagram = self.plant, self.robot, self.settings, self.diagram
-        act_port, contact_port = plant.get_net_actuation_output_port(), plant.get_contact_results_output_port()
+    def _recorder(self, pc, t_stop: float):
+        """The per-step record (logging and fall checks) and what it fills: ``record(t, x, tau,
+        contact_rows)`` returns why the run stops there ("" to go on)."""
+        plant, robot, st = self.plant, self.robot, self.settings
+        act_port = plant.get_net_actuation_output_port()
         act_start = {plant.get_joint_actuator(a).joint().name(): plant.get_joint_actuator(a).input_start()
                      for a in plant.GetJointActuatorIndices()}
         u_cols = [act_start[n] for n in robot.u_names]
         bodies = [plant.GetBodyByName(f) for s in SIDES for f in robot.contact_frames[s]]
         i_pitch, i_z = robot.q_index("base_pitch"), robot.q_index("base_z")
-        ctrl_ctx = None if self.controller is None else self.controller.GetMyContextFromRoot(root)
         logs = {"t": [], "q": [], "v": [], "u": [], "tau": [], "contacts": []}
         state = {"reason": "", "time": None, "done": False}
-        side_of = self.side_of
+        phase = self.controller is not None
+        pos, vel, contacts = self.pos, self.vel, logs["contacts"]
 
-        def monitor(ctx):
-            t = ctx.get_time()
-            x = plant.GetPositionsAndVelocities(pc)
-            q = x[self.pos]
-            tau = t if ctrl_ctx is None else ctrl_ctx.get_discrete_state_vector().GetAtIndex(0)
+        def record(t: float, x: np.ndarray, tau: float, rows) -> str:
+            q = x[pos]
             logs["t"].append(t)
             logs["q"].append(q)
-            logs["v"].append(x[self.vel])
+            logs["v"].append(x[vel])
             logs["u"].append(act_port.Eval(pc)[u_cols])
             logs["tau"].append(tau)
-            cr = contact_port.Eval(pc)
-            for i in range(cr.num_point_pair_contacts()):
-                info = cr.point_pair_contact_info(i)
-                si = side_of.get(int(info.bodyB_index()), side_of.get(int(info.bodyA_index())))
-                if si is None:
-                    continue
-                p, n, f = info.contact_point(), info.point_pair().nhat_BA_W, info.contact_force()
-                logs["contacts"].append((t, si, p[0], p[2], abs(n[2]), abs(f[0] * n[0] + f[1] * n[1] + f[2] * n[2])))
+            for row in rows:
+                contacts.append((t, *row))
             low = min(plant.EvalBodyPoseInWorld(pc, b).translation()[2] for b in bodies)
             why = _fall(q[i_pitch], q[i_z] - low, t, st)
             if why:
                 state["reason"], state["time"] = why, t
-                return EventStatus.ReachedTermination(diagram, why)
-            if ctrl_ctx is not None and tau >= t_stop - 1e-9:
+                return why
+            if phase and tau >= t_stop - 1e-9:
                 state["done"] = True
-                return EventStatus.ReachedTermination(diagram, "the reference reached the end of the run")
-            return EventStatus.Succeeded()
+                return "the reference reached the end of the run"
+            return ""
 
-        return logs, state, monitor
+        return logs, state, record
 
 
 def _fall(pitch: float, hip: float, t: float, st: SimSettings) -> str:
