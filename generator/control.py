@@ -39,6 +39,7 @@ state only, so reading the plant's contact results makes no algebraic loop).
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, fields
 
@@ -195,9 +196,11 @@ def read_contacts(cr, side_of: dict[int, int]) -> tuple[list[tuple[int, float, f
     rows, fz = [], [0.0, 0.0]
     for i in range(cr.num_point_pair_contacts()):
         info = cr.point_pair_contact_info(i)
-        si = side_of.get(int(info.bodyB_index()), side_of.get(int(info.bodyA_index())))
+        si = side_of.get(int(info.bodyA_index()))  # the robot's body is A (B the terrain's) in Drake's pairs
         if si is None:
-            continue
+            si = side_of.get(int(info.bodyB_index()))
+            if si is None:
+                continue
         p, n, f = info.contact_point(), info.point_pair().nhat_BA_W, info.contact_force()
         rows.append((si, p[0], p[2], abs(n[2]), abs(f[0] * n[0] + f[1] * n[1] + f[2] * n[2])))
         fz[si] += abs(float(f[2]))
@@ -224,6 +227,7 @@ class PhaseReference(LeafSystem):
         self.pos, self.vel, self.body_side = np.asarray(pos), np.asarray(vel), body_side
         self.ref = np.hstack([plan.q[:, jq], plan.v[:, jq], plan.u[:, ju]])
         self.vq = plan.v[:, jq]
+        self.t_list = plan.t.tolist()  # bisect on a list: the per-step lookup without numpy's overhead
         self.na = len(jq)
         self.ix = robot.q_index("base_x")
         self.state_in = self.DeclareVectorInputPort("plant_state", len(pos) + len(vel))
@@ -295,7 +299,7 @@ class PhaseReference(LeafSystem):
             r[self.na: 2 * self.na] = self.vq[b - 1]
             r[2 * self.na:] = self.ref[b - 1, 2 * self.na:]
         else:
-            i = min(max(int(np.searchsorted(p.t, tau, side="right")) - 1, a), max(a, b - 1))
+            i = min(max(bisect.bisect_right(self.t_list, tau) - 1, a), max(a, b - 1))
             if self.hold == "zoh" or i >= b:
                 r = self.ref[i]
             else:

@@ -3,8 +3,12 @@
 A discrete ``MultibodyPlant`` (point contact, SAP, the toe/heel spheres as the robot's only
 collision geometry) on terrain boxes, PD actuators on the six joints fed by the chosen
 controller (``generator.control``), an optional push (a generalized force on ``base_x``, i.e. a
-horizontal force at the base-frame origin) and per-run link masses, and a per-step monitor
-that logs state, applied torque, contacts and the reference instant, and stops at a fall.
+horizontal force at the base-frame origin) and per-run link masses, and a per-step record
+of state, applied torque, contacts and the reference instant that stops the run at a fall.
+
+Speed (the simulation is most of a nightly's wall time): the phase controller's reference is a
+state output port (read in C++), and the record runs inside its update, so a step makes one
+Python call; the time-indexed controllers are C++ sources and a monitor records.
 """
 
 from __future__ import annotations

@@ -19,8 +19,9 @@ under plain joint PD control.  This module makes that testable for every gait:
   and the paper's plain ``"pd"`` stay selectable.  The gains live in :class:`Gains`;
 * robustness conditions (:class:`Perturbation`): a push at mid-stance of stride 2, link masses
   off by a fraction, tread heights off by a few millimetres (seeded);
-* a per-step monitor records the state, the applied torque, the contacts and the reference
-  instant, and stops the run when the torso leaves its bounds (:class:`SimSettings`);
+* every step's end is recorded (the state, the applied torque, the contacts and the reference
+  instant) and the run stops when the torso leaves its bounds (:class:`SimSettings`): under
+  ``"phase"`` by the controller's own update (one Python call per step), else by a monitor;
   afterwards (``generator.sim_eval``) every touchdown is checked against the treads, every other
   part of the legs against the terrain surface, and the planned touchdowns must all happen.
 
