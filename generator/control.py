@@ -67,6 +67,10 @@ class PhaseSettings:
     max_rate: float = 2.0  # the reference instant advances at most this much faster than the clock
     foothold_gain: float = 0.4  # stride-to-stride foothold correction: fraction of the stance foot's error undone
     max_correction_m: float = 0.05  # m, bound on that correction
+    early_contact_m: float = 0.0  # m, a swing contact this far short of its target foothold is early and lifted (0: off)
+    lift_margin_m: float = 0.003  # m, an early-contact lift clears the measured tread by this
+    max_lift_m: float = 0.02  # m, bound on that lift
+    lift_s: float = 0.03  # s, swing contacts right after a lift are not touchdowns
 
     def __post_init__(self) -> None:
         if self.variable not in PHASE_VARIABLES:
@@ -234,7 +238,7 @@ class PhaseReference(LeafSystem):
         self.contact_in = self.DeclareAbstractInputPort("contacts", AbstractValue.Make(ContactResults()))
         names = [robot.q_names[i] for i in jq]
         self.col = {n: k for k, n in enumerate(names)}
-        self.DeclareDiscreteState(np.array([0.0, 0.0, 0.0, plan.foot_x[0], 0.0]))
+        self.DeclareDiscreteState(np.array([0.0, 0.0, 0.0, plan.foot_x[0], 0.0, 0.0, 0.0, -1.0]))
         ref_group = self.DeclareDiscreteState(self.reference(0.0, 0, 0.0))
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
         self.reference_out = self.DeclareStateOutputPort("reference", ref_group)
@@ -244,17 +248,57 @@ class PhaseReference(LeafSystem):
         poses = link_poses(self.robot, q[None])
         return float(np.mean([poses[f][0][0] for f in self.robot.contact_frames[SIDES[side]]]))
 
+    def _feet(self, q: np.ndarray) -> np.ndarray:
+        """Per configuration (rows of q) and side: foot centre x and lowest contact-point z, (N, 2, 2)."""
+        poses = link_poses(self.robot, q)
+        out = np.zeros((len(q), 2, 2))
+        for s, side in enumerate(SIDES):
+            frames = self.robot.contact_frames[side]
+            out[:, s, 0] = np.mean([poses[f][0] for f in frames], axis=0)
+            out[:, s, 1] = np.min([poses[f][1] for f in frames], axis=0)
+        return out
+
+    def _early_lift(self, q: np.ndarray, j: int, corr: float) -> tuple[float, float] | None:
+        """An early swing contact (the foot short of its target foothold by ``early_contact_m``: a
+        tread higher than planned caught a descending foot): the swing hip and knee offsets (rad)
+        that raise the foot, its x and pitch kept, to clear the tread by ``lift_margin_m`` at its
+        planned landing (the tread's height measured at the contact, relative to the stance foot);
+        None when the contact is a touchdown."""
+        p, st = self.plan, self.settings
+        sw, sd = 1 - int(p.side[j]), int(p.side[j])
+        if not st.early_contact_m or p.side[j] < 0:
+            return None
+        names = [f"{SIDES[sw]}_{k}" for k in ("hip", "knee", "ankle")]
+        iq = [self.robot.q_index(n) for n in names]
+        h = 1e-4
+        qs = np.repeat(q[None], 3, axis=0)
+        qs[1, iq[0]] += h
+        qs[1, iq[2]] -= h
+        qs[2, iq[1]] += h
+        qs[2, iq[2]] -= h
+        feet = self._feet(np.vstack([qs, p.q[[int(p.ends[j])]]]))
+        now, plan_end = feet[0], feet[3]
+        if p.foot_x[j + 1] + corr - now[sw, 0] < st.early_contact_m:
+            return None
+        rise_meas = now[sw, 1] - now[sd, 1]
+        rise_plan = plan_end[sw, 1] - plan_end[sd, 1]
+        lift = float(np.clip(rise_meas - rise_plan + st.lift_margin_m, st.lift_margin_m, st.max_lift_m))
+        jac = (feet[1:3, sw, :] - now[sw, :]).T / h  # d(x, z) / d(hip, knee), the ankle keeping the foot's pitch
+        d = np.linalg.lstsq(jac, np.array([0.0, lift]), rcond=None)[0]
+        d = np.clip(d, -0.3, 0.3)
+        return float(d[0]), float(d[1])
+
     def _next_step(self, q: np.ndarray, j: int, tb: float, now: float) -> list[float]:
         """The state at the start of step j + 1: its stance foot measured, and the correction of
         the coming swing that undoes ``foothold_gain`` of that foot's error against the plan."""
         p, st = self.plan, self.settings
         fx = self._foot_x(q, int(p.side[j + 1]))
         corr = float(np.clip(-st.foothold_gain * (fx - p.foot_x[j + 1]), -st.max_correction_m, st.max_correction_m))
-        return [tb, j + 1, now, fx, corr]
+        return [tb, j + 1, now, fx, corr, 0.0, 0.0, -1.0]
 
     def _update(self, context, discrete_state):
         p, st = self.plan, self.settings
-        tau, j, t0, fx, corr = context.get_discrete_state(0).get_value()
+        tau, j, t0, fx, corr, dh, dk, t_lift = context.get_discrete_state(0).get_value()
         j = int(j)
         now = context.get_time()
         x = self.state_in.Eval(context)
@@ -262,10 +306,12 @@ class PhaseReference(LeafSystem):
         q = x[self.pos]
         a, b, last = p.starts[j], p.ends[j], j == len(p.starts) - 1
         ta, tb = p.t[a], p.t[b]
-        if not last and tau >= ta + st.min_step_fraction * (tb - ta) and \
+        new = None
+        if not last and tau >= ta + st.min_step_fraction * (tb - ta) and now - t_lift >= st.lift_s and \
                 fz[1 - int(p.side[j])] > st.touchdown_force_n:
-            new = self._next_step(q, j, tb, now)
-        else:
+            lift = self._early_lift(q, j, corr) if t_lift < 0 else None
+            new = self._next_step(q, j, tb, now) if lift is None else [tau, j, t0, fx, corr, *lift, now]
+        if new is None:
             th = p.theta[j]
             if th is None or st.variable == "clock":
                 tau_new = ta + (now - t0)
@@ -275,22 +321,23 @@ class PhaseReference(LeafSystem):
                     tau_new = max(tau_new, tau + self.dt)  # past the planned touchdown: the clock goes on
             tau = min(max(tau, tau_new), tau + st.max_rate * self.dt)
             if last:
-                new = [min(tau, p.t[-1]), j, t0, fx, corr]
+                new = [min(tau, p.t[-1]), j, t0, fx, corr, dh, dk, t_lift]
             elif tau > tb + st.max_late_s:  # no touchdown: the next step starts anyway
                 new = self._next_step(q, j, tb, now)
             else:
-                new = [tau, j, t0, fx, corr]
+                new = [tau, j, t0, fx, corr, dh, dk, t_lift]
         discrete_state.get_mutable_vector(0).SetFromVector(np.asarray(new, dtype=float))
-        discrete_state.get_mutable_vector(1).SetFromVector(self.reference(new[0], int(new[1]), new[4]))
+        discrete_state.get_mutable_vector(1).SetFromVector(self.reference(new[0], int(new[1]), new[4], new[5], new[6]))
         if self.on_step is not None:
             stop = self.on_step((round(now / self.dt) + 1) * self.dt, x, float(new[0]), rows)
             if stop:
                 return EventStatus.ReachedTermination(self, stop)
         return EventStatus.Succeeded()
 
-    def reference(self, tau: float, j: int, corr: float = 0.0) -> np.ndarray:
+    def reference(self, tau: float, j: int, corr: float = 0.0, dh: float = 0.0, dk: float = 0.0) -> np.ndarray:
         """[q; v; u] of the actuated joints at tau in step j (extrapolated past a late touchdown),
-        the swing's foothold correction ``corr`` (m) applied."""
+        the swing's foothold correction ``corr`` (m) and early-contact lift (hip ``dh``, knee ``dk``,
+        ankle -(dh + dk), rad) applied."""
         p = self.plan
         a, b = int(p.starts[j]), int(p.ends[j])
         if tau > p.t[b] and j < len(p.starts) - 1:
@@ -307,6 +354,12 @@ class PhaseReference(LeafSystem):
                 r = (1 - w) * self.ref[i] + w * self.ref[i + 1]
         if corr and p.side[j] >= 0 and p.reach[j] and j < len(p.starts) - 1:
             r = self._corrected(r, tau, j, corr)
+        if dh or dk:
+            swing = SIDES[1 - int(p.side[j])]
+            r = r.copy()
+            r[self.col[f"{swing}_hip"]] += dh
+            r[self.col[f"{swing}_knee"]] += dk
+            r[self.col[f"{swing}_ankle"]] -= dh + dk
         return r
 
     def _corrected(self, r: np.ndarray, tau: float, j: int, corr: float) -> np.ndarray:

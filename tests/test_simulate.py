@@ -359,3 +359,23 @@ def test_phase_settings_and_the_clock_variable(robot):
     r = simulate(s, Flat(), (0.0, 0.0), strides=2, phase=PhaseSettings(variable="clock"))
     assert r.success and r.controller == "phase"
     assert np.allclose(r.logs["tau"], r.logs["t"], atol=2e-3)  # standing: the reference runs on its clock
+
+
+def test_phase_run_records_every_step_from_the_initial_state(robot):
+    """The phase controller's update records each step's end (one Python call per step): the log
+    starts at the initial state at t = 0 and has one row per 1 ms step, as a monitor's would."""
+    s = standing_samples(duration=0.3, robot=robot)
+    r = simulate(s, Flat(), (0.0, 0.0), strides=1)
+    t, q = r.logs["t"], r.logs["q"]
+    assert t[0] == 0.0 and np.allclose(np.diff(t), r.time_step_s, atol=1e-12)
+    assert np.array_equal(q[0], s["q"][0]) and np.array_equal(r.logs["v"][0], s["v"][0])
+    assert len(r.logs["u"]) == len(r.logs["tau"]) == len(t)
+    assert r.logs["tau"][0] == 0.0 and np.all(np.diff(r.logs["tau"]) >= 0)
+
+
+def test_early_contact_lift_settings():
+    from gaitlib.generator.control import PhaseSettings
+
+    assert PhaseSettings().early_contact_m == 0.0  # off by default (BENCHMARKS: 2 of 18 failing runs rescued)
+    with pytest.raises(ValueError, match=r"phase.max_lift_m = -0.01 must be a finite number >= 0"):
+        PhaseSettings(max_lift_m=-0.01)
