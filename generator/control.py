@@ -29,6 +29,11 @@ They differ in the *reference instant* tau, the plan time whose q, v and u are t
   after 4 strides).  tau advances at most ``max_rate`` times as fast as the clock (a robot thrown
   forward cannot skip through its plan).  ``PhaseSettings(variable="clock")`` indexes every step by
   the time since its detected touchdown instead (the mode's own clock), for comparison.
+  ``PhaseSettings(early_contact_m=...)`` (off by default) treats a swing contact that far short
+  of its target foothold as early (a tread higher than planned caught the descending foot): the
+  swing hip/knee lift the foot, its x and pitch kept, over the tread's measured height and the
+  swing goes on; measured on the 18 failing runs of the robustness benchmark it rescued 2 (the
+  foot is mostly loaded already when the contact is seen), so it is not the default.
 
 The reference is the one periodic gait repeated ``strides`` times (:func:`make_plan`); its steps
 (runs of samples with one stance side) come from the samples' ``mode`` and the plan's stance list,
