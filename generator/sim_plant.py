@@ -169,7 +169,7 @@ class Sim:
         logs, state, record = self._recorder(pc, t_stop)
         contact_port = plant.get_contact_results_output_port()
 
-        def sample(ctx=None) -> str:
+        def sample() -> str:
             """Record the plant as it is now (what the controller's update reads at this instant)."""
             t = root.get_time()
             tau = t if ctrl is None else ctrl.GetMyContextFromRoot(root).get_discrete_state(0).GetAtIndex(0)
