@@ -29,6 +29,11 @@ They differ in the *reference instant* tau, the plan time whose q, v and u are t
   after 4 strides).  tau advances at most ``max_rate`` times as fast as the clock (a robot thrown
   forward cannot skip through its plan).  ``PhaseSettings(variable="clock")`` indexes every step by
   the time since its detected touchdown instead (the mode's own clock), for comparison.
+  ``PhaseSettings(early_contact_m=...)`` (off by default) treats a swing contact that far short
+  of its target foothold as early (a tread higher than planned caught the descending foot): the
+  swing hip/knee lift the foot, its x and pitch kept, over the tread's measured height and the
+  swing goes on; measured on the 18 failing runs of the robustness benchmark it rescued 2 (the
+  foot is mostly loaded already when the contact is seen), so it is not the default.
 
 The reference is the one periodic gait repeated ``strides`` times (:func:`make_plan`); its steps
 (runs of samples with one stance side) come from the samples' ``mode`` and the plan's stance list,
@@ -39,6 +44,7 @@ state only, so reading the plant's contact results makes no algebraic loop).
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, fields
 
@@ -66,6 +72,10 @@ class PhaseSettings:
     max_rate: float = 2.0  # the reference instant advances at most this much faster than the clock
     foothold_gain: float = 0.4  # stride-to-stride foothold correction: fraction of the stance foot's error undone
     max_correction_m: float = 0.05  # m, bound on that correction
+    early_contact_m: float = 0.0  # m, a swing contact this far short of its target foothold is early and lifted (0: off)
+    lift_margin_m: float = 0.003  # m, an early-contact lift clears the measured tread by this
+    max_lift_m: float = 0.02  # m, bound on that lift
+    lift_s: float = 0.03  # s, swing contacts right after a lift are not touchdowns
 
     def __post_init__(self) -> None:
         if self.variable not in PHASE_VARIABLES:
@@ -189,11 +199,35 @@ def interp(t_plan: np.ndarray, y: np.ndarray, t: np.ndarray, hold: str = "linear
 
 
 # --------------------------------------------------------------------------- the phase controller
+def read_contacts(cr, side_of: dict[int, int]) -> tuple[list[tuple[int, float, float, float, float]], list[float]]:
+    """The contacts of ``ContactResults`` ``cr`` on the robot's toe/heel bodies (``side_of``: body
+    index -> side index): rows (side, x, z, |n_z|, normal force) and the |f_z| summed per side."""
+    rows, fz = [], [0.0, 0.0]
+    for i in range(cr.num_point_pair_contacts()):
+        info = cr.point_pair_contact_info(i)
+        si = side_of.get(int(info.bodyA_index()))  # the robot's body is A (B the terrain's) in Drake's pairs
+        if si is None:
+            si = side_of.get(int(info.bodyB_index()))
+            if si is None:
+                continue
+        p, n, f = info.contact_point(), info.point_pair().nhat_BA_W, info.contact_force()
+        rows.append((si, p[0], p[2], abs(n[2]), abs(f[0] * n[0] + f[1] * n[1] + f[2] * n[2])))
+        fz[si] += abs(float(f[2]))
+    return rows, fz
+
+
 class PhaseReference(LeafSystem):
     """Desired [q; v] and feed-forward u of the actuated joints at the reference instant tau.
 
-    Discrete state: tau, step index, sim time the step began, measured stance-foot x, and the
-    foothold correction of the current swing (m)."""
+    Discrete state: group 0 is tau, step index, sim time the step began, measured stance-foot x
+    and the foothold correction of the current swing (m); group 1 is the reference [q; v; u] at
+    that state, computed in the update and read by ``reference_out`` in C++ (a state output port:
+    no Python call per output evaluation).  ``on_step(t, x, tau, contact_rows)``, when set, is
+    called at the end of every update (the run's logging and fall checks: one Python call per
+    step) with what a monitor would see after the step: the discrete plant takes its step before
+    this update (Drake runs the plant's sampled-port step as an unrestricted update), so the plant
+    state and contacts the update reads are those of the step's end, t + dt, and tau is the new
+    one; a non-empty string it returns ends the simulation there."""
 
     def __init__(self, plan: Plan, robot: Robot, jq, ju, pos, vel, body_side, settings: PhaseSettings,
                  time_step: float, hold: str):
@@ -202,33 +236,62 @@ class PhaseReference(LeafSystem):
         self.pos, self.vel, self.body_side = np.asarray(pos), np.asarray(vel), body_side
         self.ref = np.hstack([plan.q[:, jq], plan.v[:, jq], plan.u[:, ju]])
         self.vq = plan.v[:, jq]
+        self.t_list = plan.t.tolist()  # bisect on a list: the per-step lookup without numpy's overhead
         self.na = len(jq)
         self.ix = robot.q_index("base_x")
         self.state_in = self.DeclareVectorInputPort("plant_state", len(pos) + len(vel))
         self.contact_in = self.DeclareAbstractInputPort("contacts", AbstractValue.Make(ContactResults()))
         names = [robot.q_names[i] for i in jq]
         self.col = {n: k for k, n in enumerate(names)}
-        self.DeclareDiscreteState(np.array([0.0, 0.0, 0.0, plan.foot_x[0], 0.0]))
+        self.DeclareDiscreteState(np.array([0.0, 0.0, 0.0, plan.foot_x[0], 0.0, 0.0, 0.0, -1.0]))
+        ref_group = self.DeclareDiscreteState(self.reference(0.0, 0, 0.0))
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
-        ticket = {self.xd_ticket()}
-        self.desired_out = self.DeclareVectorOutputPort("desired_state", 2 * self.na, self._desired, ticket)
-        self.ff_out = self.DeclareVectorOutputPort("feedforward", self.na, self._ff, ticket)
-        self._last = (None, None)
-        self._corr = 0.0
-
-    def _swing_force(self, context, side: int) -> float:
-        cr = self.contact_in.Eval(context)
-        f = 0.0
-        for i in range(cr.num_point_pair_contacts()):
-            info = cr.point_pair_contact_info(i)
-            s = self.body_side.get(int(info.bodyB_index()), self.body_side.get(int(info.bodyA_index())))
-            if s is not None and s != side:
-                f += abs(float(info.contact_force()[2]))
-        return f
+        self.reference_out = self.DeclareStateOutputPort("reference", ref_group)
+        self.on_step = None
 
     def _foot_x(self, q: np.ndarray, side: int) -> float:
         poses = link_poses(self.robot, q[None])
         return float(np.mean([poses[f][0][0] for f in self.robot.contact_frames[SIDES[side]]]))
+
+    def _feet(self, q: np.ndarray) -> np.ndarray:
+        """Per configuration (rows of q) and side: foot centre x and lowest contact-point z, (N, 2, 2)."""
+        poses = link_poses(self.robot, q)
+        out = np.zeros((len(q), 2, 2))
+        for s, side in enumerate(SIDES):
+            frames = self.robot.contact_frames[side]
+            out[:, s, 0] = np.mean([poses[f][0] for f in frames], axis=0)
+            out[:, s, 1] = np.min([poses[f][1] for f in frames], axis=0)
+        return out
+
+    def _early_lift(self, q: np.ndarray, j: int, corr: float) -> tuple[float, float] | None:
+        """An early swing contact (the foot short of its target foothold by ``early_contact_m``: a
+        tread higher than planned caught a descending foot): the swing hip and knee offsets (rad)
+        that raise the foot, its x and pitch kept, to clear the tread by ``lift_margin_m`` at its
+        planned landing (the tread's height measured at the contact, relative to the stance foot);
+        None when the contact is a touchdown."""
+        p, st = self.plan, self.settings
+        sw, sd = 1 - int(p.side[j]), int(p.side[j])
+        if not st.early_contact_m or p.side[j] < 0:
+            return None
+        names = [f"{SIDES[sw]}_{k}" for k in ("hip", "knee", "ankle")]
+        iq = [self.robot.q_index(n) for n in names]
+        h = 1e-4
+        qs = np.repeat(q[None], 3, axis=0)
+        qs[1, iq[0]] += h
+        qs[1, iq[2]] -= h
+        qs[2, iq[1]] += h
+        qs[2, iq[2]] -= h
+        feet = self._feet(np.vstack([qs, p.q[[int(p.ends[j])]]]))
+        now, plan_end = feet[0], feet[3]
+        if p.foot_x[j + 1] + corr - now[sw, 0] < st.early_contact_m:
+            return None
+        rise_meas = now[sw, 1] - now[sd, 1]
+        rise_plan = plan_end[sw, 1] - plan_end[sd, 1]
+        lift = float(np.clip(rise_meas - rise_plan + st.lift_margin_m, st.lift_margin_m, st.max_lift_m))
+        jac = (feet[1:3, sw, :] - now[sw, :]).T / h  # d(x, z) / d(hip, knee), the ankle keeping the foot's pitch
+        d = np.linalg.lstsq(jac, np.array([0.0, lift]), rcond=None)[0]
+        d = np.clip(d, -0.3, 0.3)
+        return float(d[0]), float(d[1])
 
     def _next_step(self, q: np.ndarray, j: int, tb: float, now: float) -> list[float]:
         """The state at the start of step j + 1: its stance foot measured, and the correction of
@@ -236,21 +299,24 @@ class PhaseReference(LeafSystem):
         p, st = self.plan, self.settings
         fx = self._foot_x(q, int(p.side[j + 1]))
         corr = float(np.clip(-st.foothold_gain * (fx - p.foot_x[j + 1]), -st.max_correction_m, st.max_correction_m))
-        return [tb, j + 1, now, fx, corr]
+        return [tb, j + 1, now, fx, corr, 0.0, 0.0, -1.0]
 
     def _update(self, context, discrete_state):
         p, st = self.plan, self.settings
-        tau, j, t0, fx, corr = discrete_state.get_vector().CopyToVector()
+        tau, j, t0, fx, corr, dh, dk, t_lift = context.get_discrete_state(0).get_value()
         j = int(j)
         now = context.get_time()
         x = self.state_in.Eval(context)
+        rows, fz = read_contacts(self.contact_in.Eval(context), self.body_side)
         q = x[self.pos]
         a, b, last = p.starts[j], p.ends[j], j == len(p.starts) - 1
         ta, tb = p.t[a], p.t[b]
-        if not last and tau >= ta + st.min_step_fraction * (tb - ta) and \
-                self._swing_force(context, int(p.side[j])) > st.touchdown_force_n:
-            new = self._next_step(q, j, tb, now)
-        else:
+        new = None
+        if not last and tau >= ta + st.min_step_fraction * (tb - ta) and now - t_lift >= st.lift_s and \
+                fz[1 - int(p.side[j])] > st.touchdown_force_n:
+            lift = self._early_lift(q, j, corr) if t_lift < 0 else None
+            new = self._next_step(q, j, tb, now) if lift is None else [tau, j, t0, fx, corr, *lift, now]
+        if new is None:
             th = p.theta[j]
             if th is None or st.variable == "clock":
                 tau_new = ta + (now - t0)
@@ -260,18 +326,23 @@ class PhaseReference(LeafSystem):
                     tau_new = max(tau_new, tau + self.dt)  # past the planned touchdown: the clock goes on
             tau = min(max(tau, tau_new), tau + st.max_rate * self.dt)
             if last:
-                new = [min(tau, p.t[-1]), j, t0, fx, corr]
+                new = [min(tau, p.t[-1]), j, t0, fx, corr, dh, dk, t_lift]
             elif tau > tb + st.max_late_s:  # no touchdown: the next step starts anyway
                 new = self._next_step(q, j, tb, now)
             else:
-                new = [tau, j, t0, fx, corr]
-        discrete_state.get_mutable_vector().SetFromVector(np.asarray(new, dtype=float))
+                new = [tau, j, t0, fx, corr, dh, dk, t_lift]
+        discrete_state.get_mutable_vector(0).SetFromVector(np.asarray(new, dtype=float))
+        discrete_state.get_mutable_vector(1).SetFromVector(self.reference(new[0], int(new[1]), new[4], new[5], new[6]))
+        if self.on_step is not None:
+            stop = self.on_step((round(now / self.dt) + 1) * self.dt, x, float(new[0]), rows)
+            if stop:
+                return EventStatus.ReachedTermination(self, stop)
         return EventStatus.Succeeded()
 
-    def reference(self, tau: float, j: int) -> np.ndarray:
-        """[q; v; u] of the actuated joints at tau in step j (extrapolated past a late touchdown)."""
-        if self._last[0] == (tau, j):
-            return self._last[1]
+    def reference(self, tau: float, j: int, corr: float = 0.0, dh: float = 0.0, dk: float = 0.0) -> np.ndarray:
+        """[q; v; u] of the actuated joints at tau in step j (extrapolated past a late touchdown),
+        the swing's foothold correction ``corr`` (m) and early-contact lift (hip ``dh``, knee ``dk``,
+        ankle -(dh + dk), rad) applied."""
         p = self.plan
         a, b = int(p.starts[j]), int(p.ends[j])
         if tau > p.t[b] and j < len(p.starts) - 1:
@@ -280,16 +351,20 @@ class PhaseReference(LeafSystem):
             r[self.na: 2 * self.na] = self.vq[b - 1]
             r[2 * self.na:] = self.ref[b - 1, 2 * self.na:]
         else:
-            i = min(max(int(np.searchsorted(p.t, tau, side="right")) - 1, a), max(a, b - 1))
+            i = min(max(bisect.bisect_right(self.t_list, tau) - 1, a), max(a, b - 1))
             if self.hold == "zoh" or i >= b:
                 r = self.ref[i]
             else:
                 w = (tau - p.t[i]) / (p.t[i + 1] - p.t[i])
                 r = (1 - w) * self.ref[i] + w * self.ref[i + 1]
-        corr = self._corr
         if corr and p.side[j] >= 0 and p.reach[j] and j < len(p.starts) - 1:
             r = self._corrected(r, tau, j, corr)
-        self._last = ((tau, j), r)
+        if dh or dk:
+            swing = SIDES[1 - int(p.side[j])]
+            r = r.copy()
+            r[self.col[f"{swing}_hip"]] += dh
+            r[self.col[f"{swing}_knee"]] += dk
+            r[self.col[f"{swing}_ankle"]] -= dh + dk
         return r
 
     def _corrected(self, r: np.ndarray, tau: float, j: int, corr: float) -> np.ndarray:
@@ -304,13 +379,3 @@ class PhaseReference(LeafSystem):
         r[self.col[f"{swing}_hip"]] += dq
         r[self.col[f"{swing}_ankle"]] -= dq
         return r
-
-    def _desired(self, context, out):
-        x = context.get_discrete_state_vector().get_value()
-        self._corr = float(x[4])
-        out.SetFromVector(self.reference(float(x[0]), int(x[1]))[: 2 * self.na])
-
-    def _ff(self, context, out):
-        x = context.get_discrete_state_vector().get_value()
-        self._corr = float(x[4])
-        out.SetFromVector(self.reference(float(x[0]), int(x[1]))[2 * self.na:])
