@@ -117,8 +117,10 @@ def library_doc(v: LoadedLibrary) -> dict[str, Any]:
         fams = {}
         for fam, entry in s["families"].items():
             axes = [{**a, "unit": axis_unit(fam, a["name"])} for a in entry.get("axes", [])]
+            certs = lib.certificates(fam)  # None: the library is not certified
             fams[fam] = {"axes": axes, "counts": entry["counts"], "walks": entry["walks"], "total": entry["total"],
-                         "cells": _cells(entry.get("coverage"), axes, index), "off_grid": entry["off_grid"]}
+                         "cells": _cells(entry.get("coverage"), axes, index), "off_grid": entry["off_grid"],
+                         "certificates": None if certs is None else [c.to_dict() for _, c in sorted(certs.items())]}
         doc = {"library": lib.path.name, **{k: s[k] for k in ("created", "generator_version", "git_commit",
                                                                "git_dirty", "robot_urdf_sha256")},
                "n_gaits": s["n_gaits"], "counts": s["counts"], "walks": s["walks"], "families": fams}

@@ -64,6 +64,9 @@ class FamilyOut(BaseModel):
     total: int
     cells: list[CellOut]
     off_grid: list[str]
+    certificates: list[dict[str, Any]] | None = Field(
+        description="Each cell's certificate (kind cell: cell, passed, failures, checks, walked, walk_reason); "
+                    "null when the library is not certified")
 
 
 class LibraryOut(BaseModel):

@@ -22,7 +22,8 @@ from gaitlib.generator.terrain import Flat
 from gaitlib.library.interpolate import Blend
 from gaitlib.library.trajectory import Trajectory
 
-__all__ = ["Clip", "advance_time", "clip_from_blend", "clip_from_gait", "frame_at", "gait_terrain"]
+__all__ = ["Clip", "advance_time", "blend_warning", "clip_from_blend", "clip_from_gait", "contact_events", "frame_at",
+           "gait_terrain"]
 
 
 def gait_terrain(spec: dict[str, Any]) -> dict[str, Any]:
@@ -41,6 +42,7 @@ class Clip:
     stride: np.ndarray
     terrain: dict[str, Any]
     info: str = ""
+    warning: str = ""  # why it is not usable / not certified ("" when it is)
 
     def __post_init__(self) -> None:
         if self.trajectory.n < 2:
@@ -59,7 +61,10 @@ def clip_from_gait(gait: Any) -> Clip:
         raise ValueError(f"gait {gait.gait_id!r} has no samples to play (status {gait.status})")
     speed = gait.speed
     info = f"stored gait, {gait.duration:.3f} s per stride" + (f", {speed:.3f} m/s" if speed else "")
-    return Clip(label=gait.gait_id, trajectory=s, stride=gait.stride, terrain=gait_terrain(gait.spec), info=info)
+    why = gait.info().why_unusable
+    info += "; usable (its check passed and it walked)" if not why else ""
+    return Clip(label=gait.gait_id, trajectory=s, stride=gait.stride, terrain=gait_terrain(gait.spec), info=info,
+                warning=f"not usable: {why}" if why else "")
 
 
 def clip_from_blend(blend: Blend, terrain: dict[str, Any]) -> Clip:
@@ -68,7 +73,16 @@ def clip_from_blend(blend: Blend, terrain: dict[str, Any]) -> Clip:
     src = ", ".join(f"{g} ({w:.2f})" for g, w in blend.sources)
     info = f"interpolated from {src}; {blend.duration:.3f} s per stride, {blend.speed:.3f} m/s"
     return Clip(label=f"{blend.family} [{point}]", trajectory=blend, stride=blend.stride, terrain=dict(terrain),
-                info=info)
+                info=info, warning=blend_warning(blend))
+
+
+def blend_warning(blend: Blend) -> str:
+    """Why an interpolated gait is not certified ("" when its certificate passed and every corner walked)."""
+    parts = [f"corner {g} is uncertified ({why})" for g, why in blend.uncertified]
+    cert = blend.certificate
+    if cert is not None and not cert.passed:
+        parts += list(cert.failures) or ["its certificate failed"]
+    return ("uncertified blend: " + "; ".join(parts)) if parts else ""
 
 
 # ============================================================================ playback math
@@ -128,3 +142,23 @@ def frame_at(clip: Clip, t_play: float, strides: int = 1) -> tuple[np.ndarray, n
     return q, u, f, k
 
 
+
+
+def contact_events(tr: Trajectory, min_force: float = 1.0) -> list[tuple[float, str]]:
+    """Touchdowns and lift-offs over one period of ``tr``: ``(t - t0, "TD L")``, ``(t - t0, "LO R")``...
+
+    A side is loaded when the normal forces of its contacts sum to ``min_force`` N or more; an
+    event is a sample where that changes (a loaded first sample is a touchdown only if it
+    follows an unloaded last sample, the gait being periodic)."""
+    t = np.asarray(tr.t, float) - float(tr.t[0])
+    fz = np.asarray(tr.forces, float)[:, :, 1]
+    out = []
+    for side, tag in (("left", "L"), ("right", "R")):
+        cols = [i for i, n in enumerate(tr.contact_names) if n.startswith(side)]
+        if not cols:
+            continue
+        loaded = fz[:, cols].sum(axis=1) >= min_force
+        for j in range(1, len(t)):
+            if loaded[j] != loaded[j - 1]:
+                out.append((float(t[j]), f"{'TD' if loaded[j] else 'LO'} {tag}"))
+    return sorted(out)

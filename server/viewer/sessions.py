@@ -27,10 +27,20 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
+from gaitlib.generator.robot import default_robot
 from gaitlib.library.interpolate import QueryError, query
 from gaitlib.library.reader import Library
-from gaitlib.server.viewer.kinematics import FORCE_SCALE, contact_points, force_segments, urdf_path
-from gaitlib.server.viewer.playback import Clip, advance_time, clip_from_blend, clip_from_gait, frame_at, gait_terrain
+from gaitlib.server.viewer.kinematics import FORCE_SCALE, contact_points, urdf_path
+from gaitlib.server.viewer.playback import (
+    Clip,
+    advance_time,
+    clip_from_blend,
+    clip_from_gait,
+    contact_events,
+    frame_at,
+    gait_terrain,
+)
+from gaitlib.server.viewer.scene import ContactScene, add_ground_grid
 from gaitlib.server.viewer.terrain import blend_terrain, terrain_box_specs
 
 __all__ = ["Session"]
@@ -47,7 +57,9 @@ NONE_OPTION = "(no solved gait)"
 
 _PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f")
 _TREAD_COLORS = ((176, 176, 176), (150, 150, 150))
-_FORCE_COLOR = (220, 30, 30)
+LEGEND = ("**Left** foot: blue dot, **L** &nbsp; **Right** foot: orange dot, **R**; red arrows: contact forces; "
+          "grid: 10 cm cells, 1 m lines. Keys: Space play/pause, \u2190/\u2192 one frame.")
+CAMERA_PRESETS = ("side", "follow", "free")
 
 
 def _axis_step(lo: float, hi: float) -> float:
@@ -68,9 +80,11 @@ class Session:
     never kept (hot reload).
     """
 
-    def __init__(self, get_library: Callable[[], Library], client: Any) -> None:
+    def __init__(self, get_library: Callable[[], Library], client: Any, token: str | None = None,
+                 initial: dict[str, Any] | None = None) -> None:
         self._get_library = get_library
         self.client = client
+        self.token = token  # the page tab this client sits in (its iframe's token), None if opened alone
         self.lock = threading.RLock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -80,7 +94,10 @@ class Session:
         self.frames = 0  # frames rendered (for tests)
         self.last_error = ""  # last error shown to the user
         self._urdf_index: list[int] | None = None
+        self._force_index: list[int] | None = None
         self._terrain_handles: list[Any] = []
+        self.drawn: list[tuple[np.ndarray, np.ndarray]] = []
+        self.events: list[tuple[float, str]] = []  # the timeline's marks (play time, "TD L"...)  # the last frame's force arrows (base, tip)
         self._axis_inputs: dict[str, Any] = {}
         self._last_slider = 0.0
         self._last_follow = 0.0
@@ -96,7 +113,9 @@ class Session:
         self._connect_callbacks()
         self.refresh_library(force=True)
         choices = [o for o in self.gait_dd.options if o != NONE_OPTION]
-        if choices:
+        if initial:
+            self.play_request(initial)
+        elif choices:
             self.play_stored(choices[0])
         else:
             self._set_status("**No solved gait** in the library: nothing to play.")
@@ -109,34 +128,53 @@ class Session:
         self.robot_frame = scene.add_frame("/robot", show_axes=False)
         self.urdf = ViserUrdf(self.client, urdf_path(), root_node_name="/robot")
         self.urdf_joints = list(self.urdf.get_actuated_joint_names())
-        self.arrows = scene.add_arrows("/forces", np.zeros((1, 2, 3)), _FORCE_COLOR, shaft_radius=0.008,
-                                       head_radius=0.018, head_length=0.035, visible=False)
+        robot = default_robot()
+        self.contacts = ContactScene(scene, [f for side in ("left", "right") for f in robot.contact_frames[side]])
 
     def _build_gui(self) -> None:
-        """The status line and the folders: stored gaits, interpolated gait, playback, plots."""
+        """The status line, the legend and the folders: stored gaits, interpolated gait, playback, plots."""
         gui = self.client.gui
         self.status = gui.add_markdown("**Loading...**")
-        with gui.add_folder("Stored gaits"):
+        with gui.add_folder("Stored gaits", expand_by_default=False):
             self.gait_dd = gui.add_dropdown("Gait", (NONE_OPTION,), disabled=True)
             self.play_stored_btn = gui.add_button("Play stored gait", disabled=True)
             self.refresh_btn = gui.add_button("Refresh list")
-        with gui.add_folder("Interpolated gait"):
+        with gui.add_folder("Interpolated gait", expand_by_default=False):
             self.family_dd = gui.add_dropdown("Family", ("(none)",), disabled=True)
             self.axes_folder = gui.add_folder("Parameters")
             self.play_interp_btn = gui.add_button("Play interpolated", disabled=True)
             self.interp_msg = gui.add_markdown("")
+        self._build_playback_gui()
+        with gui.add_folder("Plots", expand_by_default=False):
+            self.plot_folder = gui.add_folder("Joint angles and torques")
+        self.legend = gui.add_markdown(LEGEND)
+
+    def _build_playback_gui(self) -> None:
+        """Play/pause, frame stepping (also Space and the arrow keys), the timeline, camera and forces."""
+        gui = self.client.gui
         with gui.add_folder("Playback"):
             self.play_btn = gui.add_button("Pause")
-            self.time_slider = gui.add_slider("Time (s)", min=0.0, max=1.0, step=0.005, initial_value=0.0)
+            self.step_btns = gui.add_button_group("Frame", ("\u25c0 -1", "+1 \u25b6"))
+            self.time_slider = gui.add_slider("Time (s)", min=0.0, max=1.0, step=0.005, initial_value=0.0,
+                                              hint="marks: touchdown (TD) and lift-off (LO) of the left (L) and "
+                                                   "right (R) foot")
             self.speed_slider = gui.add_slider("Speed (x)", min=0.1, max=2.0, step=0.05, initial_value=1.0)
             self.strides_slider = gui.add_slider("Strides", min=1, max=MAX_STRIDES, step=1, initial_value=3)
+            self.camera_dd = gui.add_dropdown("Camera", CAMERA_PRESETS, initial_value="follow",
+                                              hint="side: a fixed side view; follow: moves with the robot; "
+                                                   "free: the camera stays where you put it")
             self.loop_cb = gui.add_checkbox("Loop", initial_value=True)
-            self.follow_cb = gui.add_checkbox("Camera follows", initial_value=True)
             self.forces_cb = gui.add_checkbox("Contact forces", initial_value=True)
             self.force_scale = gui.add_slider("Force scale (mm/N)", min=0.2, max=5.0, step=0.1,
                                               initial_value=FORCE_SCALE * 1e3)
-        with gui.add_folder("Plots"):
-            self.plot_folder = gui.add_folder("Joint angles and torques")
+        self.commands = [gui.add_command("Play / pause", hotkey="space"),
+                         gui.add_command("Previous frame", hotkey="arrowleft"),
+                         gui.add_command("Next frame", hotkey="arrowright")]
+
+    @property
+    def follow(self) -> bool:
+        """The camera follows the robot (preset "follow")."""
+        return self.camera_dd.value == "follow"
 
     def _connect_callbacks(self) -> None:
         self.gait_dd.on_update(self._on_gait_dropdown)
@@ -145,10 +183,16 @@ class Session:
         self.family_dd.on_update(lambda _: self._build_axis_inputs())
         self.play_interp_btn.on_click(lambda _: self.play_interpolated(self.interp_point()))
         self.play_btn.on_click(lambda _: self.set_playing(not self.playing))
+        self.step_btns.on_click(lambda e: self.step(-1 if e.target.value.startswith("\u25c0") else 1))
         self.time_slider.on_update(self._on_time_slider)
         self.strides_slider.on_update(lambda _: self._on_strides())
+        self.camera_dd.on_update(lambda _: self.set_camera(self.camera_dd.value))
         self.forces_cb.on_update(lambda _: self.render())
         self.force_scale.on_update(lambda _: self.render())
+        toggle, back, fwd = self.commands
+        toggle.on_trigger(lambda _: self.set_playing(not self.playing))
+        back.on_trigger(lambda _: self.step(-1))
+        fwd.on_trigger(lambda _: self.step(1))
 
     # ------------------------------------------------------------------ lifetime
     def start(self) -> None:
@@ -318,10 +362,47 @@ class Session:
             self.interp_msg.content = f"**Error:** {type(e).__name__}: {e}"
             self.last_error = str(e)
             return False
-        self.interp_msg.content = f"Blend of {', '.join(f'`{g}` ({w:.2f})' for g, w in blend.sources)}" + "".join(
-            f"\n\n**Warning:** corner `{g}` is uncertified: {why}" for g, why in blend.uncertified)
+        self.interp_msg.content = f"Blend of {', '.join(f'`{g}` ({w:.2f})' for g, w in blend.sources)}" + (
+            f"\n\n**\u26a0 Warning:** {clip.warning}" if clip.warning else "\n\nCertified.")
+        self._show_point(family, blend.point)
         self.set_clip(clip)
         return True
+
+    def _show_point(self, family: str, point: dict[str, float]) -> None:
+        """Put a played point into the interpolated picker (it lies on the grid's axes, so no slider clamps it)."""
+        with self.lock:
+            if family in self.family_dd.options and self.family_dd.value != family:
+                self.family_dd.value = family  # rebuilds the axis inputs
+            for name, h in self._axis_inputs.items():
+                if name in point and not h.disabled:
+                    h.value = float(point[name])
+
+    def play_request(self, what: dict[str, Any]) -> dict[str, Any]:
+        """Do what the page asks (``POST /api/viewer/tabs/{token}``): ``{"gait_id"}`` plays a stored gait,
+        ``{"family", "point"}`` an interpolated one, ``{"action": "toggle" | "play" | "pause" | "step",
+        "frames"}`` drives playback, ``{"camera": preset}`` sets the camera.  Returns :meth:`describe`."""
+        if "gait_id" in what:
+            ok = self.play_stored(str(what["gait_id"]))
+        elif "family" in what:
+            ok = self.play_interpolated((str(what["family"]), {k: float(v) for k, v in dict(what["point"]).items()}))
+        else:
+            ok = True
+        action = what.get("action")
+        if action in ("toggle", "play", "pause"):
+            self.set_playing(not self.playing if action == "toggle" else action == "play")
+        elif action == "step":
+            self.step(int(what.get("frames", 1)))
+        if what.get("camera"):
+            self.set_camera(str(what["camera"]))
+        return {**self.describe(), "ok": ok}
+
+    def describe(self) -> dict[str, Any]:
+        """What this tab shows: the clip's label and warning, play state and time, frames drawn, last error."""
+        with self.lock:
+            clip = self.clip
+            return {"label": clip.label if clip else None, "warning": clip.warning if clip else "",
+                    "playing": self.playing, "t_play": self.t_play, "frames": self.frames,
+                    "error": self.last_error, "camera": self.camera_dd.value}
 
     def set_clip(self, clip: Clip) -> None:
         """Play ``clip`` from its start: terrain, plots, timeline and status are rebuilt."""
@@ -331,9 +412,12 @@ class Session:
             missing = sorted(set(self.urdf_joints) - set(clip.trajectory.q_names))
             self._error(f"{clip.label}: its q_names lack the URDF joints {missing}")
             return
+        names = clip.trajectory.contact_names
+        force_index = [names.index(n) for n in self.contacts.names] if set(self.contacts.names) <= set(names) else None
         with self.lock:
             self.clip = clip
             self._urdf_index = index
+            self._force_index = force_index
             self.t_play = 0.0
             self.playing = True
             self.last_error = ""
@@ -365,6 +449,32 @@ class Session:
             self.t_play = min(max(float(t_play), 0.0), self.total_time())
             self.render()
 
+    def step(self, frames: int) -> None:
+        """Pause and move ``frames`` samples of the clip forward (negative: back), wrapping at the ends."""
+        with self.lock:
+            clip = self.clip
+            if clip is None:
+                return
+            self.playing = False
+            self._update_play_button()
+            t = np.asarray(clip.trajectory.t, float)
+            dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0 / FPS
+            total = self.total_time()
+            k = round(self.t_play / dt) + int(frames)
+            self.t_play = min(max(k * dt, 0.0), total) if not self.loop_cb.value else (k * dt) % max(total, 1e-9)
+            self._set_status(self._status_text())
+            self.render()
+
+    def set_camera(self, preset: str) -> None:
+        """A camera preset: "side" (a fixed side view), "follow" (moves with the robot), "free"."""
+        with self.lock:
+            if preset not in CAMERA_PRESETS:
+                raise ValueError(f"camera preset {preset!r} is unknown; valid: {list(CAMERA_PRESETS)}")
+            if self.camera_dd.value != preset:
+                self.camera_dd.value = preset
+            if preset in ("side", "follow"):
+                self._aim_camera()
+
     def _on_time_slider(self, event: Any) -> None:
         if event.client is not None:  # the user scrubbed (server-side updates have no client)
             self.seek(float(self.time_slider.value))
@@ -381,7 +491,21 @@ class Session:
     def _update_slider_range(self) -> None:
         total = max(self.total_time(), 1e-3)
         self.time_slider.max = round(total, 3)
+        self._set_marks()
         self.time_slider.value = min(round(self.t_play, 3), self.time_slider.max)
+
+    def _set_marks(self) -> None:
+        """Touchdown and lift-off marks on the time slider, for every stride played."""
+        from viser._messages import GuiSliderMark  # the slider's own mark type (add_slider builds these)
+
+        clip = self.clip
+        if clip is None:
+            return
+        events = contact_events(clip.trajectory)
+        marks = [GuiSliderMark(value=round(k * clip.duration + t, 3), label=label)
+                 for k in range(int(self.strides_slider.value)) for t, label in events]
+        self.events = [(m.value, m.label) for m in marks]
+        self.time_slider._marks = tuple(marks) or None
 
     def _update_play_button(self) -> None:
         self.play_btn.label = "Pause" if self.playing else "Play"
@@ -396,20 +520,16 @@ class Session:
             strides = int(self.strides_slider.value)
             q, _, forces, _ = frame_at(clip, self.t_play, strides)
             now = time.monotonic() if now is None else now
-            with self.client.atomic():
+            with self.client.atomic():  # pose, contact frames, arrows and feet from one sample, in one update
                 self.urdf.update_cfg(q[self._urdf_index])
-                if self.forces_cb.value:
-                    pts = contact_points(q, clip.trajectory.q_names, clip.trajectory.contact_names)
-                    seg = force_segments(pts, forces, float(self.force_scale.value) * 1e-3)
-                    if len(seg):
-                        self.arrows.points = seg.astype(np.float32)
-                    self.arrows.visible = bool(len(seg))
-                else:
-                    self.arrows.visible = False
+                pts = contact_points(q, clip.trajectory.q_names, self.contacts.names)
+                f = forces[self._force_index] if self._force_index is not None else np.zeros((len(pts), 2))
+                self.drawn = self.contacts.update(pts, f, float(self.force_scale.value) * 1e-3,
+                                                  bool(self.forces_cb.value))
                 if not self.playing or now - self._last_slider >= 1.0 / SLIDER_HZ:
                     self._last_slider = now
                     self.time_slider.value = min(round(self.t_play, 3), self.time_slider.max)
-                if self.follow_cb.value and (not self.playing or now - self._last_follow >= 1.0 / FOLLOW_HZ):
+                if self.follow and (not self.playing or now - self._last_follow >= 1.0 / FOLLOW_HZ):
                     self._last_follow = now
                     self._follow(q, clip)
             self.frames += 1
@@ -460,6 +580,7 @@ class Session:
             self._error(f"{clip.label}: cannot draw terrain {clip.terrain}: {e}")
             return
         scene = self.client.scene
+        self._terrain_handles += add_ground_grid(scene, x_lo, x_hi)
         for i, (center, dims) in enumerate(specs):
             self._terrain_handles.append(
                 scene.add_box(f"/terrain/box_{i}", color=_TREAD_COLORS[i % 2], dimensions=tuple(dims),
@@ -496,7 +617,8 @@ class Session:
         if clip is None:
             return "Nothing playing."
         state = "Playing" if self.playing else "Paused"
-        return f"**{state}:** `{clip.label}`  \n{clip.info}"
+        warn = f"  \n**\u26a0 {clip.warning}**" if clip.warning else ""
+        return f"**{state}:** `{clip.label}`{warn}  \n{clip.info}"
 
     def _set_status(self, text: str) -> None:
         self.status.content = text

@@ -5,6 +5,11 @@ server-wide scene or GUI: a session is built in the ``on_client_connect`` callba
 closed in ``on_client_disconnect`` (and by ``stop``), so every tab has its own robot,
 terrain, timeline, plots and picker.  The library is never kept: ``get_library()`` is
 handed to each session, which calls it for every lookup (hot reload).
+
+Per-tab targeting (``tabs.py``): the token in a client's websocket path names the page tab
+it sits in, so ``tab_request(token, ...)`` reaches the one client in that page's iframe.  A
+tab's last play request is kept (bounded), so a client that connects after it (a deep link
+in a fresh tab) or reconnects plays it.
 """
 
 from __future__ import annotations
@@ -13,13 +18,17 @@ import logging
 import threading
 import warnings
 import weakref
+from collections import OrderedDict
 from collections.abc import Callable
 from typing import Any
 
 from gaitlib.library.reader import Library
 from gaitlib.server.viewer.sessions import Session
+from gaitlib.server.viewer.tabs import TOKEN_RE, tab_token
 
 __all__ = ["Viewer"]
+
+MAX_TABS = 256  # tabs whose last request is kept
 
 log = logging.getLogger(__name__)
 
@@ -42,6 +51,7 @@ class Viewer:
         self._created: weakref.WeakSet[Session] = weakref.WeakSet()  # also those a disconnect is closing
         self._lock = threading.Lock()
         self._stopping = False
+        self._wanted: OrderedDict[str, dict[str, Any]] = OrderedDict()  # token -> the tab's last play request
 
     # ------------------------------------------------------------------ lifetime
     def start(self) -> None:
@@ -107,8 +117,11 @@ class Viewer:
         with self._lock:
             if self._stopping or self._server is None:
                 return
+        token = tab_token(client)
+        with self._lock:
+            initial = self._wanted.get(token) if token else None
         try:
-            session = Session(self.library, client)
+            session = Session(self.library, client, token=token, initial=initial)
         except Exception as e:  # e.g. yourdfpy (needed by ViserUrdf) is not installed
             log.exception("viewer: building the state of client %s failed", client.client_id)
             try:
@@ -124,6 +137,28 @@ class Viewer:
                 self._sessions[client.client_id] = session
         if stale:  # stop() ran meanwhile
             session.close()
+
+    def tab(self, token: str) -> Session | None:
+        """The live session of the page tab ``token`` (the newest, if it reconnected)."""
+        with self._lock:
+            found = [s for s in self._sessions.values() if s.token == token]
+        return found[-1] if found else None
+
+    def tab_request(self, token: str, what: dict[str, Any]) -> dict[str, Any]:
+        """Send the page tab ``token`` a request (:meth:`Session.play_request`); a play request is kept
+        for a client that connects later.  Returns ``{"connected", ...Session.describe()}``."""
+        if not TOKEN_RE.match(token):
+            raise ValueError(f"tab token {token!r} must be 8-64 letters, digits, '-' or '_'")
+        if "gait_id" in what or "family" in what:
+            with self._lock:
+                self._wanted[token] = {k: v for k, v in what.items() if k in ("gait_id", "family", "point")}
+                self._wanted.move_to_end(token)
+                while len(self._wanted) > MAX_TABS:
+                    self._wanted.popitem(last=False)
+        session = self.tab(token)
+        if session is None:
+            return {"connected": False, "label": None, "ok": None}
+        return {"connected": True, **session.play_request(what)}
 
     def _on_disconnect(self, client: Any) -> None:
         with self._lock:

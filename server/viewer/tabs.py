@@ -1,0 +1,30 @@
+"""Per-tab targeting: which page tab a viser client sits in.
+
+The page gives its iframe a random token in the websocket address viser's client connects to
+(``?websocket=ws://HOST:PORT/tab/TOKEN``; viser accepts a websocket on any path), so the
+server can tell the clients of two tabs apart and drive the one a page asks for.  No viser
+import here: the REST routes check tokens without loading the viewer.
+"""
+
+from __future__ import annotations
+
+import re
+from typing import Any
+
+__all__ = ["TAB_PATH", "TOKEN_RE", "tab_token"]
+
+TAB_PATH = "/tab/"  # the websocket path prefix that carries a page tab's token
+TOKEN_RE = re.compile(r"^[A-Za-z0-9_-]{8,64}$")
+
+
+def tab_token(client: Any) -> str | None:
+    """The page-tab token in the websocket path this viser client connected on (None: none)."""
+    try:  # viser keeps the connection (and its handshake request) per client id
+        conn = client._viser_server._websock_server._live_connections[client.client_id]
+        path = str(conn.request.path).partition("?")[0]
+    except (AttributeError, KeyError):  # another viser version: no per-tab targeting
+        return None
+    if not path.startswith(TAB_PATH):
+        return None
+    token = path[len(TAB_PATH):].strip("/")
+    return token if TOKEN_RE.match(token) else None
