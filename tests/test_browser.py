@@ -110,7 +110,7 @@ def test_page_loads_locally_without_errors(browser, live_server, api):
         page.wait_for_selector("#gaits-table tbody tr", timeout=TIMEOUT_MS)
         # the viewer's own page and its websocket are part of the load
         if api["viewer"]["url"]:
-            page.frame_locator("iframe#viser").get_by_text("Connected").first.wait_for(timeout=TIMEOUT_MS)
+            page.frame_locator("iframe#viser").get_by_text("Playing:").first.wait_for(timeout=TIMEOUT_MS)
         page.wait_for_timeout(500)
         assert s.requests, "no request recorded"
         outside = [u for u in s.requests if urlparse(u).scheme not in ("data", "blob", "about")
@@ -327,7 +327,9 @@ def test_bad_query_shows_the_server_message(session, api, live_server):
     _fill_query(page, family, point)
     box = page.locator("#query-error")
     box.wait_for(state="visible", timeout=TIMEOUT_MS)
-    assert detail in box.inner_text() and "422" in box.inner_text()
+    assert detail[0].upper() + detail[1:] in box.inner_text() and box.get_attribute("data-status") == "422"
+    assert "422" not in box.inner_text() and box.get_attribute("data-field") == "speed"  # plain words, at the field
+    assert detail[0].upper() + detail[1:] in page.locator("#q-axis-speed").locator("xpath=..").locator(".field-error").inner_text()
     assert page.locator("#query-plot canvas").count() == 0
 
     # a query at a grid point that did not solve: 409 naming the gait
@@ -335,8 +337,7 @@ def test_bad_query_shows_the_server_message(session, api, live_server):
     if bad:
         name, cell = bad[0]
         _fill_query(page, name, cell["grid"])
-        page.wait_for_function("document.querySelector('#query-error').textContent.includes('409')",
-                               timeout=TIMEOUT_MS)
+        page.wait_for_function("document.querySelector('#query-error').dataset.status === '409'", timeout=TIMEOUT_MS)
         assert cell["gait_id"] in box.inner_text()
 
 
@@ -437,11 +438,11 @@ def test_viewer_iframe_connects_and_plays(browser, live_server, api):
         page = s.page
         frame_el = page.locator("iframe#viser")
         assert frame_el.is_visible()
-        assert frame_el.get_attribute("src") == url
+        assert frame_el.get_attribute("src").startswith(url + "?websocket=ws://")  # with this tab's token
         assert urlparse(url).hostname in LOCAL_HOSTS
         frame = page.frame_locator("iframe#viser")
         frame.locator("canvas").first.wait_for(timeout=TIMEOUT_MS)
-        frame.get_by_text("Connected").first.wait_for(timeout=TIMEOUT_MS)
+        frame.get_by_text("Playing:").first.wait_for(timeout=TIMEOUT_MS)
         frame_el.scroll_into_view_if_needed()
         # a page screenshot clipped to the iframe (the canvas fills it) is much faster than an element one
         box = frame_el.bounding_box()

@@ -3,14 +3,15 @@
  * Talks only to this server's REST API (see server/API.md). The entry module: it loads
  * the data, polls /api/health (a new generation reloads everything) and wires the
  * controls; the parts are ES modules: common.js (helpers), header.js, coverage.js,
- * table.js, query.js, plots.js, viewer.js.
+ * table.js, query.js, plots.js, viewer.js (the embedded player), selection.js (the URL).
  */
 import { $, POLL_MS, getJSON, isNum, state } from "./common.js";
 import { renderCoverage, renderLegend } from "./coverage.js";
 import { renderHeader, renderHealth } from "./header.js";
-import { fillQueryFamilies, renderAxisInputs, runQuery } from "./query.js";
+import { fillQueryFamilies, renderAxisInputs, runQuery, setQueryListener } from "./query.js";
+import { restoreFromUrl, selectPoint } from "./selection.js";
 import { fillFilters, renderTable, renderTableHead } from "./table.js";
-import { renderViewer } from "./viewer.js";
+import { installViewerKeys, renderViewer } from "./viewer.js";
 
 function showLoadError(msg) {
   const box = $("#load-error");
@@ -67,6 +68,8 @@ async function pollHealth() {
 }
 
 function init() {
+  setQueryListener(selectPoint);
+  installViewerKeys();
   renderLegend();
   renderTableHead();
   $("#q-family").addEventListener("change", (ev) => renderAxisInputs(ev.target.value, null));
@@ -77,9 +80,13 @@ function init() {
   $("#filter-family").addEventListener("change", renderTable);
   $("#filter-status").addEventListener("change", renderTable);
   $("#filter-walks").addEventListener("change", renderTable);
-  loadAll().finally(() => {
-    document.body.dataset.loaded = "true";
-  });
+  loadAll()
+    .then(() => {
+      if (state.library) restoreFromUrl();
+    })
+    .finally(() => {
+      document.body.dataset.loaded = "true";
+    });
   pollHealth();
 }
 

@@ -117,3 +117,36 @@ export function statusBadge(status, walk) {
   const title = walk ? `${status}, ${walkText(walk)} in simulation` : null;
   return el("span", { class: `badge status-${status}` + (walk ? ` walk-${walk}` : ""), title, dataset: walk ? { walk } : null }, status);
 }
+/** Why a gait or cell is not usable ("" when it is): usable = its check passed (solved) and it walked. */
+export function whyUnusable(x) {
+  if (!x) return "";
+  if (x.status !== "solved") return `${x.status}${x.reason ? ": " + x.reason : ""}`;
+  const walk = walkState(x);
+  if (walk === "walked") return "";
+  return walk === "fell" ? `fell in simulation${x.sim_reason ? ": " + x.sim_reason : ""}` : "never simulated";
+}
+/** What is wrong with an answer ("" when it is certified): its failed certificate and uncertified corners. */
+export function answerWarnings(res) {
+  const out = (res.uncertified || []).map((u) => `corner ${u.gait_id} is uncertified (${u.reason})`);
+  const cert = res.certificate;
+  if (cert && !cert.passed) out.push(...((cert.failures || []).length ? cert.failures : ["its certificate failed"]));
+  return out;
+}
+/** A short random token (per page load: the iframe's viewer carries it, so the server drives this tab's). */
+export function newToken() {
+  const a = new Uint8Array(12);
+  crypto.getRandomValues(a);
+  return Array.from(a, (b) => b.toString(16).padStart(2, "0")).join("");
+}
+/** POST JSON; a non-2xx answer throws ApiError with the server's `detail`. */
+export async function postJSON(url, body) {
+  let resp;
+  try {
+    resp = await fetch(url, { method: "POST", headers: { "Content-Type": "application/json", Accept: "application/json" }, body: JSON.stringify(body) });
+  } catch (e) {
+    throw new ApiError(`cannot reach the server (${e.message})`, 0, null);
+  }
+  const doc = await resp.json().catch(() => null);
+  if (!resp.ok) throw new ApiError((doc && doc.detail) || `${resp.status} ${resp.statusText}`, resp.status, doc && doc.field);
+  return doc;
+}

@@ -1,8 +1,7 @@
 /* gaitlib page: the coverage grids (one per family); a solved cell queries its point. */
 
-import { $, STATUSES, el, fmtAxis, fmtGrid, plural, walkState, walkText } from "./common.js";
-import { runQuery, setQueryForm } from "./query.js";
-import { highlightRow } from "./table.js";
+import { $, STATUSES, el, fmtAxis, fmtGrid, plural, walkState, walkText, whyUnusable } from "./common.js";
+import { selectGait } from "./selection.js";
 
 const LEGEND = [
   ["status-solved walk-walked", "solved, walked"],
@@ -24,7 +23,8 @@ function cellTitle(family, cell) {
   if (cell.reason) lines.push(`reason: ${cell.reason}`);
   const walk = walkState(cell);
   if (walk) lines.push(`simulation: ${walkText(walk, cell.sim_reason)}`);
-  if (walk && walk !== "walked") lines.push("not usable: a query here needs \u201callow uncertified corners\u201d");
+  const why = whyUnusable(cell);
+  lines.push(why ? `not usable: ${why}` : "usable: its check passed and it walked");
   return lines.join("\n");
 }
 
@@ -49,7 +49,8 @@ function renderFamilyCoverage(name, fam) {
   rows.reverse(); // highest terrain value on top, like a plot
 
   const table = el("table", { class: "cov-grid", dataset: { family: name } });
-  const head = el("tr", null, el("th", { class: "corner" }, rowAxes.map((i) => axes[i].name).join(" / ") || ""));
+  const axisName = (a) => (a.unit ? `${a.name} (${a.unit})` : a.name);
+  const head = el("tr", null, el("th", { class: "corner" }, rowAxes.map((i) => axisName(axes[i])).join(" / ") || ""));
   for (const v of colAxis ? colAxis.values : []) head.append(el("th", { scope: "col" }, fmtAxis(colAxis.name, v)));
   table.append(el("thead", null, head));
   const body = el("tbody");
@@ -75,13 +76,14 @@ function renderFamilyCoverage(name, fam) {
         dataset: {
           status: cell.status,
           walk: walk || "",
+          usable: String(!whyUnusable(cell)),
           gaitId: cell.gait_id || "",
           grid: JSON.stringify(cell.grid),
           index: idx.join(","),
         },
       });
       if (cell.status === "solved") {
-        const pick = () => selectCell(name, cell);
+        const pick = () => selectGait(cell.gait_id);
         td.addEventListener("click", pick);
         td.addEventListener("keydown", (ev) => {
           if (ev.key === "Enter" || ev.key === " ") {
@@ -109,7 +111,8 @@ function renderFamilyCoverage(name, fam) {
     "div",
     { class: "family-coverage", id: `coverage-${name}`, dataset: { family: name } },
     el("h3", null, name, " ", el("span", { class: "muted" }, `${plural(fam.total ?? 0, "gait")}${summary ? ": " + summary : ""}${extra}`)),
-    el("div", { class: "cov-scroll" }, table)
+    el("div", { class: "cov-scroll" }, table),
+    renderCertificates(name, fam)
   );
 }
 
@@ -121,13 +124,34 @@ export function renderCoverage(lib) {
   if (!names.length) root.append(el("p", { class: "hint" }, "This library has no families."));
 }
 
-function selectCell(family, cell) {
-  document.querySelectorAll(".cell.selected").forEach((e) => e.classList.remove("selected"));
-  document.querySelectorAll(`.cell[data-gait-id]`).forEach((e) => {
-    if (e.dataset.gaitId === cell.gait_id) e.classList.add("selected");
+/** The label of a cell between grid points: the interval of every divided axis. */
+function cellLabel(axes, cell) {
+  const parts = axes.map((a, k) => {
+    const i = cell[k];
+    if (a.values.length < 2) return null;
+    return `${a.name} ${fmtAxis(a.name, a.values[i])}\u2013${fmtAxis(a.name, a.values[i + 1])}`;
   });
-  highlightRow(cell.gait_id);
-  setQueryForm(family, cell.grid);
-  $("#query-section").scrollIntoView({ behavior: "smooth", block: "start" });
-  runQuery();
+  return parts.filter(Boolean).join(", ") || "the single grid point";
+}
+
+/** One chip per cell between grid points: its certificate passed, failed (what, where) or is missing. */
+function renderCertificates(name, fam) {
+  const axes = fam.axes || [];
+  const box = el("div", { class: "cert-cells", dataset: { family: name } });
+  if (fam.certificates === null || fam.certificates === undefined) {
+    box.append(el("p", { class: "cert-none", dataset: { cert: "none" } },
+      "\u26a0 Not certified: this library holds no cell certificates, so every lookup between grid points is uncertified (gaitlib certify LIB.h5)."));
+    return box;
+  }
+  box.append(el("span", { class: "cert-title" }, "Cells between grid points:"));
+  for (const c of fam.certificates) {
+    const failures = c.failures || [];
+    const walkWhy = c.walked === false ? `the centre fell${c.walk_reason ? ": " + c.walk_reason : ""}` : "";
+    const title = [`${name}: ${cellLabel(axes, c.cell)}`, c.passed ? "certified: every check point passed and the centre walked" : "certificate failed:",
+      ...failures, walkWhy].filter(Boolean).join("\n");
+    box.append(el("span", { class: `cert ${c.passed ? "cert-passed" : "cert-failed"}`, title, tabindex: "0",
+      dataset: { cert: c.passed ? "passed" : "failed", cell: (c.cell || []).join(",") } },
+    `${c.passed ? "\u2713" : "\u2717"} ${cellLabel(axes, c.cell)}`));
+  }
+  return box;
 }

@@ -24,6 +24,7 @@ export function renderHeader(lib) {
     counts.append(el("span", { class: `count status-${s}`, dataset: { status: s } }, `${n} ${s}`));
   }
   const w = lib.walks || {};
+  if (w.usable !== undefined) counts.append(el("span", { class: "count usable", dataset: { usable: "true" }, title: "passed its check and walked" }, `${w.usable} usable`));
   for (const [key, walk, label] of [["walked", "walked", "walked"], ["fell", "fell", "fell"],
     ["not_simulated", "not-simulated", "not simulated"]]) {
     if (w[key] === undefined) continue;

@@ -1,6 +1,6 @@
 /* gaitlib page: uPlot panels of an interpolated gait (q of the actuated joints, u). */
 
-import { $, el, state } from "./common.js";
+import { $, answerWarnings, el, state } from "./common.js";
 
 export function clearPlots() {
   for (const p of state.plots) p.destroy();
@@ -61,10 +61,11 @@ export function drawPlots(res) {
   // actuated joints: the u columns that name a q coordinate; else every non-base coordinate
   let joints = un.filter((n) => qn.includes(n));
   if (!joints.length) joints = qn.filter((n) => !/^base/.test(n));
+  const flag = answerWarnings(res).length ? " \u26a0 uncertified" : "";
   const qcols = joints.map((n) => column(res.q, qn.indexOf(n)));
-  state.plots.push(makePlot("joint angles q", "rad", res.t, joints, qcols, target));
+  state.plots.push(makePlot(`joint angles q (rad)${flag}`, "rad", res.t, joints, qcols, target));
   const ucols = un.map((n, j) => column(res.u, j));
-  state.plots.push(makePlot("joint torques u", "N m", res.t, un, ucols, target));
+  state.plots.push(makePlot(`joint torques u (N m)${flag}`, "N m", res.t, un, ucols, target));
 }
 
 let resizeTimer = null;

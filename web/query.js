@@ -1,7 +1,13 @@
 /* gaitlib page: the query form (axis inputs from the coverage), the interpolated gait and its CSV link. */
 
-import { $, el, fmtAxis, fmtFixed, fmtGrid, fmtSci, getJSON, isNum, state } from "./common.js";
-import { clearPlots, drawPlots } from "./plots.js";
+import { $, answerWarnings, el, fmtAxis, fmtFixed, fmtGrid, fmtSci, getJSON, isNum, state } from "./common.js";
+import { drawPlots } from "./plots.js";
+
+let onAnswer = null;
+/** Who hears of a query answered from the form (the selection: URL and player). */
+export function setQueryListener(fn) {
+  onAnswer = fn;
+}
 
 /** A step for an axis input: a tenth of the grid spacing, rounded down to a power of ten. */
 function axisStep(values) {
@@ -29,6 +35,7 @@ export function renderAxisInputs(family, grid) {
     const val = isNum(def[a.name]) ? def[a.name] : lo;
     const unit = a.unit || ""; // from the family registry, via /api/library
     const input = el("input", {
+      title: `${a.name} in ${unit || "grid units"}, from ${lo} to ${hi}`,
       id: `q-axis-${a.name}`,
       name: a.name,
       type: "number",
@@ -37,13 +44,13 @@ export function renderAxisInputs(family, grid) {
       step: step,
       value: String(+val.toFixed(10)),
       required: true,
-      dataset: { axis: a.name },
+      dataset: { axis: a.name, unit },
     });
     box.append(
       el(
         "label",
         { class: "axis-input" },
-        `${a.name} `,
+        `${a.name}${unit ? " (" + unit + ")" : ""} `,
         input,
         el("span", { class: "range" }, `${unit} [${fmtAxis(a.name, lo)}, ${fmtAxis(a.name, hi)}]`)
       )
@@ -94,43 +101,101 @@ function queryParams() {
   return p;
 }
 
-function showQueryError(msg) {
-  const box = $("#query-error");
-  box.textContent = msg || "";
-  box.hidden = !msg;
+/** The form's fields as people read them (the API's parameter names stay out of messages). */
+const FIELD_LABELS = { rate_hz: "Rate", family: "Family", allow_uncertified: "Blend uncertified cells" };
+function fieldInput(field) {
+  if (!field) return null;
+  return field === "rate_hz" ? $("#q-rate") : field === "family" ? $("#q-family") : $(`#q-axis-${field}`);
+}
+function fieldLabel(field) {
+  return FIELD_LABELS[field] || field;
 }
 
-/** The warning over a blend that used corners which did not walk ("" hides it). */
-function showQueryWarning(uncertified) {
+function clearFieldErrors() {
+  document.querySelectorAll("#query-form .field-error").forEach((e) => e.remove());
+  document.querySelectorAll("#query-form [aria-invalid]").forEach((e) => e.removeAttribute("aria-invalid"));
+}
+
+/** A plain-language message at the field it is about (and in the box under the form). */
+function showQueryError(msg, field, status) {
+  const box = $("#query-error");
+  clearFieldErrors();
+  box.textContent = msg || "";
+  box.hidden = !msg;
+  box.dataset.status = status ? String(status) : "";
+  box.dataset.field = field || "";
+  const input = fieldInput(field);
+  if (msg && input) {
+    input.setAttribute("aria-invalid", "true");
+    input.closest("label").append(el("span", { class: "field-error", role: "alert" }, msg));
+  }
+}
+
+/** The warning over an answer that is not certified (a failed certificate, corners that did not walk). */
+function showQueryWarning(res) {
   const box = $("#query-warning");
-  const list = uncertified || [];
+  const list = res ? answerWarnings(res) : [];
   box.textContent = list.length
-    ? `Uncertified blend: ${list.map((u) => `${u.gait_id} (${u.reason})`).join("; ")}. Do not send it to a robot unchecked.`
+    ? `\u26a0 Uncertified ${res.exact ? "gait" : "blend"}, shown because \u201cblend uncertified cells\u201d is ticked: ${list.join("; ")}. Do not send it to a robot unchecked.`
     : "";
   box.hidden = !list.length;
 }
 
+/** Fields the browser can judge before asking: empty or not a number (the server judges the ranges). */
+function checkFields() {
+  const inputs = [...document.querySelectorAll("#q-axes input"), $("#q-rate")];
+  for (const i of inputs) {
+    const field = i.name;
+    const name = fieldLabel(field);
+    const unit = i.dataset.unit || (field === "rate_hz" ? "Hz" : "");
+    const range = `${i.min} to ${i.max}${unit ? " " + unit : ""}`;
+    if (i.value.trim() === "") return [`Enter a ${name} (from ${range}).`, field];
+    const v = Number(i.value);
+    if (!Number.isFinite(v)) return [`${name} must be a number (from ${range}).`, field];
+  }
+  return null;
+}
+
+/** The server's message in plain words: the field named as on the form, no status codes. */
+function plainMessage(e) {
+  let msg = e.message || "the query failed";
+  for (const [api, label] of Object.entries(FIELD_LABELS)) msg = msg.split(api).join(label);
+  if (e.status === 409 && e.field === "allow_uncertified") msg += " Tick \u201cblend uncertified cells\u201d to see it anyway, with a warning.";
+  return msg.charAt(0).toUpperCase() + msg.slice(1);
+}
+
+function markStale(stale) {
+  $("#query-plot").classList.toggle("stale", stale);
+  $("#query-stale").hidden = !stale || !state.plots.length;
+}
+
 let querySeq = 0;
-export async function runQuery() {
+/** Ask /api/query with the form's point; `fromSelection`: a selected stored gait (it drives the player itself). */
+export async function runQuery({ fromSelection = false, push = true } = {}) {
+  const bad = checkFields();
+  if (bad) {
+    showQueryError(bad[0], bad[1], null);
+    markStale(true);
+    return;
+  }
   const params = queryParams();
   const seq = ++querySeq;
   const btn = $("#q-submit");
   btn.disabled = true;
   btn.textContent = "Querying\u2026";
   showQueryError("");
-  showQueryWarning([]);
   try {
     const res = await getJSON(`/api/query?${params}`);
     if (seq !== querySeq) return;
     state.queryParams = params;
+    showQueryWarning(res);
+    markStale(false);
     renderQueryResult(res, params);
+    if (!fromSelection && onAnswer) onAnswer(res.family, res.point, { push });
   } catch (e) {
     if (seq !== querySeq) return;
-    $("#query-result").hidden = true;
-    clearPlots();
-    const where = e.field ? ` (field: ${e.field})` : "";
-    const hint = e.field === "allow_uncertified" ? "\nTick \u201callow uncertified corners\u201d to blend it anyway." : "";
-    showQueryError(e.status ? `Error ${e.status}: ${e.message}${where}${hint}` : e.message);
+    showQueryError(plainMessage(e), e.field, e.status);
+    markStale(true); // the last good answer stays, marked as such
   } finally {
     if (seq === querySeq) {
       btn.disabled = false;
@@ -157,11 +222,15 @@ function renderQueryResult(res, params) {
       el("code", null, s.gait_id), ` \u00d7 ${fmtFixed(s.weight, 3)}`, why ? el("span", { class: "flag" }, " \u26a0 uncertified") : null));
   }
   add("sources", src);
-  if (bad.size) add("certified", el("span", { class: "badge uncertified" }, `no: ${bad.size} corner${bad.size === 1 ? "" : "s"} did not walk`));
-  showQueryWarning(res.uncertified);
+  const warnings = answerWarnings(res);
+  const cert = res.certificate;
+  add("certificate", el("span", { class: `badge ${warnings.length ? "uncertified" : "certified"}`, dataset: { passed: String(!warnings.length) },
+    title: warnings.join("\n") || (cert && cert.kind === "gait" ? "a grid point: its gait passed its check and walked" : "its cell passed its certificate") },
+  warnings.length ? `not certified: ${warnings.length} problem${warnings.length === 1 ? "" : "s"}` : "certified"));
   if (res.feasibility && isNum(res.feasibility.max_dynamics_residual)) {
     add("max dyn. residual", fmtSci(res.feasibility.max_dynamics_residual));
   }
+  $("#query-result").classList.toggle("uncertified", warnings.length > 0);
   const link = $("#csv-link");
   const csvParams = new URLSearchParams(params);
   csvParams.delete("feasibility"); // the CSV endpoint takes the trajectory parameters only

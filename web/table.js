@@ -1,6 +1,7 @@
 /* gaitlib page: the gait table (columns, client-side sorting like the server's, filters). */
 
-import { $, STATUSES, el, fmtFixed, fmtGrid, fmtInt, fmtSci, isNum, state, statusBadge, walkState, walkText } from "./common.js";
+import { $, STATUSES, el, fmtFixed, fmtGrid, fmtInt, fmtSci, isNum, state, statusBadge, walkState, walkText, whyUnusable } from "./common.js";
+import { selectGait } from "./selection.js";
 
 const COLUMNS = [
   { key: "gait_id", label: "gait id", type: "str" },
@@ -13,7 +14,8 @@ const COLUMNS = [
   { key: "max_dynamics_residual", label: "max dyn. residual", type: "num", render: (r) => fmtSci(r.max_dynamics_residual) },
   { key: "speed_mps", label: "speed (m/s)", type: "num", render: (r) => fmtFixed(r.speed_mps, 3) },
   { key: "sim_success", label: "sim", type: "bool", render: renderSim },
-  { key: "reason", label: "failure reason", type: "str", render: (r) => el("span", { class: "reason", title: r.reason || null }, r.reason || "") },
+  { key: "usable", label: "usable", type: "bool", render: renderUsable },
+  { key: "reason", label: "why not usable", type: "str", render: renderReason },
 ];
 
 function renderSim(r) {
@@ -25,6 +27,18 @@ function renderSim(r) {
   }
   if (walk === "not-simulated") return el("span", { class: "sim-none", title: "solved, but never simulated: not usable" }, "not simulated");
   return el("span", { class: "muted", title: "not solved: not simulated" }, "\u2013");
+}
+
+function renderUsable(r) {
+  const why = whyUnusable(r);
+  return el("span", { class: why ? "usable-no" : "usable-yes", title: why ? `not usable: ${why}` : "its check passed and it walked" },
+    why ? "no" : "yes");
+}
+
+/** The solver's reason when it did not solve, else why the simulation makes it unusable ("" when usable). */
+function renderReason(r) {
+  const text = r.reason || whyUnusable(r);
+  return el("span", { class: "reason", title: text || null }, text);
 }
 
 /** The walks filter: "" all, "true" the gaits that walked, "false" every other one (as /api/gaits?walks). */
@@ -114,7 +128,9 @@ export function renderTable() {
     ...sortedRows(rows).map((r) =>
       el(
         "tr",
-        { dataset: { gaitId: r.gait_id, status: r.status, family: r.family, walk: walkState(r) || "" } },
+        { dataset: { gaitId: r.gait_id, status: r.status, family: r.family, walk: walkState(r) || "", usable: String(!whyUnusable(r)) },
+          class: r.gait_id === state.selectedGait ? "clickable selected" : "clickable", tabindex: "0", title: "play it in the 3D player", onclick: () => selectGait(r.gait_id),
+          onkeydown: (ev) => { if (ev.key === "Enter") selectGait(r.gait_id); } },
         COLUMNS.map((c) => {
           const content = c.render ? c.render(r) : r[c.key];
           const v = r[c.key];
@@ -125,13 +141,6 @@ export function renderTable() {
   );
   if (!rows.length) body.append(el("tr", null, el("td", { colspan: COLUMNS.length, class: "hint" }, "no gaits")));
   $("#gaits-count").textContent = rows.length === state.gaits.length ? `(${rows.length})` : `(${rows.length} of ${state.gaits.length})`;
-}
-
-export function highlightRow(gaitId) {
-  document.querySelectorAll("#gaits-table tbody tr.selected").forEach((e) => e.classList.remove("selected"));
-  document.querySelectorAll("#gaits-table tbody tr").forEach((tr) => {
-    if (tr.dataset.gaitId === gaitId) tr.classList.add("selected");
-  });
 }
 
 export function fillFilters(lib) {

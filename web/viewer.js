@@ -1,15 +1,35 @@
-/* gaitlib page: the embedded viser 3D player (an iframe), or why it is not there. */
+/* gaitlib page: the embedded viser 3D player (an iframe) and how the page drives it.
+ *
+ * Each page load makes a token that its iframe carries in the websocket address viser's
+ * client connects to (?websocket=ws://HOST:PORT/tab/TOKEN): the server then knows which
+ * viser client sits in this tab, and POST /api/viewer/tabs/TOKEN plays what this page
+ * selects there and nowhere else.  A request made before the iframe connected is kept by
+ * the server and played when it does (a deep link in a fresh tab).
+ */
 
-import { $, el, state } from "./common.js";
+import { $, el, newToken, postJSON, state } from "./common.js";
+
+state.tabToken = newToken();
+document.body.dataset.tab = state.tabToken; // for tests and diagnostics
+
+/** The iframe's address: the viewer's page, told to connect on this tab's websocket path. */
+export function viewerFrameUrl(url, token) {
+  const ws = url.replace(/^http/, "ws").replace(/\/$/, "") + "/tab/" + token;
+  return `${url}?websocket=${ws}`;
+}
 
 export function renderViewer(url) {
   const frame = $("#viser");
   const note = $("#viewer-note");
   if (url) {
-    if (state.viewerUrl !== url) frame.src = url;
+    const src = viewerFrameUrl(url, state.tabToken);
+    if (state.viewerUrl !== url) frame.src = src;
     frame.hidden = false;
     note.hidden = false;
-    note.replaceChildren("The viser viewer (", el("a", { href: url, target: "_blank", rel: "noopener" }, "open in its own tab"), ").");
+    note.replaceChildren(
+      "Click a coverage cell, a table row or query a point to play it here. Keys (outside the player): Space play/pause, \u2190/\u2192 one frame. ",
+      el("a", { href: url, target: "_blank", rel: "noopener" }, "Open the viewer alone"), "."
+    );
   } else {
     frame.hidden = true;
     frame.removeAttribute("src");
@@ -18,4 +38,42 @@ export function renderViewer(url) {
   }
   $("#viewer-section").classList.toggle("no-viewer", !url);
   state.viewerUrl = url;
+}
+
+function showViewerStatus(doc, error) {
+  const box = $("#viewer-status");
+  box.classList.toggle("warn-box", Boolean(error || (doc && doc.warning)));
+  if (error) box.textContent = `The player could not do that: ${error}`;
+  else if (!doc.connected) box.textContent = "The player is connecting; it will play your selection when it is ready.";
+  else box.textContent = `Playing in the player: ${doc.label}` + (doc.warning ? ` \u2013 \u26a0 ${doc.warning}` : "");
+  box.dataset.label = (doc && doc.label) || "";
+  box.hidden = false;
+}
+
+let driveSeq = 0;
+/** Ask this tab's viewer to play or do something ({gait_id} | {family, point} | {action} | {camera}). */
+export async function driveViewer(what) {
+  if (!state.viewerUrl) return null;
+  const seq = ++driveSeq;
+  try {
+    const doc = await postJSON(`/api/viewer/tabs/${state.tabToken}`, what);
+    if (seq === driveSeq && (what.gait_id || what.family)) showViewerStatus(doc, doc.ok === false ? doc.error : null);
+    return doc;
+  } catch (e) {
+    if (seq === driveSeq) showViewerStatus(null, e.message);
+    return null;
+  }
+}
+
+/** Space and the arrow keys drive the player when the focus is on the page, not in a form field. */
+export function installViewerKeys() {
+  document.addEventListener("keydown", (ev) => {
+    const t = ev.target;
+    if (!state.viewerUrl || ev.altKey || ev.ctrlKey || ev.metaKey) return;
+    if (t && (t.closest("input, select, textarea, button, a, [tabindex]") || t.isContentEditable)) return;
+    const act = { " ": { action: "toggle" }, ArrowLeft: { action: "step", frames: -1 }, ArrowRight: { action: "step", frames: 1 } }[ev.key];
+    if (!act) return;
+    ev.preventDefault();
+    driveViewer(act);
+  });
 }

@@ -495,16 +495,19 @@ class Session:
         self.time_slider.value = min(round(self.t_play, 3), self.time_slider.max)
 
     def _set_marks(self) -> None:
-        """Touchdown and lift-off marks on the time slider, for every stride played."""
+        """Touchdown and lift-off marks on the time slider for every stride played (labelled in the
+        first: "L\u2193" a left touchdown, "R\u2191" a right lift-off; the slider is narrow)."""
         from viser._messages import GuiSliderMark  # the slider's own mark type (add_slider builds these)
 
         clip = self.clip
         if clip is None:
             return
         events = contact_events(clip.trajectory)
-        marks = [GuiSliderMark(value=round(k * clip.duration + t, 3), label=label)
-                 for k in range(int(self.strides_slider.value)) for t, label in events]
-        self.events = [(m.value, m.label) for m in marks]
+        self.events = [(round(k * clip.duration + t, 3), label) for k in range(int(self.strides_slider.value))
+                       for t, label in events]
+        short = {"TD": "\u2193", "LO": "\u2191"}
+        marks = [GuiSliderMark(value=t, label=f"{label[-1]}{short[label[:2]]}" if t < clip.duration else None)
+                 for t, label in self.events]
         self.time_slider._marks = tuple(marks) or None
 
     def _update_play_button(self) -> None:

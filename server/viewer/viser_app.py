@@ -135,8 +135,11 @@ class Viewer:
             stale = self._stopping or self._server is None
             if not stale:
                 self._sessions[client.client_id] = session
+            latest = self._wanted.get(token) if token else None
         if stale:  # stop() ran meanwhile
             session.close()
+        elif latest is not None and latest is not initial:  # the page asked while the session was being built
+            session.play_request(latest)
 
     def tab(self, token: str) -> Session | None:
         """The live session of the page tab ``token`` (the newest, if it reconnected)."""

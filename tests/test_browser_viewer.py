@@ -1,0 +1,200 @@
+"""The page and its embedded viser player as one tool, in a real headless Chromium (issue 21).
+
+Against ``live_server`` (the real test library: two flat gaits that walked, a stairs gait that
+failed; not certified).  Two tabs each drive their own player (the token their iframe carries),
+the selection lives in the URL and a deep link opens it in a fresh tab, a query result plays,
+Space and the arrow keys pause and step (on the page and, as viser hotkeys, in the player), the
+timeline carries touchdown marks, and the page says what it is, in plain words at the field.
+"""
+
+from __future__ import annotations
+
+import time
+from urllib.parse import parse_qs, urlparse
+
+import httpx
+import pytest
+
+from tests.test_browser import TIMEOUT_MS, _open, api, browser  # noqa: F401 - fixtures
+
+FLAT = ("flat-speed0.500", "flat-speed0.550")
+
+
+def _tab(page) -> str:
+    return page.locator("body").get_attribute("data-tab")
+
+
+def _describe(live_server, token: str) -> dict:
+    return httpx.get(f"{live_server.url}/api/viewer/tabs/{token}", timeout=10).json()
+
+
+def _wait_label(live_server, token: str, want, timeout: float = 20.0) -> dict:
+    """Poll what the tab's player shows until ``want(doc)``; the doc."""
+    end = time.monotonic() + timeout
+    doc = {}
+    while time.monotonic() < end:
+        doc = _describe(live_server, token)
+        if doc.get("connected") and want(doc):
+            return doc
+        time.sleep(0.1)
+    raise AssertionError(f"the player of tab {token} never showed it: {doc}")
+
+
+def _player_shows(page, text: str) -> None:
+    """The viser panel inside this page's iframe shows ``text`` (in its status line)."""
+    page.frame_locator("iframe#viser").locator("code", has_text=text).first.wait_for(timeout=TIMEOUT_MS)
+
+
+def _row(page, gait_id: str):
+    return page.locator(f"#gaits-table tbody tr[data-gait-id='{gait_id}']")
+
+
+def test_two_tabs_each_drive_their_own_player_and_links_reopen_it(browser, live_server, api):  # noqa: F811 - the fixtures
+    if api["viewer"]["url"] is None:
+        pytest.fail("the live server runs without the viewer")
+    opened = [_open(browser, live_server, viewer=True, viewport=(900, 700)) for _ in range(2)]
+    try:
+        (ctx_a, a), (ctx_b, b) = opened
+        ta, tb = _tab(a.page), _tab(b.page)
+        assert ta and tb and ta != tb
+        for s in (a, b):
+            s.page.locator("iframe#viser").scroll_into_view_if_needed()  # viser connects a client it can draw
+            s.page.frame_locator("iframe#viser").get_by_text("Playing:").first.wait_for(timeout=TIMEOUT_MS)
+            assert f"/tab/{_tab(s.page)}" in s.page.locator("iframe#viser").get_attribute("src")
+
+        # a table row in tab A, another in tab B: each player plays its own tab's choice
+        _row(a.page, FLAT[1]).click()
+        _wait_label(live_server, ta, lambda d: d["label"] == FLAT[1])
+        _player_shows(a.page, FLAT[1])
+        _row(b.page, FLAT[0]).click()
+        _wait_label(live_server, tb, lambda d: d["label"] == FLAT[0])
+        _player_shows(b.page, FLAT[0])
+        assert _describe(live_server, ta)["label"] == FLAT[1]  # B's click left A's player alone
+        assert parse_qs(urlparse(a.page.url).query)["gait"] == [FLAT[1]]
+        assert _row(a.page, FLAT[1]).get_attribute("class").count("selected") == 1
+        assert "usable" in a.page.locator("#viewer-status").inner_text() or FLAT[1] in a.page.locator(
+            "#viewer-status").inner_text()
+
+        # a query result plays in the player, flagged (this library is not certified), and names the URL
+        b.page.select_option("#q-family", "flat")
+        b.page.fill("#q-axis-speed", "0.525")
+        b.page.click("#q-submit")
+        doc = _wait_label(live_server, tb, lambda d: (d["label"] or "").startswith("flat ["))
+        assert "speed=0.525" in doc["label"] and "uncertified" in doc["warning"]
+        _player_shows(b.page, "flat [speed=0.525]")
+        b.page.frame_locator("iframe#viser").get_by_text("uncertified blend").first.wait_for(timeout=TIMEOUT_MS)
+        q = parse_qs(urlparse(b.page.url).query)
+        assert q["family"] == ["flat"] and float(q["speed"][0]) == pytest.approx(0.525)
+        assert "uncertified" in b.page.locator("#viewer-status").inner_text()
+        ctx_b.close()
+
+        # A's link opened in a fresh tab: the same selection, in that tab's own player
+        link = a.page.url
+        ctx_a.close()
+        ctx_c, c = _open(browser, live_server, path="/" + link.split("/", 3)[3], viewer=True, viewport=(900, 700))
+        opened.append((ctx_c, c))
+        tc = _tab(c.page)
+        assert tc not in (ta, tb)
+        _wait_label(live_server, tc, lambda d: d["label"] == FLAT[1])
+        _player_shows(c.page, FLAT[1])
+        assert _row(c.page, FLAT[1]).get_attribute("class").count("selected") == 1
+        c.page.wait_for_selector("#query-plot canvas", timeout=TIMEOUT_MS)
+        assert FLAT[1] in c.page.locator("#query-summary").inner_text()
+        for _, s in (opened[0], opened[2]):
+            assert not s.page_errors and not s.console_errors, (s.page_errors, s.console_errors)
+    finally:
+        for ctx, _ in opened:
+            ctx.close()
+
+
+def test_keys_step_frames_and_the_timeline_marks_touchdowns(browser, live_server, api):  # noqa: F811 - the fixtures
+    ctx, s = _open(browser, live_server, path=f"/?gait={FLAT[0]}", viewer=True, viewport=(900, 700))
+    try:
+        page = s.page
+        token = _tab(page)
+        frame = page.frame_locator("iframe#viser")
+        _wait_label(live_server, token, lambda d: d["label"] == FLAT[0] and d["playing"])
+        _player_shows(page, FLAT[0])
+        # the page's keys (focus on the page, not in a field)
+        page.locator("h1").click()
+        page.keyboard.press("Space")
+        paused = _wait_label(live_server, token, lambda d: not d["playing"])
+        page.keyboard.press("ArrowRight")
+        page.keyboard.press("ArrowRight")
+        stepped = _wait_label(live_server, token, lambda d: d["t_play"] > paused["t_play"] + 1e-6)
+        gait = httpx.get(f"{live_server.url}/api/gaits/{FLAT[0]}", timeout=30).json()
+        dt = gait["samples"]["t"][1] - gait["samples"]["t"][0]
+        time.sleep(0.3)
+        stepped = _describe(live_server, token)
+        assert not stepped["playing"]
+        assert stepped["t_play"] == pytest.approx((round(paused["t_play"] / dt) + 2) * dt, abs=1e-6)
+        page.keyboard.press("ArrowLeft")
+        _wait_label(live_server, token, lambda d: d["t_play"] == pytest.approx(stepped["t_play"] - dt, abs=1e-6))
+        # the timeline: a touchdown and a lift-off mark of each foot in the first stride
+        for mark in ("L\u2193", "L\u2191", "R\u2193", "R\u2191"):
+            assert frame.get_by_text(mark, exact=True).count() >= 1, mark
+        # viser's own hotkeys, with the focus inside the player
+        box = page.locator("iframe#viser").bounding_box()
+        page.mouse.click(box["x"] + 80, box["y"] + box["height"] - 60)
+        page.keyboard.press("Space")
+        _wait_label(live_server, token, lambda d: d["playing"])
+        # camera presets and the legend
+        r = httpx.post(f"{live_server.url}/api/viewer/tabs/{token}", json={"camera": "side"}, timeout=10)
+        assert r.status_code == 200 and r.json()["camera"] == "side"
+        bad = httpx.post(f"{live_server.url}/api/viewer/tabs/{token}", json={"camera": "top"}, timeout=10)
+        assert bad.status_code == 422 and bad.json()["field"] == "camera"
+        frame.get_by_text("Left foot").first.wait_for(timeout=TIMEOUT_MS)
+        assert not s.page_errors and not s.console_errors, (s.page_errors, s.console_errors)
+    finally:
+        ctx.close()
+
+
+def test_the_page_says_what_it_is_in_plain_words_and_keeps_the_last_plots(browser, live_server, api):  # noqa: F811 - the fixtures
+    ctx, s = _open(browser, live_server)
+    try:
+        page = s.page
+        about = page.locator("#about").inner_text()
+        assert "planar biped" in about and "stairs" in about
+        fam = api["library"]["families"]["stairs"]
+        rise = next(a for a in fam["axes"] if a["name"] == "rise")
+        assert page.locator("#coverage-stairs .corner").inner_text() == f"rise ({rise['unit']})"
+        assert "Rate (Hz)" in page.locator("#query-form").inner_text()
+        # a good answer, then an empty field: the message sits at the field, the plots stay
+        page.select_option("#q-family", "flat")
+        page.fill("#q-axis-speed", "0.5")
+        page.click("#q-submit")
+        page.wait_for_selector("#query-plot canvas", timeout=TIMEOUT_MS)
+        page.fill("#q-axis-speed", "")
+        page.click("#q-submit")
+        err = page.locator("#q-axis-speed").locator("xpath=..").locator(".field-error")
+        err.wait_for(timeout=TIMEOUT_MS)
+        assert err.inner_text().startswith("Enter a speed") and "m/s" in err.inner_text()
+        assert "parse" not in err.inner_text() and "422" not in page.locator("#query-error").inner_text()
+        assert page.locator("#q-axis-speed").get_attribute("aria-invalid") == "true"
+        assert page.locator("#query-plot .uplot").count() == 2 and page.locator("#query-stale").is_visible()
+        # the server's message, in the form's words (Rate, not rate_hz)
+        page.fill("#q-axis-speed", "0.5")
+        page.fill("#q-rate", "5000")
+        page.click("#q-submit")
+        page.wait_for_function("document.querySelector('#query-error').dataset.field === 'rate_hz'", timeout=TIMEOUT_MS)
+        text = page.locator("#query-error").inner_text()
+        assert "rate_hz" not in text and "Rate" in text
+        assert page.locator("#query-plot .uplot").count() == 2
+        expected = "the server responded with a status of 422"  # the refused query, as Chromium logs it
+        assert not s.page_errors and not [e for e in s.console_errors if expected not in e], s.console_errors
+    finally:
+        ctx.close()
+
+
+def test_phone_layout_keeps_the_player_in_view(browser, live_server):  # noqa: F811
+    ctx, s = _open(browser, live_server, viewport=(390, 844))
+    try:
+        page = s.page
+        frame = page.locator("iframe#viser").bounding_box()
+        assert frame and frame["width"] <= 390 and frame["height"] >= 0.6 * 844 * 0.9
+        cov = page.locator("#coverage-section").bounding_box()
+        assert frame["y"] < cov["y"]  # the player comes first on a phone
+        width = page.evaluate("document.documentElement.scrollWidth")
+        assert width <= 392, f"the page scrolls sideways on a phone ({width} px)"
+    finally:
+        ctx.close()
