@@ -33,6 +33,7 @@ ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-net
         "--disable-component-update", "--disable-sync", "--no-first-run"]
 LOCAL_HOSTS = {"127.0.0.1"}
 TIMEOUT_MS = 20_000
+VIEWER_TIMEOUT_MS = 60_000  # a viser client in software WebGL on a shared, loaded machine
 
 
 # ---------------------------------------------------------------------- fixtures
@@ -110,7 +111,8 @@ def test_page_loads_locally_without_errors(browser, live_server, api):
         page.wait_for_selector("#gaits-table tbody tr", timeout=TIMEOUT_MS)
         # the viewer's own page and its websocket are part of the load
         if api["viewer"]["url"]:
-            page.frame_locator("iframe#viser").get_by_text("Playing:").first.wait_for(timeout=TIMEOUT_MS)
+            page.locator("iframe#viser").scroll_into_view_if_needed()  # viser's client connects once it draws
+            page.frame_locator("iframe#viser").get_by_text("Playing:").first.wait_for(timeout=VIEWER_TIMEOUT_MS)
         page.wait_for_timeout(500)
         assert s.requests, "no request recorded"
         outside = [u for u in s.requests if urlparse(u).scheme not in ("data", "blob", "about")
@@ -348,12 +350,18 @@ def test_a_gait_that_solved_but_fell_is_not_green(browser, live_server, api):
                       if c["status"] == "solved")
     why = "left toe struck a riser at t=0.31 s"
     fell = {"walked": False, "usable": False}
+    slide = "centre: stance foot slides 3.1 cm (limit 1 mm)"
+    asked = []
 
     def library(route):
         doc = route.fetch().json()
         for c in doc["families"][name]["cells"]:
             if c["gait_id"] == cell["gait_id"]:
                 c.update(fell, sim_reason=why)
+        fam = doc["families"][name]
+        n_cells = max(len(next(a for a in fam["axes"] if a["name"] == "speed")["values"]) - 1, 1)
+        fam["certificates"] = [{"kind": "cell", "cell": [i], "passed": i > 0, "failures": [] if i else [slide],
+                                "checks": [], "walked": True, "walk_reason": ""} for i in range(n_cells)]
         route.fulfill(json=doc)
 
     def gaits(route):
@@ -364,8 +372,10 @@ def test_a_gait_that_solved_but_fell_is_not_green(browser, live_server, api):
         route.fulfill(json=doc)
 
     def query(route):
+        asked.append(route.request.url)
         doc = route.fetch().json()
         doc["uncertified"] = [{"gait_id": cell["gait_id"], "reason": f"fell: {why}"}]
+        doc["certificate"] = {"kind": "answer", "passed": False, "failures": [f"cell [0]: {slide}"], "cells": [[0]]}
         route.fulfill(json=doc)
 
     ctx = browser.new_context(viewport={"width": 1280, "height": 900})
@@ -387,10 +397,25 @@ def test_a_gait_that_solved_but_fell_is_not_green(browser, live_server, api):
         assert sim.inner_text() == f"fell ({why})"
         walked = page.locator("#coverage td.cell[data-walk='walked']")
         assert walked.count() and walked.first.evaluate(colour) == green  # the others stay green
+        row = page.locator(f"#gaits-table tbody tr[data-gait-id='{cell['gait_id']}']")
+        assert row.get_attribute("data-usable") == "false" and row.locator("td.col-usable").inner_text() == "no"
+        assert row.locator("td.col-reason").inner_text() == f"fell in simulation: {why}"
+        assert td.get_attribute("data-usable") == "false" and f"not usable: fell in simulation: {why}" in td.get_attribute(
+            "title")
+        # the cell certificates under the grid: one failed (what, where), the others passed
+        failed = page.locator(f"#coverage-{name} .cert[data-cert='failed']")
+        assert failed.count() == 1 and slide in failed.get_attribute("title") and failed.inner_text().startswith("\u2717")
+        assert page.locator(f"#coverage-{name} .cert").count() == page.locator(
+            f"#coverage-{name} .cert[data-cert='passed']").count() + 1
         td.click()
         page.wait_for_selector("#query-warning:not([hidden])", timeout=TIMEOUT_MS)
-        assert cell["gait_id"] in page.locator("#query-warning").inner_text()
+        warning = page.locator("#query-warning").inner_text()
+        assert cell["gait_id"] in warning and slide in warning and "Uncertified" in warning
         assert page.locator(f"#query-summary li.uncertified[data-gait-id='{cell['gait_id']}']").count() == 1
+        assert page.locator("#query-summary .badge[data-passed='false']").inner_text().startswith("not certified")
+        assert asked and all(parse_qs(urlparse(u).query)["allow_uncertified"] == ["true"] for u in asked)
+        page.wait_for_selector("#query-plot canvas", timeout=TIMEOUT_MS)
+        assert "\u26a0 uncertified" in page.locator("#query-plot").inner_text()
     finally:
         ctx.close()
 
@@ -441,9 +466,9 @@ def test_viewer_iframe_connects_and_plays(browser, live_server, api):
         assert frame_el.get_attribute("src").startswith(url + "?websocket=ws://")  # with this tab's token
         assert urlparse(url).hostname in LOCAL_HOSTS
         frame = page.frame_locator("iframe#viser")
-        frame.locator("canvas").first.wait_for(timeout=TIMEOUT_MS)
-        frame.get_by_text("Playing:").first.wait_for(timeout=TIMEOUT_MS)
         frame_el.scroll_into_view_if_needed()
+        frame.locator("canvas").first.wait_for(timeout=TIMEOUT_MS)
+        frame.get_by_text("Playing:").first.wait_for(timeout=VIEWER_TIMEOUT_MS)
         # a page screenshot clipped to the iframe (the canvas fills it) is much faster than an element one
         box = frame_el.bounding_box()
         assert box and box["width"] > 200 and box["height"] > 200, box

@@ -15,7 +15,7 @@ from urllib.parse import parse_qs, urlparse
 import httpx
 import pytest
 
-from tests.test_browser import TIMEOUT_MS, _open, api, browser  # noqa: F401 - fixtures
+from tests.test_browser import TIMEOUT_MS, VIEWER_TIMEOUT_MS, _open, api, browser  # noqa: F401 - fixtures
 
 FLAT = ("flat-speed0.500", "flat-speed0.550")
 
@@ -28,7 +28,7 @@ def _describe(live_server, token: str) -> dict:
     return httpx.get(f"{live_server.url}/api/viewer/tabs/{token}", timeout=10).json()
 
 
-def _wait_label(live_server, token: str, want, timeout: float = 20.0) -> dict:
+def _wait_label(live_server, token: str, want, timeout: float = 60.0) -> dict:
     """Poll what the tab's player shows until ``want(doc)``; the doc."""
     end = time.monotonic() + timeout
     doc = {}
@@ -42,7 +42,7 @@ def _wait_label(live_server, token: str, want, timeout: float = 20.0) -> dict:
 
 def _player_shows(page, text: str) -> None:
     """The viser panel inside this page's iframe shows ``text`` (in its status line)."""
-    page.frame_locator("iframe#viser").locator("code", has_text=text).first.wait_for(timeout=TIMEOUT_MS)
+    page.frame_locator("iframe#viser").get_by_text(text).first.wait_for(timeout=VIEWER_TIMEOUT_MS)
 
 
 def _row(page, gait_id: str):
@@ -59,7 +59,7 @@ def test_two_tabs_each_drive_their_own_player_and_links_reopen_it(browser, live_
         assert ta and tb and ta != tb
         for s in (a, b):
             s.page.locator("iframe#viser").scroll_into_view_if_needed()  # viser connects a client it can draw
-            s.page.frame_locator("iframe#viser").get_by_text("Playing:").first.wait_for(timeout=TIMEOUT_MS)
+            s.page.frame_locator("iframe#viser").get_by_text("Playing:").first.wait_for(timeout=VIEWER_TIMEOUT_MS)
             assert f"/tab/{_tab(s.page)}" in s.page.locator("iframe#viser").get_attribute("src")
 
         # a table row in tab A, another in tab B: each player plays its own tab's choice

@@ -39,6 +39,18 @@ warnings.filterwarnings("ignore", message=r"Queued a \w+ on a closed connection"
                         module=r"viser(\.|$)")
 
 
+def _warm_up() -> None:
+    """Import what the first tab's session needs (viser.extras pulls trimesh and scipy: seconds on a
+    loaded machine) and build the robot model, before a browser connects rather than after."""
+    try:
+        import viser.extras  # noqa: F401 - the import is the point
+        from gaitlib.generator.robot import default_robot
+
+        default_robot()
+    except Exception:  # the session reports what is missing when a tab connects
+        log.debug("viewer warm-up failed", exc_info=True)
+
+
 class Viewer:
     """The viser 3D viewer of the library returned by ``get_library()``; see the package docstring."""
 
@@ -69,6 +81,7 @@ class Viewer:
             self._server = server
         server.on_client_connect(self._on_connect)
         server.on_client_disconnect(self._on_disconnect)
+        threading.Thread(target=_warm_up, name="viewer-warm-up", daemon=True).start()
 
     def stop(self) -> None:
         """Stop every session's playback thread and the viser server; safe to call twice."""
