@@ -13,6 +13,7 @@ import time
 from urllib.parse import parse_qs, urlparse
 
 import httpx
+import numpy as np
 import pytest
 
 from tests.test_browser import TIMEOUT_MS, VIEWER_TIMEOUT_MS, _open, api, browser  # noqa: F401 - fixtures
@@ -196,5 +197,68 @@ def test_phone_layout_keeps_the_player_in_view(browser, live_server):  # noqa: F
         assert frame["y"] < cov["y"]  # the player comes first on a phone
         width = page.evaluate("document.documentElement.scrollWidth")
         assert width <= 392, f"the page scrolls sideways on a phone ({width} px)"
+    finally:
+        ctx.close()
+
+
+# ---------------------------------------------------------------------- arrows on their contact points
+MARKER_RADIUS_MM = 10.0  # server/viewer/scene.py MARKER_RADIUS
+
+
+def _arrow_offsets(img) -> list[tuple[str, float]]:
+    """In one screenshot: for every contact marker seen whole (magenta left, cyan right, attached to the
+    robot's toe and heel links) that has a force arrow of its side (red left, violet right) within 4 cm,
+    how far (mm) the arrow's nearest pixel lies outside the marker; the scale from the marker's size."""
+    from scipy import ndimage
+
+    img = img.copy()
+    img[-110:, :110] = 255  # viser's axes gizmo (red, green, blue)
+    R, G, B = img[..., 0], img[..., 1], img[..., 2]
+    sides = {"left": ((R > 110) & (B > 110) & (G < 0.5 * np.minimum(R, B)), (R > 100) & (R > 2.6 * G) & (R > 2.6 * B)),
+             "right": ((G > 90) & (B > 90) & (R < 0.45 * np.minimum(G, B)) & (np.abs(G - B) < 40),
+                       (B > 110) & (B > 1.6 * R) & (R > 1.4 * G) & (B > 2.2 * G))}
+    out = []
+    for side, (marker, arrow) in sides.items():
+        labels, n = ndimage.label(marker)
+        if not n:
+            continue
+        areas = ndimage.sum(marker, labels, range(1, n + 1))
+        r_px = float(np.sqrt(areas.max() / np.pi))
+        px_mm = r_px / MARKER_RADIUS_MM
+        ay, ax = np.nonzero(arrow)
+        for k in range(1, n + 1):
+            if areas[k - 1] < 0.5 * areas.max() or not len(ax):
+                continue  # partly hidden: its centre is not the ball's
+            cy, cx = ndimage.center_of_mass(marker, labels, k)
+            d = np.hypot(ax - cx, ay - cy)
+            near = d < r_px + 40 * px_mm
+            if near.any():
+                out.append((side, max(float(d[near].min()) - r_px, 0.0) / px_mm))
+    return out
+
+
+def test_no_rendered_frame_has_an_arrow_off_its_contact_point(browser, live_server, api):  # noqa: F811 - the fixtures
+    """During playback at 1x, in screenshots of what Chromium rendered: every force arrow starts on the
+    contact marker that the robot's own foot link carries (within 5 mm), so pose and arrows arrived in
+    one update."""
+    from tests.test_browser import _png_array
+
+    ctx, s = _open(browser, live_server, path=f"/?gait={FLAT[0]}", viewer=True, viewport=(900, 700))
+    try:
+        page = s.page
+        token = _tab(page)
+        _wait_label(live_server, token, lambda d: d["label"] == FLAT[0] and d["playing"])
+        r = httpx.post(f"{live_server.url}/api/viewer/tabs/{token}", json={"camera": "feet"}, timeout=10)
+        assert r.status_code == 200 and r.json()["playing"]
+        time.sleep(3)  # the camera moves in
+        box = page.locator("iframe#viser").bounding_box()
+        clip = {"x": box["x"] + 2, "y": box["y"] + 2, "width": box["width"] - 320, "height": box["height"] - 4}
+        judged = []
+        for _ in range(8):
+            judged += _arrow_offsets(_png_array(page.screenshot(clip=clip, timeout=TIMEOUT_MS)))
+            assert _describe(live_server, token)["playing"]
+        assert len(judged) >= 3, f"too few arrows seen on their markers to judge: {judged}"
+        worst = max(d for _, d in judged)
+        assert worst <= 5.0, f"an arrow {worst:.1f} mm off its contact point: {judged}"
     finally:
         ctx.close()

@@ -12,13 +12,12 @@ from gaitlib.server import models as M
 from gaitlib.server.documents import json_response
 from gaitlib.server.errors import ERRORS, ApiError, only
 from gaitlib.server.state import app_state
-from gaitlib.server.viewer.tabs import TOKEN_RE
+from gaitlib.server.viewer.tabs import CAMERA_PRESETS, TOKEN_RE
 from starlette.concurrency import run_in_threadpool
 
 router = APIRouter()
 
 ACTIONS = ("toggle", "play", "pause", "step")
-CAMERAS = ("side", "follow", "free")
 REQUEST_KEYS = ("gait_id", "family", "point", "action", "frames", "camera")
 
 
@@ -58,8 +57,8 @@ def _check_request(body: Any) -> dict[str, Any]:
         raise ApiError(422, f"action {body['action']!r} is unknown; valid: {list(ACTIONS)}", "action")
     if "frames" in body and (not isinstance(body["frames"], int) or isinstance(body["frames"], bool)):
         raise ApiError(422, "frames must be an integer", "frames")
-    if "camera" in body and body["camera"] not in CAMERAS:
-        raise ApiError(422, f"camera {body['camera']!r} is unknown; valid: {list(CAMERAS)}", "camera")
+    if "camera" in body and body["camera"] not in CAMERA_PRESETS:
+        raise ApiError(422, f"camera {body['camera']!r} is unknown; valid: {list(CAMERA_PRESETS)}", "camera")
     return body
 
 

@@ -40,7 +40,8 @@ from gaitlib.server.viewer.playback import (
     frame_at,
     gait_terrain,
 )
-from gaitlib.server.viewer.scene import ContactScene, add_ground_grid
+from gaitlib.server.viewer.scene import ContactScene, add_contact_markers, add_ground_grid
+from gaitlib.server.viewer.tabs import CAMERA_PRESETS
 from gaitlib.server.viewer.terrain import blend_terrain, terrain_box_specs
 
 __all__ = ["Session"]
@@ -57,9 +58,11 @@ NONE_OPTION = "(no solved gait)"
 
 _PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f")
 _TREAD_COLORS = ((176, 176, 176), (150, 150, 150))
-LEGEND = ("**Left** foot: blue dot, **L** &nbsp; **Right** foot: orange dot, **R**; red arrows: contact forces; "
+LEGEND = ("**Left** foot: blue line, **L**, contact points magenta, forces red. **Right** foot: orange line, **R**, "
+          "contact points cyan, forces violet (drawn in front of the robot); "
           "grid: 10 cm cells, 1 m lines. Keys: Space play/pause, \u2190/\u2192 one frame.")
-CAMERA_PRESETS = ("side", "follow", "free")
+_CAMERA_OFFSET = {"feet": np.array([0.05, -0.9, 0.15])}  # camera position - target; others: the side view
+_SIDE_OFFSET = np.array([0.5, -2.1, 0.4])
 
 
 def _axis_step(lo: float, hi: float) -> float:
@@ -101,6 +104,7 @@ class Session:
         self._axis_inputs: dict[str, Any] = {}
         self._last_slider = 0.0
         self._last_follow = 0.0
+        self._aimed: tuple[float, np.ndarray] = (0.0, _SIDE_OFFSET)  # when the camera was last aimed, its offset
         self._last_poll = time.monotonic()
         self._lib_key: tuple | None = None
         self._family_axes: dict[str, list[tuple[str, tuple[float, ...]]]] = {}
@@ -130,6 +134,8 @@ class Session:
         self.urdf_joints = list(self.urdf.get_actuated_joint_names())
         robot = default_robot()
         self.contacts = ContactScene(scene, [f for side in ("left", "right") for f in robot.contact_frames[side]])
+        link_y = contact_points(np.zeros(len(robot.q_names)), robot.q_names, self.contacts.names)[:, 1]
+        self.markers = add_contact_markers(scene, self.urdf, self.contacts.names, link_y)
 
     def _build_gui(self) -> None:
         """The status line, the legend and the folders: stored gaits, interpolated gait, playback, plots."""
@@ -161,8 +167,8 @@ class Session:
             self.speed_slider = gui.add_slider("Speed (x)", min=0.1, max=2.0, step=0.05, initial_value=1.0)
             self.strides_slider = gui.add_slider("Strides", min=1, max=MAX_STRIDES, step=1, initial_value=3)
             self.camera_dd = gui.add_dropdown("Camera", CAMERA_PRESETS, initial_value="follow",
-                                              hint="side: a fixed side view; follow: moves with the robot; "
-                                                   "free: the camera stays where you put it")
+                                              hint="side: a fixed side view; follow: moves with the robot; feet: a "
+                                                   "close view of the feet; free: stays where you put it")
             self.loop_cb = gui.add_checkbox("Loop", initial_value=True)
             self.forces_cb = gui.add_checkbox("Contact forces", initial_value=True)
             self.force_scale = gui.add_slider("Force scale (mm/N)", min=0.2, max=5.0, step=0.1,
@@ -173,8 +179,8 @@ class Session:
 
     @property
     def follow(self) -> bool:
-        """The camera follows the robot (preset "follow")."""
-        return self.camera_dd.value == "follow"
+        """The camera follows the robot (presets "follow" and "feet")."""
+        return self.camera_dd.value in ("follow", "feet")
 
     def _connect_callbacks(self) -> None:
         self.gait_dd.on_update(self._on_gait_dropdown)
@@ -472,7 +478,7 @@ class Session:
                 raise ValueError(f"camera preset {preset!r} is unknown; valid: {list(CAMERA_PRESETS)}")
             if self.camera_dd.value != preset:
                 self.camera_dd.value = preset
-            if preset in ("side", "follow"):
+            if preset != "free":
                 self._aim_camera()
 
     def _on_time_slider(self, event: Any) -> None:
@@ -538,29 +544,40 @@ class Session:
             self.frames += 1
 
     def _robot_target(self, q: np.ndarray, clip: Clip) -> np.ndarray:
-        return np.array([q[clip.trajectory.q_names.index("base_x")], 0.0, q[clip.trajectory.q_names.index("base_z")] - 0.2])
+        """What the camera looks at: the body (below the hip), or for the "feet" preset the feet."""
+        names = clip.trajectory.q_names
+        if self.camera_dd.value == "feet":
+            pts = contact_points(q, names, self.contacts.names)
+            return np.array([float(pts[:, 0].mean()), 0.0, float(pts[:, 2].min()) + 0.03])
+        return np.array([q[names.index("base_x")], 0.0, q[names.index("base_z")] - 0.2])
 
     def _follow(self, q: np.ndarray, clip: Clip) -> None:
-        """Keep the camera's offset from the robot: move position and look-at with the base."""
+        """Move the camera with the robot: "feet" at its fixed offset, "follow" at the offset the user left."""
         cam = self.client.camera
         target = self._robot_target(q, clip)
         look = np.asarray(cam.look_at, float)
         if np.linalg.norm(target - look) < 0.01:
             return
         offset = np.asarray(cam.position, float) - look
+        if self.camera_dd.value in _CAMERA_OFFSET:  # a fixed view (feet): the preset's offset, always
+            offset = _CAMERA_OFFSET[self.camera_dd.value]
+        elif time.monotonic() - self._aimed[0] < 2.0:  # the client may not have reported the preset's view yet
+            offset = self._aimed[1]
         cam.position = target + offset
         cam.look_at = target
 
     def _aim_camera(self) -> None:
-        """A side view of the robot at the start of a new clip."""
+        """The preset's view of the robot at the current play time (a side view unless "feet")."""
         clip = self.clip
         if clip is None:
             return
-        q, *_ = frame_at(clip, 0.0, 1)
+        q, *_ = frame_at(clip, self.t_play, int(self.strides_slider.value))
         target = self._robot_target(q, clip)
         try:
             cam = self.client.camera
-            cam.position = target + np.array([0.5, -2.1, 0.4])
+            offset = _CAMERA_OFFSET.get(self.camera_dd.value, _SIDE_OFFSET)
+            self._aimed = (time.monotonic(), offset)
+            cam.position = target + offset
             cam.look_at = target
             cam.up_direction = (0.0, 0.0, 1.0)
         except (AssertionError, ValueError):  # no camera state yet

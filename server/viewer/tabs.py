@@ -11,10 +11,13 @@ from __future__ import annotations
 import re
 from typing import Any
 
-__all__ = ["TAB_PATH", "TOKEN_RE", "tab_token"]
+__all__ = ["CAMERA_PRESETS", "TAB_PATH", "TOKEN_RE", "tab_token"]
 
 TAB_PATH = "/tab/"  # the websocket path prefix that carries a page tab's token
 TOKEN_RE = re.compile(r"^[A-Za-z0-9_-]{8,64}$")
+# side: a fixed side view; follow: moves with the robot; feet: a close side view of the feet, following
+# them; free: the camera stays where the user puts it
+CAMERA_PRESETS = ("side", "follow", "feet", "free")
 
 
 def tab_token(client: Any) -> str | None:
