@@ -82,6 +82,7 @@ def test_two_tabs_each_drive_their_own_player_and_links_reopen_it(browser, live_
         b.page.click("#q-submit")
         doc = _wait_label(live_server, tb, lambda d: (d["label"] or "").startswith("flat ["))
         assert "speed=0.525" in doc["label"] and "uncertified" in doc["warning"]
+        b.page.locator("iframe#viser").scroll_into_view_if_needed()  # viser draws (and updates) only in view
         _player_shows(b.page, "flat [speed=0.525]")
         b.page.frame_locator("iframe#viser").get_by_text("uncertified blend").first.wait_for(timeout=TIMEOUT_MS)
         q = parse_qs(urlparse(b.page.url).query)

@@ -28,6 +28,16 @@ function cellTitle(family, cell) {
   return lines.join("\n");
 }
 
+/** "3 gaits: 2 solved (2 walked, 0 fell, 0 not simulated), 1 failed" (and how many lie off the grid). */
+function familySummary(fam) {
+  const c = fam.counts || {};
+  const w = fam.walks || {};
+  const walks = c.solved ? ` (${w.walked ?? 0} walked, ${w.fell ?? 0} fell, ${w.not_simulated ?? 0} not simulated)` : "";
+  const summary = STATUSES.filter((s) => c[s]).map((s) => `${c[s]} ${s}` + (s === "solved" ? walks : "")).join(", ");
+  const extra = (fam.off_grid || []).length ? ` \u00b7 ${fam.off_grid.length} off-grid` : "";
+  return `${plural(fam.total ?? 0, "gait")}${summary ? ": " + summary : ""}${extra}`;
+}
+
 /** One family's grid: rows = terrain axes (cartesian product), columns = speed. */
 function renderFamilyCoverage(name, fam) {
   const axes = fam.axes || [];
@@ -102,15 +112,10 @@ function renderFamilyCoverage(name, fam) {
     table.append(el("caption", { class: "axis-caption" }, unit ? `${colAxis.name} (${unit})` : colAxis.name));
   }
 
-  const c = fam.counts || {};
-  const w = fam.walks || {};
-  const walks = c.solved ? ` (${w.walked ?? 0} walked, ${w.fell ?? 0} fell, ${w.not_simulated ?? 0} not simulated)` : "";
-  const summary = STATUSES.filter((s) => c[s]).map((s) => `${c[s]} ${s}` + (s === "solved" ? walks : "")).join(", ");
-  const extra = (fam.off_grid || []).length ? ` \u00b7 ${fam.off_grid.length} off-grid` : "";
   return el(
     "div",
     { class: "family-coverage", id: `coverage-${name}`, dataset: { family: name } },
-    el("h3", null, name, " ", el("span", { class: "muted" }, `${plural(fam.total ?? 0, "gait")}${summary ? ": " + summary : ""}${extra}`)),
+    el("h3", null, name, " ", el("span", { class: "muted" }, familySummary(fam))),
     el("div", { class: "cov-scroll" }, table),
     renderCertificates(name, fam)
   );

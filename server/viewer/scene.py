@@ -81,8 +81,8 @@ class ContactScene:
             foot = scene.add_frame(f"/feet/{side}", show_axes=False)
             # the foot frame in its side's colour: its x axis along the sole, heel to toe, just under it
             # (no z line: it would hide the heel's force arrow)
-            scene.add_line_segments(f"/feet/{side}/axes", np.array([[[0.0, 0.0, -0.004], [0.2, 0.0, -0.004]]]),
-                                    SIDE_COLORS[side], line_width=3.0)
+            scene.add_line_segments(f"/feet/{side}/axes", np.array([[[0.0, 0.0, -0.004], [0.14, 0.0, -0.004]]]),
+                                    SIDE_COLORS[side], thickness=0.006)
             scene.add_label(f"/feet/{side}/label", "L" if side == "left" else "R", position=(0.0, -0.05, 0.03))
             self.feet[side] = (foot, idx)
 
