@@ -31,7 +31,7 @@ sync_api = pytest.importorskip("playwright.sync_api", reason="Playwright is not 
 
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
         "--disable-component-update", "--disable-sync", "--no-first-run"]
-LOCAL_HOSTS = {"127.0.0.1"}
+LOCAL_HOSTS = {"127.0.0.1", "localhost"}  # the page puts its player under the other loopback name (web/viewer.js)
 TIMEOUT_MS = 20_000
 VIEWER_TIMEOUT_MS = 60_000  # a viser client in software WebGL on a shared, loaded machine
 
@@ -79,7 +79,7 @@ def _open(browser, live_server, path: str = "/", viewer: bool = False,
         vurl = live_server.viewer_url
         if vurl:
             host = urlparse(vurl)
-            ctx.route(f"{host.scheme}://{host.hostname}:{host.port}/**",
+            ctx.route(f"{host.scheme}://*:{host.port}/**",  # under either loopback name
                       lambda route: route.fulfill(status=200, content_type="text/html", body="<p>viewer</p>"))
     page.goto(live_server.url + path)
     page.wait_for_selector("body[data-loaded=true]", timeout=TIMEOUT_MS)
@@ -383,7 +383,8 @@ def test_a_gait_that_solved_but_fell_is_not_green(browser, live_server, api):
         ctx.route("**/api/library", library)
         ctx.route("**/api/gaits?*", gaits)
         ctx.route("**/api/query?*", query)
-        ctx.route(f"{live_server.viewer_url}**", lambda r: r.fulfill(status=200, content_type="text/html", body=""))
+        port = urlparse(live_server.viewer_url).port
+        ctx.route(f"http://*:{port}/**", lambda r: r.fulfill(status=200, content_type="text/html", body=""))
         page = ctx.new_page()
         page.goto(live_server.url + "/")
         page.wait_for_selector("body[data-loaded=true]", timeout=TIMEOUT_MS)
@@ -463,7 +464,8 @@ def test_viewer_iframe_connects_and_plays(browser, live_server, api):
         page = s.page
         frame_el = page.locator("iframe#viser")
         assert frame_el.is_visible()
-        assert frame_el.get_attribute("src").startswith(url + "?websocket=ws://")  # with this tab's token
+        player = url.replace("//127.0.0.1:", "//localhost:")  # its own site, so its own renderer process
+        assert frame_el.get_attribute("src").startswith(player + "?websocket=ws://localhost:")  # with the tab's token
         assert urlparse(url).hostname in LOCAL_HOSTS
         frame = page.frame_locator("iframe#viser")
         frame_el.scroll_into_view_if_needed()

@@ -12,10 +12,38 @@ import { $, el, newToken, postJSON, state } from "./common.js";
 state.tabToken = newToken();
 document.body.dataset.tab = state.tabToken; // for tests and diagnostics
 
-/** The iframe's address: the viewer's page, told to connect on this tab's websocket path. */
+const LOOPBACK = { "127.0.0.1": "localhost", localhost: "127.0.0.1" };
+
+/** The viewer's address under the other loopback name when the page is on one (127.0.0.1 and
+ * localhost are different sites to Chromium): the player then renders in its own process, so
+ * its WebGL (software rendering on a machine without a GPU) never stalls the page's clicks. */
+export function playerUrl(url) {
+  const u = new URL(url);
+  if (u.hostname === location.hostname && LOOPBACK[u.hostname]) u.hostname = LOOPBACK[u.hostname];
+  return u.toString();
+}
+
+/** True when WebGL renders in software (no GPU: SwiftShader, llvmpipe): every pixel then costs CPU. */
+function softwareWebGL() {
+  try {
+    const gl = document.createElement("canvas").getContext("webgl");
+    if (!gl) return true;
+    const info = gl.getExtension("WEBGL_debug_renderer_info");
+    const name = String(info ? gl.getParameter(info.UNMASKED_RENDERER_WEBGL) : gl.getParameter(gl.RENDERER));
+    const lose = gl.getExtension("WEBGL_lose_context");
+    if (lose) lose.loseContext();
+    return /swiftshader|llvmpipe|software/i.test(name);
+  } catch (e) {
+    return false;
+  }
+}
+
+/** The iframe's address: the player's page, told to connect on this tab's websocket path (and, with
+ * software WebGL, to draw at half resolution: a quarter of the pixels, so it keeps up with playback). */
 export function viewerFrameUrl(url, token) {
-  const ws = url.replace(/^http/, "ws").replace(/\/$/, "") + "/tab/" + token;
-  return `${url}?websocket=${ws}`;
+  const base = playerUrl(url);
+  const ws = base.replace(/^http/, "ws").replace(/\/$/, "") + "/tab/" + token;
+  return `${base}?websocket=${ws}` + (softwareWebGL() ? "&fixedDpr=0.5" : "");
 }
 
 export function renderViewer(url) {

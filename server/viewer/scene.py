@@ -32,7 +32,7 @@ FORCE_COLORS = {"left": (220, 30, 30), "right": (110, 40, 230)}
 MARKER_RADIUS = 0.010  # m
 DRAW_Y = -0.17  # m: the plane (in front of the robot, camera side) the contact points and forces are drawn in
 SIDE_COLORS = {"left": (31, 119, 180), "right": (255, 127, 14)}  # blue, orange (the page's plots too)
-_LENGTH_EPS = 2e-4  # m: arrow lengths closer than this are not re-sent
+_LENGTH_EPS = 4e-3  # m: arrow lengths closer than this are not re-sent (a props update is a React render)
 
 
 def sides_of(contact_names: Sequence[str]) -> list[str]:

@@ -49,7 +49,7 @@ __all__ = ["Session"]
 log = logging.getLogger(__name__)
 
 FPS = 30.0  # playback frames per second
-SLIDER_HZ = 10.0  # how often the time slider follows playback
+SLIDER_HZ = 4.0  # how often the time slider follows playback (a GUI update re-renders the panel)
 FOLLOW_HZ = 10.0  # how often the camera follows the robot
 LIBRARY_POLL_S = 2.0  # how often a session looks for a reloaded library
 INTERP_RATE_HZ = 100.0  # sample rate of interpolated gaits
