@@ -158,6 +158,8 @@ def contact_events(tr: Trajectory, min_force: float = 1.0) -> list[tuple[float, 
         if not cols:
             continue
         loaded = fz[:, cols].sum(axis=1) >= min_force
+        if loaded[0] != loaded[-1]:  # the change falls on the period's boundary
+            out.append((0.0, f"{'TD' if loaded[0] else 'LO'} {tag}"))
         for j in range(1, len(t)):
             if loaded[j] != loaded[j - 1]:
                 out.append((float(t[j]), f"{'TD' if loaded[j] else 'LO'} {tag}"))

@@ -1,0 +1,114 @@
+"""The viewer's per-tab targeting, contact geometry and timeline marks (no browser; issue 21)."""
+
+from __future__ import annotations
+
+import asyncio
+import threading
+
+import numpy as np
+import pytest
+from gaitlib.library import Library
+from gaitlib.server.run import free_port
+from gaitlib.server.viewer.playback import clip_from_gait, contact_events
+from gaitlib.server.viewer.scene import quat_z_to
+from gaitlib.server.viewer.viser_app import Viewer
+
+from tests.test_viewer import lib_path, wait_for  # noqa: F401 - the synthetic library fixture
+
+
+def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    w, x, y, z = q
+    r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    return r @ v
+
+
+@pytest.mark.parametrize("d", [(0, 0, 1), (0.3, 0, 0.9), (-1, 0, 0.01), (0, 0, -1), (0.2, 0, -0.5)])
+def test_quat_z_to_turns_z_onto_the_force(d):
+    d = np.array(d, float)
+    q = quat_z_to(d)
+    assert np.linalg.norm(q) == pytest.approx(1.0)
+    assert _rotate(q, np.array([0.0, 0.0, 1.0])) == pytest.approx(d / np.linalg.norm(d), abs=1e-12)
+
+
+def test_contact_events_mark_touchdowns_and_lift_offs(lib_path):  # noqa: F811
+    with Library(lib_path) as lib:
+        clip = clip_from_gait(lib.get_shared("flat-v0.40"))
+    events = contact_events(clip.trajectory)
+    # the synthetic gait: left loaded in the first half of the stride, right in the second
+    assert events[:2] == [(0.0, "LO R"), (0.0, "TD L")]  # on the period's boundary
+    assert [label for _, label in events[2:]] == ["LO L", "TD R"] and events[2][0] == pytest.approx(events[3][0])
+    assert 0.4 * clip.duration < events[2][0] < 0.6 * clip.duration
+
+
+class _Browser:
+    """A viser websocket client on ``path`` (one camera message makes viser build its session)."""
+
+    def __init__(self, port: int, path: str) -> None:
+        self.loop = asyncio.new_event_loop()
+        self.stop = None
+        threading.Thread(target=self.loop.run_forever, daemon=True).start()
+        self.future = asyncio.run_coroutine_threadsafe(self._main(port, path), self.loop)
+
+    async def _main(self, port: int, path: str) -> None:
+        import msgspec.msgpack
+        import viser
+        import websockets
+        from viser import _messages
+
+        self.stop = asyncio.Event()
+        cam = _messages.ViewerCameraMessage(
+            wxyz=(1.0, 0.0, 0.0, 0.0), position=(0.0, -3.0, 1.0), fov=1.0, near=0.01, far=100.0,
+            image_height=600, image_width=800, look_at=(0.0, 0.0, 0.5), up_direction=(0.0, 0.0, 1.0))
+        async with websockets.connect(f"ws://127.0.0.1:{port}{path}", max_size=None,
+                                      subprotocols=[f"viser-v{viser.__version__}"]) as ws:
+            await ws.send(msgspec.msgpack.encode(cam.as_serializable_dict()))
+            reader = asyncio.ensure_future(self._read(ws))
+            await self.stop.wait()
+            reader.cancel()
+
+    async def _read(self, ws) -> None:
+        try:
+            while True:
+                await ws.recv()
+        except Exception:  # noqa: BLE001 - closed
+            self.stop.set()
+
+    def close(self) -> None:
+        if self.stop is not None:
+            self.loop.call_soon_threadsafe(self.stop.set)
+        try:
+            self.future.result(timeout=5)
+        finally:
+            self.loop.call_soon_threadsafe(self.loop.stop)
+
+
+def test_a_tab_token_reaches_only_its_client_and_a_request_waits_for_it(lib_path):  # noqa: F811
+    pytest.importorskip("yourdfpy", reason="viser.extras.ViserUrdf needs yourdfpy (viser[urdf])")
+    with Library(lib_path) as lib:
+        v = Viewer(lambda: lib, port=free_port())
+        v.start()
+        clients = []
+        try:
+            # asked before its client connects: kept, and played when it does
+            assert v.tab_request("tabAAAA1", {"gait_id": "stairs-r+0.03"}) == {"connected": False, "label": None,
+                                                                                 "ok": None}
+            clients += [_Browser(v.port, "/tab/tabAAAA1"), _Browser(v.port, "/tab/tabBBBB2")]
+            a = wait_for(lambda: v.tab("tabAAAA1"))
+            b = wait_for(lambda: v.tab("tabBBBB2"))
+            assert a is not b and a.token == "tabAAAA1" and a.clip.label == "stairs-r+0.03"
+            assert b.clip.label == "flat-v0.40"  # no request: the first gait
+            doc = v.tab_request("tabBBBB2", {"family": "flat", "point": {"speed": 0.45}})
+            assert doc["connected"] and doc["ok"] and doc["label"].startswith("flat [speed=0.45")
+            assert "uncertified" in doc["warning"]  # the synthetic library holds no certificates
+            assert a.clip.label == "stairs-r+0.03"
+            doc = v.tab_request("tabAAAA1", {"action": "step", "frames": 3})
+            assert not doc["playing"] and not a.playing
+            assert v.tab_request("tabAAAA1", {"camera": "feet"})["camera"] == "feet"
+            with pytest.raises(ValueError):
+                v.tab_request("no", {"action": "play"})
+        finally:
+            for c in clients:
+                c.close()
+            v.stop()
