@@ -7,7 +7,7 @@
  * the server and played when it does (a deep link in a fresh tab).
  */
 
-import { $, el, newToken, postJSON, state } from "./common.js";
+import { $, el, getJSON, newToken, postJSON, state } from "./common.js";
 
 state.tabToken = newToken();
 document.body.dataset.tab = state.tabToken; // for tests and diagnostics
@@ -79,13 +79,28 @@ function showViewerStatus(doc, error) {
 }
 
 let driveSeq = 0;
+
+/** Until the player connects (it then plays the kept request), ask what it shows every half second. */
+async function waitForPlayer(seq) {
+  for (let i = 0; i < 240 && seq === driveSeq; i++) {
+    await new Promise((r) => setTimeout(r, 500));
+    const doc = await getJSON(`/api/viewer/tabs/${state.tabToken}`).catch(() => null);
+    if (doc && doc.connected && doc.label && seq === driveSeq) {
+      showViewerStatus(doc, null);
+      return;
+    }
+  }
+}
 /** Ask this tab's viewer to play or do something ({gait_id} | {family, point} | {action} | {camera}). */
 export async function driveViewer(what) {
   if (!state.viewerUrl) return null;
   const seq = ++driveSeq;
   try {
     const doc = await postJSON(`/api/viewer/tabs/${state.tabToken}`, what);
-    if (seq === driveSeq && (what.gait_id || what.family)) showViewerStatus(doc, doc.ok === false ? doc.error : null);
+    if (seq === driveSeq && (what.gait_id || what.family)) {
+      showViewerStatus(doc, doc.ok === false ? doc.error : null);
+      if (!doc.connected) waitForPlayer(seq);
+    }
     return doc;
   } catch (e) {
     if (seq === driveSeq) showViewerStatus(null, e.message);
