@@ -203,7 +203,7 @@ def test_phone_layout_keeps_the_player_in_view(browser, live_server):  # noqa: F
 
 
 # ---------------------------------------------------------------------- arrows on their contact points
-MARKER_RADIUS_MM = 10.0  # server/viewer/scene.py MARKER_RADIUS
+MARKER_RADIUS_MM = 14.0  # server/viewer/scene.py MARKER_RADIUS
 
 
 def _arrow_offsets(img) -> list[tuple[str, float]]:
@@ -216,8 +216,8 @@ def _arrow_offsets(img) -> list[tuple[str, float]]:
     img[-110:, :110] = 255  # viser's axes gizmo (red, green, blue)
     R, G, B = img[..., 0], img[..., 1], img[..., 2]
     sides = {"left": ((R > 110) & (B > 110) & (G < 0.5 * np.minimum(R, B)), (R > 100) & (R > 2.6 * G) & (R > 2.6 * B)),
-             "right": ((G > 90) & (B > 90) & (R < 0.45 * np.minimum(G, B)) & (np.abs(G - B) < 40),
-                       (B > 110) & (B > 1.6 * R) & (R > 1.4 * G) & (B > 2.2 * G))}
+             "right": ((G > 90) & (B > 90) & (R < 0.6 * np.minimum(G, B)) & (np.abs(G - B) < 40),
+                       (B > 110) & (B > 1.25 * R) & (R > 1.3 * G) & (B > 1.8 * G))}
     out = []
     for side, (marker, arrow) in sides.items():
         labels, n = ndimage.label(marker)
@@ -244,7 +244,7 @@ def test_no_rendered_frame_has_an_arrow_off_its_contact_point(browser, live_serv
     one update."""
     from tests.test_browser import _png_array
 
-    ctx, s = _open(browser, live_server, path=f"/?gait={FLAT[0]}", viewer=True, viewport=(900, 700))
+    ctx, s = _open(browser, live_server, path=f"/?gait={FLAT[0]}", viewer=True, viewport=(1280, 1000))
     try:
         page = s.page
         token = _tab(page)
@@ -260,6 +260,7 @@ def test_no_rendered_frame_has_an_arrow_off_its_contact_point(browser, live_serv
             assert _describe(live_server, token)["playing"]
         assert len(judged) >= 3, f"too few arrows seen on their markers to judge: {judged}"
         worst = max(d for _, d in judged)
+        print(f"arrows judged: {len(judged)}, worst {worst:.1f} mm off its marker")
         assert worst <= 5.0, f"an arrow {worst:.1f} mm off its contact point: {judged}"
     finally:
         ctx.close()

@@ -29,7 +29,7 @@ __all__ = ["DRAW_Y", "FORCE_COLORS", "MARKER_COLORS", "MARKER_RADIUS", "SIDE_COL
 # browser test tells them apart by colour
 MARKER_COLORS = {"left": (255, 0, 255), "right": (0, 230, 230)}
 FORCE_COLORS = {"left": (220, 30, 30), "right": (110, 40, 230)}
-MARKER_RADIUS = 0.010  # m
+MARKER_RADIUS = 0.014  # m
 DRAW_Y = -0.17  # m: the plane (in front of the robot, camera side) the contact points and forces are drawn in
 SIDE_COLORS = {"left": (31, 119, 180), "right": (255, 127, 14)}  # blue, orange (the page's plots too)
 _LENGTH_EPS = 4e-3  # m: arrow lengths closer than this are not re-sent (a props update is a React render)
@@ -83,7 +83,8 @@ class ContactScene:
             # (no z line: it would hide the heel's force arrow)
             scene.add_line_segments(f"/feet/{side}/axes", np.array([[[0.0, 0.0, -0.004], [0.14, 0.0, -0.004]]]),
                                     SIDE_COLORS[side], thickness=0.006)
-            scene.add_label(f"/feet/{side}/label", "L" if side == "left" else "R", position=(0.0, -0.05, 0.03))
+            # below the sole at the toe end: never over a force arrow (labels draw on top of everything)
+            scene.add_label(f"/feet/{side}/label", "L" if side == "left" else "R", position=(0.16, 0.0, -0.03))
             self.feet[side] = (foot, idx)
 
     def update(self, points: np.ndarray, forces: np.ndarray, scale: float, show: bool) -> list[tuple[np.ndarray,

@@ -61,7 +61,7 @@ _TREAD_COLORS = ((176, 176, 176), (150, 150, 150))
 LEGEND = ("**Left** foot: blue line, **L**, contact points magenta, forces red. **Right** foot: orange line, **R**, "
           "contact points cyan, forces violet (drawn in front of the robot); "
           "grid: 10 cm cells, 1 m lines. Keys: Space play/pause, \u2190/\u2192 one frame.")
-_CAMERA_OFFSET = {"feet": np.array([0.05, -0.9, 0.15])}  # camera position - target; others: the side view
+_CAMERA_OFFSET = {"feet": np.array([0.05, -0.55, 0.1])}  # camera position - target; others: the side view
 _SIDE_OFFSET = np.array([0.5, -2.1, 0.4])
 
 
