@@ -56,7 +56,9 @@ def _lifespan(state: AppState, viewer_port: int | None,
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        state.solvers.warm_up(state.holder.current if warm_solvers else None)
+        state.solvers.load()  # before the viewer: one thread imports Drake at a time
+        if warm_solvers:
+            state.solvers.warm_up(state.holder.current)
         if viewer_port is not None:
             from gaitlib.server.viewer.viser_app import Viewer
 

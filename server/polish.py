@@ -5,10 +5,11 @@ that gait once the independent check passed; ``check=true`` runs the independent
 (``generator.blend_check``, not the simulation) on the answer at its exact point.  Both need
 the solve extra (Drake, CasADi).  :class:`Solvers` is the app's access to them:
 
-* at start, in a background thread at low priority (``warm_up``), it imports the solver stack
-  and builds each family's IPOPT solver (``generator.polish.prebuild``), so the first polish
-  does not pay for it; a server installed without the solve extra answers such requests
-  with a 409 that says which extra to install;
+* at start it imports the solver stack in the server's thread (``load``: Drake's extension
+  modules must not be imported from two threads at once), then builds each family's IPOPT
+  solver in a background thread at low priority (``warm_up``, ``generator.polish.prebuild``),
+  so the first polish does not pay for it; a server installed without the solve extra answers
+  such requests with a 409 that says which extra to install;
 * polishes are CPU-bound and take seconds: one runs at a time (``POLISH_SLOTS``), at most
   ``POLISH_QUEUE`` wait behind it, beyond that a 503 with Retry-After;
 * answers are cached per library version (in the version's bounded LRU cache, so a reload
@@ -46,37 +47,42 @@ class Solvers:
         self.waiting = 0
         self.built: dict[str, float | str] = {}  # family -> seconds its solver took to build, or why not
 
-    def warm_up(self, library: Callable[[], Any] | None = None) -> threading.Thread:
-        """In a background thread at low priority: import the solver stack, build the robot
-        model and, given ``library`` (the current library's getter), the IPOPT solver of each
-        family's structure (``generator.polish.prebuild``; ~10 s each on an idle core)."""
+    def load(self) -> None:
+        """Import the solver stack, in the calling thread (the server's, at start, before anything
+        else imports it: Drake's extension modules must not be imported from two threads at
+        once), and build the robot model; or record why it is unavailable."""
+        try:
+            from gaitlib.generator import blend_check, guess, nlp, pipeline, polish, transcription  # noqa: F401
+            from gaitlib.generator.robot import default_robot
+
+            default_robot()
+        except ModuleNotFoundError as e:
+            self.unavailable = (f"this server is installed without the solve extra ({e.name} is missing): "
+                                "pip install 'gaitlib[solve]'")
+        except Exception as e:  # a broken install must not take the server down: say why instead
+            self.unavailable = f"the solver stack failed to load: {type(e).__name__}: {e}"
+        finally:
+            self.ready.set()
+
+    def warm_up(self, library: Callable[[], Any]) -> threading.Thread:
+        """After ``load``: in a background thread at low priority, build the IPOPT solver of each
+        family's structure of the current library (``library()``; ``generator.polish.prebuild``,
+        ~10 s each on an idle core)."""
         def run() -> None:
             try:
                 os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), 10)  # this thread (and its builds)
             except (AttributeError, OSError):  # not Linux: the warm-up runs at the server's priority
                 pass
-            try:
-                from gaitlib.generator import blend_check  # noqa: F401
-                from gaitlib.generator.polish import prebuild
-                from gaitlib.generator.robot import default_robot
+            if self.unavailable:
+                return
+            from gaitlib.generator.polish import prebuild  # loaded already (``load``)
 
-                default_robot()
-            except ModuleNotFoundError as e:
-                self.unavailable = (f"this server is installed without the solve extra ({e.name} is missing): "
-                                    "pip install 'gaitlib[solve]'")
-                return
-            except Exception as e:  # a broken install must not take the server down: say why instead
-                self.unavailable = f"the solver stack failed to load: {type(e).__name__}: {e}"
-                return
-            finally:
-                self.ready.set()
-            if library is not None:
-                lib = library()
-                for family in lib.families():
-                    try:
-                        self.built[family] = prebuild(lib, family)
-                    except Exception as e:  # e.g. a library without a sweep: polish will say why
-                        self.built[family] = f"{type(e).__name__}: {e}"
+            lib = library()
+            for family in lib.families():
+                try:
+                    self.built[family] = prebuild(lib, family)
+                except Exception as e:  # e.g. a library without a sweep: polish will say why
+                    self.built[family] = f"{type(e).__name__}: {e}"
 
         t = threading.Thread(target=run, name="solvers-warm-up", daemon=True)
         t.start()
