@@ -1,8 +1,8 @@
 """The flip fuzz: does a damaged library ever serve a wrong answer?
 
 ``python -m gaitlib.library.fuzz_bench LIB.h5 --flips N --seed S`` asks the unflipped file
-a set of questions (the index; every stored gait by id; an exact query at every grid
-point; a few blends), then, for each of N seeded random single-byte flips at any offset
+a set of questions (the index; every family's cell certificates; every stored gait by id;
+an exact query at every grid point, its certificate included; a few blends), then, for each of N seeded random single-byte flips at any offset
 of a copy, opens the copy with the reader and asks the same questions.  Each flip is
 
 - **harmless**: every answer identical to the unflipped file's;
@@ -60,6 +60,10 @@ def ask(lib: Library, q: Question) -> str:
     kind = q[0]
     if kind == "index":
         return _h([i.to_dict() for i in lib.list()], {f: [a.to_dict() for a in lib.axes(f)] for f in lib.families()})
+    if kind == "certificates":  # a family's cell certificates and how they were made (part of every answer)
+        certs = lib.certificates(q[1])
+        cells = None if certs is None else {str(c): certs[c].to_dict() for c in sorted(certs)}
+        return _h(cells, lib.certified(q[1]))
     if kind == "gait":
         g = lib.get(q[1])
         parts = _arrays(g)
@@ -72,8 +76,10 @@ def ask(lib: Library, q: Question) -> str:
 
 
 def questions(lib: Library, blends: int, rng: np.random.Generator) -> list[Question]:
-    """The index, every gait, an exact query at every solved grid point, ``blends`` random points."""
-    qs: list[Question] = [("index",)] + [("gait", i.gait_id) for i in lib.list()]
+    """The index, every family's certificates, every gait, an exact query at every solved grid point,
+    ``blends`` random points."""
+    qs: list[Question] = [("index",)] + [("certificates", f) for f in lib.families()]
+    qs += [("gait", i.gait_id) for i in lib.list()]
     for fam in lib.families():
         axes = lib.axes(fam)
         for idx in np.ndindex(*(len(a.values) for a in axes)):

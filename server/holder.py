@@ -32,6 +32,7 @@ No FastAPI or viser here: this module is plain threading + ``library``.
 
 from __future__ import annotations
 
+import functools
 import os
 import threading
 import time
@@ -129,6 +130,11 @@ class LruCache:
     def _bytes(value: Any) -> int:
         return len(value) if isinstance(value, bytes) else 0
 
+    def items(self) -> list[tuple[Hashable, Any]]:
+        """The entries, most recently used first."""
+        with self._lock:
+            return list(reversed(self._d.items()))
+
     def __len__(self) -> int:
         return len(self._d)
 
@@ -148,6 +154,7 @@ class LoadedLibrary:
     closed: bool = False
     tainted: bool = False  # its file changed in place: never read from it again
     cache: LruCache = field(default_factory=lambda: LruCache(512))
+    recipes: LruCache = field(default_factory=lambda: LruCache(512))  # key -> make(version) of each cached answer
     memo: dict[str, Any] = field(default_factory=dict)  # whole-library values (rows, summary)
 
 
@@ -156,11 +163,12 @@ class LibraryHolder:
 
     RETIRE_GRACE_S = 30.0
     SETTLE_S = 1.0  # a changed file is validated once its signature has not changed for this long
+    WARM_BUDGET_S = 5.0  # at most this long replaying the old version's answers on a new one before the swap
 
     def __init__(self, path: str | os.PathLike, on_load: Callable[[LoadedLibrary], None] | None = None,
                  settle_s: float | None = None) -> None:
         self.path = Path(path)
-        self.on_load = on_load  # run in a background thread for each version loaded (cache warm-up)
+        self.on_load = on_load  # the warm-up of each version loaded (the first in a background thread)
         self.settle_s = self.SETTLE_S if settle_s is None else settle_s
         self._lock = threading.Lock()
         self._reload_lock = threading.Lock()
@@ -298,6 +306,9 @@ class LibraryHolder:
             if lib is None:
                 return
             new = self._loaded(lib, cur.generation + 1, sig)
+            if not self._prepare(new, cur):  # changed again while warming: the next lease retries
+                self._close_now(new)
+                return
             with self._lock:
                 old, self._current = self._current, new
                 old.retired_at = time.monotonic()
@@ -307,10 +318,33 @@ class LibraryHolder:
         finally:
             with self._reload_lock:
                 self._checking = None
-        self._warm(new)
         timer = threading.Timer(self.RETIRE_GRACE_S, self._close_if_done, args=(old,))
         timer.daemon = True
         timer.start()
+
+    def _prepare(self, new: LoadedLibrary, old: LoadedLibrary) -> bool:
+        """Warm ``new`` before it is swapped in: its ``on_load`` warm-up, then the answers ``old`` had
+        cached (most recently used first, for at most ``WARM_BUDGET_S``), each computed from ``new`` by
+        its recipe.  So the clients do not all miss an empty cache at once after the swap.  False if
+        ``new``'s file changed meanwhile (nothing of it may be served)."""
+        try:
+            if self.on_load is not None:
+                self.guarded(new, lambda: self.on_load(new))
+            deadline = time.monotonic() + self.WARM_BUDGET_S
+            for key, make in old.recipes.items():
+                if time.monotonic() > deadline:
+                    break
+                try:
+                    body = self.guarded(new, functools.partial(make, new))
+                except FileChanged:
+                    raise
+                except Exception:  # e.g. that gait is not in the new file: its request will say so
+                    continue
+                new.cache.put(key, body)
+                new.recipes.put(key, make)
+        except FileChanged:
+            return False
+        return not self.changed(new)
 
     def _close_now(self, v: LoadedLibrary) -> None:
         """Close ``v`` even while leased (its file changed in place: reads of it are refused anyway)."""

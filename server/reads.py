@@ -56,10 +56,12 @@ class Reads:
             raise ApiError(503, f"the library file did not answer within {self.deadline_s:g} s (slow storage, or "
                                 "a read stuck on a damaged file); retry later", retry_after=5) from None
 
-    async def cached(self, v: LoadedLibrary, key: Hashable, make: Callable[[], bytes]) -> bytes:
-        """The encoded answer under ``key`` in ``v``'s cache, made in the pool on a miss (and kept only
+    async def cached(self, v: LoadedLibrary, key: Hashable, make: Callable[[LoadedLibrary], bytes]) -> bytes:
+        """The encoded answer under ``key`` in ``v``'s cache, ``make(v)`` in the pool on a miss (kept only
         when the read was not refused, so no answer of a changing file is cached).  Concurrent misses
-        of one key wait for one computation (after a reload, every client misses at once)."""
+        of one key wait for one computation.  ``make`` is kept as the key's recipe: the holder replays
+        it on the next version before swapping it in (``LibraryHolder._prepare``), so it must read only
+        the version it is given."""
         body = v.cache.get(key)
         if body is not None:
             return body
@@ -67,7 +69,7 @@ class Reads:
         running = self._inflight.get(flight)
         if running is not None:
             return await asyncio.shield(running)
-        task = asyncio.ensure_future(self.run(v, make))
+        task = asyncio.ensure_future(self.run(v, lambda: make(v)))
         self._inflight[flight] = task
         try:
             body = await asyncio.shield(task)
@@ -75,6 +77,7 @@ class Reads:
             if self._inflight.get(flight) is task:
                 del self._inflight[flight]
         v.cache.put(key, body)
+        v.recipes.put(key, make)
         return body
 
     def close(self) -> None:

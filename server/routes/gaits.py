@@ -54,8 +54,8 @@ async def list_gaits(
     with st.holder.lease() as v:
         _check_list(v.library.families(), family, status, sort, order)
 
-        def table() -> bytes:
-            found = [r for r in rows(v) if (family is None or r["family"] == family) and (
+        def table(w: LoadedLibrary) -> bytes:
+            found = [r for r in rows(w) if (family is None or r["family"] == family) and (
                 status is None or r["status"] == status) and (walks is None or (r["walked"] is True) == walks)]
             present = [r for r in found if r[sort] is not None]
             absent = [r for r in found if r[sort] is None]  # nulls last in both orders
@@ -63,7 +63,8 @@ async def list_gaits(
             found = present + absent
             return encode({"total": len(found), "gaits": found[offset:offset + limit]})
 
-        return Response(await st.reads.run(v, table), media_type="application/json")
+        key = ("table", family, status, walks, sort, order, limit, offset)
+        return Response(await st.reads.cached(v, key, table), media_type="application/json")
 
 
 def _gait(v: LoadedLibrary, gait_id: str) -> Gait:
@@ -88,7 +89,7 @@ async def get_gait(request: Request, gait_id: str, fmt: str | None = Query(None,
     with st.holder.lease() as v:
         if fmt is not None:  # read and encoded in the read pool, like every library read
             return await st.reads.run(v, lambda: gait_export(v.library, _gait(v, gait_id), fmt, rate_hz))
-        body = await st.reads.cached(v, ("gait", gait_id), lambda: encode(gait_doc(_gait(v, gait_id))))
+        body = await st.reads.cached(v, ("gait", gait_id), lambda w: encode(gait_doc(_gait(w, gait_id))))
         return Response(body, media_type="application/json")
 
 

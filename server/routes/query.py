@@ -104,7 +104,7 @@ async def query_gait(
             return await st.reads.run(v, lambda: blend_export(v.library, _blend(v, point), fmt))
         key = ("query", *point.values())
         if not feasibility:
-            return Response(await st.reads.cached(v, key, lambda: encode(blend_doc(_blend(v, point)))),
+            return Response(await st.reads.cached(v, key, lambda w: encode(blend_doc(_blend(w, point)))),
                             media_type="application/json")
         b = await st.reads.run(v, lambda: _blend(v, point))
     doc = blend_doc(b)
