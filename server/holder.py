@@ -4,10 +4,14 @@ The nightly build replaces the library with ``os.replace`` (an atomic rename), s
 path names a new inode while the server's open handle still reads the old one.
 ``LibraryHolder.lease()`` stats the path (a few microseconds); when the file's
 signature (device, inode, size, mtime) changed, it waits for the file to settle
-(the same signature for ``settle_s``), then validates it in a worker thread and keeps
-serving the current version meanwhile.  The validation is complete (``Library.verify``:
-the index digest, every gait's digest, every dataset read); only a file that passes,
-and is still the file that was validated, is swapped in.  If it is not a valid library
+(the same signature for ``settle_s``), then has it validated and warmed by the checker
+(``server/checker.py``: a process of its own, so the work never holds this process's GIL)
+and keeps serving the current version meanwhile.  The validation is complete
+(``Library.verify``: the index digest, every gait's digest, every dataset read); the
+warm-up computes the table rows, the summary and the answers the current version had
+cached (each cached answer keeps its *recipe*), so the clients do not all miss an empty
+cache after the swap.  Only a file that passes, and is still the file that was
+validated, is swapped in.  If it is not a valid library
 (missing, truncated, another schema, damaged), the previous one keeps serving and
 ``reload_error`` says why, until the file changes again.
 
@@ -27,13 +31,13 @@ when its last lease has ended and a grace period (``RETIRE_GRACE_S``) has passed
 caller that took ``current()`` without a lease (the viewer) has time to finish with it.  Each version carries its own caches (table rows, encoded
 responses), so nothing of the old file is served after a swap.
 
-No FastAPI or viser here: this module is plain threading + ``library``.
+No FastAPI or viser here: this module is plain threading + ``library`` (and the checker).
 """
 
 from __future__ import annotations
 
-import functools
 import os
+import pickle
 import threading
 import time
 from collections import OrderedDict
@@ -45,6 +49,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from gaitlib.library.reader import Library, LibraryError
+from gaitlib.server.checker import Checker, CheckFailed, check_and_warm, shared_checker
 
 __all__ = ["FileChanged", "LibraryHolder", "LoadedLibrary", "LruCache", "Signature", "public_text"]
 
@@ -164,10 +169,12 @@ class LibraryHolder:
     RETIRE_GRACE_S = 30.0
     SETTLE_S = 1.0  # a changed file is validated once its signature has not changed for this long
     WARM_BUDGET_S = 5.0  # at most this long replaying the old version's answers on a new one before the swap
+    CHECK_TIMEOUT_S = 600.0  # a check of a replacement taking longer is killed (a read stuck on a damaged file)
 
     def __init__(self, path: str | os.PathLike, on_load: Callable[[LoadedLibrary], None] | None = None,
-                 settle_s: float | None = None) -> None:
+                 settle_s: float | None = None, checker: Checker | None = None) -> None:
         self.path = Path(path)
+        self.checker = checker or shared_checker()  # validates and warms a replacement in its own process
         self.on_load = on_load  # the warm-up of each version loaded (the first in a background thread)
         self.settle_s = self.SETTLE_S if settle_s is None else settle_s
         self._lock = threading.Lock()
@@ -270,44 +277,51 @@ class LibraryHolder:
                                             name="library-validate", daemon=True)
             self._worker.start()
 
-    def _open_validated(self, sig: Signature, cur: LoadedLibrary) -> Library | None:
-        """The file at ``path`` opened and checked completely; None if it changed meanwhile."""
-        if _signature(self.path) != sig:
+    def _recipes(self, old: LoadedLibrary) -> list[tuple[Hashable, Callable[[Any], bytes]]]:
+        """The recipes of ``old``'s cached answers that can go to the checker (picklable), most recent first."""
+        out = []
+        for key, make in old.recipes.items():
+            try:
+                pickle.dumps((key, make))
+            except Exception:  # a closure: computed on request instead
+                continue
+            out.append((key, make))
+        return out
+
+    def _open_validated(self, sig: Signature, cur: LoadedLibrary) -> LoadedLibrary | None:
+        """The file at ``path`` checked completely and warmed by the checker (its own process), then
+        opened here as the next version; None if it changed meanwhile (the next lease retries)."""
+        prepared = self.checker.run(check_and_warm, str(self.path), sig, self.on_load, self._recipes(cur),
+                                    self.WARM_BUDGET_S, timeout_s=self.CHECK_TIMEOUT_S)
+        if prepared is None or _signature(self.path) != sig:
             return None
         if cur.signature is not None and sig[:2] == cur.signature[:2]:
             self._close_now(cur)  # the same inode: HDF5 would hand us the old handle and its cached metadata
-        lib = Library(self.path)
-        try:
-            lib.validate()  # the index of every gait and the grid
-            rep = lib.verify()  # every gait's digest, every dataset read
-            if not rep["intact"]:
-                raise LibraryError("; ".join(d["error"] for d in rep["damaged"][:3])
-                                   + (f" (and {len(rep['damaged']) - 3} more)" if len(rep["damaged"]) > 3 else ""))
-            if _signature(self.path) != sig:  # replaced again while we checked: the next lease retries
-                lib.close()
-                return None
-        except BaseException:
-            lib.close()
-            raise
-        return lib
+        lib = Library(self.path)  # the index digest and consistency again, on this process's handle
+        new = self._loaded(lib, cur.generation + 1, sig)
+        new.memo.update(prepared.memo)
+        made = dict(cur.recipes.items())
+        for key, body in prepared.bodies:
+            new.cache.put(key, body)
+            new.recipes.put(key, made[key])
+        if self.changed(new):  # written to since the checker's last look: nothing of it may be served
+            self._close_now(new)
+            return None
+        return new
 
     def _validate_and_swap(self, sig: Signature, cur: LoadedLibrary) -> None:
         """The worker: validate the file of signature ``sig``; swap it in, or record why not."""
         try:
             try:
-                lib = self._open_validated(sig, cur)
-            except Exception as e:  # LibraryError, or an OS error reading it
-                msg = self.public(str(e) if isinstance(e, LibraryError) else f"{type(e).__name__}: {e}")
+                new = self._open_validated(sig, cur)
+            except Exception as e:  # LibraryError, CheckFailed, or an OS error reading it
+                msg = self.public(str(e) if isinstance(e, (LibraryError, CheckFailed)) else f"{type(e).__name__}: {e}")
                 self._bad_signature = sig
                 self.reload_error = (f"{msg}; still serving the file loaded at {cur.loaded_at}" if not cur.tainted else
                                      f"{msg}; the file loaded at {cur.loaded_at} was overwritten in place, so only "
                                      f"answers already computed from it are served until a valid file is in place")
                 return
-            if lib is None:
-                return
-            new = self._loaded(lib, cur.generation + 1, sig)
-            if not self._prepare(new, cur):  # changed again while warming: the next lease retries
-                self._close_now(new)
+            if new is None:
                 return
             with self._lock:
                 old, self._current = self._current, new
@@ -321,30 +335,6 @@ class LibraryHolder:
         timer = threading.Timer(self.RETIRE_GRACE_S, self._close_if_done, args=(old,))
         timer.daemon = True
         timer.start()
-
-    def _prepare(self, new: LoadedLibrary, old: LoadedLibrary) -> bool:
-        """Warm ``new`` before it is swapped in: its ``on_load`` warm-up, then the answers ``old`` had
-        cached (most recently used first, for at most ``WARM_BUDGET_S``), each computed from ``new`` by
-        its recipe.  So the clients do not all miss an empty cache at once after the swap.  False if
-        ``new``'s file changed meanwhile (nothing of it may be served)."""
-        try:
-            if self.on_load is not None:
-                self.guarded(new, lambda: self.on_load(new))
-            deadline = time.monotonic() + self.WARM_BUDGET_S
-            for key, make in old.recipes.items():
-                if time.monotonic() > deadline:
-                    break
-                try:
-                    body = self.guarded(new, functools.partial(make, new))
-                except FileChanged:
-                    raise
-                except Exception:  # e.g. that gait is not in the new file: its request will say so
-                    continue
-                new.cache.put(key, body)
-                new.recipes.put(key, make)
-        except FileChanged:
-            return False
-        return not self.changed(new)
 
     def _close_now(self, v: LoadedLibrary) -> None:
         """Close ``v`` even while leased (its file changed in place: reads of it are refused anyway)."""

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from functools import partial
+
 from fastapi import APIRouter, Query, Request
 from fastapi.responses import Response
 from gaitlib.generator.families import FAMILIES
@@ -53,18 +55,26 @@ async def list_gaits(
     st = app_state(request)
     with st.holder.lease() as v:
         _check_list(v.library.families(), family, status, sort, order)
-
-        def table(w: LoadedLibrary) -> bytes:
-            found = [r for r in rows(w) if (family is None or r["family"] == family) and (
-                status is None or r["status"] == status) and (walks is None or (r["walked"] is True) == walks)]
-            present = [r for r in found if r[sort] is not None]
-            absent = [r for r in found if r[sort] is None]  # nulls last in both orders
-            present.sort(key=lambda r: (r[sort], r["gait_id"]), reverse=order == "desc")
-            found = present + absent
-            return encode({"total": len(found), "gaits": found[offset:offset + limit]})
-
         key = ("table", family, status, walks, sort, order, limit, offset)
-        return Response(await st.reads.cached(v, key, table), media_type="application/json")
+        recipe = partial(_table, family, status, walks, sort, order, limit, offset)
+        return Response(await st.reads.cached(v, key, recipe), media_type="application/json")
+
+
+def _table(family: str | None, status: str | None, walks: bool | None, sort: str, order: str, limit: int,
+           offset: int, v: LoadedLibrary) -> bytes:
+    """The table's answer (a recipe: module-level, so the checker can replay it on the next version)."""
+    found = [r for r in rows(v) if (family is None or r["family"] == family) and (
+        status is None or r["status"] == status) and (walks is None or (r["walked"] is True) == walks)]
+    present = [r for r in found if r[sort] is not None]
+    absent = [r for r in found if r[sort] is None]  # nulls last in both orders
+    present.sort(key=lambda r: (r[sort], r["gait_id"]), reverse=order == "desc")
+    found = present + absent
+    return encode({"total": len(found), "gaits": found[offset:offset + limit]})
+
+
+def _gait_body(gait_id: str, v: LoadedLibrary) -> bytes:
+    """One gait's answer (a recipe, like :func:`_table`)."""
+    return encode(gait_doc(_gait(v, gait_id)))
 
 
 def _gait(v: LoadedLibrary, gait_id: str) -> Gait:
@@ -89,7 +99,7 @@ async def get_gait(request: Request, gait_id: str, fmt: str | None = Query(None,
     with st.holder.lease() as v:
         if fmt is not None:  # read and encoded in the read pool, like every library read
             return await st.reads.run(v, lambda: gait_export(v.library, _gait(v, gait_id), fmt, rate_hz))
-        body = await st.reads.cached(v, ("gait", gait_id), lambda w: encode(gait_doc(_gait(w, gait_id))))
+        body = await st.reads.cached(v, ("gait", gait_id), partial(_gait_body, gait_id))
         return Response(body, media_type="application/json")
 
 

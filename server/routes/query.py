@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import inspect
+from functools import partial
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Query, Request
@@ -82,6 +83,12 @@ def _blend(v: LoadedLibrary, point: dict[str, Any]) -> Blend:
         raise ApiError(503, f"the library file is damaged: {e}") from None
 
 
+def _blend_body(point: dict[str, Any], v: LoadedLibrary) -> bytes:
+    """The answer of /api/query at ``point`` (a recipe: module-level, so the checker can replay it on
+    the next version)."""
+    return encode(blend_doc(_blend(v, point)))
+
+
 def _feasibility(b: Blend) -> dict[str, Any]:
     from gaitlib.generator.check import trajectory_residual
 
@@ -104,7 +111,7 @@ async def query_gait(
             return await st.reads.run(v, lambda: blend_export(v.library, _blend(v, point), fmt))
         key = ("query", *point.values())
         if not feasibility:
-            return Response(await st.reads.cached(v, key, lambda w: encode(blend_doc(_blend(w, point)))),
+            return Response(await st.reads.cached(v, key, partial(_blend_body, point)),
                             media_type="application/json")
         b = await st.reads.run(v, lambda: _blend(v, point))
     doc = blend_doc(b)
