@@ -33,6 +33,7 @@ from gaitlib.library.reader import Library, LibraryError
 __all__ = ["CheckFailed", "Checker", "Prepared", "check_and_warm", "shared_checker"]
 
 Recipe = Callable[[Any], bytes]  # make(version) -> the encoded answer
+NICE = 10  # the checker's priority below the server's
 
 
 class CheckFailed(Exception):
@@ -105,9 +106,11 @@ def _serve(conn: Any) -> None:
 
     die_with_parent()
     try:
-        os.nice(10)  # the server's requests come first
+        os.nice(NICE)  # the server's requests come first
     except OSError:
         pass
+    import gaitlib.server.routes.gaits  # noqa: F401 - what the jobs unpickle, imported while the file settles
+    import gaitlib.server.routes.query  # noqa: F401
     while True:
         try:
             job = conn.recv()
@@ -145,11 +148,19 @@ class Checker:
             self._conn.close()
         self._proc = self._conn = None
 
-    def _exchange(self, fn: Callable[..., Any], args: tuple, timeout_s: float) -> Any:
-        """On the checker's thread: one job through the child (started if needed)."""
+    def _ensure_started(self) -> None:
         if self._proc is None or not self._proc.is_alive():
             self._stop()
             self._start()
+
+    def start(self) -> None:
+        """Start the child now, without waiting (the holder does when it first sees a change, so the
+        child's imports overlap the settling)."""
+        self._thread.submit(self._ensure_started)
+
+    def _exchange(self, fn: Callable[..., Any], args: tuple, timeout_s: float) -> Any:
+        """On the checker's thread: one job through the child (started if needed)."""
+        self._ensure_started()
         try:
             self._conn.send((fn, args))
             if not self._conn.poll(timeout_s):

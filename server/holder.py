@@ -261,6 +261,7 @@ class LibraryHolder:
         pending = self._pending
         if pending is None or pending[0] != sig:
             self._pending = (sig, now)
+            self.checker.start()
             in_place = cur.signature is not None and sig[:2] == cur.signature[:2]
             self.reload_error = (f"{self.path.name} is being changed in place" if in_place else
                                  f"{self.path.name} was replaced") + (
@@ -301,7 +302,7 @@ class LibraryHolder:
         new = self._loaded(lib, cur.generation + 1, sig)
         new.memo.update(prepared.memo)
         made = dict(cur.recipes.items())
-        for key, body in prepared.bodies:
+        for key, body in reversed(prepared.bodies):  # computed most recent first; kept in LRU order
             new.cache.put(key, body)
             new.recipes.put(key, made[key])
         if self.changed(new):  # written to since the checker's last look: nothing of it may be served

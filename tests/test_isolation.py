@@ -5,6 +5,7 @@ answering, refusals are 503s that say why (with Retry-After)."""
 
 from __future__ import annotations
 
+import os
 import shutil
 import threading
 import time
@@ -194,3 +195,47 @@ def test_a_stuck_read_costs_its_request_a_503_not_the_health_route(files, monkey
     assert r.status_code == 503 and r.headers["retry-after"] == "5", r.text
     assert "did not answer within 0.5 s" in r.json()["detail"] and out["t"] < 2.0
     assert health_s < 0.5, health_s
+
+
+def test_a_replacement_is_validated_and_warmed_by_the_checker_before_the_swap(files, tmp_path):
+    """The new version starts with the answers the old one had cached, computed from the new file
+    by the checker (a process of its own), and the table rows and summary made."""
+    a, b, ref = files
+    served = tmp_path / "lib.h5"
+    shutil.copy(a, served)
+    with BackgroundServer(served, settle_s=0.2) as s, httpx.Client(base_url=s.url, timeout=30) as c:
+        for r in REQUESTS:
+            assert c.get(r).content == ref["a"][r], r
+        holder = s.app.state.gaitlib.holder
+        old = holder._current
+        shutil.copyfile(b, served)
+        holder.wait_reload()
+        new = holder._current
+        assert new.generation == 2 and holder.reload_error is None
+        assert holder.checker._proc.pid != os.getpid() and holder.checker._proc.is_alive()
+        assert {"rows", "library"} <= set(new.memo)
+        assert [k for k, _ in new.cache.items()] == [k for k, _ in old.cache.items()]  # every answer, in LRU order
+        bodies = dict(new.cache.items())
+        assert len(bodies) >= len(REQUESTS) - 1  # /api/library is the memo
+        for r in REQUESTS:
+            got = c.get(r).content
+            assert got == ref["b"][r], r  # the warmed answers are the new file's
+        assert all(body in ref["b"].values() for body in bodies.values())
+
+
+def test_the_checker_kills_a_check_past_its_timeout_and_starts_afresh():
+    from gaitlib.server.checker import Checker, CheckFailed
+
+    checker = Checker()
+    try:
+        assert checker.run(divmod, 7, 2) == (3, 1)
+        pid = checker._proc.pid
+        t0 = time.monotonic()
+        with pytest.raises(CheckFailed, match="did not finish within 0.5 s"):
+            checker.run(time.sleep, 30, timeout_s=0.5)
+        assert time.monotonic() - t0 < 5 and checker._proc is None
+        assert checker.run(divmod, 9, 4) == (2, 1) and checker._proc.pid != pid
+        with pytest.raises(CheckFailed, match="ZeroDivisionError"):
+            checker.run(divmod, 1, 0)
+    finally:
+        checker.close()

@@ -105,3 +105,50 @@ def test_kill9_of_the_driver_leaves_no_worker(tmp_path, scheduler):
             os.killpg(proc.pid, signal.SIGKILL)
         for p in _alive(workers):  # a failed run must not leave sleepers behind
             os.kill(p, signal.SIGKILL)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_kill9_of_the_server_leaves_no_checker(tmp_path):
+    """The server's checker process (``server/checker.py``, started by a hot reload) dies with it."""
+    import shutil
+    import urllib.request
+
+    from gaitlib.server.run import free_port
+
+    from tests.test_integrity import build
+
+    lib = build(tmp_path / "lib.h5")
+    other = build(tmp_path / "other.h5")
+    port = free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "gaitlib", "serve", str(lib), "--port", str(port), "--no-viewer"],
+                            cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, start_new_session=True)
+    children: set[int] = set()
+    try:
+        t0 = time.monotonic()
+        while True:
+            try:
+                urllib.request.urlopen(f"http://127.0.0.1:{port}/api/health", timeout=1).read()
+                break
+            except OSError:
+                assert proc.poll() is None, proc.stderr.read().decode()[-2000:]
+                assert time.monotonic() - t0 < 180, "the server did not start"
+                time.sleep(0.2)
+        os.utime(lib, ns=(0, 0))  # a changed signature: the holder starts its checker
+        shutil.copyfile(other, lib)
+        urllib.request.urlopen(f"http://127.0.0.1:{port}/api/health", timeout=10).read()
+        while not children:
+            assert time.monotonic() - t0 < 180, "no checker process started"
+            children = _descendants(proc.pid)
+            time.sleep(0.2)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        t_kill = time.monotonic()
+        while _alive(children) and time.monotonic() - t_kill < 10:
+            time.sleep(0.2)
+        assert not _alive(children), f"left after 10 s: {sorted(_alive(children))}"
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        for p in _alive(children):
+            os.kill(p, signal.SIGKILL)
