@@ -65,7 +65,7 @@ def ask(lib: Library, q: Question) -> str:
         cells = None if certs is None else {str(c): certs[c].to_dict() for c in sorted(certs)}
         return _h(cells, lib.certified(q[1]))
     if kind == "gait":
-        g = lib.get(q[1])
+        g = lib.get_shared(q[1])  # as the server reads it; the queries then reuse the gait read here
         parts = _arrays(g)
         return _h(*parts, *(_arrays(g.samples) if g.samples is not None else []))
     _, family, params, speed = q
