@@ -11,7 +11,8 @@ included, would wait for it.  Here it runs in a child process at a lower priorit
 does not finish within its timeout (a read stuck on a damaged file) is killed.
 
 The child is spawned on first use by the checker's own long-lived thread (its
-parent-death signal is tied to the thread that started it) and dies with the server
+parent-death signal is tied to the thread that started it; a daemon, so a stuck check
+never holds the server's exit) and dies with the server
 (``die_with_parent``: parent-death signal and watchdog).  What it is asked to run must be
 picklable: module-level functions and ``functools.partial`` of them (the routes' recipes).
 No FastAPI here: plain ``multiprocessing`` + ``library``.
@@ -19,11 +20,12 @@ No FastAPI here: plain ``multiprocessing`` + ``library``.
 
 from __future__ import annotations
 
-import concurrent.futures
 import multiprocessing as mp
 import os
+import queue
 import threading
 from collections.abc import Callable, Hashable
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -127,12 +129,28 @@ def _serve(conn: Any) -> None:
 
 
 class Checker:
-    """One checker process and the thread that talks to it (see the module docstring)."""
+    """One checker process and the daemon thread that talks to it (see the module docstring)."""
 
     def __init__(self) -> None:
-        self._thread = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="library-checker")
+        self._jobs: queue.SimpleQueue = queue.SimpleQueue()  # (fn, args, timeout_s, future) or None
         self._proc: Any = None
         self._conn: Any = None
+        self._thread = threading.Thread(target=self._loop, name="library-checker", daemon=True)
+        self._thread.start()
+
+    def _loop(self) -> None:
+        """The checker's thread: it starts the child (whose parent-death signal is tied to it) and runs
+        the jobs; a daemon, so a check stuck at shutdown does not hold the server's exit."""
+        while True:
+            job = self._jobs.get()
+            if job is None:
+                self._stop()
+                return
+            fn, args, timeout_s, fut = job
+            try:
+                fut.set_result(self._ensure_started() if fn is None else self._exchange(fn, args, timeout_s))
+            except BaseException as e:
+                fut.set_exception(e)
 
     def _start(self) -> None:
         ctx = mp.get_context("spawn")
@@ -153,10 +171,15 @@ class Checker:
             self._stop()
             self._start()
 
+    def _submit(self, fn: Callable[..., Any] | None, args: tuple = (), timeout_s: float = 0.0) -> Future:
+        fut: Future = Future()
+        self._jobs.put((fn, args, timeout_s, fut))
+        return fut
+
     def start(self) -> None:
         """Start the child now, without waiting (the holder does when it first sees a change, so the
         child's imports overlap the settling)."""
-        self._thread.submit(self._ensure_started)
+        self._submit(None)
 
     def _exchange(self, fn: Callable[..., Any], args: tuple, timeout_s: float) -> Any:
         """On the checker's thread: one job through the child (started if needed)."""
@@ -177,19 +200,12 @@ class Checker:
 
     def run(self, fn: Callable[..., Any], *args: Any, timeout_s: float = 600.0) -> Any:
         """``fn(*args)`` in the child; its LibraryError re-raised as one, any other failure as CheckFailed."""
-        return self._thread.submit(self._exchange, fn, args, timeout_s).result()
+        return self._submit(fn, args, timeout_s).result()
 
     def close(self) -> None:
-        def stop() -> None:
-            if self._proc is not None:
-                try:
-                    self._conn.send(None)
-                except OSError:
-                    pass
-            self._stop()
-
-        self._thread.submit(stop).result()
-        self._thread.shutdown()
+        """Stop the child and the thread (after the jobs already queued)."""
+        self._jobs.put(None)
+        self._thread.join(30)
 
 
 _SHARED: Checker | None = None
