@@ -28,9 +28,13 @@ from collections.abc import Callable, Hashable
 from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from gaitlib.library.reader import Library, LibraryError
+if TYPE_CHECKING:
+    from gaitlib.library.reader import Library
+
+# No numpy, h5py or library import at the top: the child imports this module before it has lowered
+# its priority (``_serve``), so the imports are made in the functions that need them.
 
 __all__ = ["CheckFailed", "Checker", "Prepared", "check_and_warm", "shared_checker"]
 
@@ -74,6 +78,8 @@ def check_and_warm(path: str, signature: tuple[int, int, int, int], on_load: Cal
     that raises is skipped).  None if the file is not, or no longer, the one of ``signature``."""
     import time
 
+    from gaitlib.library.reader import Library, LibraryError
+
     fd = os.open(path, os.O_RDONLY)
     try:
         if _of_fd(fd) != signature:
@@ -104,15 +110,16 @@ def check_and_warm(path: str, signature: tuple[int, int, int, int], on_load: Cal
 def _serve(conn: Any) -> None:
     """The child's loop: run each job ``(fn, args)`` received, send back ``("ok", result)`` or
     ``("error", is_library_error, message)``; ``None`` ends it."""
+    try:
+        os.nice(NICE)  # the server's requests come first (before any heavy import)
+    except OSError:
+        pass
     from gaitlib.generator.build.lifeline import die_with_parent  # here: it imports the build (casadi)
 
     die_with_parent()
-    try:
-        os.nice(NICE)  # the server's requests come first
-    except OSError:
-        pass
     import gaitlib.server.routes.gaits  # noqa: F401 - what the jobs unpickle, imported while the file settles
     import gaitlib.server.routes.query  # noqa: F401
+    from gaitlib.library.reader import LibraryError
     while True:
         try:
             job = conn.recv()
@@ -195,6 +202,8 @@ class Checker:
             raise CheckFailed(f"the checker process died ({type(e).__name__})") from None
         if reply[0] == "ok":
             return reply[1]
+        from gaitlib.library.reader import LibraryError
+
         _, named, message = reply
         raise LibraryError(message) if named else CheckFailed(message)
 
