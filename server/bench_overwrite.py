@@ -13,7 +13,8 @@ real ``cp``: the same inode, truncated and rewritten), then, once adopted, a slo
 ``dd`` of LIB over it (``dd bs=CHUNK count=1 seek=i skip=i conv=notrunc`` per chunk with a
 pause, then ``truncate``).  Every 200 is compared with the answers of LIB and OTHER (read
 from the server before the run and after each adoption); prints health p50/p99/max per
-phase, the counts per status, wrong answers, and the 503 reasons; ``--json`` for JSON.
+phase, the counts per status, wrong answers, and the 503 reasons; ``--json`` for JSON, ``--trace``
+for every request's time and latency.
 """
 
 from __future__ import annotations
@@ -165,6 +166,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rate", type=float, default=500.0,
                     help="offered load in requests/s over all clients (open loop); 0: closed loop")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--trace", metavar="FILE", help="also write every request (t, path, status, ms) and the marks")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="gaitlib-overwrite-") as d:
         lib, served = Path(d) / "lib.h5", Path(d) / "served" / "lib.h5"
@@ -201,6 +203,8 @@ def main(argv: list[str] | None = None) -> int:
             _wait_generation(base, 4)
             for p in paths:
                 refs[p].add(_get(base + p)[1])
+            if args.trace:
+                Path(args.trace).write_text(json.dumps({"marks": marks, "rows": [r[:4] for r in rows]}))
             res = {"library": args.library, "clients": args.clients, "rate": args.rate or "closed loop",
                    "wall_s": time.monotonic() - t0,
                    **_report(rows, refs, marks)}

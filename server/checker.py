@@ -114,7 +114,7 @@ def _serve(conn: Any) -> None:
         os.nice(NICE)  # the server's requests come first (before any heavy import)
     except OSError:
         pass
-    from gaitlib.generator.build.lifeline import die_with_parent  # here: it imports the build (casadi)
+    from gaitlib.generator.lifeline import die_with_parent
 
     die_with_parent()
     import gaitlib.server.routes.gaits  # noqa: F401 - what the jobs unpickle, imported while the file settles

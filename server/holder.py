@@ -175,6 +175,7 @@ class LibraryHolder:
                  settle_s: float | None = None, checker: Checker | None = None) -> None:
         self.path = Path(path)
         self.checker = checker or shared_checker()  # validates and warms a replacement in its own process
+        self.checker.start()  # now, so the first reload does not wait for its imports
         self.on_load = on_load  # the warm-up of each version loaded (the first in a background thread)
         self.settle_s = self.SETTLE_S if settle_s is None else settle_s
         self._lock = threading.Lock()

@@ -4,7 +4,7 @@ Both take ``submit(fn, *args)`` and return futures; the build waits with ``wait_
 reads each finished future with ``outcome`` (``"ok"``, ``"lost"``: requeue, ``"error"``),
 stops a task past its wall limit with ``kill`` and, where a kill breaks the other tasks
 too (``kill_breaks_others``: the pool), requeues them and calls ``recover``.  Local worker
-processes (the pool's, a ``local`` Dask cluster's) die with the driver (``lifeline.py``).
+processes (the pool's, a ``local`` Dask cluster's) die with the driver (``generator/lifeline.py``).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import signal
 from pathlib import Path
 from typing import Any, Protocol
 
-from gaitlib.generator.build import lifeline
+from gaitlib.generator import lifeline
 
 CONNECT_TIMEOUT_S = 5.0  # how long a build waits for its Dask scheduler before it gives up
 

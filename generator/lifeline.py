@@ -8,7 +8,9 @@ runs first in each worker: on Linux it asks the kernel for SIGKILL when the pare
 that kills the process once ``os.getppid()`` changes (the parent died and the process was
 re-parented).  ``dask_setup`` is the Dask preload hook that does the same in a ``local``
 cluster's workers (their nannies run inside the driver, so the workers are its children).
-Remote Dask workers belong to their cluster and are not touched.
+Remote Dask workers belong to their cluster and are not touched.  The server's checker
+process (``server/checker.py``) arms it too.  Standard library only, so a process can arm it
+without importing the build.
 """
 
 from __future__ import annotations
