@@ -22,15 +22,16 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import multiprocessing as mp
 import shutil
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 import urllib.request
 from collections import Counter
 from pathlib import Path
+from typing import Any
 from urllib.parse import urlencode
 
 import h5py
@@ -106,8 +107,11 @@ async def _client(host: str, port: int, paths: list[str], k: int, stop: asyncio.
         writer.close()
 
 
-def _overwrite(base: str, served: Path, lib: Path, other: Path, chunk: int, pause: float, marks: dict) -> None:
-    """The writer thread: steady load, ``cp other``, adoption, slow ``dd`` of lib, adoption."""
+def _overwrite(base: str, served: Path, lib: Path, other: Path, chunk: int, pause: float, conn: Any) -> None:
+    """The writer, a process of its own (so its polling and its 75 ``dd`` runs do not hold the
+    clients' GIL): steady load, ``cp other``, adoption, slow ``dd`` of lib, adoption; sends its
+    marks (``time.monotonic()``, one clock for every process) on ``conn``."""
+    marks: dict = {"ready": time.monotonic()}  # its imports done: the steady phase starts
     time.sleep(2.0)
     marks["cp"] = time.monotonic()
     subprocess.run(["cp", str(other), str(served)], check=True)
@@ -124,6 +128,7 @@ def _overwrite(base: str, served: Path, lib: Path, other: Path, chunk: int, paus
     marks["dd_end"] = time.monotonic()
     marks["dd_adopted"] = _wait_generation(base, 3)
     time.sleep(1.0)
+    conn.send(marks)
 
 
 def _pct(xs: list[float], p: float) -> float:
@@ -133,9 +138,9 @@ def _pct(xs: list[float], p: float) -> float:
 
 def _report(rows: list, refs: dict, marks: dict) -> dict:
     """Health latency per phase, statuses, wrong answers and 503 reasons of one run."""
-    phases = {"steady": (0.0, marks["cp"]), "cp": (marks["cp"], marks["cp_adopted"]),
+    phases = {"steady": (marks["ready"], marks["cp"]), "cp": (marks["cp"], marks["cp_adopted"]),
               "after_cp": (marks["cp_adopted"], marks["dd"]), "dd": (marks["dd"], marks["dd_adopted"]),
-              "after_dd": (marks["dd_adopted"], float("inf")), "all": (0.0, float("inf"))}
+              "after_dd": (marks["dd_adopted"], float("inf")), "all": (marks["ready"], float("inf"))}
     out: dict = {"phases_s": {"cp_write": marks["cp_end"] - marks["cp"], "cp_to_adopted": marks["cp_adopted"] - marks["cp"],
                               "dd_write": marks["dd_end"] - marks["dd"],
                               "dd_end_to_adopted": marks["dd_adopted"] - marks["dd_end"]}}
@@ -143,6 +148,7 @@ def _report(rows: list, refs: dict, marks: dict) -> dict:
         lat = [ms for t, path, st, ms, _, _ in rows if path == "/api/health" and a <= t <= b]
         out[f"health_{name}"] = {"n": len(lat), "p50_ms": _pct(lat, 0.5), "p99_ms": _pct(lat, 0.99),
                                  "max_ms": max(lat, default=float("nan"))}
+    rows = [r for r in rows if r[0] >= marks["ready"]]  # not while the writer process imports
     other = [r for r in rows if r[1] != "/api/health"]
     out["requests"] = len(other)
     out["status"] = dict(Counter(st for _, _, st, _, _, _ in other))
@@ -185,14 +191,19 @@ def main(argv: list[str] | None = None) -> int:
 
             async def run() -> None:
                 stop = asyncio.Event()
-                writer = threading.Thread(target=_overwrite, args=(base, served, lib, other, args.dd_chunk,
-                                                                  args.dd_pause, marks))
+                ours, theirs = mp.get_context("spawn").Pipe()
+                writer = mp.get_context("spawn").Process(target=_overwrite, args=(
+                    base, served, lib, other, args.dd_chunk, args.dd_pause, theirs))
                 writer.start()
                 interval = args.clients / args.rate if args.rate > 0 else None
                 tasks = [asyncio.create_task(_client(host, port, paths, k, stop, rows, interval))
                          for k in range(args.clients)]
-                while writer.is_alive():
+                while not ours.poll():
+                    if not writer.is_alive():
+                        raise SystemExit(f"the writer process failed (exit code {writer.exitcode})")
                     await asyncio.sleep(0.1)
+                marks.update(ours.recv())
+                writer.join()
                 stop.set()
                 await asyncio.gather(*tasks)
 
