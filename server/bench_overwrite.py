@@ -8,13 +8,15 @@ Then ``--clients`` keep-alive clients run closed loop over a fixed set of reques
 (exact and blended queries, whole gaits, the table, the summary) and ``/api/health``
 at ``--rate`` requests/s in total (open loop: 50 controllers polling at 10 Hz by default;
 ``--rate 0``: closed loop, each client sending as soon as it has its answer),
-while this script overwrites the served file in place: first ``cp OTHER lib.h5`` (the
+while a writer process overwrites the served file in place: first ``cp OTHER lib.h5`` (the
 real ``cp``: the same inode, truncated and rewritten), then, once adopted, a slow chunked
 ``dd`` of LIB over it (``dd bs=CHUNK count=1 seek=i skip=i conv=notrunc`` per chunk with a
 pause, then ``truncate``).  Every 200 is compared with the answers of LIB and OTHER (read
 from the server before the run and after each adoption); prints health p50/p99/max per
 phase, the counts per status, wrong answers, and the 503 reasons; ``--json`` for JSON, ``--trace``
-for every request's time and latency.
+for every request's time and latency.  The load starts once the server's own processes
+(its checker) have finished starting and the writer has imported what it needs, and no
+blocking call runs on the clients' event loop, so what is measured is the server.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import argparse
 import asyncio
 import json
 import multiprocessing as mp
+import os
 import shutil
 import subprocess
 import sys
@@ -110,8 +113,10 @@ async def _client(host: str, port: int, paths: list[str], k: int, stop: asyncio.
 def _overwrite(base: str, served: Path, lib: Path, other: Path, chunk: int, pause: float, conn: Any) -> None:
     """The writer, a process of its own (so its polling and its 75 ``dd`` runs do not hold the
     clients' GIL): steady load, ``cp other``, adoption, slow ``dd`` of lib, adoption; sends its
-    marks (``time.monotonic()``, one clock for every process) on ``conn``."""
-    marks: dict = {"ready": time.monotonic()}  # its imports done: the steady phase starts
+    marks (``time.monotonic()``, one clock for every process) on ``conn``, once told to start."""
+    conn.send("imported")
+    conn.recv()  # the clients run: the steady phase starts
+    marks: dict = {"ready": time.monotonic()}
     time.sleep(2.0)
     marks["cp"] = time.monotonic()
     subprocess.run(["cp", str(other), str(served)], check=True)
@@ -129,6 +134,35 @@ def _overwrite(base: str, served: Path, lib: Path, other: Path, chunk: int, paus
     marks["dd_adopted"] = _wait_generation(base, 3)
     time.sleep(1.0)
     conn.send(marks)
+
+
+def _cpu_s(root: int) -> float:
+    """CPU seconds used so far by the processes below ``root`` (Linux /proc; 0 elsewhere)."""
+    total, frontier = 0.0, {root}
+    procs = {}
+    for d in Path("/proc").glob("[0-9]*"):
+        try:
+            f = (d / "stat").read_text()
+        except OSError:
+            continue
+        fields = f[f.rindex(")") + 2:].split()
+        procs[int(d.name)] = (int(fields[1]), (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK"))
+    while frontier:
+        frontier = {p for p, (pp, _) in procs.items() if pp in frontier}
+        total += sum(procs[p][1] for p in frontier)
+    return total
+
+
+def settled(pid: int, quiet_s: float = 1.0, timeout_s: float = 120.0) -> None:
+    """Wait until the server's child processes (its checker) have finished starting: their CPU time
+    unchanged for ``quiet_s`` (a server runs long; the benchmark measures it started, not starting)."""
+    deadline, last = time.monotonic() + timeout_s, -1.0
+    while time.monotonic() < deadline:
+        now = _cpu_s(pid)
+        if now == last:
+            return
+        last = now
+        time.sleep(quiet_s)
 
 
 def _pct(xs: list[float], p: float) -> float:
@@ -185,6 +219,7 @@ def main(argv: list[str] | None = None) -> int:
         base = f"http://{host}:{port}"
         proc = start_server(served, host, port)
         try:
+            settled(proc.pid)
             refs = {p: {_get(base + p)[1]} for p in paths}  # LIB's answers
             rows: list = []
             marks: dict = {}
@@ -195,17 +230,20 @@ def main(argv: list[str] | None = None) -> int:
                 writer = mp.get_context("spawn").Process(target=_overwrite, args=(
                     base, served, lib, other, args.dd_chunk, args.dd_pause, theirs))
                 writer.start()
+                ours.recv()  # its imports done before the clients start
                 interval = args.clients / args.rate if args.rate > 0 else None
                 tasks = [asyncio.create_task(_client(host, port, paths, k, stop, rows, interval))
                          for k in range(args.clients)]
+                await asyncio.sleep(0.5)
+                ours.send("go")
                 while not ours.poll():
                     if not writer.is_alive():
                         raise SystemExit(f"the writer process failed (exit code {writer.exitcode})")
                     await asyncio.sleep(0.1)
                 marks.update(ours.recv())
-                writer.join()
                 stop.set()
                 await asyncio.gather(*tasks)
+                writer.join()  # blocks: once the clients have stopped
 
             t0 = time.monotonic()
             asyncio.run(run())

@@ -176,7 +176,7 @@ class LibraryHolder:
         self.path = Path(path)
         self.checker = checker or shared_checker()  # validates and warms a replacement in its own process
         self.checker.start()  # now, so the first reload does not wait for its imports
-        self.on_load = on_load  # the warm-up of each version loaded (the first in a background thread)
+        self.on_load = on_load  # the warm-up of each version: the first here in a thread, the next in the checker
         self.settle_s = self.SETTLE_S if settle_s is None else settle_s
         self._lock = threading.Lock()
         self._reload_lock = threading.Lock()
