@@ -1,5 +1,6 @@
 """Workers die with their driver (issue 22, item 5): kill -9 of a build's driver leaves no worker
-process behind, for the process pool and a ``local`` Dask cluster.  The build runs a scripted
+process behind, for the process pool and a ``local`` Dask cluster; kill -9 of the server leaves
+no checker process.  The build runs a scripted
 solver that sleeps (no real solve), so the workers are busy when the driver is killed."""
 
 from __future__ import annotations
@@ -80,6 +81,24 @@ def _alive(pids: set[int]) -> set[int]:
     return {p for p in pids if p in procs and procs[p][1] not in ("Z", "X")}
 
 
+def _kill9_leaves_none(proc: subprocess.Popen, pids: set[int]) -> None:
+    """kill -9 of ``proc``; none of ``pids`` (its children) may be alive 10 s later."""
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    t_kill = time.monotonic()
+    while _alive(pids) and time.monotonic() - t_kill < 10:
+        time.sleep(0.2)
+    assert not _alive(pids), f"left after 10 s: {sorted(_alive(pids))} of {sorted(pids)}"
+
+
+def _clean_up(proc: subprocess.Popen, pids: set[int]) -> None:
+    """A failed run must not leave sleepers behind."""
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGKILL)
+    for p in _alive(pids):
+        os.kill(p, signal.SIGKILL)
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 @pytest.mark.parametrize("scheduler", [None, "local"], ids=["pool", "dask-local"])
 def test_kill9_of_the_driver_leaves_no_worker(tmp_path, scheduler):
@@ -94,22 +113,14 @@ def test_kill9_of_the_driver_leaves_no_worker(tmp_path, scheduler):
         workers = _descendants(proc.pid)
         busy = {int(p.name) for p in (tmp_path / "marks").iterdir()}
         assert busy <= workers, (busy, workers)
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait()
-        t_kill = time.monotonic()
-        while _alive(workers) and time.monotonic() - t_kill < 10:
-            time.sleep(0.2)
-        assert not _alive(workers), f"left after 10 s: {sorted(_alive(workers))} of {sorted(workers)}"
+        _kill9_leaves_none(proc, workers)
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-        for p in _alive(workers):  # a failed run must not leave sleepers behind
-            os.kill(p, signal.SIGKILL)
+        _clean_up(proc, workers)
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_kill9_of_the_server_leaves_no_checker(tmp_path):
-    """The server's checker process (``server/checker.py``, started by a hot reload) dies with it."""
+    """The server's checker process (``server/checker.py``: it validates a replacement) dies with it."""
     import shutil
     import urllib.request
 
@@ -134,21 +145,13 @@ def test_kill9_of_the_server_leaves_no_checker(tmp_path):
                 assert proc.poll() is None, proc.stderr.read().decode()[-2000:]
                 assert time.monotonic() - t0 < 180, "the server did not start"
                 time.sleep(0.2)
-        os.utime(lib, ns=(0, 0))  # a changed signature: the holder starts its checker
+        os.utime(lib, ns=(0, 0))  # a replacement: the checker is at work when the server is killed
         shutil.copyfile(other, lib)
         urllib.request.urlopen(f"http://127.0.0.1:{port}/api/health", timeout=10).read()
         while not children:
             assert time.monotonic() - t0 < 180, "no checker process started"
             children = _descendants(proc.pid)
             time.sleep(0.2)
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait()
-        t_kill = time.monotonic()
-        while _alive(children) and time.monotonic() - t_kill < 10:
-            time.sleep(0.2)
-        assert not _alive(children), f"left after 10 s: {sorted(_alive(children))}"
+        _kill9_leaves_none(proc, children)
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-        for p in _alive(children):
-            os.kill(p, signal.SIGKILL)
+        _clean_up(proc, children)
