@@ -7,7 +7,7 @@ so the clients do not all miss an empty cache after the swap.  In the server's p
 that work would hold the GIL (h5py holds it during every HDF5 call) for as long as it
 takes -- about 14 s for a 300-gait library -- and every request, ``/api/health``
 included, would wait for it.  Here it runs in a child process at a lower priority
-(``nice`` +10) and sends back only the answers as bytes (:class:`Prepared`); a check that
+(``nice`` +5) and sends back only the answers as bytes (:class:`Prepared`); a check that
 does not finish within its timeout (a read stuck on a damaged file) is killed.
 
 The child is spawned on first use by the checker's own long-lived thread (its
@@ -39,7 +39,7 @@ if TYPE_CHECKING:
 __all__ = ["CheckFailed", "Checker", "Prepared", "check_and_warm", "shared_checker"]
 
 Recipe = Callable[[Any], bytes]  # make(version) -> the encoded answer
-NICE = 10  # the checker's priority below the server's (niceness added)
+NICE = 5  # the checker's priority below the server's (niceness added)
 
 
 class CheckFailed(Exception):
