@@ -206,6 +206,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rate", type=float, default=500.0,
                     help="offered load in requests/s over all clients (open loop); 0: closed loop")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--own-session", action="store_true",
+                    help="the server in a session of its own (as a daemon runs), not in the clients' scheduling group")
     ap.add_argument("--trace", metavar="FILE", help="also write every request (t, path, status, ms) and the marks")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="gaitlib-overwrite-") as d:
@@ -217,7 +219,7 @@ def main(argv: list[str] | None = None) -> int:
         paths = request_set(lib)
         host, port = "127.0.0.1", free_port()
         base = f"http://{host}:{port}"
-        proc = start_server(served, host, port)
+        proc = start_server(served, host, port, own_session=args.own_session)
         try:
             settled(proc.pid)
             refs = {p: {_get(base + p)[1]} for p in paths}  # LIB's answers
