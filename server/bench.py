@@ -123,11 +123,13 @@ def _scenarios(lib_path: Path) -> dict:
     }, {"family": fam, "gait": gid, "speed_range": [lo, hi], **fixed}
 
 
-def start_server(lib_path: Path, host: str, port: int, own_session: bool = False) -> subprocess.Popen:
+def start_server(lib_path: Path, host: str, port: int, own_session: bool = False,
+                 python: str = sys.executable) -> subprocess.Popen:
     """``gaitlib serve LIB --no-viewer`` in its own process, returned once /api/health answers;
     ``own_session``: in a session of its own, as a daemon runs (Linux schedules each session as a
-    group, so the server does not share one with its clients)."""
-    cmd = [sys.executable, "-m", "gaitlib", "serve", str(lib_path), "--host", host, "--port", str(port), "--no-viewer"]
+    group, so the server does not share one with its clients); ``python``: the interpreter whose
+    gaitlib serves (another checkout's venv, to compare)."""
+    cmd = [python, "-m", "gaitlib", "serve", str(lib_path), "--host", host, "--port", str(port), "--no-viewer"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=dict(os.environ),
                             start_new_session=own_session)
     deadline = time.monotonic() + 180  # imports alone take half a minute on a loaded machine

@@ -208,6 +208,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--own-session", action="store_true",
                     help="the server in a session of its own (as a daemon runs), not in the clients' scheduling group")
+    ap.add_argument("--server-python", default=sys.executable, metavar="PYTHON",
+                    help="the interpreter whose gaitlib serves (e.g. another checkout's .venv/bin/python)")
     ap.add_argument("--trace", metavar="FILE", help="also write every request (t, path, status, ms) and the marks")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="gaitlib-overwrite-") as d:
@@ -219,7 +221,7 @@ def main(argv: list[str] | None = None) -> int:
         paths = request_set(lib)
         host, port = "127.0.0.1", free_port()
         base = f"http://{host}:{port}"
-        proc = start_server(served, host, port, own_session=args.own_session)
+        proc = start_server(served, host, port, own_session=args.own_session, python=args.server_python)
         try:
             settled(proc.pid)
             refs = {p: {_get(base + p)[1]} for p in paths}  # LIB's answers
