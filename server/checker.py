@@ -7,7 +7,7 @@ so the clients do not all miss an empty cache after the swap.  In the server's p
 that work would hold the GIL (h5py holds it during every HDF5 call) for as long as it
 takes -- about 14 s for a 300-gait library -- and every request, ``/api/health``
 included, would wait for it.  Here it runs in a child process at a lower priority
-(``nice`` +5) and sends back only the answers as bytes (:class:`Prepared`); a check that
+(``nice`` +5, in a session of its own) and sends back only the answers as bytes (:class:`Prepared`); a check that
 does not finish within its timeout (a read stuck on a damaged file) is killed.
 
 The child is spawned on first use by the checker's own long-lived thread (its
@@ -111,6 +111,8 @@ def _serve(conn: Any) -> None:
     """The child's loop: run each job ``(fn, args)`` received, send back ``("ok", result)`` or
     ``("error", is_library_error, message)``; ``None`` ends it."""
     try:
+        os.setsid()  # a session of its own: Linux schedules each session as a group (autogroup), so the
+        # check does not take its CPU from the server's share; it still dies with the server (below)
         os.nice(NICE)  # the server's requests come first (before any heavy import)
     except OSError:
         pass
