@@ -119,8 +119,9 @@ def _serve(conn: Any) -> None:
     from gaitlib.generator.lifeline import die_with_parent
 
     die_with_parent()
-    import gaitlib.server.routes.gaits  # noqa: F401 - what the jobs unpickle, imported while the file settles
-    import gaitlib.server.routes.query  # noqa: F401
+    import fastapi  # noqa: F401 - the heavy part of what the recipes import, imported before any job
+    import gaitlib.generator.families  # noqa: F401
+    import gaitlib.library.interpolate  # noqa: F401
     from gaitlib.library.reader import LibraryError
     while True:
         try:
