@@ -114,6 +114,7 @@ def _overwrite(base: str, served: Path, lib: Path, other: Path, chunk: int, paus
     """The writer, a process of its own (so its polling and its 75 ``dd`` runs do not hold the
     clients' GIL): steady load, ``cp other``, adoption, slow ``dd`` of lib, adoption; sends its
     marks (``time.monotonic()``, one clock for every process) on ``conn``, once told to start."""
+    os.setsid()  # a session of its own, as a `dd` typed in another shell: not the clients' scheduling group
     conn.send("imported")
     conn.recv()  # the clients run: the steady phase starts
     marks: dict = {"ready": time.monotonic()}
