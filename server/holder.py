@@ -293,7 +293,8 @@ class LibraryHolder:
     def _open_validated(self, sig: Signature, cur: LoadedLibrary) -> LoadedLibrary | None:
         """The file at ``path`` checked completely and warmed by the checker (its own process), then
         opened here as the next version; None if it changed meanwhile (the next lease retries)."""
-        prepared = self.checker.run(check_and_warm, str(self.path), sig, self.on_load, self._recipes(cur),
+        recipes = self._recipes(cur)
+        prepared = self.checker.run(check_and_warm, str(self.path), sig, self.on_load, recipes,
                                     self.WARM_BUDGET_S, timeout_s=self.CHECK_TIMEOUT_S)
         if prepared is None or _signature(self.path) != sig:
             return None
@@ -302,7 +303,7 @@ class LibraryHolder:
         lib = Library(self.path)  # the index digest and consistency again, on this process's handle
         new = self._loaded(lib, cur.generation + 1, sig)
         new.memo.update(prepared.memo)
-        made = dict(cur.recipes.items())
+        made = dict(recipes)
         for key, body in reversed(prepared.bodies):  # computed most recent first; kept in LRU order
             new.cache.put(key, body)
             new.recipes.put(key, made[key])

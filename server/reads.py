@@ -59,9 +59,10 @@ class Reads:
     async def cached(self, v: LoadedLibrary, key: Hashable, make: Callable[[LoadedLibrary], bytes]) -> bytes:
         """The encoded answer under ``key`` in ``v``'s cache, ``make(v)`` in the pool on a miss (kept only
         when the read was not refused, so no answer of a changing file is cached).  Concurrent misses
-        of one key wait for one computation.  ``make`` is kept as the key's recipe: the holder replays
-        it on the next version before swapping it in (``LibraryHolder._prepare``), so it must read only
-        the version it is given."""
+        of one key wait for one computation.  ``make`` is kept as the key's recipe: the checker replays
+        it on the next version before the swap (``LibraryHolder._open_validated``), so it must read
+        only the version it is given and be picklable (a module-level function, or a
+        ``functools.partial`` of one; anything else is computed on request after a swap)."""
         body = v.cache.get(key)
         if body is not None:
             return body
