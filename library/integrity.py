@@ -17,6 +17,8 @@ included: the index digest therefore pins every gait's digest, and so the whole 
 from __future__ import annotations
 
 import hashlib
+import mmap
+import os
 from collections.abc import Iterable
 from typing import Any
 
@@ -29,7 +31,7 @@ INDEX_ATTRS = ("family", "grid", "status", "reason", DIGEST_ATTR)  # per gait, i
 _DOMAIN_GROUP = b"gaitlib group digest 1\0"
 _DOMAIN_INDEX = b"gaitlib index digest 1\0"
 
-__all__ = ["INDEX_ATTRS", "UnreadableObject", "gait_digest", "index_digest", "read_all", "seal"]
+__all__ = ["INDEX_ATTRS", "UnreadableObject", "gait_digest", "global_heap_damage", "index_digest", "read_all", "seal"]
 
 
 class UnreadableObject(Exception):
@@ -146,3 +148,32 @@ def seal(f: h5py.File, families: str = FAMILIES, gaits: str = GAITS) -> None:
         g = f[gaits][gid]
         g.attrs[DIGEST_ATTR] = gait_digest(g)
     f.attrs[INDEX_DIGEST_ATTR] = index_digest(f, families, gaits)
+
+
+def global_heap_damage(path: str | os.PathLike) -> str | None:
+    """Why a global heap collection of the file at ``path`` is inconsistent, or None.
+
+    HDF5 keeps variable-length strings (the gaits' JSON attributes, names) in global heap
+    collections, which carry no checksum, and walks a collection's objects when it first
+    reads one of them.  A damaged object size can make that walk never end (it does not
+    advance when a free-space object's size reads 0), holding the process's GIL for good.
+    So every collection (``GCOL``, version 1, at least 4 KiB, inside the file) is walked
+    here first, as HDF5 walks it: each object must advance the walk and end inside it.
+    """
+    with open(path, "rb") as fh:
+        if os.fstat(fh.fileno()).st_size == 0:
+            return None
+        with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as data:
+            at = data.find(b"GCOL")
+            while at >= 0:
+                size = int.from_bytes(data[at + 8:at + 16], "little") if at + 16 <= len(data) else 0
+                if data[at + 4:at + 8] == b"\x01\0\0\0" and size >= 4096 and at + size <= len(data):
+                    p, end = at + 16, at + size
+                    while p + 16 <= end:  # a shorter tail is free space
+                        idx, n = int.from_bytes(data[p:p + 2], "little"), int.from_bytes(data[p + 8:p + 16], "little")
+                        need = 16 + (n + 7) // 8 * 8 if idx else n
+                        if need == 0 or p + need > end:
+                            return f"global heap collection at byte {at}: object at byte {p} has size {n}"
+                        p += need
+                at = data.find(b"GCOL", at + 4)
+    return None

@@ -323,20 +323,20 @@ class Library:
         where = str(path)
         try:
             size = path.stat().st_size
-        except FileNotFoundError:
-            raise LibraryError(f"{where}: no such file") from None
         except OSError as e:
-            raise LibraryError(f"{where}: cannot stat: {e}") from None
-        if path.is_dir():
-            raise LibraryError(f"{where} is a directory, not a library file")
-        if size == 0:
-            raise LibraryError(f"{where} is empty (0 bytes): not an HDF5 gait library")
+            raise LibraryError(f"{where}: no such file" if isinstance(e, FileNotFoundError) else
+                               f"{where}: cannot stat: {e}") from None
+        if path.is_dir() or size == 0:
+            raise LibraryError(f"{where} is a directory, not a library file" if path.is_dir() else
+                               f"{where} is empty (0 bytes): not an HDF5 gait library")
         if not h5py.is_hdf5(where):
             raise LibraryError(f"{where} is not an HDF5 file (no HDF5 signature): not a gait library")
         try:
-            return h5py.File(where, "r")
+            if (heap := integrity.global_heap_damage(path)) is None:  # a damaged heap can hang HDF5: first
+                return h5py.File(where, "r")
         except OSError as e:
             raise LibraryError(f"{where} is a corrupt or truncated HDF5 file: {e}") from None
+        raise IntegrityError(f"{where} is damaged: {heap}")
 
     def _root_attrs(self) -> dict[str, Any]:
         where = str(self.path)

@@ -90,6 +90,25 @@ def test_flipped_grid_digit_in_the_global_heap_is_caught(good, tmp_path):
         Library(bad)
 
 
+def test_a_global_heap_that_would_hang_hdf5_is_a_named_error(good, tmp_path):
+    """Flip fuzz, session 12 (seed 25, offset 188925): a heap object's size zeroed made HDF5's walk of
+    the collection loop for ever (a free-space object of size 0 does not advance it); now refused on open."""
+    from gaitlib.library.integrity import global_heap_damage
+
+    data = bytearray(good.read_bytes())
+    at = data.find(b"GCOL")
+    p, end = at + 16, at + int.from_bytes(data[at + 8:at + 16], "little")
+    while int.from_bytes(data[p:p + 2], "little"):  # to the collection's free-space object (index 0)
+        p += 16 + (int.from_bytes(data[p + 8:p + 16], "little") + 7) // 8 * 8
+    assert p + 16 <= end and global_heap_damage(good) is None
+    data[p + 8:p + 16] = bytes(8)
+    bad = tmp_path / "bad.h5"
+    bad.write_bytes(bytes(data))
+    assert global_heap_damage(bad) == f"global heap collection at byte {at}: object at byte {p} has size 0"
+    with pytest.raises(IntegrityError, match="is damaged: global heap collection at byte"):
+        Library(bad)
+
+
 def test_gait_digest_checked_on_first_read(good, tmp_path):
     bad = copy(good, tmp_path / "bad.h5")
     with h5py.File(bad, "a") as f:  # an attribute outside the index: the open checks pass
