@@ -8,12 +8,15 @@ Then ``--clients`` keep-alive clients run closed loop over a fixed set of reques
 (exact and blended queries, whole gaits, the table, the summary) and ``/api/health``
 at ``--rate`` requests/s in total (open loop: 50 controllers polling at 10 Hz by default;
 ``--rate 0``: closed loop, each client sending as soon as it has its answer),
-while this script overwrites the served file in place: first ``cp OTHER lib.h5`` (the
+while a writer process overwrites the served file in place: first ``cp OTHER lib.h5`` (the
 real ``cp``: the same inode, truncated and rewritten), then, once adopted, a slow chunked
 ``dd`` of LIB over it (``dd bs=CHUNK count=1 seek=i skip=i conv=notrunc`` per chunk with a
 pause, then ``truncate``).  Every 200 is compared with the answers of LIB and OTHER (read
 from the server before the run and after each adoption); prints health p50/p99/max per
-phase, the counts per status, wrong answers, and the 503 reasons; ``--json`` for JSON.
+phase, the counts per status, wrong answers, and the 503 reasons; ``--json`` for JSON, ``--trace``
+for every request's time and latency.  The load starts once the server's own processes
+(its checker) have finished starting and the writer has imported what it needs, and no
+blocking call runs on the clients' event loop, so what is measured is the server.
 """
 
 from __future__ import annotations
@@ -21,15 +24,17 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import multiprocessing as mp
+import os
 import shutil
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 import urllib.request
 from collections import Counter
 from pathlib import Path
+from typing import Any
 from urllib.parse import urlencode
 
 import h5py
@@ -105,8 +110,14 @@ async def _client(host: str, port: int, paths: list[str], k: int, stop: asyncio.
         writer.close()
 
 
-def _overwrite(base: str, served: Path, lib: Path, other: Path, chunk: int, pause: float, marks: dict) -> None:
-    """The writer thread: steady load, ``cp other``, adoption, slow ``dd`` of lib, adoption."""
+def _overwrite(base: str, served: Path, lib: Path, other: Path, chunk: int, pause: float, conn: Any) -> None:
+    """The writer, a process of its own (so its polling and its 75 ``dd`` runs do not hold the
+    clients' GIL): steady load, ``cp other``, adoption, slow ``dd`` of lib, adoption; sends its
+    marks (``time.monotonic()``, one clock for every process) on ``conn``, once told to start."""
+    os.setsid()  # a session of its own, as a `dd` typed in another shell: not the clients' scheduling group
+    conn.send("imported")
+    conn.recv()  # the clients run: the steady phase starts
+    marks: dict = {"ready": time.monotonic()}
     time.sleep(2.0)
     marks["cp"] = time.monotonic()
     subprocess.run(["cp", str(other), str(served)], check=True)
@@ -123,6 +134,36 @@ def _overwrite(base: str, served: Path, lib: Path, other: Path, chunk: int, paus
     marks["dd_end"] = time.monotonic()
     marks["dd_adopted"] = _wait_generation(base, 3)
     time.sleep(1.0)
+    conn.send(marks)
+
+
+def _cpu_s(root: int) -> float:
+    """CPU seconds used so far by the processes below ``root`` (Linux /proc; 0 elsewhere)."""
+    total, frontier = 0.0, {root}
+    procs = {}
+    for d in Path("/proc").glob("[0-9]*"):
+        try:
+            f = (d / "stat").read_text()
+        except OSError:
+            continue
+        fields = f[f.rindex(")") + 2:].split()
+        procs[int(d.name)] = (int(fields[1]), (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK"))
+    while frontier:
+        frontier = {p for p, (pp, _) in procs.items() if pp in frontier}
+        total += sum(procs[p][1] for p in frontier)
+    return total
+
+
+def settled(pid: int, quiet_s: float = 1.0, timeout_s: float = 120.0) -> None:
+    """Wait until the server's child processes (its checker) have finished starting: their CPU time
+    unchanged for ``quiet_s`` (a server runs long; the benchmark measures it started, not starting)."""
+    deadline, last = time.monotonic() + timeout_s, -1.0
+    while time.monotonic() < deadline:
+        now = _cpu_s(pid)
+        if now == last:
+            return
+        last = now
+        time.sleep(quiet_s)
 
 
 def _pct(xs: list[float], p: float) -> float:
@@ -132,9 +173,9 @@ def _pct(xs: list[float], p: float) -> float:
 
 def _report(rows: list, refs: dict, marks: dict) -> dict:
     """Health latency per phase, statuses, wrong answers and 503 reasons of one run."""
-    phases = {"steady": (0.0, marks["cp"]), "cp": (marks["cp"], marks["cp_adopted"]),
+    phases = {"steady": (marks["ready"], marks["cp"]), "cp": (marks["cp"], marks["cp_adopted"]),
               "after_cp": (marks["cp_adopted"], marks["dd"]), "dd": (marks["dd"], marks["dd_adopted"]),
-              "after_dd": (marks["dd_adopted"], float("inf")), "all": (0.0, float("inf"))}
+              "after_dd": (marks["dd_adopted"], float("inf")), "all": (marks["ready"], float("inf"))}
     out: dict = {"phases_s": {"cp_write": marks["cp_end"] - marks["cp"], "cp_to_adopted": marks["cp_adopted"] - marks["cp"],
                               "dd_write": marks["dd_end"] - marks["dd"],
                               "dd_end_to_adopted": marks["dd_adopted"] - marks["dd_end"]}}
@@ -142,6 +183,7 @@ def _report(rows: list, refs: dict, marks: dict) -> dict:
         lat = [ms for t, path, st, ms, _, _ in rows if path == "/api/health" and a <= t <= b]
         out[f"health_{name}"] = {"n": len(lat), "p50_ms": _pct(lat, 0.5), "p99_ms": _pct(lat, 0.99),
                                  "max_ms": max(lat, default=float("nan"))}
+    rows = [r for r in rows if r[0] >= marks["ready"]]  # not while the writer process imports
     other = [r for r in rows if r[1] != "/api/health"]
     out["requests"] = len(other)
     out["status"] = dict(Counter(st for _, _, st, _, _, _ in other))
@@ -165,6 +207,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rate", type=float, default=500.0,
                     help="offered load in requests/s over all clients (open loop); 0: closed loop")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--own-session", action="store_true",
+                    help="the server in a session of its own (as a daemon runs), not in the clients' scheduling group")
+    ap.add_argument("--server-python", default=sys.executable, metavar="PYTHON",
+                    help="the interpreter whose gaitlib serves (e.g. another checkout's .venv/bin/python)")
+    ap.add_argument("--trace", metavar="FILE", help="also write every request (t, path, status, ms) and the marks")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="gaitlib-overwrite-") as d:
         lib, served = Path(d) / "lib.h5", Path(d) / "served" / "lib.h5"
@@ -175,24 +222,33 @@ def main(argv: list[str] | None = None) -> int:
         paths = request_set(lib)
         host, port = "127.0.0.1", free_port()
         base = f"http://{host}:{port}"
-        proc = start_server(served, host, port)
+        proc = start_server(served, host, port, own_session=args.own_session, python=args.server_python)
         try:
+            settled(proc.pid)
             refs = {p: {_get(base + p)[1]} for p in paths}  # LIB's answers
             rows: list = []
             marks: dict = {}
 
             async def run() -> None:
                 stop = asyncio.Event()
-                writer = threading.Thread(target=_overwrite, args=(base, served, lib, other, args.dd_chunk,
-                                                                  args.dd_pause, marks))
+                ours, theirs = mp.get_context("spawn").Pipe()
+                writer = mp.get_context("spawn").Process(target=_overwrite, args=(
+                    base, served, lib, other, args.dd_chunk, args.dd_pause, theirs))
                 writer.start()
+                ours.recv()  # its imports done before the clients start
                 interval = args.clients / args.rate if args.rate > 0 else None
                 tasks = [asyncio.create_task(_client(host, port, paths, k, stop, rows, interval))
                          for k in range(args.clients)]
-                while writer.is_alive():
+                await asyncio.sleep(0.5)
+                ours.send("go")
+                while not ours.poll():
+                    if not writer.is_alive():
+                        raise SystemExit(f"the writer process failed (exit code {writer.exitcode})")
                     await asyncio.sleep(0.1)
+                marks.update(ours.recv())
                 stop.set()
                 await asyncio.gather(*tasks)
+                writer.join()  # blocks: once the clients have stopped
 
             t0 = time.monotonic()
             asyncio.run(run())
@@ -201,6 +257,8 @@ def main(argv: list[str] | None = None) -> int:
             _wait_generation(base, 4)
             for p in paths:
                 refs[p].add(_get(base + p)[1])
+            if args.trace:
+                Path(args.trace).write_text(json.dumps({"marks": marks, "rows": [r[:4] for r in rows]}))
             res = {"library": args.library, "clients": args.clients, "rate": args.rate or "closed loop",
                    "wall_s": time.monotonic() - t0,
                    **_report(rows, refs, marks)}

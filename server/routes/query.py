@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import inspect
 from collections.abc import Iterator
+from functools import partial
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Query, Request
@@ -98,6 +99,12 @@ def _named_errors() -> Iterator[None]:
         raise ApiError(503, f"the library file is damaged: {e}") from None
 
 
+def _blend_body(point: dict[str, Any], v: LoadedLibrary) -> bytes:
+    """The answer of /api/query at ``point`` (a recipe: module-level, so the checker can replay it on
+    the next version)."""
+    return encode(blend_doc(_blend(v, point)))
+
+
 @router.get("/api/query", response_model=M.QueryOut, responses=ERRORS, tags=["query"])
 async def query_gait(
     request: Request,
@@ -122,7 +129,7 @@ async def query_gait(
             return await st.reads.run(v, lambda: blend_export(v.library, _blend(v, point), fmt))
         key = ("query", *point.values())
         if not check:
-            return Response(await st.reads.cached(v, key, lambda: encode(blend_doc(_blend(v, point)))),
+            return Response(await st.reads.cached(v, key, partial(_blend_body, point)),
                             media_type="application/json")
         await st.solvers.ensure("check")
         b, terrain = await st.reads.run(v, lambda: _with_terrain(v, _blend(v, point)))
