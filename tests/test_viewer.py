@@ -291,6 +291,26 @@ def test_clip_from_gait(lib):
 
 
 # ============================================================================ the server
+def camera_message() -> bytes:
+    """The camera message a browser sends when it connects (viser's msgpack)."""
+    import msgspec.msgpack
+    from viser import _messages
+
+    cam = _messages.ViewerCameraMessage(
+        wxyz=(1.0, 0.0, 0.0, 0.0), position=(0.0, -3.0, 1.0), fov=1.0, near=0.01, far=100.0,
+        image_height=600, image_width=800, look_at=(0.0, 0.0, 0.5), up_direction=(0.0, 0.0, 1.0))
+    return msgspec.msgpack.encode(cam.as_serializable_dict())
+
+
+def viser_socket(port: int, path: str = ""):
+    """A websocket to the viewer at ``port`` (``path``: a tab's), speaking this viser's protocol."""
+    import viser
+    import websockets
+
+    return websockets.connect(f"ws://127.0.0.1:{port}{path}", max_size=None,
+                              subprotocols=[f"viser-v{viser.__version__}"])
+
+
 class FakeBrowser:
     """A viser websocket client: connects, sends one camera message, reads until closed."""
 
@@ -303,18 +323,11 @@ class FakeBrowser:
         self.future = asyncio.run_coroutine_threadsafe(self._main(), self.loop)
 
     async def _main(self) -> None:
-        import msgspec.msgpack
-        import viser
         import websockets
-        from viser import _messages
 
         self._stop = asyncio.Event()
-        cam = _messages.ViewerCameraMessage(
-            wxyz=(1.0, 0.0, 0.0, 0.0), position=(0.0, -3.0, 1.0), fov=1.0, near=0.01, far=100.0,
-            image_height=600, image_width=800, look_at=(0.0, 0.0, 0.5), up_direction=(0.0, 0.0, 1.0))
-        async with websockets.connect(f"ws://127.0.0.1:{self.port}", max_size=None,
-                                      subprotocols=[f"viser-v{viser.__version__}"]) as ws:
-            await ws.send(msgspec.msgpack.encode(cam.as_serializable_dict()))
+        async with viser_socket(self.port) as ws:
+            await ws.send(camera_message())
 
             async def read() -> None:
                 try:

@@ -13,7 +13,7 @@ from gaitlib.server.viewer.playback import clip_from_gait, contact_events
 from gaitlib.server.viewer.scene import quat_z_to
 from gaitlib.server.viewer.viser_app import Viewer
 
-from tests.test_viewer import lib_path, wait_for  # noqa: F401 - the synthetic library fixture
+from tests.test_viewer import camera_message, lib_path, viser_socket, wait_for  # noqa: F401 - the synthetic library fixture
 
 
 def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -52,18 +52,9 @@ class _Browser:
         self.future = asyncio.run_coroutine_threadsafe(self._main(port, path), self.loop)
 
     async def _main(self, port: int, path: str) -> None:
-        import msgspec.msgpack
-        import viser
-        import websockets
-        from viser import _messages
-
         self.stop = asyncio.Event()
-        cam = _messages.ViewerCameraMessage(
-            wxyz=(1.0, 0.0, 0.0, 0.0), position=(0.0, -3.0, 1.0), fov=1.0, near=0.01, far=100.0,
-            image_height=600, image_width=800, look_at=(0.0, 0.0, 0.5), up_direction=(0.0, 0.0, 1.0))
-        async with websockets.connect(f"ws://127.0.0.1:{port}{path}", max_size=None,
-                                      subprotocols=[f"viser-v{viser.__version__}"]) as ws:
-            await ws.send(msgspec.msgpack.encode(cam.as_serializable_dict()))
+        async with viser_socket(port, path) as ws:
+            await ws.send(camera_message())
             reader = asyncio.ensure_future(self._read(ws))
             await self.stop.wait()
             reader.cancel()
