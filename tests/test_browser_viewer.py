@@ -202,6 +202,37 @@ def test_phone_layout_keeps_the_player_in_view(browser, live_server):  # noqa: F
         ctx.close()
 
 
+def test_the_players_picker_refuses_a_point_outside_the_grid(browser, live_server, api):  # noqa: F811 - the fixtures
+    """Typed into the player's own picker: a speed outside the grid is refused with its valid range and
+    nothing else plays (a clamping slider played 0.55 for a typed 0.7); a speed inside plays as typed."""
+    ctx, s = _open(browser, live_server, path=f"/?gait={FLAT[0]}", viewer=True, viewport=(1280, 900))
+    try:
+        page = s.page
+        token = _tab(page)
+        frame = page.frame_locator("iframe#viser")
+        _wait_label(live_server, token, lambda d: d["label"] == FLAT[0])
+        _player_shows(page, FLAT[0])
+        frame.get_by_text("Interpolated gait", exact=True).first.click()
+        box = frame.get_by_label("speed (m/s)")
+        box.wait_for(timeout=TIMEOUT_MS)
+        box.fill("0.7")
+        frame.get_by_role("button", name="Play interpolated").click()
+        frame.get_by_text("Not played").first.wait_for(timeout=VIEWER_TIMEOUT_MS)
+        msg = frame.locator("p", has_text="Not played").first.inner_text()
+        assert "speed = 0.7" in msg and "valid range [0.5, 0.55]" in msg and "m/s" in msg, msg
+        assert box.input_value() == "0.7"  # the box still says what was asked ...
+        time.sleep(0.5)
+        assert _describe(live_server, token)["label"] == FLAT[0]  # ... and nothing else was played
+        box.fill("0.525")
+        frame.get_by_role("button", name="Play interpolated").click()
+        _wait_label(live_server, token, lambda d: d["label"] == "flat [speed=0.525]")
+        _player_shows(page, "flat [speed=0.525]")
+        assert box.input_value() == "0.525"
+        assert not s.page_errors and not s.console_errors, (s.page_errors, s.console_errors)
+    finally:
+        ctx.close()
+
+
 # ---------------------------------------------------------------------- arrows on their contact points
 MARKER_RADIUS_MM = 14.0  # server/viewer/scene.py MARKER_RADIUS
 

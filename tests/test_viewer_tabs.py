@@ -103,3 +103,32 @@ def test_a_tab_token_reaches_only_its_client_and_a_request_waits_for_it(lib_path
             for c in clients:
                 c.close()
             v.stop()
+
+
+def test_the_picker_never_clamps_it_refuses_naming_the_valid_range(lib_path):  # noqa: F811
+    """A point typed outside the grid is refused with the valid range, and what played before keeps playing
+    (a clamping slider played speed 0.55 for a typed 0.7, issue 21)."""
+    pytest.importorskip("yourdfpy", reason="viser.extras.ViserUrdf needs yourdfpy (viser[urdf])")
+    with Library(lib_path) as lib:
+        v = Viewer(lambda: lib, port=free_port())
+        v.start()
+        c = _Browser(v.port, "/tab/tabPICK001")
+        try:
+            s = wait_for(lambda: v.tab("tabPICK001"))
+            s.family_dd.value = "flat"
+            box = s._axis_inputs["speed"]
+            assert box.min is None and box.max is None and "valid range [0.4, 0.5] m/s" in box.hint
+            box.value = 0.45
+            assert s.play_interpolated(s.interp_point()) and s.clip.label == "flat [speed=0.45]"
+            box.value = 0.7  # as typed: the box holds 0.7, nothing clamps it
+            assert s.interp_point() == ("flat", {"speed": 0.7})
+            assert not s.play_interpolated(s.interp_point())
+            msg = s.interp_msg.content
+            assert "speed = 0.7" in msg and "valid range [0.4, 0.5]" in msg and "m/s" in msg
+            assert "Still playing `flat [speed=0.45]`" in msg and s.clip.label == "flat [speed=0.45]"
+            assert box.value == 0.7  # the box still says what was asked, and the status says it was not played
+            doc = v.tab_request("tabPICK001", {"family": "flat", "point": {"speed": 0.7}})
+            assert doc["ok"] is False and "valid range" in doc["error"] and doc["label"] == "flat [speed=0.45]"
+        finally:
+            c.close()
+            v.stop()

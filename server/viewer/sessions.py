@@ -19,7 +19,6 @@ of seconds the thread looks for another library (hot reload) and refreshes the p
 from __future__ import annotations
 
 import logging
-import math
 import threading
 import time
 import traceback
@@ -31,6 +30,7 @@ from gaitlib.generator.robot import default_robot
 from gaitlib.library.interpolate import QueryError, query
 from gaitlib.library.reader import Library
 from gaitlib.server.viewer.kinematics import FORCE_SCALE, contact_points, urdf_path
+from gaitlib.server.viewer.picker import axis_box, refusal
 from gaitlib.server.viewer.playback import (
     Clip,
     advance_time,
@@ -63,17 +63,6 @@ LEGEND = ("**Left** foot: blue line, **L**, contact points magenta, forces red. 
           "grid: 10 cm cells, 1 m lines. Keys: Space play/pause, \u2190/\u2192 one frame.")
 _CAMERA_OFFSET = {"feet": np.array([0.05, -0.55, 0.1])}  # camera position - target; others: the side view
 _SIDE_OFFSET = np.array([0.5, -2.1, 0.4])
-
-
-def _axis_step(lo: float, hi: float) -> float:
-    """A slider step of about 1/100 of the range, rounded to 1, 2 or 5 x 10^k."""
-    span = hi - lo
-    if span <= 0:
-        return 0.01
-    raw = span / 100.0
-    e = 10.0 ** math.floor(math.log10(raw))
-    return next(m * e for m in (1.0, 2.0, 5.0, 10.0) if m * e >= raw)
-
 
 
 class Session:
@@ -299,7 +288,7 @@ class Session:
                     self._set_status("**No solved gait** in the library: nothing to play.")
 
     def _build_axis_inputs(self) -> None:
-        """One slider per axis of the chosen family (a fixed number for a one-value axis)."""
+        """One number box per axis of the chosen family (``picker.axis_box``: never clamped)."""
         with self.lock:
             for h in self._axis_inputs.values():
                 h.remove()
@@ -310,15 +299,7 @@ class Session:
             gui = self.client.gui
             with self.axes_folder:
                 for name, values in axes:
-                    lo, hi = float(values[0]), float(values[-1])
-                    mid = float(values[len(values) // 2])
-                    if hi > lo:
-                        step = _axis_step(lo, hi)
-                        self._axis_inputs[name] = gui.add_slider(name, min=lo, max=hi, step=step, initial_value=mid,
-                                                                 hint=f"grid: {', '.join(f'{v:g}' for v in values)}")
-                    else:
-                        self._axis_inputs[name] = gui.add_number(name, initial_value=lo, disabled=True,
-                                                                 hint="the only grid value of this axis")
+                    self._axis_inputs[name] = axis_box(gui, name, values)
 
     def interp_point(self) -> tuple[str, dict[str, float]]:
         """The (family, point) chosen in the interpolated-gait picker."""
@@ -360,8 +341,9 @@ class Session:
             terrain = blend_terrain(gait_terrain(lib.get_shared(blend.sources[0][0]).spec),
                                     blend.point)
             clip = clip_from_blend(blend, terrain)
-        except QueryError as e:
-            self.interp_msg.content = f"**Cannot interpolate:** {e}"
+        except QueryError as e:  # e.g. outside the grid: refused, naming the valid range; nothing else plays
+            with self.lock:
+                self.interp_msg.content = refusal(e, self.clip.label if self.clip else None)
             self.last_error = str(e)
             return False
         except Exception as e:
