@@ -233,6 +233,72 @@ def test_the_players_picker_refuses_a_point_outside_the_grid(browser, live_serve
         ctx.close()
 
 
+_STANCE_PIXELS = """() => [...document.querySelectorAll('#query-plot .plot')].map((w) => {
+  const u = w.uplot, out = [];
+  for (const part of w.dataset.stance.split(' ')) {
+    const [side, span] = part.split(':');
+    const [t0, t1] = span.split('-').map(Number);
+    if (t1 - t0 < 0.05) continue;
+    const x = Math.round(u.valToPos((t0 + t1) / 2, 'x', true));
+    let n = 0, tinted = 0;
+    for (let f = 0.03; f < 1; f += 0.06) {
+      const [r, g, b] = u.ctx.getImageData(x, Math.round(u.bbox.top + f * u.bbox.height), 1, 1).data;
+      n += 1;
+      if (side === 'L' ? b - r > 15 : r - b > 30) tinted += 1;
+    }
+    out.push([side, tinted / n]);
+  }
+  return out;
+})"""
+
+
+def test_the_page_plots_shade_stance_and_carry_the_players_playhead(browser, live_server, api):  # noqa: F811 - the fixtures
+    """The page's plots of the selected gait: each foot's stance shaded in its colour (from the answer's
+    modes), and a playhead that moves with the player and sits on its time when paused and stepped."""
+    ctx, s = _open(browser, live_server, path=f"/?gait={FLAT[0]}", viewer=True, viewport=(1280, 900))
+    try:
+        page = s.page
+        token = _tab(page)
+        _wait_label(live_server, token, lambda d: d["label"] == FLAT[0] and d["playing"])
+        page.wait_for_selector("#query-plot canvas", timeout=TIMEOUT_MS)
+        grid = next(r for r in api["gaits"]["gaits"] if r["gait_id"] == FLAT[0])["grid"]
+        res = httpx.get(f"{live_server.url}/api/query", params={"family": "flat", **grid}, timeout=30).json()
+        sides = [res["stance"][m] for m in res["mode"]]
+        assert {"left", "right"} <= set(sides)
+        plots = page.locator("#query-plot .plot")
+        assert plots.count() == 2
+        for i in range(2):
+            stance = plots.nth(i).get_attribute("data-stance").split()
+            assert [p[0] for p in stance] == [k[0].upper() for j, k in enumerate(sides) if j == 0 or k != sides[j - 1]]
+        for plot in page.evaluate(_STANCE_PIXELS):
+            assert plot and all(share >= 0.6 for _, share in plot), plot  # the shading shows through the lines
+        assert "left foot in stance" in page.locator(".stance-legend").inner_text()
+
+        # playing: the playhead moves in both plots
+        heads = page.locator("#query-plot .playhead")
+        page.wait_for_function("[...document.querySelectorAll('#query-plot .playhead')].every((h) => !h.hidden)",
+                               timeout=VIEWER_TIMEOUT_MS)
+        t1 = float(heads.first.get_attribute("data-t"))
+        time.sleep(0.4)
+        t2 = float(heads.first.get_attribute("data-t"))
+        assert t1 != t2
+        # paused with Space and stepped with the arrow key: on the player's time
+        page.locator("h1").click()
+        page.keyboard.press("Space")
+        _wait_label(live_server, token, lambda d: not d["playing"])
+        page.keyboard.press("ArrowRight")
+        time.sleep(1.5)  # one sync of the page with the player
+        doc = _describe(live_server, token)
+        want = res["t"][0] + doc["t_play"] % doc["duration"]
+        for i in range(2):
+            assert float(heads.nth(i).get_attribute("data-t")) == pytest.approx(want, abs=2e-3)
+        left = page.evaluate(f"document.querySelector('#query-plot .plot').uplot.valToPos({want}, 'x')")
+        assert float(heads.first.evaluate("h => parseFloat(h.style.left)")) == pytest.approx(left, abs=1.0)
+        assert not s.page_errors and not s.console_errors, (s.page_errors, s.console_errors)
+    finally:
+        ctx.close()
+
+
 # ---------------------------------------------------------------------- arrows on their contact points
 MARKER_RADIUS_MM = 14.0  # server/viewer/scene.py MARKER_RADIUS
 

@@ -8,6 +8,7 @@
 import { $, POLL_MS, getJSON, isNum, state } from "./common.js";
 import { renderCoverage, renderLegend } from "./coverage.js";
 import { renderHeader, renderHealth } from "./header.js";
+import { startPlayhead } from "./playhead.js";
 import { fillQueryFamilies, renderAxisInputs, runQuery, setQueryListener } from "./query.js";
 import { restoreFromUrl, selectPoint } from "./selection.js";
 import { fillFilters, renderTable, renderTableHead } from "./table.js";
@@ -88,6 +89,7 @@ function init() {
       document.body.dataset.loaded = "true";
     });
   pollHealth();
+  startPlayhead();
 }
 
 if (document.readyState === "loading") document.addEventListener("DOMContentLoaded", init);

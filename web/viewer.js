@@ -8,6 +8,7 @@
  */
 
 import { $, el, getJSON, newToken, postJSON, state } from "./common.js";
+import { notePlayer } from "./playhead.js";
 
 state.tabToken = newToken();
 document.body.dataset.tab = state.tabToken; // for tests and diagnostics
@@ -85,6 +86,7 @@ async function waitForPlayer(seq) {
   for (let i = 0; i < 240 && seq === driveSeq; i++) {
     await new Promise((r) => setTimeout(r, 500));
     const doc = await getJSON(`/api/viewer/tabs/${state.tabToken}`).catch(() => null);
+    notePlayer(doc);
     if (doc && doc.connected && doc.label && seq === driveSeq) {
       showViewerStatus(doc, null);
       return;
@@ -97,6 +99,7 @@ export async function driveViewer(what) {
   const seq = ++driveSeq;
   try {
     const doc = await postJSON(`/api/viewer/tabs/${state.tabToken}`, what);
+    notePlayer(doc);
     if (seq === driveSeq && (what.gait_id || what.family)) {
       showViewerStatus(doc, doc.ok === false ? doc.error : null);
       if (!doc.connected) waitForPlayer(seq);

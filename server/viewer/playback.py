@@ -43,6 +43,7 @@ class Clip:
     terrain: dict[str, Any]
     info: str = ""
     warning: str = ""  # why it is not usable / not certified ("" when it is)
+    source: dict[str, Any] | None = None  # what plays: {"gait_id"} or {"family", "point"} (the page matches it)
 
     def __post_init__(self) -> None:
         if self.trajectory.n < 2:
@@ -64,7 +65,7 @@ def clip_from_gait(gait: Any) -> Clip:
     why = gait.info().why_unusable
     info += "; usable (its check passed and it walked)" if not why else ""
     return Clip(label=gait.gait_id, trajectory=s, stride=gait.stride, terrain=gait_terrain(gait.spec), info=info,
-                warning=f"not usable: {why}" if why else "")
+                warning=f"not usable: {why}" if why else "", source={"gait_id": gait.gait_id})
 
 
 def clip_from_blend(blend: Blend, terrain: dict[str, Any]) -> Clip:
@@ -73,7 +74,7 @@ def clip_from_blend(blend: Blend, terrain: dict[str, Any]) -> Clip:
     src = ", ".join(f"{g} ({w:.2f})" for g, w in blend.sources)
     info = f"interpolated from {src}; {blend.duration:.3f} s per stride, {blend.speed:.3f} m/s"
     return Clip(label=f"{blend.family} [{point}]", trajectory=blend, stride=blend.stride, terrain=dict(terrain),
-                info=info, warning=blend_warning(blend))
+                info=info, warning=blend_warning(blend), source={"family": blend.family, "point": dict(blend.point)})
 
 
 def blend_warning(blend: Blend) -> str:

@@ -385,12 +385,15 @@ class Session:
         return {**self.describe(), "ok": ok}
 
     def describe(self) -> dict[str, Any]:
-        """What this tab shows: the clip's label and warning, play state and time, frames drawn, last error."""
+        """What this tab shows: the clip's label, warning, source and duration; play state, time, speed, strides
+        and loop (the page's playhead runs on them); frames drawn, last error."""
         with self.lock:
             clip = self.clip
             return {"label": clip.label if clip else None, "warning": clip.warning if clip else "",
-                    "playing": self.playing, "t_play": self.t_play, "frames": self.frames,
-                    "error": self.last_error, "camera": self.camera_dd.value}
+                    "source": clip.source if clip else None, "duration": clip.duration if clip else None,
+                    "playing": self.playing, "t_play": self.t_play, "speed": float(self.speed_slider.value),
+                    "strides": int(self.strides_slider.value), "loop": bool(self.loop_cb.value),
+                    "frames": self.frames, "error": self.last_error, "camera": self.camera_dd.value}
 
     def set_clip(self, clip: Clip) -> None:
         """Play ``clip`` from its start: terrain, plots, timeline and status are rebuilt."""
