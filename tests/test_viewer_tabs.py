@@ -132,3 +132,40 @@ def test_the_picker_never_clamps_it_refuses_naming_the_valid_range(lib_path):  #
         finally:
             c.close()
             v.stop()
+
+
+def test_a_ghost_gait_plays_on_the_same_clock_and_goes_away(lib_path):  # noqa: F811
+    """A second gait drawn as a see-through robot, posed from its own clip at the tab's play time."""
+    pytest.importorskip("yourdfpy", reason="viser.extras.ViserUrdf needs yourdfpy (viser[urdf])")
+    from gaitlib.server.viewer.ghost import ghost_q
+    from gaitlib.server.viewer.playback import frame_at
+
+    with Library(lib_path) as lib:
+        v = Viewer(lambda: lib, port=free_port())
+        v.start()
+        c = _Browser(v.port, "/tab/tabGHOST01")
+        try:
+            s = wait_for(lambda: v.tab("tabGHOST01"))
+            assert s.ghost.urdf is None  # built only when asked for
+            doc = v.tab_request("tabGHOST01", {"gait_id": "flat-v0.40", "ghost": {"gait_id": "flat-v0.50"},
+                                               "action": "pause"})
+            assert doc["ok"] and doc["label"] == "flat-v0.40" and doc["ghost"] == "flat-v0.50"
+            assert s.ghost_dd.value == "flat-v0.50" and "flat-v0.50" in s.ghost_msg.content
+            s.seek(1.5)  # past the ghost's first stride (0.8 s): it keeps walking on its own strides
+            ghost = s.ghost.clip
+            want = ghost_q(ghost, 1.5)
+            k = int(1.5 // ghost.duration)
+            q, *_ = frame_at(ghost, 1.5 - k * ghost.duration, 1)
+            names = list(ghost.trajectory.q_names)
+            assert want[names.index("base_x")] == pytest.approx(q[names.index("base_x")] + k * ghost.stride[0])
+            cfg = s.ghost.urdf._urdf.cfg  # what the ghost's URDF was posed with
+            assert np.allclose(cfg, want[s.ghost._index])
+            doc = v.tab_request("tabGHOST01", {"ghost": {"family": "flat", "point": {"speed": 0.45}}})
+            assert doc["ok"] and doc["ghost"] == "flat [speed=0.45]" and "uncertified" in doc["ghost_warning"]
+            bad = v.tab_request("tabGHOST01", {"ghost": {"family": "flat", "point": {"speed": 0.9}}})
+            assert bad["ok"] is False and "valid range" in bad["error"] and bad["ghost"] == "flat [speed=0.45]"
+            doc = v.tab_request("tabGHOST01", {"ghost": None})
+            assert doc["ok"] and doc["ghost"] is None and not s.ghost._root.visible and s.ghost_dd.value == "(none)"
+        finally:
+            c.close()
+            v.stop()

@@ -12,7 +12,7 @@ import { startPlayhead } from "./playhead.js";
 import { fillQueryFamilies, renderAxisInputs, runQuery, setQueryListener } from "./query.js";
 import { restoreFromUrl, selectPoint } from "./selection.js";
 import { fillFilters, renderTable, renderTableHead } from "./table.js";
-import { installViewerKeys, renderViewer } from "./viewer.js";
+import { fillGhostOptions, installGhostPicker, installViewerKeys, renderViewer } from "./viewer.js";
 
 function showLoadError(msg) {
   const box = $("#load-error");
@@ -46,6 +46,7 @@ async function loadAll() {
     renderViewer(null);
     errors.push(`viewer: ${viewer.reason.message}`);
   }
+  fillGhostOptions(state.gaits);
   showLoadError(errors.length ? `Could not load everything \u2013 ${errors.join("; ")}` : "");
 }
 
@@ -71,6 +72,7 @@ async function pollHealth() {
 function init() {
   setQueryListener(selectPoint);
   installViewerKeys();
+  installGhostPicker();
   renderLegend();
   renderTableHead();
   $("#q-family").addEventListener("change", (ev) => renderAxisInputs(ev.target.value, null));

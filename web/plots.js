@@ -133,6 +133,8 @@ export function drawPlots(res) {
   const ucols = un.map((n, j) => column(res.u, j));
   state.plots.push(makePlot(`joint torques u (N m)${flag}`, "N m", res.t, un, ucols, target, intervals));
   state.plotted = res;
+  const ghost = $("#ghost-query");
+  if (ghost) ghost.disabled = false;
 }
 
 let resizeTimer = null;

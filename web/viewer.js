@@ -123,3 +123,42 @@ export function installViewerKeys() {
     driveViewer(act);
   });
 }
+
+function showGhost(doc, error) {
+  const box = $("#ghost-status");
+  box.classList.toggle("flag", Boolean(error || (doc && doc.ghost_warning)));
+  if (error) box.textContent = `No ghost: ${error}`;
+  else if (!doc || !doc.connected) box.textContent = "";
+  else box.textContent = doc.ghost ? `Ghost (light blue): ${doc.ghost}` + (doc.ghost_warning ? ` \u2013 \u26a0 ${doc.ghost_warning}` : "") : "";
+  box.dataset.ghost = (doc && doc.ghost) || "";
+}
+
+/** Ask this tab's player to draw `ghost` ({gait_id} | {family, point} | null) over what it plays. */
+export async function setGhost(ghost) {
+  if (!state.viewerUrl) return;
+  try {
+    const doc = await postJSON(`/api/viewer/tabs/${state.tabToken}`, { ghost });
+    notePlayer(doc);
+    showGhost(doc, doc.ok === false ? doc.error : null);
+  } catch (e) {
+    showGhost(null, e.message);
+  }
+}
+
+/** The ghost picker: every solved gait, and the query's point once a query answered. */
+export function fillGhostOptions(gaits) {
+  const sel = $("#ghost-select");
+  const keep = sel.value;
+  const ids = gaits.filter((g) => g.status === "solved").map((g) => g.gait_id);
+  sel.replaceChildren(el("option", { value: "" }, "none"), ...ids.map((id) => el("option", { value: id }, id)));
+  if (ids.includes(keep)) sel.value = keep;
+  $("#viewer-tools").hidden = !state.viewerUrl;
+}
+
+export function installGhostPicker() {
+  $("#ghost-select").addEventListener("change", (ev) => setGhost(ev.target.value ? { gait_id: ev.target.value } : null));
+  $("#ghost-query").addEventListener("click", () => {
+    const res = state.plotted;
+    if (res) setGhost({ family: res.family, point: res.point });
+  });
+}

@@ -18,7 +18,7 @@ from starlette.concurrency import run_in_threadpool
 router = APIRouter()
 
 ACTIONS = ("toggle", "play", "pause", "step")
-REQUEST_KEYS = ("gait_id", "family", "point", "action", "frames", "camera")
+REQUEST_KEYS = ("gait_id", "family", "point", "action", "frames", "camera", "ghost")
 
 
 @router.get("/api/viewer", response_model=M.ViewerOut, tags=["viewer"])
@@ -47,12 +47,16 @@ def _check_request(body: Any) -> dict[str, Any]:
     if "gait_id" in body and not isinstance(body["gait_id"], str):
         raise ApiError(422, "gait_id must be a string", "gait_id")
     if "family" in body:
-        point = body.get("point")
-        if not isinstance(body["family"], str):
-            raise ApiError(422, "family must be a string", "family")
-        if not isinstance(point, dict) or not all(
-                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in point.values()):
-            raise ApiError(422, "point must be an object of finite numbers, e.g. {\"speed\": 0.52}", "point")
+        _check_point(body, "")
+    ghost = body.get("ghost")
+    if ghost is not None:
+        if not isinstance(ghost, dict) or ("gait_id" in ghost) == ("family" in ghost) or set(ghost) - {
+                "gait_id", "family", "point"}:
+            raise ApiError(422, "ghost must be null, {\"gait_id\": ID} or {\"family\": F, \"point\": {...}}", "ghost")
+        if "gait_id" in ghost and not isinstance(ghost["gait_id"], str):
+            raise ApiError(422, "ghost.gait_id must be a string", "ghost")
+        if "family" in ghost:
+            _check_point(ghost, "ghost.")
     if "action" in body and body["action"] not in ACTIONS:
         raise ApiError(422, f"action {body['action']!r} is unknown; valid: {list(ACTIONS)}", "action")
     if "frames" in body and (not isinstance(body["frames"], int) or isinstance(body["frames"], bool)):
@@ -60,6 +64,17 @@ def _check_request(body: Any) -> dict[str, Any]:
     if "camera" in body and body["camera"] not in CAMERA_PRESETS:
         raise ApiError(422, f"camera {body['camera']!r} is unknown; valid: {list(CAMERA_PRESETS)}", "camera")
     return body
+
+
+def _check_point(body: dict[str, Any], prefix: str) -> None:
+    """``family`` a string and ``point`` an object of finite numbers (422 naming the field otherwise)."""
+    point = body.get("point")
+    if not isinstance(body["family"], str):
+        raise ApiError(422, f"{prefix}family must be a string", "ghost" if prefix else "family")
+    if not isinstance(point, dict) or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in point.values()):
+        raise ApiError(422, f"{prefix}point must be an object of finite numbers, e.g. {{\"speed\": 0.52}}",
+                       "ghost" if prefix else "point")
 
 
 @router.get("/api/viewer/tabs/{token}", responses=ERRORS, tags=["viewer"])
@@ -75,7 +90,8 @@ async def viewer_tab(request: Request, token: str) -> Response:
 async def drive_viewer_tab(request: Request, token: str) -> Response:
     """Drive the viewer in page tab ``token``: ``{"gait_id"}`` plays a stored gait, ``{"family",
     "point"}`` an interpolated one (uncertified blends allowed, with a warning), ``{"action",
-    "frames"}`` plays, pauses or steps, ``{"camera"}`` sets the camera preset.  A play request
+    "frames"}`` plays, pauses or steps, ``{"camera"}`` sets the camera preset, ``{"ghost": {"gait_id"} |
+    {"family", "point"} | null}`` draws a second gait as a see-through robot on the same clock.  A play request
     is kept for the tab's viewer if it has not connected yet."""
     only(request, ())
     viewer = _viewer(request, token)

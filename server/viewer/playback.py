@@ -22,8 +22,10 @@ from gaitlib.generator.terrain import Flat
 from gaitlib.library.interpolate import Blend
 from gaitlib.library.trajectory import Trajectory
 
-__all__ = ["Clip", "advance_time", "blend_warning", "clip_from_blend", "clip_from_gait", "contact_events", "frame_at",
-           "gait_terrain"]
+__all__ = ["INTERP_RATE_HZ", "Clip", "advance_time", "blend_clip", "blend_warning", "clip_from_blend", "clip_from_gait",
+           "contact_events", "frame_at", "gait_terrain"]
+
+INTERP_RATE_HZ = 100.0  # sample rate of the interpolated gaits the viewer plays
 
 
 def gait_terrain(spec: dict[str, Any]) -> dict[str, Any]:
@@ -75,6 +77,17 @@ def clip_from_blend(blend: Blend, terrain: dict[str, Any]) -> Clip:
     info = f"interpolated from {src}; {blend.duration:.3f} s per stride, {blend.speed:.3f} m/s"
     return Clip(label=f"{blend.family} [{point}]", trajectory=blend, stride=blend.stride, terrain=dict(terrain),
                 info=info, warning=blend_warning(blend), source={"family": blend.family, "point": dict(blend.point)})
+
+
+def blend_clip(lib: Any, family: str, point: dict[str, float], rate_hz: float = INTERP_RATE_HZ) -> Clip:
+    """A :class:`Clip` of the interpolated gait at ``point`` of ``family`` (uncertified corners allowed, named in
+    its warning), on its terrain; the lookup's QueryError (the field and its valid range) otherwise."""
+    from gaitlib.library.interpolate import query
+    from gaitlib.server.viewer.terrain import blend_terrain
+
+    blend = query(lib, family, point, rate_hz=rate_hz, allow_uncertified=True)
+    terrain = blend_terrain(gait_terrain(lib.get_shared(blend.sources[0][0]).spec), blend.point)
+    return clip_from_blend(blend, terrain)
 
 
 def blend_warning(blend: Blend) -> str:

@@ -22,27 +22,28 @@ import logging
 import threading
 import time
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 from gaitlib.generator.robot import default_robot
-from gaitlib.library.interpolate import QueryError, query
+from gaitlib.library.interpolate import QueryError
 from gaitlib.library.reader import Library
+from gaitlib.server.viewer.ghost import Ghost
 from gaitlib.server.viewer.kinematics import FORCE_SCALE, contact_points, urdf_path
+from gaitlib.server.viewer.panels import add_plots
 from gaitlib.server.viewer.picker import axis_box, refusal
 from gaitlib.server.viewer.playback import (
     Clip,
     advance_time,
-    clip_from_blend,
+    blend_clip,
     clip_from_gait,
     contact_events,
     frame_at,
-    gait_terrain,
 )
-from gaitlib.server.viewer.scene import ContactScene, add_contact_markers, add_ground_grid
+from gaitlib.server.viewer.scene import ContactScene, add_contact_markers
 from gaitlib.server.viewer.tabs import CAMERA_PRESETS
-from gaitlib.server.viewer.terrain import blend_terrain, terrain_box_specs
+from gaitlib.server.viewer.terrain import add_terrain
 
 __all__ = ["Session"]
 
@@ -52,12 +53,10 @@ FPS = 30.0  # playback frames per second
 SLIDER_HZ = 4.0  # how often the time slider follows playback (a GUI update re-renders the panel)
 FOLLOW_HZ = 10.0  # how often the camera follows the robot
 LIBRARY_POLL_S = 2.0  # how often a session looks for a reloaded library
-INTERP_RATE_HZ = 100.0  # sample rate of interpolated gaits
 MAX_STRIDES = 10
 NONE_OPTION = "(no solved gait)"
+NO_GHOST = "(none)"
 
-_PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f")
-_TREAD_COLORS = ((176, 176, 176), (150, 150, 150))
 LEGEND = ("**Left** foot: blue line, **L**, contact points magenta, forces red. **Right** foot: orange line, **R**, "
           "contact points cyan, forces violet (drawn in front of the robot); "
           "grid: 10 cm cells, 1 m lines. Keys: Space play/pause, \u2190/\u2192 one frame.")
@@ -125,6 +124,7 @@ class Session:
         self.contacts = ContactScene(scene, [f for side in ("left", "right") for f in robot.contact_frames[side]])
         link_y = contact_points(np.zeros(len(robot.q_names)), robot.q_names, self.contacts.names)[:, 1]
         self.markers = add_contact_markers(scene, self.urdf, self.contacts.names, link_y)
+        self.ghost = Ghost(self.client)  # its URDF is built the first time a ghost is chosen
 
     def _build_gui(self) -> None:
         """The status line, the legend and the folders: stored gaits, interpolated gait, playback, plots."""
@@ -140,6 +140,11 @@ class Session:
             self.play_interp_btn = gui.add_button("Play interpolated", disabled=True)
             self.interp_msg = gui.add_markdown("")
         self._build_playback_gui()
+        with gui.add_folder("Compare (ghost)", expand_by_default=False):
+            self.ghost_dd = gui.add_dropdown("Ghost", (NO_GHOST,), hint="a second stored gait drawn as a light "
+                                             "blue, see-through robot on the same clock")
+            self.ghost_point_btn = gui.add_button("Ghost the interpolated point", disabled=True)
+            self.ghost_msg = gui.add_markdown("")
         with gui.add_folder("Plots", expand_by_default=False):
             self.plot_folder = gui.add_folder("Joint angles and torques")
         self.legend = gui.add_markdown(LEGEND)
@@ -178,6 +183,8 @@ class Session:
         self.family_dd.on_update(lambda _: self._build_axis_inputs())
         self.play_interp_btn.on_click(lambda _: self.play_interpolated(self.interp_point()))
         self.play_btn.on_click(lambda _: self.set_playing(not self.playing))
+        self.ghost_dd.on_update(self._on_ghost_dropdown)
+        self.ghost_point_btn.on_click(lambda _: self.set_ghost(dict(zip(("family", "point"), self.interp_point()))))
         self.step_btns.on_click(lambda e: self.step(-1 if e.target.value.startswith("\u25c0") else 1))
         self.time_slider.on_update(self._on_time_slider)
         self.strides_slider.on_update(lambda _: self._on_strides())
@@ -281,6 +288,11 @@ class Session:
                 self.family_dd.value = fam_current
             self.family_dd.disabled = not families
             self.play_interp_btn.disabled = not families
+            self.ghost_point_btn.disabled = not families
+            ghost = self.ghost_dd.value
+            self.ghost_dd.options = [NO_GHOST, *solved]
+            if ghost in solved:
+                self.ghost_dd.value = ghost
             self._build_axis_inputs()
             if not solved:
                 self.interp_msg.content = ""
@@ -337,10 +349,7 @@ class Session:
         if lib is None:
             return False
         try:
-            blend = query(lib, family, point, rate_hz=INTERP_RATE_HZ, allow_uncertified=True)
-            terrain = blend_terrain(gait_terrain(lib.get_shared(blend.sources[0][0]).spec),
-                                    blend.point)
-            clip = clip_from_blend(blend, terrain)
+            clip = blend_clip(lib, family, point)
         except QueryError as e:  # e.g. outside the grid: refused, naming the valid range; nothing else plays
             with self.lock:
                 self.interp_msg.content = refusal(e, self.clip.label if self.clip else None)
@@ -350,6 +359,7 @@ class Session:
             self.interp_msg.content = f"**Error:** {type(e).__name__}: {e}"
             self.last_error = str(e)
             return False
+        blend = clip.trajectory
         self.interp_msg.content = f"Blend of {', '.join(f'`{g}` ({w:.2f})' for g, w in blend.sources)}" + (
             f"\n\n**\u26a0 Warning:** {clip.warning}" if clip.warning else "\n\nCertified.")
         self._show_point(family, blend.point)
@@ -368,7 +378,8 @@ class Session:
     def play_request(self, what: dict[str, Any]) -> dict[str, Any]:
         """Do what the page asks (``POST /api/viewer/tabs/{token}``): ``{"gait_id"}`` plays a stored gait,
         ``{"family", "point"}`` an interpolated one, ``{"action": "toggle" | "play" | "pause" | "step",
-        "frames"}`` drives playback, ``{"camera": preset}`` sets the camera.  Returns :meth:`describe`."""
+        "frames"}`` drives playback, ``{"camera": preset}`` sets the camera, ``{"ghost": {"gait_id"} | {"family", "point"} | None}`` the ghost.
+        Returns :meth:`describe`."""
         if "gait_id" in what:
             ok = self.play_stored(str(what["gait_id"]))
         elif "family" in what:
@@ -382,7 +393,41 @@ class Session:
             self.step(int(what.get("frames", 1)))
         if what.get("camera"):
             self.set_camera(str(what["camera"]))
+        if "ghost" in what:
+            ok = self.set_ghost(what["ghost"]) and ok
         return {**self.describe(), "ok": ok}
+
+    def set_ghost(self, what: dict[str, Any] | None) -> bool:
+        """Draw a second gait as the ghost (``{"gait_id"}`` or ``{"family", "point"}``; None: no ghost) on
+        this tab's clock; False (the reason in the ghost's message and ``last_error``) if it cannot."""
+        lib = self._library() if what else None
+        try:
+            if not what:
+                clip = None
+            elif "gait_id" in what:
+                clip = clip_from_gait(lib.get_shared(str(what["gait_id"])))
+            else:
+                clip = blend_clip(lib, str(what["family"]), {k: float(v) for k, v in dict(what["point"]).items()})
+            with self.lock:
+                self.ghost.set(clip)
+                gait_id = (clip.source or {}).get("gait_id") if clip else NO_GHOST
+                if gait_id in self.ghost_dd.options and self.ghost_dd.value != gait_id:
+                    self.ghost_dd.value = gait_id  # a server-side set: the dropdown callback ignores it
+        except Exception as e:  # a QueryError names the field and its valid range
+            msg = f"{e}" if isinstance(e, QueryError) else f"{type(e).__name__}: {e}"
+            self.ghost_msg.content = f"**No ghost:** {msg}."
+            self.last_error = msg
+            return False
+        self.ghost_msg.content = "" if clip is None else (
+            f"Ghost (light blue): `{clip.label}`, {clip.duration:.3f} s per stride"
+            + (f"  \n**\u26a0 {clip.warning}**" if clip.warning else ""))
+        self.render()
+        return True
+
+    def _on_ghost_dropdown(self, event: Any) -> None:
+        if event.client is not None:
+            v = self.ghost_dd.value
+            self.set_ghost(None if v == NO_GHOST else {"gait_id": v})
 
     def describe(self) -> dict[str, Any]:
         """What this tab shows: the clip's label, warning, source and duration; play state, time, speed, strides
@@ -393,7 +438,8 @@ class Session:
                     "source": clip.source if clip else None, "duration": clip.duration if clip else None,
                     "playing": self.playing, "t_play": self.t_play, "speed": float(self.speed_slider.value),
                     "strides": int(self.strides_slider.value), "loop": bool(self.loop_cb.value),
-                    "frames": self.frames, "error": self.last_error, "camera": self.camera_dd.value}
+                    "frames": self.frames, "error": self.last_error, "camera": self.camera_dd.value,
+                    "ghost": self.ghost.label, "ghost_warning": self.ghost.clip.warning if self.ghost.clip else ""}
 
     def set_clip(self, clip: Clip) -> None:
         """Play ``clip`` from its start: terrain, plots, timeline and status are rebuilt."""
@@ -516,6 +562,7 @@ class Session:
             now = time.monotonic() if now is None else now
             with self.client.atomic():  # pose, contact frames, arrows and feet from one sample, in one update
                 self.urdf.update_cfg(q[self._urdf_index])
+                self.ghost.pose(self.t_play)
                 pts = contact_points(q, clip.trajectory.q_names, self.contacts.names)
                 f = forces[self._force_index] if self._force_index is not None else np.zeros((len(pts), 2))
                 self.drawn = self.contacts.update(pts, f, float(self.force_scale.value) * 1e-3,
@@ -575,46 +622,19 @@ class Session:
         clip = self.clip
         if clip is None:
             return
-        strides = int(self.strides_slider.value)
-        bx = clip.trajectory.q[:, clip.trajectory.q_names.index("base_x")]
-        x_lo = float(bx.min()) - 0.3
-        x_hi = float(bx.max()) + (strides - 1) * float(clip.stride[0]) + 0.3
         try:
-            specs = terrain_box_specs(clip.terrain, x_lo, x_hi)
+            self._terrain_handles = add_terrain(self.client.scene, clip, int(self.strides_slider.value))
         except Exception as e:
             self._error(f"{clip.label}: cannot draw terrain {clip.terrain}: {e}")
-            return
-        scene = self.client.scene
-        self._terrain_handles += add_ground_grid(scene, x_lo, x_hi)
-        for i, (center, dims) in enumerate(specs):
-            self._terrain_handles.append(
-                scene.add_box(f"/terrain/box_{i}", color=_TREAD_COLORS[i % 2], dimensions=tuple(dims),
-                              position=tuple(center), cast_shadow=False)
-            )
 
     def _build_plots(self) -> None:
-        clip = self.clip
-        if clip is None:
+        if self.clip is None:
             return
         for h in (self.q_plot, self.u_plot):
             if h is not None:
                 h.remove()
-        t = clip.trajectory.t - clip.trajectory.t[0]
-        actuated = [n for n in clip.trajectory.u_names if n in clip.trajectory.q_names] or clip.trajectory.q_names[3:]
-        q_cols = tuple(np.asarray(clip.trajectory.q[:, clip.trajectory.q_names.index(n)], float) for n in actuated)
-        u_cols = tuple(np.asarray(clip.trajectory.u[:, i], float) for i in range(len(clip.trajectory.u_names)))
-
-        def series(names: Sequence[str]) -> tuple[dict, ...]:
-            return ({"label": "t (s)"},) + tuple(
-                {"label": n, "stroke": _PALETTE[i % len(_PALETTE)], "width": 1.5} for i, n in enumerate(names))
-
         with self.plot_folder:
-            self.q_plot = self.client.gui.add_uplot(
-                (t,) + q_cols, series(actuated), title="Joint angles q (rad) over one stride",
-                scales={"x": {"time": False, "auto": True}}, legend={"show": True}, aspect=1.4)
-            self.u_plot = self.client.gui.add_uplot(
-                (t,) + u_cols, series(clip.trajectory.u_names), title="Joint torques u (N m) over one stride",
-                scales={"x": {"time": False, "auto": True}}, legend={"show": True}, aspect=1.4)
+            self.q_plot, self.u_plot = add_plots(self.client.gui, self.clip)
 
     # ------------------------------------------------------------------ messages
     def _status_text(self) -> str:

@@ -1,4 +1,4 @@
-"""The terrain drawn under a clip: its boxes, and the terrain of an interpolated gait."""
+"""The terrain drawn under a clip: its boxes (and the ground grid), and the terrain of an interpolated gait."""
 
 from __future__ import annotations
 
@@ -8,10 +8,12 @@ import numpy as np
 from gaitlib.generator.simulate import terrain_boxes
 from gaitlib.generator.terrain import terrain_from_dict
 
-__all__ = ["TERRAIN_MARGIN", "TERRAIN_WIDTH", "blend_terrain", "terrain_box_specs"]
+__all__ = ["TERRAIN_MARGIN", "TERRAIN_WIDTH", "TREAD_COLORS", "add_terrain", "blend_terrain", "clip_x_span",
+           "terrain_box_specs"]
 
 TERRAIN_WIDTH = 0.6  # m, lateral (y) extent of the terrain boxes
 TERRAIN_MARGIN = 1.5  # m of ground shown before and after the strides played
+TREAD_COLORS = ((176, 176, 176), (150, 150, 150))  # alternate boxes (treads, piles)
 
 
 def blend_terrain(source_terrain: dict[str, Any], point: dict[str, float]) -> dict[str, Any]:
@@ -50,3 +52,23 @@ def terrain_box_specs(terrain: dict[str, Any], x_lo: float, x_hi: float, width: 
     return out
 
 
+
+
+def clip_x_span(clip: Any, strides: int) -> tuple[float, float]:
+    """The x range the robot's base covers over ``strides`` strides of ``clip``, with 0.3 m either side."""
+    bx = clip.trajectory.q[:, clip.trajectory.q_names.index("base_x")]
+    return float(bx.min()) - 0.3, float(bx.max()) + (strides - 1) * float(clip.stride[0]) + 0.3
+
+
+def add_terrain(scene: Any, clip: Any, strides: int) -> list[Any]:
+    """The ground grid and the terrain boxes under ``strides`` strides of ``clip`` (a playback Clip) in
+    ``scene`` (a client's or a server's); their handles.  ValueError if the terrain cannot be drawn."""
+    from gaitlib.server.viewer.scene import add_ground_grid
+
+    x_lo, x_hi = clip_x_span(clip, strides)
+    specs = terrain_box_specs(clip.terrain, x_lo, x_hi)
+    handles = add_ground_grid(scene, x_lo, x_hi)
+    for i, (center, dims) in enumerate(specs):
+        handles.append(scene.add_box(f"/terrain/box_{i}", color=TREAD_COLORS[i % 2], dimensions=tuple(dims),
+                                     position=tuple(center), cast_shadow=False))
+    return handles
