@@ -169,3 +169,37 @@ def test_a_ghost_gait_plays_on_the_same_clock_and_goes_away(lib_path):  # noqa: 
         finally:
             c.close()
             v.stop()
+
+
+def test_the_shown_gait_downloads_as_the_rest_exports_and_records_as_one_html(lib_path):  # noqa: F811
+    pytest.importorskip("yourdfpy", reason="viser.extras.ViserUrdf needs yourdfpy (viser[urdf])")
+    import base64
+    import json
+
+    from gaitlib.library import export as X
+
+    with Library(lib_path) as lib:
+        v = Viewer(lambda: lib, port=free_port())
+        v.start()
+        c = _Browser(v.port, "/tab/tabDOWN0001")
+        try:
+            s = wait_for(lambda: v.tab("tabDOWN0001"))
+            assert s.play_stored("flat-v0.40")
+            traj, meta = X.select(lib, gait="flat-v0.40", rate_hz=100.0)
+            assert s.download("csv") == X.export(traj, "csv", meta)  # the REST export, byte for byte
+            assert "flat-v0.40-100hz.csv" in s.download_msg.content
+            assert json.loads(s.download("joint_trajectory"))["joint_trajectory"]["joint_names"]
+            assert s.play_interpolated(("flat", {"speed": 0.45}))
+            traj, meta = X.select(lib, family="flat", params={}, speed=0.45, rate_hz=100.0, allow_uncertified=True)
+            assert s.download("csv") == X.export(traj, "csv", meta)
+            assert "flat-speed0.45-100hz.csv" in s.download_msg.content
+            s.strides_slider.value = 1
+            s.set_ghost({"gait_id": "flat-v0.50"})
+            html = s.save_recording()
+            assert html.startswith("<!doctype html>") and "window.__VISER_EMBED_DATA__=" in html
+            assert "flat-speed0.45-recording.html" in s.download_msg.content
+            data = base64.b64decode(html.split('window.__VISER_EMBED_DATA__="', 1)[1].split('"', 1)[0])
+            assert len(data) > 1000  # the zstd-packed scene and its frames
+        finally:
+            c.close()
+            v.stop()

@@ -29,6 +29,8 @@ import numpy as np
 from gaitlib.generator.robot import default_robot
 from gaitlib.library.interpolate import QueryError
 from gaitlib.library.reader import Library
+from gaitlib.server.viewer.camera import Camera
+from gaitlib.server.viewer.downloads import DOWNLOAD_FORMATS, file_stem, trajectory_file
 from gaitlib.server.viewer.ghost import Ghost
 from gaitlib.server.viewer.kinematics import FORCE_SCALE, contact_points, urdf_path
 from gaitlib.server.viewer.panels import add_plots
@@ -41,6 +43,7 @@ from gaitlib.server.viewer.playback import (
     contact_events,
     frame_at,
 )
+from gaitlib.server.viewer.recording import record_html
 from gaitlib.server.viewer.scene import ContactScene, add_contact_markers
 from gaitlib.server.viewer.tabs import CAMERA_PRESETS
 from gaitlib.server.viewer.terrain import add_terrain
@@ -60,8 +63,6 @@ NO_GHOST = "(none)"
 LEGEND = ("**Left** foot: blue line, **L**, contact points magenta, forces red. **Right** foot: orange line, **R**, "
           "contact points cyan, forces violet (drawn in front of the robot); "
           "grid: 10 cm cells, 1 m lines. Keys: Space play/pause, \u2190/\u2192 one frame.")
-_CAMERA_OFFSET = {"feet": np.array([0.05, -0.55, 0.1])}  # camera position - target; others: the side view
-_SIDE_OFFSET = np.array([0.5, -2.1, 0.4])
 
 
 class Session:
@@ -92,7 +93,7 @@ class Session:
         self._axis_inputs: dict[str, Any] = {}
         self._last_slider = 0.0
         self._last_follow = 0.0
-        self._aimed: tuple[float, np.ndarray] = (0.0, _SIDE_OFFSET)  # when the camera was last aimed, its offset
+        self.camera = Camera(client)
         self._last_poll = time.monotonic()
         self._lib_key: tuple | None = None
         self._family_axes: dict[str, list[tuple[str, tuple[float, ...]]]] = {}
@@ -145,6 +146,11 @@ class Session:
                                              "blue, see-through robot on the same clock")
             self.ghost_point_btn = gui.add_button("Ghost the interpolated point", disabled=True)
             self.ghost_msg = gui.add_markdown("")
+        with gui.add_folder("Download", expand_by_default=False):
+            self.download_btns = {fmt: gui.add_button(f"Download {label}") for fmt, label in DOWNLOAD_FORMATS.items()}
+            self.record_btn = gui.add_button("Save recording (HTML, opens without a server)",
+                                             hint="the strides shown, at the speed shown, with the ghost")
+            self.download_msg = gui.add_markdown("")
         with gui.add_folder("Plots", expand_by_default=False):
             self.plot_folder = gui.add_folder("Joint angles and torques")
         self.legend = gui.add_markdown(LEGEND)
@@ -184,6 +190,9 @@ class Session:
         self.play_interp_btn.on_click(lambda _: self.play_interpolated(self.interp_point()))
         self.play_btn.on_click(lambda _: self.set_playing(not self.playing))
         self.ghost_dd.on_update(self._on_ghost_dropdown)
+        for fmt, btn in self.download_btns.items():
+            btn.on_click(lambda _, fmt=fmt: self.download(fmt))
+        self.record_btn.on_click(lambda _: self.save_recording())
         self.ghost_point_btn.on_click(lambda _: self.set_ghost(dict(zip(("family", "point"), self.interp_point()))))
         self.step_btns.on_click(lambda e: self.step(-1 if e.target.value.startswith("\u25c0") else 1))
         self.time_slider.on_update(self._on_time_slider)
@@ -424,6 +433,46 @@ class Session:
         self.render()
         return True
 
+    def download(self, fmt: str) -> bytes | None:
+        """Send the browser what plays as a file in export format ``fmt`` (the REST exports'); its bytes."""
+        with self.lock:
+            clip = self.clip
+        lib = self._library()
+        if clip is None or lib is None:
+            self.download_msg.content = "**Nothing to download:** nothing plays."
+            return None
+        try:
+            name, body = trajectory_file(lib, clip, fmt)
+        except Exception as e:  # ExportError / QueryError name the field
+            self.download_msg.content = f"**Cannot export `{clip.label}`:** {e}"
+            self.last_error = str(e)
+            return None
+        self.client.send_file_download(name, body, save_immediately=True)
+        self.download_msg.content = f"Downloaded `{name}` ({len(body) / 1024:.0f} KB)."
+        return body
+
+    def save_recording(self) -> str | None:
+        """Send the browser the playback (the strides and speed shown, with the ghost) as one HTML file that
+        plays without a server (``recording.record_html``); its text."""
+        with self.lock:
+            clip, ghost = self.clip, self.ghost.clip
+            strides, speed = int(self.strides_slider.value), float(self.speed_slider.value)
+            scale = float(self.force_scale.value) * 1e-3
+        if clip is None:
+            self.download_msg.content = "**Nothing to record:** nothing plays."
+            return None
+        self.download_msg.content = f"Recording `{clip.label}` ({strides} strides at {speed:g}x)\u2026"
+        try:
+            html = record_html(clip, strides=strides, speed=speed, ghost=ghost, force_scale=scale)
+        except Exception as e:
+            log.exception("viewer client %s: recording failed", self.client.client_id)
+            self.download_msg.content = f"**Recording failed:** {type(e).__name__}: {e}"
+            return None
+        name = f"{file_stem(clip).rsplit('-', 1)[0]}-recording.html"
+        self.client.send_file_download(name, html.encode("utf-8"), save_immediately=True)
+        self.download_msg.content = f"Saved `{name}` ({len(html) / 1e6:.1f} MB): open it in a browser, no server needed."
+        return html
+
     def _on_ghost_dropdown(self, event: Any) -> None:
         if event.client is not None:
             v = self.ghost_dd.value
@@ -576,44 +625,16 @@ class Session:
             self.frames += 1
 
     def _robot_target(self, q: np.ndarray, clip: Clip) -> np.ndarray:
-        """What the camera looks at: the body (below the hip), or for the "feet" preset the feet."""
-        names = clip.trajectory.q_names
-        if self.camera_dd.value == "feet":
-            pts = contact_points(q, names, self.contacts.names)
-            return np.array([float(pts[:, 0].mean()), 0.0, float(pts[:, 2].min()) + 0.03])
-        return np.array([q[names.index("base_x")], 0.0, q[names.index("base_z")] - 0.2])
+        return self.camera.target(self.camera_dd.value, q, clip.trajectory.q_names, self.contacts.names)
 
     def _follow(self, q: np.ndarray, clip: Clip) -> None:
-        """Move the camera with the robot: "feet" at its fixed offset, "follow" at the offset the user left."""
-        cam = self.client.camera
-        target = self._robot_target(q, clip)
-        look = np.asarray(cam.look_at, float)
-        if np.linalg.norm(target - look) < 0.01:
-            return
-        offset = np.asarray(cam.position, float) - look
-        if self.camera_dd.value in _CAMERA_OFFSET:  # a fixed view (feet): the preset's offset, always
-            offset = _CAMERA_OFFSET[self.camera_dd.value]
-        elif time.monotonic() - self._aimed[0] < 2.0:  # the client may not have reported the preset's view yet
-            offset = self._aimed[1]
-        cam.position = target + offset
-        cam.look_at = target
+        self.camera.follow(self.camera_dd.value, self._robot_target(q, clip))
 
     def _aim_camera(self) -> None:
-        """The preset's view of the robot at the current play time (a side view unless "feet")."""
-        clip = self.clip
-        if clip is None:
-            return
-        q, *_ = frame_at(clip, self.t_play, int(self.strides_slider.value))
-        target = self._robot_target(q, clip)
-        try:
-            cam = self.client.camera
-            offset = _CAMERA_OFFSET.get(self.camera_dd.value, _SIDE_OFFSET)
-            self._aimed = (time.monotonic(), offset)
-            cam.position = target + offset
-            cam.look_at = target
-            cam.up_direction = (0.0, 0.0, 1.0)
-        except (AssertionError, ValueError):  # no camera state yet
-            pass
+        """The preset's view of the robot at the current play time."""
+        if self.clip is not None:
+            q, *_ = frame_at(self.clip, self.t_play, int(self.strides_slider.value))
+            self.camera.aim(self.camera_dd.value, self._robot_target(q, self.clip))
 
     def _build_terrain(self) -> None:
         for h in self._terrain_handles:
