@@ -9,7 +9,9 @@ timeline carries touchdown marks, and the page says what it is, in plain words a
 
 from __future__ import annotations
 
+import json
 import time
+from pathlib import Path
 from urllib.parse import parse_qs, urlparse
 
 import httpx
@@ -295,6 +297,112 @@ def test_the_page_plots_shade_stance_and_carry_the_players_playhead(browser, liv
         left = page.evaluate(f"document.querySelector('#query-plot .plot').uplot.valToPos({want}, 'x')")
         assert float(heads.first.evaluate("h => parseFloat(h.style.left)")) == pytest.approx(left, abs=1.0)
         assert not s.page_errors and not s.console_errors, (s.page_errors, s.console_errors)
+    finally:
+        ctx.close()
+
+
+def _ghost_pixels(page) -> int:
+    """Light-blue pixels of the see-through ghost robot in the player (server/viewer/ghost.py GHOST_COLOR)."""
+    from tests.test_browser import _png_array
+
+    box = page.locator("iframe#viser").bounding_box()
+    img = _png_array(page.screenshot(clip={"x": box["x"] + 2, "y": box["y"] + 2, "width": box["width"] - 320,
+                                           "height": box["height"] - 4}, timeout=TIMEOUT_MS))
+    R, G, B = img[..., 0], img[..., 1], img[..., 2]
+    return int(((B > 150) & (B > R + 50) & (B > G + 15)).sum())
+
+
+def test_a_ghost_downloads_and_a_recording_that_plays_without_a_server(browser, live_server, api, tmp_path):  # noqa: F811
+    """Item 5 and 6 of issue 21: a second gait as a see-through ghost, chosen in the page and in the player;
+    the shown gait downloaded from the player (the REST export's bytes); the playback saved from the
+    player as one HTML file that plays from disk with every network request refused."""
+    ctx, s = _open(browser, live_server, path=f"/?gait={FLAT[0]}", viewer=True, viewport=(1280, 900))
+    try:
+        page = s.page
+        token = _tab(page)
+        frame = page.frame_locator("iframe#viser")
+        _wait_label(live_server, token, lambda d: d["label"] == FLAT[0])
+        _player_shows(page, FLAT[0])
+        httpx.post(f"{live_server.url}/api/viewer/tabs/{token}", json={"camera": "side", "action": "pause"}, timeout=10)
+        time.sleep(2)
+        without = _ghost_pixels(page)
+        # the page's ghost picker
+        page.select_option("#ghost-select", FLAT[1])
+        _wait_label(live_server, token, lambda d: d["ghost"] == FLAT[1])
+        page.wait_for_function(f"document.querySelector('#ghost-status').dataset.ghost === '{FLAT[1]}'",
+                               timeout=TIMEOUT_MS)
+        frame.get_by_text("Compare (ghost)", exact=True).first.click()
+        frame.get_by_text("Ghost (light blue)").first.wait_for(timeout=VIEWER_TIMEOUT_MS)
+        httpx.post(f"{live_server.url}/api/viewer/tabs/{token}", json={"action": "step", "frames": 30}, timeout=10)
+        time.sleep(2)
+        with_ghost = _ghost_pixels(page)
+        print(f"ghost pixels: {without} without, {with_ghost} with")
+        assert with_ghost > without + 300, (without, with_ghost)
+        bad = httpx.post(f"{live_server.url}/api/viewer/tabs/{token}", json={"ghost": {"gait_id": 3}}, timeout=10)
+        assert bad.status_code == 422 and bad.json()["field"] == "ghost"
+        # the player's own ghost picker: none
+        frame.get_by_label("Ghost", exact=True).click()
+        frame.get_by_role("option", name="(none)").click()
+        _wait_label(live_server, token, lambda d: d["ghost"] is None)
+
+        # downloads from the player: the REST exports' bytes
+        frame.get_by_text("Download", exact=True).first.click()
+        rest = httpx.get(f"{live_server.url}/api/gaits/{FLAT[0]}", params={"format": "csv", "rate_hz": 100},
+                         timeout=30).content
+        with page.expect_download(timeout=VIEWER_TIMEOUT_MS) as d:
+            frame.get_by_role("button", name="Download CSV (units, stance)").click()
+        assert d.value.suggested_filename == f"{FLAT[0]}-100hz.csv"
+        got = Path(d.value.path()).read_bytes()
+        assert got.splitlines()[-5:] == rest.splitlines()[-5:] and got.count(b"\n") == rest.count(b"\n")
+        with page.expect_download(timeout=VIEWER_TIMEOUT_MS) as d:
+            frame.get_by_role("button", name="Download JointTrajectory JSON (ROS 2)").click()
+        doc = json.loads(Path(d.value.path()).read_text())
+        assert doc["joint_trajectory"]["joint_names"] and d.value.suggested_filename.endswith(".json")
+
+        # the recording: saved from the player, opened from disk with no server
+        httpx.post(f"{live_server.url}/api/viewer/tabs/{token}", json={"ghost": {"gait_id": FLAT[1]}}, timeout=10)
+        with page.expect_download(timeout=300_000) as d:
+            frame.get_by_role("button", name="Save recording (HTML, opens without a server)").click()
+        saved = tmp_path / d.value.suggested_filename
+        d.value.save_as(saved)
+        assert saved.name == f"{FLAT[0]}-recording.html" and saved.stat().st_size > 100_000
+        assert not s.page_errors and not s.console_errors, (s.page_errors, s.console_errors)
+    finally:
+        ctx.close()
+    _plays_from_disk(browser, saved)
+
+
+def _plays_from_disk(browser, saved: Path) -> None:  # noqa: F811
+    """Open a saved recording from disk with every network request refused: it draws and animates."""
+    from tests.test_browser import _png_array
+
+    ctx = browser.new_context(viewport={"width": 900, "height": 700})
+    asked: list[str] = []
+
+    def refuse(route) -> None:
+        url = route.request.url
+        if url.startswith(("http:", "https:", "ws:", "wss:")):
+            asked.append(url)
+            route.abort()
+        else:
+            route.continue_()
+
+    try:
+        ctx.route("**/*", refuse)
+        page = ctx.new_page()
+        errors: list[str] = []
+        page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.goto(saved.as_uri())
+        page.wait_for_selector("canvas", timeout=VIEWER_TIMEOUT_MS)
+        time.sleep(6)  # the client decodes the recording and fades in
+        a = _png_array(page.screenshot(timeout=TIMEOUT_MS))
+        time.sleep(1.0)
+        b = _png_array(page.screenshot(timeout=TIMEOUT_MS))
+        assert np.abs(a - b).max() > 50, "the recording does not move"  # it plays: the robot walks
+        assert a.std() > 10  # not a blank page
+        assert not asked, f"the recording asked the network: {asked}"
+        assert not errors, errors
     finally:
         ctx.close()
 

@@ -203,3 +203,40 @@ def test_the_shown_gait_downloads_as_the_rest_exports_and_records_as_one_html(li
         finally:
             c.close()
             v.stop()
+
+
+def test_arrows_hang_on_the_foot_links_so_their_base_is_the_marker(lib_path):  # noqa: F811
+    """Every force arrow's frame is a child of its contact link's frame, at the marker: whatever frame viser's
+    client renders, base and marker move together; its world base is the contact point and it points along
+    the force."""
+    pytest.importorskip("yourdfpy", reason="viser.extras.ViserUrdf needs yourdfpy (viser[urdf])")
+    from gaitlib.server.viewer.playback import frame_at
+
+    with Library(lib_path) as lib:
+        v = Viewer(lambda: lib, port=free_port())
+        v.start()
+        c = _Browser(v.port, "/tab/tabARROW01")
+        try:
+            s = wait_for(lambda: v.tab("tabARROW01"))
+            s.play_stored("flat-v0.40")
+            s.set_playing(False)
+            for t in (0.1, 0.3, 0.6):
+                s.seek(t)
+                cs = s.contacts
+                q, _, forces, _ = frame_at(s.clip, t, int(s.strides_slider.value))
+                assert len(s.drawn) == 2  # one foot loaded (the synthetic gait)
+                for i, (marker, frame) in enumerate(zip(cs.markers, cs.frames)):
+                    link = cs.links[cs.names[i]]
+                    assert marker.name.startswith(link + "/") and frame.name.startswith(link + "/")
+                    T = np.asarray(s.urdf._urdf.get_transform(cs.names[i]), float)
+                    world = T[:3, :3] @ np.asarray(frame.position, float) + T[:3, 3]
+                    assert np.allclose(world, T[:3, :3] @ np.asarray(marker.position, float) + T[:3, 3])
+                    if cs._visible[i]:
+                        base, tip = next((b, tp) for b, tp in s.drawn if np.allclose(b[[0, 2]], world[[0, 2]], atol=1e-6))
+                        f3 = np.array([forces[i][0], 0.0, forces[i][1]])
+                        along = T[:3, :3] @ _rotate(np.asarray(frame.wxyz, float), np.array([0.0, 0.0, 1.0]))
+                        assert np.allclose(along, f3 / np.linalg.norm(f3), atol=1e-6)
+                        assert np.allclose(tip - base, f3 * s.force_scale.value * 1e-3)
+        finally:
+            c.close()
+            v.stop()

@@ -18,7 +18,7 @@ import numpy as np
 from gaitlib.server.viewer.ghost import GHOST_COLOR, GHOST_ROOT, ghost_q
 from gaitlib.server.viewer.kinematics import FORCE_SCALE, contact_points, urdf_path
 from gaitlib.server.viewer.playback import Clip, frame_at
-from gaitlib.server.viewer.scene import ContactScene, add_contact_markers
+from gaitlib.server.viewer.scene import ContactScene
 from gaitlib.server.viewer.terrain import add_terrain
 
 __all__ = ["RECORD_FPS", "record_html"]
@@ -44,9 +44,8 @@ def record_html(clip: Clip, strides: int = 3, speed: float = 1.0, ghost: Clip | 
         urdf = ViserUrdf(server, urdf_path(), root_node_name="/robot")
         tr = clip.trajectory
         index = [tr.q_names.index(n) for n in urdf.get_actuated_joint_names()]
-        contacts = ContactScene(scene, names)
-        link_y = contact_points(np.zeros(len(default_robot().q_names)), None, names)[:, 1]
-        add_contact_markers(scene, urdf, names, link_y)
+        urdf.update_cfg(np.zeros(len(index)))
+        contacts = ContactScene(scene, urdf, names, contact_points(np.zeros(len(default_robot().q_names)), None, names))
         add_terrain(scene, clip, strides)
         ghost_urdf = None
         if ghost is not None:

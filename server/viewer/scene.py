@@ -1,17 +1,16 @@
-"""What the viewer draws besides the robot: contact frames and force arrows, the feet, the ground grid.
+"""What the viewer draws besides the robot: contact markers and force arrows, the feet, the ground grid.
 
-viser's client applies a node's pose (``position``/``wxyz``) straight to its three.js object
-in the frame the message arrives, but a change of a node's props (an arrow's points) goes
-through React and lands a frame or more later.  So an arrow drawn at world coordinates
-trails a moving foot.  Here every contact point is a frame node (``/contacts/<name>``) placed
-by pose at the contact point (drawn in the plane ``y = DRAW_Y`` in front of the robot, where no
-leg hides it: the walker is planar, y is only for show; the contact marker on the robot's toe or
-heel link is drawn there too) and turned by pose along its force; its arrow is a child drawn
-from the frame's origin along local +z, so its base is on the contact point in every
-rendered frame, with the robot's links that arrive in the same (atomic) update.  Only the
-arrow's length is a prop (a late length moves its tip, never its base).  The feet
-(``/feet/<side>``) are frames at the heel along the sole, drawn as a line in their side's colour
-and labelled L/R; the contact points on the robot's toe and heel links are magenta balls.
+Everything about a foot hangs on the robot's own foot links (the toe and heel links of the URDF
+that ``ViserUrdf`` poses): the contact marker (a ball), the force arrow's frame and the foot's
+line and label are children of those link frames, drawn in the plane ``y = DRAW_Y`` in front of
+the robot (where no leg hides them; the walker is planar, y is only for show).  So an arrow's
+base sits on its contact point in every rendered frame, whatever viser's client renders
+between two scene updates: viser's atomic update is not a hard guarantee (its message windows
+can end inside a frame's messages, and the rest of that frame is then superseded by the next
+frame's), and an arrow posed in the world beside a link posed by the URDF was seen 28 mm off its
+foot at touchdown, the foot moving a frame's worth.  Per frame only the arrows' orientations
+(the world force turned into its link's frame) are sent, with their lengths (props, when they
+change by more than 4 mm: a late length moves the tip, never the base) and visibility.
 """
 
 from __future__ import annotations
@@ -22,7 +21,7 @@ from typing import Any
 import numpy as np
 from gaitlib.server.viewer.kinematics import MIN_FORCE
 
-__all__ = ["DRAW_Y", "FORCE_COLORS", "MARKER_COLORS", "MARKER_RADIUS", "SIDE_COLORS", "ContactScene", "add_contact_markers", "add_ground_grid",
+__all__ = ["DRAW_Y", "FORCE_COLORS", "MARKER_COLORS", "MARKER_RADIUS", "SIDE_COLORS", "ContactScene", "add_ground_grid",
            "quat_z_to", "sides_of"]
 
 # per side: the contact points on the robot's feet (magenta, cyan) and their force arrows (red, violet); the
@@ -57,76 +56,92 @@ def quat_z_to(d: np.ndarray) -> np.ndarray:
     return q / np.linalg.norm(q)
 
 
-def _quat_about_y(angle: float) -> np.ndarray:
-    return np.array([np.cos(angle / 2), 0.0, np.sin(angle / 2), 0.0])
-
-
 class ContactScene:
-    """The contact frames with their force arrows and the two feet, of one client's scene."""
+    """The contact markers, force arrows and feet of one scene, on the foot links of ``urdf`` (a ViserUrdf)."""
 
-    def __init__(self, scene: Any, contact_names: Sequence[str]) -> None:
+    def __init__(self, scene: Any, urdf: Any, contact_names: Sequence[str], q0_points: np.ndarray) -> None:
+        """``q0_points`` (nc, 3): the contact points at q = 0 (their y: the links' y; the feet's shape)."""
         self.names = list(contact_names)
+        self.urdf = urdf
+        self.links = _link_frames(urdf, self.names)
         sides = sides_of(self.names)
-        self.frames = [scene.add_frame(f"/contacts/{n}", show_axes=False) for n in self.names]
-        self.arrows = [scene.add_arrows(f"/contacts/{n}/force", np.array([[[0.0, 0.0, 0.0], [0.0, 0.0, 0.1]]]),
-                                        FORCE_COLORS[side], shaft_radius=0.008, head_radius=0.018, head_length=0.035,
-                                        visible=False) for n, side in zip(self.names, sides)]
+        pts = np.asarray(q0_points, float)
+        rot0 = [self.rotation(n) for n in self.names]
+        self.markers, self.frames, self.arrows = [], [], []
+        for n, side, p in zip(self.names, sides, pts):
+            base = self.links[n]
+            at = (0.0, DRAW_Y - float(p[1]), 0.0)  # the link's origin is the contact point
+            self.markers.append(scene.add_icosphere(f"{base}/contact_marker", radius=MARKER_RADIUS,
+                                                    color=MARKER_COLORS[side], subdivisions=2, cast_shadow=False,
+                                                    position=at))
+            frame = scene.add_frame(f"{base}/force_frame", show_axes=False, position=at)
+            self.frames.append(frame)
+            self.arrows.append(scene.add_arrows(f"{base}/force_frame/force", np.array([[[0.0, 0.0, 0.0],
+                                                                                        [0.0, 0.0, 0.1]]]),
+                                                FORCE_COLORS[side], shaft_radius=0.008, head_radius=0.018,
+                                                head_length=0.035, visible=False))
         self._length = [0.1] * len(self.names)
         self._visible = [False] * len(self.names)
-        self.feet = {}
         for side in ("left", "right"):
-            idx = [i for i, s in enumerate(sides) if s == side]
-            if not idx:
-                continue
-            foot = scene.add_frame(f"/feet/{side}", show_axes=False)
-            # the foot frame in its side's colour: its x axis along the sole, heel to toe, just under it
-            # (no z line: it would hide the heel's force arrow)
-            scene.add_line_segments(f"/feet/{side}/axes", np.array([[[0.0, 0.0, -0.004], [0.14, 0.0, -0.004]]]),
-                                    SIDE_COLORS[side], thickness=0.006)
-            # below the sole at the toe end: never over a force arrow (labels draw on top of everything)
-            scene.add_label(f"/feet/{side}/label", "L" if side == "left" else "R", position=(0.16, 0.0, -0.03))
-            self.feet[side] = (foot, idx)
+            idx = [i for i, s_ in enumerate(sides) if s_ == side]
+            if idx:
+                self._add_foot(scene, side, idx[0], idx[-1], pts, rot0)
+
+    def _add_foot(self, scene: Any, side: str, toe: int, heel: int, pts: np.ndarray, rot0: list) -> None:
+        """The foot's line (heel to toe, just under the sole, in its side's colour) and its L/R label below the
+        toe, on the heel link (the foot is rigid: drawn once)."""
+        sole = rot0[heel].T @ (pts[toe] - pts[heel])  # heel to toe in the heel link's frame
+        sole[1] = 0.0
+        u = sole / max(float(np.linalg.norm(sole)), 1e-9)
+        down = np.cross(u, [0.0, 1.0, 0.0])  # in the sagittal plane, 90 degrees from the sole
+        down = down if down @ (rot0[heel].T @ [0.0, 0.0, -1.0]) > 0 else -down
+        y = np.array([0.0, DRAW_Y + 0.015 - float(pts[heel][1]), 0.0])
+        base = self.links[self.names[heel]]
+        scene.add_line_segments(f"{base}/foot_line", np.array([[y + 0.004 * down, y + 0.004 * down + 0.14 * u]]),
+                                SIDE_COLORS[side], thickness=0.006)
+        # below the sole at the toe end: never over a force arrow (labels draw on top of everything)
+        scene.add_label(f"{base}/foot_label", "L" if side == "left" else "R",
+                        position=tuple(y + 0.16 * u + 0.03 * down))
+
+    def rotation(self, name: str) -> np.ndarray:
+        """The world rotation (3, 3) of contact ``name``'s link, as the URDF is posed now."""
+        return np.asarray(self.urdf._urdf.get_transform(name), float)[:3, :3]
 
     def update(self, points: np.ndarray, forces: np.ndarray, scale: float, show: bool) -> list[tuple[np.ndarray,
                                                                                                   np.ndarray]]:
-        """Place every contact frame at its point (nc, 3; drawn at ``SIDE_OFFSET`` from it), turn it along its force (nc, 2: x, z) and
-        size its arrow (``scale`` m per N); returns the drawn arrows as (base, tip) pairs in the world."""
+        """Turn every arrow along its contact's force (nc, 2: x, z; in its link's frame, the URDF posed at the
+        same sample first) and size it (``scale`` m per N); returns the drawn arrows as world (base, tip)
+        pairs (``points`` (nc, 3): the contact points, for that)."""
         drawn = []
         for i, (frame, arrow) in enumerate(zip(self.frames, self.arrows)):
-            p = np.array([points[i][0], DRAW_Y, points[i][2]], float)
             f3 = np.array([forces[i][0], 0.0, forces[i][1]], float)
             mag = float(np.linalg.norm(f3))
-            frame.position = p
             on = show and mag >= MIN_FORCE
             if on:
-                frame.wxyz = quat_z_to(f3)
+                frame.wxyz = quat_z_to(self.rotation(self.names[i]).T @ f3)
                 length = mag * scale
                 if abs(length - self._length[i]) > _LENGTH_EPS:
                     self._length[i] = length
                     arrow.points = np.array([[[0.0, 0.0, 0.0], [0.0, 0.0, length]]], np.float32)
+                p = np.array([points[i][0], DRAW_Y, points[i][2]], float)
                 drawn.append((p, p + f3 * scale))
             if on != self._visible[i]:
                 self._visible[i] = on
                 arrow.visible = on
-        for foot, idx in self.feet.values():
-            toe, heel = np.asarray(points[idx[0]], float), np.asarray(points[idx[-1]], float)
-            d = toe - heel
-            foot.position = (heel[0], DRAW_Y + 0.015, heel[2])
-            foot.wxyz = _quat_about_y(-float(np.arctan2(d[2], d[0])))  # x along the sole, heel to toe
         return drawn
 
 
-def add_contact_markers(scene: Any, urdf: Any, contact_names: Sequence[str], link_y: Sequence[float]) -> list[Any]:
-    """A small ball at every contact point (``link_y``: the contact links' y), drawn in the robot's own
-    link frames (the toe and heel links of the URDF), so it moves with the robot's meshes, and shifted
-    to the plane ``y = DRAW_Y``; the arrows' bases must sit on them."""
-    try:  # ViserUrdf keeps one frame per joint, named by the scene path of the joint's child link
-        frames = {j.child: f for j, f in zip(urdf._urdf.joint_map.values(), urdf._joint_frames)}
-    except AttributeError:  # another viser version: no markers
-        return []
-    return [scene.add_icosphere(f"{frames[n].name}/contact_marker", radius=MARKER_RADIUS, color=MARKER_COLORS[side],
-                                subdivisions=2, cast_shadow=False, position=(0.0, DRAW_Y - float(y), 0.0))
-            for n, side, y in zip(contact_names, sides_of(contact_names), link_y) if n in frames]
+def _link_frames(urdf: Any, names: Sequence[str]) -> dict[str, str]:
+    """The scene path of each contact link's frame in ``urdf`` (ViserUrdf keeps one frame per joint, named by
+    the scene path of the joint's child link); ValueError naming what is missing."""
+    try:
+        frames = {j.child: f.name for j, f in zip(urdf._urdf.joint_map.values(), urdf._joint_frames)}
+    except AttributeError as e:  # another viser version
+        raise ValueError(f"this viser's ViserUrdf keeps no joint frames ({e}): the contacts cannot be drawn") from None
+    missing = [n for n in names if n not in frames]
+    if missing:
+        raise ValueError(f"the URDF has no links {missing} for the contacts")
+    return frames
 
 
 def add_ground_grid(scene: Any, x_lo: float, x_hi: float) -> list[Any]:

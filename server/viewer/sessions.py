@@ -44,7 +44,7 @@ from gaitlib.server.viewer.playback import (
     frame_at,
 )
 from gaitlib.server.viewer.recording import record_html
-from gaitlib.server.viewer.scene import ContactScene, add_contact_markers
+from gaitlib.server.viewer.scene import ContactScene
 from gaitlib.server.viewer.tabs import CAMERA_PRESETS
 from gaitlib.server.viewer.terrain import add_terrain
 
@@ -122,9 +122,9 @@ class Session:
         self.urdf = ViserUrdf(self.client, urdf_path(), root_node_name="/robot")
         self.urdf_joints = list(self.urdf.get_actuated_joint_names())
         robot = default_robot()
-        self.contacts = ContactScene(scene, [f for side in ("left", "right") for f in robot.contact_frames[side]])
-        link_y = contact_points(np.zeros(len(robot.q_names)), robot.q_names, self.contacts.names)[:, 1]
-        self.markers = add_contact_markers(scene, self.urdf, self.contacts.names, link_y)
+        names = [f for side in ("left", "right") for f in robot.contact_frames[side]]
+        self.urdf.update_cfg(np.zeros(len(self.urdf_joints)))
+        self.contacts = ContactScene(scene, self.urdf, names, contact_points(np.zeros(len(robot.q_names)), None, names))
         self.ghost = Ghost(self.client)  # its URDF is built the first time a ghost is chosen
 
     def _build_gui(self) -> None:
