@@ -21,10 +21,13 @@ function showLoadError(msg) {
 }
 
 async function loadAll() {
+  // the player first: its iframe (viser's client, its websocket, the tab's session) loads while the data does
+  const viewerAsked = getJSON("/api/viewer");
+  viewerAsked.then((v) => renderViewer(v.url)).catch(() => null);
   const [lib, gaits, viewer] = await Promise.allSettled([
     getJSON("/api/library"),
     getJSON("/api/gaits?limit=10000"),
-    getJSON("/api/viewer"),
+    viewerAsked,
   ]);
   const errors = [];
   if (lib.status === "fulfilled") {
