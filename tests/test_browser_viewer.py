@@ -48,6 +48,15 @@ def _player_shows(page, text: str) -> None:
     page.frame_locator("iframe#viser").get_by_text(text).first.wait_for(timeout=VIEWER_TIMEOUT_MS)
 
 
+def _open_playing(browser, live_server, gait_id: str, viewport=(1280, 900)):  # noqa: F811 - a parameter
+    """A page opened on ``gait_id`` whose player shows it: ``(context, session, tab token, player frame)``."""
+    ctx, s = _open(browser, live_server, path=f"/?gait={gait_id}", viewer=True, viewport=viewport)
+    token = _tab(s.page)
+    _wait_label(live_server, token, lambda d: d["label"] == gait_id)
+    _player_shows(s.page, gait_id)
+    return ctx, s, token, s.page.frame_locator("iframe#viser")
+
+
 def _row(page, gait_id: str):
     return page.locator(f"#gaits-table tbody tr[data-gait-id='{gait_id}']")
 
@@ -207,13 +216,9 @@ def test_phone_layout_keeps_the_player_in_view(browser, live_server):  # noqa: F
 def test_the_players_picker_refuses_a_point_outside_the_grid(browser, live_server, api):  # noqa: F811 - the fixtures
     """Typed into the player's own picker: a speed outside the grid is refused with its valid range and
     nothing else plays (a clamping slider played 0.55 for a typed 0.7); a speed inside plays as typed."""
-    ctx, s = _open(browser, live_server, path=f"/?gait={FLAT[0]}", viewer=True, viewport=(1280, 900))
+    ctx, s, token, frame = _open_playing(browser, live_server, FLAT[0])
     try:
         page = s.page
-        token = _tab(page)
-        frame = page.frame_locator("iframe#viser")
-        _wait_label(live_server, token, lambda d: d["label"] == FLAT[0])
-        _player_shows(page, FLAT[0])
         frame.get_by_text("Interpolated gait", exact=True).first.click()
         box = frame.get_by_label("speed (m/s)")
         box.wait_for(timeout=TIMEOUT_MS)
@@ -316,13 +321,9 @@ def test_a_ghost_downloads_and_a_recording_that_plays_without_a_server(browser, 
     """Item 5 and 6 of issue 21: a second gait as a see-through ghost, chosen in the page and in the player;
     the shown gait downloaded from the player (the REST export's bytes); the playback saved from the
     player as one HTML file that plays from disk with every network request refused."""
-    ctx, s = _open(browser, live_server, path=f"/?gait={FLAT[0]}", viewer=True, viewport=(1280, 900))
+    ctx, s, token, frame = _open_playing(browser, live_server, FLAT[0])
     try:
         page = s.page
-        token = _tab(page)
-        frame = page.frame_locator("iframe#viser")
-        _wait_label(live_server, token, lambda d: d["label"] == FLAT[0])
-        _player_shows(page, FLAT[0])
         httpx.post(f"{live_server.url}/api/viewer/tabs/{token}", json={"camera": "side", "action": "pause"}, timeout=10)
         time.sleep(2)
         without = _ghost_pixels(page)
@@ -372,7 +373,7 @@ def test_a_ghost_downloads_and_a_recording_that_plays_without_a_server(browser, 
     _plays_from_disk(browser, saved)
 
 
-def _plays_from_disk(browser, saved: Path) -> None:  # noqa: F811
+def _plays_from_disk(browser, saved: Path) -> None:  # noqa: F811 - a parameter
     """Open a saved recording from disk with every network request refused: it draws and animates."""
     from tests.test_browser import _png_array
 

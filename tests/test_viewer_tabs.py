@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import threading
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -76,7 +78,6 @@ class _Browser:
 
 
 def test_a_tab_token_reaches_only_its_client_and_a_request_waits_for_it(lib_path):  # noqa: F811
-    pytest.importorskip("yourdfpy", reason="viser.extras.ViserUrdf needs yourdfpy (viser[urdf])")
     with Library(lib_path) as lib:
         v = Viewer(lambda: lib, port=free_port())
         v.start()
@@ -105,104 +106,93 @@ def test_a_tab_token_reaches_only_its_client_and_a_request_waits_for_it(lib_path
             v.stop()
 
 
-def test_the_picker_never_clamps_it_refuses_naming_the_valid_range(lib_path):  # noqa: F811
-    """A point typed outside the grid is refused with the valid range, and what played before keeps playing
-    (a clamping slider played speed 0.55 for a typed 0.7, issue 21)."""
+@contextlib.contextmanager
+def _one_tab(lib_path: Path, token: str):  # noqa: F811
+    """A viewer on ``lib_path`` with one fake browser in page tab ``token``: ``(viewer, its session)``."""
     pytest.importorskip("yourdfpy", reason="viser.extras.ViserUrdf needs yourdfpy (viser[urdf])")
     with Library(lib_path) as lib:
         v = Viewer(lambda: lib, port=free_port())
         v.start()
-        c = _Browser(v.port, "/tab/tabPICK001")
+        c = _Browser(v.port, f"/tab/{token}")
         try:
-            s = wait_for(lambda: v.tab("tabPICK001"))
-            s.family_dd.value = "flat"
-            box = s._axis_inputs["speed"]
-            assert box.min is None and box.max is None and "valid range [0.4, 0.5] m/s" in box.hint
-            box.value = 0.45
-            assert s.play_interpolated(s.interp_point()) and s.clip.label == "flat [speed=0.45]"
-            box.value = 0.7  # as typed: the box holds 0.7, nothing clamps it
-            assert s.interp_point() == ("flat", {"speed": 0.7})
-            assert not s.play_interpolated(s.interp_point())
-            msg = s.interp_msg.content
-            assert "speed = 0.7" in msg and "valid range [0.4, 0.5]" in msg and "m/s" in msg
-            assert "Still playing `flat [speed=0.45]`" in msg and s.clip.label == "flat [speed=0.45]"
-            assert box.value == 0.7  # the box still says what was asked, and the status says it was not played
-            doc = v.tab_request("tabPICK001", {"family": "flat", "point": {"speed": 0.7}})
-            assert doc["ok"] is False and "valid range" in doc["error"] and doc["label"] == "flat [speed=0.45]"
+            yield v, wait_for(lambda: v.tab(token))
         finally:
             c.close()
             v.stop()
+
+
+def test_the_picker_never_clamps_it_refuses_naming_the_valid_range(lib_path):  # noqa: F811
+    """A point typed outside the grid is refused with the valid range, and what played before keeps playing
+    (a clamping slider played speed 0.55 for a typed 0.7, issue 21)."""
+    with _one_tab(lib_path, "tabPICK001") as (v, s):
+        s.family_dd.value = "flat"
+        box = s._axis_inputs["speed"]
+        assert box.min is None and box.max is None and "valid range [0.4, 0.5] m/s" in box.hint
+        box.value = 0.45
+        assert s.play_interpolated(s.interp_point()) and s.clip.label == "flat [speed=0.45]"
+        box.value = 0.7  # as typed: the box holds 0.7, nothing clamps it
+        assert s.interp_point() == ("flat", {"speed": 0.7})
+        assert not s.play_interpolated(s.interp_point())
+        msg = s.interp_msg.content
+        assert "speed = 0.7" in msg and "valid range [0.4, 0.5]" in msg and "m/s" in msg
+        assert "Still playing `flat [speed=0.45]`" in msg and s.clip.label == "flat [speed=0.45]"
+        assert box.value == 0.7  # the box still says what was asked, and the status says it was not played
+        doc = v.tab_request("tabPICK001", {"family": "flat", "point": {"speed": 0.7}})
+        assert doc["ok"] is False and "valid range" in doc["error"] and doc["label"] == "flat [speed=0.45]"
 
 
 def test_a_ghost_gait_plays_on_the_same_clock_and_goes_away(lib_path):  # noqa: F811
     """A second gait drawn as a see-through robot, posed from its own clip at the tab's play time."""
-    pytest.importorskip("yourdfpy", reason="viser.extras.ViserUrdf needs yourdfpy (viser[urdf])")
     from gaitlib.server.viewer.ghost import ghost_q
     from gaitlib.server.viewer.playback import frame_at
 
-    with Library(lib_path) as lib:
-        v = Viewer(lambda: lib, port=free_port())
-        v.start()
-        c = _Browser(v.port, "/tab/tabGHOST01")
-        try:
-            s = wait_for(lambda: v.tab("tabGHOST01"))
-            assert s.ghost.urdf is None  # built only when asked for
-            doc = v.tab_request("tabGHOST01", {"gait_id": "flat-v0.40", "ghost": {"gait_id": "flat-v0.50"},
-                                               "action": "pause"})
-            assert doc["ok"] and doc["label"] == "flat-v0.40" and doc["ghost"] == "flat-v0.50"
-            assert s.ghost_dd.value == "flat-v0.50" and "flat-v0.50" in s.ghost_msg.content
-            s.seek(1.5)  # past the ghost's first stride (0.8 s): it keeps walking on its own strides
-            ghost = s.ghost.clip
-            want = ghost_q(ghost, 1.5)
-            k = int(1.5 // ghost.duration)
-            q, *_ = frame_at(ghost, 1.5 - k * ghost.duration, 1)
-            names = list(ghost.trajectory.q_names)
-            assert want[names.index("base_x")] == pytest.approx(q[names.index("base_x")] + k * ghost.stride[0])
-            cfg = s.ghost.urdf._urdf.cfg  # what the ghost's URDF was posed with
-            assert np.allclose(cfg, want[s.ghost._index])
-            doc = v.tab_request("tabGHOST01", {"ghost": {"family": "flat", "point": {"speed": 0.45}}})
-            assert doc["ok"] and doc["ghost"] == "flat [speed=0.45]" and "uncertified" in doc["ghost_warning"]
-            bad = v.tab_request("tabGHOST01", {"ghost": {"family": "flat", "point": {"speed": 0.9}}})
-            assert bad["ok"] is False and "valid range" in bad["error"] and bad["ghost"] == "flat [speed=0.45]"
-            doc = v.tab_request("tabGHOST01", {"ghost": None})
-            assert doc["ok"] and doc["ghost"] is None and not s.ghost._root.visible and s.ghost_dd.value == "(none)"
-        finally:
-            c.close()
-            v.stop()
+    with _one_tab(lib_path, "tabGHOST01") as (v, s):
+        assert s.ghost.urdf is None  # built only when asked for
+        doc = v.tab_request("tabGHOST01", {"gait_id": "flat-v0.40", "ghost": {"gait_id": "flat-v0.50"},
+                                           "action": "pause"})
+        assert doc["ok"] and doc["label"] == "flat-v0.40" and doc["ghost"] == "flat-v0.50"
+        assert s.ghost_dd.value == "flat-v0.50" and "flat-v0.50" in s.ghost_msg.content
+        s.seek(1.5)  # past the ghost's first stride (0.8 s): it keeps walking on its own strides
+        ghost = s.ghost.clip
+        want = ghost_q(ghost, 1.5)
+        k = int(1.5 // ghost.duration)
+        q, *_ = frame_at(ghost, 1.5 - k * ghost.duration, 1)
+        names = list(ghost.trajectory.q_names)
+        assert want[names.index("base_x")] == pytest.approx(q[names.index("base_x")] + k * ghost.stride[0])
+        cfg = s.ghost.urdf._urdf.cfg  # what the ghost's URDF was posed with
+        assert np.allclose(cfg, want[s.ghost._index])
+        doc = v.tab_request("tabGHOST01", {"ghost": {"family": "flat", "point": {"speed": 0.45}}})
+        assert doc["ok"] and doc["ghost"] == "flat [speed=0.45]" and "uncertified" in doc["ghost_warning"]
+        bad = v.tab_request("tabGHOST01", {"ghost": {"family": "flat", "point": {"speed": 0.9}}})
+        assert bad["ok"] is False and "valid range" in bad["error"] and bad["ghost"] == "flat [speed=0.45]"
+        doc = v.tab_request("tabGHOST01", {"ghost": None})
+        assert doc["ok"] and doc["ghost"] is None and not s.ghost._root.visible and s.ghost_dd.value == "(none)"
 
 
 def test_the_shown_gait_downloads_as_the_rest_exports_and_records_as_one_html(lib_path):  # noqa: F811
-    pytest.importorskip("yourdfpy", reason="viser.extras.ViserUrdf needs yourdfpy (viser[urdf])")
     import base64
     import json
 
     from gaitlib.library import export as X
 
-    with Library(lib_path) as lib:
-        v = Viewer(lambda: lib, port=free_port())
-        v.start()
-        c = _Browser(v.port, "/tab/tabDOWN0001")
-        try:
-            s = wait_for(lambda: v.tab("tabDOWN0001"))
-            assert s.play_stored("flat-v0.40")
-            traj, meta = X.select(lib, gait="flat-v0.40", rate_hz=100.0)
-            assert s.download("csv") == X.export(traj, "csv", meta)  # the REST export, byte for byte
-            assert "flat-v0.40-100hz.csv" in s.download_msg.content
-            assert json.loads(s.download("joint_trajectory"))["joint_trajectory"]["joint_names"]
-            assert s.play_interpolated(("flat", {"speed": 0.45}))
-            traj, meta = X.select(lib, family="flat", params={}, speed=0.45, rate_hz=100.0, allow_uncertified=True)
-            assert s.download("csv") == X.export(traj, "csv", meta)
-            assert "flat-speed0.45-100hz.csv" in s.download_msg.content
-            s.strides_slider.value = 1
-            s.set_ghost({"gait_id": "flat-v0.50"})
-            html = s.save_recording()
-            assert html.startswith("<!doctype html>") and "window.__VISER_EMBED_DATA__=" in html
-            assert "flat-speed0.45-recording.html" in s.download_msg.content
-            data = base64.b64decode(html.split('window.__VISER_EMBED_DATA__="', 1)[1].split('"', 1)[0])
-            assert len(data) > 1000  # the zstd-packed scene and its frames
-        finally:
-            c.close()
-            v.stop()
+    with _one_tab(lib_path, "tabDOWN0001") as (v, s):
+        lib = v.library()
+        assert s.play_stored("flat-v0.40")
+        traj, meta = X.select(lib, gait="flat-v0.40", rate_hz=100.0)
+        assert s.download("csv") == X.export(traj, "csv", meta)  # the REST export, byte for byte
+        assert "flat-v0.40-100hz.csv" in s.download_msg.content
+        assert json.loads(s.download("joint_trajectory"))["joint_trajectory"]["joint_names"]
+        assert s.play_interpolated(("flat", {"speed": 0.45}))
+        traj, meta = X.select(lib, family="flat", params={}, speed=0.45, rate_hz=100.0, allow_uncertified=True)
+        assert s.download("csv") == X.export(traj, "csv", meta)
+        assert "flat-speed0.45-100hz.csv" in s.download_msg.content
+        s.strides_slider.value = 1
+        s.set_ghost({"gait_id": "flat-v0.50"})
+        html = s.save_recording()
+        assert html.startswith("<!doctype html>") and "window.__VISER_EMBED_DATA__=" in html
+        assert "flat-speed0.45-recording.html" in s.download_msg.content
+        data = base64.b64decode(html.split('window.__VISER_EMBED_DATA__="', 1)[1].split('"', 1)[0])
+        assert len(data) > 1000  # the zstd-packed scene and its frames
 
 
 def test_arrows_hang_on_the_foot_links_so_their_base_is_the_marker(lib_path):  # noqa: F811
@@ -212,31 +202,23 @@ def test_arrows_hang_on_the_foot_links_so_their_base_is_the_marker(lib_path):  #
     pytest.importorskip("yourdfpy", reason="viser.extras.ViserUrdf needs yourdfpy (viser[urdf])")
     from gaitlib.server.viewer.playback import frame_at
 
-    with Library(lib_path) as lib:
-        v = Viewer(lambda: lib, port=free_port())
-        v.start()
-        c = _Browser(v.port, "/tab/tabARROW01")
-        try:
-            s = wait_for(lambda: v.tab("tabARROW01"))
-            s.play_stored("flat-v0.40")
-            s.set_playing(False)
-            for t in (0.1, 0.3, 0.6):
-                s.seek(t)
-                cs = s.contacts
-                q, _, forces, _ = frame_at(s.clip, t, int(s.strides_slider.value))
-                assert len(s.drawn) == 2  # one foot loaded (the synthetic gait)
-                for i, (marker, frame) in enumerate(zip(cs.markers, cs.frames)):
-                    link = cs.links[cs.names[i]]
-                    assert marker.name.startswith(link + "/") and frame.name.startswith(link + "/")
-                    T = np.asarray(s.urdf._urdf.get_transform(cs.names[i]), float)
-                    world = T[:3, :3] @ np.asarray(frame.position, float) + T[:3, 3]
-                    assert np.allclose(world, T[:3, :3] @ np.asarray(marker.position, float) + T[:3, 3])
-                    if cs._visible[i]:
-                        base, tip = next((b, tp) for b, tp in s.drawn if np.allclose(b[[0, 2]], world[[0, 2]], atol=1e-6))
-                        f3 = np.array([forces[i][0], 0.0, forces[i][1]])
-                        along = T[:3, :3] @ _rotate(np.asarray(frame.wxyz, float), np.array([0.0, 0.0, 1.0]))
-                        assert np.allclose(along, f3 / np.linalg.norm(f3), atol=1e-6)
-                        assert np.allclose(tip - base, f3 * s.force_scale.value * 1e-3)
-        finally:
-            c.close()
-            v.stop()
+    with _one_tab(lib_path, "tabARROW01") as (v, s):
+        s.play_stored("flat-v0.40")
+        s.set_playing(False)
+        for t in (0.1, 0.3, 0.6):
+            s.seek(t)
+            cs = s.contacts
+            q, _, forces, _ = frame_at(s.clip, t, int(s.strides_slider.value))
+            assert len(s.drawn) == 2  # one foot loaded (the synthetic gait)
+            for i, (marker, frame) in enumerate(zip(cs.markers, cs.frames)):
+                link = cs.links[cs.names[i]]
+                assert marker.name.startswith(link + "/") and frame.name.startswith(link + "/")
+                T = np.asarray(s.urdf._urdf.get_transform(cs.names[i]), float)
+                world = T[:3, :3] @ np.asarray(frame.position, float) + T[:3, 3]
+                assert np.allclose(world, T[:3, :3] @ np.asarray(marker.position, float) + T[:3, 3])
+                if cs._visible[i]:
+                    base, tip = next((b, tp) for b, tp in s.drawn if np.allclose(b[[0, 2]], world[[0, 2]], atol=1e-6))
+                    f3 = np.array([forces[i][0], 0.0, forces[i][1]])
+                    along = T[:3, :3] @ _rotate(np.asarray(frame.wxyz, float), np.array([0.0, 0.0, 1.0]))
+                    assert np.allclose(along, f3 / np.linalg.norm(f3), atol=1e-6)
+                    assert np.allclose(tip - base, f3 * s.force_scale.value * 1e-3)
