@@ -10,9 +10,11 @@ of a copy, opens the copy with the reader and asks the same questions.  Each fli
 - **refused**: a named query error (``QueryError``) where the original answered, the
   others identical (the server answers such a query with a 4xx that says why);
 - **unnamed**: some other exception (a traceback in the CLI, a 500 in the server);
-- **WRONG**: an answer that differs from the original's, served without an error.
+- **WRONG**: an answer that differs from the original's, served without an error;
+- **hang**: the flip's questions did not finish within the per-flip timeout (``--timeout``);
+  the worker is killed and replaced, the run goes on (a hang would freeze a CLI or a server).
 
-The target (issue 22): 0 WRONG and 0 unnamed.  Imports numpy, h5py and the library only.
+The target (issue 22): 0 WRONG, 0 unnamed, 0 hang.  Imports numpy, h5py and the library only.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import argparse
 import hashlib
 import json
 import os
+import shutil
 import sys
 import tempfile
 import time
@@ -34,7 +37,8 @@ from gaitlib.library.interpolate import QueryError, query
 from gaitlib.library.reader import Library, LibraryError
 
 Question = tuple[Any, ...]
-OUTCOMES = ("harmless", "caught", "refused", "unnamed", "WRONG")
+OUTCOMES = ("harmless", "caught", "refused", "unnamed", "hang", "WRONG")
+FLIP_TIMEOUT_S = 60.0  # a flip costs ~0.2 CPU-s; a worker still busy after this is hung
 
 
 def _h(*parts: Any) -> str:
@@ -151,12 +155,83 @@ def _flip(job: tuple[int, int]) -> tuple[int, int, str, str | None, list[tuple[s
     return off, x, judge(_JOB["ref"], opened, got), opened, [g for g in got if g[0] != "ok"][:3]
 
 
+def _serve(conn, data: bytes, qs: list[Question], ref: list[str]) -> None:
+    """A worker process: judge each (offset, xor) it receives until it receives None."""
+    _init(data, qs, ref)
+    try:
+        while (job := conn.recv()) is not None:
+            conn.send(_flip(job))
+    finally:
+        shutil.rmtree(_JOB["dir"], ignore_errors=True)
+
+
+class _Workers:
+    """Worker processes fed one flip at a time, so a flip that hangs (inside HDF5, holding
+    the GIL, where no signal handler runs) is seen by its deadline, its worker killed and
+    replaced, and the run goes on."""
+
+    def __init__(self, n: int, data: bytes, qs: list[Question], ref: list[str], timeout: float):
+        import multiprocessing as mp
+
+        self._ctx, self._args, self._timeout = mp.get_context("spawn"), (data, qs, ref), timeout
+        self._idle = [self._start() for _ in range(n)]
+        self._busy: dict[Any, tuple[Any, tuple[int, int], float]] = {}  # conn -> (process, job, deadline)
+
+    def _start(self) -> tuple[Any, Any]:
+        here, there = self._ctx.Pipe()
+        proc = self._ctx.Process(target=_serve, args=(there, *self._args), daemon=True)
+        proc.start()
+        there.close()
+        return proc, here
+
+    def run(self, jobs: list[tuple[int, int]]):
+        """Yield each job's result, in completion order; a hung job yields (off, x, "hang", ...)."""
+        from multiprocessing.connection import wait
+
+        todo = list(reversed(jobs))
+        while todo or self._busy:
+            while todo and self._idle:
+                proc, conn = self._idle.pop()
+                job = todo.pop()
+                conn.send(job)
+                self._busy[conn] = (proc, job, time.monotonic() + self._timeout)
+            first = min(d for _, _, d in self._busy.values())
+            for conn in wait(list(self._busy), timeout=max(0.0, first - time.monotonic())):
+                proc, job, _ = self._busy.pop(conn)
+                try:
+                    yield conn.recv()
+                except EOFError:  # the worker died (a crash inside HDF5): a finding, like a hang
+                    yield (*job, "unnamed", f"unnamed: the worker died (exit {proc.exitcode})", [])
+                    proc, conn = self._start()
+                self._idle.append((proc, conn))
+            now = time.monotonic()
+            for conn, (proc, job, deadline) in list(self._busy.items()):
+                if now >= deadline:
+                    del self._busy[conn]
+                    proc.kill()
+                    proc.join()
+                    yield (*job, "hang", f"no answer within {self._timeout:g} s", [])
+                    self._idle.append(self._start())
+
+    def close(self) -> None:
+        for _proc, conn in self._idle:
+            try:
+                conn.send(None)
+            except OSError:
+                pass
+        for proc, _ in self._idle + [(p, c) for c, (p, _, _) in self._busy.items()]:
+            proc.join(timeout=5)
+            if proc.is_alive():
+                proc.kill()
+
+
 def fuzz(path: Path, flips: int, seed: int, blends: int = 4, workers: int = 1,
-         progress: Callable[[int, Counter], None] | None = None) -> dict[str, Any]:
+         progress: Callable[[int, Counter], None] | None = None,
+         timeout: float = FLIP_TIMEOUT_S) -> dict[str, Any]:
     """Run the fuzz; returns counts, examples of every non-harmless outcome and timings.
 
     The flips (offset, xor) are drawn from ``seed`` first, so the outcome does not depend on
-    ``workers`` (processes sharing the flips)."""
+    ``workers`` (processes sharing the flips, each flip with its own ``timeout``)."""
     rng = np.random.default_rng(seed)
     data = path.read_bytes()
     with Library(path) as lib:
@@ -169,28 +244,19 @@ def fuzz(path: Path, flips: int, seed: int, blends: int = 4, workers: int = 1,
     counts: Counter = Counter()
     examples: dict[str, list[dict[str, Any]]] = {k: [] for k in OUTCOMES if k != "harmless"}
     t0 = time.perf_counter()
-    if workers > 1:
-        import multiprocessing as mp
-
-        pool = mp.get_context("spawn").Pool(workers, _init, (data, qs, ref))
-        results = pool.imap(_flip, jobs, chunksize=20)
-    else:
-        pool = None
-        _init(data, qs, ref)
-        results = map(_flip, jobs)
+    pool = _Workers(max(1, workers), data, qs, ref, timeout)
     try:
-        for n, (off, x, outcome, opened, bad) in enumerate(results):
+        for n, (off, x, outcome, opened, bad) in enumerate(pool.run(jobs)):
             counts[outcome] += 1
             if outcome != "harmless" and len(examples[outcome]) < 5:
                 examples[outcome].append({"offset": off, "xor": x, "open": opened, "answers": bad})
             if progress is not None and (n + 1) % 500 == 0:
                 progress(n + 1, counts)
     finally:
-        if pool is not None:
-            pool.terminate()
+        pool.close()
     wall = time.perf_counter() - t0
     return {"library": str(path), "bytes": len(data), "flips": flips, "seed": seed, "questions": len(qs),
-            "workers": workers,
+            "workers": workers, "timeout_s": timeout,
             "counts": {k: counts.get(k, 0) for k in OUTCOMES}, "examples": examples,
             "wall_s": round(wall, 1), "ms_per_flip": round(1000 * wall / max(1, flips), 2)}
 
@@ -202,8 +268,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--blends", type=int, default=4, help="random blend queries besides the grid points")
     p.add_argument("--workers", type=int, default=1, help="processes sharing the flips")
+    p.add_argument("--timeout", type=float, default=FLIP_TIMEOUT_S,
+                   help=f"seconds one flip may take before its worker is killed and the flip counted a hang "
+                        f"(default {FLIP_TIMEOUT_S:g})")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     a = p.parse_args(argv)
+    for name, value, lo in (("--flips", a.flips, 1), ("--workers", a.workers, 1)):
+        if value < lo:
+            print(f"fuzz_bench: {name} must be an integer >= {lo}, got {value}", file=sys.stderr)
+            return 2
+    if not a.timeout > 0:
+        print(f"fuzz_bench: --timeout must be a number of seconds > 0, got {a.timeout}", file=sys.stderr)
+        return 2
     path = Path(a.library)
     if not path.is_file():
         print(f"fuzz_bench: {a.library!r} does not exist or is not a file", file=sys.stderr)
@@ -212,7 +288,7 @@ def main(argv: list[str] | None = None) -> int:
     def progress(n: int, c: Counter) -> None:
         print(f"  {n} flips: {dict(c)}", file=sys.stderr, flush=True)
 
-    rep = fuzz(path, a.flips, a.seed, a.blends, a.workers, progress=None if a.json else progress)
+    rep = fuzz(path, a.flips, a.seed, a.blends, a.workers, progress=None if a.json else progress, timeout=a.timeout)
     if a.json:
         print(json.dumps(rep))
     else:
@@ -222,7 +298,7 @@ def main(argv: list[str] | None = None) -> int:
         for k, ex in rep["examples"].items():
             for e in ex[:2]:
                 print(f"  {k}: offset {e['offset']} xor {e['xor']:#04x}: {e['open'] or e['answers']}")
-    return 1 if rep["counts"]["WRONG"] or rep["counts"]["unnamed"] else 0
+    return 1 if rep["counts"]["WRONG"] or rep["counts"]["unnamed"] or rep["counts"]["hang"] else 0
 
 
 if __name__ == "__main__":

@@ -236,13 +236,24 @@ def test_holder_refuses_a_damaged_replacement_and_keeps_serving(good, tmp_path):
 def test_flip_fuzz_fast(good):
     rep = fuzz(good, flips=50, seed=22, blends=2)
     assert rep["counts"]["WRONG"] == 0 and rep["counts"]["unnamed"] == 0, rep["examples"]
+    assert rep["counts"]["hang"] == 0, rep["examples"]
     assert sum(rep["counts"].values()) == 50 and rep["counts"]["caught"] > 0
+
+
+def test_flip_fuzz_counts_a_hung_flip_and_goes_on(good):
+    """A flip whose questions outlive the per-flip timeout is a hang: its worker is killed and
+    replaced and the run finishes.  A timeout of 1 us makes every flip hang: a flip writes a copy
+    and opens it with HDF5, which takes milliseconds."""
+    rep = fuzz(good, flips=3, seed=22, blends=0, workers=2, timeout=1e-6)
+    assert rep["counts"]["hang"] == 3 and sum(rep["counts"].values()) == 3, (rep["counts"], rep["examples"])
+    assert rep["examples"]["hang"][0]["open"] == "no answer within 1e-06 s"
 
 
 @pytest.mark.slow
 def test_flip_fuzz_slow(good):
     rep = fuzz(good, flips=1000, seed=7, blends=4, workers=2)
     assert rep["counts"]["WRONG"] == 0 and rep["counts"]["unnamed"] == 0, rep["examples"]
+    assert rep["counts"]["hang"] == 0, rep["examples"]
 
 
 def test_library_error_names(good):
