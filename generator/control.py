@@ -199,16 +199,24 @@ def interp(t_plan: np.ndarray, y: np.ndarray, t: np.ndarray, hold: str = "linear
 
 
 # --------------------------------------------------------------------------- the phase controller
-def read_contacts(cr, side_of: dict[int, int]) -> tuple[list[tuple[int, float, float, float, float]], list[float]]:
+def read_contacts(cr, side_of: dict[int, int], sole_of: dict[int, int] | None = None
+                  ) -> tuple[list[tuple[int, float, float, float, float]], list[float]]:
     """The contacts of ``ContactResults`` ``cr`` on the robot's toe/heel bodies (``side_of``: body
-    index -> side index): rows (side, x, z, |n_z|, normal force) and the |f_z| summed per side."""
+    index -> side index): rows (side, x, z, |n_z|, normal force) and the |f_z| summed per side,
+    which also counts the soles' contacts (``sole_of``: foot body index -> side index; a foot's
+    load, not a touchdown point, so no row)."""
     rows, fz = [], [0.0, 0.0]
+    sole_of = sole_of or {}
     for i in range(cr.num_point_pair_contacts()):
         info = cr.point_pair_contact_info(i)
-        si = side_of.get(int(info.bodyA_index()))  # the robot's body is A (B the terrain's) in Drake's pairs
+        a, b = int(info.bodyA_index()), int(info.bodyB_index())
+        si = side_of.get(a)  # the robot's body is A (B the terrain's) in Drake's pairs
         if si is None:
-            si = side_of.get(int(info.bodyB_index()))
+            si = side_of.get(b)
             if si is None:
+                sole = sole_of.get(a, sole_of.get(b))
+                if sole is not None:
+                    fz[sole] += abs(float(info.contact_force()[2]))
                 continue
         p, n, f = info.contact_point(), info.point_pair().nhat_BA_W, info.contact_force()
         rows.append((si, p[0], p[2], abs(n[2]), abs(f[0] * n[0] + f[1] * n[1] + f[2] * n[2])))
@@ -230,8 +238,9 @@ class PhaseReference(LeafSystem):
     one; a non-empty string it returns ends the simulation there."""
 
     def __init__(self, plan: Plan, robot: Robot, jq, ju, pos, vel, body_side, settings: PhaseSettings,
-                 time_step: float, hold: str):
+                 time_step: float, hold: str, sole_side: dict[int, int] | None = None):
         super().__init__()
+        self.sole_side = sole_side or {}
         self.plan, self.robot, self.settings, self.dt, self.hold = plan, robot, settings, time_step, hold
         self.pos, self.vel, self.body_side = np.asarray(pos), np.asarray(vel), body_side
         self.ref = np.hstack([plan.q[:, jq], plan.v[:, jq], plan.u[:, ju]])
@@ -307,7 +316,7 @@ class PhaseReference(LeafSystem):
         j = int(j)
         now = context.get_time()
         x = self.state_in.Eval(context)
-        rows, fz = read_contacts(self.contact_in.Eval(context), self.body_side)
+        rows, fz = read_contacts(self.contact_in.Eval(context), self.body_side, self.sole_side)
         q = x[self.pos]
         a, b, last = p.starts[j], p.ends[j], j == len(p.starts) - 1
         ta, tb = p.t[a], p.t[b]

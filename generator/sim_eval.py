@@ -140,8 +140,13 @@ def _check_touchdown(run: _Run, side, tc, rows, toe_x, heel_x, planned) -> dict:
 
 
 def _body_contact(run: _Run):
-    """First time a leg or sole point other than toe/heel goes below the terrain: (t, message) or None."""
-    robot, poses, t = run.robot, run.poses, run.logs["t"]
+    """First time a leg or sole point other than toe/heel goes below the terrain: (t, message) or None.
+
+    With the sole modelled (``SimSettings.sole``) the sole may rest on the terrain (a tread or tile
+    edge under the midfoot) as its collision box does, ``sole_gap`` above the toe-heel line: a
+    sole point then fails only below that box's underside by more than ``body_clearance``."""
+    robot, poses, t, st = run.robot, run.poses, run.logs["t"], run.settings
+    sole_clearance = st.body_clearance + (st.sole_gap if st.sole else 0.0)
     pts = []
     for side in SIDES:
         thigh, shank, foot, _ = _leg_chain(robot, side)
@@ -154,11 +159,12 @@ def _body_contact(run: _Run):
                         (1 - s) * poses[heel_f][1] + s * poses[toe_f][1]))
     first = None
     for name, x, z in pts:
-        bad = np.nonzero(z < _heights(run.terrain, x, run.offsets) - run.settings.body_clearance)[0]
+        clearance = sole_clearance if name.endswith("sole") else st.body_clearance
+        bad = np.nonzero(z < _heights(run.terrain, x, run.offsets) - clearance)[0]
         if bad.size and (first is None or t[bad[0]] < first[0]):
             j = bad[0]
-            first = (float(t[j]), (f"the {name} touched the terrain at t={t[j]:.3f} s, x={x[j]:.3f} m "
-                                  f"(only the toe/heel may)"))
+            may = "only the toe/heel and the sole's box may" if st.sole else "only the toe/heel may"
+            first = (float(t[j]), f"the {name} touched the terrain at t={t[j]:.3f} s, x={x[j]:.3f} m ({may})")
     return first
 
 

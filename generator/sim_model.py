@@ -14,6 +14,7 @@ from gaitlib.generator.terrain import Flat, Piles, Stairs, Terrain
 HOLDS = ("linear", "zoh")  # how the 100 Hz reference is held between samples
 SIDES = ("left", "right")
 MIN_TREADS = 12  # at least this many stair treads / piles are built (the brief asks for 10)
+SOLE_THICKNESS = 0.004  # m, the sole box (SimSettings.sole) from its underside up
 FLAT_TILE = 0.25  # m, flat ground is built of tiles this long when its height is perturbed
 PUSH_S = 0.1  # s, how long a push lasts
 PUSH_RANGE = (-500.0, 500.0)  # N
@@ -78,6 +79,8 @@ class SimSettings:
     min_normal_z: float = 0.7  # a touchdown contact whose normal is flatter than this hit a riser or an edge
     z_tolerance: float = 0.01  # m, a touchdown's contact height must match its tread's height within this
     body_clearance: float = 0.002  # m, legs and soles (but toe/heel) may not go below the terrain by more
+    sole: bool = True  # the foot's sole is a collision box between toe and heel (False: toe/heel points only)
+    sole_gap: float = 0.002  # m, the sole box's underside above the toe-heel line (flat ground: toe/heel carry)
     grounded_clearance: float = 0.002  # m, a foot this close to the terrain at t=0 starts grounded
     max_time_factor: float = 1.5  # "phase": the run stops after this times the planned time (a stalled robot fails)
     settle_strides: float = 0.5  # a periodic gait is walked (and judged) this many strides past its last one
@@ -85,6 +88,10 @@ class SimSettings:
     def __post_init__(self) -> None:
         for f in fields(self):
             val = getattr(self, f.name)
+            if f.name == "sole":
+                if not isinstance(val, bool):
+                    raise SimulationError(f"settings.sole = {val!r} must be True or False")
+                continue
             if not isinstance(val, (int, float)) or isinstance(val, bool) or not math.isfinite(val) or val < 0:
                 raise SimulationError(f"settings.{f.name} = {val!r} must be a finite number >= 0")
         if not 0 < self.time_step <= 1e-3:

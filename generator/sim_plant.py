@@ -1,7 +1,7 @@
 """The Drake diagram of one closed-loop run and its time-stepping.
 
-A discrete ``MultibodyPlant`` (point contact, SAP, the toe/heel spheres as the robot's only
-collision geometry) on terrain boxes, PD actuators on the six joints fed by the chosen
+A discrete ``MultibodyPlant`` (point contact, the toe/heel spheres and, by default, a sole box
+between them a little above the toe-heel line as the robot's collision geometry) on terrain boxes, PD actuators on the six joints fed by the chosen
 controller (``generator.control``), an optional push (a generalized force on ``base_x``, i.e. a
 horizontal force at the base-frame origin) and per-run link masses, and a per-step record
 of state, applied torque, contacts and the reference instant that stops the run at a fall.
@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 from gaitlib.generator.control import TIME_INDEXED, PhaseReference, PhaseSettings, Plan, read_contacts
-from gaitlib.generator.sim_model import PUSH_S, SIDES, Gains, Perturbation, SimSettings
+from gaitlib.generator.sim_model import PUSH_S, SIDES, SOLE_THICKNESS, Gains, Perturbation, SimSettings, _leg_chain
 
 
 class Sim:
@@ -74,6 +74,26 @@ class Sim:
                     radius.append(inspector.GetShape(gid).radius())
         self.contact_radius = float(max(radius))
         self.side_of = {b: SIDES.index(who[0]) for b, who in self.point_of_body.items()}
+        self.sole_of = self._add_soles(friction) if self.settings.sole else {}
+
+    def _add_soles(self, friction) -> dict[int, int]:
+        """A sole box on each foot, from heel to toe, its underside ``sole_gap`` above the toe-heel
+        line: on level ground the toe/heel carry the foot as before; across a tread or tile edge the
+        foot rests on the edge as a real sole would.  Returns foot body index -> side index."""
+        from pydrake.geometry import Box
+        from pydrake.math import RigidTransform
+
+        plant, robot, gap = self.plant, self.robot, self.settings.sole_gap
+        by_child = {j.child: j for j in robot.joints}
+        out = {}
+        for si, side in enumerate(SIDES):
+            foot = plant.GetBodyByName(_leg_chain(robot, side)[2])
+            (tx, tz), (hx, hz) = (by_child[f].origin for f in robot.contact_frames[side])
+            z = min(tz, hz) + gap + SOLE_THICKNESS / 2
+            X = RigidTransform([(tx + hx) / 2, 0.0, z])
+            plant.RegisterCollisionGeometry(foot, X, Box(abs(tx - hx), 0.05, SOLE_THICKNESS), f"{side}_sole", friction)
+            out[int(foot.index())] = si
+        return out
 
     def _add_actuators(self, gains: Gains) -> None:
         """PD on every actuator (gains by joint kind), effort limit = rated torque."""
@@ -112,7 +132,7 @@ class Sim:
             builder.Connect(ff.get_output_port(), actuation)
             return
         ctrl = builder.AddSystem(PhaseReference(p, robot, jq, ju, self.pos, self.vel, self.side_of, phase,
-                                                 self.settings.time_step, gains.hold))
+                                                 self.settings.time_step, gains.hold, self.sole_of))
         split = builder.AddSystem(Demultiplexer([2 * len(jq), len(ju)]))
         builder.Connect(plant.get_state_output_port(), ctrl.state_in)
         builder.Connect(plant.get_contact_results_output_port(), ctrl.contact_in)
@@ -173,7 +193,7 @@ class Sim:
             """Record the plant as it is now (what the controller's update reads at this instant)."""
             t = root.get_time()
             tau = t if ctrl is None else ctrl.GetMyContextFromRoot(root).get_discrete_state(0).GetAtIndex(0)
-            return record(t, plant.GetPositionsAndVelocities(pc), tau, read_contacts(contact_port.Eval(pc), self.side_of)[0])
+            return record(t, plant.GetPositionsAndVelocities(pc), tau, read_contacts(contact_port.Eval(pc), self.side_of, self.sole_of)[0])
 
         if ctrl is None:  # time-indexed: a monitor after every step
             simulator.set_monitor(lambda ctx: EventStatus.ReachedTermination(diagram, why)

@@ -379,3 +379,56 @@ def test_early_contact_lift_settings():
     assert PhaseSettings().early_contact_m == 0.0  # off by default (BENCHMARKS: 2 of 18 failing runs rescued)
     with pytest.raises(ValueError, match=r"phase.max_lift_m = -0.01 must be a finite number >= 0"):
         PhaseSettings(max_lift_m=-0.01)
+
+
+def _tile_step_seed(robot, s, lo: float, hi: float) -> int:
+    """A terrain seed whose 25 cm tile under ``hi`` is 4-5 mm above the one under ``lo``."""
+    from gaitlib.generator.simulate import _perturbed_boxes
+
+    ix = robot.q_index("base_x")
+    x_lo, x_hi = s["q"][:, ix].min() - 1.0, s["q"][:, ix].max() + 1.0
+    for seed in range(200):
+        _, off = _perturbed_boxes(Flat(), x_lo, x_hi, 0.005, Perturbation(seed=seed).rng("terrain"))
+        d_lo, d_hi = off.at(np.array([lo, hi]))
+        if d_hi - d_lo > 0.004:
+            return seed
+    raise AssertionError("no seed gives a 4 mm tile step")
+
+
+def test_a_sole_on_a_tile_edge_is_no_fall(robot):
+    """Both feet land straddling the edge at x = 0.125 m between two flat tiles, the toe side 4-5 mm
+    higher: with the sole modelled the foot rests on the edge (a walk goes on); with toe/heel points
+    only, the sole sinks into the higher tile and the run is a fall."""
+    s = standing_samples(x=0.165, z=0.005, duration=1.0, robot=robot)  # heel x 0.095 (tile 0), toe 0.235 (tile 1)
+    seed = _tile_step_seed(robot, s, 0.05, 0.2)
+    bumpy = Perturbation(terrain_error_m=0.005, seed=seed)
+    r = simulate(s, Flat(), (0.0, 0.0), strides=1, perturbation=bumpy)
+    assert r.success, r.failure_reason
+    assert r.touchdowns and all(d["ok"] for d in r.touchdowns)
+    points_only = simulate(s, Flat(), (0.0, 0.0), strides=1, settings=SimSettings(sole=False), perturbation=bumpy)
+    assert not points_only.success and "sole touched the terrain" in points_only.failure_reason
+    with pytest.raises(ValueError, match=r"settings.sole = 1 must be True or False"):
+        SimSettings(sole=1)
+
+
+def test_a_leg_touching_the_terrain_still_falls_with_a_sole(robot, stand):
+    """The sole may rest on the terrain, a shank may not: the standing pose sunk 6 cm (the ankles
+    1 cm under the ground) fails on the shank, with or without the sole modelled; sunk 3 mm (within
+    the sole box's gap + clearance) only the toe/heel-points-only model fails."""
+    from gaitlib.generator.sim_eval import _body_contact, _Run
+
+    q = stand["q"][:3].copy()
+    t = np.array([0.0, 1e-3, 2e-3])
+
+    def first(sink, sole):
+        qs = q.copy()
+        qs[:, robot.q_index("base_z")] -= sink
+        run = _Run(robot, Flat(), SimSettings(sole=sole), {"t": t}, link_poses(robot, qs), 0.005, None)
+        return _body_contact(run)
+
+    for sole in (True, False):
+        hit = first(0.06, sole)
+        assert hit is not None and "shank touched the terrain" in hit[1], hit
+    assert first(0.003, True) is None
+    hit = first(0.003, False)
+    assert hit is not None and "sole touched the terrain" in hit[1]
