@@ -34,6 +34,10 @@ They differ in the *reference instant* tau, the plan time whose q, v and u are t
   swing hip/knee lift the foot, its x and pitch kept, over the tread's measured height and the
   swing goes on; measured on the 18 failing runs of the robustness benchmark it rescued 2 (the
   foot is mostly loaded already when the contact is seen), so it is not the default.
+  ``PhaseSettings(conform_rad=...)`` (off by default) lets a loaded stance foot take the ground's
+  tilt (a sole across a tread or tile edge): its ankle reference follows the foot's measured pitch
+  error against the plan beyond ``conform_deadband_rad``, up to ``conform_rad``, so the ankle holds
+  the shank's planned orientation in the world instead of the foot's planned angle to the shank.
 
 The reference is the one periodic gait repeated ``strides`` times (:func:`make_plan`); its steps
 (runs of samples with one stance side) come from the samples' ``mode`` and the plan's stance list,
@@ -76,6 +80,8 @@ class PhaseSettings:
     lift_margin_m: float = 0.003  # m, an early-contact lift clears the measured tread by this
     max_lift_m: float = 0.02  # m, bound on that lift
     lift_s: float = 0.03  # s, swing contacts right after a lift are not touchdowns
+    conform_rad: float = 0.0  # rad, the loaded stance foot's pitch error beyond the deadband the ankle gives way to (0: off)
+    conform_deadband_rad: float = 0.02  # rad, a stance foot's pitch error within this is tracked as planned
 
     def __post_init__(self) -> None:
         if self.variable not in PHASE_VARIABLES:
@@ -252,7 +258,11 @@ class PhaseReference(LeafSystem):
         self.contact_in = self.DeclareAbstractInputPort("contacts", AbstractValue.Make(ContactResults()))
         names = [robot.q_names[i] for i in jq]
         self.col = {n: k for k, n in enumerate(names)}
-        self.DeclareDiscreteState(np.array([0.0, 0.0, 0.0, plan.foot_x[0], 0.0, 0.0, 0.0, -1.0]))
+        self.DeclareDiscreteState(np.array([0.0, 0.0, 0.0, plan.foot_x[0], 0.0, 0.0, 0.0, -1.0, 0.0]))
+        leg = [[robot.q_index("base_pitch")] + [robot.q_index(f"{sd}_{k}") for k in ("hip", "knee", "ankle")]
+               for sd in SIDES]
+        self.foot_pitch_q = leg  # foot pitch = base pitch + hip + knee + ankle (one axis)
+        self.foot_pitch_plan = [plan.q[:, ix].sum(axis=1) for ix in leg]
         ref_group = self.DeclareDiscreteState(self.reference(0.0, 0, 0.0))
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
         self.reference_out = self.DeclareStateOutputPort("reference", ref_group)
@@ -308,11 +318,11 @@ class PhaseReference(LeafSystem):
         p, st = self.plan, self.settings
         fx = self._foot_x(q, int(p.side[j + 1]))
         corr = float(np.clip(-st.foothold_gain * (fx - p.foot_x[j + 1]), -st.max_correction_m, st.max_correction_m))
-        return [tb, j + 1, now, fx, corr, 0.0, 0.0, -1.0]
+        return [tb, j + 1, now, fx, corr, 0.0, 0.0, -1.0, 0.0]
 
     def _update(self, context, discrete_state):
         p, st = self.plan, self.settings
-        tau, j, t0, fx, corr, dh, dk, t_lift = context.get_discrete_state(0).get_value()
+        tau, j, t0, fx, corr, dh, dk, t_lift, da = context.get_discrete_state(0).get_value()
         j = int(j)
         now = context.get_time()
         x = self.state_in.Eval(context)
@@ -324,7 +334,7 @@ class PhaseReference(LeafSystem):
         if not last and tau >= ta + st.min_step_fraction * (tb - ta) and now - t_lift >= st.lift_s and \
                 fz[1 - int(p.side[j])] > st.touchdown_force_n:
             lift = self._early_lift(q, j, corr) if t_lift < 0 else None
-            new = self._next_step(q, j, tb, now) if lift is None else [tau, j, t0, fx, corr, *lift, now]
+            new = self._next_step(q, j, tb, now) if lift is None else [tau, j, t0, fx, corr, *lift, now, da]
         if new is None:
             th = p.theta[j]
             if th is None or st.variable == "clock":
@@ -335,23 +345,36 @@ class PhaseReference(LeafSystem):
                     tau_new = max(tau_new, tau + self.dt)  # past the planned touchdown: the clock goes on
             tau = min(max(tau, tau_new), tau + st.max_rate * self.dt)
             if last:
-                new = [min(tau, p.t[-1]), j, t0, fx, corr, dh, dk, t_lift]
+                new = [min(tau, p.t[-1]), j, t0, fx, corr, dh, dk, t_lift, da]
             elif tau > tb + st.max_late_s:  # no touchdown: the next step starts anyway
                 new = self._next_step(q, j, tb, now)
             else:
-                new = [tau, j, t0, fx, corr, dh, dk, t_lift]
+                new = [tau, j, t0, fx, corr, dh, dk, t_lift, da]
+        if st.conform_rad:
+            new[8] = self._conform(q, new[0], int(new[1]), fz)
         discrete_state.get_mutable_vector(0).SetFromVector(np.asarray(new, dtype=float))
-        discrete_state.get_mutable_vector(1).SetFromVector(self.reference(new[0], int(new[1]), new[4], new[5], new[6]))
+        discrete_state.get_mutable_vector(1).SetFromVector(self.reference(new[0], int(new[1]), *new[4:7], new[8]))
         if self.on_step is not None:
             stop = self.on_step((round(now / self.dt) + 1) * self.dt, x, float(new[0]), rows)
             if stop:
                 return EventStatus.ReachedTermination(self, stop)
         return EventStatus.Succeeded()
 
-    def reference(self, tau: float, j: int, corr: float = 0.0, dh: float = 0.0, dk: float = 0.0) -> np.ndarray:
+    def _conform(self, q: np.ndarray, tau: float, j: int, fz) -> float:
+        """The stance ankle's offset (rad) that gives way to the loaded stance foot's pitch error
+        against the plan beyond the deadband, bounded by ``conform_rad`` (0 in swing or unloaded)."""
+        st, sd = self.settings, int(self.plan.side[j])
+        if sd < 0 or fz[sd] <= st.touchdown_force_n:
+            return 0.0
+        err = float(q[self.foot_pitch_q[sd]].sum() - np.interp(tau, self.plan.t, self.foot_pitch_plan[sd]))
+        give = max(abs(err) - st.conform_deadband_rad, 0.0)
+        return math.copysign(min(give, st.conform_rad), err)
+
+    def reference(self, tau: float, j: int, corr: float = 0.0, dh: float = 0.0, dk: float = 0.0,
+                  da: float = 0.0) -> np.ndarray:
         """[q; v; u] of the actuated joints at tau in step j (extrapolated past a late touchdown),
-        the swing's foothold correction ``corr`` (m) and early-contact lift (hip ``dh``, knee ``dk``,
-        ankle -(dh + dk), rad) applied."""
+        the swing's foothold correction ``corr`` (m), early-contact lift (hip ``dh``, knee ``dk``,
+        ankle -(dh + dk), rad) and the stance ankle's give ``da`` (rad) applied."""
         p = self.plan
         a, b = int(p.starts[j]), int(p.ends[j])
         if tau > p.t[b] and j < len(p.starts) - 1:
@@ -374,6 +397,9 @@ class PhaseReference(LeafSystem):
             r[self.col[f"{swing}_hip"]] += dh
             r[self.col[f"{swing}_knee"]] += dk
             r[self.col[f"{swing}_ankle"]] -= dh + dk
+        if da:
+            r = r.copy()
+            r[self.col[f"{SIDES[int(p.side[j])]}_ankle"]] += da
         return r
 
     def _corrected(self, r: np.ndarray, tau: float, j: int, corr: float) -> np.ndarray:

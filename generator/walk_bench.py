@@ -3,6 +3,7 @@
     python -m gaitlib.generator.walk_bench LIB.h5 [LIB.h5 ...] [--controllers phase,pd+ff,pd] [--strides 5,10]
         [--gaits ID,ID | --sample N [--sample-seed S]] [--push N] [--mass-error F] [--terrain-error M]
         [--conditions nominal,push=20,push=-20,mass=0.05,terrain=0.005] [--seed S] [--workers 2] [--json OUT]
+        [--progress OUT.jsonl]
 
 Regimes: flat, piles, stairs level / up / down (by the rise's sign).  Prints one table row per
 (condition, regime, controller, strides) and, with ``--json``, every run's outcome, failure reason,
@@ -22,7 +23,7 @@ import argparse
 import json
 import time
 from collections import defaultdict
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
 
 
@@ -109,6 +110,20 @@ def _gaits(paths: list[str], ids: str | None, n: int | None, seed: int) -> list[
     return [(p, g) for p, g, _ in gaits]
 
 
+def _run_all(jobs: list[tuple], workers: int, progress: str | None) -> list[dict]:
+    """Every job's row, in job order; with ``progress``, each run is also appended to that file
+    as one JSON line when it finishes (a long benchmark can be read before it ends)."""
+    rows: list[dict | None] = [None] * len(jobs)
+    with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as ex:
+        futures = {ex.submit(_run_one, *job): k for k, job in enumerate(jobs)}
+        for fut in as_completed(futures):
+            rows[futures[fut]] = fut.result()
+            if progress:
+                with open(progress, "a") as f:
+                    f.write(json.dumps(rows[futures[fut]], default=float) + "\n")
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("library", nargs="+")
@@ -124,6 +139,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--json", help="write every run here")
+    p.add_argument("--progress", help="append every run to this file as a JSON line when it finishes")
     a = p.parse_args(argv)
     gaits = _gaits(a.library, a.gaits, a.sample, a.sample_seed)
     if a.conditions:
@@ -134,8 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     jobs = [(path, gid, c, int(n), pert) for _, pert in conds for path, gid in gaits
             for c in a.controllers.split(",") for n in a.strides.split(",")]
     w0 = time.perf_counter()
-    with ProcessPoolExecutor(a.workers, mp_context=get_context("spawn")) as ex:
-        rows = list(ex.map(_run_one, *zip(*jobs)))
+    rows = _run_all(jobs, a.workers, a.progress)
     wall = time.perf_counter() - w0
     names = {json.dumps(pert, sort_keys=True): c for c, pert in conds}
     table = defaultdict(lambda: [0, 0, 0.0])
