@@ -5,8 +5,9 @@ under plain joint PD control.  This module makes that testable for every gait:
 
 * the robot is the URDF in ``models/`` (planar floating base: base_x, base_z, base_pitch),
   simulated by a discrete Drake ``MultibodyPlant`` (1 ms step, point contact, SAP solver)
-  with its toe/heel spheres as the only collision geometry, friction ``robot_config()['friction']``
-  on both the spheres and the terrain (``generator.sim_plant``);
+  with its toe/heel spheres and a sole box between them (``SimSettings.sole``, 2 mm above the
+  toe-heel line: it carries the foot only across a tread or tile edge) as its collision geometry,
+  friction ``robot_config()['friction']`` on the robot and the terrain (``generator.sim_plant``);
 * the terrain is boxes: flat ground, a staircase (``Stairs.tread(i)``) or stepping piles
   (``Piles.tread(i)`` with the gap floor at ``-height``), covering the whole walk and at
   least ``MIN_TREADS`` treads;
@@ -23,7 +24,8 @@ under plain joint PD control.  This module makes that testable for every gait:
   instant) and the run stops when the torso leaves its bounds (:class:`SimSettings`): under
   ``"phase"`` by the controller's own update (one Python call per step), else by a monitor;
   afterwards (``generator.sim_eval``) every touchdown is checked against the treads, every other
-  part of the legs against the terrain surface, and the planned touchdowns must all happen.
+  part of the legs against the terrain surface (the sole may rest on it), and the planned
+  touchdowns must all happen.
 
 Public API: :func:`simulate`, :func:`simulate_result`, :func:`standing_samples`,
 :func:`terrain_boxes`, :func:`sample_field`; the configuration in ``generator.sim_model``

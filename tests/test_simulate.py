@@ -377,6 +377,9 @@ def test_early_contact_lift_settings():
     from gaitlib.generator.control import PhaseSettings
 
     assert PhaseSettings().early_contact_m == 0.0  # off by default (BENCHMARKS: 2 of 18 failing runs rescued)
+    assert PhaseSettings().conform_rad == 0.0  # the stance ankle's give: off by default (BENCHMARKS)
+    with pytest.raises(ValueError, match=r"phase.conform_rad = -0.1 must be a finite number >= 0"):
+        PhaseSettings(conform_rad=-0.1)
     with pytest.raises(ValueError, match=r"phase.max_lift_m = -0.01 must be a finite number >= 0"):
         PhaseSettings(max_lift_m=-0.01)
 
