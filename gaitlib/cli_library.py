@@ -12,6 +12,15 @@ from gaitlib.cli_common import EXIT_FAILED, EXTRAS, UsageError, _dest, _human, _
 from gaitlib.generator.families import SPEED, terrain_axes
 
 
+def _certification(lib, fam: str) -> dict:
+    """A family's cells certified and passed (None: not certified) and what refinement added."""
+    if fam not in lib.families():
+        return {"certified": None, "refined": None}
+    certs = lib.certificates(fam)
+    cert = None if certs is None else {"cells": len(certs), "passed": sum(c.passed for c in certs.values())}
+    return {"certified": cert, "refined": lib.refinement(fam)}
+
+
 def library_info(lib) -> dict:
     """Counts (total, solved, failed = not solved; of the solved: walked, fell, not simulated)
     overall and per family, failures (not solved, or fell), figures."""
@@ -42,6 +51,7 @@ def library_info(lib) -> dict:
             "median_solve_time_s": statistics.median(times) if times else None,
             "max_dynamics_residual": max(resid) if resid else None,
             "peak_torque_nm": max(torque) if torque else None,
+            **_certification(lib, fam),
         }
     total = sum(f["total"] for f in fams.values())
     solved = sum(f["solved"] for f in fams.values())
@@ -69,6 +79,14 @@ def cmd_info(args) -> int:
         print(f"  {fam}: {f['solved']}/{f['total']} solved, {_walks(f)}; axes {axes}; warm-started {f['warm_started']}; "
               f"median solve {fmt(f['median_solve_time_s'], '.2f')} s; max residual "
               f"{fmt(f['max_dynamics_residual'], '.2e')}; peak torque {fmt(f['peak_torque_nm'], '.1f')} N m")
+        if f["certified"] is not None:
+            print(f"    certified: {f['certified']['passed']}/{f['certified']['cells']} cells passed")
+        if f["refined"] is not None:
+            r = f["refined"]
+            vals = "; ".join(f"{a} " + ", ".join(f"{v:g}" for v in vs) for a, vs in r["values"].items() if vs)
+            b = r["budget"]
+            print(f"    refined: {vals or 'no value added'} ({r['gaits']} gaits, {r['rounds']} rounds; "
+                  f"the build's budget {b['used']}/{b['gaits']} gaits, {b['fraction']:g} of the grid)")
         for x in f["failures"]:
             print(f"    {x['status']:<10} {x['gait_id']}: {x['reason'][:160]}")
         for x in f["falls"]:

@@ -19,11 +19,11 @@ import json
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from multiprocessing import get_context
 from typing import Any
 
-from gaitlib.library.certificates import Certificate, cell_corners, cells, check_points, to_json
+from gaitlib.library.certificates import CellKey, Certificate, cell_corners, cell_key, cells, check_points, to_json
 
 __all__ = ["CertifyReport", "certify_cell", "certify_library"]
 
@@ -35,6 +35,9 @@ class CertifyReport:
     passed: int
     wall_s: float
     families: dict[str, dict[str, Any]] = field(default_factory=dict)
+    reused: int = 0  # cells whose certificate was known (``known``): not checked again
+    # every cell's certificate by family and cell (not in ``to_dict``: the failed ones are in ``families``)
+    certs: dict[str, dict[tuple[int, ...], Certificate]] = field(default_factory=dict, repr=False)
 
     def table(self) -> str:
         rows = [f"{'family':<8} {'cells':>5} {'passed':>6} {'failed':>6}", "-" * 28]
@@ -44,7 +47,9 @@ class CertifyReport:
         return "\n".join(rows)
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        d = asdict(self)
+        d.pop("certs")
+        return d
 
 
 def certify_cell(path: str, family_name: str, cell: tuple[int, ...], strides: int,
@@ -108,44 +113,64 @@ def _walk(blend, terrain, strides: int) -> tuple[bool, str]:
     return bool(rep.success), rep.failure_reason or ""
 
 
-def _cell_job(path: str, family_name: str, cell: tuple[int, ...], strides: int) -> dict:
+def cell_job(path: str, family_name: str, cell: tuple[int, ...], strides: int) -> dict:
+    """One cell's certificate as a dict (what a worker returns; ``certify_library``'s default job)."""
     return certify_cell(path, family_name, cell, strides).to_dict()
 
 
-def certify_library(path: str, *, strides: int = 10, workers: int = 1, progress: bool = False) -> CertifyReport:
-    """Certify every cell of the library at ``path`` and store the certificates in it (atomically)."""
+def certify_library(path: str, *, strides: int = 10, workers: int = 1, progress: bool = False,
+                    known: dict[str, dict[CellKey, Certificate]] | None = None,
+                    job: Callable[[str, str, tuple[int, ...], int], dict] = cell_job) -> CertifyReport:
+    """Certify every cell of the library at ``path`` and store the certificates in it (atomically).
+
+    ``known``: certificates already judged, by family and corner values; a cell found there keeps
+    it (refinement re-certifies only the cells it made).  ``job``: what judges one cell
+    (picklable; ``cell_job`` by default)."""
     from gaitlib.generator.blend_check import THRESHOLDS
     from gaitlib.generator.simulate import DEFAULT_CONTROLLER
     from gaitlib.library.reader import Library
     from gaitlib.library.writer import rewrite_with_certificates
 
     t0 = time.perf_counter()
-    with Library(path) as lib:
-        jobs = [(fam, c) for fam in lib.families() for c in cells([len(a.values) for a in lib.axes(fam)])]
+    known = known or {}
     results: dict[str, list[Certificate]] = {}
+    jobs, reused = [], 0
+    with Library(path) as lib:
+        for fam in lib.families():
+            values = [a.values for a in lib.axes(fam)]
+            for c in cells([len(v) for v in values]):
+                old = known.get(fam, {}).get(cell_key(c, values))
+                if old is None:
+                    jobs.append((fam, c))
+                else:
+                    results.setdefault(fam, []).append(replace(old, cell=tuple(c)))
+                    reused += 1
     bar = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(total=len(jobs), unit="cell", desc="certify")
-    if workers <= 1:
-        outs = (_cell_job(path, f, c, strides) for f, c in jobs)
+    if workers <= 1 or len(jobs) <= 1:
+        outs = (job(path, f, c, strides) for f, c in jobs)
     else:
         ex = ProcessPoolExecutor(workers, mp_context=get_context("spawn"))
-        outs = ex.map(_cell_job, *zip(*[(path, f, c, strides) for f, c in jobs]))
+        outs = ex.map(job, *zip(*[(path, f, c, strides) for f, c in jobs]))
     for (fam, _), d in zip(jobs, outs):
         results.setdefault(fam, []).append(Certificate.from_dict(d))
         if bar is not None:
             bar.update()
-    if workers > 1:
+    if workers > 1 and len(jobs) > 1:
         ex.shutdown()
     if bar is not None:
         bar.close()
     meta = json.dumps({"thresholds": {k: v[0] for k, v in THRESHOLDS.items()}, "strides": strides, "controller": DEFAULT_CONTROLLER,
                        "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}, sort_keys=True)
+    results = {fam: sorted(cs, key=lambda c: c.cell) for fam, cs in results.items()}
     rewrite_with_certificates(path, {fam: (to_json(cs), meta) for fam, cs in results.items()})
-    report = CertifyReport(path=str(path), cells=len(jobs), passed=sum(c.passed for cs in results.values() for c in cs),
-                           wall_s=time.perf_counter() - t0)
+    report = CertifyReport(path=str(path), cells=len(jobs) + reused,
+                           passed=sum(c.passed for cs in results.values() for c in cs),
+                           wall_s=time.perf_counter() - t0, reused=reused,
+                           certs={fam: {c.cell: c for c in cs} for fam, cs in results.items()})
     for fam, cs in results.items():
         report.families[fam] = {"cells": len(cs), "passed": sum(c.passed for c in cs),
                                 "failed": [{"cell": list(c.cell), "failures": list(c.failures)} for c in cs

@@ -107,9 +107,19 @@ class Family:
                 return a
         raise FamilyError(f"family {self.name!r} has no axis {name!r}; its axes: {[a.name for a in self.axes]}")
 
-    def gait_id(self, grid: Grid) -> str:
-        """``family-axisVALUE-...`` in the grid's order (rise signed: ``stairs-rise+0.030-speed0.500``)."""
-        return "-".join([self.name] + [f"{k}{v:{self.axis_named(k).id_format}}" for k, v in grid.items()])
+    def gait_id(self, grid: Grid, exact: tuple[str, ...] = ()) -> str:
+        """``family-axisVALUE-...`` in the grid's order (rise signed: ``stairs-rise+0.030-speed0.500``);
+        the axes named in ``exact`` (refined values) get as many decimals as their value needs, up to 9."""
+        def spell(k: str, v: float) -> str:
+            fmt = self.axis_named(k).id_format
+            if k in exact:
+                digits = int(fmt.rstrip("f").split(".")[1])
+                while digits < 9 and abs(round(v, digits) - v) > 1e-12:
+                    digits += 1
+                fmt = fmt.split(".")[0] + f".{digits}f"
+            return f"{k}{v:{fmt}}"
+
+        return "-".join([self.name] + [spell(k, v) for k, v in grid.items()])
 
     def terrain_at(self, grid: Grid, fixed: float | None = None) -> Terrain:
         """The terrain of a grid point (``fixed``: the fixed parameter; None: its default)."""

@@ -24,7 +24,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["CERTIFICATES_ATTR", "CERTIFIED_ATTR", "Certificate", "answer_certificate", "cell_corners", "cells",
+__all__ = ["CERTIFICATES_ATTR", "CERTIFIED_ATTR", "CellKey", "Certificate", "answer_certificate", "cell_corners",
+           "cell_key", "cells",
            "check_points", "from_json", "to_json"]
 
 CERTIFICATES_ATTR = "certificates"  # on /families/<family>: JSON list of Certificate.to_dict()
@@ -84,6 +85,15 @@ def cells(sizes: Sequence[int]) -> list[tuple[int, ...]]:
     """Every cell of a grid with ``sizes`` values per axis (lower corner indices; an axis with
     one value is not divided: its index is 0)."""
     return list(itertools.product(*[range(max(n - 1, 1)) for n in sizes]))
+
+
+CellKey = tuple[tuple[float, float], ...]
+
+
+def cell_key(cell: Sequence[int], values: Sequence[Sequence[float]]) -> CellKey:
+    """A cell by its corner values per axis ((lo, hi); an undivided axis (v, v)): unchanged when
+    refinement inserts grid values elsewhere and shifts the cells' indices."""
+    return tuple((float(v[i]), float(v[i + 1] if len(v) > 1 else v[i])) for v, i in zip(values, cell))
 
 
 def cell_corners(cell: Sequence[int], sizes: Sequence[int]) -> list[tuple[int, ...]]:

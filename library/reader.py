@@ -430,6 +430,13 @@ class Library:
         text = self._f[S.FAMILIES][family].attrs.get(certificates.CERTIFIED_ATTR)
         return None if text is None else _loads(text, f"{self.path}: /families/{family} attribute 'certified'")
 
+    def refinement(self, family: str) -> dict[str, Any] | None:
+        """Which of ``family``'s grid values adaptive refinement added, the gaits they hold, the
+        rounds and the build's budget (``refined``, SCHEMA.md), or None when none was run."""
+        self.axes(family)
+        text = self._f[S.FAMILIES][family].attrs.get(S.REFINED)
+        return None if text is None else _loads(text, f"{self.path}: /families/{family} attribute 'refined'")
+
     def list(self, family: str | None = None, status: str | None = None,
              walks: bool | None = None) -> list[GaitInfo]:
         """Index entries, optionally of one family and/or status, sorted by gait id; ``walks=True``

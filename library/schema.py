@@ -35,6 +35,7 @@ ROOT_ATTRS = (
 FAMILIES = "families"  # /families/<family>, attribute AXES
 GAITS = "gaits"  # /gaits/<gait_id>
 AXES = "axes"  # JSON list of {"name": str, "values": [float, ...]} (ascending)
+REFINED = "refined"  # optional (v2), on /families/<family>: JSON of the values adaptive refinement added
 
 # ----------------------------------------------------------------- gait attributes
 GAIT_ATTRS = (

@@ -555,6 +555,13 @@ class LibraryWriter:
         g.attrs[C.CERTIFICATES_ATTR] = certificates_json
         g.attrs[C.CERTIFIED_ATTR] = certified_json
 
+    def set_refinement(self, family: str, refined_json: str) -> None:
+        """Store which of a declared family's grid values adaptive refinement added, and the
+        budget it used (``refined``, SCHEMA.md; the index digest covers it)."""
+        if family not in self._families:
+            raise ValueError(f"family {family!r} is not declared (declared: {sorted(self._families)})")
+        self.file[S.FAMILIES][family].attrs[S.REFINED] = refined_json
+
     def gait_ids(self) -> list[str]:
         """The gaits written so far."""
         return sorted(self.file[S.GAITS].keys())
@@ -622,14 +629,19 @@ class LibraryWriter:
 def rewrite_with_certificates(path: str | os.PathLike, certificates: Mapping[str, tuple[str, str]]) -> Path:
     """Replace the library at ``path`` atomically by a copy whose families carry ``certificates``
     ({family: (certificates JSON, certified JSON)}); every gait, family and root attribute is kept
-    (``created`` included), the digests are sealed anew.  The old file stays intact on any error."""
+    (``created`` included, and every other family attribute, such as ``refined``), the digests are
+    sealed anew.  The old file stays intact on any error."""
     path = Path(path)
+    skip = {S.AXES, C.CERTIFICATES_ATTR, C.CERTIFIED_ATTR}
     with h5py.File(path, "r") as src:
         prov = {k: (src.attrs[k] if k == "library_versions" else str(src.attrs[k])) for k in S.ROOT_ATTRS[1:]}
         fams = {name: json.loads(g.attrs[S.AXES]) for name, g in src[S.FAMILIES].items()}
+        kept = {name: {k: g.attrs[k] for k in g.attrs if k not in skip} for name, g in src[S.FAMILIES].items()}
     with LibraryWriter(path, prov) as w:
         for name, axes in fams.items():
             w.add_family(name, axes)
+            for k, v in kept[name].items():
+                w.file[S.FAMILIES][name].attrs[k] = v
         w.add_from_file(path)
         for name, (certs, meta) in certificates.items():
             w.set_certificates(name, certs, meta)

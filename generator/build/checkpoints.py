@@ -24,7 +24,7 @@ class CheckpointError(OSError):
     """A checkpoint (or the sweep manifest) could not be written; the message names the file and why."""
 
 
-def _write_synced(path: Path, text: str) -> None:
+def write_synced(path: Path, text: str) -> None:
     """``text`` to ``path`` atomically and durably: a temporary fsynced, renamed, the folder fsynced."""
     tmp = path.with_name(f".{path.name}.tmp")
     try:
@@ -41,6 +41,16 @@ def _write_synced(path: Path, text: str) -> None:
     except OSError as e:
         tmp.unlink(missing_ok=True)
         raise CheckpointError(f"cannot write {path}: {e.strerror or e}") from None
+
+
+def move_into_place(src: Path, dst: Path) -> None:
+    """``src`` (in the checkpoint folder) replaces ``dst`` atomically, the folder fsynced."""
+    os.replace(src, dst)
+    dfd = os.open(dst.parent, os.O_RDONLY)
+    try:
+        os.fsync(dfd)
+    finally:
+        os.close(dfd)
 
 
 def write_checkpoint(path: Path, record: Any, samples: Any, prov: dict, **where: Any) -> None:
@@ -116,7 +126,7 @@ def open_parts(sweep: Sweep, n_points: int, out: Path, resume: bool, log) -> Pat
     except OSError as e:
         raise CheckpointError(f"cannot make the checkpoint folder {pdir}: {e.strerror or e}") from None
     if not manifest.exists():
-        _write_synced(manifest, json.dumps({"hash": sweep.hash, "name": sweep.name, "n": n_points}))
+        write_synced(manifest, json.dumps({"hash": sweep.hash, "name": sweep.name, "n": n_points}))
     return pdir
 
 

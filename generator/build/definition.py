@@ -19,6 +19,7 @@ TOML layout (every key but the families optional)::
     walk_retry = true           # re-solve a gait that falls with generator.spec.ROBUST_LIMITS' margins;
                                 # false: no retry; a table ({foothold_margin = 0.04}) overrides those margins
     certify = true              # after assembly, certify every cell (generator.certify; walk_strides strides)
+    refine_budget = 0.3         # adaptive refinement: at most this fraction more gaits (0: none; needs certify)
     [families.flat]
     speed = [0.4, 0.5, 0.6]     # or {start = 0.3, stop = 0.8, step = 0.05} / {start, stop, num}
     [families.stairs]
@@ -45,7 +46,7 @@ import itertools
 import math
 import os
 import tomllib
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -60,9 +61,11 @@ MAX_POINTS = 100000
 DEFAULT_TIME_LIMIT_S = 600.0
 WARM_GUESSES = ("predict", "copy")
 _TOP_KEYS = {"name", "knots", "duration", "time_limit_s", "warm_guess", "solver", "weights", "limits", "families",
-             "walk_strides", "walk_retry", "certify"}
+             "walk_strides", "walk_retry", "certify", "refine_budget"}
 DEFAULT_WALK_STRIDES = 10
 WALK_STRIDES_RANGE = (1, 100)
+DEFAULT_REFINE_BUDGET = 0.3  # refinement may add this fraction of the grid's gaits (generator.build.refine)
+REFINE_BUDGET_RANGE = (0.0, 10.0)
 # the keys of a family's table besides its terrain axis and fixed parameter
 _FAMILY_KEYS = {"speed", "knots", "duration", "time_limit_s", "speed_mode", "warm_guess", "solver", "weights", "limits"}
 _SHAPING = (("weights", Weights), ("limits", Limits))
@@ -113,6 +116,9 @@ class Sweep:
     # the walk retry's margins (generator.spec.robust); None: a gait that falls is not re-solved
     retry: tuple[tuple[str, float], ...] | None = tuple(sorted(ROBUST_LIMITS.items()))
     certify: bool = True  # certify every cell after assembly (generator.certify)
+    refine_budget: float = DEFAULT_REFINE_BUDGET  # refinement's budget, a fraction of the grid's gaits
+    # the grid values refinement added (generator.build.refine): ((family, axis, values), ...)
+    refined: tuple[tuple[str, str, tuple[float, ...]], ...] = ()
 
     def retry_margins(self) -> dict[str, float] | None:
         return None if self.retry is None else dict(self.retry)
@@ -129,11 +135,25 @@ class Sweep:
             raise SweepError(f"family {family!r} is not in sweep {self.name!r}; valid: {sorted(fams)}")
         return _spec_for(fams[family], grid)
 
+    def with_refined(self, added: dict[str, dict[str, list[float]]]) -> Sweep:
+        """This sweep with the grid values ``added`` ({family: {axis: values}}) by refinement."""
+        return replace(self, refined=tuple((f, a, tuple(sorted(round(float(v), 9) for v in vs)))
+                                           for f, axes in sorted(added.items()) for a, vs in sorted(axes.items()) if vs))
+
+    def refined_of(self, family_name: str) -> dict[str, tuple[float, ...]]:
+        """The values refinement added to ``family_name``'s axes ({axis: values})."""
+        return {a: vs for f, a, vs in self.refined if f == family_name}
+
+    def axes_of(self, fam: FamilySweep) -> dict[str, list[float]]:
+        """A family's axes: the sweep's values and those refinement added, ascending."""
+        extra = self.refined_of(fam.family)
+        return {n: sorted(set(v) | set(extra.get(n, ()))) for n, v in fam.axes}
+
     @property
     def hash(self) -> str:
-        """Hash of what is solved (the expanded specs), not of the TOML's formatting."""
+        """Hash of what is solved (the expanded specs of the grid, refinement apart), not of the TOML's formatting."""
         h = hashlib.sha256()
-        for p in self.points():
+        for p in replace(self, refined=()).points():
             extra = "" if p.warm_guess == "predict" else f":{p.warm_guess}"  # hashes of older sweeps stay valid
             h.update(f"{p.gait_id}:{p.spec.key()}{extra};".encode())
         if (self.walk_strides, self.retry) != (DEFAULT_WALK_STRIDES, Sweep.retry):  # older hashes stay valid
@@ -141,13 +161,20 @@ class Sweep:
         return h.hexdigest()[:16]
 
     def points(self) -> list[GridPoint]:
+        """Every grid point, refined values included (their ids spelled as precisely as they need)."""
         out = []
         for fam in self.families:
-            names = [n for n, _ in fam.axes]
-            for idx in itertools.product(*[range(len(v)) for _, v in fam.axes]):
-                grid = tuple((n, fam.axes[i][1][j]) for i, (n, j) in enumerate(zip(names, idx)))
-                out.append(GridPoint(family(fam.family).gait_id(dict(grid)), fam.family, idx, grid,
+            extra = self.refined_of(fam.family)
+            axes = list(self.axes_of(fam).items())
+            for idx in itertools.product(*[range(len(v)) for _, v in axes]):
+                grid = tuple((n, axes[i][1][j]) for i, (n, j) in enumerate(zip([n for n, _ in axes], idx)))
+                exact = tuple(n for n, x in grid if x in extra.get(n, ()))
+                out.append(GridPoint(family(fam.family).gait_id(dict(grid), exact), fam.family, idx, grid,
                                      _spec_for(fam, dict(grid)), fam.time_limit_s, fam.warm_guess))
+        ids = [p.gait_id for p in out]
+        if len(set(ids)) != len(ids):
+            dup = sorted({i for i in ids if ids.count(i) > 1})
+            raise SweepError(f"grid points share gait ids {dup[:3]}: their values differ below the ids' precision")
         return out
 
 
@@ -313,8 +340,19 @@ def _parse_family(name: str, body: Any, base: dict[str, Any]) -> FamilySweep:
                        solver=s["solver"])
 
 
+def _refine_budget(d: dict) -> float:
+    """``refine_budget``: the fraction of the grid's gaits refinement may add."""
+    b = d.get("refine_budget", DEFAULT_REFINE_BUDGET)
+    lo, hi = REFINE_BUDGET_RANGE
+    if isinstance(b, bool) or not isinstance(b, (int, float)) or not math.isfinite(b) or not lo <= b <= hi:
+        raise SweepError(f"refine_budget: {b!r} must be a number in [{lo:g}, {hi:g}] "
+                         "(the fraction of the grid's gaits refinement may add; 0: no refinement)")
+    return float(b)
+
+
 def _walk(d: dict) -> dict[str, Any]:
-    """``walk_strides``, ``walk_retry`` and ``certify`` (see the module docstring) as Sweep fields."""
+    """``walk_strides``, ``walk_retry``, ``certify`` and ``refine_budget`` (see the module docstring)
+    as Sweep fields."""
     n = d.get("walk_strides", DEFAULT_WALK_STRIDES)
     lo, hi = WALK_STRIDES_RANGE
     if isinstance(n, bool) or not isinstance(n, int) or not lo <= n <= hi:
@@ -322,9 +360,10 @@ def _walk(d: dict) -> dict[str, Any]:
     certify = d.get("certify", True)
     if not isinstance(certify, bool):
         raise SweepError(f"certify: {certify!r} must be true or false")
+    base = {"walk_strides": n, "certify": certify, "refine_budget": _refine_budget(d)}
     r = d.get("walk_retry", True)
     if r is False:
-        return {"walk_strides": n, "retry": None, "certify": certify}
+        return {**base, "retry": None}
     if r is True:
         r = {}
     if not isinstance(r, dict):
@@ -333,7 +372,7 @@ def _walk(d: dict) -> dict[str, Any]:
     if bad:
         raise SweepError(f"walk_retry: unknown field(s) {sorted(bad)}; valid: {sorted(ROBUST_LIMITS)}")
     margins = {k: _number(f"walk_retry.{k}", v, 0.0, 0.2) for k, v in r.items()}
-    return {"walk_strides": n, "retry": tuple(sorted({**ROBUST_LIMITS, **margins}.items())), "certify": certify}
+    return {**base, "retry": tuple(sorted({**ROBUST_LIMITS, **margins}.items()))}
 
 
 def parse_sweep(text: str, name: str = "sweep") -> Sweep:

@@ -24,6 +24,7 @@ from typing import Any
 
 from gaitlib.generator.build.checkpoints import (
     load_parts,
+    move_into_place,
     open_parts,
     partial_path,
     parts_dir,
@@ -35,7 +36,9 @@ from gaitlib.generator.build.definition import GridPoint, Sweep, SweepError
 from gaitlib.generator.build.executors import Executor, SchedulerUnreachable, make_executor
 from gaitlib.generator.build.planner import WARM_STARTS, Planner
 from gaitlib.generator.build.records import Record, failure_record, is_cold, is_solved, solve_time
+from gaitlib.generator.build.refine import RefineState, budget_gaits, choose, library_attr, propose
 from gaitlib.generator.build.task import Solver, solve_task
+from gaitlib.library.certificates import cell_key
 from gaitlib.library.gait import walk_of
 
 
@@ -91,6 +94,7 @@ class BuildReport:
     families: dict[str, dict[str, Any]]
     interrupted: bool = False  # stopped by Ctrl-C / SIGTERM: ``out`` is the partial library
     certified: dict | None = None  # generator.certify's report (None: not certified)
+    refined: dict | None = None  # the refinement: values added, rounds, budget, used, why it stopped
 
     @property
     def unfinished(self) -> int:
@@ -128,13 +132,19 @@ class BuildReport:
         if self.certified is not None:
             c = self.certified
             rows.append(f"certified: {c['passed']}/{c['cells']} cells passed ({c['wall_s']:.1f} s)")
+        if self.refined is not None:
+            r = self.refined
+            vals = "; ".join(f"{f} {a} " + ", ".join(f"{v:g}" for v in vs) for f, axes in r["added"].items()
+                             for a, vs in axes.items())
+            rows.append(f"refined: {vals or 'nothing added'}; {r['used']}/{r['budget']} gaits of the budget, "
+                        f"{r['rounds']} rounds; stopped: {r['stopped']}")
         return "\n".join(rows)
 
     def to_dict(self) -> dict:
         return {"out": str(self.out), "total": self.total, "solved": self.solved, "failed": self.failed,
                 "walked": self.walked, "fell": self.fell, "resumed": self.resumed, "solved_now": self.solved_now, "wall_s": self.wall_s,
                 "families": self.families, "interrupted": self.interrupted, "unfinished": self.unfinished,
-                "certified": self.certified}
+                "certified": self.certified, "refined": self.refined}
 
 
 def _retry(r: Record) -> dict | None:
@@ -189,27 +199,34 @@ class _Run:
                  solver: Solver | None):
         from gaitlib.generator.pipeline import gait_provenance
 
-        self.sweep, self.out, self.rate_hz, self.log, self.solver = sweep, out, rate_hz, log, solver
+        self.base, self.out, self.rate_hz, self.log, self.solver = sweep, out, rate_hz, log, solver
         self.margin = _wall_margin()  # a bad GAITLIB_WALL_MARGIN_S fails here, before any work
-        self.points = sweep.points()
-        self.by_id = {p.gait_id: p for p in self.points}
-        self.pdir = open_parts(sweep, len(self.points), out, resume, log)
+        self.pdir = open_parts(sweep, len(sweep.points()), out, resume, log)
         self.piddir = self.pdir / ".running"
         self.prov = gait_provenance(sweep.text)
-        self.records: dict[str, Record] = load_parts(self.pdir, self.by_id)
-        self.resumed = len(self.records)
-        self.planner = Planner(self.points)
+        self.state = RefineState.load(self.pdir)  # what a refinement killed before had added
+        self.refining = False  # set by build(): write the families' ``refined`` attribute
+        self.records: dict[str, Record] = {}
+        self.extend(self.state.added)  # the points, refined ones included
+        self.records = load_parts(self.pdir, self.by_id)
         for gid, r in self.records.items():
             self.planner.finish(gid, is_solved(r))
+        self.resumed = len(self.records)
         self.solved_now = 0
         self.inflight: dict[Any, _Flight] = {}  # future -> its task
         self.ex: Executor | None = None
+        self.progress = progress
         self.bar = None
-        if progress:
-            from tqdm import tqdm
 
-            self.bar = tqdm(total=len(self.points), initial=self.resumed, unit="gait", dynamic_ncols=True,
-                            file=sys.stderr)
+    def extend(self, added: dict[str, dict[str, list[float]]]) -> None:
+        """The grid with the values refinement ``added``: its points, and a planner that knows
+        every finished gait (the new points are pending, warm from their solved neighbours)."""
+        self.sweep = self.base.with_refined(added)
+        self.points = self.sweep.points()
+        self.by_id = {p.gait_id: p for p in self.points}
+        self.planner = Planner(self.points)
+        for gid, r in self.records.items():
+            self.planner.finish(gid, is_solved(r))
 
     # -------------------------------------------------------------- bookkeeping
     def persist(self, p: GridPoint, record: Record, samples: Any) -> None:
@@ -312,6 +329,11 @@ class _Run:
     # -------------------------------------------------------------- the whole run
     def solve_all(self, workers: int, scheduler: str | None) -> bool:
         """Solve every pending point; True if interrupted (Ctrl-C or SIGTERM)."""
+        if self.progress:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=len(self.points), initial=len(self.records), unit="gait", dynamic_ncols=True,
+                            file=sys.stderr)
         self.counts()
         self.ex = make_executor(workers, scheduler) if self.planner.pending else None
         interrupted = False
@@ -342,20 +364,82 @@ class _Run:
     def assemble(self, interrupted: bool) -> Path:
         """The whole library beside ``out``, then replaced atomically; an interrupted build writes
         what it has to ``partial_path(out)`` and leaves ``out`` as it was.  Returns the path written."""
+        out = partial_path(self.out) if interrupted else self.out
+        self.write_library(out)
+        if not interrupted and all(p.gait_id in self.records for p in self.points):
+            self.clear_parts()
+        return out
+
+    def write_library(self, path: Path) -> Path:
+        """Every finished gait, into the library at ``path`` (atomically replaced)."""
         from gaitlib.library.writer import LibraryWriter
 
-        out = partial_path(self.out) if interrupted else self.out
-        with LibraryWriter(out, self.prov) as w:
+        with LibraryWriter(path, self.prov) as w:
             for fam in self.sweep.families:
-                w.add_family(fam.family, fam.axes_dict())
+                w.add_family(fam.family, self.sweep.axes_of(fam))
+                if self.refining:
+                    w.set_refinement(fam.family, library_attr(self.base, self.state, fam.family))
             for p in self.points:
                 f = self.pdir / f"{p.gait_id}.h5"
                 if f.exists():
                     w.add_from_file(f, [p.gait_id])
-        if not interrupted and all(p.gait_id in self.records for p in self.points):
-            shutil.rmtree(self.pdir, ignore_errors=True)  # the library holds every gait now
-            partial_path(out).unlink(missing_ok=True)  # and every gait an interrupted run left there
-        return out
+        return path
+
+    def clear_parts(self) -> None:
+        shutil.rmtree(self.pdir, ignore_errors=True)  # the library holds every gait now
+        partial_path(self.out).unlink(missing_ok=True)  # and every gait an interrupted run left there
+
+    # -------------------------------------------------------------- certification and refinement
+    def certify_and_refine(self, workers: int, scheduler: str | None, job) -> tuple[Path, dict, dict | None, bool]:
+        """Certify the library, then refine (``generator.build.refine``) while cells fail and the
+        budget lasts; each round's library is assembled in the checkpoint folder, the last one
+        replaces ``out`` atomically.  Returns (the path written, the certification, the refinement
+        (None: not refining), interrupted)."""
+        from gaitlib.generator.certify import cell_job, certify_library
+
+        work = self.pdir / "library.h5"
+        budget = budget_gaits(self.base) if self.refining else 0
+        wall = 0.0
+        while True:
+            self.write_library(work)
+            rep = certify_library(str(work), strides=self.base.walk_strides, workers=workers,
+                                  progress=self.progress, known=self.state.certs, job=job or cell_job)
+            wall += rep.wall_s
+            self.keep_certificates(rep.certs)
+            if not self.refining:
+                stopped = None
+                break
+            proposed = propose(self.sweep, rep.certs)
+            left = budget - self.state.gaits_added(self.base)
+            added, taken = choose(self.base, self.state.added, proposed, left)
+            if not taken:
+                stopped = ("every cell passed" if rep.passed == rep.cells else "no failed cell can be split"
+                           if not proposed else f"the budget: {left} gaits left, too few for the next split")
+                break
+            self.state.added, self.state.rounds = added, self.state.rounds + 1
+            self.state.save_added(self.pdir)
+            self.log(f"refinement round {self.state.rounds}: " + ", ".join(
+                f"{t.family} {t.axis} {t.value:g}" for t in taken) + f" ({self.state.gaits_added(self.base)}/"
+                f"{budget} gaits of the budget)")
+            self.extend(added)
+            if self.solve_all(workers, scheduler):
+                return self.assemble(True), rep.to_dict(), None, True
+        move_into_place(work, self.out)
+        self.clear_parts()
+        certified = {**rep.to_dict(), "path": str(self.out), "wall_s": wall}
+        refined = None if stopped is None else {
+            "added": self.state.added, "rounds": self.state.rounds, "budget": budget,
+            "used": self.state.gaits_added(self.base), "stopped": stopped}
+        return self.out, certified, refined, False
+
+    def keep_certificates(self, certs: dict) -> None:
+        """Every cell's certificate by its corner values, checkpointed (a resumed refinement reuses them)."""
+        for fam in self.sweep.families:
+            values = list(self.sweep.axes_of(fam).values())
+            known = self.state.certs.setdefault(fam.family, {})
+            for cell, cert in certs.get(fam.family, {}).items():
+                known[cell_key(cell, values)] = cert
+        self.state.save_certs(self.pdir)
 
 
 # A sweep this large asks for ``gaitlib build --yes`` first (and says how long it would take).
@@ -381,12 +465,14 @@ def estimate(sweep: Sweep, out: str | os.PathLike, workers: int) -> dict[str, An
 def build(
     sweep: Sweep, out: str | os.PathLike, *, workers: int = 1, scheduler: str | None = None,
     resume: bool = False, progress: bool = True, rate_hz: float = 100.0, log=None, solver: Solver | None = None,
-    certify: bool | None = None,
+    certify: bool | None = None, cell_job=None,
 ) -> BuildReport:
     """Solve ``sweep`` into the library ``out`` (see the module docstring); ``solver``: what the
     workers solve with (``generator.build.task.DirconSolver`` by default; picklable).  A finished
-    build then certifies every cell (``generator.certify``) unless ``certify`` (default: the
-    sweep's ``certify``) is false."""
+    build then certifies every cell (``generator.certify``; ``cell_job``: what judges a cell,
+    ``generator.certify.cell_job`` by default) unless ``certify`` (default: the sweep's
+    ``certify``) is false, and refines the failed cells within the sweep's ``refine_budget``
+    (``generator.build.refine``)."""
     log = log or (lambda msg: print(msg, file=sys.stderr))
     t_start = time.perf_counter()
     out = Path(out)
@@ -401,15 +487,14 @@ def build(
         if fresh:
             shutil.rmtree(run.pdir, ignore_errors=True)
         raise
-    written = run.assemble(interrupted)
+    certified = refined = None
+    if interrupted or not (sweep.certify if certify is None else certify):
+        written = run.assemble(interrupted)
+    else:
+        run.refining = sweep.refine_budget > 0
+        written, certified, refined, interrupted = run.certify_and_refine(workers, scheduler, cell_job)
     fams = _summarize(run.points, run.records)
     solved = sum(f["solved"] for f in fams.values())
-    certified = None
-    if not interrupted and (sweep.certify if certify is None else certify):
-        from gaitlib.generator.certify import certify_library
-
-        certified = certify_library(str(written), strides=sweep.walk_strides, workers=workers,
-                                    progress=progress).to_dict()
     return BuildReport(out=written, total=len(run.points), solved=solved, failed=len(run.records) - solved,
                        resumed=run.resumed, solved_now=run.solved_now, wall_s=time.perf_counter() - t_start,
-                       families=fams, interrupted=interrupted, certified=certified)
+                       families=fams, interrupted=interrupted, certified=certified, refined=refined)
