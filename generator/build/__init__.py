@@ -9,6 +9,7 @@ The parts, in the order a build uses them:
 * ``executors``: a process pool or Dask behind one protocol (``Executor``, ``make_executor``);
 * ``checkpoints``: ``<out>.parts/``, resuming, ``reusable``;
 * ``run``: the build itself and its report (``build``, ``BuildReport``);
+* ``refine``: adaptive refinement after certification (failed cells' midpoints, the budget);
 * ``records``: what a build holds per gait (the spot for the typed ``GaitRecord``).
 
 What a terrain family is comes from ``generator.families``.
