@@ -12,7 +12,8 @@ Warm starts, tried in order until one solves within the time limit:
    normalized time (every corner of a sweep has the same knots per mode): blended mode
    durations and footholds (the blend's mode split), knot values blended with the same
    weights as the lookup, velocities and accelerations scaled by ``r = T_m^i / T_m`` and
-   ``r^2`` as the lookup does, impulses, slacks and the stored IPOPT multipliers blended too;
+   ``r^2`` by the lookup's own rule (``library.timewarp.ModeWarp``), impulses, slacks and
+   the stored IPOPT multipliers blended too;
 2. ``<gait id>``: the corner nearest the point (its largest weight), with the build's
    first-order prediction of how the solution moves (``guess_from_result(predict=True)``).
 
@@ -40,6 +41,7 @@ from gaitlib.library.certificates import Certificate
 from gaitlib.library.gait import Gait
 from gaitlib.library.interpolate import Blend, query
 from gaitlib.library.reader import Library
+from gaitlib.library.timewarp import ModeWarp
 
 __all__ = ["DEFAULT_TIME_LIMIT_S", "Job", "PolishError", "Polished", "knot_blend", "polish", "polish_spec", "prebuild",
            "prepare", "run"]
@@ -112,23 +114,21 @@ def knot_blend(gaits: list[tuple[Gait, float]], spec) -> SimpleNamespace | None:
     if any(len(ix[m]) != len(idx[0][m]) or len(ix[m]) < 2 for ix in idx for m in range(n_modes)):
         return None
     w = np.array([x for _, x in gaits], float)
-    lengths = np.array([[g.t[ix[-1]] - g.t[ix[0]] for ix in gi] for (g, _), gi in zip(gaits, idx)])
-    T = w @ lengths
-    if np.any(T <= 0.0):
+    starts = np.array([[g.t[ix[0]] for ix in gi] for (g, _), gi in zip(gaits, idx)])
+    lengths = np.array([[g.t[ix[-1]] for ix in gi] for (g, _), gi in zip(gaits, idx)]) - starts
+    warp = ModeWarp(w, starts, lengths, t0=0.0)  # the lookup's rule (library.timewarp), at the knots
+    if np.any(warp.T <= 0.0):
         return None
     keys = ("q", "v", "vdot", "u", "forces")
     parts: dict[str, list[np.ndarray]] = {k: [] for k in (*keys, "t", "mode")}
-    start = 0.0
     for m in range(n_modes):
         s = np.array([(g.t[gi[m]] - g.t[gi[m][0]]) / lengths[c, m] for c, ((g, _), gi) in enumerate(zip(gaits, idx))])
-        parts["t"].append(start + (w @ s) * T[m])
-        parts["mode"].append(np.full(len(idx[0][m]), m))
-        start += T[m]
-        r = lengths[:, m] / T[m]
-        scale = {"v": r, "vdot": r * r}
-        for k in keys:
-            arrs = np.stack([np.asarray(getattr(g, k), float)[gi[m]] for (g, _), gi in zip(gaits, idx)])
-            parts[k].append(np.einsum("c,c...->...", w * scale.get(k, 1.0), arrs))
+        parts["t"].append(warp.time(m, w @ s))
+        mode = np.full(len(idx[0][m]), m)
+        parts["mode"].append(mode)
+        x = {k: np.stack([np.asarray(getattr(g, k), float)[gi[m]] for (g, _), gi in zip(gaits, idx)]) for k in keys}
+        for k, a in warp.blend(x, mode).items():
+            parts[k].append(a)
     slacks: dict[str, float] = {}
     for g, x in gaits:
         for name, val in (g.slacks or {}).items():

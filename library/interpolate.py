@@ -67,6 +67,7 @@ from gaitlib.library.kinematics import ModelError
 from gaitlib.library.piecewise import CallableTrajectory, PiecewiseTrajectory, evaluate, shared_trajectory
 from gaitlib.library.projection import StanceModel, stance_model
 from gaitlib.library.reader import Axis, Library
+from gaitlib.library.timewarp import ModeWarp
 from gaitlib.library.trajectory import SIDES, Trajectory, modes_at
 
 __all__ = ["METHODS", "RATE_RANGE", "Blend", "BlendTrajectory", "CellNotCertified", "CellNotSolved", "CornerNotCertified", "ModeMismatch", "QueryError",
@@ -364,11 +365,11 @@ class BlendTrajectory(CallableTrajectory):
         self._corners = [_exact(g) for g, _ in gaits]
         self._starts = np.array([c.mode_starts for c in self._corners])  # (C, M)
         self._lengths = np.array([c.mode_ends for c in self._corners]) - self._starts
-        self._T = self._w @ self._lengths  # (M,) the blended mode durations
+        self._warp = ModeWarp(self._w, self._starts, self._lengths)
+        self._T = self._warp.T  # (M,) the blended mode durations
         if np.any(self._T <= 0.0):
             raise CellNotSolved(f"gaits {[g.gait_id for g, _ in gaits]} have a mode of zero duration: cannot blend")
-        self._t0 = float(self._w @ self._starts[:, 0])
-        self._mode_start = self._t0 + np.concatenate([[0.0], np.cumsum(self._T)[:-1]])
+        self._t0, self._mode_start = self._warp.t0, self._warp.mode_start
         self._t1 = self._t0 + float(self._T.sum())
         self.touchdowns = self._mode_start[1:]
         self._side, self._on_side = _sides(tuple(self.stance), tuple(self.contact_names))
@@ -446,16 +447,9 @@ class BlendTrajectory(CallableTrajectory):
         """The mode-aligned blend at ``t`` (module docstring): each corner at its own time of the
         sample's mode, blended, the non-stance forces zeroed, landed and projected."""
         mode = modes_at(self.touchdowns, t)
-        T = self._T[mode]
-        p = np.clip((t - self._mode_start[mode]) / T, 0.0, 1.0)
-        tau = self._starts[:, mode] + p * self._lengths[:, mode]  # (C, N) each corner's time in its own mode
-        r = self._lengths[:, mode] / T  # d tau / dt
-        x = evaluate([c.layout for c in self._corners], mode, tau)
-        wn = np.broadcast_to(self._w[:, None], r.shape)
-        wr = wn * r
-        out = {"q": np.einsum("cn,cnj->nj", wn, x["q"]), "v": np.einsum("cn,cnj->nj", wr, x["v"]),
-               "vdot": np.einsum("cn,cnj->nj", wr * r, x["vdot"]), "u": np.einsum("cn,cnj->nj", wn, x["u"]),
-               "forces": np.einsum("cn,cnjk->njk", wn, x["forces"])}
+        p = self._warp.phase(t, mode)
+        tau = self._warp.corner_times(mode, p)  # (C, N) each corner's time in its own mode
+        out = self._warp.blend(evaluate([c.layout for c in self._corners], mode, tau), mode)
         out["forces"][~self._on_side[mode]] = 0.0  # a foot not in stance carries no force
         if self._model is not None:
             _land(out, self._landing, mode, p, self._T)
