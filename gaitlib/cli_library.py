@@ -207,12 +207,12 @@ def cmd_query(args) -> int:
 def _check(lib, b) -> dict | str:
     """The independent dense check of the answer, or why it is not run (no solve extra)."""
     try:
-        from gaitlib.generator.blend_check import judge, terrain_of
+        from gaitlib.generator.blend_check import check_answer, terrain_of
     except ModuleNotFoundError as e:
         if (e.name or "").split(".")[0] not in EXTRAS:
             raise
         return "not run: the check needs the solve extra (pip install 'gaitlib[solve]')"
-    return judge(b, terrain_of(lib, b)).to_dict()
+    return check_answer(b, terrain_of(lib, b))
 
 
 def _polish(lib, args, params):

@@ -17,7 +17,9 @@ and whether it is within ``THRESHOLDS`` (issue 16's targets):
   actuated joint; ``position``: the worst joint-limit violation, rad.
 
 A trajectory without hybrid structure (no ``stance``) cannot be judged.  This is what the
-per-cell certificates call; ``terrain_of(library, blend)`` is the terrain a blend stands on.
+per-cell certificates call; ``terrain_of(library, blend)`` is the terrain a blend stands on;
+``check_answer(blend, terrain)`` is the check of one lookup answer at its exact point as every
+interface reports it (``gaitlib query --check``, REST ``check=true``).
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from gaitlib.generator.check import _Eval, swing_clearance
 from gaitlib.generator.terrain import Terrain, terrain_from_dict
 from gaitlib.library.trajectory import SIDES, Trajectory
 
-__all__ = ["THRESHOLDS", "Verdict", "Worst", "judge", "terrain_of"]
+__all__ = ["THRESHOLDS", "Verdict", "Worst", "check_answer", "judge", "terrain_of"]
 
 GRAVITY = 9.81
 # name -> (limit, "max" if the figure must stay at or below it, "min" if at or above)
@@ -174,3 +176,11 @@ def terrain_of(library, blend) -> Terrain:
         if k in d:
             d[k] = v
     return terrain_from_dict(d)
+
+
+def check_answer(blend: Trajectory, terrain: Terrain) -> dict:
+    """The independent dense check of one answer at its exact point, as the CLI (``query --check``)
+    and the REST lookup (``check=true``) report it: ``judge(blend, terrain).to_dict()``, i.e.
+    ``{passed, failures, samples, figures}``.  ``terrain``: ``terrain_of(library, blend)`` (a library
+    read, which the server runs in its read pool, apart from this CPU-bound judge)."""
+    return judge(blend, terrain).to_dict()

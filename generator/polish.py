@@ -17,10 +17,13 @@ Warm starts, tried in order until one solves within the time limit:
 2. ``<gait id>``: the corner nearest the point (its largest weight), with the build's
    first-order prediction of how the solution moves (``guess_from_result(predict=True)``).
 
-Both starts carry the corners' IPOPT multipliers when the library stores them (schema
-``duals``, written by builds from session 12: with them a stairs polish took 15 IPOPT
-iterations instead of 144, BENCHMARKS.md); without them the start is primal only.  A point on a grid value of every axis whose gait is usable (check passed, walked)
-is answered by that gait itself (polish is the identity on a solved gait).
+The starts share one DIRCON program: a start whose solve failed leaves it to the next
+(``generator.solve.solve`` re-solves a program whose solve failed), so the program is built
+once per polish.  Both starts carry the corners' IPOPT multipliers when the library stores
+them (schema ``duals``, written by builds from session 12: with them a stairs polish took 15
+IPOPT iterations instead of 144, BENCHMARKS.md); without them the start is primal only.  A
+point on a grid value of every axis whose gait is usable (check passed, walked) is answered
+by that gait itself (polish is the identity on a solved gait).
 
 The answer is a ``library.interpolate.Blend`` with ``method`` "polished", ``exact`` False,
 the corners it was warm-started from as ``sources``, and the certificate kind "polished"
@@ -93,9 +96,8 @@ def prebuild(library: Library, family: str) -> float:
     spec = polish_spec(library, family, centre)
     program = Dircon(spec, default_robot())
     solved = library.list(family, status="solved")
-    duals = library.get(solved[0].gait_id).duals if solved else None  # a polish starts from stored ones
-    return build(program.prog, program.casadi_rows, spec.tolerance, spec.max_iterations,
-                 duals_key=None if duals is None else duals["key"])
+    key = library.duals_key(solved[0].gait_id) if solved else None  # a polish starts from stored ones
+    return build(program.prog, program.casadi_rows, spec.tolerance, spec.max_iterations, duals_key=key)
 
 
 def _mode_knots(g: Gait, n_modes: int) -> list[np.ndarray]:
@@ -152,25 +154,29 @@ def _blended_duals(gaits: list[tuple[Gait, float]], w: np.ndarray) -> dict[str, 
                                         for k in ("lam_x", "lam_g")}}
 
 
-def _attempt(spec, name: str, make_guess, rate_hz: float, time_limit_s: float) -> tuple[Any, Any, dict]:
-    """One warm start: (result, samples, its report row)."""
+def _attempt(spec, name: str, make_guess, rate_hz: float, time_limit_s: float,
+             program: Any = None) -> tuple[Any, Any, dict, Any]:
+    """One warm start: (result, samples, its report row, the program).  ``program``: the previous
+    attempt's, solved again from this start when its solve failed (``generator.solve.solve``);
+    a new one when there is none or it solved (its check failed)."""
     from gaitlib.generator.pipeline import solve_gait
     from gaitlib.generator.robot import default_robot
     from gaitlib.generator.transcription import Dircon, SolveTimeLimit
 
     t0 = time.perf_counter()
-    program = Dircon(spec, default_robot())
+    if program is None or program.solved:
+        program = Dircon(spec, default_robot())
     row: dict[str, Any] = {"warm_start": name}
     try:
         result, samples = solve_gait(spec, guess=make_guess(program), warm_start=name, rate_hz=rate_hz,
                                      program=program, time_limit_s=time_limit_s)
     except SolveTimeLimit as e:
         row.update(status="time limit", reason=str(e), wall_s=time.perf_counter() - t0)
-        return None, None, row
+        return None, None, row, program
     row.update(status=result.status, reason=result.reason, wall_s=time.perf_counter() - t0,
                iterations=result.solver.get("iterations"), solve_s=result.solver.get("time_s"),
                warm_duals=bool(result.solver.get("warm_duals")))
-    return result, samples, row
+    return result, samples, row, program
 
 
 @dataclass
@@ -211,13 +217,13 @@ def run(job: Job, *, time_limit_s: float | None = None) -> Polished:
     if kb is not None:
         starts.append(("blend", lambda d: guess_from_result(d, kb, predict=True)))
     starts.append((nearest.gait_id, lambda d: guess_from_result(d, nearest, predict=True)))
-    attempts = []
+    attempts, program = [], None
     for name, make in starts:
         left = time_limit_s - (time.perf_counter() - t0)
         if left <= 1.0:
             attempts.append({"warm_start": name, "status": "not tried", "reason": "the time limit was spent"})
             break
-        result, samples, row = _attempt(job.spec, name, make, blend.rate_hz, left)
+        result, samples, row, program = _attempt(job.spec, name, make, blend.rate_hz, left, program)
         attempts.append(row)
         if result is not None and result.status == "solved":
             return Polished(_answer(blend, result, samples), {

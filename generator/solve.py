@@ -65,9 +65,12 @@ def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default"
     if it does not solve, the kinematic guess is used.
 
     ``program``: the unsolved ``Dircon(spec, robot())`` the guess was made for, if the
-    caller has built it already (it is solved once, here).
+    caller has built it already; a program whose solve failed or timed out may be passed
+    again with another guess (``generator.polish`` tries its warm starts on one program), one
+    that solved may not (ValueError).
     ``time_limit_s``: wall-clock budget from this call (or from the program's build, if
-    the caller built it); past it the solver is stopped and ``SolveTimeLimit`` raised.
+    the caller built it and this is its first solve); past it the solver is stopped and
+    ``SolveTimeLimit`` raised.
     The check is one iteration late at most (IPOPT: ~0.1 s; SNOPT: one QP, seconds)."""
     if time_limit_s is not None and not (math.isfinite(time_limit_s) and time_limit_s > 0):
         raise ValueError(f"time_limit_s must be a positive number of seconds, got {time_limit_s!r}")
@@ -76,18 +79,20 @@ def solve(spec: GaitSpec, guess: dict | None = None, warm_start: str = "default"
     if program is not None and (program.spec != spec or program.robot is not r):
         raise ValueError("program was built for another spec or robot")
     if program is not None and program.solved:
-        raise ValueError("program has been solved already: build a new Dircon")
+        raise ValueError("program has been solved already: build a new Dircon (only a failed solve may be re-run)")
     first = stepping_stone(spec) if guess is None else None
     if first is not None:
         return _solve_from(first, spec, warm_start, program, time_limit_s)
     d = program if program is not None else Dircon(spec, r)
-    d.solved = True
-    t_prior = d.build_s if program is not None else 0.0  # built by the caller
+    t_prior = d.build_s if program is not None and d.solves == 0 else 0.0  # built by the caller, for this solve
+    d.solves += 1
+    d.evaluations.reset()
     g = guess if guess is not None else default_guess(d)
     x0 = set_guess(d, g)
     deadline = None if time_limit_s is None else t0 - t_prior + time_limit_s
     t_build = time.perf_counter() - t0 + t_prior
     run = _run(d, x0, g, deadline, time_limit_s)
+    d.solved = run.ok
     t_build += run.build_s
     t_solve = time.perf_counter() - t0 - (t_build - t_prior)
     status = "solved" if run.ok else ("infeasible" if run.infeasible else "failed")

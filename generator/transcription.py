@@ -363,6 +363,10 @@ class Evaluations:
         self.deadline: float | None = None  # time.perf_counter() value
         self.expired = False
 
+    def reset(self) -> None:
+        """Before a solve: count from zero, no deadline, not expired."""
+        self.count, self.deadline, self.expired = 0, None, False
+
     def tick(self) -> None:
         self.count += 1
         if self.deadline is not None and time.perf_counter() > self.deadline:
@@ -426,7 +430,10 @@ class Dircon:
         self.rows = RowBuilder(self.robot, self.spec)
         self._build()
         self.build_s = time.perf_counter() - t0
-        self.solved = False  # set by generator.solve.solve: a program is solved once
+        # set by generator.solve.solve: a program that solved is not solved again; one whose solve
+        # failed or timed out may be solved again from another guess (its build time counted once)
+        self.solved = False
+        self.solves = 0  # solves started on it
 
     # -- the program, group by group (the order of the rows is the order of these calls)
     def _build(self) -> None:

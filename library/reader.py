@@ -503,12 +503,23 @@ class Library:
         ``arrays=False`` reads the attributes, names, knot times ``t`` and ``stride`` only (cheap:
         enough for ``duration`` and ``speed``); every other array field stays None.
         """
+        return self._verified_read(gait_id, lambda g: self._read_gait(gait_id, g, arrays))
+
+    def duals_key(self, gait_id: str) -> str | None:
+        """The program layout key of the multipliers ``gait_id`` stores (``duals``' attribute
+        ``layout_key``, SCHEMA.md), None when it stores none: that attribute alone is read (its
+        gait verified as by ``get``).  GaitNotFound / LibraryError as ``get``."""
+        return self._verified_read(gait_id, lambda g: str(g[S.DUALS].attrs[S.DUALS_KEY]) if S.DUALS in g else None)
+
+    def _verified_read(self, gait_id: str, read: Any) -> Any:
+        """``read(group)`` of gait ``gait_id`` once its digest is verified: GaitNotFound if absent, the
+        named LibraryError (``_damaged``) when it does not read."""
         g = self._f[S.GAITS].get(gait_id) if isinstance(gait_id, str) and gait_id else None
         if not isinstance(g, h5py.Group):
             raise GaitNotFound(f"no gait {gait_id!r} in {self.path}")
         try:
             self._verify_gait(gait_id, g)
-            return self._read_gait(gait_id, g, arrays)
+            return read(g)
         except LibraryError:
             raise
         except Exception as e:

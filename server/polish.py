@@ -29,7 +29,7 @@ from typing import Any, TypeVar
 from gaitlib.server.errors import ApiError
 from starlette.concurrency import run_in_threadpool
 
-__all__ = ["POLISH_QUEUE", "POLISH_SLOTS", "Solvers"]
+__all__ = ["POLISH_QUEUE", "POLISH_SLOTS", "Solvers", "terrain_at"]
 
 POLISH_SLOTS = 1  # polishes at a time (each keeps a core busy for seconds)
 POLISH_QUEUE = 4  # polishes waiting behind them, at most
@@ -109,11 +109,14 @@ class Solvers:
         finally:
             self.waiting -= 1
 
-    async def check(self, work: Callable[[], T]) -> T:
-        """Run the dense check ``work`` in a thread, two at a time; 409 without the solve extra."""
+    async def check(self, blend: Any, terrain: Any) -> dict[str, Any]:
+        """The independent dense check of ``blend`` on ``terrain`` (``generator.blend_check.check_answer``)
+        in a thread, two at a time; 409 without the solve extra."""
         await self.ensure("check")
+        from gaitlib.generator.blend_check import check_answer  # loaded already (``load``)
+
         async with self._checks:
-            return await run_in_threadpool(work)
+            return await run_in_threadpool(check_answer, blend, terrain)
 
 
 def terrain_at(library: Any, blend: Any) -> Any:
@@ -121,11 +124,3 @@ def terrain_at(library: Any, blend: Any) -> Any:
     from gaitlib.generator.blend_check import terrain_of
 
     return terrain_of(library, blend)
-
-
-def check_doc(terrain: Any, blend: Any) -> dict[str, Any]:
-    """The independent dense check of an answer at its exact point (``generator.blend_check``):
-    ``{passed, failures, samples, figures}``."""
-    from gaitlib.generator.blend_check import judge
-
-    return judge(blend, terrain).to_dict()

@@ -23,9 +23,10 @@ import httpx
 import numpy as np
 import pytest
 from gaitlib.generator import polish as P
-from gaitlib.generator.blend_check import judge, terrain_of
+from gaitlib.generator.blend_check import check_answer, judge, terrain_of
 from gaitlib.generator.check import trajectory_residual
 from gaitlib.library import Library, LibraryError
+from gaitlib.library.interpolate import query
 from gaitlib.server.errors import ApiError
 from gaitlib.server.polish import Solvers
 from gaitlib.server.run import BackgroundServer
@@ -49,6 +50,8 @@ def test_duals_are_stored_read_back_and_digested(real_library, small_flat, tmp_p
     with Library(real_library) as lib:
         g = lib.get("flat-speed0.500")
         assert lib.get("stairs-rise+0.030-speed0.500").duals is None  # a failed gait stores none
+        assert lib.duals_key("stairs-rise+0.030-speed0.500") is None
+        assert lib.duals_key("flat-speed0.500") == g.duals["key"]  # the attribute alone (polish.prebuild)
         assert lib.verify()["intact"]
     assert g.duals["key"] == result.duals["key"]
     np.testing.assert_array_equal(g.duals["lam_x"], result.duals["lam_x"])
@@ -58,8 +61,9 @@ def test_duals_are_stored_read_back_and_digested(real_library, small_flat, tmp_p
     with h5py.File(bad, "r+") as f:
         ds = f["gaits/flat-speed0.500/duals/lam_g"]
         ds[0] = ds[0] + 1.0  # a valid HDF5 write: only the gait's digest can tell
-    with Library(bad) as lib, pytest.raises(LibraryError, match="flat-speed0.500"):
-        lib.get("flat-speed0.500")
+    for read in (lambda lib: lib.get("flat-speed0.500"), lambda lib: lib.duals_key("flat-speed0.500")):
+        with Library(bad) as lib, pytest.raises(LibraryError, match="flat-speed0.500"):
+            read(lib)  # the gait's digest is checked before its key is believed
 
 
 def test_knot_blend_halfway_blends_mode_durations_and_scales_velocities(real_library):
@@ -95,6 +99,28 @@ def test_polish_solves_at_the_exact_point(polished):
     assert res["max_dynamics_residual"] < 2e-2  # a solved gait on coarse knots, judged densely on Drake's plant
     v = judge(a, terrain)
     assert v["stance_drift"].value < 1e-3 and v["swing_force"].value <= 1.0 and v["penetration"].value > -1e-3
+
+
+def test_a_program_whose_solve_failed_is_solved_again_from_the_next_start(real_library, small_flat):
+    """polish tries its warm starts on one program: a solve stopped by its time limit leaves the
+    program to be solved from the next start, one that solved refuses a second solve."""
+    from gaitlib.generator.guess import guess_from_result
+    from gaitlib.generator.robot import default_robot
+    from gaitlib.generator.solve import solve
+    from gaitlib.generator.transcription import Dircon, SolveTimeLimit
+
+    with Library(real_library) as lib:
+        spec = P.polish_spec(lib, "flat", {"speed": SPEED})
+    d = Dircon(spec, default_robot())
+    guess = guess_from_result(d, small_flat[0], predict=True)
+    with pytest.raises(SolveTimeLimit):
+        solve(spec, guess=guess, program=d, time_limit_s=1e-6)
+    assert not d.solved and d.solves == 1
+    res = solve(spec, guess=guess, program=d, time_limit_s=600)
+    assert res.status == "solved" and d.solved and d.solves == 2, res.reason
+    assert res.solver["iterations"] > 0 and d.evaluations.expired is False
+    with pytest.raises(ValueError, match="solved already"):
+        solve(spec, guess=guess, program=d)
 
 
 def test_polish_at_a_usable_grid_point_is_its_gait(real_library):
@@ -152,11 +178,14 @@ def test_rest_polish_check_and_cache(polish_server, monkeypatch):
     assert e.status_code == 409 and e.json()["field"] == "polish" and "not tried" in e.json()["detail"]
 
 
-def test_rest_check_and_bad_values(polish_server):
+def test_rest_check_and_bad_values(polish_server, real_library):
     _, http = polish_server
     r = http.get("/api/query", params={"family": "flat", "speed": 0.5, "check": "true"}).json()
     assert r["exact"] and set(r["check"]) == {"passed", "failures", "samples", "figures"}
     assert r["check"]["figures"]["stance_drift"]["value"] < 1e-3
+    with Library(real_library) as lib:  # the one check of an answer, which the CLI's --check reports too
+        b = query(lib, "flat", {}, 0.5)
+        assert r["check"] == json.loads(json.dumps(check_answer(b, terrain_of(lib, b))))
     for name in ("check", "polish"):
         b = http.get("/api/query", params={"family": "flat", "speed": 0.5, name: "maybe"})
         assert b.status_code == 422 and b.json()["field"] == name, b.text

@@ -19,7 +19,7 @@ from gaitlib.server.documents import blend_doc, csv_response, encode, json_respo
 from gaitlib.server.errors import ERRORS, ApiError, only
 from gaitlib.server.exports import FORMAT_DOC, blend_export, check_format
 from gaitlib.server.holder import LoadedLibrary
-from gaitlib.server.polish import check_doc, terrain_at
+from gaitlib.server.polish import terrain_at
 from gaitlib.server.state import app_state
 
 router = APIRouter()
@@ -134,7 +134,7 @@ async def query_gait(
         await st.solvers.ensure("check")
         b, terrain = await st.reads.run(v, lambda: _with_terrain(v, _blend(v, point)))
     doc = blend_doc(b)
-    doc["check"] = await st.solvers.check(lambda: check_doc(terrain, b))
+    doc["check"] = await st.solvers.check(b, terrain)
     return json_response(doc)
 
 
@@ -159,7 +159,7 @@ async def _polished(st: Any, point: dict[str, Any], check: bool, fmt: str | None
         doc = blend_doc(polished.answer)
         doc["polish"] = polished.report
         if check:
-            doc["check"] = await st.solvers.check(lambda: check_doc(terrain, polished.answer))
+            doc["check"] = await st.solvers.check(polished.answer, terrain)
         body = encode(doc)
         if from_cache:
             v.cache.put(key, body)
