@@ -1,7 +1,8 @@
 """Blend quality: seeded random off-grid lookups judged densely on Drake's plant (issue 16).
 
     python -m gaitlib.generator.blend_bench LIB.h5 [--points N] [--seed S] [--family F ...]
-                                                   [--old] [--allow-uncertified] [--json OUT]
+                                                   [--old] [--allow-uncertified] [--lookup-only]
+                                                   [--json OUT]
 
 For each family, ``--points`` seeded random points inside the grid and off every grid value
 are looked up (``library.interpolate.query`` at 100 Hz) and judged by
@@ -12,7 +13,8 @@ REST API: a corner not solved or not walked, or corners that cannot be blended) 
 is a failure.  ``--old`` judges the pre-issue-16 blend in one global phase instead.  Printed:
 per family the pass count, the refusals, how often each figure failed and its worst value
 (where: point, time, which); then the in-process lookup time (p50, p90) of the mode-aligned
-and of the global-phase blend over the same points.  The default seed is used by no test.
+and of the global-phase blend over the same points (``--lookup-only``: only these times, no
+judge).  The default seed is used by no test.
 """
 
 from __future__ import annotations
@@ -130,6 +132,17 @@ def _fmt_point(pt: dict[str, float]) -> str:
 
 
 def report(rows: list[dict], times: dict[str, list[float]]) -> None:
+    if rows:
+        _report_rows(rows)
+    for method, ts in times.items():
+        if ts:
+            ms = np.asarray(ts) * 1e3
+            print(f"lookup ({method}, {RATE_HZ:g} Hz, no check): wall p50 {np.percentile(ms[:, 0], 50):.3f} ms, "
+                  f"p90 {np.percentile(ms[:, 0], 90):.3f} ms; CPU p50 {np.percentile(ms[:, 1], 50):.3f} ms "
+                  f"over {len(ms)} lookups")
+
+
+def _report_rows(rows: list[dict]) -> None:
     print("| family | blend | passed | refused (409) / errors | failed figures | worst figures (point, t, which) |")
     print("|---|---|---|---|---|---|")
     for r in rows:
@@ -142,12 +155,6 @@ def report(rows: list[dict], times: dict[str, list[float]]) -> None:
               f"{failed} | {worst or '-'} |")
         for why, n in r["refusals"].items():
             print(f"  {r['family']}: {n} x {why}", file=sys.stderr)
-    for method, ts in times.items():
-        if ts:
-            ms = np.asarray(ts) * 1e3
-            print(f"lookup ({method}, {RATE_HZ:g} Hz, no check): wall p50 {np.percentile(ms[:, 0], 50):.3f} ms, "
-                  f"p90 {np.percentile(ms[:, 0], 90):.3f} ms; CPU p50 {np.percentile(ms[:, 1], 50):.3f} ms "
-                  f"over {len(ms)} lookups")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -155,6 +162,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--old", action="store_true", help="judge the old global-phase blend instead")
     ap.add_argument("--allow-uncertified", action="store_true",
                     help="blend corners that did not walk instead of counting the point as refused")
+    ap.add_argument("--lookup-only", action="store_true",
+                    help="only time the lookups (no dense judge): the in-process lookup p50")
     a = ap.parse_args(argv)
     if a.points < 1:
         ap.error(f"--points = {a.points} must be >= 1")
@@ -164,7 +173,8 @@ def main(argv: list[str] | None = None) -> int:
     with Library(a.library) as lib:
         for fam in families_asked(ap, lib, a.family):
             pts = points(lib, fam, a.points, rng)
-            rows.append(measure(lib, fam, pts, method, a.allow_uncertified))
+            if not a.lookup_only:
+                rows.append(measure(lib, fam, pts, method, a.allow_uncertified))
             for m in times:
                 times[m] += lookup_times(lib, fam, pts, m)
     report(rows, times)

@@ -320,9 +320,8 @@ def _landing_changes(model: StanceModel, corners: list[PiecewiseTrajectory], w: 
     d = np.zeros((n_modes + 1, len(corners[0].q_names)))
     if n_modes < 2:
         return d
-    q_td = sum(wc * np.array([p.q[-1] for p in c.modes[:-1]]) for c, wc in zip(corners, w))  # at each touchdown
-    zero = np.zeros_like(q_td)
-    model.project(q_td, zero.copy(), zero.copy(), side_index[:-1], footholds[:-1])
+    q_td = sum(wc * c.touchdown_q for c, wc in zip(corners, w))  # at each touchdown
+    model.place(q_td, side_index[:-1], footholds[:-1])  # its base on mode m's foot
     d[1:n_modes] = model.land(q_td, side_index[1:], footholds[1:])
     return d
 

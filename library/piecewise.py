@@ -27,6 +27,7 @@ Imports only numpy and the standard library.
 
 from __future__ import annotations
 
+import functools
 import math
 import weakref
 from dataclasses import dataclass
@@ -102,7 +103,7 @@ def mode_pieces(rec: Any, m: int) -> ModePieces:
     return ModePieces(t, as_f(rec.q), as_f(rec.v), as_f(rec.vdot), as_f(rec.u), tf[order], ff[order])
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # identity equality and hash: ``_joined`` caches by the layouts themselves
 class Layout:
     """A trajectory's pieces laid end to end for ``evaluate``: every mode's knots in order (an
     impact's time twice, once per mode), their (q, v, vdot, u) side by side, the force breaks
@@ -142,7 +143,41 @@ def _interval(t: np.ndarray, tau: np.ndarray, offset: np.ndarray, lo: np.ndarray
     its mode's [lo, hi - 1] (a time on an impact thus stays in the mode asked for)."""
     j = np.stack([np.searchsorted(tc, xc, side="right") for tc, xc in zip(t, tau)])
     j += offset[:, None] - 1
-    return np.clip(j, lo, hi - 1, out=j).reshape(-1)
+    np.maximum(j, lo, out=j)  # np.clip(j, lo, hi - 1), cheaper
+    return np.minimum(j, hi - 1, out=j).reshape(-1)
+
+
+@dataclass(frozen=True)
+class _Joined:
+    """Trajectories' layouts laid end to end (``evaluate``'s input), with each one's offsets."""
+
+    t: np.ndarray  # (sum K,)
+    x: np.ndarray
+    force_t: np.ndarray
+    forces: np.ndarray
+    kof: np.ndarray  # (C,) each layout's first knot in ``t``
+    fof: np.ndarray  # (C,) and first force break in ``force_t``
+    bounds: np.ndarray  # (C, 4, M) the layouts' ``bounds`` shifted by their offsets
+    knot_t: tuple[np.ndarray, ...]  # each layout's own ``t``
+    force_ts: tuple[np.ndarray, ...]  # and ``force_t``
+
+
+def _join(layouts: tuple[Layout, ...]) -> _Joined:
+    """The layouts joined (``_joined``: cached)."""
+    kof = np.cumsum([0] + [len(k.t) for k in layouts])[:-1]
+    fof = np.cumsum([0] + [len(k.force_t) for k in layouts])[:-1]
+    bounds = np.stack([k.bounds for k in layouts])
+    bounds[:, :2] += kof[:, None, None]
+    bounds[:, 2:] += fof[:, None, None]
+    cat = (lambda a: a[0]) if len(layouts) == 1 else np.concatenate
+    return _Joined(cat([k.t for k in layouts]), cat([k.x for k in layouts]), cat([k.force_t for k in layouts]),
+                   cat([k.forces for k in layouts]), kof, fof, bounds, tuple(k.t for k in layouts),
+                   tuple(k.force_t for k in layouts))
+
+
+# several layouts joined, cached by their identity (a layout is immutable): a blend's corners are
+# joined once while its cell is asked, not per lookup; bounded (it keeps its layouts alive)
+_joined = functools.lru_cache(maxsize=256)(_join)
 
 
 def evaluate(layouts: list[Layout], mode: np.ndarray, tau: np.ndarray) -> dict[str, np.ndarray]:
@@ -155,19 +190,11 @@ def evaluate(layouts: list[Layout], mode: np.ndarray, tau: np.ndarray) -> dict[s
     ``tau`` must lie in its mode's span (``PiecewiseTrajectory.sample`` clamps it)."""
     n_c, n = tau.shape
     nq = layouts[0].nq
-    kof = np.cumsum([0] + [len(k.t) for k in layouts])[:-1]  # each trajectory's offset in the joined knots
-    fof = np.cumsum([0] + [len(k.force_t) for k in layouts])[:-1]
-    if n_c == 1:
-        k = layouts[0]
-        t, x, ft, fv = k.t, k.x, k.force_t, k.forces
-    else:
-        t, x = np.concatenate([k.t for k in layouts]), np.concatenate([k.x for k in layouts])
-        ft, fv = np.concatenate([k.force_t for k in layouts]), np.concatenate([k.forces for k in layouts])
-    bounds = np.stack([k.bounds for k in layouts])[:, :, mode]  # (C, 4, N)
-    bounds[:, :2] += kof[:, None, None]
-    bounds[:, 2:] += fof[:, None, None]
-    j = _interval([k.t for k in layouts], tau, kof, bounds[:, 0], bounds[:, 1])
-    jf = _interval([k.force_t for k in layouts], tau, fof, bounds[:, 2], bounds[:, 3])
+    lay = _join(tuple(layouts)) if n_c == 1 else _joined(tuple(layouts))
+    t, x, ft, fv = lay.t, lay.x, lay.force_t, lay.forces
+    bounds = lay.bounds[:, :, mode]  # (C, 4, N)
+    j = _interval(lay.knot_t, tau, lay.kof, bounds[:, 0], bounds[:, 1])
+    jf = _interval(lay.force_ts, tau, lay.fof, bounds[:, 2], bounds[:, 3])
     tau = tau.reshape(-1)
     x0, x1 = x[j], x[j + 1]  # (q, v, vdot, u) at the interval's ends
     h = (t[j + 1] - t[j])[:, None]
@@ -248,6 +275,8 @@ class PiecewiseTrajectory(CallableTrajectory):
         self.layout = Layout.of(modes)
         self._starts = np.array([p.start for p in modes])
         self._ends = np.array([p.end for p in modes])
+        # (M - 1, nq) the configuration at each touchdown (the end of every mode but the last)
+        self.touchdown_q = np.array([p.q[-1] for p in modes[:-1]]).reshape(len(modes) - 1, modes[0].q.shape[1])
 
     @classmethod
     def from_record(cls, rec: Any) -> PiecewiseTrajectory:

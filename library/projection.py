@@ -52,7 +52,25 @@ class StanceModel:
         self.seg_rows = np.stack([np.pad(sg.rows, ((0, k - len(sg.rows)), (0, 0))) for sg in segs])
         self.seg_offsets = np.stack([np.pad(sg.offsets, ((0, k - len(sg.rows)), (0, 0))) for sg in segs])
         self.rest_row, self.flat = np.stack(rows), np.array(flat)  # per side, in SIDES order
+        legs = [np.flatnonzero(r) for r in self.rest_row]
+        if any(len(leg) != 3 for leg in legs):
+            raise ModelError(f"the legs have {[len(leg) for leg in legs]} joints below the base: "
+                             "the landing IK needs 3 each")
+        self.legs = np.stack(legs)  # (2, 3) each side's leg joints
         self.rest = [i for i in range(len(q_names)) if i not in (self.ix, self.iz)]
+
+    def place(self, q: np.ndarray, side: np.ndarray, foothold: np.ndarray, v: np.ndarray | None = None,
+              jacobian: bool = False, row: np.ndarray | None = None) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """In place: the base pose of every configuration (``side``: index in ``SIDES`` of its stance
+        foot) so that its stance foot lies flat with the centre of its points at ``foothold`` (N, 2);
+        returns the centre's Jacobian (with ``jacobian``) and ``Jdot v`` (with ``v``) there
+        (``row``: ``rest_row[side]`` when the caller has it)."""
+        ix, iz, ip = self.ix, self.iz, self.ipitch
+        q[:, ip] = self.flat[side] - (q * self.rest_row[side] if row is None else q * row).sum(axis=1)
+        q[:, ix] = q[:, iz] = 0.0
+        centre, J, bias = segment_kinematics(self.seg_rows[side], self.seg_offsets[side], q, v, jacobian)
+        q[:, ix], q[:, iz] = foothold[:, 0] - centre[:, 0], foothold[:, 1] - centre[:, 1]
+        return J, bias
 
     def project(self, q: np.ndarray, v: np.ndarray, vdot: np.ndarray, side: np.ndarray, foothold: np.ndarray) -> None:
         """In place: the base of every sample (``side``: index in ``SIDES`` of its stance foot) so
@@ -60,12 +78,9 @@ class StanceModel:
         rest (J v = 0, J vdot + Jdot v = 0)."""
         ix, iz, ip, rest = self.ix, self.iz, self.ipitch, self.rest
         row = self.rest_row[side]
-        q[:, ip] = self.flat[side] - (q * row).sum(axis=1)
         v[:, ip] = -(v * row).sum(axis=1)
         vdot[:, ip] = -(vdot * row).sum(axis=1)
-        q[:, ix] = q[:, iz] = 0.0
-        centre, J, bias = segment_kinematics(self.seg_rows[side], self.seg_offsets[side], q, v)
-        q[:, ix], q[:, iz] = foothold[:, 0] - centre[:, 0], foothold[:, 1] - centre[:, 1]
+        J, bias = self.place(q, side, foothold, v, jacobian=True, row=row)
         J = J[:, :, rest]
         vel = -np.einsum("nij,nj->ni", J, v[:, rest])
         v[:, ix], v[:, iz] = vel[:, 0], vel[:, 1]
@@ -79,11 +94,11 @@ class StanceModel:
         joints (the first error is millimetres: two steps leave ~1e-12 m)."""
         q = q.copy()
         rows, offsets, row = self.seg_rows[side], self.seg_offsets[side], self.rest_row[side]
-        legs = np.stack([np.flatnonzero(r) for r in row])  # (B, 3) the leg's joints
+        legs = self.legs[side]  # (B, 3) the leg's joints
         b = np.arange(len(q))[:, None]
         delta = np.zeros_like(q)
         for _ in range(2):
-            p, J, _ = segment_kinematics(rows, offsets, q, q)
+            p, J, _ = segment_kinematics(rows, offsets, q, None)
             p = p + q[:, [self.ix, self.iz]]
             err = np.concatenate([p - target, ((q * row).sum(axis=1) + q[:, self.ipitch] - self.flat[side])[:, None]],
                                  axis=1)

@@ -30,7 +30,7 @@ class ModeWarp:
 
     def phase(self, t: np.ndarray, mode: np.ndarray) -> np.ndarray:
         """(N,) the local phase in [0, 1] of blend times ``t`` in ``mode``."""
-        return np.clip((t - self.mode_start[mode]) / self.T[mode], 0.0, 1.0)
+        return np.minimum(np.maximum((t - self.mode_start[mode]) / self.T[mode], 0.0), 1.0)  # np.clip, cheaper
 
     def corner_times(self, mode: np.ndarray, p: np.ndarray) -> np.ndarray:
         """(C, N) each corner's own time at local phase ``p`` of ``mode``."""
@@ -44,14 +44,14 @@ class ModeWarp:
         """(C, N) ``r_i``: how fast each corner moves against the blend at samples in ``mode`` (N,)."""
         return self.lengths[:, mode] / self.T[mode]
 
-    def factors(self, mode: np.ndarray) -> dict[int, np.ndarray]:
-        """(C, N) weights per power of ``r`` (0: ``w``, 1: ``w r``, 2: ``w r^2``) at samples in ``mode``."""
-        r = self.rates(mode)
-        wn = np.broadcast_to(self.w[:, None], r.shape)
-        wr = wn * r
-        return {0: wn, 1: wr, 2: wr * r}
-
     def blend(self, x: dict[str, np.ndarray], mode: np.ndarray) -> dict[str, np.ndarray]:
-        """The corners' values ``x`` ({name: (C, N, ...)}) at samples in ``mode`` blended (``SCALED``)."""
-        f = self.factors(mode)
-        return {k: np.einsum("cn,cn...->n...", f[SCALED.get(k, 0)], a) for k, a in x.items()}
+        """The corners' values ``x`` ({name: (C, N, ...)}) at samples in ``mode`` blended (``SCALED``):
+        weighed by ``w`` (positions, torques, forces), ``w r`` (velocities), ``w r^2`` (accelerations)."""
+        r = self.rates(mode)
+        wr = self.w[:, None] * r
+        f = {1: wr, 2: wr * r}
+        out = {}
+        for k, a in x.items():
+            p = SCALED.get(k, 0)
+            out[k] = np.einsum("c,cn...->n...", self.w, a) if p == 0 else np.einsum("cn,cn...->n...", f[p], a)
+        return out

@@ -51,7 +51,12 @@ def touchdowns_from_knots(knot_t: np.ndarray, knot_mode: np.ndarray, n_modes: in
 
 
 def _shape(name: str, a: np.ndarray, want: tuple[int | None, ...]) -> None:
-    if a.ndim != len(want) or any(w is not None and w != n for w, n in zip(want, a.shape)):
+    ok = a.ndim == len(want)
+    for w, n in zip(want, a.shape) if ok else ():  # a loop, not any(): this runs on every lookup
+        if w is not None and w != n:
+            ok = False
+            break
+    if not ok:
         shown = "(" + ", ".join("?" if w is None else str(w) for w in want) + ("," if len(want) == 1 else "") + ")"
         raise ValueError(f"Trajectory.{name} has shape {a.shape}, expected {shown}")
 
