@@ -12,7 +12,8 @@ close to feasible.
 from __future__ import annotations
 
 import numpy as np
-from gaitlib.generator.transcription import IMPULSE_SCALE, N_ROWS, Dircon
+from gaitlib.generator.rows import IMPULSE_SCALE, N_ROWS
+from gaitlib.generator.transcription import Dircon
 
 HIP_HEIGHT = 0.70  # m above the stance tread (legs are 0.75 m: knees bent)
 SWING_APEX = 0.07  # m above the higher of the two treads of a swing

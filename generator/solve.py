@@ -19,8 +19,9 @@ from gaitlib.generator.guess import default_guess, guess_from_result, set_guess
 from gaitlib.generator.nlp import solve_exact
 from gaitlib.generator.result import GaitResult
 from gaitlib.generator.robot import default_robot
+from gaitlib.generator.rows import IMPULSE_SCALE
 from gaitlib.generator.spec import GaitSpec, stepping_stone
-from gaitlib.generator.transcription import IMPULSE_SCALE, Dircon, SolveTimeLimit
+from gaitlib.generator.transcription import Dircon, SolveTimeLimit
 from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
 
 robot = default_robot

@@ -58,7 +58,7 @@ def test_every_binding_matches_finite_differences(program):
 def test_cached_row_functions_take_each_programs_terrain():
     """Row functions are shared between programs of the same shape; each binding carries its
     own mode's numbers, so a program built from the cache evaluates as one built afresh."""
-    import gaitlib.generator.transcription as tr
+    import gaitlib.generator.rows as tr
     from gaitlib.generator.terrain import Stairs
 
     a = EXPERIMENTS["stairs"].with_(knots=(4, 6, 4))

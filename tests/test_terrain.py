@@ -5,10 +5,10 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from gaitlib.generator.modes import plan_modes
 from gaitlib.generator.robot import default_robot
 from gaitlib.generator.spec import EXPERIMENTS, GaitSpec, SpecError
 from gaitlib.generator.terrain import Piles, Stairs, TerrainError, terrain_from_dict
-from gaitlib.generator.transcription import plan_modes
 
 
 def test_stairs_treads_and_risers():
@@ -163,7 +163,8 @@ def test_the_first_knot_after_lift_off_asks_only_for_the_tread_just_left():
     it, for the top of the tread the foot has just left (it leaves at rest: d* one knot later
     meant accelerations of up to 10 g)."""
     from gaitlib.generator.guess import default_guess
-    from gaitlib.generator.transcription import COMPLEMENTARITY_SCALE, Dircon
+    from gaitlib.generator.rows import COMPLEMENTARITY_SCALE
+    from gaitlib.generator.transcription import Dircon
 
     r = default_robot()
     spec = EXPERIMENTS["stairs_down"].with_(knots=(4, 6, 4))
@@ -213,7 +214,8 @@ def test_the_last_knot_before_touchdown_asks_for_the_landing_margin():
     ``limits.landing_margin`` (by default the edge margin: the same row; 0: the tread's top,
     no drop of the margin in the last interval)."""
     from gaitlib.generator.guess import default_guess, set_guess
-    from gaitlib.generator.transcription import COMPLEMENTARITY_SCALE, Dircon
+    from gaitlib.generator.rows import COMPLEMENTARITY_SCALE
+    from gaitlib.generator.transcription import Dircon
 
     r = default_robot()
     base = EXPERIMENTS["stairs"].with_(knots=(4, 6, 4))
