@@ -27,10 +27,11 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
-from gaitlib.generator.modes import plan_modes
+from gaitlib.generator.modes import FixedStates, ModeSequence, periodic_sequence, plan_modes
 from gaitlib.generator.robot import Robot
 from gaitlib.generator.rows import N_ROWS, RowBuilder, q_bounds
 from gaitlib.generator.spec import GaitSpec
+from gaitlib.generator.terrain import INFINITE
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.solvers import MathematicalProgram
 
@@ -106,13 +107,17 @@ def wrap(f: ca.Function, params: np.ndarray, counter: Evaluations | None = None)
 class Dircon:
     """The decision variables and the program of one gait; ``build`` fills them."""
 
-    spec: GaitSpec
+    spec: GaitSpec  # limits, bounds, weights and solver settings (and, by default, the sequence)
     robot: Robot
+    sequence: ModeSequence | None = None  # default: periodic_sequence(spec)
     prog: MathematicalProgram = field(init=False)
 
     def __post_init__(self) -> None:
         t0 = time.perf_counter()
-        self.plans = plan_modes(self.spec, self.robot)
+        if self.sequence is None:
+            self.sequence = periodic_sequence(self.spec)
+        self.terrain = self.sequence.terrain
+        self.plans = plan_modes(self.spec, self.robot, self.sequence)
         self.rows = RowBuilder(self.robot, self.spec)
         self._build()
         self.build_s = time.perf_counter() - t0
@@ -126,7 +131,7 @@ class Dircon:
         self._contact_bounds()
         pinned = self._timing()
         self._footholds(pinned)
-        self._periodicity()
+        self._boundary()
         self._slack_bounds()
         if VARIABLE_SCALING:
             self._scaling()
@@ -195,14 +200,24 @@ class Dircon:
         self.prog.AddBoundingBoxConstraint(-b.velocity_slack, b.velocity_slack, self.gam.ravel())
 
     def _timing(self) -> bool:
-        """Time steps, durations (T0 + T2 = T1, total in spec.duration) and speed; True when
-        the duration is pinned to stride / speed (level stairs at an equal speed)."""
-        spec, b, prog = self.spec, self.spec.bounds, self.prog
+        """Time steps and mode durations; periodic: the phase row (T0 + T2 = T1), the total in
+        its bounds and the speed.  True when the duration is pinned to stride / speed (level
+        stairs at an equal speed)."""
+        b, prog = self.spec.bounds, self.prog
         n = np.array([p.knots - 1 for p in self.plans], dtype=float)
         prog.AddBoundingBoxConstraint(b.h_min, b.h_max, self.h)
-        prog.AddLinearEqualityConstraint(np.array([[n[0], -n[1], n[2]]]), [0.0], self.h)
-        period = spec.terrain.period()
-        t_lo, t_hi = spec.duration
+        if not self.sequence.periodic:
+            return self._fixed_timing(n)
+        bd = self.sequence.boundary
+        if bd.phase is not None:
+            prog.AddLinearEqualityConstraint(np.array([np.asarray(bd.phase) * n]), [0.0], self.h)
+        return self._periodic_timing(n, bd.duration)
+
+    def _periodic_timing(self, n: np.ndarray, duration: tuple[float, float]) -> bool:
+        """The total duration in its bounds and the stride = speed x duration (equal) or >= (min)."""
+        spec, prog = self.spec, self.prog
+        period = self.terrain.period()
+        t_lo, t_hi = duration
         # Level stairs are flat ground whose stride is two treads: they are stated exactly as
         # flat ground is (first foothold pinned, equal steps), with the duration fixed to
         # stride / speed and the stride following from the speed row.  With the stride fixed
@@ -221,19 +236,36 @@ class Dircon:
         prog.AddLinearConstraint(a, [0.0], [hi], np.r_[self.stride, self.h])
         return pinned
 
+    def _fixed_timing(self, n: np.ndarray) -> bool:
+        """Each mode's duration in its bounds (``Mode.duration``); the stride is the base's
+        advance from the start state to the end state."""
+        for p, mode, h in zip(self.plans, self.sequence.modes, self.h):
+            if mode.duration is not None:
+                self.prog.AddLinearConstraint(np.array([[n[p.index]]]), [mode.duration[0]], [mode.duration[1]], [h])
+        self.prog.AddLinearEqualityConstraint(np.array([[1.0, -1.0, 1.0]]), [0.0],
+                                              [self.stride, self.q[-1][0], self.q[0][0]])
+        return False
+
     def _level(self) -> bool:
-        return bool(getattr(self.spec.terrain, "level", False))
+        return bool(getattr(self.terrain, "level", False))
 
     def _footholds(self, pinned: bool) -> None:
         """Footholds in their safe treads (or pinned, equal steps on flat ground) and the
-        stride; ``self.dz`` is the rise of one stride."""
+        stride; ``self.dz`` is the rise from the first foothold to the last."""
         b, prog = self.spec.bounds, self.prog
-        period = self.spec.terrain.period()
+        if not self.sequence.periodic:
+            for p in self.plans:
+                prog.AddBoundingBoxConstraint(p.safe[0], p.safe[1], self.xf[p.index])
+            prog.AddBoundingBoxConstraint(b.stride_min, b.stride_max, self.stride)
+            self.dz = self.plans[-1].tread_z - self.plans[0].tread_z
+            return
+        period = self.terrain.period()
         level = self._level()
         dz = 0.0
         if period is None or level:  # first foothold pinned (level stairs: tread 0's centre), equal steps
             prog.AddBoundingBoxConstraint(0.0, 0.0, self.xf[0])
-            prog.AddLinearEqualityConstraint(np.array([[1.0, -2.0, 1.0]]), [0.0], self.xf)
+            for i in range(1, len(self.plans) - 1):
+                prog.AddLinearEqualityConstraint(np.array([[1.0, -2.0, 1.0]]), [0.0], self.xf[i - 1:i + 2])
             if period is None or pinned:  # the stride follows from the duration and the speed
                 prog.AddBoundingBoxConstraint(b.stride_min, b.stride_max, self.stride)
             else:
@@ -243,13 +275,18 @@ class Dircon:
             dz = 2 * period[1]
             for p in self.plans:
                 prog.AddBoundingBoxConstraint(p.safe[0], p.safe[1], self.xf[p.index])
-        prog.AddLinearEqualityConstraint(np.array([[1.0, -1.0, -1.0]]), [0.0], [self.xf[2], self.xf[0], self.stride])
+        prog.AddLinearEqualityConstraint(np.array([[1.0, -1.0, -1.0]]), [0.0], [self.xf[-1], self.xf[0], self.stride])
         self.dz = dz
 
-    def _periodicity(self) -> None:
-        """End = start shifted by the stride (x) and the stride's rise (z); v and u repeat."""
+    def _boundary(self) -> None:
+        """Periodic: end = start shifted by the stride (x) and the stride's rise (z); v and u
+        repeat.  Fixed: the start and end states within their tolerances (``FixedStates``)."""
         prog, nq, nu = self.prog, self.robot.nq, self.robot.nu
         qs, qe = self.q[0], self.q[-1]
+        bd = self.sequence.boundary
+        if isinstance(bd, FixedStates):
+            self._fixed_states(bd)
+            return
         prog.AddLinearEqualityConstraint(np.array([[1.0, -1.0, -1.0]]), [0.0], [qe[0], qs[0], self.stride])
         A = np.hstack([np.eye(nq - 1), -np.eye(nq - 1)])
         prog.AddLinearEqualityConstraint(A, np.r_[self.dz, np.zeros(nq - 2)], np.r_[qe[1:], qs[1:]])
@@ -257,6 +294,23 @@ class Dircon:
         prog.AddLinearEqualityConstraint(A, np.zeros(nq), np.r_[self.v[-1], self.v[0]])
         A = np.hstack([np.eye(nu), -np.eye(nu)])
         prog.AddLinearEqualityConstraint(A, np.zeros(nu), np.r_[self.u[-1], self.u[0]])
+
+    def _fixed_states(self, bd: FixedStates) -> None:
+        """The start state in boxes; the end state's base x and z relative to the last foothold
+        (x, tread z), the rest in boxes; the inputs at the ends when given."""
+        prog = self.prog
+        qs, qe, last = self.q[0], self.q[-1], self.plans[-1]
+        prog.AddBoundingBoxConstraint(bd.q_start - bd.tol_q, bd.q_start + bd.tol_q, qs)
+        prog.AddBoundingBoxConstraint(bd.v_start - bd.tol_v, bd.v_start + bd.tol_v, self.v[0])
+        rel = np.array([[1.0, -1.0]])
+        prog.AddLinearConstraint(rel, [bd.q_end[0] - bd.tol_q], [bd.q_end[0] + bd.tol_q], [qe[0], self.xf[last.index]])
+        z_end = bd.q_end[1] + last.tread_z
+        prog.AddBoundingBoxConstraint(z_end - bd.tol_q, z_end + bd.tol_q, qe[1])
+        prog.AddBoundingBoxConstraint(bd.q_end[2:] - bd.tol_q, bd.q_end[2:] + bd.tol_q, qe[2:])
+        prog.AddBoundingBoxConstraint(bd.v_end - bd.tol_v, bd.v_end + bd.tol_v, self.v[-1])
+        for u, k in ((bd.u_start, 0), (bd.u_end, -1)):
+            if u is not None:
+                prog.AddBoundingBoxConstraint(u - bd.tol_u, u + bd.tol_u, self.u[k])
 
     def _slack_bounds(self) -> None:
         """The slack of each terrain row of the swing foot in its interval (``SwingRow``)."""
@@ -282,7 +336,7 @@ class Dircon:
             p = self.plans[self.mode_of[k]]
             interior, apex, clear, lifting, landing = swing_knots[k]
             # SNOPT keeps the redundant rows of the last knot: its paths were measured with them
-            end = k == self.K - 1 and self.spec.solver == "ipopt"
+            end = k == self.K - 1 and self.spec.solver == "ipopt" and self.sequence.periodic
             f, lb, ub, par = self.rows.knot(p, bool(self.virtual[k]), interior, apex, clear, lifting, landing, end)
             z = np.r_[self.q[k], self.v[k], self.vd[k], self.u[k], self.lam[k], self.xf[p.index], self.slack[p.index]]
             self._add_rows(f, lb, ub, par, z, f"knot{k}", self.evaluations if k == 0 else None)
@@ -325,19 +379,31 @@ class Dircon:
             p = self.plans[m]
             j = k - self.first[m]
             since_liftoff = j if m > 0 else np.inf
-            to_touchdown = p.knots - 1 - j if m < len(self.plans) - 1 else np.inf
-            apex = (m == 0 and j == 0) or (m == 1 and j == (p.knots - 1) // 2)
+            last = len(self.plans) - 1
+            to_touchdown = p.knots - 1 - j if m < last else np.inf
+            # mid-swing: the first knot (a sequence starts mid-stance) and the middle of every full step
+            apex = (m == 0 and j == 0) or (0 < m < last and j == (p.knots - 1) // 2)
             interior = since_liftoff > 0 and to_touchdown > 0
             clear = since_liftoff > 1 and to_touchdown > 1
             out.append((interior, apex, clear, since_liftoff == 1, to_touchdown == 1))
         return out
 
+    def _nominal_steps(self) -> np.ndarray:
+        """The time step of each mode the effort term weighs its inputs by: the mean duration
+        over all knot intervals (a mode with its own duration bounds: their mean over its own)."""
+        n = np.array([p.knots - 1 for p in self.plans], dtype=float)
+        bd = self.sequence.boundary
+        total = bd.duration if self.sequence.periodic else self.spec.duration
+        h = np.full(len(n), np.mean(total) / n.sum())
+        for i, mode in enumerate(self.sequence.modes):
+            if mode.duration is not None:
+                h[i] = np.mean(mode.duration) / n[i]
+        return h
+
     def _costs(self) -> None:
         r, w = self.robot, self.spec.weights
         prog = self.prog
-        n = np.array([p.knots - 1 for p in self.plans], dtype=float)
-        T = np.mean(self.spec.duration)
-        h_nom = T / (n[0] + n[1] + n[2]) * np.ones(3)
+        h_nom = self._nominal_steps()
         inv_u = 1.0 / r.u_max
         for k in range(self.K):
             m = self.mode_of[k]
@@ -353,8 +419,8 @@ class Dircon:
                     s = np.broadcast_to(scale, (nx,))
                     D = np.hstack([np.diag(s), -np.diag(s)])
                     prog.AddQuadraticCost(2 * w.smooth * D.T @ D, np.zeros(2 * nx), np.r_[x0, x1], is_convex=True)
-        if w.centre > 0 and self.spec.terrain.period() is not None:
-            for p in self.plans:
+        if w.centre > 0:
+            for p in (p for p in self.plans if p.safe[1] - p.safe[0] < INFINITE):  # treads, not flat ground
                 c = 0.5 * (p.safe[0] + p.safe[1])
                 prog.AddQuadraticErrorCost(np.array([[w.centre]]), [c], [self.xf[p.index]])
         if w.impact > 0:
