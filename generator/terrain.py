@@ -251,8 +251,120 @@ class Piles:
         return asdict(self)
 
 
-Terrain = Union[Flat, Stairs, Piles]
-KINDS = {"flat": Flat, "stairs": Stairs, "piles": Piles}
+@dataclass(frozen=True)
+class Joined:
+    """Two terrains joined at a tread: ``first`` for treads ``i < join``, then ``second``'s tread
+    ``i - offset`` moved by (``dx``, ``dz``); the join is at ``x_join`` (the end of
+    ``first``'s last tread, or the start of ``second``'s first one when ``first`` is flat).
+    The terrain a transition walks on (flat, then stairs; stairs, then flat; ...); an edge
+    at the join where the heights differ is a riser like any other."""
+
+    first: Terrain
+    second: Terrain
+    join: int
+    offset: int
+    dx: float
+    dz: float
+    kind: Literal["joined"] = "joined"
+
+    def __post_init__(self) -> None:
+        for name in ("first", "second"):
+            part = getattr(self, name)
+            if isinstance(part, dict):
+                object.__setattr__(self, name, terrain_from_dict(part))
+            if isinstance(getattr(self, name), Joined):
+                raise TerrainError(f"joined.{name} must be a flat, stairs or piles terrain, not a joined one")
+        for name in ("join", "offset"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or not -100 <= v <= 100:
+                raise TerrainError(f"joined.{name} = {v!r} must be an integer in [-100, 100]")
+        object.__setattr__(self, "dx", _check("joined.dx", self.dx, -INFINITE, INFINITE))
+        object.__setattr__(self, "dz", _check("joined.dz", self.dz, -10.0, 10.0))
+
+    @property
+    def x_join(self) -> float:
+        if isinstance(self.first, Flat):
+            return self._second(self.join).x0
+        return self.first.tread(self.join - 1).x1
+
+    def _second(self, i: int) -> Tread:
+        t = self.second.tread(i - self.offset)
+        return Tread(t.x0 + self.dx, t.x1 + self.dx, t.z + self.dz)
+
+    def tread(self, i: int) -> Tread:
+        xj = self.x_join
+        if i < self.join:
+            t = self.first.tread(i)
+            return Tread(t.x0, min(t.x1, xj), t.z)
+        t = self._second(i)
+        return Tread(max(t.x0, xj), t.x1, t.z)
+
+    def period(self) -> tuple[float, float] | None:
+        """None: the treads are not evenly spaced (each mode names its own)."""
+        return None
+
+    def risers_around(self, i: int) -> list[Riser]:
+        """The edges at both ends of tread ``i`` where it meets a tread of another height (as
+        ``Stairs.risers_around``; none across a pile's gap)."""
+        t = self.tread(i)
+        out = []
+        for other, ahead in ((self.tread(i - 1), False), (self.tread(i + 1), True)):
+            touch = abs((other.x0 if ahead else other.x1) - (t.x1 if ahead else t.x0)) < 1e-9
+            if not touch or abs(other.z - t.z) < LEVEL_TOL:
+                continue
+            width = min(t.x1 - t.x0, other.x1 - other.x0)  # the room the slack may use: flat ground is not all room
+            zb, za = (t.z, other.z) if ahead else (other.z, t.z)
+            out.append(Riser(t.x1 if ahead else t.x0, zb, za, width))
+        return sorted(out, key=lambda r: r.x)
+
+    def support(self, i: int) -> tuple[float, float]:
+        """The level ground a foot on tread ``i`` stands on."""
+        part, j = (self.first, i) if i < self.join else (self.second, i - self.offset)
+        s0, s1 = part.support(j)
+        if i >= self.join:
+            s0, s1 = s0 + self.dx, s1 + self.dx
+        xj = self.x_join
+        return (s0, min(s1, xj)) if i < self.join else (max(s0, xj), s1)
+
+    def tread_index(self, x: float) -> int:
+        """The tread under (or nearest to) ``x``."""
+        lo = -2 if self.join > 0 else self.join - 2
+        best, d_best = lo, math.inf
+        for i in range(lo, self.join + 60):
+            t = self.tread(i)
+            d = max(t.x0 - x, x - t.x1, 0.0)
+            if d < d_best:
+                best, d_best = i, d
+        return best
+
+    def height_at(self, x: float) -> float:
+        if x < self.x_join:
+            return self.first.height_at(x)
+        return self.second.height_at(x - self.dx) + self.dz
+
+    def edges(self, x0: float, x1: float) -> list[tuple[float, float]]:
+        """Corners (x, z_top) in [x0, x1]: ``first``'s before the join, ``second``'s after, and
+        the join's own when the heights there differ."""
+        xj = self.x_join
+        out = [e for e in self.first.edges(x0, min(x1, xj)) if e[0] < xj]
+        out += [(x + self.dx, z + self.dz) for x, z in self.second.edges(x0 - self.dx, x1 - self.dx)
+                if x + self.dx > xj + 1e-9]
+        z_lo, z_hi = self.tread(self.join - 1).z, self.tread(self.join).z
+        if x0 <= xj <= x1 and abs(z_hi - z_lo) > LEVEL_TOL:
+            out.append((xj, max(z_lo, z_hi)))
+        return sorted(out)
+
+    def validate_foot(self, foot_length: float) -> None:
+        self.first.validate_foot(foot_length)
+        self.second.validate_foot(foot_length)
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind, "first": self.first.to_dict(), "second": self.second.to_dict(),
+                "join": self.join, "offset": self.offset, "dx": self.dx, "dz": self.dz}
+
+
+Terrain = Union[Flat, Stairs, Piles, Joined]
+KINDS = {"flat": Flat, "stairs": Stairs, "piles": Piles, "joined": Joined}
 
 
 def terrain_from_dict(d: dict) -> Terrain:
