@@ -60,7 +60,8 @@ class Periodic:
 class FixedStates:
     """The start state (absolute) and the end state: base x and z relative to the last mode's
     foothold, everything else absolute; each within its tolerance (m, rad, m/s, rad/s).
-    ``u_start``/``u_end`` (optional) hold the inputs at the ends within ``tol_u`` (N m)."""
+    ``u_start``/``u_end`` (optional) hold the inputs at the ends within ``tol_u`` (N m);
+    ``speed`` (optional) bounds the mean speed."""
 
     q_start: np.ndarray
     v_start: np.ndarray
@@ -71,6 +72,7 @@ class FixedStates:
     u_start: np.ndarray | None = None
     u_end: np.ndarray | None = None
     tol_u: float = 1.0
+    speed: tuple[float, float] | None = None  # m/s: bounds of the mean speed (base advance / duration)
 
 
 @dataclass(frozen=True)

@@ -244,6 +244,10 @@ class Dircon:
                 self.prog.AddLinearConstraint(np.array([[n[p.index]]]), [mode.duration[0]], [mode.duration[1]], [h])
         self.prog.AddLinearEqualityConstraint(np.array([[1.0, -1.0, 1.0]]), [0.0],
                                               [self.stride, self.q[-1][0], self.q[0][0]])
+        speed = self.sequence.boundary.speed
+        if speed is not None:  # lo T <= stride <= hi T
+            for v, lo, hi in ((speed[0], 0.0, np.inf), (speed[1], -np.inf, 0.0)):
+                self.prog.AddLinearConstraint(np.r_[1.0, -v * n].reshape(1, -1), [lo], [hi], np.r_[self.stride, self.h])
         return False
 
     def _level(self) -> bool:
