@@ -1,4 +1,4 @@
-"""The ``gaitlib`` command: solve, simulate, build, info, query, export, verify, serve.
+"""The ``gaitlib`` command: solve, simulate, transition, build, info, query, export, verify, serve.
 
 Every subcommand validates its options and exits with status 2 and a message naming
 the bad option and the valid values; a failed solve exits 1 and leaves no file; a query
@@ -27,6 +27,7 @@ from gaitlib.cli_common import (
     writable_path,
 )
 from gaitlib.cli_library import cmd_certify, cmd_export, cmd_info, cmd_query, cmd_verify
+from gaitlib.cli_transition import add_transition_command, is_transition_file, simulate_transition_file
 from gaitlib.generator.families import FAMILIES, SPEED, Axis, family, names, terrain_axes
 
 TERRAIN_DURATION = [0.6, 1.2]  # s: ``solve --terrain`` on a family with a terrain axis, unless --duration
@@ -161,6 +162,8 @@ def cmd_simulate(args) -> int:
     if args.strides < 1 or args.strides > 100:
         raise UsageError(f"--strides {args.strides} is outside the valid range [1, 100]")
     perturbation = _perturbation(args)
+    if args.gait is None and is_transition_file(args.gait_file):  # A, then T, then B
+        return simulate_transition_file(args, perturbation)
     g = _open_gait(args.gait_file, args.gait)
     try:
         rep = simulate(
@@ -418,6 +421,7 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--plot", metavar="DIR", help="write the tracking plots (PNG and SVG) here")
     m.add_argument("--json", action="store_true", help="print one JSON object")
     m.set_defaults(func=cmd_simulate)
+    add_transition_command(sub)
     _add_library_commands(sub)
     return p
 

@@ -108,7 +108,9 @@ def _period(terrain: Terrain) -> float | None:
 
 
 def _tread_index(terrain: Terrain, x: float) -> int:
-    """Index of the tread nearest x (treads are centred at i * period)."""
+    """Index of the tread nearest x (treads are centred at i * period; a joined terrain says)."""
+    if hasattr(terrain, "tread_index"):
+        return terrain.tread_index(float(x))
     p = _period(terrain)
     return 0 if p is None else math.floor(float(x) / p + 0.5)
 

@@ -55,7 +55,7 @@ from gaitlib.generator.sim_model import (
     _tread_index,
 )
 from gaitlib.generator.sim_plant import Sim
-from gaitlib.generator.terrain import INFINITE, Flat, Piles, Stairs, Terrain, TerrainError, terrain_from_dict
+from gaitlib.generator.terrain import INFINITE, Flat, Joined, Piles, Stairs, Terrain, TerrainError, terrain_from_dict
 
 DEFAULT_CONTROLLER = CONTROLLERS[0]
 
@@ -122,8 +122,8 @@ def _check_terrain(terrain) -> Terrain:
             return terrain_from_dict(terrain)
         except TerrainError as e:
             raise SimulationError(f"terrain: {e}") from None
-    if not isinstance(terrain, (Flat, Stairs, Piles)):
-        raise SimulationError(f"terrain must be a Flat, Stairs or Piles (or its dict), got {type(terrain).__name__}")
+    if not isinstance(terrain, (Flat, Stairs, Piles, Joined)):
+        raise SimulationError(f"terrain must be a Flat, Stairs, Piles or Joined (or its dict), got {type(terrain).__name__}")
     return terrain
 
 
@@ -204,6 +204,13 @@ def terrain_boxes(terrain: Terrain, x_lo: float, x_hi: float, min_count: int = M
     terrain = _check_terrain(terrain)
     if isinstance(terrain, Flat):
         return [(-INFINITE, INFINITE, 0.0, -1.0)]
+    if isinstance(terrain, Joined):  # each part's boxes on its side of the join (a transition's terrain)
+        xj, dx, dz = terrain.x_join, terrain.dx, terrain.dz
+        first = [(x0, min(x1, xj), zt, zb) for x0, x1, zt, zb in terrain_boxes(terrain.first, min(x_lo, xj - 1), xj)
+                 if x0 < xj]
+        second = [(max(x0 + dx, xj), x1 + dx, zt + dz, zb + dz)
+                  for x0, x1, zt, zb in terrain_boxes(terrain.second, xj - dx, max(x_hi, xj + 1) - dx) if x1 + dx > xj]
+        return first + second
     i0 = _tread_index(terrain, x_lo) - 2
     i1 = max(_tread_index(terrain, x_hi) + 2, i0 + min_count - 1)
     treads = [terrain.tread(i) for i in range(i0, i1 + 1)]

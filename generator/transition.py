@@ -318,11 +318,13 @@ class TransitionSpec:
     spec_a: dict = field(compare=False)
     spec_b: dict = field(compare=False)
     modes: tuple[Mode, ...] = ()
+    time_b: float = 0.0  # s: B's time at the transition's end state (0, or B's mid-stride)
 
     def to_dict(self) -> dict[str, Any]:
         return {"kind": "transition", "steps": self.steps, "terrain": self.terrain.to_dict(),
                 "from": {"family": self.source.family, "grid": self.source.grid, "spec": self.spec_a},
-                "to": {"family": self.target.family, "grid": self.target.grid, "spec": self.spec_b},
+                "to": {"family": self.target.family, "grid": self.target.grid, "spec": self.spec_b,
+                       "time_s": self.time_b},
                 "modes": [{"stance": m.stance, "tread": m.tread, "knots": m.knots, "duration": list(m.duration or ())}
                           for m in self.modes],
                 "boundary_tolerance": dict(BOUNDARY_TOL)}
@@ -368,7 +370,8 @@ def solve_transition(a, b, source: Point, target: Point, steps: int, time_limit_
     result.solver["wall_s"] = time.perf_counter() - t0
     if result.status == "solved":
         apply_check(result, terrain)
-    tspec = TransitionSpec(source, target, steps, terrain, spec_dict(a), spec_dict(b), plan.sequence.modes)
+    tspec = TransitionSpec(source, target, steps, terrain, spec_dict(a), spec_dict(b), plan.sequence.modes,
+                           plan.end_time_b)
     result.spec = tspec
     return result, plan
 
