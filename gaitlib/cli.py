@@ -27,7 +27,7 @@ from gaitlib.cli_common import (
     writable_path,
 )
 from gaitlib.cli_library import cmd_certify, cmd_export, cmd_info, cmd_query, cmd_verify
-from gaitlib.cli_transition import add_transition_command, is_transition_file, simulate_transition_file
+from gaitlib.cli_transition import add_transition_command, simulate_transition_file, transition_to_walk
 from gaitlib.generator.families import FAMILIES, SPEED, Axis, family, names, terrain_axes
 
 TERRAIN_DURATION = [0.6, 1.2]  # s: ``solve --terrain`` on a family with a terrain axis, unless --duration
@@ -162,8 +162,9 @@ def cmd_simulate(args) -> int:
     if args.strides < 1 or args.strides > 100:
         raise UsageError(f"--strides {args.strides} is outside the valid range [1, 100]")
     perturbation = _perturbation(args)
-    if args.gait is None and is_transition_file(args.gait_file):  # A, then T, then B
-        return simulate_transition_file(args, perturbation)
+    transition = transition_to_walk(args.gait_file, args.gait)
+    if transition is not None:  # A, then T, then B
+        return simulate_transition_file(args, perturbation, transition)
     g = _open_gait(args.gait_file, args.gait)
     try:
         rep = simulate(

@@ -17,9 +17,13 @@ def library_info(lib) -> dict:
     overall and per family, failures (not solved, or fell), figures."""
     import statistics
 
+    from gaitlib.library.schema import TRANSITION_FAMILY
+
     summ = lib.summary()
     fams = {}
     for fam, entry in summ["families"].items():
+        if fam == TRANSITION_FAMILY:  # counted apart (``transitions``)
+            continue
         infos = lib.list(family=fam)
         solved = [i for i in infos if i.status == "solved"]
         times, resid, torque, warm = [], [], [], 0
@@ -47,8 +51,21 @@ def library_info(lib) -> dict:
     solved = sum(f["solved"] for f in fams.values())
     prov = {k: summ.get(k) for k in ("created", "generator_version", "git_commit", "git_dirty", "schema_version")
             if k in summ}
-    return {"path": str(lib.path), "total": total, "solved": solved, "failed": total - solved, **summ["walks"],
-            "counts": summ["counts"], **prov, "families": fams}
+    walks = {k: v - summ["families"].get(TRANSITION_FAMILY, {}).get("walks", {}).get(k, 0)
+             for k, v in summ["walks"].items()}
+    counts = {k: v - summ["families"].get(TRANSITION_FAMILY, {}).get("counts", {}).get(k, 0)
+              for k, v in summ["counts"].items()}
+    return {"path": str(lib.path), "total": total, "solved": solved, "failed": total - solved, **walks,
+            "counts": counts, **prov, "families": fams, "transitions": transition_counts(lib)}
+
+
+def transition_counts(lib) -> dict:
+    """The stored transitions: how many, solved, walked (of the solved), and each with its ends."""
+    ts = lib.transitions()
+    solved = [t for t in ts if t.info.status == "solved"]
+    return {"total": len(ts), "solved": len(solved), "walked": sum(t.info.walked is True for t in solved),
+            "fell": sum(t.info.walked is False for t in solved),
+            "not_simulated": sum(t.info.walked is None for t in solved), "list": [t.to_dict() for t in ts]}
 
 
 def cmd_info(args) -> int:
@@ -62,6 +79,12 @@ def cmd_info(args) -> int:
           f"{_walks(info)} (generator {info.get('generator_version')}, commit {info.get('git_commit')}, created {info.get('created')})")
     if not info["verifiable"]:
         print(f"  schema v{info.get('schema_version')}: not verifiable (no digests)")
+    tr = info["transitions"]
+    if tr["total"]:
+        print(f"  transitions: {tr['solved']}/{tr['total']} solved, {_walks(tr)}")
+        for t in tr["list"]:
+            print(f"    {t['status']:<10} {t['gait_id']}: {t['from']} -> {t['to']}"
+                  + (f" ({t['reason'][:120]})" if t["reason"] else ""))
     fmt = lambda x, f: "-" if x is None else format(x, f)
     for fam, f in info["families"].items():
         axes = ", ".join(f"{a['name']} {a['values'][0]:g}..{a['values'][-1]:g} ({len(a['values'])})"

@@ -13,8 +13,7 @@ import json
 import sys
 
 from gaitlib.cli_common import EXIT_FAILED, UsageError, _human, _jsonable, _open_library, writable_path
-
-TRANSITION_FAMILY = "transition"
+from gaitlib.library.schema import TRANSITION_FAMILY
 
 
 def add_transition_command(sub) -> None:
@@ -93,40 +92,41 @@ def _write(out, result, samples, *ends) -> None:
         for k, v in p.grid.items():
             axes.setdefault(p.family, {}).setdefault(k, set()).add(v)
     with LibraryWriter(out, gait_provenance()) as w:
-        w.add_family(TRANSITION_FAMILY, {})
         for fam, ax in axes.items():
             w.add_family(fam, {k: sorted(v) for k, v in ax.items()})
-        w.add_gait(result.spec.gait_id(), result, samples, TRANSITION_FAMILY, {})
-        done = set()
         for g, s, p in ends:
-            if p.gait_id() not in done:
+            if p.gait_id() not in w.gait_ids():
                 w.add_gait(p.gait_id(), g, s, p.family, p.grid)
-                done.add(p.gait_id())
+        w.add_transition(result.spec.gait_id(), result, samples, *(p.gait_id() for _, _, p in ends))
 
 
-def is_transition_file(path: str) -> bool:
-    """True when ``path`` is a library holding a transition (``gaitlib transition --out``)."""
+def transition_to_walk(path: str, gait_id: str | None) -> str | None:
+    """The transition ``gaitlib simulate`` walks (A, then T, then B): ``gait_id`` when it names a
+    transition of ``path``, the file's one transition when no gait is named; None otherwise."""
     from gaitlib.library.reader import Library, LibraryError
 
     try:
         with Library(path) as lib:
-            return TRANSITION_FAMILY in lib.families()
+            ids = [t.info.gait_id for t in lib.transitions()]
     except (LibraryError, OSError):
-        return False
+        return None
+    if gait_id is not None:
+        return gait_id if gait_id in ids else None
+    return ids[0] if len(ids) == 1 else None
 
 
-def simulate_transition_file(args, perturbation) -> int:
-    """``gaitlib simulate T.h5``: A for ``--strides`` strides (at most 2), T, then B for ``--strides``."""
+def simulate_transition_file(args, perturbation, gait_id: str) -> int:
+    """``gaitlib simulate T.h5 [--gait T]``: A for ``--strides`` strides (at most 2), T, then B for ``--strides``."""
     from gaitlib.generator.simulate import SimulationError
     from gaitlib.generator.terrain import terrain_from_dict
     from gaitlib.generator.transition_sim import simulate_transition
     from gaitlib.library.reader import Library
 
     with Library(args.gait_file) as lib:
-        (info,) = lib.list(TRANSITION_FAMILY)
-        t = lib.get(info.gait_id)
+        (tr,) = [x for x in lib.transitions() if x.info.gait_id == gait_id]
+        t = lib.get(tr.info.gait_id)
         spec = t.spec
-        ids = [_end_id(spec["from"]), _end_id(spec["to"])]
+        ids = [tr.source, tr.target]
         a, b = lib.get(ids[0]), lib.get(ids[1])
     try:
         rep = simulate_transition(a, t, b, terrain_from_dict(spec["terrain"]), strides_a=min(2, args.strides),
@@ -143,9 +143,3 @@ def simulate_transition_file(args, perturbation) -> int:
     print(json.dumps(summary, default=_jsonable) if args.json else _human(summary))
     return 0 if rep.success else EXIT_FAILED
 
-
-def _end_id(end: dict) -> str:
-    """The gait id of a transition's end (its family's id of its grid point)."""
-    from gaitlib.generator.families import FAMILIES
-
-    return FAMILIES[end["family"]].gait_id(end["grid"])

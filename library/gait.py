@@ -14,7 +14,7 @@ import numpy as np
 from gaitlib.library.piecewise import PiecewiseTrajectory
 from gaitlib.library.trajectory import Trajectory
 
-__all__ = ["Gait", "GaitInfo", "freeze", "unusable_reason", "walk_of"]
+__all__ = ["Gait", "GaitInfo", "TransitionInfo", "freeze", "unusable_reason", "walk_of"]
 
 
 def walk_of(simulation: Any) -> tuple[bool | None, str]:
@@ -61,6 +61,19 @@ class GaitInfo:
     def to_dict(self) -> dict[str, Any]:
         return {"gait_id": self.gait_id, "family": self.family, "grid": dict(self.grid),
                 "status": self.status, "reason": self.reason, "walked": self.walked, "usable": self.usable}
+
+
+@dataclass(frozen=True)
+class TransitionInfo:
+    """A stored transition (schema v2, ``schema.TRANSITION_FAMILY``): its index entry and the gait
+    ids of its two ends (``from``, ``to``)."""
+
+    info: GaitInfo
+    source: str
+    target: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**self.info.to_dict(), "from": self.source, "to": self.target}
 
 
 @dataclass

@@ -32,7 +32,7 @@ import h5py
 import numpy as np
 from gaitlib.library import certificates, integrity
 from gaitlib.library import schema as S
-from gaitlib.library.gait import Gait, GaitInfo, freeze, walk_of
+from gaitlib.library.gait import Gait, GaitInfo, TransitionInfo, freeze, walk_of
 from gaitlib.library.trajectory import Trajectory, touchdowns_from_knots
 
 __all__ = ["Axis", "ConsistencyError", "GaitNotFound", "IntegrityError", "Library", "LibraryError"]
@@ -284,7 +284,7 @@ class Library:
                 raise ConsistencyError(f"{where}: gait {info.gait_id!r}: {why}")
         for fam, points in self._grid().items():
             for ids in points.values():
-                if len(ids) > 1:
+                if len(ids) > 1 and fam != S.TRANSITION_FAMILY:  # transitions are not on a grid
                     raise ConsistencyError(f"{where}: gaits {sorted(ids)} of family {fam!r} claim one grid point "
                                            f"{self._gait_index()[ids[0]].grid}")
 
@@ -441,6 +441,22 @@ class Library:
         return [i for _, i in sorted(self._gait_index().items())
                 if (family is None or i.family == family) and (status is None or i.status == status)
                 and (walks is None or (i.walked is True) == walks)]
+
+    def transitions(self) -> list[TransitionInfo]:
+        """The stored transitions, sorted by id, each with the gait ids of its ends (its ``from``
+        and ``to`` attributes, read with the gait's digest checked); ConsistencyError when one
+        lacks them or names a gait the file does not hold."""
+        out = []
+        for info in self.list(S.TRANSITION_FAMILY) if S.TRANSITION_FAMILY in self._axes else []:
+            g = self._f[S.GAITS][info.gait_id]
+            self._verify_gait(info.gait_id, g)
+            ends = [str(g.attrs[a]) if a in g.attrs else None for a in S.TRANSITION_ATTRS]
+            bad = [f"{a} = {e!r}" for a, e in zip(S.TRANSITION_ATTRS, ends) if e not in self._gait_index()]
+            if bad:
+                raise ConsistencyError(f"{self.path}: transition {info.gait_id!r}: {', '.join(bad)} is not a gait "
+                                       "of the file")
+            out.append(TransitionInfo(info, *ends))
+        return out
 
     def at(self, family: str, index: tuple[int, ...]) -> GaitInfo | None:
         """The gait at a grid point (by axis indices): the solved one if several, else the first by id."""

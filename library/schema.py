@@ -52,6 +52,13 @@ GAIT_ATTRS = (
 JSON_GAIT_ATTRS = ("spec", "grid", "solver", "check", "simulation", "slacks")
 STATUSES = ("solved", "failed", "infeasible", "timeout")
 
+# ----------------------------------------------------------------- transitions (v2: added fields, issue 18)
+# A transition (a program from gait A's state to gait B's, generator/transition.py) is a gait of the
+# family TRANSITION_FAMILY (no axes, grid {}: transitions are not on a grid, several per file) with
+# two more string attributes, the gait ids of its ends, both gaits of the same file.
+TRANSITION_FAMILY = "transition"
+TRANSITION_ATTRS = ("from", "to")
+
 # ----------------------------------------------------------------- gait datasets
 # (path inside the gait group, record attribute, numpy dtype, shape in symbols)
 N_CONTACTS = 4  # contact points (toe, heel of each foot)

@@ -536,8 +536,23 @@ class LibraryWriter:
         write_gait(self.file, gait_id, record, samples, family, grid, overwrite=False)
         self._points[key] = gait_id
 
+    def add_transition(self, gait_id: str, record: GaitRecord | Mapping[str, Any],
+                       samples: Trajectory | Mapping[str, Any] | None, source: str, target: str) -> None:
+        """Write a transition from gait ``source`` to gait ``target`` (both written already) as a
+        gait of ``schema.TRANSITION_FAMILY`` with its ``from`` and ``to`` attributes (SCHEMA.md)."""
+        missing = [x for x in (source, target) if x not in self.file[S.GAITS]]
+        if missing:
+            raise ValueError(f"transition {gait_id!r}: its end gait(s) {missing} are not written yet; add_gait() them first")
+        if S.TRANSITION_FAMILY not in self._families:
+            self.add_family(S.TRANSITION_FAMILY, {})
+        g = write_gait(self.file, gait_id, record, samples, S.TRANSITION_FAMILY, {}, overwrite=False)
+        for name, value in zip(S.TRANSITION_ATTRS, (source, target)):
+            g.attrs[name] = value
+
     def _claim(self, gait_id: str, family: str, grid: dict[str, float]) -> tuple[str, tuple[int, ...]]:
         """Check the grid point is on the family's axes and not taken by another gait."""
+        if family == S.TRANSITION_FAMILY:  # transitions are not on a grid: one per id
+            return (family, (gait_id,))
         axes = self._families[family]
         _check_grid_against(family, axes, grid)
         idx = tuple(int(np.argmin([abs(grid[a["name"]] - v) for v in a["values"]])) for a in axes)

@@ -156,3 +156,37 @@ def test_a_transition_solves_checks_and_walks_a_t_b(real_library, tmp_path, caps
             assert len(g.stance) == steps + 1 and len(g.impact_knot) == steps
         assert main(["simulate", str(out), "--strides", "2", "--json"]) == 0, capsys.readouterr().err
         assert json.loads(capsys.readouterr().out)["success"]
+
+
+def test_transitions_are_stored_with_their_ends_and_counted(tmp_path, capsys):
+    """Schema v2's added fields: several transitions in one file (family ``transition``, no grid),
+    each with ``from`` and ``to`` gait ids; ``gaitlib info`` counts them apart from the gaits."""
+    from gaitlib.cli_library import library_info
+    from gaitlib.library.reader import Library
+    from gaitlib.library.writer import LibraryWriter
+    from tests.test_library import PROV, make
+
+    path = tmp_path / "t.h5"
+    with LibraryWriter(path, PROV) as w:
+        w.add_family("flat", {"speed": [0.3, 0.5]})
+        for s in (0.3, 0.5):
+            w.add_gait(f"flat-v{s:.2f}", *make(0.0, s), "flat", {"speed": s})
+        with pytest.raises(ValueError, match=r"end gait\(s\) \['flat-v0.80'\] are not written yet"):
+            w.add_transition("t-bad", *make(0.0, 0.4), "flat-v0.30", "flat-v0.80")
+        w.add_transition("t-up", *make(0.0, 0.4), "flat-v0.30", "flat-v0.50")
+        w.add_transition("t-down", *make(0.0, 0.4, status="failed", reason="IPOPT: restoration failed",
+                                          arrays=False), "flat-v0.50", "flat-v0.30")
+    with Library(path) as lib:
+        ts = {t.info.gait_id: (t.source, t.target, t.info.status) for t in lib.transitions()}
+        assert ts == {"t-up": ("flat-v0.30", "flat-v0.50", "solved"),
+                      "t-down": ("flat-v0.50", "flat-v0.30", "failed")}
+        info = library_info(lib)
+    assert info["total"] == 2 and info["solved"] == 2 and "transition" not in info["families"]
+    tr = info["transitions"]
+    assert (tr["total"], tr["solved"], tr["walked"]) == (2, 1, 1)
+    assert [(t["gait_id"], t["from"], t["to"]) for t in tr["list"]] == [
+        ("t-down", "flat-v0.50", "flat-v0.30"), ("t-up", "flat-v0.30", "flat-v0.50")]
+    capsys.readouterr()
+    assert main(["info", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "transitions: 1/2 solved, 1 walked" in out and "t-up: flat-v0.30 -> flat-v0.50" in out, out
