@@ -27,324 +27,15 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
-from gaitlib.generator.clearance import dense_riser_rows
+from gaitlib.generator.modes import FixedStates, ModeSequence, periodic_sequence, plan_modes
 from gaitlib.generator.robot import Robot
+from gaitlib.generator.rows import N_ROWS, RowBuilder, q_bounds
 from gaitlib.generator.spec import GaitSpec
-from gaitlib.generator.terrain import Riser
+from gaitlib.generator.terrain import INFINITE
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.solvers import MathematicalProgram
 
-COMPLEMENTARITY_SCALE = 100.0  # 1/m^2
-IMPULSE_SCALE = 0.05  # s: impulses are decision variables in units of m g x this
-N_ROWS = 3  # stance rows per foot: toe x, toe z, heel z
 VARIABLE_SCALING = True  # Drake variable scaling of vdot, u, h, v (see Dircon._scaling)
-
-
-def stance_sequence() -> list[str]:
-    return ["left", "right", "left"]
-
-
-@dataclass
-class SwingRow:
-    """One riser's slacked complementarity constraint for the swing foot of a mode."""
-
-    riser: Riser
-    up: bool
-    s_lo: float
-    s_hi: float
-    s_target: float | None  # slack induction target (K_high term), or None
-    liftoff: bool = False  # the riser stepped down right after lift-off
-    landing: bool = False  # the riser stepped up right before touchdown
-
-
-@dataclass
-class ModePlan:
-    """What a mode needs to know about its terrain."""
-
-    index: int
-    stance: str
-    swing: str
-    knots: int
-    tread_z: float
-    safe: tuple[float, float]  # foothold interval of the stance foot centre
-    z_low: float  # lowest terrain the swing foot can meet (simple lower bound)
-    z_apex: float  # higher of the tread under mid-swing (stance) and the landing tread
-    x_span: tuple[float, float] | None = None  # the swing foot stays over [lift-off tread start, landing tread end]
-    rows: list[SwingRow] = field(default_factory=list)
-
-
-def plan_modes(spec: GaitSpec, robot: Robot) -> list[ModePlan]:
-    """Tread, foothold interval and swing-foot constraint parameters for every mode."""
-    foot = robot.foot_geometry["length"]
-    terrain = spec.terrain
-    terrain.validate_foot(foot)
-    lim = spec.limits
-    plans = []
-    for m, (stance, n) in enumerate(zip(stance_sequence(), spec.knots)):
-        swing = "right" if stance == "left" else "left"
-        tread = terrain.tread(m)
-        before, after = terrain.tread(m - 1), terrain.tread(m + 1)
-        lo, hi = tread.safe_interval(foot)
-        if hi - lo > 2 * lim.foothold_margin:
-            lo, hi = lo + lim.foothold_margin, hi - lim.foothold_margin
-        plan = ModePlan(
-            index=m,
-            stance=stance,
-            swing=swing,
-            knots=n,
-            tread_z=tread.z,
-            safe=(lo, hi),
-            z_low=min(before.z, tread.z, after.z),
-            z_apex=max(tread.z, after.z),  # mid-swing is over the stance tread, heading for the next
-        )
-        if terrain.risers_around(m):  # stairs: do not overshoot past the treads it moves between
-            plan.x_span = (before.x0, after.x1)
-        for r in terrain.risers_around(m):
-            w = r.width_low
-            if r.up:  # eq. 10: rise above d* once past e1 - s0, s0 in [c w, w)
-                target = r.x == tread.x1
-                if target:
-                    plan.rows.append(SwingRow(r, True, lim.slack_c * w, spec.bounds.landing_slack_max * w, lim.slack_c * w,
-                                              landing=True))
-                else:  # the riser the foot crosses right after lift-off: above d* from edge_lead
-                    # before its edge on.  With a lead of 0 the product vanishes at the riser's x
-                    # whatever the height, and the toe rode up the riser's face (BENCHMARKS.md).
-                    # Rows hold at knots and midpoints from the second knot after lift-off, so
-                    # a path between them may still cut the corner: the check then fails the gait.
-                    s_hi = lim.slack_c * w
-                    plan.rows.append(SwingRow(r, True, min(lim.edge_lead, s_hi), s_hi, None))
-            else:  # eqs. 11-13: stay above d* until past b0 + s, then go below
-                plan.rows.append(SwingRow(r, False, lim.slack_c * foot / 2, w - foot / 2, None,
-                                          liftoff=r.x == tread.x0))
-        plans.append(plan)
-    return plans
-
-
-# --------------------------------------------------------------------------- CasADi rows
-# The CasADi functions depend on a mode's terrain numbers only through a parameter vector
-# (``ModePlan`` -> ``_plan_params``), so one function per structure serves every gait a
-# process solves: building them (symbolic Jacobians) cost ~1 s per program otherwise.
-_FUNCTIONS: dict = {}
-
-
-def _plan_params(plan: ModePlan, lim) -> np.ndarray:
-    """The numbers of a mode the rows take as parameters: tread z, lowest tread, apex tread,
-    the foot's x span, and per riser row its edge x and safe height d*."""
-    span = plan.x_span if plan.x_span is not None else (0.0, 0.0)
-    rows = [v for row in plan.rows
-            for v in (row.riser.x, row.riser.z_top + (lim.edge_margin if row.up else lim.edge_margin_down))]
-    return np.array([plan.tread_z, plan.z_low, plan.z_apex, span[0], span[1], *rows], dtype=float)
-
-
-def _plan_shape(plan: ModePlan) -> tuple:
-    """What the rows of a mode look like (the cache key part that is not a parameter)."""
-    return (plan.stance, plan.swing, tuple(row.up for row in plan.rows), plan.x_span is not None,
-            tuple(row.liftoff for row in plan.rows), tuple(row.landing for row in plan.rows))
-
-
-class RowBuilder:
-    """The CasADi functions of the knot, interval and impact constraints, cached per process.
-
-    Each function is ``f(z, p) -> (rows, d rows / d z)`` for a binding's variables ``z``
-    and the mode's parameters ``p`` (``_plan_params``); the cache is keyed by the robot,
-    the limits of the spec and the shape of the rows.
-    """
-
-    def __init__(self, robot: Robot, spec: GaitSpec):
-        self.r = robot
-        self.spec = spec
-        self.lim = spec.limits
-        base = _FUNCTIONS.get(("robot", id(robot)))
-        if base is None:
-            nq = robot.nq
-            q = ca.SX.sym("q", nq)
-            stance_fun, swing_fun = {}, {}
-            for side in ("left", "right"):
-                rows = robot.stance_rows(side, q)
-                stance_fun[side] = ca.Function(f"stance_{side}", [q], [rows, ca.jacobian(rows, q)])
-                toe, heel = (robot.point_expr(f, q) for f in robot.contact_frames[side])
-                swing_fun[side] = ca.Function(f"swing_{side}", [q], [ca.vertcat(toe, heel)])
-            base = (robot, stance_fun, swing_fun)  # the robot is kept so its id is not reused
-            _FUNCTIONS[("robot", id(robot))] = base
-        _, self.stance_fun, self.swing_fun = base
-        self.id_fun = robot.f_inverse_dynamics
-        self.B = ca.DM(robot.B)
-        self.mg = robot.mg
-        self.half_foot = robot.foot_geometry["length"] / 2
-
-    def _cached(self, key: tuple, make):
-        key = (id(self.r), self.lim) + key
-        if key not in _FUNCTIONS:
-            _FUNCTIONS[key] = make()
-        return _FUNCTIONS[key]
-
-    def _dyn(self, side, q, v, vd, u, lam):
-        _, J = self.stance_fun[side](q)
-        return (self.id_fun(q, v, vd) - ca.mtimes(self.B, u) - ca.mtimes(J.T, lam) * self.mg) / self.mg
-
-    @staticmethod
-    def _params(shape: tuple):
-        """The parameter symbol of a mode of this shape (layout of ``_plan_params``)."""
-        return ca.SX.sym("p", 5 + 2 * len(shape[2]))
-
-    @staticmethod
-    def _unpack(p, shape: tuple):
-        """tread z, lowest tread, apex tread, x span, [(edge x, d*) per riser row]."""
-        rows = [(p[5 + 2 * j], p[6 + 2 * j]) for j in range(len(shape[2]))]
-        return p[0], p[1], p[2], (p[3], p[4]), rows
-
-    def _swing_rows(self, shape: tuple, p, q, slacks, interior: bool, apex: bool, clear: bool = False,
-                    lifting: bool = False, landing: bool = False):
-        """Rows >= 0 on the swing foot's toe and heel.
-
-        ``interior``: not a lift-off or touch-down knot (complementarity rows apply);
-        ``clear``: at least two knots from both (the swing clearance applies);
-        ``apex``: the mid-swing knot (apex clearance applies);
-        ``lifting``: the first knot after lift-off, or the interval that follows it: the
-        row of a riser stepped down right after lift-off asks for the top of the tread the
-        foot has just left, not d* above it (``SwingRow.liftoff``);
-        ``landing``: the last knot before touchdown: the row of the riser stepped up right
-        before it asks for the landing tread + ``limits.landing_margin`` instead of d*
-        (``SwingRow.landing``; the same row by default).
-        """
-        lim = self.lim
-        _, z_low, z_apex, span, rows = self._unpack(p, shape)
-        ups, has_span, liftoffs, landings = shape[2], shape[3], shape[4], shape[5]
-        pts = self.swing_fun[shape[1]](q)
-        out = []
-        for i in range(2):
-            x, z = pts[2 * i], pts[2 * i + 1]
-            out.append(z - z_low - (lim.swing_clearance if clear else 0.0))
-            if interior:
-                for j, ((e, dstar), up, liftoff, lands) in enumerate(zip(rows, ups, liftoffs, landings)):
-                    s = slacks[j]
-                    if lifting and liftoff and not up:
-                        # The foot leaves this tread at rest: d* one knot later asked for
-                        # accelerations of up to 10 g (fast stairs down were infeasible).
-                        dstar = dstar - lim.edge_margin_down
-                    if landing and lands and up:  # (knot() passes landing only with its own margin)
-                        # The foot lands on this tread: d* one knot before touchdown means a
-                        # drop of the edge margin in one interval and an impact (BENCHMARKS.md).
-                        dstar = dstar - (lim.edge_margin - lim.landing_margin)
-                    # Products of two lengths (~1e-3 m^2): scaled to ~1 (dm^2) for SNOPT.
-                    if up:
-                        out.append(COMPLEMENTARITY_SCALE * (x - e + s) * (z - dstar))
-                    else:
-                        out.append(-COMPLEMENTARITY_SCALE * (x - (e + s)) * (z - dstar))
-            if apex:
-                out.append(z - (z_apex + lim.apex_clearance))
-            if has_span:
-                out += [x - span[0], span[1] - x]
-        return out
-
-    def knot(self, plan: ModePlan, virtual: bool, interior: bool, apex: bool, clear: bool,
-             lifting: bool = False, landing: bool = False, periodic_end: bool = False):
-        """(f, lb, ub, p): f(z, p) for z = [q, v, vd, u, lam, foothold_x, slacks].
-
-        ``periodic_end``: the last knot of a periodic gait, whose stance point position and
-        velocity rows are implied by the first knot's and the periodicity rows (dropped:
-        IPOPT's factorizations need a full-rank Jacobian)."""
-        shape = _plan_shape(plan)
-        landing = landing and self.lim.landing_margin != self.lim.edge_margin  # else the same rows
-        f, lb, ub = self._cached(("knot", shape, virtual, interior, apex, clear, lifting, landing, periodic_end),
-                                 lambda: self._knot(shape, virtual, interior, apex, clear, lifting, landing,
-                                                    periodic_end))
-        return f, lb.copy(), ub.copy(), _plan_params(plan, self.lim)
-
-    def _knot(self, shape, virtual, interior, apex, clear, lifting=False, landing=False, periodic_end=False):
-        r = self.r
-        nq, nu, ns = r.nq, r.nu, len(shape[2])
-        stance = shape[0]
-        q, v, vd = ca.SX.sym("q", nq), ca.SX.sym("v", nq), ca.SX.sym("vd", nq)
-        u, lam, xf, s = ca.SX.sym("u", nu), ca.SX.sym("lam", N_ROWS), ca.SX.sym("xf"), ca.SX.sym("s", ns)
-        p = self._params(shape)
-        tread_z = self._unpack(p, shape)[0]
-        rows_eq = [self._dyn(stance, q, v, vd, u, lam)]
-        phi, J = self.stance_fun[stance](q)
-        if not periodic_end:
-            rows_eq.append(phi - ca.vertcat(xf + self.half_foot, tread_z, tread_z))
-        if not (virtual or periodic_end):  # at a virtual knot J v_post = 0 is part of the impact map
-            rows_eq.append(ca.mtimes(J, v))
-        Jv = ca.mtimes(J, v)
-        rows_eq.append(ca.mtimes(J, vd) + ca.jtimes(Jv, q, v))
-        eq = ca.vertcat(*rows_eq)
-        ineq = ca.vertcat(*self._swing_rows(shape, p, q, s, interior, apex, clear, lifting, landing))
-        z = ca.vertcat(q, v, vd, u, lam, xf, s)
-        g = ca.vertcat(eq, ineq)
-        f = ca.Function("knot", [z, p], [g, ca.densify(ca.jacobian(g, z))])
-        lb = np.r_[np.zeros(eq.shape[0]), np.zeros(ineq.shape[0])]
-        ub = np.r_[np.zeros(eq.shape[0]), np.full(ineq.shape[0], np.inf)]
-        return f, lb, ub
-
-    def interval(self, plan: ModePlan, interior: bool, clear: bool, lifting: bool = False):
-        """(f, lb, ub, p): f(z, p) for z = [q0, v0, vd0, q1, v1, vd1, u0, u1, lam_c, gamma, h, slacks]."""
-        shape = _plan_shape(plan)
-        f, lb, ub = self._cached(("interval", shape, interior, clear, lifting),
-                                 lambda: self._interval(shape, interior, clear, lifting))
-        return f, lb.copy(), ub.copy(), _plan_params(plan, self.lim)
-
-    def _interval(self, shape, interior, clear, lifting=False):
-        r, lim = self.r, self.lim
-        nq, nu, ns = r.nq, r.nu, len(shape[2])
-        q0, v0, a0 = (ca.SX.sym(n, nq) for n in ("q0", "v0", "a0"))
-        q1, v1, a1 = (ca.SX.sym(n, nq) for n in ("q1", "v1", "a1"))
-        u0, u1 = ca.SX.sym("u0", nu), ca.SX.sym("u1", nu)
-        lam, gam, h, s = ca.SX.sym("lam", N_ROWS), ca.SX.sym("gam", N_ROWS), ca.SX.sym("h"), ca.SX.sym("s", ns)
-        p = self._params(shape)
-        # Hermite-Simpson (eq. 4) on x = (q, v), xdot = (v, vdot).
-        qc = (q0 + q1) / 2 + h / 8 * (v0 - v1)
-        vc = (v0 + v1) / 2 + h / 8 * (a0 - a1)
-        qdc = 3 / (2 * h) * (q1 - q0) - (v0 + v1) / 4
-        adc = 3 / (2 * h) * (v1 - v0) - (a0 + a1) / 4
-        uc = (u0 + u1) / 2
-        _, J = self.stance_fun[shape[0]](qc)
-        eq = ca.vertcat(qdc - vc - ca.mtimes(J.T, gam), self._dyn(shape[0], qc, vc, adc, uc, lam))
-        joints = list(range(3, nq))
-        vmax = r.v_max[joints] * lim.speed_margin
-        box = ca.vertcat(vc[joints], qc[joints], qc[2])
-        qlo, qhi = _q_bounds(r, lim)
-        box_lb = np.r_[-vmax, qlo[joints], -lim.pitch_band]
-        box_ub = np.r_[vmax, qhi[joints], lim.pitch_band]
-        ineq = ca.vertcat(*self._swing_rows(shape, p, qc, s, interior, apex=False, clear=clear, lifting=lifting),
-                          *dense_riser_rows(self, shape, p, q0, v0, q1, v1, h, s, interior, COMPLEMENTARITY_SCALE))
-        z = ca.vertcat(q0, v0, a0, q1, v1, a1, u0, u1, lam, gam, h, s)
-        g = ca.vertcat(eq, box, ineq)
-        f = ca.Function("interval", [z, p], [g, ca.densify(ca.jacobian(g, z))])
-        lb = np.r_[np.zeros(eq.shape[0]), box_lb, np.zeros(ineq.shape[0])]
-        ub = np.r_[np.zeros(eq.shape[0]), box_ub, np.full(ineq.shape[0], np.inf)]
-        return f, lb, ub
-
-    def impact(self, new_stance: str):
-        """(f, lb, ub, p): f(z, p) for z = [q, v_pre, v_post, Lambda] (p empty):
-        M (v_post - v_pre) = J^T Lambda, J v_post = 0."""
-        f, lb, ub = self._cached(("impact", new_stance), lambda: self._impact(new_stance))
-        return f, lb.copy(), ub.copy(), np.zeros(0)
-
-    def _impact(self, new_stance: str):
-        nq = self.r.nq
-        q, vm, vp, L = ca.SX.sym("q", nq), ca.SX.sym("vm", nq), ca.SX.sym("vp", nq), ca.SX.sym("L", N_ROWS)
-        _, J = self.stance_fun[new_stance](q)
-        M = self.r.f_mass_matrix(q)
-        scale = self.mg * IMPULSE_SCALE
-        g = ca.vertcat((ca.mtimes(M, vp - vm) - ca.mtimes(J.T, L) * scale) / scale, ca.mtimes(J, vp))
-        z = ca.vertcat(q, vm, vp, L)
-        p = ca.SX.sym("p", 0)
-        f = ca.Function("impact", [z, p], [g, ca.densify(ca.jacobian(g, z))])
-        n = g.shape[0]
-        return f, np.zeros(n), np.zeros(n)
-
-
-def _q_bounds(robot: Robot, lim) -> tuple[np.ndarray, np.ndarray]:
-    """Joint bounds at knots and midpoints: the model's limits shrunk by ``position_margin``
-    (the restored cubic overshoots a bound held only there by ~3 mrad), knees >= knee_min."""
-    lo, hi = robot.q_lower.copy(), robot.q_upper.copy()
-    joints = np.arange(3, robot.nq)
-    lo[joints] += lim.position_margin
-    hi[joints] -= lim.position_margin
-    for side in ("left", "right"):
-        i = robot.q_index(f"{side}_knee")
-        lo[i] = max(lo[i], lim.knee_min)
-    return lo, hi
 
 
 class SolveTimeLimit(RuntimeError):
@@ -420,13 +111,17 @@ def wrap(f: ca.Function, params: np.ndarray, counter: Evaluations | None = None)
 class Dircon:
     """The decision variables and the program of one gait; ``build`` fills them."""
 
-    spec: GaitSpec
+    spec: GaitSpec  # limits, bounds, weights and solver settings (and, by default, the sequence)
     robot: Robot
+    sequence: ModeSequence | None = None  # default: periodic_sequence(spec)
     prog: MathematicalProgram = field(init=False)
 
     def __post_init__(self) -> None:
         t0 = time.perf_counter()
-        self.plans = plan_modes(self.spec, self.robot)
+        if self.sequence is None:
+            self.sequence = periodic_sequence(self.spec)
+        self.terrain = self.sequence.terrain
+        self.plans = plan_modes(self.spec, self.robot, self.sequence)
         self.rows = RowBuilder(self.robot, self.spec)
         self._build()
         self.build_s = time.perf_counter() - t0
@@ -443,7 +138,7 @@ class Dircon:
         self._contact_bounds()
         pinned = self._timing()
         self._footholds(pinned)
-        self._periodicity()
+        self._boundary()
         self._slack_bounds()
         if VARIABLE_SCALING:
             self._scaling()
@@ -488,7 +183,7 @@ class Dircon:
         """Configuration, velocity, acceleration and input boxes at every knot."""
         r, lim, b, prog = self.robot, self.spec.limits, self.spec.bounds, self.prog
         joints = np.arange(3, r.nq)
-        qlo, qhi = _q_bounds(r, lim)
+        qlo, qhi = q_bounds(r, lim)
         qlo[2], qhi[2] = -lim.pitch_band, lim.pitch_band
         vmax = np.where(np.isfinite(r.v_max), r.v_max * lim.speed_margin, b.joint_speed)
         umax = r.u_max * lim.torque_margin
@@ -512,14 +207,24 @@ class Dircon:
         self.prog.AddBoundingBoxConstraint(-b.velocity_slack, b.velocity_slack, self.gam.ravel())
 
     def _timing(self) -> bool:
-        """Time steps, durations (T0 + T2 = T1, total in spec.duration) and speed; True when
-        the duration is pinned to stride / speed (level stairs at an equal speed)."""
-        spec, b, prog = self.spec, self.spec.bounds, self.prog
+        """Time steps and mode durations; periodic: the phase row (T0 + T2 = T1), the total in
+        its bounds and the speed.  True when the duration is pinned to stride / speed (level
+        stairs at an equal speed)."""
+        b, prog = self.spec.bounds, self.prog
         n = np.array([p.knots - 1 for p in self.plans], dtype=float)
         prog.AddBoundingBoxConstraint(b.h_min, b.h_max, self.h)
-        prog.AddLinearEqualityConstraint(np.array([[n[0], -n[1], n[2]]]), [0.0], self.h)
-        period = spec.terrain.period()
-        t_lo, t_hi = spec.duration
+        if not self.sequence.periodic:
+            return self._fixed_timing(n)
+        bd = self.sequence.boundary
+        if bd.phase is not None:
+            prog.AddLinearEqualityConstraint(np.array([np.asarray(bd.phase) * n]), [0.0], self.h)
+        return self._periodic_timing(n, bd.duration)
+
+    def _periodic_timing(self, n: np.ndarray, duration: tuple[float, float]) -> bool:
+        """The total duration in its bounds and the stride = speed x duration (equal) or >= (min)."""
+        spec, prog = self.spec, self.prog
+        period = self.terrain.period()
+        t_lo, t_hi = duration
         # Level stairs are flat ground whose stride is two treads: they are stated exactly as
         # flat ground is (first foothold pinned, equal steps), with the duration fixed to
         # stride / speed and the stride following from the speed row.  With the stride fixed
@@ -538,19 +243,40 @@ class Dircon:
         prog.AddLinearConstraint(a, [0.0], [hi], np.r_[self.stride, self.h])
         return pinned
 
+    def _fixed_timing(self, n: np.ndarray) -> bool:
+        """Each mode's duration in its bounds (``Mode.duration``); the stride is the base's
+        advance from the start state to the end state."""
+        for p, mode, h in zip(self.plans, self.sequence.modes, self.h):
+            if mode.duration is not None:
+                self.prog.AddLinearConstraint(np.array([[n[p.index]]]), [mode.duration[0]], [mode.duration[1]], [h])
+        self.prog.AddLinearEqualityConstraint(np.array([[1.0, -1.0, 1.0]]), [0.0],
+                                              [self.stride, self.q[-1][0], self.q[0][0]])
+        speed = self.sequence.boundary.speed
+        if speed is not None:  # lo T <= stride <= hi T
+            for v, lo, hi in ((speed[0], 0.0, np.inf), (speed[1], -np.inf, 0.0)):
+                self.prog.AddLinearConstraint(np.r_[1.0, -v * n].reshape(1, -1), [lo], [hi], np.r_[self.stride, self.h])
+        return False
+
     def _level(self) -> bool:
-        return bool(getattr(self.spec.terrain, "level", False))
+        return bool(getattr(self.terrain, "level", False))
 
     def _footholds(self, pinned: bool) -> None:
         """Footholds in their safe treads (or pinned, equal steps on flat ground) and the
-        stride; ``self.dz`` is the rise of one stride."""
+        stride; ``self.dz`` is the rise from the first foothold to the last."""
         b, prog = self.spec.bounds, self.prog
-        period = self.spec.terrain.period()
+        if not self.sequence.periodic:
+            for p in self.plans:
+                prog.AddBoundingBoxConstraint(p.safe[0], p.safe[1], self.xf[p.index])
+            prog.AddBoundingBoxConstraint(b.stride_min, b.stride_max, self.stride)
+            self.dz = self.plans[-1].tread_z - self.plans[0].tread_z
+            return
+        period = self.terrain.period()
         level = self._level()
         dz = 0.0
         if period is None or level:  # first foothold pinned (level stairs: tread 0's centre), equal steps
             prog.AddBoundingBoxConstraint(0.0, 0.0, self.xf[0])
-            prog.AddLinearEqualityConstraint(np.array([[1.0, -2.0, 1.0]]), [0.0], self.xf)
+            for i in range(1, len(self.plans) - 1):
+                prog.AddLinearEqualityConstraint(np.array([[1.0, -2.0, 1.0]]), [0.0], self.xf[i - 1:i + 2])
             if period is None or pinned:  # the stride follows from the duration and the speed
                 prog.AddBoundingBoxConstraint(b.stride_min, b.stride_max, self.stride)
             else:
@@ -560,13 +286,18 @@ class Dircon:
             dz = 2 * period[1]
             for p in self.plans:
                 prog.AddBoundingBoxConstraint(p.safe[0], p.safe[1], self.xf[p.index])
-        prog.AddLinearEqualityConstraint(np.array([[1.0, -1.0, -1.0]]), [0.0], [self.xf[2], self.xf[0], self.stride])
+        prog.AddLinearEqualityConstraint(np.array([[1.0, -1.0, -1.0]]), [0.0], [self.xf[-1], self.xf[0], self.stride])
         self.dz = dz
 
-    def _periodicity(self) -> None:
-        """End = start shifted by the stride (x) and the stride's rise (z); v and u repeat."""
+    def _boundary(self) -> None:
+        """Periodic: end = start shifted by the stride (x) and the stride's rise (z); v and u
+        repeat.  Fixed: the start and end states within their tolerances (``FixedStates``)."""
         prog, nq, nu = self.prog, self.robot.nq, self.robot.nu
         qs, qe = self.q[0], self.q[-1]
+        bd = self.sequence.boundary
+        if isinstance(bd, FixedStates):
+            self._fixed_states(bd)
+            return
         prog.AddLinearEqualityConstraint(np.array([[1.0, -1.0, -1.0]]), [0.0], [qe[0], qs[0], self.stride])
         A = np.hstack([np.eye(nq - 1), -np.eye(nq - 1)])
         prog.AddLinearEqualityConstraint(A, np.r_[self.dz, np.zeros(nq - 2)], np.r_[qe[1:], qs[1:]])
@@ -574,6 +305,23 @@ class Dircon:
         prog.AddLinearEqualityConstraint(A, np.zeros(nq), np.r_[self.v[-1], self.v[0]])
         A = np.hstack([np.eye(nu), -np.eye(nu)])
         prog.AddLinearEqualityConstraint(A, np.zeros(nu), np.r_[self.u[-1], self.u[0]])
+
+    def _fixed_states(self, bd: FixedStates) -> None:
+        """The start state in boxes; the end state's base x and z relative to the last foothold
+        (x, tread z), the rest in boxes; the inputs at the ends when given."""
+        prog = self.prog
+        qs, qe, last = self.q[0], self.q[-1], self.plans[-1]
+        prog.AddBoundingBoxConstraint(bd.q_start - bd.tol_q, bd.q_start + bd.tol_q, qs)
+        prog.AddBoundingBoxConstraint(bd.v_start - bd.tol_v, bd.v_start + bd.tol_v, self.v[0])
+        rel = np.array([[1.0, -1.0]])
+        prog.AddLinearConstraint(rel, [bd.q_end[0] - bd.tol_q], [bd.q_end[0] + bd.tol_q], [qe[0], self.xf[last.index]])
+        z_end = bd.q_end[1] + last.tread_z
+        prog.AddBoundingBoxConstraint(z_end - bd.tol_q, z_end + bd.tol_q, qe[1])
+        prog.AddBoundingBoxConstraint(bd.q_end[2:] - bd.tol_q, bd.q_end[2:] + bd.tol_q, qe[2:])
+        prog.AddBoundingBoxConstraint(bd.v_end - bd.tol_v, bd.v_end + bd.tol_v, self.v[-1])
+        for u, k in ((bd.u_start, 0), (bd.u_end, -1)):
+            if u is not None:
+                prog.AddBoundingBoxConstraint(u - bd.tol_u, u + bd.tol_u, self.u[k])
 
     def _slack_bounds(self) -> None:
         """The slack of each terrain row of the swing foot in its interval (``SwingRow``)."""
@@ -599,7 +347,7 @@ class Dircon:
             p = self.plans[self.mode_of[k]]
             interior, apex, clear, lifting, landing = swing_knots[k]
             # SNOPT keeps the redundant rows of the last knot: its paths were measured with them
-            end = k == self.K - 1 and self.spec.solver == "ipopt"
+            end = k == self.K - 1 and self.spec.solver == "ipopt" and self.sequence.periodic
             f, lb, ub, par = self.rows.knot(p, bool(self.virtual[k]), interior, apex, clear, lifting, landing, end)
             z = np.r_[self.q[k], self.v[k], self.vd[k], self.u[k], self.lam[k], self.xf[p.index], self.slack[p.index]]
             self._add_rows(f, lb, ub, par, z, f"knot{k}", self.evaluations if k == 0 else None)
@@ -642,19 +390,31 @@ class Dircon:
             p = self.plans[m]
             j = k - self.first[m]
             since_liftoff = j if m > 0 else np.inf
-            to_touchdown = p.knots - 1 - j if m < len(self.plans) - 1 else np.inf
-            apex = (m == 0 and j == 0) or (m == 1 and j == (p.knots - 1) // 2)
+            last = len(self.plans) - 1
+            to_touchdown = p.knots - 1 - j if m < last else np.inf
+            # mid-swing: the first knot (a sequence starts mid-stance) and the middle of every full step
+            apex = (m == 0 and j == 0) or (0 < m < last and j == (p.knots - 1) // 2)
             interior = since_liftoff > 0 and to_touchdown > 0
             clear = since_liftoff > 1 and to_touchdown > 1
             out.append((interior, apex, clear, since_liftoff == 1, to_touchdown == 1))
         return out
 
+    def _nominal_steps(self) -> np.ndarray:
+        """The time step of each mode the effort term weighs its inputs by: the mean duration
+        over all knot intervals (a mode with its own duration bounds: their mean over its own)."""
+        n = np.array([p.knots - 1 for p in self.plans], dtype=float)
+        bd = self.sequence.boundary
+        total = bd.duration if self.sequence.periodic else self.spec.duration
+        h = np.full(len(n), np.mean(total) / n.sum())
+        for i, mode in enumerate(self.sequence.modes):
+            if mode.duration is not None:
+                h[i] = np.mean(mode.duration) / n[i]
+        return h
+
     def _costs(self) -> None:
         r, w = self.robot, self.spec.weights
         prog = self.prog
-        n = np.array([p.knots - 1 for p in self.plans], dtype=float)
-        T = np.mean(self.spec.duration)
-        h_nom = T / (n[0] + n[1] + n[2]) * np.ones(3)
+        h_nom = self._nominal_steps()
         inv_u = 1.0 / r.u_max
         for k in range(self.K):
             m = self.mode_of[k]
@@ -670,8 +430,8 @@ class Dircon:
                     s = np.broadcast_to(scale, (nx,))
                     D = np.hstack([np.diag(s), -np.diag(s)])
                     prog.AddQuadraticCost(2 * w.smooth * D.T @ D, np.zeros(2 * nx), np.r_[x0, x1], is_convex=True)
-        if w.centre > 0 and self.spec.terrain.period() is not None:
-            for p in self.plans:
+        if w.centre > 0:
+            for p in (p for p in self.plans if p.safe[1] - p.safe[0] < INFINITE):  # treads, not flat ground
                 c = 0.5 * (p.safe[0] + p.safe[1])
                 prog.AddQuadraticErrorCost(np.array([[w.centre]]), [c], [self.xf[p.index]])
         if w.impact > 0:
