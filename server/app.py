@@ -70,6 +70,7 @@ def _lifespan(state: AppState, viewer_port: int | None,
             if state.viewer is not None:
                 state.viewer.stop()
                 state.viewer = None
+            state.solvers.close()
             state.reads.close()
             state.holder.close()
 

@@ -46,6 +46,8 @@ class Solvers:
         self._checks = asyncio.Semaphore(2)
         self.waiting = 0
         self.built: dict[str, float | str] = {}  # family -> seconds its solver took to build, or why not
+        self._stop = threading.Event()  # set by ``close``: the warm-up builds no further family
+        self._warm: threading.Thread | None = None
 
     def load(self) -> None:
         """Import the solver stack, in the calling thread (the server's, at start, before anything
@@ -79,6 +81,8 @@ class Solvers:
 
             lib = library()
             for family in lib.families():
+                if self._stop.is_set():
+                    return
                 try:
                     self.built[family] = prebuild(lib, family)
                 except Exception as e:  # e.g. a library without a sweep: polish will say why
@@ -86,7 +90,16 @@ class Solvers:
 
         t = threading.Thread(target=run, name="solvers-warm-up", daemon=True)
         t.start()
+        self._warm = t
         return t
+
+    def close(self, timeout_s: float = 120.0) -> None:
+        """At shutdown: no further family is built, and the build under way is waited for (up to
+        ``timeout_s``).  A daemon thread still inside CasADi's C++ when the interpreter finalizes
+        aborts the process ("pure virtual method called"), so the server's exit waits for it."""
+        self._stop.set()
+        if self._warm is not None:
+            self._warm.join(timeout_s)
 
     async def ensure(self, what: str) -> None:
         """Wait for the warm-up; 409 naming ``what`` when the solver stack is unavailable."""

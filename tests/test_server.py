@@ -428,3 +428,17 @@ def test_response_cache_is_bounded_in_bytes():
         c.get_or_make(i, lambda: b"x" * 300)
     assert c.nbytes <= 1000 and len(c) == 3
     assert c.get_or_make("big", lambda: b"y" * 5000) == b"y" * 5000 and "big" not in c._d
+
+
+def test_shutdown_waits_for_the_solver_warm_up(real_library):
+    """The app's exit stops the polish solvers' warm-up and waits for the build under way: a daemon
+    thread still inside CasADi when the interpreter finalizes aborts the process ("pure virtual
+    method called"), which a server stopped during its warm-up did."""
+    from fastapi.testclient import TestClient
+    from gaitlib.server.app import create_app
+
+    with TestClient(create_app(real_library, viewer_port=None), base_url="http://127.0.0.1") as c:
+        assert c.get("/api/health").status_code == 200
+        warm = [t for t in threading.enumerate() if t.name == "solvers-warm-up"]
+        assert len(warm) == 1 and warm[0].is_alive()  # a family's solver takes seconds to build
+    assert not warm[0].is_alive()
