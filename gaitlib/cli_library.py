@@ -12,14 +12,27 @@ from gaitlib.cli_common import EXIT_FAILED, EXTRAS, UsageError, _dest, _human, _
 from gaitlib.generator.families import SPEED, terrain_axes
 
 
+def _certification(lib, fam: str) -> dict:
+    """A family's cells certified and passed (None: not certified) and what refinement added."""
+    if fam not in lib.families():
+        return {"certified": None, "refined": None}
+    certs = lib.certificates(fam)
+    cert = None if certs is None else {"cells": len(certs), "passed": sum(c.passed for c in certs.values())}
+    return {"certified": cert, "refined": lib.refinement(fam)}
+
+
 def library_info(lib) -> dict:
     """Counts (total, solved, failed = not solved; of the solved: walked, fell, not simulated)
     overall and per family, failures (not solved, or fell), figures."""
     import statistics
 
+    from gaitlib.library.schema import TRANSITION_FAMILY
+
     summ = lib.summary()
     fams = {}
     for fam, entry in summ["families"].items():
+        if fam == TRANSITION_FAMILY:  # counted apart (``transitions``)
+            continue
         infos = lib.list(family=fam)
         solved = [i for i in infos if i.status == "solved"]
         times, resid, torque, warm = [], [], [], 0
@@ -42,13 +55,27 @@ def library_info(lib) -> dict:
             "median_solve_time_s": statistics.median(times) if times else None,
             "max_dynamics_residual": max(resid) if resid else None,
             "peak_torque_nm": max(torque) if torque else None,
+            **_certification(lib, fam),
         }
     total = sum(f["total"] for f in fams.values())
     solved = sum(f["solved"] for f in fams.values())
     prov = {k: summ.get(k) for k in ("created", "generator_version", "git_commit", "git_dirty", "schema_version")
             if k in summ}
-    return {"path": str(lib.path), "total": total, "solved": solved, "failed": total - solved, **summ["walks"],
-            "counts": summ["counts"], **prov, "families": fams}
+    walks = {k: v - summ["families"].get(TRANSITION_FAMILY, {}).get("walks", {}).get(k, 0)
+             for k, v in summ["walks"].items()}
+    counts = {k: v - summ["families"].get(TRANSITION_FAMILY, {}).get("counts", {}).get(k, 0)
+              for k, v in summ["counts"].items()}
+    return {"path": str(lib.path), "total": total, "solved": solved, "failed": total - solved, **walks,
+            "counts": counts, **prov, "families": fams, "transitions": transition_counts(lib)}
+
+
+def transition_counts(lib) -> dict:
+    """The stored transitions: how many, solved, walked (of the solved), and each with its ends."""
+    ts = lib.transitions()
+    solved = [t for t in ts if t.info.status == "solved"]
+    return {"total": len(ts), "solved": len(solved), "walked": sum(t.info.walked is True for t in solved),
+            "fell": sum(t.info.walked is False for t in solved),
+            "not_simulated": sum(t.info.walked is None for t in solved), "list": [t.to_dict() for t in ts]}
 
 
 def cmd_info(args) -> int:
@@ -62,6 +89,12 @@ def cmd_info(args) -> int:
           f"{_walks(info)} (generator {info.get('generator_version')}, commit {info.get('git_commit')}, created {info.get('created')})")
     if not info["verifiable"]:
         print(f"  schema v{info.get('schema_version')}: not verifiable (no digests)")
+    tr = info["transitions"]
+    if tr["total"]:
+        print(f"  transitions: {tr['solved']}/{tr['total']} solved, {_walks(tr)}")
+        for t in tr["list"]:
+            print(f"    {t['status']:<10} {t['gait_id']}: {t['from']} -> {t['to']}"
+                  + (f" ({t['reason'][:120]})" if t["reason"] else ""))
     fmt = lambda x, f: "-" if x is None else format(x, f)
     for fam, f in info["families"].items():
         axes = ", ".join(f"{a['name']} {a['values'][0]:g}..{a['values'][-1]:g} ({len(a['values'])})"
@@ -69,6 +102,14 @@ def cmd_info(args) -> int:
         print(f"  {fam}: {f['solved']}/{f['total']} solved, {_walks(f)}; axes {axes}; warm-started {f['warm_started']}; "
               f"median solve {fmt(f['median_solve_time_s'], '.2f')} s; max residual "
               f"{fmt(f['max_dynamics_residual'], '.2e')}; peak torque {fmt(f['peak_torque_nm'], '.1f')} N m")
+        if f["certified"] is not None:
+            print(f"    certified: {f['certified']['passed']}/{f['certified']['cells']} cells passed")
+        if f["refined"] is not None:
+            r = f["refined"]
+            vals = "; ".join(f"{a} " + ", ".join(f"{v:g}" for v in vs) for a, vs in r["values"].items() if vs)
+            b = r["budget"]
+            print(f"    refined: {vals or 'no value added'} ({r['gaits']} gaits, {r['rounds']} rounds; "
+                  f"the build's budget {b['used']}/{b['gaits']} gaits, {b['fraction']:g} of the grid)")
         for x in f["failures"]:
             print(f"    {x['status']:<10} {x['gait_id']}: {x['reason'][:160]}")
         for x in f["falls"]:
@@ -189,12 +230,12 @@ def cmd_query(args) -> int:
 def _check(lib, b) -> dict | str:
     """The independent dense check of the answer, or why it is not run (no solve extra)."""
     try:
-        from gaitlib.generator.blend_check import judge, terrain_of
+        from gaitlib.generator.blend_check import check_answer, terrain_of
     except ModuleNotFoundError as e:
         if (e.name or "").split(".")[0] not in EXTRAS:
             raise
         return "not run: the check needs the solve extra (pip install 'gaitlib[solve]')"
-    return judge(b, terrain_of(lib, b)).to_dict()
+    return check_answer(b, terrain_of(lib, b))
 
 
 def _polish(lib, args, params):

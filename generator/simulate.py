@@ -5,8 +5,9 @@ under plain joint PD control.  This module makes that testable for every gait:
 
 * the robot is the URDF in ``models/`` (planar floating base: base_x, base_z, base_pitch),
   simulated by a discrete Drake ``MultibodyPlant`` (1 ms step, point contact, SAP solver)
-  with its toe/heel spheres as the only collision geometry, friction ``robot_config()['friction']``
-  on both the spheres and the terrain (``generator.sim_plant``);
+  with its toe/heel spheres and a sole box between them (``SimSettings.sole``, 2 mm above the
+  toe-heel line: it carries the foot only across a tread or tile edge) as its collision geometry,
+  friction ``robot_config()['friction']`` on the robot and the terrain (``generator.sim_plant``);
 * the terrain is boxes: flat ground, a staircase (``Stairs.tread(i)``) or stepping piles
   (``Piles.tread(i)`` with the gap floor at ``-height``), covering the whole walk and at
   least ``MIN_TREADS`` treads;
@@ -23,7 +24,8 @@ under plain joint PD control.  This module makes that testable for every gait:
   instant) and the run stops when the torso leaves its bounds (:class:`SimSettings`): under
   ``"phase"`` by the controller's own update (one Python call per step), else by a monitor;
   afterwards (``generator.sim_eval``) every touchdown is checked against the treads, every other
-  part of the legs against the terrain surface, and the planned touchdowns must all happen.
+  part of the legs against the terrain surface (the sole may rest on it), and the planned
+  touchdowns must all happen.
 
 Public API: :func:`simulate`, :func:`simulate_result`, :func:`standing_samples`,
 :func:`terrain_boxes`, :func:`sample_field`; the configuration in ``generator.sim_model``
@@ -55,7 +57,7 @@ from gaitlib.generator.sim_model import (
     _tread_index,
 )
 from gaitlib.generator.sim_plant import Sim
-from gaitlib.generator.terrain import INFINITE, Flat, Piles, Stairs, Terrain, TerrainError, terrain_from_dict
+from gaitlib.generator.terrain import INFINITE, Flat, Joined, Piles, Stairs, Terrain, TerrainError, terrain_from_dict
 
 DEFAULT_CONTROLLER = CONTROLLERS[0]
 
@@ -122,8 +124,8 @@ def _check_terrain(terrain) -> Terrain:
             return terrain_from_dict(terrain)
         except TerrainError as e:
             raise SimulationError(f"terrain: {e}") from None
-    if not isinstance(terrain, (Flat, Stairs, Piles)):
-        raise SimulationError(f"terrain must be a Flat, Stairs or Piles (or its dict), got {type(terrain).__name__}")
+    if not isinstance(terrain, (Flat, Stairs, Piles, Joined)):
+        raise SimulationError(f"terrain must be a Flat, Stairs, Piles or Joined (or its dict), got {type(terrain).__name__}")
     return terrain
 
 
@@ -204,6 +206,13 @@ def terrain_boxes(terrain: Terrain, x_lo: float, x_hi: float, min_count: int = M
     terrain = _check_terrain(terrain)
     if isinstance(terrain, Flat):
         return [(-INFINITE, INFINITE, 0.0, -1.0)]
+    if isinstance(terrain, Joined):  # each part's boxes on its side of the join (a transition's terrain)
+        xj, dx, dz = terrain.x_join, terrain.dx, terrain.dz
+        first = [(x0, min(x1, xj), zt, zb) for x0, x1, zt, zb in terrain_boxes(terrain.first, min(x_lo, xj - 1), xj)
+                 if x0 < xj]
+        second = [(max(x0 + dx, xj), x1 + dx, zt + dz, zb + dz)
+                  for x0, x1, zt, zb in terrain_boxes(terrain.second, xj - dx, max(x_hi, xj + 1) - dx) if x1 + dx > xj]
+        return first + second
     i0 = _tread_index(terrain, x_lo) - 2
     i1 = max(_tread_index(terrain, x_hi) + 2, i0 + min_count - 1)
     treads = [terrain.tread(i) for i in range(i0, i1 + 1)]

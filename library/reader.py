@@ -32,7 +32,7 @@ import h5py
 import numpy as np
 from gaitlib.library import certificates, integrity
 from gaitlib.library import schema as S
-from gaitlib.library.gait import Gait, GaitInfo, freeze, walk_of
+from gaitlib.library.gait import Gait, GaitInfo, TransitionInfo, freeze, walk_of
 from gaitlib.library.trajectory import Trajectory, touchdowns_from_knots
 
 __all__ = ["Axis", "ConsistencyError", "GaitNotFound", "IntegrityError", "Library", "LibraryError"]
@@ -284,7 +284,7 @@ class Library:
                 raise ConsistencyError(f"{where}: gait {info.gait_id!r}: {why}")
         for fam, points in self._grid().items():
             for ids in points.values():
-                if len(ids) > 1:
+                if len(ids) > 1 and fam != S.TRANSITION_FAMILY:  # transitions are not on a grid
                     raise ConsistencyError(f"{where}: gaits {sorted(ids)} of family {fam!r} claim one grid point "
                                            f"{self._gait_index()[ids[0]].grid}")
 
@@ -430,6 +430,13 @@ class Library:
         text = self._f[S.FAMILIES][family].attrs.get(certificates.CERTIFIED_ATTR)
         return None if text is None else _loads(text, f"{self.path}: /families/{family} attribute 'certified'")
 
+    def refinement(self, family: str) -> dict[str, Any] | None:
+        """Which of ``family``'s grid values adaptive refinement added, the gaits they hold, the
+        rounds and the build's budget (``refined``, SCHEMA.md), or None when none was run."""
+        self.axes(family)
+        text = self._f[S.FAMILIES][family].attrs.get(S.REFINED)
+        return None if text is None else _loads(text, f"{self.path}: /families/{family} attribute 'refined'")
+
     def list(self, family: str | None = None, status: str | None = None,
              walks: bool | None = None) -> list[GaitInfo]:
         """Index entries, optionally of one family and/or status, sorted by gait id; ``walks=True``
@@ -441,6 +448,22 @@ class Library:
         return [i for _, i in sorted(self._gait_index().items())
                 if (family is None or i.family == family) and (status is None or i.status == status)
                 and (walks is None or (i.walked is True) == walks)]
+
+    def transitions(self) -> list[TransitionInfo]:
+        """The stored transitions, sorted by id, each with the gait ids of its ends (its ``from``
+        and ``to`` attributes, read with the gait's digest checked); ConsistencyError when one
+        lacks them or names a gait the file does not hold."""
+        out = []
+        for info in self.list(S.TRANSITION_FAMILY) if S.TRANSITION_FAMILY in self._axes else []:
+            g = self._f[S.GAITS][info.gait_id]
+            self._verify_gait(info.gait_id, g)
+            ends = [str(g.attrs[a]) if a in g.attrs else None for a in S.TRANSITION_ATTRS]
+            bad = [f"{a} = {e!r}" for a, e in zip(S.TRANSITION_ATTRS, ends) if e not in self._gait_index()]
+            if bad:
+                raise ConsistencyError(f"{self.path}: transition {info.gait_id!r}: {', '.join(bad)} is not a gait "
+                                       "of the file")
+            out.append(TransitionInfo(info, *ends))
+        return out
 
     def at(self, family: str, index: tuple[int, ...]) -> GaitInfo | None:
         """The gait at a grid point (by axis indices): the solved one if several, else the first by id."""
@@ -496,12 +519,23 @@ class Library:
         ``arrays=False`` reads the attributes, names, knot times ``t`` and ``stride`` only (cheap:
         enough for ``duration`` and ``speed``); every other array field stays None.
         """
+        return self._verified_read(gait_id, lambda g: self._read_gait(gait_id, g, arrays))
+
+    def duals_key(self, gait_id: str) -> str | None:
+        """The program layout key of the multipliers ``gait_id`` stores (``duals``' attribute
+        ``layout_key``, SCHEMA.md), None when it stores none: that attribute alone is read (its
+        gait verified as by ``get``).  GaitNotFound / LibraryError as ``get``."""
+        return self._verified_read(gait_id, lambda g: str(g[S.DUALS].attrs[S.DUALS_KEY]) if S.DUALS in g else None)
+
+    def _verified_read(self, gait_id: str, read: Any) -> Any:
+        """``read(group)`` of gait ``gait_id`` once its digest is verified: GaitNotFound if absent, the
+        named LibraryError (``_damaged``) when it does not read."""
         g = self._f[S.GAITS].get(gait_id) if isinstance(gait_id, str) and gait_id else None
         if not isinstance(g, h5py.Group):
             raise GaitNotFound(f"no gait {gait_id!r} in {self.path}")
         try:
             self._verify_gait(gait_id, g)
-            return self._read_gait(gait_id, g, arrays)
+            return read(g)
         except LibraryError:
             raise
         except Exception as e:

@@ -29,7 +29,7 @@ from typing import Any, TypeVar
 from gaitlib.server.errors import ApiError
 from starlette.concurrency import run_in_threadpool
 
-__all__ = ["POLISH_QUEUE", "POLISH_SLOTS", "Solvers"]
+__all__ = ["POLISH_QUEUE", "POLISH_SLOTS", "Solvers", "terrain_at"]
 
 POLISH_SLOTS = 1  # polishes at a time (each keeps a core busy for seconds)
 POLISH_QUEUE = 4  # polishes waiting behind them, at most
@@ -46,6 +46,8 @@ class Solvers:
         self._checks = asyncio.Semaphore(2)
         self.waiting = 0
         self.built: dict[str, float | str] = {}  # family -> seconds its solver took to build, or why not
+        self._stop = threading.Event()  # set by ``close``: the warm-up builds no further family
+        self._warm: threading.Thread | None = None
 
     def load(self) -> None:
         """Import the solver stack, in the calling thread (the server's, at start, before anything
@@ -79,6 +81,8 @@ class Solvers:
 
             lib = library()
             for family in lib.families():
+                if self._stop.is_set():
+                    return
                 try:
                     self.built[family] = prebuild(lib, family)
                 except Exception as e:  # e.g. a library without a sweep: polish will say why
@@ -86,7 +90,16 @@ class Solvers:
 
         t = threading.Thread(target=run, name="solvers-warm-up", daemon=True)
         t.start()
+        self._warm = t
         return t
+
+    def close(self, timeout_s: float = 120.0) -> None:
+        """At shutdown: no further family is built, and the build under way is waited for (up to
+        ``timeout_s``).  A daemon thread still inside CasADi's C++ when the interpreter finalizes
+        aborts the process ("pure virtual method called"), so the server's exit waits for it."""
+        self._stop.set()
+        if self._warm is not None:
+            self._warm.join(timeout_s)
 
     async def ensure(self, what: str) -> None:
         """Wait for the warm-up; 409 naming ``what`` when the solver stack is unavailable."""
@@ -109,11 +122,14 @@ class Solvers:
         finally:
             self.waiting -= 1
 
-    async def check(self, work: Callable[[], T]) -> T:
-        """Run the dense check ``work`` in a thread, two at a time; 409 without the solve extra."""
+    async def check(self, blend: Any, terrain: Any) -> dict[str, Any]:
+        """The independent dense check of ``blend`` on ``terrain`` (``generator.blend_check.check_answer``)
+        in a thread, two at a time; 409 without the solve extra."""
         await self.ensure("check")
+        from gaitlib.generator.blend_check import check_answer  # loaded already (``load``)
+
         async with self._checks:
-            return await run_in_threadpool(work)
+            return await run_in_threadpool(check_answer, blend, terrain)
 
 
 def terrain_at(library: Any, blend: Any) -> Any:
@@ -121,11 +137,3 @@ def terrain_at(library: Any, blend: Any) -> Any:
     from gaitlib.generator.blend_check import terrain_of
 
     return terrain_of(library, blend)
-
-
-def check_doc(terrain: Any, blend: Any) -> dict[str, Any]:
-    """The independent dense check of an answer at its exact point (``generator.blend_check``):
-    ``{passed, failures, samples, figures}``."""
-    from gaitlib.generator.blend_check import judge
-
-    return judge(blend, terrain).to_dict()
