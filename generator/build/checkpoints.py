@@ -32,12 +32,7 @@ def write_synced(path: Path, text: str) -> None:
             f.write(text)
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, path)
-        dfd = os.open(path.parent, os.O_RDONLY)
-        try:
-            os.fsync(dfd)
-        finally:
-            os.close(dfd)
+        move_into_place(tmp, path)
     except OSError as e:
         tmp.unlink(missing_ok=True)
         raise CheckpointError(f"cannot write {path}: {e.strerror or e}") from None
