@@ -336,7 +336,12 @@ class TransitionSpec:
         return hashlib.sha256(self.to_json().encode()).hexdigest()[:16]
 
     def gait_id(self) -> str:
-        return f"transition-{self.source.gait_id()}-to-{self.target.gait_id()}-steps{self.steps}"
+        return transition_id(self.source.gait_id(), self.target.gait_id(), self.steps)
+
+
+def transition_id(source_id: str, target_id: str, steps: int) -> str:
+    """The gait id of the transition from gait ``source_id`` to ``target_id`` in ``steps`` touchdowns."""
+    return f"transition-{source_id}-to-{target_id}-steps{steps}"
 
 
 def terrain_of(g) -> Terrain:

@@ -21,6 +21,7 @@ from gaitlib.generator.build.definition import (
     GridPoint,
     Sweep,
     SweepError,
+    TransitionPair,
     load_preset,
     load_sweep,
     parse_sweep,
@@ -33,7 +34,7 @@ from gaitlib.generator.build.task import DirconSolver, Solver, solve_task
 
 __all__ = [
     "TERRAIN_AXIS_WEIGHT", "WARM_STARTS", "BuildReport", "DaskExecutor", "DirconSolver", "Executor", "FamilySweep",
-    "GridPoint", "PoolExecutor", "Planner", "Solver", "Sweep", "SweepError", "build", "continuation_order",
+    "GridPoint", "PoolExecutor", "Planner", "Solver", "Sweep", "SweepError", "TransitionPair", "build", "continuation_order",
     "load_preset", "load_sweep", "make_executor", "parse_sweep", "partial_path", "parts_dir", "presets",
     "reusable", "solve_task",
 ]

@@ -30,6 +30,17 @@ TOML layout (every key but the families optional)::
     gap = {start = 0.05, stop = 0.20, step = 0.01}
     length = 0.25
     speed = [0.5]
+    [[transitions]]             # built after the gaits (generator.transition), one table per pair
+    from = "flat:speed=0.4"     # FAMILY:AXIS=V[,AXIS=V...]: a grid point of this sweep, every axis given
+    to = "flat:speed=0.5"
+    steps = 2                   # touchdowns, in [2, 4] (default 2, as ``gaitlib transition``)
+
+The ``transitions`` may also be written as one array of inline tables, ``transitions = [{from =
+"flat:speed=0.4", to = "flat:speed=0.5"}, ...]`` (the same TOML value; a top-level key, so it goes
+above the first ``[families...]`` table).  Both ends of a pair are
+grid points of this sweep (refinement's values aside), the two gaits must join
+(``generator.transition.join_terrain``: a speed change, flat and stairs, flat and piles), and a
+pair (from, to) is listed once.
 
 Per family, ``knots``, ``duration``, ``time_limit_s``, ``warm_guess`` and ``solver`` override the
 sweep-wide values, and the keys of a family's ``weights`` and ``limits`` tables override
@@ -61,7 +72,8 @@ MAX_POINTS = 100000
 DEFAULT_TIME_LIMIT_S = 600.0
 WARM_GUESSES = ("predict", "copy")
 _TOP_KEYS = {"name", "knots", "duration", "time_limit_s", "warm_guess", "solver", "weights", "limits", "families",
-             "walk_strides", "walk_retry", "certify", "refine_budget"}
+             "walk_strides", "walk_retry", "certify", "refine_budget", "transitions"}
+_TRANSITION_KEYS = ("from", "to", "steps")
 DEFAULT_WALK_STRIDES = 10
 WALK_STRIDES_RANGE = (1, 100)
 DEFAULT_REFINE_BUDGET = 0.3  # refinement may add this fraction of the grid's gaits (generator.build.refine)
@@ -108,6 +120,27 @@ class GridPoint:
 
 
 @dataclass(frozen=True)
+class TransitionPair:
+    """A transition a sweep builds (``[[transitions]]``): from grid point ``source`` (gait A) to
+    ``target`` (gait B) in ``steps`` touchdowns, solved after both are (``generator.transition``)."""
+
+    gait_id: str  # generator.transition.transition_id
+    source: GridPoint
+    target: GridPoint
+    steps: int
+    time_limit_s: float  # solver time: the larger of the two ends'
+
+    def label(self) -> str:
+        return f"{self.source.gait_id} -> {self.target.gait_id} ({self.steps} steps)"
+
+    def spec_dict(self) -> dict[str, Any]:
+        """What is known of the transition before it is solved (the spec of a failure record;
+        a solved one stores ``generator.transition.TransitionSpec``'s)."""
+        end = lambda p: {"family": p.family, "grid": p.grid_dict(), "gait_id": p.gait_id}  # noqa: E731
+        return {"kind": "transition", "steps": self.steps, "from": end(self.source), "to": end(self.target)}
+
+
+@dataclass(frozen=True)
 class Sweep:
     name: str
     families: tuple[FamilySweep, ...]
@@ -119,6 +152,9 @@ class Sweep:
     refine_budget: float = DEFAULT_REFINE_BUDGET  # refinement's budget, a fraction of the grid's gaits
     # the grid values refinement added (generator.build.refine): ((family, axis, values), ...)
     refined: tuple[tuple[str, str, tuple[float, ...]], ...] = ()
+    # the transitions it builds after the gaits, in the order listed (not in ``hash``: a
+    # transition's id names its ends and steps, so a checkpoint of it stands for the same program)
+    transitions: tuple[TransitionPair, ...] = ()
 
     def retry_margins(self) -> dict[str, float] | None:
         return None if self.retry is None else dict(self.retry)
@@ -399,7 +435,75 @@ def parse_sweep(text: str, name: str = "sweep") -> Sweep:
     if n > MAX_POINTS:
         raise SweepError(f"families: {n} grid points, more than {MAX_POINTS}")
     sw.points()  # every spec validates
-    return sw
+    return replace(sw, transitions=_transitions(d.get("transitions", []), sw))
+
+
+def _grid_point(where: str, text: Any, sw: Sweep, points: dict[str, GridPoint]) -> GridPoint:
+    """A transition's end ``FAMILY:AXIS=V,...`` as the grid point of ``sw`` it names."""
+    from gaitlib.generator.transition import TransitionError, parse_point
+
+    if not isinstance(text, str):
+        raise SweepError(f"{where}: must be a grid point such as \"flat:speed=0.5\", got {text!r}")
+    try:
+        pt = parse_point(text, where)
+    except TransitionError as e:
+        raise SweepError(str(e)) from None
+    fams = {f.family: f for f in sw.families}
+    if pt.family not in fams:
+        raise SweepError(f"{where} {text!r}: family {pt.family!r} is not in this sweep; valid: {sorted(fams)}")
+    grid = {}
+    for name, values in fams[pt.family].axes:
+        v = pt.grid[name]
+        hit = [x for x in values if math.isclose(x, v, rel_tol=0.0, abs_tol=1e-9)]
+        if not hit:
+            raise SweepError(f"{where} {text!r}: {name} = {v:g} is not on this sweep's grid; valid: "
+                             f"[{', '.join(f'{x:g}' for x in values)}]")
+        grid[name] = hit[0]
+    return points[family(pt.family).gait_id(grid)]
+
+
+def _transitions(raw: Any, sw: Sweep) -> tuple[TransitionPair, ...]:
+    """The ``transitions`` array: each entry's ends on this sweep's grid, steps in range, the two
+    gaits joinable, each pair once (see the module docstring)."""
+    from gaitlib.generator.transition import STEPS_RANGE, TransitionError, join_terrain, transition_id
+
+    if isinstance(raw, dict):
+        raise SweepError("transitions: write each pair as its own [[transitions]] table (an array of tables), "
+                         "not one [transitions] table")
+    if not isinstance(raw, list):
+        raise SweepError(f"transitions: must be an array of tables with {list(_TRANSITION_KEYS)}, got {raw!r}")
+    points = {p.gait_id: p for p in sw.points()}
+    out: list[TransitionPair] = []
+    seen: dict[tuple[str, str], int] = {}
+    for i, entry in enumerate(raw):
+        where = f"transitions[{i}]"
+        if not isinstance(entry, dict):
+            raise SweepError(f"{where}: must be a table with {list(_TRANSITION_KEYS)}, got {entry!r}")
+        bad = set(entry) - set(_TRANSITION_KEYS)
+        if bad:
+            raise SweepError(f"{where}: unknown field(s) {sorted(bad)}; valid: {list(_TRANSITION_KEYS)}")
+        for k in ("from", "to"):
+            if k not in entry:
+                raise SweepError(f"{where}.{k}: missing (a grid point of this sweep, such as \"flat:speed=0.5\")")
+        a = _grid_point(f"{where}.from", entry["from"], sw, points)
+        b = _grid_point(f"{where}.to", entry["to"], sw, points)
+        steps = entry.get("steps", STEPS_RANGE[0])
+        lo, hi = STEPS_RANGE
+        if isinstance(steps, bool) or not isinstance(steps, int) or not lo <= steps <= hi:
+            raise SweepError(f"{where}.steps: {steps!r} must be an integer in [{lo}, {hi}]")
+        if a.gait_id == b.gait_id:
+            raise SweepError(f"{where}: from and to are the same gait {a.gait_id!r}; a transition joins two gaits")
+        if (a.gait_id, b.gait_id) in seen:
+            raise SweepError(f"{where}: the pair {a.gait_id} -> {b.gait_id} is listed twice (also "
+                             f"transitions[{seen[a.gait_id, b.gait_id]}]); list each pair once")
+        seen[a.gait_id, b.gait_id] = i
+        try:
+            join_terrain(a.spec.terrain, b.spec.terrain, steps, 0.2)  # the pair joins (its step length aside)
+        except TransitionError as e:
+            raise SweepError(f"{where}: {e}") from None
+        out.append(TransitionPair(transition_id(a.gait_id, b.gait_id, steps), a, b, steps,
+                                  max(a.time_limit_s, b.time_limit_s)))
+    return tuple(out)
 
 
 def load_sweep(path: str | os.PathLike) -> Sweep:
