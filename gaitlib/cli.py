@@ -248,16 +248,23 @@ def cmd_build(args) -> int:
 def _confirmed(sweep, out: Path, args) -> bool:
     """A sweep over the size threshold (``generator.build.run.CONFIRM_*``) starts only with ``--yes``;
     either way its estimated time is printed."""
-    from gaitlib.generator.build.run import CONFIRM_GAITS, CONFIRM_HOURS, WORKER_S_PER_GAIT, estimate
+    from gaitlib.generator.build.run import (
+        CONFIRM_GAITS,
+        CONFIRM_HOURS,
+        WORKER_S_PER_GAIT,
+        WORKER_S_PER_TRANSITION,
+        estimate,
+    )
 
     e = estimate(sweep, out, args.workers or 1)
-    if not e["ask"]:
-        return True
     where = "on the Dask scheduler" if args.scheduler else f"with {e['workers']} worker(s)"
-    print(f"gaitlib build: sweep {sweep.name!r} has {e['gaits']} gaits ({e['left']} to solve): about "
-          f"{e['hours']:.1f} h {where} at {WORKER_S_PER_GAIT:g} s of one worker per gait (the nightly preset's rate)",
-          file=sys.stderr)
-    if args.yes:
+    trans, rate = "", f"{WORKER_S_PER_GAIT:g} s of one worker per gait (the nightly preset's rate)"
+    if e["transitions"]:
+        trans = f" and {e['transitions']} transitions ({e['transitions_left']} to solve)"
+        rate += f", {WORKER_S_PER_TRANSITION:g} s per transition"
+    print(f"gaitlib build: sweep {sweep.name!r} has {e['gaits']} gaits ({e['left']} to solve){trans}: about "
+          f"{e['hours']:.1f} h {where} at {rate}", file=sys.stderr)
+    if not e["ask"] or args.yes:
         return True
     print(f"gaitlib build: error: more than {CONFIRM_GAITS} gaits or {CONFIRM_HOURS:g} h: pass --yes to start it "
           "(or --workers N to spread it)", file=sys.stderr)

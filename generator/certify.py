@@ -129,6 +129,7 @@ def certify_library(path: str, *, strides: int = 10, workers: int = 1, progress:
     from gaitlib.generator.blend_check import THRESHOLDS
     from gaitlib.generator.simulate import DEFAULT_CONTROLLER
     from gaitlib.library.reader import Library
+    from gaitlib.library.schema import TRANSITION_FAMILY
     from gaitlib.library.writer import rewrite_with_certificates
 
     t0 = time.perf_counter()
@@ -137,6 +138,8 @@ def certify_library(path: str, *, strides: int = 10, workers: int = 1, progress:
     jobs, reused = [], 0
     with Library(path) as lib:
         for fam in lib.families():
+            if fam == TRANSITION_FAMILY:  # transitions are not on a grid: no cells
+                continue
             values = [a.values for a in lib.axes(fam)]
             for c in cells([len(v) for v in values]):
                 old = known.get(fam, {}).get(cell_key(c, values))

@@ -5,7 +5,9 @@ Each finished gait (solved or not) is written at once to ``<out>.parts/<gait_id>
 hash, fsynced too), so a build killed at any moment resumes without re-solving; a
 checkpoint that cannot be written (disk full, permissions) stops the build with a
 :class:`CheckpointError` naming the file.  ``.running/<gait_id>.pid`` names the worker
-process solving a gait.  ``remove_stale_temporaries`` clears what a killed assembly left
+process solving a gait.  A transition's checkpoint ``<transition_id>.h5`` holds it and copies of
+its two ends (a library file of its own, valid like ``gaitlib transition``'s T.h5);
+``load_transition_parts`` reads the finished ones back.  ``remove_stale_temporaries`` clears what a killed assembly left
 beside ``out``.  ``reusable`` says whether a finished library can stand for a sweep.
 """
 
@@ -17,7 +19,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-from gaitlib.generator.build.definition import GridPoint, Sweep, SweepError
+from gaitlib.generator.build.definition import GridPoint, Sweep, SweepError, TransitionPair
 
 
 class CheckpointError(OSError):
@@ -61,6 +63,28 @@ def write_checkpoint(path: Path, record: Any, samples: Any, prov: dict, **where:
 
     try:
         write_single_gait_file(path, record, samples, prov, **where)
+    except OSError as e:
+        raise CheckpointError(f"cannot write the checkpoint {path}: {e.strerror or e}; the gaits finished "
+                              f"so far are kept in {path.parent} and the same command resumes") from None
+
+
+def write_transition_checkpoint(path: Path, record: Any, samples: Any, prov: dict, pair: TransitionPair) -> None:
+    """One finished transition to ``path`` with copies of its ends from their checkpoints beside it
+    (atomic and fsynced, by the library writer); errors as ``write_checkpoint``'s."""
+    from gaitlib.library.writer import LibraryWriter
+
+    ends = (pair.source, pair.target)
+    axes: dict[str, dict[str, set[float]]] = {}
+    for p in ends:
+        for k, v in p.grid:
+            axes.setdefault(p.family, {}).setdefault(k, set()).add(v)
+    try:
+        with LibraryWriter(path, prov) as w:
+            for fam, ax in axes.items():
+                w.add_family(fam, {k: sorted(v) for k, v in ax.items()})
+            for p in ends:
+                w.add_from_file(path.parent / f"{p.gait_id}.h5", [p.gait_id])
+            w.add_transition(pair.gait_id, record, samples, pair.source.gait_id, pair.target.gait_id)
     except OSError as e:
         raise CheckpointError(f"cannot write the checkpoint {path}: {e.strerror or e}; the gaits finished "
                               f"so far are kept in {path.parent} and the same command resumes") from None
@@ -149,6 +173,24 @@ def load_parts(pdir: Path, points: dict[str, GridPoint]) -> dict[str, Any]:
     return out
 
 
+def load_transition_parts(pdir: Path, pairs: dict[str, TransitionPair]) -> dict[str, Any]:
+    """Transitions already finished in ``pdir`` (library Gait objects), by id; an unreadable one is
+    removed (solved again)."""
+    from gaitlib.library.reader import Library, LibraryError
+
+    out = {}
+    for tid in pairs:
+        f = pdir / f"{tid}.h5"
+        if not f.is_file():
+            continue
+        try:
+            with Library(f) as lib:
+                out[tid] = lib.get(tid)
+        except (LibraryError, OSError, KeyError):
+            f.unlink(missing_ok=True)
+    return out
+
+
 def worker_pid(piddir: Path, gid: str) -> int | None:
     """The pid of the worker solving ``gid`` (written by ``solve_task``), if it has started."""
     try:
@@ -159,7 +201,7 @@ def worker_pid(piddir: Path, gid: str) -> int | None:
 
 def reusable(sweep: Sweep, out: str | os.PathLike) -> str | None:
     """None if ``out`` is a valid library built from this very sweep for this robot, with a gait
-    stored at every grid point; else why it cannot be reused (for ``gaitlib build --reuse``)."""
+    stored at every grid point and each of its transitions; else why it cannot be reused (for ``gaitlib build --reuse``)."""
     from gaitlib.library.reader import Library, LibraryError
     from gaitlib.models import robot_config
 
@@ -176,6 +218,9 @@ def reusable(sweep: Sweep, out: str | os.PathLike) -> str | None:
             missing = [p.gait_id for p in points if p.gait_id not in lib]
             if missing:
                 return f"{out} lacks {len(missing)} of the sweep's gaits (e.g. {missing[0]})"
+            missing = [t.gait_id for t in sweep.transitions if t.gait_id not in lib]
+            if missing:
+                return f"{out} lacks {len(missing)} of the sweep's transitions (e.g. {missing[0]})"
             for p in points:  # as this version states them (new limits, changed defaults)
                 if lib.get(p.gait_id, arrays=False).spec not in [json.loads(s.to_json()) for s in sweep.stored_specs(p)]:
                     return f"{out} holds {p.gait_id} solved under another spec (an older gaitlib's defaults?)"

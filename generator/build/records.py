@@ -28,9 +28,10 @@ def solve_time(r: Record) -> float | None:
     return (r.solver or {}).get("time_s")
 
 
-def failure_record(spec: GaitSpec, status: str, reason: str, warm: str, wall: float,
+def failure_record(spec: GaitSpec | dict, status: str, reason: str, warm: str, wall: float,
                    attempts: list | None = None) -> PlainRecord:
     """The record of a gait with no solve result (a worker error, a time-out, a refused write;
-    ``attempts``: each warm start's story, when there were any)."""
+    ``attempts``: each warm start's story, when there were any; a transition's ``spec`` is the dict
+    ``TransitionPair.spec_dict``)."""
     solver = {"time_s": wall, "wall_s": wall} | ({"attempts": attempts} if attempts is not None else {})
     return PlainRecord(spec=spec, status=status, reason=reason, warm_start=warm, solver=solver)

@@ -6,6 +6,13 @@ driver writes.  Each finished gait is checkpointed at once (``generator.build.ch
 so a build killed at any moment resumes without re-solving; at the end the library is
 assembled beside ``out`` and replaced atomically (``library.writer.LibraryWriter``).
 Ctrl-C or SIGTERM stops dispatching and writes the finished gaits to ``LIB.partial.h5``.
+
+A sweep's transitions (``[[transitions]]``) are tasks of the same executor: each is dispatched
+once both its ends are finished and no grid point is ready to start (grid gaits come first), warm
+from the ends' records (``generator.build.task.transition_task``); one whose end did not solve
+is stored as failed, naming that end, without a solve.  They are checkpointed like gaits (their
+own files beside the gaits'), so ``--resume`` skips the finished ones, and go into the library
+after the gaits (``LibraryWriter.add_transition``: family ``transition``, ``from`` / ``to``).
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ from typing import Any
 
 from gaitlib.generator.build.checkpoints import (
     load_parts,
+    load_transition_parts,
     move_into_place,
     open_parts,
     partial_path,
@@ -31,13 +39,14 @@ from gaitlib.generator.build.checkpoints import (
     remove_stale_temporaries,
     worker_pid,
     write_checkpoint,
+    write_transition_checkpoint,
 )
-from gaitlib.generator.build.definition import GridPoint, Sweep, SweepError
+from gaitlib.generator.build.definition import GridPoint, Sweep, SweepError, TransitionPair
 from gaitlib.generator.build.executors import Executor, SchedulerUnreachable, make_executor
 from gaitlib.generator.build.planner import WARM_STARTS, Planner
 from gaitlib.generator.build.records import Record, failure_record, is_cold, is_solved, solve_time
 from gaitlib.generator.build.refine import RefineState, budget_gaits, choose, library_attr, propose
-from gaitlib.generator.build.task import Solver, solve_task
+from gaitlib.generator.build.task import Solver, solve_task, transition_task
 from gaitlib.library.certificates import cell_key
 from gaitlib.library.gait import walk_of
 
@@ -95,6 +104,7 @@ class BuildReport:
     interrupted: bool = False  # stopped by Ctrl-C / SIGTERM: ``out`` is the partial library
     certified: dict | None = None  # generator.certify's report (None: not certified)
     refined: dict | None = None  # the refinement: values added, rounds, budget, used, why it stopped
+    transitions: dict | None = None  # the sweep's transitions (``_transition_summary``; None: it has none)
 
     @property
     def unfinished(self) -> int:
@@ -127,6 +137,11 @@ class BuildReport:
         falls = [g for r in self.families.values() for g in r["falls"]]
         if falls:
             rows.append(f"fell in simulation ({len(falls)}): " + ", ".join(falls))
+        if self.transitions is not None:
+            t = self.transitions
+            rows.append(f"transitions: {t['solved']}/{t['total']} solved, {t['failed']} not solved; of the solved "
+                        f"{t['walked']} walked, {t['fell']} fell; {t['resumed']} from checkpoints")
+            rows += [f"  {f['status']}: {f['gait_id']} ({f['reason'][:160]})" for f in t["failures"]]
         if self.interrupted:
             rows.append(f"interrupted: {self.unfinished} gaits not finished; the same command resumes the build")
         if self.certified is not None:
@@ -144,7 +159,7 @@ class BuildReport:
         return {"out": str(self.out), "total": self.total, "solved": self.solved, "failed": self.failed,
                 "walked": self.walked, "fell": self.fell, "resumed": self.resumed, "solved_now": self.solved_now, "wall_s": self.wall_s,
                 "families": self.families, "interrupted": self.interrupted, "unfinished": self.unfinished,
-                "certified": self.certified, "refined": self.refined}
+                "certified": self.certified, "refined": self.refined, "transitions": self.transitions}
 
 
 def _retry(r: Record) -> dict | None:
@@ -182,14 +197,33 @@ def _summarize(points: list[GridPoint], recs: dict[str, Record]) -> dict[str, di
     return out
 
 
+def _transition_summary(pairs: tuple[TransitionPair, ...], recs: dict[str, Record], resumed: int) -> dict:
+    """The transitions' counts (total, solved, failed = finished but not solved, missing; of the
+    solved: walked, fell, not simulated), the median solve time, and each one not solved or fallen."""
+    done = [(t, recs[t.gait_id]) for t in pairs if t.gait_id in recs]
+    solved = [(t, r) for t, r in done if is_solved(r)]
+    walks = [walk_of(r.simulation)[0] for _, r in solved]
+    times = [solve_time(r) for _, r in solved if solve_time(r) is not None]
+    bad = [{"gait_id": t.gait_id, "from": t.source.gait_id, "to": t.target.gait_id, "status": r.status,
+            "reason": r.reason if not is_solved(r) else f"fell: {walk_of(r.simulation)[1]}"}
+           for t, r in done if not is_solved(r) or walk_of(r.simulation)[0] is False]
+    return {"total": len(pairs), "solved": len(solved), "failed": len(done) - len(solved),
+            "missing": len(pairs) - len(done), "walked": walks.count(True), "fell": walks.count(False),
+            "not_simulated": walks.count(None), "resumed": resumed,
+            "median_solve_s": statistics.median(times) if times else None, "failures": bad}
+
+
 # ------------------------------------------------------------------ the run
 @dataclass
 class _Flight:
-    """A task in flight: its gait, the warm starts it was given (nearest first), when it started."""
+    """A task in flight: its gait (or transition), the warm starts it was given (nearest first),
+    when it started, the wall-clock limit after which it is killed."""
 
     gid: str
     neighbours: list[str]
     start: float
+    limit: float
+    transition: bool = False
 
 
 class _Run:
@@ -212,6 +246,10 @@ class _Run:
         for gid, r in self.records.items():
             self.planner.finish(gid, is_solved(r))
         self.resumed = len(self.records)
+        self.pairs = {t.gait_id: t for t in sweep.transitions}
+        self.t_records: dict[str, Record] = load_transition_parts(self.pdir, self.pairs)
+        self.t_pending = [tid for tid in self.pairs if tid not in self.t_records]  # in the sweep's order
+        self.t_resumed = len(self.t_records)
         self.solved_now = 0
         self.inflight: dict[Any, _Flight] = {}  # future -> its task
         self.ex: Executor | None = None
@@ -253,17 +291,36 @@ class _Run:
             s = sum(1 for r in self.records.values() if is_solved(r))
             self.bar.set_postfix(solved=s, failed=len(self.records) - s, running=len(self.planner.running))
 
+    def persist_transition(self, t: TransitionPair, record: Record, samples: Any) -> None:
+        """Checkpoint one finished transition (with copies of its ends); refused: stored as failed, with why."""
+        path = self.pdir / f"{t.gait_id}.h5"
+        try:
+            write_transition_checkpoint(path, record, samples, self.prov, t)
+        except ValueError as e:
+            record = failure_record(t.spec_dict(), "failed", f"could not store the result: {e}",
+                                    record.warm_start or "default", solve_time(record) or 0.0)
+            write_transition_checkpoint(path, record, None, self.prov, t)
+        self.t_records[t.gait_id] = record
+        if self.bar is not None:
+            self.bar.update(1)
+
     def _failed(self, fl: _Flight, status: str, reason: str, wall: float) -> None:
+        if fl.transition:
+            t = self.pairs[fl.gid]
+            self.persist_transition(t, failure_record(t.spec_dict(), status, reason, "default", wall), None)
+            return
         p = self.by_id[fl.gid]
         self.persist(p, failure_record(p.spec, status, reason, fl.neighbours[0] if fl.neighbours else "default", wall), None)
         self.finished(fl.gid, False)
 
     # -------------------------------------------------------------- one round
     def dispatch(self) -> None:
-        """Submit the next points while a worker is free."""
+        """Submit the next points while a worker is free; then transitions whose ends are finished."""
         while len(self.inflight) < self.ex.workers:
             nxt = self.planner.next()
             if nxt is None:
+                if self.dispatch_transition():
+                    continue
                 break
             gid, nb = nxt
             p = self.by_id[gid]
@@ -273,14 +330,36 @@ class _Run:
                                  self.rate_hz, str(self.piddir), p.time_limit_s, p.warm_guess == "predict",
                                  self.solver, self.sweep.walk_strides, self.sweep.retry_margins())
             self.planner.start(gid)
-            self.inflight[fut] = _Flight(gid, nbs, time.monotonic())
+            self.inflight[fut] = _Flight(gid, nbs, time.monotonic(), _wall_limit(p, nbs, self.margin))
+
+    def dispatch_transition(self) -> bool:
+        """Start the first pending transition whose ends are both finished (True), storing as failed,
+        without a solve, each one met before it whose end did not solve; False if none can start."""
+        for tid in list(self.t_pending):
+            t = self.pairs[tid]
+            ends = [self.records.get(p.gait_id) for p in (t.source, t.target)]
+            if any(r is None for r in ends):
+                continue  # an end is not finished yet
+            self.t_pending.remove(tid)
+            unsolved = [(p.gait_id, r) for p, r in zip((t.source, t.target), ends) if not is_solved(r)]
+            if unsolved:
+                why = "; ".join(f"{g} is {r.status} ({r.reason})" for g, r in unsolved)
+                self.persist_transition(t, failure_record(t.spec_dict(), "failed", f"an end did not solve: {why}",
+                                                          "default", 0.0), None)
+                continue
+            (self.piddir / f"{tid}.pid").unlink(missing_ok=True)
+            fut = self.ex.submit(transition_task, t, *ends, self.rate_hz, str(self.piddir), self.solver,
+                                 self.sweep.walk_strides)
+            # one attempt, then the walk: as a grid point's safety net with no warm start
+            self.inflight[fut] = _Flight(tid, [], time.monotonic(), 2 * (t.time_limit_s + self.margin), True)
+            return True
+        return False
 
     def wait(self) -> set:
         """The futures finished within 5 s, or by the nearest wall-clock deadline."""
         now = time.monotonic()
         # each attempt (warm starts, then cold) gets the limit in the worker; this is the safety net
-        deadline = min(fl.start + _wall_limit(self.by_id[fl.gid], fl.neighbours, self.margin)
-                       for fl in self.inflight.values())
+        deadline = min(fl.start + fl.limit for fl in self.inflight.values())
         return self.ex.wait_any(self.inflight, timeout=max(0.1, min(deadline - now, 5.0)))
 
     def collect(self, done) -> bool:
@@ -291,8 +370,10 @@ class _Run:
             (self.piddir / f"{fl.gid}.pid").unlink(missing_ok=True)  # only a running gait's pid is needed
             kind, val = self.ex.outcome(fut)
             if kind == "lost":
-                self.planner.requeue(fl.gid)
+                self.requeue(fl)
                 lost = True
+            elif kind == "ok" and fl.transition:
+                self.persist_transition(self.pairs[fl.gid], val["result"], val["samples"])
             elif kind == "ok":
                 self.persist(self.by_id[fl.gid], val["result"], val["samples"])
                 solved = is_solved(self.records[fl.gid])  # as stored (the writer may refuse it)
@@ -308,23 +389,28 @@ class _Run:
         lost = False
         now = time.monotonic()
         for fut, fl in list(self.inflight.items()):
-            p = self.by_id[fl.gid]
-            limit = _wall_limit(p, fl.neighbours, self.margin)
-            if now - fl.start <= limit or fut.done():
+            if now - fl.start <= fl.limit or fut.done():
                 continue
             self.ex.kill(fut, worker_pid(self.piddir, fl.gid))
             self.inflight.pop(fut)
-            self._failed(fl, "timeout", f"no result within the wall-clock limit of {limit:.0f} s "
-                                        f"(time_limit_s = {p.time_limit_s:g} per attempt)", now - fl.start)
+            per = (self.pairs[fl.gid] if fl.transition else self.by_id[fl.gid]).time_limit_s
+            self._failed(fl, "timeout", f"no result within the wall-clock limit of {fl.limit:.0f} s "
+                                        f"(time_limit_s = {per:g} per attempt)", now - fl.start)
             lost = lost or self.ex.kill_breaks_others
         return lost
 
     def requeue_all(self) -> None:
         """A killed worker broke the pool: every other running gait is requeued on a fresh one."""
         for fut, fl in list(self.inflight.items()):
-            self.planner.requeue(fl.gid)
+            self.requeue(fl)
             self.inflight.pop(fut)
         self.ex.recover()
+
+    def requeue(self, fl: _Flight) -> None:
+        if fl.transition:
+            self.t_pending.insert(0, fl.gid)
+        else:
+            self.planner.requeue(fl.gid)
 
     # -------------------------------------------------------------- the whole run
     def solve_all(self, workers: int, scheduler: str | None) -> bool:
@@ -332,14 +418,14 @@ class _Run:
         if self.progress:
             from tqdm import tqdm
 
-            self.bar = tqdm(total=len(self.points), initial=len(self.records), unit="gait", dynamic_ncols=True,
-                            file=sys.stderr)
+            self.bar = tqdm(total=len(self.points) + len(self.pairs), initial=len(self.records) + len(self.t_records),
+                            unit="gait", dynamic_ncols=True, file=sys.stderr)
         self.counts()
-        self.ex = make_executor(workers, scheduler) if self.planner.pending else None
+        self.ex = make_executor(workers, scheduler) if self.planner.pending or self.t_pending else None
         interrupted = False
         old_term = _sigterm_interrupts()
         try:
-            while self.ex is not None and (self.planner.pending or self.inflight):
+            while self.ex is not None and (self.planner.pending or self.inflight or self.t_pending):
                 self.dispatch()
                 if not self.inflight:
                     break
@@ -351,7 +437,8 @@ class _Run:
             interrupted = True
             for fut, fl in list(self.inflight.items()):  # the gaits in flight are dropped, not waited for
                 self.ex.kill(fut, worker_pid(self.piddir, fl.gid))
-            self.log(f"interrupted: {len(self.records)} of {len(self.points)} gaits finished, "
+            self.log(f"interrupted: {len(self.records)} of {len(self.points)} gaits finished"
+                     + (f" and {len(self.t_records)} of {len(self.pairs)} transitions" if self.pairs else "") + ", "
                      f"{len(self.inflight)} in flight dropped; the same command resumes from {self.pdir}")
         finally:
             _restore_sigterm(old_term)
@@ -366,12 +453,13 @@ class _Run:
         what it has to ``partial_path(out)`` and leaves ``out`` as it was.  Returns the path written."""
         out = partial_path(self.out) if interrupted else self.out
         self.write_library(out)
-        if not interrupted and all(p.gait_id in self.records for p in self.points):
+        if not interrupted and all(p.gait_id in self.records for p in self.points) and not self.t_pending:
             self.clear_parts()
         return out
 
     def write_library(self, path: Path) -> Path:
         """Every finished gait, into the library at ``path`` (atomically replaced)."""
+        from gaitlib.library.schema import TRANSITION_FAMILY
         from gaitlib.library.writer import LibraryWriter
 
         with LibraryWriter(path, self.prov) as w:
@@ -383,6 +471,11 @@ class _Run:
                 f = self.pdir / f"{p.gait_id}.h5"
                 if f.exists():
                     w.add_from_file(f, [p.gait_id])
+            finished = [t for t in self.pairs.values() if (self.pdir / f"{t.gait_id}.h5").exists()]
+            if finished:  # after the gaits: each names two of them (``from``, ``to``)
+                w.add_family(TRANSITION_FAMILY, {})
+            for t in finished:
+                w.add_from_file(self.pdir / f"{t.gait_id}.h5", [t.gait_id])
         return path
 
     def clear_parts(self) -> None:
@@ -448,18 +541,24 @@ CONFIRM_HOURS = 12.0
 # Worker-seconds per gait, for the estimate: the nightly preset, 308 gaits in 78.2 min on 2
 # workers (BENCHMARKS.md), so about 30 s of one worker per gait.
 WORKER_S_PER_GAIT = 30.0
+# Worker-seconds per transition (its solve, its check, then A, T and B walked: 2 + 10 strides).
+# Not measured at the default knots yet (the transitions preset has not been built); the
+# coarse-knot test transition took about a minute on a shared machine: this is that figure.
+WORKER_S_PER_TRANSITION = 60.0
 
 
 def estimate(sweep: Sweep, out: str | os.PathLike, workers: int) -> dict[str, Any]:
-    """The gaits left to solve (the sweep's, less the checkpoints in ``out``'s parts folder), the
-    estimated wall time on ``workers`` workers, and whether that is large enough to ask first."""
+    """The gaits and transitions left to solve (the sweep's, less the checkpoints in ``out``'s parts
+    folder), the estimated wall time on ``workers`` workers, and whether that is large enough to
+    ask first (more than ``CONFIRM_GAITS`` programs, gaits and transitions, or ``CONFIRM_HOURS``)."""
     pdir = parts_dir(Path(out))
     ids = {p.gait_id for p in sweep.points()}
-    done = sum(1 for f in pdir.glob("*.h5") if f.stem in ids) if pdir.is_dir() else 0
-    left = len(ids) - done
-    hours = left * WORKER_S_PER_GAIT / max(1, workers) / 3600.0
-    return {"gaits": len(ids), "left": left, "workers": max(1, workers), "hours": hours,
-            "ask": left > CONFIRM_GAITS or hours > CONFIRM_HOURS}
+    tids = {t.gait_id for t in sweep.transitions}
+    stems = {f.stem for f in pdir.glob("*.h5")} if pdir.is_dir() else set()
+    left, left_t = len(ids - stems), len(tids - stems)
+    hours = (left * WORKER_S_PER_GAIT + left_t * WORKER_S_PER_TRANSITION) / max(1, workers) / 3600.0
+    return {"gaits": len(ids), "left": left, "transitions": len(tids), "transitions_left": left_t,
+            "workers": max(1, workers), "hours": hours, "ask": left + left_t > CONFIRM_GAITS or hours > CONFIRM_HOURS}
 
 
 def build(
@@ -495,6 +594,8 @@ def build(
         written, certified, refined, interrupted = run.certify_and_refine(workers, scheduler, cell_job)
     fams = _summarize(run.points, run.records)
     solved = sum(f["solved"] for f in fams.values())
+    trans = _transition_summary(sweep.transitions, run.t_records, run.t_resumed) if sweep.transitions else None
     return BuildReport(out=written, total=len(run.points), solved=solved, failed=len(run.records) - solved,
                        resumed=run.resumed, solved_now=run.solved_now, wall_s=time.perf_counter() - t_start,
-                       families=fams, interrupted=interrupted, certified=certified, refined=refined)
+                       families=fams, interrupted=interrupted, certified=certified, refined=refined,
+                       transitions=trans)

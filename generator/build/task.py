@@ -10,6 +10,11 @@ falls is solved again, warm from itself, with wider margins (``generator.spec.ro
 the walk retry, issue 17) and walked again under the same controller and conditions; the
 re-solve is kept when it solved and walked, else the first solve is stored as "solved,
 fell".  Either way ``result.solver["walk_retry"]`` tells the story.
+
+``transition_task`` solves one of a sweep's transitions (``[[transitions]]``) from the solved
+records of its two ends (``generator.transition.solve_transition``: the guess is made of A's and
+B's steps) and walks it A -> T -> B (``generator.transition_sim``), as ``Solver.transition`` and
+``Solver.walk_transition`` do it.
 """
 
 from __future__ import annotations
@@ -21,7 +26,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Protocol
 
-from gaitlib.generator.build.records import Record, failure_record, is_cold
+from gaitlib.generator.build.definition import TransitionPair
+from gaitlib.generator.build.records import Record, failure_record, is_cold, is_solved
 from gaitlib.generator.spec import GaitSpec, robust, stepping_stone
 from gaitlib.library.gait import walk_of
 from gaitlib.library.record import PlainRecord
@@ -40,6 +46,13 @@ class Solver(Protocol):
 
     def simulate(self, result: Any, samples: Any, *, strides: int) -> None:
         """Walk a solved gait ``strides`` strides in closed loop; the figures go into ``result.simulation``."""
+
+    def transition(self, pair: TransitionPair, a: Record, b: Record, *, rate_hz: float,
+                   time_limit_s: float | None) -> tuple[Any, Any]:
+        """Solve ``pair`` from its solved ends ``a`` and ``b`` (and check it): (result, samples or None)."""
+
+    def walk_transition(self, a: Record, t: Any, b: Record, *, strides: int) -> None:
+        """Walk A (2 strides), the solved transition ``t``, then B (``strides``); figures into ``t.simulation``."""
 
 
 class DirconSolver:
@@ -67,6 +80,22 @@ class DirconSolver:
         from gaitlib.generator.simulate import simulate_result
 
         simulate_result(result, samples, strides=strides)
+
+    def transition(self, pair: TransitionPair, a: Record, b: Record, *, rate_hz: float,
+                   time_limit_s: float | None) -> tuple[Any, Any]:
+        from gaitlib.generator.restore import sample
+        from gaitlib.generator.transition import Point, solve_transition
+
+        ends = [Point(p.family, p.grid_dict()) for p in (pair.source, pair.target)]
+        result, _ = solve_transition(a, b, *ends, pair.steps, time_limit_s=time_limit_s)
+        result.warm_start = f"transition: {pair.source.gait_id}, {pair.target.gait_id}"  # the guess is theirs
+        return result, sample(result, rate_hz) if result.status == "solved" else None
+
+    def walk_transition(self, a: Record, t: Any, b: Record, *, strides: int) -> None:
+        from gaitlib.generator.transition_sim import simulate_transition
+
+        rep = simulate_transition(a, t, b, t.spec.terrain, strides_a=2, strides_b=strides, t_b=t.spec.time_b)
+        t.simulation = rep.to_dict()
 
 
 def _cold_repeats_a_warm_start(spec: GaitSpec, neighbours: list[tuple[str, Record]]) -> bool:
@@ -203,3 +232,33 @@ def _walk_retry(solver: Solver, tries: _Attempts, spec: GaitSpec, gait_id: str, 
     first.solver["attempts"] = tries.log
     first.solver["walk_retry"] = story
     return first, first_samples
+
+
+# ------------------------------------------------------------------ transitions
+def transition_task(pair: TransitionPair, a: Record, b: Record, rate_hz: float = 100.0, pid_dir: str | None = None,
+                    solver: Solver | None = None, walk_strides: int = 10) -> dict:
+    """Solve one transition (runs in a worker) from the solved records ``a`` and ``b`` of its ends,
+    stopped after ``pair.time_limit_s`` of solver time (a ``timeout`` record); a solved one is
+    walked A (2 strides), T, B (``walk_strides``).  Returns a picklable dict like ``solve_task``'s."""
+    _write_pid(pid_dir, pair.gait_id)
+    from gaitlib.generator.transcription import SolveTimeLimit
+
+    solver = solver if solver is not None else DirconSolver()
+    t0 = time.perf_counter()
+    tries = _Attempts(SolveTimeLimit)
+    label = f"transition: {pair.source.gait_id}, {pair.target.gait_id}"
+    result, samples = tries.run(label, lambda: solver.transition(pair, a, b, rate_hz=rate_hz,
+                                                                 time_limit_s=pair.time_limit_s))
+    if result is None:
+        (attempt,) = tries.log
+        return {"gait_id": pair.gait_id, "samples": None,
+                "result": failure_record(pair.spec_dict(), attempt["status"], attempt["reason"], label,
+                                         time.perf_counter() - t0, attempts=tries.log)}
+    result.solver["attempts"] = tries.log
+    if is_solved(result) and samples is not None:
+        try:
+            solver.walk_transition(a, result, b, strides=walk_strides)
+        except Exception as e:  # a simulation error must not lose the solved transition
+            result.simulation = {"success": False, "failure_reason": f"simulation error: {type(e).__name__}: {e}"}
+    result.solver["wall_s"] = time.perf_counter() - t0
+    return {"gait_id": pair.gait_id, "result": result, "samples": samples}

@@ -1,0 +1,226 @@
+"""Transitions in the library build (issue 18, item 3): a sweep's ``[[transitions]]`` parsed with
+named errors, the ``transitions`` preset, and builds that make them after the gaits, store them
+with their ends, count them in ``gaitlib info`` and skip the finished ones on ``--resume``.
+
+The builds here run a scripted solver (no solve: records made at once, ``tests.test_library.make``),
+so the build's bookkeeping is tested on its own; ``test_a_tiny_real_build_makes_its_transition``
+(slow) solves, checks and walks a real one."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+from gaitlib.cli import main
+from gaitlib.generator.build import SweepError, load_preset, parse_sweep, parts_dir
+
+GRID = "knots = [5, 9, 5]\ntime_limit_s = 60\ncertify = false\nwalk_strides = 2\n" \
+       "[families.flat]\nspeed = [0.5, 0.55, 0.6]\n[families.stairs]\nrise = [-0.02, 0.02]\nspeed = [0.5]\n"
+PAIR = '[[transitions]]\nfrom = "flat:speed=0.5"\nto = "flat:speed=0.55"\n'
+
+
+def _pairs(sw):
+    return [(t.source.gait_id, t.target.gait_id, t.steps) for t in sw.transitions]
+
+
+# ------------------------------------------------------------------ the sweep's table
+def test_transitions_are_parsed_as_tables_or_one_inline_array():
+    sw = parse_sweep(GRID + PAIR + '[[transitions]]\nfrom = "flat:speed=0.5"\nto = "stairs:speed=0.5,rise=0.02"\n'
+                     "steps = 3\n")
+    assert _pairs(sw) == [("flat-speed0.500", "flat-speed0.550", 2),
+                          ("flat-speed0.500", "stairs-rise+0.020-speed0.500", 3)]
+    t = sw.transitions[0]
+    assert t.gait_id == "transition-flat-speed0.500-to-flat-speed0.550-steps2" and t.time_limit_s == 60
+    assert t.spec_dict()["from"] == {"family": "flat", "grid": {"speed": 0.5}, "gait_id": "flat-speed0.500"}
+    inline = parse_sweep('transitions = [{from = "flat:speed=0.5", to = "flat:speed=0.55"}]\n' + GRID)
+    assert _pairs(inline) == _pairs(sw)[:1]
+    assert inline.hash == sw.hash == parse_sweep(GRID).hash  # the gaits' checkpoints stay valid
+    assert parse_sweep(GRID).transitions == ()
+
+
+@pytest.mark.parametrize("entry, words", [
+    ('from = "hill:speed=0.5"\nto = "flat:speed=0.55"', ["transitions[0].from 'hill:speed=0.5'",
+                                                          "unknown family 'hill'", "flat"]),
+    ('from = "flat:speed=0.5"\nto = "flat:speed=0.65"', ["transitions[0].to", "speed = 0.65 is not on this sweep's "
+                                                          "grid; valid: [0.5, 0.55, 0.6]"]),
+    ('from = "stairs:rise=0.04,speed=0.5"\nto = "flat:speed=0.5"', ["rise = 0.04 is not on this sweep's grid; "
+                                                                     "valid: [-0.02, 0.02]"]),
+    ('from = "piles:gap=0.1,speed=0.5"\nto = "flat:speed=0.5"', ["family 'piles' is not in this sweep; valid: "
+                                                                  "['flat', 'stairs']"]),
+    ('from = "flat:speed=0.5"\nto = "flat:sped=0.55"', ["transitions[0].to", "no axis 'sped'"]),
+    ('from = "stairs:speed=0.5"\nto = "flat:speed=0.55"', ["missing axis", "rise"]),
+    ('from = "flat:speed=0.5"\nto = "flat:speed=0.55"\nsteps = 5', ["transitions[0].steps: 5 must be an integer "
+                                                                     "in [2, 4]"]),
+    ('from = "flat:speed=0.5"\nto = "flat:speed=0.55"\nsteps = 1', ["transitions[0].steps: 1"]),
+    ('from = "flat:speed=0.5"\nto = "flat:speed=0.55"\nsteps = 2.5', ["transitions[0].steps: 2.5"]),
+    ('from = "flat:speed=0.5"\nto = "flat:speed=0.55"\nstep = 2', ["unknown field(s) ['step']; valid: "
+                                                                    "['from', 'to', 'steps']"]),
+    ('from = "flat:speed=0.5"', ["transitions[0].to: missing"]),
+    ('from = 0.5\nto = "flat:speed=0.55"', ["transitions[0].from: must be a grid point such as"]),
+    ('from = "flat:speed=0.5"\nto = "flat:speed=0.5"', ["same gait 'flat-speed0.500'"]),
+    ('from = "stairs:rise=0.02,speed=0.5"\nto = "stairs:rise=-0.02,speed=0.5"', ["transitions[0]: a stairs gait and "
+                                                                                  "a stairs gait cannot be joined"]),
+])
+def test_bad_transitions_are_named(entry, words):
+    with pytest.raises(SweepError) as e:
+        parse_sweep(GRID + "[[transitions]]\n" + entry + "\n")
+    assert all(w in str(e.value) for w in words), str(e.value)
+
+
+def test_a_pair_listed_twice_and_a_bad_table_are_named():
+    with pytest.raises(SweepError, match=r"transitions\[1\]: the pair flat-speed0.500 -> flat-speed0.550 is listed "
+                                         r"twice \(also transitions\[0\]\)"):
+        parse_sweep(GRID + PAIR + PAIR.replace("\n", "\nsteps = 3\n", 1).replace("steps = 3\nfrom", "from"))
+    with pytest.raises(SweepError, match=r"its own \[\[transitions\]\] table"):
+        parse_sweep(GRID + PAIR.replace("[[transitions]]", "[transitions]"))
+    with pytest.raises(SweepError, match="transitions: must be an array of tables"):
+        parse_sweep("transitions = 3\n" + GRID)
+
+
+# ------------------------------------------------------------------ the preset
+def test_the_transitions_preset_holds_the_reference_set():
+    """Flat: every neighbouring speed both ways and 0.3 <-> 0.8; flat <-> stairs for every rise of the
+    nightly at 0.4 m/s; flat <-> piles for every gap of the nightly at 0.5 m/s."""
+    sw, nightly = load_preset("transitions"), load_preset("nightly")
+    axes = {f.family: f.axes_dict() for f in sw.families}
+    night = {f.family: f.axes_dict() for f in nightly.families}
+    assert axes["flat"]["speed"] == night["flat"]["speed"]
+    assert axes["stairs"] == {"rise": night["stairs"]["rise"], "speed": [0.4]}
+    assert axes["piles"] == {"gap": night["piles"]["gap"], "speed": [0.5]}
+    flat = [f"flat:speed={v:g}" for v in axes["flat"]["speed"]]
+    want = {(a, b) for a, b in zip(flat, flat[1:])} | {(b, a) for a, b in zip(flat, flat[1:])}
+    want |= {("flat:speed=0.3", "flat:speed=0.8"), ("flat:speed=0.8", "flat:speed=0.3")}
+    for r in axes["stairs"]["rise"]:
+        want |= {("flat:speed=0.4", f"stairs:rise={r:g},speed=0.4"), (f"stairs:rise={r:g},speed=0.4", "flat:speed=0.4")}
+    for g in axes["piles"]["gap"]:
+        want |= {("flat:speed=0.5", f"piles:gap={g:g},speed=0.5"), (f"piles:gap={g:g},speed=0.5", "flat:speed=0.5")}
+    from gaitlib.generator.transition import parse_point
+
+    ids = {(parse_point(a, "").gait_id(), parse_point(b, "").gait_id()) for a, b in want}
+    got = {(s, t) for s, t, _ in _pairs(sw)}
+    assert got == ids and len(got) == len(sw.transitions) == 76
+    assert {t.steps for t in sw.transitions} == {2}
+    assert len(sw.points()) == 11 + 11 + 16
+
+
+def test_the_transitions_preset_prints_its_estimate_and_asks_above_the_limits(tmp_path, capsys, monkeypatch):
+    from gaitlib.generator.build import run
+
+    e = run.estimate(load_preset("transitions"), tmp_path / "t.h5", 1)
+    assert (e["gaits"], e["left"], e["transitions"], e["transitions_left"]) == (38, 38, 76, 76)
+    assert e["hours"] == pytest.approx((38 * run.WORKER_S_PER_GAIT + 76 * run.WORKER_S_PER_TRANSITION) / 3600)
+    monkeypatch.setattr(run, "CONFIRM_HOURS", 0.5 * e["hours"])  # over the limit: it asks
+    assert main(["build", "--preset", "transitions", "--out", str(tmp_path / "t.h5")]) == 2
+    err = capsys.readouterr().err
+    assert "has 38 gaits (38 to solve) and 76 transitions (76 to solve): about" in err and "--yes" in err, err
+    assert not (tmp_path / "t.h5").exists() and not parts_dir(tmp_path / "t.h5").exists()
+
+
+# ------------------------------------------------------------------ builds with a scripted solver
+class ScriptedSolver:
+    """No solve: a gait at a speed in ``fail`` is stored failed, others solved and walked; a transition
+    is solved and walked, with ``reason`` in its solver figures (which run made it)."""
+
+    def __init__(self, fail: tuple[float, ...] = (), mark: str = "first") -> None:
+        self.fail, self.mark = fail, mark
+
+    def _gait(self, spec, warm_start):
+        from tests.test_library import make
+
+        failed = any(math.isclose(spec.speed, v) for v in self.fail)
+        rec, samples = make(0.0, spec.speed, status="failed" if failed else "solved",
+                            reason="scripted" if failed else "", arrays=not failed)
+        rec.spec, rec.warm_start = spec, warm_start
+        return rec, samples
+
+    def cold(self, spec, *, rate_hz, time_limit_s):
+        return self._gait(spec, "default")
+
+    def warm(self, spec, neighbour_id, neighbour, *, predict, rate_hz, time_limit_s):
+        return self._gait(spec, neighbour_id)
+
+    def simulate(self, result, samples, *, strides):
+        result.simulation = {"success": True, "failure_reason": ""}
+
+    def transition(self, pair, a, b, *, rate_hz, time_limit_s):
+        from tests.test_library import make
+
+        assert a.status == b.status == "solved"  # only solved ends reach a worker
+        rec, samples = make(0.0, 0.52)
+        rec.spec, rec.warm_start = pair.spec_dict(), f"transition: {pair.source.gait_id}, {pair.target.gait_id}"
+        rec.solver = {**rec.solver, "run": self.mark}
+        return rec, samples
+
+    def walk_transition(self, a, t, b, *, strides):
+        t.simulation = {"success": True, "failure_reason": "", "strides": strides}
+
+
+TWO = GRID.replace("[0.5, 0.55, 0.6]", "[0.5, 0.55]") + PAIR + \
+      '[[transitions]]\nfrom = "flat:speed=0.55"\nto = "stairs:rise=0.02,speed=0.5"\n'
+
+
+def _build(tmp_path: Path, text: str = TWO, **kw):
+    from gaitlib.generator.build import build
+
+    return build(parse_sweep(text), tmp_path / "lib.h5", workers=1, progress=False, log=lambda m: None, **kw)
+
+
+def test_a_build_makes_its_transitions_after_the_gaits_and_info_counts_them(tmp_path, capsys):
+    from gaitlib.library.reader import Library
+
+    rep = _build(tmp_path, solver=ScriptedSolver(fail=(0.55,)))
+    t = rep.transitions
+    assert (rep.total, t["total"], t["solved"], t["failed"], t["resumed"]) == (4, 2, 0, 2, 0)
+    assert all("an end did not solve: flat-speed0.550 is failed (scripted)" in f["reason"] for f in t["failures"])
+    assert "transitions: 0/2 solved, 2 not solved" in rep.table()
+    rep = _build(tmp_path / "b", solver=ScriptedSolver())
+    assert (rep.transitions["solved"], rep.transitions["walked"], rep.solved) == (2, 2, 4)
+    out = tmp_path / "b" / "lib.h5"
+    assert not parts_dir(out).exists()
+    with Library(out) as lib:
+        ts = {x.info.gait_id: (x.source, x.target, x.info.status) for x in lib.transitions()}
+        g = lib.get("transition-flat-speed0.500-to-flat-speed0.550-steps2")
+        assert g.simulation["strides"] == 2 and g.spec["kind"] == "transition"  # walked the sweep's strides
+        assert g.warm_start == "transition: flat-speed0.500, flat-speed0.550"
+    assert ts == {"transition-flat-speed0.500-to-flat-speed0.550-steps2": ("flat-speed0.500", "flat-speed0.550", "solved"),
+                  "transition-flat-speed0.550-to-stairs-rise+0.020-speed0.500-steps2":
+                      ("flat-speed0.550", "stairs-rise+0.020-speed0.500", "solved")}
+    capsys.readouterr()
+    assert main(["info", str(out), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["total"] == 4 and "transition" not in info["families"]
+    assert (info["transitions"]["total"], info["transitions"]["solved"], info["transitions"]["walked"]) == (2, 2, 2)
+    assert {(x["from"], x["to"]) for x in info["transitions"]["list"]} == {v[:2] for v in ts.values()}
+
+
+def test_resume_skips_the_finished_transitions(tmp_path):
+    """A build killed after its transitions were checkpointed (before assembly) resumes without
+    solving them again: the library holds the first run's."""
+    from gaitlib.generator.build.run import _Run
+    from gaitlib.library.reader import Library
+
+    sw = parse_sweep(TWO)
+    out = tmp_path / "lib.h5"
+    run = _Run(sw, out, resume=False, progress=False, rate_hz=100.0, log=lambda m: None, solver=ScriptedSolver())
+    assert run.solve_all(1, None) is False  # every gait and transition checkpointed, no library yet
+    assert not out.exists() and len(list(parts_dir(out).glob("transition-*.h5"))) == 2
+    (parts_dir(out) / f"{sw.transitions[1].gait_id}.h5").unlink()  # killed before the second was stored
+    rep = _build(tmp_path, resume=True, solver=ScriptedSolver(mark="second"))
+    assert (rep.resumed, rep.solved_now, rep.transitions["resumed"], rep.transitions["solved"]) == (4, 0, 1, 2)
+    with Library(out) as lib:
+        runs = [lib.get(t.gait_id).solver["run"] for t in sw.transitions]
+    assert runs == ["first", "second"]
+
+
+def test_certification_skips_the_transitions_and_keeps_them(tmp_path):
+    from gaitlib.library.reader import Library
+    from tests.test_refine import judge_cell
+
+    rep = _build(tmp_path, TWO.replace("certify = false", "certify = true\nrefine_budget = 0"),
+                 solver=ScriptedSolver(), cell_job=judge_cell)
+    assert rep.certified["cells"] == 2 and rep.transitions["solved"] == 2  # flat's one cell, stairs' one
+    with Library(tmp_path / "lib.h5") as lib:
+        assert len(lib.transitions()) == 2 and sorted(lib.families()) == ["flat", "stairs", "transition"]
+        assert lib.certificates("flat") is not None and lib.verifiable
