@@ -13,7 +13,6 @@ import json
 import sys
 
 from gaitlib.cli_common import EXIT_FAILED, UsageError, _human, _jsonable, _open_library, writable_path
-from gaitlib.library.schema import TRANSITION_FAMILY
 
 
 def add_transition_command(sub) -> None:

@@ -4,7 +4,7 @@ with their ends, count them in ``gaitlib info`` and skip the finished ones on ``
 
 The builds here run a scripted solver (no solve: records made at once, ``tests.test_library.make``),
 so the build's bookkeeping is tested on its own; ``test_a_tiny_real_build_makes_its_transition``
-(slow) solves, checks and walks a real one."""
+(about 30 s) solves, checks and walks a real one."""
 
 from __future__ import annotations
 
@@ -13,8 +13,9 @@ import math
 from pathlib import Path
 
 import pytest
-from gaitlib.cli import main
 from gaitlib.generator.build import SweepError, load_preset, parse_sweep, parts_dir
+
+from gaitlib.cli import main
 
 GRID = "knots = [5, 9, 5]\ntime_limit_s = 60\ncertify = false\nwalk_strides = 2\n" \
        "[families.flat]\nspeed = [0.5, 0.55, 0.6]\n[families.stairs]\nrise = [-0.02, 0.02]\nspeed = [0.5]\n"
@@ -216,6 +217,7 @@ def test_resume_skips_the_finished_transitions(tmp_path):
 
 def test_certification_skips_the_transitions_and_keeps_them(tmp_path):
     from gaitlib.library.reader import Library
+
     from tests.test_refine import judge_cell
 
     rep = _build(tmp_path, TWO.replace("certify = false", "certify = true\nrefine_budget = 0"),
@@ -224,3 +226,41 @@ def test_certification_skips_the_transitions_and_keeps_them(tmp_path):
     with Library(tmp_path / "lib.h5") as lib:
         assert len(lib.transitions()) == 2 and sorted(lib.families()) == ["flat", "stairs", "transition"]
         assert lib.certificates("flat") is not None and lib.verifiable
+
+
+# ------------------------------------------------------------------ a real one
+def test_a_tiny_real_build_makes_its_transition(tmp_path, capsys):
+    """The test suite's small knots: flat 0.50 and 0.55 m/s and the transition 0.50 -> 0.55 in 2
+    steps, solved warm from both, checked and walked A -> T -> B; checkpointed, then a resumed build
+    (as after a kill before assembly) solves nothing again and ``gaitlib info`` counts it."""
+    from gaitlib.generator.build import build
+    from gaitlib.generator.build.run import _Run
+    from gaitlib.library.reader import Library
+
+    sw = parse_sweep("knots = [5, 9, 5]\ntime_limit_s = 120\ncertify = false\nwalk_strides = 2\n"
+                     "[families.flat]\nspeed = [0.5, 0.55]\n" + PAIR)
+    out = tmp_path / "lib.h5"
+    (t,) = sw.transitions
+    run = _Run(sw, out, resume=False, progress=False, rate_hz=100.0, log=lambda m: None, solver=None)
+    assert run.solve_all(1, None) is False
+    first = run.t_records[t.gait_id]
+    assert first.status == "solved", first.reason
+    with Library(parts_dir(out) / f"{t.gait_id}.h5") as lib:
+        stored = json.dumps(lib.get(t.gait_id).solver, sort_keys=True)
+    rep = build(sw, out, workers=1, resume=True, progress=False, log=lambda m: None)
+    assert (rep.resumed, rep.solved_now, rep.transitions["resumed"]) == (2, 0, 1)
+    tr = rep.transitions
+    assert tr["solved"] == 1 and tr["walked"] + tr["fell"] == 1, tr
+    with Library(out) as lib:
+        g = lib.get(t.gait_id)
+        assert json.dumps(g.solver, sort_keys=True) == stored  # not solved again
+        assert g.check["passed"] and g.spec["steps"] == 2 and len(g.stance) == 3
+        assert g.simulation is not None and "success" in g.simulation
+    capsys.readouterr()
+    assert main(["info", str(out), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)["transitions"]
+    assert (info["total"], info["solved"]) == (1, 1)
+    assert [(x["gait_id"], x["from"], x["to"]) for x in info["list"]] == [
+        (t.gait_id, "flat-speed0.500", "flat-speed0.550")]
+    print(f"\ntransition: solve {g.solver.get('time_s'):.1f} s, task wall {g.solver.get('wall_s'):.1f} s, "
+          f"walked {g.simulation.get('success')}, peak torque {g.check.get('peak_torque_nm')}")

@@ -541,9 +541,10 @@ CONFIRM_HOURS = 12.0
 # Worker-seconds per gait, for the estimate: the nightly preset, 308 gaits in 78.2 min on 2
 # workers (BENCHMARKS.md), so about 30 s of one worker per gait.
 WORKER_S_PER_GAIT = 30.0
-# Worker-seconds per transition (its solve, its check, then A, T and B walked: 2 + 10 strides).
-# Not measured at the default knots yet (the transitions preset has not been built); the
-# coarse-knot test transition took about a minute on a shared machine: this is that figure.
+# Worker-seconds per transition (its solve and check, then A, T and B walked: 2 + walk_strides
+# strides).  Not measured at the default knots (the transitions preset has not been built): a
+# guess, about 6x the one measured task, flat 0.50 -> 0.55 m/s at knots (5, 9, 5) walked 2 + 2
+# strides: 9.7 s of wall time in the worker, 0.5 s of it the solve (tests/test_transition_build.py).
 WORKER_S_PER_TRANSITION = 60.0
 
 
