@@ -6,13 +6,14 @@ import json
 
 import numpy as np
 import pytest
-from gaitlib.cli import main
 from gaitlib.generator.modes import FixedStates, Mode, ModeSequence
 from gaitlib.generator.solve import robot
 from gaitlib.generator.spec import EXPERIMENTS
 from gaitlib.generator.terrain import Flat, Joined, Piles, Stairs, terrain_from_dict
 from gaitlib.generator.transcription import Dircon
 from gaitlib.generator.transition import TransitionError, join_terrain, parse_point
+
+from gaitlib.cli import main
 
 
 def test_points_are_parsed_in_the_familys_axis_order():
@@ -161,9 +162,10 @@ def test_a_transition_solves_checks_and_walks_a_t_b(real_library, tmp_path, caps
 def test_transitions_are_stored_with_their_ends_and_counted(tmp_path, capsys):
     """Schema v2's added fields: several transitions in one file (family ``transition``, no grid),
     each with ``from`` and ``to`` gait ids; ``gaitlib info`` counts them apart from the gaits."""
-    from gaitlib.cli_library import library_info
     from gaitlib.library.reader import Library
     from gaitlib.library.writer import LibraryWriter
+
+    from gaitlib.cli_library import library_info
     from tests.test_library import PROV, make
 
     path = tmp_path / "t.h5"
