@@ -124,8 +124,8 @@ class ScriptedSolver:
     """No solve: a gait at a speed in ``fail`` is stored failed, others solved and walked; a transition
     is solved and walked, with ``reason`` in its solver figures (which run made it)."""
 
-    def __init__(self, fail: tuple[float, ...] = (), mark: str = "first") -> None:
-        self.fail, self.mark = fail, mark
+    def __init__(self, fail: tuple[float, ...] = (), mark: str = "first", error: str | None = None) -> None:
+        self.fail, self.mark, self.error = fail, mark, error
 
     def _gait(self, spec, warm_start):
         from tests.test_library import make
@@ -149,6 +149,12 @@ class ScriptedSolver:
         from tests.test_library import make
 
         assert a.status == b.status == "solved"  # only solved ends reach a worker
+        if self.error == "timeout":
+            from gaitlib.generator.transcription import SolveTimeLimit
+
+            raise SolveTimeLimit("no solution within the time limit of 60 s")
+        if self.error is not None:
+            raise RuntimeError(self.error)
         rec, samples = make(0.0, 0.52)
         rec.spec, rec.warm_start = pair.spec_dict(), f"transition: {pair.source.gait_id}, {pair.target.gait_id}"
         rec.solver = {**rec.solver, "run": self.mark}
@@ -180,6 +186,9 @@ def test_a_build_makes_its_transitions_after_the_gaits_and_info_counts_them(tmp_
     assert (rep.transitions["solved"], rep.transitions["walked"], rep.solved) == (2, 2, 4)
     out = tmp_path / "b" / "lib.h5"
     assert not parts_dir(out).exists()
+    from gaitlib.generator.build import reusable
+
+    assert reusable(parse_sweep(TWO), out) is None  # every gait and transition of the sweep is there
     with Library(out) as lib:
         ts = {x.info.gait_id: (x.source, x.target, x.info.status) for x in lib.transitions()}
         g = lib.get("transition-flat-speed0.500-to-flat-speed0.550-steps2")
@@ -194,6 +203,22 @@ def test_a_build_makes_its_transitions_after_the_gaits_and_info_counts_them(tmp_
     assert info["total"] == 4 and "transition" not in info["families"]
     assert (info["transitions"]["total"], info["transitions"]["solved"], info["transitions"]["walked"]) == (2, 2, 2)
     assert {(x["from"], x["to"]) for x in info["transitions"]["list"]} == {v[:2] for v in ts.values()}
+
+
+@pytest.mark.parametrize("error, status, words", [
+    ("timeout", "timeout", "no solution within the time limit of 60 s"),
+    ("the guess has no stance", "failed", "RuntimeError: the guess has no stance"),
+])
+def test_a_transition_whose_solve_raises_is_stored_with_why(tmp_path, error, status, words):
+    from gaitlib.library.reader import Library
+
+    rep = _build(tmp_path, solver=ScriptedSolver(error=error))
+    assert (rep.solved, rep.transitions["failed"]) == (4, 2)
+    with Library(tmp_path / "lib.h5") as lib:
+        for t in lib.transitions():
+            g = lib.get(t.info.gait_id)
+            assert g.status == status and words in g.reason and g.solver["attempts"][0]["status"] == status
+            assert g.spec["from"]["gait_id"] == t.source  # what was known before the solve
 
 
 def test_resume_skips_the_finished_transitions(tmp_path):
