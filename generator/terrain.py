@@ -329,6 +329,8 @@ class Joined:
     def tread_index(self, x: float) -> int:
         """The tread under (or nearest to) ``x``."""
         lo = -2 if self.join > 0 else self.join - 2
+        while lo > -1000 and self.tread(lo).x0 > x:  # a walk starts treads behind: A's strides before the transition
+            lo -= 1
         best, d_best = lo, math.inf
         for i in range(lo, self.join + 60):
             t = self.tread(i)

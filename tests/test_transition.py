@@ -54,6 +54,15 @@ def test_flat_then_stairs_join_at_the_first_stair():
     assert join_terrain(s, s, 2, 0.2) is s  # a speed change walks its own terrain
 
 
+def test_a_joined_terrain_finds_the_treads_behind_the_transition():
+    """A walk starts A's strides before the transition (4 treads back on stairs): the simulation
+    judges a touchdown there against the tread under it (it once found none below tread -2)."""
+    down = join_terrain(Stairs(rise=0.02, run=0.22), Flat(), 2, 0.2)
+    assert [down.tread_index(x) for x in (-0.9, -0.6, -0.3, 0.0, 5.0)] == [-4, -3, -1, 0, 2]
+    off = join_terrain(Piles(length=0.25, gap=0.1), Flat(), 2, 0.2)
+    assert [off.tread_index(x) for x in (-1.05, -0.7, 0.0)] == [-3, -2, 0]
+
+
 def test_pairs_that_cannot_join_are_named():
     with pytest.raises(TransitionError, match="piles gait and a stairs gait cannot be joined"):
         join_terrain(Piles(length=0.25, gap=0.1), Stairs(rise=0.04, run=0.22), 2, 0.2)

@@ -542,10 +542,11 @@ CONFIRM_HOURS = 12.0
 # workers (BENCHMARKS.md), so about 30 s of one worker per gait.
 WORKER_S_PER_GAIT = 30.0
 # Worker-seconds per transition (its solve and check, then A, T and B walked: 2 + walk_strides
-# strides).  Not measured at the default knots (the transitions preset has not been built): a
-# guess, about 6x the one measured task, flat 0.50 -> 0.55 m/s at knots (5, 9, 5) walked 2 + 2
-# strides: 9.7 s of wall time in the worker, 0.5 s of it the solve (tests/test_transition_build.py).
-WORKER_S_PER_TRANSITION = 60.0
+# strides).  Measured on a sample of the transitions preset at the default knots (README,
+# "Transitions in a build": flat 0.40 <-> 0.45 m/s, flat <-> stairs +2 cm at 0.4 m/s), one worker
+# under nice 19 beside the nightly: 10-34 s each in the worker, median 25 s, about 14 s of it
+# building the solver for each new program structure.  The preset itself has not been built.
+WORKER_S_PER_TRANSITION = 30.0
 
 
 def estimate(sweep: Sweep, out: str | os.PathLike, workers: int) -> dict[str, Any]:
