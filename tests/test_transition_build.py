@@ -124,8 +124,9 @@ class ScriptedSolver:
     """No solve: a gait at a speed in ``fail`` is stored failed, others solved and walked; a transition
     is solved and walked, with ``reason`` in its solver figures (which run made it)."""
 
-    def __init__(self, fail: tuple[float, ...] = (), mark: str = "first", error: str | None = None) -> None:
-        self.fail, self.mark, self.error = fail, mark, error
+    def __init__(self, fail: tuple[float, ...] = (), mark: str = "first", error: str | None = None,
+                 sleep_to: str | None = None) -> None:
+        self.fail, self.mark, self.error, self.sleep_to = fail, mark, error, sleep_to
 
     def _gait(self, spec, warm_start):
         from tests.test_library import make
@@ -149,6 +150,12 @@ class ScriptedSolver:
         from tests.test_library import make
 
         assert a.status == b.status == "solved"  # only solved ends reach a worker
+        if self.sleep_to is not None and pair.target.family == "stairs":  # marks its start, then sleeps
+            import os
+            import time
+
+            Path(self.sleep_to, str(os.getpid())).touch()
+            time.sleep(600)
         if self.error == "timeout":
             from gaitlib.generator.transcription import SolveTimeLimit
 
@@ -238,6 +245,49 @@ def test_resume_skips_the_finished_transitions(tmp_path):
     with Library(out) as lib:
         runs = [lib.get(t.gait_id).solver["run"] for t in sw.transitions]
     assert runs == ["first", "second"]
+
+
+def test_sigterm_keeps_the_finished_transitions_in_the_partial_library_then_resume(tmp_path):
+    """SIGTERM while the second transition is solved: LIB.partial.h5 holds the gaits and the first
+    transition (with its ends), LIB.h5 is not written, and the same build resumes the second only."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from gaitlib.generator.build import partial_path
+    from gaitlib.library.reader import Library
+
+    root = Path(__file__).resolve().parents[1]
+    marks = tmp_path / "marks"
+    marks.mkdir()
+    out = tmp_path / "lib.h5"
+    code = ("from pathlib import Path; from gaitlib.generator.build import build, parse_sweep; "
+            "from tests.test_transition_build import TWO, ScriptedSolver; "
+            f"build(parse_sweep(TWO), Path({str(out)!r}), workers=1, progress=False, "
+            f"solver=ScriptedSolver(sleep_to={str(marks)!r}))")
+    proc = subprocess.Popen([sys.executable, "-c", code], cwd=root, env={**os.environ, "PYTHONPATH": str(root)},
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    t0 = time.time()
+    while not list(marks.iterdir()) and time.time() - t0 < 240 and proc.poll() is None:
+        time.sleep(0.2)
+    assert list(marks.iterdir()), proc.stderr.read().decode() if proc.poll() is not None else "no transition started"
+    proc.send_signal(signal.SIGTERM)
+    err = proc.communicate(timeout=120)[1].decode()
+    assert "4 of 4 gaits finished and 1 of 2 transitions" in err, err
+    assert not out.exists()
+    with Library(partial_path(out)) as lib:
+        assert [t.info.gait_id for t in lib.transitions()] == [TWO_IDS[0]] and len(lib.list()) == 4 + 1
+    rep = _build(tmp_path, resume=True, solver=ScriptedSolver(mark="second"))
+    assert (rep.resumed, rep.transitions["resumed"], rep.transitions["solved"]) == (4, 1, 2)
+    assert not partial_path(out).exists() and not parts_dir(out).exists()
+    with Library(out) as lib:
+        assert [lib.get(t).solver["run"] for t in TWO_IDS] == ["first", "second"]
+
+
+TWO_IDS = ["transition-flat-speed0.500-to-flat-speed0.550-steps2",
+           "transition-flat-speed0.550-to-stairs-rise+0.020-speed0.500-steps2"]
 
 
 def test_certification_skips_the_transitions_and_keeps_them(tmp_path):
