@@ -5,10 +5,10 @@ Each finished gait (solved or not) is written at once to ``<out>.parts/<gait_id>
 hash, fsynced too), so a build killed at any moment resumes without re-solving; a
 checkpoint that cannot be written (disk full, permissions) stops the build with a
 :class:`CheckpointError` naming the file.  ``.running/<gait_id>.pid`` names the worker
-process solving a gait.  A transition's checkpoint ``<transition_id>.h5`` holds it and copies of
-its two ends (a library file of its own, valid like ``gaitlib transition``'s T.h5);
-``load_transition_parts`` reads the finished ones back.  ``remove_stale_temporaries`` clears what a killed assembly left
-beside ``out``.  ``reusable`` says whether a finished library can stand for a sweep.
+process solving a gait.  A transition's checkpoint ``<transition_id>.h5`` holds it and copies
+of its two ends (a library file of its own, valid like ``gaitlib transition``'s T.h5);
+``load_transition_parts`` reads the finished ones back.  ``remove_stale_temporaries`` clears
+what a killed assembly left beside ``out``.  ``reusable`` says whether a finished library can stand for a sweep.
 """
 
 from __future__ import annotations
@@ -201,7 +201,8 @@ def worker_pid(piddir: Path, gid: str) -> int | None:
 
 def reusable(sweep: Sweep, out: str | os.PathLike) -> str | None:
     """None if ``out`` is a valid library built from this very sweep for this robot, with a gait
-    stored at every grid point and each of its transitions; else why it cannot be reused (for ``gaitlib build --reuse``)."""
+    stored at every grid point and each of its transitions; else why it cannot be reused (for
+    ``gaitlib build --reuse``)."""
     from gaitlib.library.reader import Library, LibraryError
     from gaitlib.models import robot_config
 

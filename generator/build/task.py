@@ -88,7 +88,6 @@ class DirconSolver:
 
         ends = [Point(p.family, p.grid_dict()) for p in (pair.source, pair.target)]
         result, _ = solve_transition(a, b, *ends, pair.steps, time_limit_s=time_limit_s)
-        result.warm_start = f"transition: {pair.source.gait_id}, {pair.target.gait_id}"  # the guess is theirs
         return result, sample(result, rate_hz) if result.status == "solved" else None
 
     def walk_transition(self, a: Record, t: Any, b: Record, *, strides: int) -> None:
@@ -255,6 +254,7 @@ def transition_task(pair: TransitionPair, a: Record, b: Record, rate_hz: float =
                 "result": failure_record(pair.spec_dict(), attempt["status"], attempt["reason"], label,
                                          time.perf_counter() - t0, attempts=tries.log)}
     result.solver["attempts"] = tries.log
+    result.warm_start = label  # its guess is made of its two ends' steps
     if is_solved(result) and samples is not None:
         try:
             solver.walk_transition(a, result, b, strides=walk_strides)
