@@ -6,13 +6,14 @@ import json
 
 import numpy as np
 import pytest
-from gaitlib.cli import main
 from gaitlib.generator.modes import FixedStates, Mode, ModeSequence
 from gaitlib.generator.solve import robot
 from gaitlib.generator.spec import EXPERIMENTS
 from gaitlib.generator.terrain import Flat, Joined, Piles, Stairs, terrain_from_dict
 from gaitlib.generator.transcription import Dircon
 from gaitlib.generator.transition import TransitionError, join_terrain, parse_point
+
+from gaitlib.cli import main
 
 
 def test_points_are_parsed_in_the_familys_axis_order():
@@ -51,6 +52,15 @@ def test_flat_then_stairs_join_at_the_first_stair():
     piles = join_terrain(Flat(), Piles(length=0.25, gap=0.1), 2, 0.2)
     assert piles.risers_around(1) == [] and piles.height_at(piles.x_join + 0.3) == -0.3  # the first gap
     assert join_terrain(s, s, 2, 0.2) is s  # a speed change walks its own terrain
+
+
+def test_a_joined_terrain_finds_the_treads_behind_the_transition():
+    """A walk starts A's strides before the transition (4 treads back on stairs): the simulation
+    judges a touchdown there against the tread under it (it once found none below tread -2)."""
+    down = join_terrain(Stairs(rise=0.02, run=0.22), Flat(), 2, 0.2)
+    assert [down.tread_index(x) for x in (-0.9, -0.6, -0.3, 0.0, 5.0)] == [-4, -3, -1, 0, 2]
+    off = join_terrain(Piles(length=0.25, gap=0.1), Flat(), 2, 0.2)
+    assert [off.tread_index(x) for x in (-1.05, -0.7, 0.0)] == [-3, -2, 0]
 
 
 def test_pairs_that_cannot_join_are_named():
@@ -161,9 +171,10 @@ def test_a_transition_solves_checks_and_walks_a_t_b(real_library, tmp_path, caps
 def test_transitions_are_stored_with_their_ends_and_counted(tmp_path, capsys):
     """Schema v2's added fields: several transitions in one file (family ``transition``, no grid),
     each with ``from`` and ``to`` gait ids; ``gaitlib info`` counts them apart from the gaits."""
-    from gaitlib.cli_library import library_info
     from gaitlib.library.reader import Library
     from gaitlib.library.writer import LibraryWriter
+
+    from gaitlib.cli_library import library_info
     from tests.test_library import PROV, make
 
     path = tmp_path / "t.h5"
