@@ -34,7 +34,7 @@ def solve_gait(
 
 def gait_provenance(sweep_text: str = "") -> dict:
     """Root attributes for a file this generator writes: versions, git, robot URDF."""
-    from gaitlib.library.writer import provenance
+    from gaitlib.library.provenance import provenance
     from gaitlib.models import robot_config
 
     from gaitlib import __version__

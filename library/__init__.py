@@ -7,6 +7,7 @@ The file layout is documented in ``library/SCHEMA.md``.
 
 from gaitlib.library.gait import Gait, GaitInfo
 from gaitlib.library.interpolate import Blend, QueryError, query
+from gaitlib.library.provenance import provenance
 from gaitlib.library.reader import (
     Axis,
     ConsistencyError,
@@ -18,7 +19,7 @@ from gaitlib.library.reader import (
 from gaitlib.library.record import GaitRecord, PlainRecord
 from gaitlib.library.schema import SCHEMA_VERSION
 from gaitlib.library.trajectory import Trajectory
-from gaitlib.library.writer import LibraryWriter, provenance, write_gait, write_single_gait_file
+from gaitlib.library.writer import LibraryWriter, write_gait, write_single_gait_file
 
 __all__ = [
     "ConsistencyError",

@@ -10,7 +10,7 @@
   of the old file never sees a half-written one.  On an exception the temporary file
   is removed and the target is left as it was.
 * ``write_single_gait_file`` is the CLI's one-gait file: the same layout, one gait.
-* ``provenance()`` fills the root attributes (time, versions, git commit and dirty flag).
+* ``write_root_attrs`` stores the root attributes that ``library.provenance.provenance()`` fills (time, versions, git commit and dirty flag).
 * Schema v2: ``LibraryWriter.commit()`` seals the file (``library.integrity.seal``: every
   gait's digest, then the index digest) as its last step before the rename; a file put
   together by hand with ``write_gait`` must be sealed the same way, or readers refuse it.
@@ -21,15 +21,12 @@ Imports only numpy, h5py and the standard library (never ``generator/``).
 
 from __future__ import annotations
 
-import datetime as _dt
 import hashlib
 import json
 import math
 import os
-import platform
 import re
 import secrets
-import subprocess
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -39,20 +36,19 @@ import numpy as np
 from gaitlib.library import certificates as C
 from gaitlib.library import schema as S
 from gaitlib.library.integrity import seal
+from gaitlib.library.provenance import dirty_str, now
 from gaitlib.library.record import GaitRecord, as_record, plain
 from gaitlib.library.trajectory import Trajectory
 from gaitlib.library.units import dataset_attrs
 
 __all__ = [
     "LibraryWriter",
-    "provenance",
     "write_family",
     "write_gait",
     "write_root_attrs",
     "write_single_gait_file",
 ]
 
-DEFAULT_PACKAGES = ("gaitlib", "numpy", "h5py", "drake", "casadi", "scipy")
 _STR = h5py.string_dtype("utf-8")
 
 
@@ -274,10 +270,10 @@ def write_root_attrs(f: h5py.File, prov: Mapping[str, Any] | None) -> None:
     urdf = str(prov.get("robot_urdf", "") or "")
     versions = prov.get("library_versions", {})
     attrs = {
-        "created": prov.get("created") or _now(),
+        "created": prov.get("created") or now(),
         "generator_version": str(prov.get("generator_version", "unknown")),
         "git_commit": str(prov.get("git_commit", "unknown")),
-        "git_dirty": _dirty_str(prov.get("git_dirty", "unknown")),
+        "git_dirty": dirty_str(prov.get("git_dirty", "unknown")),
         "library_versions": versions if isinstance(versions, str) else _json(versions),
         "robot_urdf": urdf,
         "robot_urdf_sha256": prov.get("robot_urdf_sha256") or hashlib.sha256(urdf.encode()).hexdigest(),
@@ -385,78 +381,6 @@ def write_gait(
         del gaits[gait_id]
         raise
     return g
-
-
-# ------------------------------------------------------------------ provenance
-def _now() -> str:
-    return _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
-
-
-def _dirty_str(x: Any) -> str:
-    if isinstance(x, (bool, np.bool_)):
-        return "true" if x else "false"
-    x = str(x)
-    if x not in ("true", "false", "unknown"):
-        raise ValueError(f"git_dirty = {x!r} must be 'true', 'false' or 'unknown' (or a bool)")
-    return x
-
-
-def _git(repo: Path, *args: str) -> str | None:
-    env = dict(os.environ, GIT_OPTIONAL_LOCKS="0")  # read-only: never take the index lock
-    try:
-        r = subprocess.run(["git", "-C", str(repo), *args], capture_output=True, text=True, timeout=10, env=env,
-                           check=False)
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return r.stdout if r.returncode == 0 else None
-
-
-def _version(pkg: str) -> str | None:
-    from importlib import metadata
-
-    try:
-        return metadata.version(pkg)
-    except metadata.PackageNotFoundError:
-        return None
-
-
-def provenance(
-    robot_urdf: str = "",
-    sweep: str = "",
-    *,
-    generator_version: str | None = None,
-    repo: str | os.PathLike | None = "auto",
-    packages: Iterable[str] = DEFAULT_PACKAGES,
-) -> dict[str, Any]:
-    """The root attributes of a library built now (all but ``schema_version``).
-
-    ``repo``: the source tree to ask git about (``"auto"``: the tree this package sits
-    in; ``None``: do not run git).  Git commit and dirty flag are "unknown" when git or
-    the repository is unavailable.  Packages that are not installed are left out.
-    """
-    commit, dirty = "unknown", "unknown"
-    if repo is not None:
-        path = Path(__file__).resolve().parent.parent if repo == "auto" else Path(repo)
-        head = _git(path, "rev-parse", "HEAD")
-        if head and head.strip():
-            commit = head.strip()
-            status = _git(path, "status", "--porcelain")
-            dirty = "unknown" if status is None else ("true" if status.strip() else "false")
-    versions = {"python": platform.python_version()}
-    for p in packages:
-        v = _version(p)
-        if v is not None:
-            versions[p] = v
-    return {
-        "created": _now(),
-        "generator_version": generator_version or _version("gaitlib") or "unknown",
-        "git_commit": commit,
-        "git_dirty": dirty,
-        "library_versions": versions,
-        "robot_urdf": robot_urdf,
-        "robot_urdf_sha256": hashlib.sha256(robot_urdf.encode()).hexdigest(),
-        "sweep": sweep,
-    }
 
 
 # ------------------------------------------------------------------ atomic files

@@ -39,7 +39,7 @@ from urllib.parse import urlencode
 
 from gaitlib.generator.families import FLAT
 from gaitlib.library.reader import Library
-from gaitlib.server.run import free_port
+from gaitlib.server.ports import free_port
 
 
 async def http_get(reader, writer, host: str, path: str) -> tuple[int, bytes, bytes]:

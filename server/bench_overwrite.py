@@ -42,7 +42,7 @@ from gaitlib.generator.families import FLAT, SPEED
 from gaitlib.library.integrity import seal
 from gaitlib.library.reader import Library
 from gaitlib.server.bench import http_get, start_server
-from gaitlib.server.run import free_port
+from gaitlib.server.ports import free_port
 
 
 def shifted_copy(src: Path, dst: Path, by: float = 0.01) -> Path:

@@ -6,9 +6,7 @@ Access logs are off by default (they cost more than a cached lookup).
 
 from __future__ import annotations
 
-import errno
 import os
-import socket
 import sys
 import threading
 import time
@@ -17,46 +15,13 @@ from typing import Any
 
 import uvicorn
 from gaitlib.server.app import create_app
+from gaitlib.server.ports import bind_error, free_port
 
-__all__ = ["BackgroundServer", "bind_error", "free_port", "port_free", "serve"]
+__all__ = ["BackgroundServer", "serve"]
 
 # The GIL switch interval of a serving process (Python's default is 5 ms): library reads run in
 # threads (server/reads.py), and the event loop should not wait 5 ms for the GIL at every step.
 SWITCH_INTERVAL_S = 0.001
-
-
-def free_port(host: str = "127.0.0.1") -> int:
-    with socket.socket() as s:
-        s.bind((host, 0))
-        return s.getsockname()[1]
-
-
-def bind_error(host: str, port: int, option: str = "--port") -> str | None:
-    """Why ``host:port`` cannot be served (None if it can): an invalid host, an address that is
-    not this machine's, a port in use (TIME_WAIT does not count, as for any server) or refused."""
-    try:
-        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
-    except (socket.gaierror, UnicodeError) as e:
-        return f"--host {host!r} is not a valid host name or address ({getattr(e, 'strerror', None) or e})"
-    family, kind, proto, _, addr = infos[0]
-    with socket.socket(family, kind, proto) as s:
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            s.bind(addr)
-        except OSError as e:
-            if e.errno == errno.EADDRINUSE:
-                return f"port {port} on {host} is in use; choose another with {option}"
-            if e.errno == errno.EADDRNOTAVAIL:
-                return f"--host {host!r} is not an address of this machine ({e.strerror})"
-            if e.errno == errno.EACCES:
-                return f"{option} {port} on {host}: permission denied (ports below 1024 need privileges)"
-            return f"cannot listen on {host}:{port}: {e.strerror or e}"
-    return None
-
-
-def port_free(host: str, port: int) -> bool:
-    """Nobody listens on ``port`` of a valid ``host`` (see :func:`bind_error`)."""
-    return bind_error(host, port) is None
 
 
 def serve(path: str | os.PathLike, host: str = "127.0.0.1", port: int = 8000, viser_port: int | None = 8080,

@@ -10,7 +10,8 @@ import httpx
 import numpy as np
 import pytest
 from gaitlib.server.guards import allowed_hosts, host_name
-from gaitlib.server.run import BackgroundServer, bind_error, free_port
+from gaitlib.server.ports import bind_error, free_port
+from gaitlib.server.run import BackgroundServer
 
 from gaitlib.cli import main
 from tests.test_integrity import build, copy, fid, flip_dataset

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 from gaitlib.library import Library, LibraryWriter
 from gaitlib.library.trajectory import Trajectory
-from gaitlib.server.run import free_port, port_free
+from gaitlib.server.ports import free_port, port_free
 from gaitlib.server.viewer.kinematics import contact_points, force_segments
 from gaitlib.server.viewer.playback import Clip, advance_time, clip_from_blend, clip_from_gait, frame_at
 from gaitlib.server.viewer.terrain import blend_terrain, terrain_box_specs

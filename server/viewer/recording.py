@@ -33,7 +33,7 @@ def record_html(clip: Clip, strides: int = 3, speed: float = 1.0, ghost: Clip | 
     over it), ``fps`` frames per second of play."""
     import viser
     from gaitlib.generator.robot import default_robot
-    from gaitlib.server.run import free_port
+    from gaitlib.server.ports import free_port
     from viser.extras import ViserUrdf
 
     server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
