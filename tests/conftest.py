@@ -66,3 +66,29 @@ def live_server(real_library):
 
     with BackgroundServer(real_library, viewer=True) as s:
         yield s
+
+
+def build_until_marked(sweep: str, out, marks, solver: str, extra: str = "", session: bool = False,
+                       waiting_for: str = "no mark"):
+    """Start ``build(parse_sweep(<sweep>), out, workers=1, solver=<solver><extra>)`` in a child
+    Python (``sweep`` is ``module:NAME``, e.g. ``tests.test_refine:SWEEP``; the module's names
+    are imported, so ``solver`` and ``extra`` may use them) and return it once a file appears in ``marks`` (a scripted
+    solver's sign that it reached the point to interrupt); the child's stderr when it ends first."""
+    import os
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    module, name = sweep.split(":")
+    code = ("from pathlib import Path; from gaitlib.generator.build import build, parse_sweep; "
+            f"from {module} import *; "
+            f"build(parse_sweep({name}), Path({str(out)!r}), workers=1, progress=False, solver={solver}{extra})")
+    proc = subprocess.Popen([sys.executable, "-c", code], cwd=root, env={**os.environ, "PYTHONPATH": str(root)},
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=session)
+    t0 = time.time()
+    while not list(Path(marks).iterdir()) and time.time() - t0 < 240 and proc.poll() is None:
+        time.sleep(0.2)
+    assert list(Path(marks).iterdir()), proc.stderr.read().decode() if proc.poll() is not None else waiting_for
+    return proc

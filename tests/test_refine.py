@@ -20,6 +20,8 @@ from gaitlib.generator.build import SweepError, parse_sweep, parts_dir
 from gaitlib.generator.build.refine import REFINE_FILE, RefineState, choose, propose, split_axis
 from gaitlib.library.certificates import Certificate
 
+from tests.conftest import build_until_marked
+
 ROOT = Path(__file__).resolve().parents[1]
 # 3 gaits; the budget 2/3 of them: 2 more gaits
 SWEEP = "knots = [5, 9, 5]\ntime_limit_s = 60\nrefine_budget = 0.67\n[families.flat]\nspeed = [0.3, 0.35, 0.4]\n"
@@ -195,16 +197,8 @@ def test_a_killed_refinement_resumes(tmp_path, monkeypatch):
     marks = tmp_path / "marks"
     marks.mkdir()
     out = tmp_path / "lib.h5"
-    code = ("from pathlib import Path; from gaitlib.generator.build import build, parse_sweep; "
-            "from tests.test_refine import SWEEP, ScriptedSolver, judge_cell; "
-            f"build(parse_sweep(SWEEP), Path({str(out)!r}), workers=1, progress=False, "
-            f"solver=ScriptedSolver({str(marks)!r}, sleep_at=0.325), cell_job=judge_cell)")
-    proc = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)},
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
-    t0 = time.time()
-    while not list(marks.iterdir()) and time.time() - t0 < 240 and proc.poll() is None:
-        time.sleep(0.2)
-    assert list(marks.iterdir()), proc.stderr.read().decode() if proc.poll() is not None else "no refined solve"
+    proc = build_until_marked("tests.test_refine:SWEEP", out, marks, f"ScriptedSolver({str(marks)!r}, sleep_at=0.325)",
+                              ", cell_job=judge_cell", session=True, waiting_for="no refined solve")
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     pdir = parts_dir(out)

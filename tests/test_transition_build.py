@@ -16,6 +16,7 @@ import pytest
 from gaitlib.generator.build import SweepError, load_preset, parse_sweep, parts_dir
 
 from gaitlib.cli import main
+from tests.conftest import build_until_marked
 
 GRID = "knots = [5, 9, 5]\ntime_limit_s = 60\ncertify = false\nwalk_strides = 2\n" \
        "[families.flat]\nspeed = [0.5, 0.55, 0.6]\n[families.stairs]\nrise = [-0.02, 0.02]\nspeed = [0.5]\n"
@@ -250,29 +251,16 @@ def test_resume_skips_the_finished_transitions(tmp_path):
 def test_sigterm_keeps_the_finished_transitions_in_the_partial_library_then_resume(tmp_path):
     """SIGTERM while the second transition is solved: LIB.partial.h5 holds the gaits and the first
     transition (with its ends), LIB.h5 is not written, and the same build resumes the second only."""
-    import os
     import signal
-    import subprocess
-    import sys
-    import time
 
     from gaitlib.generator.build import partial_path
     from gaitlib.library.reader import Library
 
-    root = Path(__file__).resolve().parents[1]
     marks = tmp_path / "marks"
     marks.mkdir()
     out = tmp_path / "lib.h5"
-    code = ("from pathlib import Path; from gaitlib.generator.build import build, parse_sweep; "
-            "from tests.test_transition_build import TWO, ScriptedSolver; "
-            f"build(parse_sweep(TWO), Path({str(out)!r}), workers=1, progress=False, "
-            f"solver=ScriptedSolver(sleep_to={str(marks)!r}))")
-    proc = subprocess.Popen([sys.executable, "-c", code], cwd=root, env={**os.environ, "PYTHONPATH": str(root)},
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    t0 = time.time()
-    while not list(marks.iterdir()) and time.time() - t0 < 240 and proc.poll() is None:
-        time.sleep(0.2)
-    assert list(marks.iterdir()), proc.stderr.read().decode() if proc.poll() is not None else "no transition started"
+    proc = build_until_marked("tests.test_transition_build:TWO", out, marks,
+                              f"ScriptedSolver(sleep_to={str(marks)!r})", waiting_for="no transition started")
     proc.send_signal(signal.SIGTERM)
     err = proc.communicate(timeout=120)[1].decode()
     assert "4 of 4 gaits finished and 1 of 2 transitions" in err, err
