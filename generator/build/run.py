@@ -213,6 +213,19 @@ def _transition_summary(pairs: tuple[TransitionPair, ...], recs: dict[str, Recor
             "median_solve_s": statistics.median(times) if times else None, "failures": bad}
 
 
+def _checkpoint(write: Any, spec: Any, record: Record, samples: Any) -> Record:
+    """``write(record, samples)`` a finished gait's or transition's checkpoint; a record the writer
+    refuses (ValueError) is written as failed, saying why, and that record is returned (a disk that
+    refuses it: CheckpointError, named, and the build stops)."""
+    try:
+        write(record, samples)
+    except ValueError as e:
+        record = failure_record(spec, "failed", f"could not store the result: {e}",
+                                record.warm_start or "default", solve_time(record) or 0.0)
+        write(record, None)
+    return record
+
+
 # ------------------------------------------------------------------ the run
 @dataclass
 class _Flight:
@@ -268,17 +281,10 @@ class _Run:
 
     # -------------------------------------------------------------- bookkeeping
     def persist(self, p: GridPoint, record: Record, samples: Any) -> None:
-        """Checkpoint one finished gait; a record the writer refuses is stored as failed, with why."""
-        path = self.pdir / f"{p.gait_id}.h5"
-        try:  # a disk that refuses it: CheckpointError (named), the build stops
-            write_checkpoint(path, record, samples, self.prov, gait_id=p.gait_id, family=p.family,
-                             grid=p.grid_dict())
-        except ValueError as e:
-            record = failure_record(p.spec, "failed", f"could not store the result: {e}",
-                                    record.warm_start or "default", solve_time(record) or 0.0)
-            write_checkpoint(path, record, None, self.prov, gait_id=p.gait_id, family=p.family,
-                             grid=p.grid_dict())
-        self.records[p.gait_id] = record
+        """Checkpoint one finished gait (``_checkpoint``)."""
+        self.records[p.gait_id] = _checkpoint(
+            lambda r, s: write_checkpoint(self.pdir / f"{p.gait_id}.h5", r, s, self.prov, gait_id=p.gait_id,
+                                          family=p.family, grid=p.grid_dict()), p.spec, record, samples)
 
     def finished(self, gid: str, solved: bool) -> None:
         self.planner.finish(gid, solved)
@@ -292,15 +298,10 @@ class _Run:
             self.bar.set_postfix(solved=s, failed=len(self.records) - s, running=len(self.planner.running))
 
     def persist_transition(self, t: TransitionPair, record: Record, samples: Any) -> None:
-        """Checkpoint one finished transition (with copies of its ends); refused: stored as failed, with why."""
-        path = self.pdir / f"{t.gait_id}.h5"
-        try:
-            write_transition_checkpoint(path, record, samples, self.prov, t)
-        except ValueError as e:
-            record = failure_record(t.spec_dict(), "failed", f"could not store the result: {e}",
-                                    record.warm_start or "default", solve_time(record) or 0.0)
-            write_transition_checkpoint(path, record, None, self.prov, t)
-        self.t_records[t.gait_id] = record
+        """Checkpoint one finished transition, with copies of its ends (``_checkpoint``)."""
+        self.t_records[t.gait_id] = _checkpoint(
+            lambda r, s: write_transition_checkpoint(self.pdir / f"{t.gait_id}.h5", r, s, self.prov, t),
+            t.spec_dict(), record, samples)
         if self.bar is not None:
             self.bar.update(1)
 
