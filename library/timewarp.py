@@ -3,8 +3,13 @@
 Corner ``i`` of a blend (weight ``w_i``) spends ``L_m^i`` seconds in mode ``m``; the blend
 spends ``T_m = sum_i w_i L_m^i``.  At local phase ``p`` of mode ``m`` corner ``i`` is at its own
 time ``s_m^i + p L_m^i`` (``s_m^i``: its mode start), moving ``r_i = L_m^i / T_m`` times as fast
-as the blend, so blended positions, torques and forces weigh the corners by ``w_i``, blended
-velocities by ``w_i r_i`` and blended accelerations by ``w_i r_i^2``.  ``library.interpolate``
+as the blend, so blended positions weigh the corners by ``w_i``, blended velocities by ``w_i r_i``
+and blended accelerations by ``w_i r_i^2``.  Torques and contact forces are weighed like the
+accelerations they balance, by ``w_i r_i^2 / S`` (``S = sum_i w_i r_i^2``, so the weights sum to
+one): corner ``i`` re-timed by ``r_i`` balances ``M a + c = r_i^2 (B u_i + J^T f_i - g)``, and these
+weights make the blend's dynamics residual second order in the corners' differences; blended by
+``w_i`` instead it keeps a first-order term ``sum_i w_i (r_i^2 - 1) (M a_i + c_i)``, which on stairs
+corners whose first mode lasts 10 % longer or shorter was 6e-3 m g in base z.  ``library.interpolate``
 applies it at sample times (``BlendTrajectory``), ``generator.polish.knot_blend`` at the
 corners' knots; both through ``ModeWarp``.  Imports only numpy.
 """
@@ -15,7 +20,8 @@ import numpy as np
 
 __all__ = ["SCALED", "ModeWarp"]
 
-SCALED = {"v": 1, "vdot": 2}  # arrays weighed by w r^k: velocities k = 1, accelerations k = 2 (others k = 0)
+SCALED = {"v": 1, "vdot": 2, "u": 3, "forces": 3}  # weights w r^k: k = 1 velocities, 2 accelerations, 3 the
+# torques and forces (w r^2 normalized to sum to one); k = 0 (positions) w
 
 
 class ModeWarp:
@@ -46,10 +52,12 @@ class ModeWarp:
 
     def blend(self, x: dict[str, np.ndarray], mode: np.ndarray) -> dict[str, np.ndarray]:
         """The corners' values ``x`` ({name: (C, N, ...)}) at samples in ``mode`` blended (``SCALED``):
-        weighed by ``w`` (positions, torques, forces), ``w r`` (velocities), ``w r^2`` (accelerations)."""
+        weighed by ``w`` (positions), ``w r`` (velocities), ``w r^2`` (accelerations), ``w r^2 / S``
+        (torques, forces)."""
         r = self.rates(mode)
         wr = self.w[:, None] * r
-        f = {1: wr, 2: wr * r}
+        wr2 = wr * r
+        f = {1: wr, 2: wr2, 3: wr2 / wr2.sum(axis=0)}
         out = {}
         for k, a in x.items():
             p = SCALED.get(k, 0)
