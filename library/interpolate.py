@@ -20,17 +20,17 @@ across a touchdown.  A sample at a touchdown instant belongs to the post-impact 
   weighed like the accelerations they balance, ``w_i r_i^2 / sum_j w_j r_j^2``
   (``library.timewarp``), never recomputed by inverse dynamics.
 * forces on the foot that is not in stance are exactly 0.0.
-* **projection**: the floating base (x, z, pitch) is not blended.  It follows from the
-  stance foot: flat (its two contact points level), the centre of its points on the
-  blended foothold of the mode ``sum w_i foothold_m^i`` (its height is the query terrain's
-  tread height, since tread heights are affine in the terrain axis), and at rest:
-  ``J v = 0`` and ``J vdot + Jdot v = 0`` give the base velocity and acceleration
-  (``library.projection`` on the library's ``robot_urdf``), and the base acceleration gets back
-  each corner's own defect against that constraint (``_base_defect``: a solve holds it at its
-  knots only, and its forces balance its own accelerations), so the blend tends to its gait at a
-  grid point.  Measured on the s15 nightly's check points (``blend_check.judge``, residual
-  <= 5e-3 m g): flat 9/15 -> 15/15, piles 496/750 -> 750/750, stairs 129/877 -> 330/877 with
-  these two rules (before: u and forces weighed by w, the projected base acceleration alone).
+* **projection** (``library.projection`` on the library's ``robot_urdf``): the blended
+  configuration is put back on its stance foot's constraint, flat (its two contact points level),
+  the centre of its points on the blended foothold of the mode ``sum w_i foothold_m^i`` (its
+  height is the query terrain's tread height, since tread heights are affine in the terrain
+  axis), at rest (``J v = 0``), and accelerating as its corners' own stance feet do
+  (``J vdot + Jdot v``: zero at their knots, not quite between them; ``_stance_accel``), each by
+  the least change in the robot's mass metric.  At each touchdown both feet are first put on
+  their footholds (``_landing_changes``), so q is continuous.  Measured on the s15 nightly's
+  cell check points (``blend_check.judge``, every figure, residual <= 5e-3 m g): flat 9/15 ->
+  15/15, piles 496/750 -> 750/750, stairs 129/877 -> 575/877 against the first mode-aligned
+  blend (u and forces weighed by w, the base alone following from the stance foot).
 * the swing foot is not adjusted: whether it clears the terrain is the judge's to say
   (``generator.blend_check``).
 
@@ -314,21 +314,21 @@ def _sides(stance: tuple[str, ...], contact_names: tuple[str, ...]) -> tuple[np.
 
 def _landing_changes(model: StanceModel, corners: list[PiecewiseTrajectory], w: np.ndarray, side_index: np.ndarray,
                      footholds: np.ndarray) -> np.ndarray:
-    """(M + 1, nq) ``d[m + 1]``: the change of the leg landing at the end of mode m that puts it
-    flat on ``footholds[m + 1]`` (``d[0]``, ``d[M]``: zero).
+    """(M + 1, nq) ``d[m + 1]``: the change of the blended configuration at the end of mode m that
+    puts both feet flat on their footholds, ``footholds[m]`` and ``footholds[m + 1]``
+    (``StanceModel.touchdown_change``: the least change in the mass metric; ``d[0]``, ``d[M]``:
+    zero).
 
-    At touchdown ``m`` -> ``m + 1`` the blended joints, with the base on mode m's foot, put the
-    landing foot a little off its foothold (the blend is not linear in the pose); its leg's
-    joints get the IK change, faded in over its swing (mode m) and out over its stance (mode
-    m + 1) by ``_land`` (so at every touchdown both feet stand exactly on their footholds and
-    the configuration is one from either foot: q is continuous)."""
+    The blend is not linear in the pose: at a touchdown its feet are a little (millimetres) off
+    their footholds.  ``_land`` fades the change in over mode m and out over mode m + 1, so at the
+    touchdown the configuration already stands on both footholds, the projections onto either
+    foot leave it as it is, and q is continuous."""
     n_modes = len(side_index)
     d = np.zeros((n_modes + 1, len(corners[0].q_names)))
     if n_modes < 2:
         return d
     q_td = sum(wc * c.touchdown_q for c, wc in zip(corners, w))  # at each touchdown
-    model.place(q_td, side_index[:-1], footholds[:-1])  # its base on mode m's foot
-    d[1:n_modes] = model.land(q_td, side_index[1:], footholds[1:])
+    d[1:n_modes] = model.touchdown_change(q_td, side_index[:-1], footholds[:-1], side_index[1:], footholds[1:])
     return d
 
 
@@ -344,19 +344,16 @@ def _land(out: dict[str, np.ndarray], d: np.ndarray, mode: np.ndarray, p: np.nda
     out["vdot"] += ddsig * (up - down)
 
 
-def _base_defect(model: StanceModel, x: dict[str, np.ndarray], side: np.ndarray) -> np.ndarray:
-    """(C, N, 2) each corner's base (x, z) acceleration minus the one its stance foot at rest
-    implies (``StanceModel.project`` of the corner itself: the same for any foothold).  A solved
-    gait holds its stance foot's acceleration constraint at the knots only; between them its
-    forces balance its own acceleration, which differs from the projected one by up to ~0.03 m/s^2
-    (~3e-3 m g) after a touchdown on stairs.  The blend adds these defects back (weighed like
-    accelerations), so its projection is the identity on a solved gait's accelerations and a blend
-    next to a grid point tends to that gait; q and v stay projected exactly."""
+def _stance_accel(model: StanceModel, warp: ModeWarp, x: dict[str, np.ndarray], mode: np.ndarray,
+                  side: np.ndarray) -> np.ndarray:
+    """(N, 3) the corners' own stance-foot accelerations (``J vdot + Jdot v``) weighed like
+    accelerations (w r^2): what the projection leaves in the blend.  A solved gait holds its stance
+    foot's acceleration constraint at its knots only; between them its forces balance its own
+    accelerations (up to ~0.03 m/s^2 off the constraint after a touchdown on stairs), so the blend
+    keeps them and tends to its gait at a grid point."""
     C, N, nq = x["q"].shape
-    q, v, a = (x[k].reshape(C * N, nq).copy() for k in ("q", "v", "vdot"))
-    model.project(q, v, a, np.tile(side, C), np.zeros((C * N, 2)))
-    base = [model.ix, model.iz]
-    return (x["vdot"].reshape(C * N, nq)[:, base] - a[:, base]).reshape(C, N, 2)
+    own = model.stance_accel(*(x[k].reshape(C * N, nq) for k in ("q", "v", "vdot")), np.tile(side, C))
+    return warp.blend({"vdot": own.reshape(C, N, 3)}, mode)["vdot"]
 
 
 # ------------------------------------------------------------------ the blend as a function of time
@@ -474,9 +471,9 @@ class BlendTrajectory(CallableTrajectory):
         out["forces"][~self._on_side[mode]] = 0.0  # a foot not in stance carries no force
         if self._model is not None:
             _land(out, self._landing, mode, p, self._T)
-            self._model.project(out["q"], out["v"], out["vdot"], self._side[mode], self.footholds[mode])
-            base = [self._model.ix, self._model.iz]
-            out["vdot"][:, base] += self._warp.blend({"vdot": _base_defect(self._model, x, self._side[mode])}, mode)["vdot"]
+            side = self._side[mode]
+            self._model.project(out["q"], out["v"], out["vdot"], side, self.footholds[mode],
+                                accel=_stance_accel(self._model, self._warp, x, mode, side))
         return mode, out
 
     def _global(self, t: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:

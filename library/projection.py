@@ -1,11 +1,25 @@
-"""The stance-foot projection of a blend (issue 16): the robot's geometry it needs, from the URDF.
+"""The stance-foot projection of a blend (issue 16): the robot's geometry and inertia it needs, from the URDF.
 
-For this planar chain the floating base (x, z, pitch) follows from the stance foot's pose and
-the stance leg's joint angles: ``StanceModel.project`` puts the stance foot flat, the centre of
-its two contact points on a given foothold, at rest (``J v = 0``, ``J vdot + Jdot v = 0``);
-``StanceModel.land`` is the leg IK that puts a landing foot flat on its foothold.
-``library.interpolate`` projects its mode-aligned blends with it.  Imports only numpy and the
-standard library.
+A blend of gaits is not exactly on any constraint its corners were: its stance foot is a
+little off its blended foothold (millimetres), moves (mm/s) and accelerates (up to ~0.1 m/s^2
+right after a touchdown on stairs).  ``StanceModel.project`` puts it back on: the stance foot
+flat, the centre of its two points on the foothold, at rest (``J v = 0``) and not accelerating
+(``J vdot + Jdot v = 0``, or a given target), each level corrected along ``M^-1 J^T`` (the
+least change in the kinetic-energy metric of the robot's mass matrix ``M``: the way a contact
+impulse would move it).
+
+Why the mass metric: a change of the accelerations that no force balances is a dynamics
+residual ``M dvdot``.  Moving the floating base alone (the projection of the first mode-aligned
+blends: the base followed from the stance foot) puts the whole robot's mass behind each
+m/s^2 of the correction; along ``M^-1 J^T`` the residual is ``J^T (J M^-1 J^T)^-1 e``, the
+apparent mass at the stance foot times the error ``e``.  Measured on stairs blends of the s15
+nightly (centre of the +4/+6 cm cell at 0.5 m/s; +4 cm between 0.5 and 0.55 m/s; 500 Hz): dense
+residual 9.9e-3 -> 3.9e-3 and 9.3e-3 -> 3.5e-3 m g.
+
+``StanceModel.touchdown_change`` is the least change (same metric) that puts both feet flat on
+their footholds at a touchdown; ``mass_matrix`` is the planar chain's ``M(q)`` from the URDF's
+inertias (tests/test_interpolate_modes.py compares it with Drake's).  ``library.interpolate``
+projects its mode-aligned blends with these.  Imports only numpy and the standard library.
 """
 
 from __future__ import annotations
@@ -18,21 +32,31 @@ from gaitlib.library.trajectory import SIDES
 
 __all__ = ["StanceModel", "stance_model"]
 
+NEWTON = 8  # at most this many Newton steps put q on the constraint (millimetres: three leave ~1e-15 m)
+
+
+def _stack_padded(arrays: list[np.ndarray]) -> np.ndarray:
+    k = max(len(a) for a in arrays)
+    return np.stack([np.pad(a, ((0, k - len(a)), (0, 0))) for a in arrays])
+
 
 class StanceModel:
-    """The robot's geometry the projection needs, from the library's URDF: the floating base
-    (prismatic x and z at the root, then one revolute pitch), and per side the centre of the
-    foot's two contact points (as chain segments) and the foot angle at which they are level."""
+    """The robot's geometry and inertia the projection needs, from the library's URDF: the
+    floating base (prismatic x and z at the root, then one revolute pitch), per side the centre
+    of the foot's two contact points (as chain segments) and the foot angle at which they are
+    level, and every link's mass, centre of mass and pitch inertia."""
 
     def __init__(self, urdf: str, q_names: tuple[str, ...], u_names: tuple[str, ...],
                  contact_names: tuple[str, ...]) -> None:
         c = PlanarChain(urdf, list(q_names))
+        nq = len(q_names)
         base = [n for n in q_names if n not in u_names]
         by_name = {j.name: j for j in c.joints}
         kinds = {n: by_name[n].axis for n in base}
         if sorted(kinds.values()) != ["x", "y", "z"]:
             raise ModelError(f"the floating base {kinds} is not prismatic x and z then one revolute")
         self.ix, self.iz, self.ipitch = (q_names.index(next(n for n in base if kinds[n] == a)) for a in "xzy")
+        root = sorted([(self.ix, 0), (self.iz, 1)])
         segs, rows, flat = [], [], []
         for side in SIDES:
             pts = [n for n in contact_names if n.startswith(side + "_")]
@@ -43,70 +67,117 @@ class StanceModel:
             if la != lb or row[self.ipitch] != 1.0:
                 raise ModelError(f"contact points {pts} are not on one link below the base pitch")
             seg = c.segments(la, (0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])))
-            if sorted(seg.slides) != sorted([(self.ix, 0), (self.iz, 1)]):
+            if sorted(seg.slides) != root:
                 raise ModelError(f"the {side} foot does not hang from the base's x and z at the root")
             segs.append(seg)
-            rows.append(np.where(np.arange(len(q_names)) == self.ipitch, 0.0, row))
+            rows.append(row)
             flat.append(c.flat_angle(la, a, b))
-        k = max(len(sg.rows) for sg in segs)  # pad the shorter leg with empty segments
-        self.seg_rows = np.stack([np.pad(sg.rows, ((0, k - len(sg.rows)), (0, 0))) for sg in segs])
-        self.seg_offsets = np.stack([np.pad(sg.offsets, ((0, k - len(sg.rows)), (0, 0))) for sg in segs])
-        self.rest_row, self.flat = np.stack(rows), np.array(flat)  # per side, in SIDES order
-        legs = [np.flatnonzero(r) for r in self.rest_row]
-        if any(len(leg) != 3 for leg in legs):
-            raise ModelError(f"the legs have {[len(leg) for leg in legs]} joints below the base: "
-                             "the landing IK needs 3 each")
-        self.legs = np.stack(legs)  # (2, 3) each side's leg joints
-        self.rest = [i for i in range(len(q_names)) if i not in (self.ix, self.iz)]
+        self.seg_rows = _stack_padded([sg.rows for sg in segs])  # (2, K, nq): pad the shorter leg
+        self.seg_offsets = _stack_padded([sg.offsets for sg in segs])
+        self.foot_row, self.flat = np.stack(rows), np.array(flat)  # per side (SIDES order): angle = foot_row @ q
+        links, _ = parse_urdf(urdf)
+        bodies = [(lk, c.segments(lk.name, lk.com), c.angle_row(lk.name)) for lk in links.values() if lk.mass > 0.0]
+        if not bodies:
+            raise ModelError("the URDF's links carry no mass: the projection needs the robot's inertia")
+        for lk, sg, _ in bodies:
+            if sorted(sg.slides) != root:
+                raise ModelError(f"link {lk.name} does not hang from the base's x and z at the root")
+        self.body_rows = _stack_padded([sg.rows for _, sg, _ in bodies])  # (L, K, nq)
+        self.body_offsets = _stack_padded([sg.offsets for _, sg, _ in bodies])
+        self.body_angle = np.stack([r for _, _, r in bodies])  # (L, nq)
+        self.body_mass = np.array([lk.mass for lk, _, _ in bodies])
+        self.body_iyy = np.array([lk.iyy for lk, _, _ in bodies])
+        self.nq = nq
+        self._sqrt_mass = np.sqrt(self.body_mass)
+        self._rotational = np.einsum("l,li,lj->ij", self.body_iyy, self.body_angle, self.body_angle)  # constant
 
-    def place(self, q: np.ndarray, side: np.ndarray, foothold: np.ndarray, v: np.ndarray | None = None,
-              jacobian: bool = False, row: np.ndarray | None = None) -> tuple[np.ndarray | None, np.ndarray | None]:
-        """In place: the base pose of every configuration (``side``: index in ``SIDES`` of its stance
-        foot) so that its stance foot lies flat with the centre of its points at ``foothold`` (N, 2);
-        returns the centre's Jacobian (with ``jacobian``) and ``Jdot v`` (with ``v``) there
-        (``row``: ``rest_row[side]`` when the caller has it)."""
-        ix, iz, ip = self.ix, self.iz, self.ipitch
-        q[:, ip] = self.flat[side] - (q * self.rest_row[side] if row is None else q * row).sum(axis=1)
-        q[:, ix] = q[:, iz] = 0.0
-        centre, J, bias = segment_kinematics(self.seg_rows[side], self.seg_offsets[side], q, v, jacobian)
-        q[:, ix], q[:, iz] = foothold[:, 0] - centre[:, 0], foothold[:, 1] - centre[:, 1]
-        return J, bias
+    # ------------------------------------------------------------------ the pieces
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """(N, nq, nq) the mass matrix at a batch ``q`` (N, nq): ``sum_l m_l Jc_l^T Jc_l + I_l r_l r_l^T``
+        over the links (``Jc``: the Jacobian of the centre of mass, ``r``: the angle row)."""
+        n, L = len(q), len(self.body_mass)
+        qq = np.repeat(q, L, axis=0)
+        rows = np.broadcast_to(self.body_rows, (n, *self.body_rows.shape)).reshape(n * L, *self.body_rows.shape[1:])
+        offs = np.broadcast_to(self.body_offsets, (n, *self.body_offsets.shape)).reshape(n * L, -1, 2)
+        _, J, _ = segment_kinematics(rows, offs, qq, None)
+        J = J.reshape(n, L, 2, self.nq)
+        J[:, :, 0, self.ix] += 1.0
+        J[:, :, 1, self.iz] += 1.0
+        Jm = (J * self._sqrt_mass[None, :, None, None]).reshape(n, 2 * L, self.nq)
+        return Jm.transpose(0, 2, 1) @ Jm + self._rotational
 
-    def project(self, q: np.ndarray, v: np.ndarray, vdot: np.ndarray, side: np.ndarray, foothold: np.ndarray) -> None:
-        """In place: the base of every sample (``side``: index in ``SIDES`` of its stance foot) so
-        that its stance foot lies flat with the centre of its points at ``foothold`` (N, 2), at
-        rest (J v = 0, J vdot + Jdot v = 0)."""
-        ix, iz, ip, rest = self.ix, self.iz, self.ipitch, self.rest
-        row = self.rest_row[side]
-        v[:, ip] = -(v * row).sum(axis=1)
-        vdot[:, ip] = -(vdot * row).sum(axis=1)
-        J, bias = self.place(q, side, foothold, v, jacobian=True, row=row)
-        J = J[:, :, rest]
-        vel = -np.einsum("nij,nj->ni", J, v[:, rest])
-        v[:, ix], v[:, iz] = vel[:, 0], vel[:, 1]
-        acc = -np.einsum("nij,nj->ni", J, vdot[:, rest]) - bias
-        vdot[:, ix], vdot[:, iz] = acc[:, 0], acc[:, 1]
+    def constraint(self, q: np.ndarray, side: np.ndarray, foothold: np.ndarray,
+                   v: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """The stance foot's constraint at a batch ``q`` (``side``: index in ``SIDES`` of each
+        sample's stance foot): (N, 3) its error (centre of its points minus ``foothold`` (N, 2), m;
+        its angle minus flat, rad), (N, 3, nq) the Jacobian, and with ``v`` (N, 3) ``Jdot v``."""
+        p, J, bias = segment_kinematics(self.seg_rows[side], self.seg_offsets[side], q, v)
+        row = self.foot_row[side]
+        p = p + q[:, [self.ix, self.iz]]
+        J[:, 0, self.ix] += 1.0
+        J[:, 1, self.iz] += 1.0
+        err = np.concatenate([p - foothold, ((q * row).sum(axis=1) - self.flat[side])[:, None]], axis=1)
+        J = np.concatenate([J, row[:, None, :]], axis=1)
+        if bias is not None:
+            bias = np.concatenate([bias, np.zeros((len(q), 1))], axis=1)
+        return err, J, bias
 
+    @staticmethod
+    def _along(Minv: np.ndarray, J: np.ndarray) -> np.ndarray:
+        """(N, nq, k) ``M^-1 J^T (J M^-1 J^T)^-1``: the least change (kinetic-energy metric) per unit
+        of constraint error."""
+        MJ = Minv @ J.transpose(0, 2, 1)
+        return MJ @ np.linalg.inv(J @ MJ)
 
-    def land(self, q: np.ndarray, side: np.ndarray, target: np.ndarray) -> np.ndarray:
-        """(B, nq) the change of each configuration's ``side`` leg joints (B configurations ``q``,
-        base fixed) that puts its foot flat on ``target`` (B, 2): Newton steps on the leg's three
-        joints (the first error is millimetres: two steps leave ~1e-12 m)."""
-        q = q.copy()
-        rows, offsets, row = self.seg_rows[side], self.seg_offsets[side], self.rest_row[side]
-        legs = self.legs[side]  # (B, 3) the leg's joints
-        b = np.arange(len(q))[:, None]
-        delta = np.zeros_like(q)
-        for _ in range(2):
-            p, J, _ = segment_kinematics(rows, offsets, q, None)
-            p = p + q[:, [self.ix, self.iz]]
-            err = np.concatenate([p - target, ((q * row).sum(axis=1) + q[:, self.ipitch] - self.flat[side])[:, None]],
-                                 axis=1)
-            A = np.concatenate([J[b, :, legs].transpose(0, 2, 1), row[b, legs][:, None, :]], axis=1)
-            step = -np.linalg.solve(A, err[:, :, None])[:, :, 0]
-            q[b, legs] += step
-            delta[b, legs] += step
-        return delta
+    def _onto(self, q: np.ndarray, Minv: np.ndarray, errors) -> np.ndarray:
+        """In place: Newton steps along the metric until ``errors(q) -> (err, J)`` is ~0; returns
+        the constraint Jacobian at the final q."""
+        for _ in range(NEWTON):
+            err, J = errors(q)
+            if np.max(np.abs(err), initial=0.0) < 1e-13:
+                break
+            q -= (self._along(Minv, J) @ err[:, :, None])[:, :, 0]
+        return J
+
+    # ------------------------------------------------------------------ what the blend uses
+    def project(self, q: np.ndarray, v: np.ndarray, vdot: np.ndarray, side: np.ndarray, foothold: np.ndarray,
+                accel: np.ndarray | None = None) -> None:
+        """In place: every sample (``side``: index in ``SIDES`` of its stance foot) put with its
+        stance foot flat, the centre of its points at ``foothold`` (N, 2), at rest (``J v = 0``) and
+        ``J vdot + Jdot v = accel`` (N, 3; default 0), each by the least change in the mass metric
+        ``M(q)`` of the configuration asked."""
+        Minv = np.linalg.inv(self.mass_matrix(q))  # the metric at the configuration asked (it moves millimetres)
+        J = self._onto(q, Minv, lambda x: self.constraint(x, side, foothold)[:2])
+        P = self._along(Minv, J)
+        v -= (P @ (J @ v[:, :, None]))[:, :, 0]
+        _, _, bias = segment_kinematics(self.seg_rows[side], self.seg_offsets[side], q, v, False)
+        e = (J @ vdot[:, :, None])[:, :, 0]
+        e[:, :2] += bias
+        if accel is not None:
+            e -= accel
+        vdot -= (P @ e[:, :, None])[:, :, 0]
+
+    def stance_accel(self, q: np.ndarray, v: np.ndarray, vdot: np.ndarray, side: np.ndarray) -> np.ndarray:
+        """(N, 3) ``J vdot + Jdot v`` of the stance foot (its centre's acceleration, and its angular
+        one) of a batch of states: zero on a solved gait at its knots, not quite between them."""
+        _, J, bias = self.constraint(q, side, np.zeros((len(q), 2)), v)
+        return np.einsum("nkj,nj->nk", J, vdot) + bias
+
+    def touchdown_change(self, q: np.ndarray, stance: np.ndarray, hold: np.ndarray, landing: np.ndarray,
+                         target: np.ndarray) -> np.ndarray:
+        """(B, nq) the least change (mass metric) of each touchdown configuration (B of ``q``) that
+        puts its stance foot (``stance``: index in ``SIDES``) flat on ``hold`` (B, 2) and its
+        landing foot flat on ``target`` (B, 2)."""
+        Minv = np.linalg.inv(self.mass_matrix(q))
+
+        def errors(x):
+            ea, Ja, _ = self.constraint(x, stance, hold)
+            eb, Jb, _ = self.constraint(x, landing, target)
+            return np.concatenate([ea, eb], axis=1), np.concatenate([Ja, Jb], axis=1)
+
+        out = q.copy()
+        self._onto(out, Minv, errors)
+        return out - q
 
 
 @functools.lru_cache(maxsize=8)

@@ -48,8 +48,8 @@ def _definition(lib: Library, b: Blend, t: np.ndarray) -> dict[str, np.ndarray]:
     """The mode-aligned blend at ``t`` from its definition, one corner and one mode at a time
     through the corners' public ``PiecewiseTrajectory.sample`` (not the batched evaluator):
     positions by w, velocities by w r, accelerations by w r^2, torques and forces by w r^2 / S,
-    and the projected base acceleration plus each corner's own defect (its base acceleration
-    minus the one its stance foot at rest implies), weighed by w r^2."""
+    landed, and projected onto the stance foot, whose acceleration is left at the corners' own
+    (weighed by w r^2)."""
     gaits = [(lib.get_shared(g), w) for g, w in b.sources]
     corners = [g.trajectory() for g, _ in gaits]
     w = np.array([wc for _, wc in gaits])
@@ -61,7 +61,7 @@ def _definition(lib: Library, b: Blend, t: np.ndarray) -> dict[str, np.ndarray]:
     model = _robot(lib, gaits[0][0])
     side = np.array([SIDES.index(sd) for sd in b.stance])
     out = {k: np.zeros((len(t),) + getattr(b, k).shape[1:]) for k in KEYS}
-    defect = np.zeros((len(t), 2))  # the corners' own base accelerations minus their stance feet's at rest
+    accel = np.zeros((len(t), 3))  # the corners' own stance-foot accelerations, weighed like accelerations
     for m in range(len(T)):
         sel = np.flatnonzero(mode == m)
         p = np.clip((t[sel] - mode_start[m]) / T[m], 0.0, 1.0)
@@ -72,17 +72,14 @@ def _definition(lib: Library, b: Blend, t: np.ndarray) -> dict[str, np.ndarray]:
             for k, f in (("q", wc), ("v", wc * r), ("vdot", wc * r * r), ("u", wc * r * r / S),
                          ("forces", wc * r * r / S)):
                 out[k][sel] += f * getattr(s, k)
-            q, v, vd = s.q.copy(), s.v.copy(), s.vdot.copy()
-            model.project(q, v, vd, np.full(len(sel), side[m]), np.zeros((len(sel), 2)))
-            defect[sel] += wc * r * r * (s.vdot - vd)[:, [model.ix, model.iz]]
+            accel[sel] += wc * r * r * model.stance_accel(s.q, s.v, s.vdot, np.full(len(sel), side[m]))
     for i, m in enumerate(mode):
         for k, name in enumerate(b.contact_names):
             if not name.startswith(b.stance[m] + "_"):
                 out["forces"][i, k] = 0.0
     d = _landing_changes(model, corners, w, side, b.footholds)
     _land(out, d, mode, np.clip((t - mode_start[mode]) / T[mode], 0.0, 1.0), T)
-    model.project(out["q"], out["v"], out["vdot"], side[mode], b.footholds[mode])
-    out["vdot"][:, [model.ix, model.iz]] += defect
+    model.project(out["q"], out["v"], out["vdot"], side[mode], b.footholds[mode], accel=accel)
     return out
 
 
@@ -271,24 +268,25 @@ def test_a_blend_balances_its_dynamics_as_well_as_its_corners(opened):
 
 
 def test_a_blend_next_to_a_grid_point_tends_to_its_gait(opened):
-    """Continuity at a grid point: at weight 0.999 on one corner every column of the blend's
-    accelerations, torques and forces is within 0.5 % of the corners' difference in it of that
-    gait's own (base accelerations too: the projection keeps each corner's acceleration defect, up
-    to ~0.2 m/s^2 on these coarse knots); q and v too, but for the base's q and v, which are
-    projected exactly (the gait's own stance foot drifts up to ~6e-5 m between its knots)."""
+    """Continuity at a grid point: at weight 0.999 on one corner every column of the blend's torques
+    and forces is within 0.5 % of the corners' difference in it of that gait's own, and of its
+    motion of that gait's projected (``StanceModel.project``: the stance foot on its foothold and at
+    rest, its acceleration the gait's own)."""
     lib, _ = opened
     near = query(lib, "flat", {}, 0.5 + 0.001 * 0.05, 100.0, allow_uncertified=True)
     assert not near.exact and dict(near.sources)["flat-speed0.500"] == pytest.approx(0.999)
     own = lib.get("flat-speed0.500").trajectory().sample(near.t)
     other = lib.get("flat-speed0.550").trajectory()
     far = other.sample(near.t * other.duration / own.duration)  # the other corner, at the same phase
-    # q and v of the base are projected exactly: there the gait's own stance foot drifts between its knots
+    # the motion is projected: the stance foot exactly on its foothold and at rest, where the gait's own
+    # drifts between its knots (~6e-5 m and ~2.5e-3 m/s on these coarse knots); its acceleration is the gait's
     model = _robot(lib, lib.get_shared("flat-speed0.500"))
     side = np.array([SIDES.index(sd) for sd in near.stance])[near.mode]
     proj = {k: getattr(own, k).copy() for k in ("q", "v", "vdot")}
-    model.project(proj["q"], proj["v"], proj["vdot"], side, near.footholds[near.mode])
+    model.project(proj["q"], proj["v"], proj["vdot"], side, near.footholds[near.mode],
+                  accel=model.stance_accel(own.q, own.v, own.vdot, side))
     for k in KEYS:
         a, b, c = (getattr(x, k).reshape(near.n, -1) for x in (near, own, far))
         gap = np.max(np.abs(b - c), axis=0)
-        slack = np.max(np.abs(proj[k] - b), axis=0) if k in ("q", "v") else 0.0
+        slack = np.max(np.abs(proj[k] - b), axis=0) if k in proj else 0.0
         np.testing.assert_array_less(np.max(np.abs(a - b), axis=0), 0.005 * gap + slack + 1e-9, err_msg=k)

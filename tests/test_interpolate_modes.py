@@ -182,6 +182,51 @@ def test_planar_kinematics_matches_the_planner_model_and_finite_differences():
         np.testing.assert_allclose(bias, np.einsum("nij,nj->ni", Jdot, v), atol=1e-7)
 
 
+def test_the_projections_inertia_and_constraint_match_drake():
+    """The projection's mass matrix (from the URDF's inertias) is Drake's ``CalcMassMatrix``; its
+    stance constraint's Jacobian and ``Jdot v`` are Drake's for the centre of the foot's points and
+    the foot angle's; ``project`` leaves the foot on its foothold, at rest, at the asked acceleration,
+    by the least change in the mass metric (no other change with the same constraint rows is smaller)."""
+    from gaitlib.generator.check import _Eval
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    robot = default_robot()
+    contacts = tuple(n for s in SIDES for n in robot.cfg["contacts"][s])
+    from gaitlib.library.projection import StanceModel
+    model = StanceModel(robot.cfg["urdf_text"], tuple(robot.q_names), tuple(robot.u_names), contacts)
+    ev = _Eval(list(robot.q_names), list(robot.u_names))
+    P = ev.plant
+    rng = np.random.default_rng(11)
+    q, v = rng.normal(size=(5, robot.nq)) * 0.4, rng.normal(size=(5, robot.nq))
+    M = model.mass_matrix(q)
+    for i in range(len(q)):
+        ev.set(q[i], v[i])
+        np.testing.assert_allclose(M[i], P.CalcMassMatrix(ev.ctx)[np.ix_(ev.vi, ev.vi)], rtol=1e-10, atol=1e-12)
+        for side_i, side in enumerate(SIDES):
+            toe, heel = (n for n in ev.names if n.startswith(side + "_"))
+            _, J, bias = model.constraint(q[i:i + 1], np.array([side_i]), np.zeros((1, 2)), v[i:i + 1])
+            Jd = 0.5 * (ev.jac(toe) + ev.jac(heel))
+            bd = sum(P.CalcBiasTranslationalAcceleration(ev.ctx, JacobianWrtVariable.kV, ev.frames[n], np.zeros(3),
+                                                         P.world_frame(), P.world_frame()).ravel()[[0, 2]]
+                     for n in (toe, heel)) / 2
+            np.testing.assert_allclose(J[0, :2], Jd, atol=1e-12)
+            np.testing.assert_allclose(bias[0, :2], bd, atol=1e-10)
+    side = np.array([0, 1, 0, 1, 0])
+    hold = model.constraint(q, side, np.zeros((5, 2)))[0][:, :2] + rng.normal(size=(5, 2)) * 2e-3
+    target = rng.normal(size=(5, 3)) * 0.05
+    q1, v1, a1 = q.copy(), v.copy(), v[::-1].copy()
+    model.project(q1, v1, a1, side, hold, accel=target)
+    err, J, bias = model.constraint(q1, side, hold, v1)
+    assert np.max(np.abs(err)) < 1e-12
+    assert np.max(np.abs(np.einsum("nkj,nj->nk", J, v1))) < 1e-12
+    np.testing.assert_allclose(np.einsum("nkj,nj->nk", J, a1) + bias, target, atol=1e-10)
+    # least change: the velocity change is M-orthogonal to every direction that keeps J v
+    dv = v1 - v
+    for i in range(len(q)):
+        null = np.linalg.svd(J[i])[2][3:].T  # (nq, nq - 3): J null = 0
+        assert np.max(np.abs(null.T @ M[i] @ dv[i])) < 1e-9  # M at the configuration asked
+
+
 def test_the_rest_answer_carries_the_hybrid_structure(live_server, real_library):
     import httpx
 
