@@ -312,6 +312,22 @@ def _sides(stance: tuple[str, ...], contact_names: tuple[str, ...]) -> tuple[np.
     return side, on
 
 
+def _periodic(corners: list[PiecewiseTrajectory], strides: np.ndarray, stance: list[str], model: StanceModel) -> bool:
+    """Whether every corner is a periodic stride that starts and ends in one stance (its last knot
+    its first moved by its stride, velocities equal): then its first and last modes are one stance
+    and the blend takes them so (``library.timewarp``, ``wrap``)."""
+    if len(stance) < 3 or stance[0] != stance[-1]:
+        return False
+    for c, (dx, dz) in zip(corners, strides):
+        x, nq = c.layout.x, c.layout.nq
+        step = x[-1, :2 * nq] - x[0, :2 * nq]
+        step[model.ix] -= dx
+        step[model.iz] -= dz
+        if np.max(np.abs(step)) > 1e-6:
+            return False
+    return True
+
+
 def _landing_changes(model: StanceModel, corners: list[PiecewiseTrajectory], w: np.ndarray, side_index: np.ndarray,
                      footholds: np.ndarray) -> np.ndarray:
     """(M + 1, nq) ``d[m + 1]``: the change of the blended configuration at the end of mode m that
@@ -382,7 +398,10 @@ class BlendTrajectory(CallableTrajectory):
         self._corners = [_exact(g) for g, _ in gaits]
         self._starts = np.array([c.mode_starts for c in self._corners])  # (C, M)
         self._lengths = np.array([c.mode_ends for c in self._corners]) - self._starts
-        self._warp = ModeWarp(self._w, self._starts, self._lengths)
+        self._strides = np.array([np.asarray(g.stride, float) for g, _ in gaits])  # (C, 2) m
+        self._periodic = method == "mode-aligned" and model is not None and _periodic(self._corners, self._strides,
+                                                                                     self.stance, model)
+        self._warp = ModeWarp(self._w, self._starts, self._lengths, wrap=self._periodic)
         self._T = self._warp.T  # (M,) the blended mode durations
         if np.any(self._T <= 0.0):
             raise CellNotSolved(f"gaits {[g.gait_id for g, _ in gaits]} have a mode of zero duration: cannot blend")
@@ -430,8 +449,8 @@ class BlendTrajectory(CallableTrajectory):
         if self.method == "global-phase":
             rel = [(s.t - s.t[0]) / T for s, T in zip(self._samples, self._spans)]
             return np.unique(np.clip(self._t0 + np.concatenate(rel) * (self._t1 - self._t0), self._t0, self._t1))
-        inner = [self._mode_start[m] + (p.t[1:-1] - self._starts[c, m]) / self._lengths[c, m] * self._T[m]
-                 for c, tr in enumerate(self._corners) for m, p in enumerate(tr.modes)]
+        inner = [self._warp.blend_time(c, m, p.t[1:-1]) for c, tr in enumerate(self._corners)
+                 for m, p in enumerate(tr.modes)]
         return np.unique(np.concatenate([self._mode_start, [self._t1], *inner]))
 
     def sample(self, times: Any, rate_hz: float | None = None) -> Blend:
@@ -465,8 +484,11 @@ class BlendTrajectory(CallableTrajectory):
         sample's mode, blended, the non-stance forces zeroed, landed and projected."""
         mode = modes_at(self.touchdowns, t)
         p = self._warp.phase(t, mode)
-        tau = self._warp.corner_times(mode, p)  # (C, N) each corner's time in its own mode
-        x = evaluate([c.layout for c in self._corners], mode, tau)
+        tau, cmode, shift = self._warp.corner_times(mode, p)  # (C, N) each corner's time, its mode, its stride
+        x = evaluate([c.layout for c in self._corners], cmode, tau)
+        if self._periodic:  # a corner taken one stride earlier or later (library.timewarp, wrap)
+            x["q"][:, :, self._model.ix] += shift * self._strides[:, [0]]
+            x["q"][:, :, self._model.iz] += shift * self._strides[:, [1]]
         out = self._warp.blend(x, mode)
         out["forces"][~self._on_side[mode]] = 0.0  # a foot not in stance carries no force
         if self._model is not None:

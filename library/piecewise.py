@@ -182,8 +182,9 @@ _joined = functools.lru_cache(maxsize=256)(_join)
 
 def evaluate(layouts: list[Layout], mode: np.ndarray, tau: np.ndarray) -> dict[str, np.ndarray]:
     """Trajectory ``c`` (``layouts[c]``) at its times ``tau[c]`` (C, N), each within mode ``mode``
-    (N,): q and v cubic Hermite (slopes v and vdot), vdot the derivative of the v cubic, u and
-    forces first-order holds (module docstring); arrays (C, N, ...), forces (C, N, contacts, 2).
+    (N,: one for every trajectory; or (C, N): each its own): q and v cubic Hermite (slopes v and
+    vdot), vdot the derivative of the v cubic, u and forces first-order holds (module docstring);
+    arrays (C, N, ...), forces (C, N, contacts, 2).
 
     The one evaluator of exact trajectories: ``PiecewiseTrajectory.sample`` (C = 1) and the
     mode-aligned blend (``library.interpolate``: every corner in its own time at once) use it.
@@ -192,7 +193,10 @@ def evaluate(layouts: list[Layout], mode: np.ndarray, tau: np.ndarray) -> dict[s
     nq = layouts[0].nq
     lay = _join(tuple(layouts)) if n_c == 1 else _joined(tuple(layouts))
     t, x, ft, fv = lay.t, lay.x, lay.force_t, lay.forces
-    bounds = lay.bounds[:, :, mode]  # (C, 4, N)
+    if mode.ndim == 1:
+        bounds = lay.bounds[:, :, mode]  # (C, 4, N)
+    else:  # each trajectory in its own mode
+        bounds = lay.bounds[np.arange(n_c)[:, None], :, mode].transpose(0, 2, 1)
     j = _interval(lay.knot_t, tau, lay.kof, bounds[:, 0], bounds[:, 1])
     jf = _interval(lay.force_ts, tau, lay.fof, bounds[:, 2], bounds[:, 3])
     tau = tau.reshape(-1)

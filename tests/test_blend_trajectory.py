@@ -48,8 +48,9 @@ def _definition(lib: Library, b: Blend, t: np.ndarray) -> dict[str, np.ndarray]:
     """The mode-aligned blend at ``t`` from its definition, one corner and one mode at a time
     through the corners' public ``PiecewiseTrajectory.sample`` (not the batched evaluator):
     positions by w, velocities by w r, accelerations by w r^2, torques and forces by w r^2 / S,
-    landed, and projected onto the stance foot, whose acceleration is left at the corners' own
-    (weighed by w r^2)."""
+    the first and last modes (one stance of these periodic gaits) at the same fraction of that
+    stance, landed, and projected onto the stance foot, whose acceleration is left at the corners'
+    own (weighed by w r^2)."""
     gaits = [(lib.get_shared(g), w) for g, w in b.sources]
     corners = [g.trajectory() for g, _ in gaits]
     w = np.array([wc for _, wc in gaits])
@@ -62,17 +63,30 @@ def _definition(lib: Library, b: Blend, t: np.ndarray) -> dict[str, np.ndarray]:
     side = np.array([SIDES.index(sd) for sd in b.stance])
     out = {k: np.zeros((len(t),) + getattr(b, k).shape[1:]) for k in KEYS}
     accel = np.zeros((len(t), 3))  # the corners' own stance-foot accelerations, weighed like accelerations
-    for m in range(len(T)):
-        sel = np.flatnonzero(mode == m)
-        p = np.clip((t[sel] - mode_start[m]) / T[m], 0.0, 1.0)
-        S = sum(wc * (lengths[c, m] / T[m]) ** 2 for c, wc in enumerate(w))
+    last = len(T) - 1
+    L_st, T_st = lengths[:, 0] + lengths[:, last], T[0] + T[last]  # periodic: modes 0 and M-1 are one stance
+    for i, ti in enumerate(t):
+        m = mode[i]
+        p = min(max((ti - mode_start[m]) / T[m], 0.0), 1.0)
+        rates = lengths[:, m] / T[m] if 0 < m < last else L_st / T_st
+        S = float(w @ rates**2)
         for c, (corner, wc) in enumerate(zip(corners, w)):
-            r = lengths[c, m] / T[m]
-            s = corner.sample(np.minimum(starts[c, m] + p * lengths[c, m], corner.modes[m].end - 1e-15))
-            for k, f in (("q", wc), ("v", wc * r), ("vdot", wc * r * r), ("u", wc * r * r / S),
-                         ("forces", wc * r * r / S)):
-                out[k][sel] += f * getattr(s, k)
-            accel[sel] += wc * r * r * model.stance_accel(s.q, s.v, s.vdot, np.full(len(sel), side[m]))
+            r, cm, shift = rates[c], m, 0.0
+            tau = starts[c, m] + p * lengths[c, m]
+            if m in (0, last):  # the same fraction of the whole stance, in whichever part of it the corner is
+                frac = T[last] / T_st + p * T[0] / T_st if m == 0 else p * T[last] / T_st
+                cut = lengths[c, last] / L_st[c]
+                cm = 0 if frac >= cut else last
+                tau = starts[c, cm] + (frac - (cut if cm == 0 else 0.0)) * L_st[c]
+                shift = {(0, last): -1.0, (last, 0): 1.0}.get((m, cm), 0.0)
+            s = corner.sample([min(tau, corner.modes[cm].end - 1e-15)])
+            q = s.q[0].copy()
+            q[model.ix] += shift * gaits[c][0].stride[0]
+            q[model.iz] += shift * gaits[c][0].stride[1]
+            for k, f, val in (("q", wc, q), ("v", wc * r, s.v[0]), ("vdot", wc * r * r, s.vdot[0]),
+                              ("u", wc * r * r / S, s.u[0]), ("forces", wc * r * r / S, s.forces[0])):
+                out[k][i] += f * val
+            accel[i] += wc * r * r * model.stance_accel(q[None], s.v, s.vdot, np.array([side[m]]))[0]
     for i, m in enumerate(mode):
         for k, name in enumerate(b.contact_names):
             if not name.startswith(b.stance[m] + "_"):

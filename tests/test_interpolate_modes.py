@@ -42,6 +42,41 @@ def _retimed(result, speed: float):
     return r
 
 
+def recut(result, knot: int):
+    """``result`` cut at another point of its split stance: the stride starts at knot ``knot`` of its
+    last mode (the knots after it, one stride back, open the first mode).  The same periodic gait."""
+    r = copy.copy(result)
+    mode = np.asarray(result.mode)
+    m0, m1, m2 = (np.flatnonzero(mode == m) for m in range(3))
+    assert 0 < knot < len(m2) - 1
+    A, B, C, D = m2[knot:], m0[1:], m1, m2[:knot + 1]
+    order = np.concatenate([A, B, C, D])
+    new_of = {int(k): i for i, k in enumerate(np.concatenate([A, B, C]))}  # left knots keep their place
+    new_of.update({int(k): len(A) + len(B) + len(C) + i for i, k in enumerate(D[:-1])})
+    new_of[int(m0[0])] = len(A) - 1  # the old first knot is the cut's last knot moved one stride back
+    dx, dz = result.stride
+    T = float(result.t[-1] - result.t[0])
+    tj = float(result.t[m2[knot]])
+    t = np.asarray(result.t, float)[order] + (T - tj)
+    t[:len(A)] -= T
+    q = np.asarray(result.q, float)[order].copy()
+    q[:len(A), 0] -= dx
+    q[:len(A), 1] -= dz
+    r.t, r.q = t, q
+    for name in ("v", "vdot", "u", "forces", "virtual"):
+        setattr(r, name, np.asarray(getattr(result, name))[order].copy())
+    r.mode = np.repeat([0, 1, 2], [len(A) + len(B), len(C), len(D)])
+    ik = np.asarray(result.interval_knot)
+    keep = [i for i, k in enumerate(ik) if int(k) in new_of]
+    r.interval_knot = np.array([new_of[int(ik[i])] for i in keep])
+    srt = np.argsort(r.interval_knot, kind="stable")
+    r.interval_knot = r.interval_knot[srt]
+    r.forces_c = np.asarray(result.forces_c)[keep][srt]
+    r.gamma_c = np.asarray(result.gamma_c)[keep][srt]
+    r.impact_knot = np.array([len(A) + len(B) - 1, len(A) + len(B) + len(C) - 1])
+    return r
+
+
 @pytest.fixture(scope="module")
 def mode_library(small_flat, tmp_path_factory):
     result, samples = small_flat
@@ -126,6 +161,35 @@ def test_projection_is_the_identity_on_a_solved_gait(mode_library):
     idx = np.searchsorted(g.samples.t, b.t[on] - 1e-9)
     np.testing.assert_allclose(b.q[on], g.samples.q[idx], atol=1e-12)
     np.testing.assert_allclose(b.forces[on], g.samples.forces[idx], atol=1e-9)
+
+
+def test_a_stance_split_at_another_point_blends_at_the_same_fraction_of_the_stance(small_flat, tmp_path, monkeypatch):
+    """A periodic stride starts inside a stance, where the solver cut it; neighbouring stairs gaits cut
+    it anywhere from 24 % to 78 % into the stance.  Here the corners are one real solve and the same
+    gait cut later (its first mode 0.29 -> 0.40 s of the 0.50 s stance): every blend of the two is that
+    gait, so its dense residual is the gait's own (7.1e-3 against 6.7e-3: the projection of the gait
+    between its coarse knots).  Blended mode by mode (first with first) it mixed poses from different
+    parts of the stance: 2.6e-2."""
+    from gaitlib.library import interpolate
+    result, samples = small_flat
+    late = recut(result, 2)
+    late.spec = result.spec.with_(speed=0.55)  # the same gait, filed at the next grid value
+    path = tmp_path / "recut.h5"
+    with LibraryWriter(path, gait_provenance()) as w:
+        w.add_family("flat", {"speed": [0.5, 0.55]})
+        w.add_gait("flat-speed0.500", result, samples, "flat", {"speed": 0.5})
+        w.add_gait("flat-speed0.550", late, sample(late), "flat", {"speed": 0.55})
+    with Library(path) as lib:
+        own = judge(lib.get("flat-speed0.500").trajectory().at(1000.0), Flat())["residual"].value
+        blend = query(lib, "flat", {}, 0.525, allow_uncertified=True).trajectory()
+        assert blend._periodic
+        cuts = blend._warp.cut
+        assert abs(cuts[0] - cuts[1]) > 0.2  # the corners cut their stance far apart
+        assert judge(blend.at(1000.0), Flat())["residual"].value <= 1.1 * own  # (the projection: the gait between its knots)
+        monkeypatch.setattr(interpolate, "_periodic", lambda *a: False)  # first mode with first mode
+        split = query(lib, "flat", {}, 0.525, allow_uncertified=True).trajectory()
+        assert not split._periodic
+        assert judge(split.at(1000.0), Flat())["residual"].value > 2.0 * own
 
 
 def test_corners_with_other_stance_sequences_are_refused_by_name(small_flat, tmp_path):
