@@ -29,8 +29,11 @@ across a touchdown.  A sample at a touchdown instant belongs to the post-impact 
   the least change in the robot's mass metric.  At each touchdown both feet are first put on
   their footholds (``_landing_changes``), so q is continuous.  Measured on the s15 nightly's
   cell check points (``blend_check.judge``, every figure, residual <= 5e-3 m g): flat 9/15 ->
-  15/15, piles 496/750 -> 750/750, stairs 129/877 -> 575/877 against the first mode-aligned
-  blend (u and forces weighed by w, the base alone following from the stance foot).
+  15/15, piles 496/750 -> 750/750, stairs 129/877 -> 583/877 against the first mode-aligned
+  blend (u and forces weighed by w, the base alone following from the stance foot, a periodic
+  stride's first mode blended with first modes).
+* a periodic stride's split stance (its first and last modes) is blended as one stance
+  (``library.timewarp``, ``wrap``).
 * the swing foot is not adjusted: whether it clears the terrain is the judge's to say
   (``generator.blend_check``).
 
