@@ -148,15 +148,15 @@ def segment_kinematics(rows: np.ndarray, offsets: np.ndarray, q: np.ndarray, v: 
     (N, K, nq), ``offsets`` (N, K, 2); returns the point relative to the root translation, the
     Jacobian (zero in the root's prismatic columns; None unless ``jacobian``) and ``Jdot v``
     (None without ``v``)."""
-    phi = np.einsum("nkj,nj->nk", rows, q)
+    phi = (rows @ q[:, :, None])[..., 0]  # matmul: cheaper than einsum for these small batches
     c, s = np.cos(phi), np.sin(phi)
     ox, oz = offsets[..., 0], offsets[..., 1]
     rx, rz = c * ox + s * oz, c * oz - s * ox
     p = np.stack([rx.sum(axis=1), rz.sum(axis=1)], axis=-1)
-    J = np.stack([np.einsum("nk,nkj->nj", rz, rows), -np.einsum("nk,nkj->nj", rx, rows)], axis=1) if jacobian else None
+    J = (np.stack([rz, -rx], axis=1) @ rows) if jacobian else None
     if v is None:
         return p, J, None
-    w2 = np.einsum("nkj,nj->nk", rows, v) ** 2
+    w2 = ((rows @ v[:, :, None])[..., 0]) ** 2
     return p, J, -np.stack([(rx * w2).sum(axis=1), (rz * w2).sum(axis=1)], axis=-1)
 
 

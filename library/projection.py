@@ -32,7 +32,7 @@ from gaitlib.library.trajectory import SIDES
 
 __all__ = ["StanceModel", "stance_model"]
 
-NEWTON = 8  # at most this many Newton steps put q on the constraint (millimetres: three leave ~1e-15 m)
+NEWTON = 8  # at most this many Newton steps put q on the constraint (millimetres: two or three leave < 1e-12 m)
 
 
 def _stack_padded(arrays: list[np.ndarray]) -> np.ndarray:
@@ -111,15 +111,27 @@ class StanceModel:
         """The stance foot's constraint at a batch ``q`` (``side``: index in ``SIDES`` of each
         sample's stance foot): (N, 3) its error (centre of its points minus ``foothold`` (N, 2), m;
         its angle minus flat, rad), (N, 3, nq) the Jacobian, and with ``v`` (N, 3) ``Jdot v``."""
-        p, J, bias = segment_kinematics(self.seg_rows[side], self.seg_offsets[side], q, v)
-        row = self.foot_row[side]
-        p = p + q[:, [self.ix, self.iz]]
+        return self._constraint(q, self._of_side(side), foothold, v)
+
+    def _of_side(self, side: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Each sample's foot segments, foot angle row and flat angle (what ``_constraint`` reads)."""
+        return self.seg_rows[side], self.seg_offsets[side], self.foot_row[side], self.flat[side]
+
+    def _constraint(self, q, feet, foothold, v=None):
+        rows, offsets, row, flat = feet
+        n = len(q)
+        p, Jp, bias = segment_kinematics(rows, offsets, q, v)
+        err = np.empty((n, 3))
+        err[:, 0] = p[:, 0] + q[:, self.ix] - foothold[:, 0]
+        err[:, 1] = p[:, 1] + q[:, self.iz] - foothold[:, 1]
+        err[:, 2] = (q * row).sum(axis=1) - flat
+        J = np.empty((n, 3, self.nq))
+        J[:, :2] = Jp
         J[:, 0, self.ix] += 1.0
         J[:, 1, self.iz] += 1.0
-        err = np.concatenate([p - foothold, ((q * row).sum(axis=1) - self.flat[side])[:, None]], axis=1)
-        J = np.concatenate([J, row[:, None, :]], axis=1)
+        J[:, 2] = row
         if bias is not None:
-            bias = np.concatenate([bias, np.zeros((len(q), 1))], axis=1)
+            bias = np.concatenate([bias, np.zeros((n, 1))], axis=1)
         return err, J, bias
 
     @staticmethod
@@ -134,7 +146,7 @@ class StanceModel:
         the constraint Jacobian at the final q."""
         for _ in range(NEWTON):
             err, J = errors(q)
-            if np.max(np.abs(err), initial=0.0) < 1e-13:
+            if np.max(np.abs(err), initial=0.0) < 1e-12:
                 break
             q -= (self._along(Minv, J) @ err[:, :, None])[:, :, 0]
         return J
@@ -147,10 +159,11 @@ class StanceModel:
         ``J vdot + Jdot v = accel`` (N, 3; default 0), each by the least change in the mass metric
         ``M(q)`` of the configuration asked."""
         Minv = np.linalg.inv(self.mass_matrix(q))  # the metric at the configuration asked (it moves millimetres)
-        J = self._onto(q, Minv, lambda x: self.constraint(x, side, foothold)[:2])
+        feet = self._of_side(side)
+        J = self._onto(q, Minv, lambda x: self._constraint(x, feet, foothold)[:2])
         P = self._along(Minv, J)
         v -= (P @ (J @ v[:, :, None]))[:, :, 0]
-        _, _, bias = segment_kinematics(self.seg_rows[side], self.seg_offsets[side], q, v, False)
+        _, _, bias = segment_kinematics(feet[0], feet[1], q, v, False)
         e = (J @ vdot[:, :, None])[:, :, 0]
         e[:, :2] += bias
         if accel is not None:
@@ -170,9 +183,11 @@ class StanceModel:
         landing foot flat on ``target`` (B, 2)."""
         Minv = np.linalg.inv(self.mass_matrix(q))
 
+        a, b = self._of_side(stance), self._of_side(landing)
+
         def errors(x):
-            ea, Ja, _ = self.constraint(x, stance, hold)
-            eb, Jb, _ = self.constraint(x, landing, target)
+            ea, Ja, _ = self._constraint(x, a, hold)
+            eb, Jb, _ = self._constraint(x, b, target)
             return np.concatenate([ea, eb], axis=1), np.concatenate([Ja, Jb], axis=1)
 
         out = q.copy()
