@@ -86,13 +86,8 @@ def _write(out, result, samples, *ends) -> None:
     from gaitlib.generator.pipeline import gait_provenance
     from gaitlib.library.writer import LibraryWriter
 
-    axes: dict[str, dict[str, set]] = {}
-    for _, _, p in ends:
-        for k, v in p.grid.items():
-            axes.setdefault(p.family, {}).setdefault(k, set()).add(v)
     with LibraryWriter(out, gait_provenance()) as w:
-        for fam, ax in axes.items():
-            w.add_family(fam, {k: sorted(v) for k, v in ax.items()})
+        w.add_families_of((p.family, p.grid) for _, _, p in ends)
         for g, s, p in ends:
             if p.gait_id() not in w.gait_ids():
                 w.add_gait(p.gait_id(), g, s, p.family, p.grid)

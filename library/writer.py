@@ -448,6 +448,17 @@ class LibraryWriter:
         """Declare a family and its grid axes (``{name: values}`` or ``[{name, values}]``)."""
         self._families[family] = write_family(self.file, family, axes)
 
+    def add_families_of(self, points: Any) -> None:
+        """Declare the families of some grid points (``(family, grid)`` pairs, ``grid`` a mapping or
+        ``(axis, value)`` pairs), each axis holding the points' values: the ends of a transition
+        file (``gaitlib transition``'s T.h5, a build's transition checkpoint)."""
+        axes: dict[str, dict[str, set[float]]] = {}
+        for family, grid in points:
+            for k, v in (grid.items() if isinstance(grid, Mapping) else grid):
+                axes.setdefault(family, {}).setdefault(k, set()).add(v)
+        for family, ax in axes.items():
+            self.add_family(family, {k: sorted(v) for k, v in ax.items()})
+
     def add_gait(self, gait_id: str, record: GaitRecord | Mapping[str, Any],
                  samples: Trajectory | Mapping[str, Any] | None, family: str, grid: Mapping[str, Any]) -> None:
         """Write one gait (see ``write_gait``); its family must be declared first, and each

@@ -69,14 +69,9 @@ def write_transition_checkpoint(path: Path, record: Any, samples: Any, prov: dic
     from gaitlib.library.writer import LibraryWriter
 
     ends = (pair.source, pair.target)
-    axes: dict[str, dict[str, set[float]]] = {}
-    for p in ends:
-        for k, v in p.grid:
-            axes.setdefault(p.family, {}).setdefault(k, set()).add(v)
     try:
         with LibraryWriter(path, prov) as w:
-            for fam, ax in axes.items():
-                w.add_family(fam, {k: sorted(v) for k, v in ax.items()})
+            w.add_families_of((p.family, p.grid) for p in ends)
             for p in ends:
                 w.add_from_file(path.parent / f"{p.gait_id}.h5", [p.gait_id])
             w.add_transition(pair.gait_id, record, samples, pair.source.gait_id, pair.target.gait_id)

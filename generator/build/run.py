@@ -255,9 +255,8 @@ class _Run:
         self.refining = False  # set by build(): write the families' ``refined`` attribute
         self.records: dict[str, Record] = {}
         self.extend(self.state.added)  # the points, refined ones included
-        self.records = load_parts(self.pdir, self.by_id)
-        for gid, r in self.records.items():
-            self.planner.finish(gid, is_solved(r))
+        self.records = load_parts(self.pdir, self.by_id)  # they need the points' ids
+        self._replay()
         self.resumed = len(self.records)
         self.pairs = {t.gait_id: t for t in sweep.transitions}
         self.t_records: dict[str, Record] = load_transition_parts(self.pdir, self.pairs)
@@ -276,6 +275,10 @@ class _Run:
         self.points = self.sweep.points()
         self.by_id = {p.gait_id: p for p in self.points}
         self.planner = Planner(self.points)
+        self._replay()
+
+    def _replay(self) -> None:
+        """Tell the planner every finished gait (solved ones warm their neighbours)."""
         for gid, r in self.records.items():
             self.planner.finish(gid, is_solved(r))
 
