@@ -29,6 +29,14 @@ WIDE = 0.02  # m/s: a cell below 0.33 m/s wider than this fails
 JUDGED = "GAITLIB_TEST_JUDGED"  # a folder: the judge marks each cell it judges there
 
 
+def _scripted(lo: float, hi: float) -> tuple[bool, float]:
+    """The scripted judge of the cell [lo, hi] m/s: whether it fails (below 0.33 m/s and wider than
+    ``WIDE``) and its residual, the worse the lower the cell, and second order in its width as a
+    blend's residual is (so a split pays: ``refine.stalled``)."""
+    fails = lo < 0.33 and hi - lo > WIDE + 1e-9
+    return fails, (5e-3 * (1.0 + (0.4 - lo)) * ((hi - lo) / 0.025) ** 1.5 if fails else 1e-3)
+
+
 class ScriptedSolver:
     """Every solve returns at once a failed record; a solve at ``sleep_at`` m/s marks ``marks``
     and sleeps (the build's driver is killed meanwhile)."""
@@ -65,8 +73,7 @@ def judge_cell(path: str, family: str, cell: tuple[int, ...], strides: int) -> d
     lo, hi = v[cell[0]], v[cell[0] + 1]
     if os.environ.get(JUDGED):
         Path(os.environ[JUDGED], f"{lo:.6f}-{hi:.6f}").touch()
-    fails = lo < 0.33 and hi - lo > WIDE + 1e-9
-    residual = 5e-3 * (1.0 + (0.4 - lo)) if fails else 1e-3
+    fails, residual = _scripted(lo, hi)
     check = {"label": "centre", "point": {"speed": (lo + hi) / 2}, "passed": not fails,
              "worst": {"residual": {"value": residual, "t": 0.1, "which": "base_z"}}}
     return Certificate(kind="cell", passed=not fails, cell=tuple(cell), checks=(check,), walked=True,
@@ -122,12 +129,35 @@ def test_splits_are_taken_worst_first_within_the_budget():
     assert propose(sw, {"flat": {(1,): corner}}) == []  # refinement cannot mend a corner
 
 
+def test_a_half_whose_split_did_not_pay_is_not_split_again():
+    """Halving a cell should leave about a quarter of a blend's excess; a half still more than
+    CONVERGE times as severe as the cell it came from is not split again, one that fell enough is."""
+    from gaitlib.generator.build.refine import CONVERGE, cell_key, stalled
+
+    sw = parse_sweep(SWEEP)  # flat speed 0.3, 0.35, 0.4
+    values = [sw.families[0].axes[0][1]]
+    fig = lambda r: {"residual": {"value": r, "t": 0.0, "which": ""}}
+    failed = lambda cell, r: Certificate(kind="cell", passed=False, cell=cell, failures=("r",),
+                                         checks=({"label": "centre", "passed": False, "worst": fig(r)},))
+    parent = failed((0,), 2e-2)  # the cell 0.30-0.35, 4x its threshold
+    history = {"flat": {((0.3, 0.35),): parent}}
+    refined = [[0.3, 0.325, 0.35, 0.4]]
+    half_bad, half_good = failed((0,), 1.5e-2), failed((0,), 0.6e-2)  # 0.30-0.325
+    key = cell_key((0,), refined)
+    assert stalled(half_bad, key, history["flat"]) and not stalled(half_good, key, history["flat"])
+    assert 1.5e-2 / 2e-2 > CONVERGE > 0.6e-2 / 2e-2
+    sw2 = sw.with_refined({"flat": {"speed": [0.325]}})
+    assert propose(sw2, {"flat": {(0,): half_bad}}, history) == []
+    assert [s.value for s in propose(sw2, {"flat": {(0,): half_good}}, history)] == [0.3125]
+    assert [s.value for s in propose(sw2, {"flat": {(0,): half_bad}})] == [0.3125]  # no history: split
+    assert not stalled(half_bad, cell_key((0,), values), history["flat"])  # the parent itself has no parent
+
+
 def judge_cell_values(i: int, sw) -> dict:
     """``judge_cell``'s verdict on cell ``i`` of ``sw``'s flat grid, without a library."""
     v = sw.families[0].axes[0][1]
     lo, hi = v[i], v[i + 1]
-    fails = lo < 0.33 and hi - lo > WIDE + 1e-9
-    residual = 5e-3 * (1.0 + (0.4 - lo)) if fails else 1e-3
+    fails, residual = _scripted(lo, hi)
     return {"kind": "cell", "passed": not fails, "cell": [i], "failures": ["r"] if fails else [],
             "checks": [{"label": "centre", "passed": not fails, "worst": {"residual": {"value": residual}}}]}
 

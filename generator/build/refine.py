@@ -13,6 +13,13 @@ points are solved by continuation like any other, the cells re-certified (the un
 keep their certificates), and again, until every cell passes, nothing fits the budget or no
 cell can be split (its half would be narrower than ``MIN_WIDTH``).
 
+A split must pay (``stalled``): a blend's residual is second order in its corners' differences,
+so halving a cell should leave about a quarter of its excess; a half whose severity is still
+above ``CONVERGE`` times its parent's (the cell it was split from, certified in an earlier
+round) is not split again.  There the gaits themselves change too much between neighbours
+(on the s15 nightly's stairs: the level gait and the 1 cm stair differ by 0.4 rad at the hip),
+and the budget goes to cells that converge.
+
 State, in the build's checkpoint folder (atomic, fsynced writes): ``refine.json`` (the values
 added per family and axis, the rounds) and ``certificates.json`` (every cell certified so far,
 keyed by its corner values), so a killed build resumes its refinement where it stopped.
@@ -34,6 +41,7 @@ from gaitlib.library.certificates import CellKey, Certificate, cell_key
 REFINE_FILE = "refine.json"
 CERTS_FILE = "certificates.json"
 MIN_WIDTH = 1e-6  # a cell narrower than twice this along an axis is not split along it
+CONVERGE = 0.6  # a half still this severe against its parent is not split again (``stalled``)
 _CORNER_PREFIX = "corner "
 
 @dataclass
@@ -128,6 +136,32 @@ def split_axis(cert: Certificate, values: Sequence[Sequence[float]]) -> int | No
     return max(divided, key=lambda k: (round(score[k], 12), width[k], -k))
 
 
+def _same(a: float, b: float) -> bool:
+    return abs(a - b) <= 1e-9 * max(1.0, abs(a), abs(b))
+
+
+def parent_of(key: CellKey, history: Mapping[CellKey, Certificate]) -> Certificate | None:
+    """The certificate of the cell ``key`` was split from (an earlier round's, in ``history``): the
+    same along every axis but one, where it is twice as wide with ``key``'s interval as a half."""
+    for k, (lo, hi) in enumerate(key):
+        for plo, phi in ((lo, 2 * hi - lo), (2 * lo - hi, hi)):
+            for other, cert in history.items():
+                if len(other) == len(key) and _same(other[k][0], plo) and _same(other[k][1], phi) and all(
+                        _same(a[0], b[0]) and _same(a[1], b[1]) for j, (a, b) in enumerate(zip(other, key)) if j != k):
+                    return cert
+    return None
+
+
+def stalled(cert: Certificate, key: CellKey, history: Mapping[CellKey, Certificate]) -> bool:
+    """Whether splitting ``cert``'s cell did not pay: its parent failed on a judged figure and this
+    half is still more than ``CONVERGE`` times as severe (module docstring)."""
+    parent = parent_of(key, history)
+    if parent is None or parent.passed:
+        return False
+    before = severity(parent)
+    return before > 1.0 and severity(cert) > CONVERGE * before
+
+
 @dataclass(frozen=True)
 class Split:
     family: str
@@ -137,14 +171,18 @@ class Split:
     severity: float
 
 
-def propose(sweep: Sweep, certs: Mapping[str, Mapping[tuple[int, ...], Certificate]]) -> list[Split]:
-    """One split per failed, refinable cell (merged where cells share a midpoint), worst first."""
+def propose(sweep: Sweep, certs: Mapping[str, Mapping[tuple[int, ...], Certificate]],
+            history: Mapping[str, Mapping[CellKey, Certificate]] | None = None) -> list[Split]:
+    """One split per failed, refinable cell (merged where cells share a midpoint), worst first;
+    not of a cell whose own split did not pay (``stalled`` against ``history``: every cell
+    certified so far, by its corner values)."""
     out: dict[tuple[str, str, float], Split] = {}
     for fam in sweep.families:
         axes = list(sweep.axes_of(fam).items())
         values = [v for _, v in axes]
+        past = (history or {}).get(fam.family, {})
         for cell, cert in sorted(certs.get(fam.family, {}).items()):
-            if not refinable(cert):
+            if not refinable(cert) or (past and stalled(cert, cell_key(cell, values), past)):
                 continue
             k = split_axis(cert, values)
             if k is None:
@@ -194,4 +232,5 @@ def library_attr(sweep: Sweep, state: RefineState, family_name: str) -> str:
                                   "used": state.gaits_added(sweep)}}, sort_keys=True)
 
 
-__all__ = ["CERTS_FILE", "MIN_WIDTH", "REFINE_FILE", "RefineState", "Split", "budget_gaits", "choose", "library_attr", "propose", "refinable", "severity", "split_axis"]
+__all__ = ["CERTS_FILE", "CONVERGE", "MIN_WIDTH", "REFINE_FILE", "RefineState", "Split", "budget_gaits", "choose",
+           "library_attr", "parent_of", "propose", "refinable", "severity", "split_axis", "stalled"]

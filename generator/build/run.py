@@ -506,7 +506,7 @@ class _Run:
             if not self.refining:
                 stopped = None
                 break
-            proposed = propose(self.sweep, rep.certs)
+            proposed = propose(self.sweep, rep.certs, self.state.certs)
             left = budget - self.state.gaits_added(self.base)
             added, taken = choose(self.base, self.state.added, proposed, left)
             if not taken:
