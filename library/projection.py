@@ -183,12 +183,12 @@ class StanceModel:
         landing foot flat on ``target`` (B, 2)."""
         Minv = np.linalg.inv(self.mass_matrix(q))
 
-        a, b = self._of_side(stance), self._of_side(landing)
+        n = len(q)
+        feet, at = self._of_side(np.concatenate([stance, landing])), np.concatenate([hold, target])
 
-        def errors(x):
-            ea, Ja, _ = self._constraint(x, a, hold)
-            eb, Jb, _ = self._constraint(x, b, target)
-            return np.concatenate([ea, eb], axis=1), np.concatenate([Ja, Jb], axis=1)
+        def errors(x):  # both feet in one evaluation
+            e, J, _ = self._constraint(np.concatenate([x, x]), feet, at)
+            return np.concatenate([e[:n], e[n:]], axis=1), np.concatenate([J[:n], J[n:]], axis=1)
 
         out = q.copy()
         self._onto(out, Minv, errors)
