@@ -2,7 +2,7 @@
 
     python -m gaitlib.generator.blend_bench LIB.h5 [--points N] [--seed S] [--family F ...]
                                                    [--old] [--allow-uncertified] [--lookup-only]
-                                                   [--json OUT]
+                                                   [--walk N] [--strides N] [--json OUT]
 
 For each family, ``--points`` seeded random points inside the grid and off every grid value
 are looked up (``library.interpolate.query`` at 100 Hz) and judged by
@@ -14,7 +14,10 @@ is a failure.  ``--old`` judges the pre-issue-16 blend in one global phase inste
 per family the pass count, the refusals, how often each figure failed and its worst value
 (where: point, time, which); then the in-process lookup time (p50, p90) of the mode-aligned
 and of the global-phase blend over the same points (``--lookup-only``: only these times, no
-judge).  The default seed is used by no test.
+judge).  ``--walk N``: the first N served answers of each family also walk ``--strides``
+strides (default 10) in the Drake simulation under the default controller, as a cell
+certificate's centre does (``generator.certify``); printed as walked / walked-for, with the
+reasons of the falls.  The default seed is used by no test.
 """
 
 from __future__ import annotations
@@ -83,10 +86,14 @@ def _lookup(lib: Library, family: str, pt: dict[str, float], method: str, allow:
     return query(lib, family, params, pt.get("speed"), RATE_HZ, allow_uncertified=allow, _method=method)
 
 
-def measure(lib: Library, family: str, pts: list[dict[str, float]], method: str, allow: bool) -> dict:
-    """Judge every point; returns the family's row (counts, failed figures, worst figures)."""
+def measure(lib: Library, family: str, pts: list[dict[str, float]], method: str, allow: bool, walk: int = 0,
+            strides: int = 10) -> dict:
+    """Judge every point, and walk the first ``walk`` served answers; returns the family's row
+    (counts, failed figures, worst figures, walks and falls)."""
+    from gaitlib.generator.certify import _walk
+
     row = {"family": family, "method": method, "points": len(pts), "passed": 0, "refused": 0, "errors": 0,
-           "failed": Counter(), "worst": {}, "refusals": Counter()}
+           "failed": Counter(), "worst": {}, "refusals": Counter(), "walks": 0, "walked": 0, "falls": []}
     for pt in pts:
         try:
             b = _lookup(lib, family, pt, method, allow)
@@ -95,11 +102,18 @@ def measure(lib: Library, family: str, pts: list[dict[str, float]], method: str,
             row["refusals"][type(e).__name__] += 1
             continue
         try:
-            v = judge(b, terrain_of(lib, b))
+            terrain = terrain_of(lib, b)
+            v = judge(b, terrain)
         except Exception as e:  # one bad point must not lose the others' figures
             row["errors"] += 1
             row["refusals"][f"{type(e).__name__}: {e}"] += 1
             continue
+        if row["walks"] < walk:
+            ok, why = _walk(b, terrain, strides)
+            row["walks"] += 1
+            row["walked"] += ok
+            if not ok:
+                row["falls"].append({"point": pt, "why": why})
         row["passed"] += v.passed
         row["failed"].update(v.failures)
         for name, w in v.figures.items():
@@ -153,6 +167,10 @@ def _report_rows(rows: list[dict]) -> None:
                                                    "penetration", "friction", "torque", "joint_speed"))
         print(f"| {r['family']} | {r['method']} | {r['passed']}/{r['points']} | {r['refused']} / {r['errors']} | "
               f"{failed} | {worst or '-'} |")
+        if r["walks"]:
+            print(f"  {r['family']}: walked {r['walked']}/{r['walks']} served answers", file=sys.stderr)
+        for f in r["falls"]:
+            print(f"  {r['family']}: fell at {_fmt_point(f['point'])}: {f['why']}", file=sys.stderr)
         for why, n in r["refusals"].items():
             print(f"  {r['family']}: {n} x {why}", file=sys.stderr)
 
@@ -164,9 +182,14 @@ def main(argv: list[str] | None = None) -> int:
                     help="blend corners that did not walk instead of counting the point as refused")
     ap.add_argument("--lookup-only", action="store_true",
                     help="only time the lookups (no dense judge): the in-process lookup p50")
+    ap.add_argument("--walk", type=int, default=0,
+                    help="walk the first N served answers of each family in the simulation (default 0)")
+    ap.add_argument("--strides", type=int, default=10, help="strides each walk (default 10)")
     a = ap.parse_args(argv)
     if a.points < 1:
         ap.error(f"--points = {a.points} must be >= 1")
+    if a.walk < 0 or a.strides < 1:
+        ap.error(f"--walk = {a.walk} must be >= 0 and --strides = {a.strides} >= 1")
     method = "global-phase" if a.old else "mode-aligned"
     rng = np.random.default_rng(a.seed)
     rows, times = [], {"mode-aligned": [], "global-phase": []}
@@ -174,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
         for fam in families_asked(ap, lib, a.family):
             pts = points(lib, fam, a.points, rng)
             if not a.lookup_only:
-                rows.append(measure(lib, fam, pts, method, a.allow_uncertified))
+                rows.append(measure(lib, fam, pts, method, a.allow_uncertified, a.walk, a.strides))
             for m in times:
                 times[m] += lookup_times(lib, fam, pts, m)
     report(rows, times)

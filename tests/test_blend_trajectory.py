@@ -304,3 +304,18 @@ def test_a_blend_next_to_a_grid_point_tends_to_its_gait(opened):
         gap = np.max(np.abs(b - c), axis=0)
         slack = np.max(np.abs(proj[k] - b), axis=0) if k in proj else 0.0
         np.testing.assert_array_less(np.max(np.abs(a - b), axis=0), 0.005 * gap + slack + 1e-9, err_msg=k)
+
+
+def test_the_blend_benchmark_judges_and_walks_served_answers(real_library, tmp_path):
+    """``blend_bench --walk``: the served answers are judged and the first ones walk in the
+    simulation, as a cell certificate's centre does (a smoke run: 2 points, 1 walk of 2 strides)."""
+    from gaitlib.generator import blend_bench
+
+    out = tmp_path / "rows.json"
+    assert blend_bench.main([str(real_library), "--points", "2", "--family", "flat", "--allow-uncertified",
+                             "--walk", "1", "--strides", "2", "--seed", "5", "--json", str(out)]) == 0
+    (row,) = json.loads(out.read_text())["rows"]
+    assert row["points"] == 2 and row["refused"] == 0 and row["walks"] == 1
+    assert row["walked"] + len(row["falls"]) == 1
+    with pytest.raises(SystemExit):
+        blend_bench.main([str(real_library), "--walk", "-1"])
