@@ -2,7 +2,7 @@
 
     python -m gaitlib.generator.blend_bench LIB.h5 [--points N] [--seed S] [--family F ...]
                                                    [--old] [--allow-uncertified] [--lookup-only]
-                                                   [--walk N] [--strides N] [--json OUT]
+                                                   [--walk N] [--strides N] [--cells] [--json OUT]
 
 For each family, ``--points`` seeded random points inside the grid and off every grid value
 are looked up (``library.interpolate.query`` at 100 Hz) and judged by
@@ -17,7 +17,10 @@ and of the global-phase blend over the same points (``--lookup-only``: only thes
 judge).  ``--walk N``: the first N served answers of each family also walk ``--strides``
 strides (default 10) in the Drake simulation under the default controller, as a cell
 certificate's centre does (``generator.certify``); printed as walked / walked-for, with the
-reasons of the falls.  The default seed is used by no test.
+reasons of the falls.  ``--cells``: instead of random points, every cell's certificate check
+points (its centre and edge middles, ``library.certificates.check_points``), judged only (no
+walk, no lookup timing, nothing written): how many pass, per family.  The default seed is used
+by no test.
 """
 
 from __future__ import annotations
@@ -124,6 +127,16 @@ def measure(lib: Library, family: str, pts: list[dict[str, float]], method: str,
     return row
 
 
+def cell_points(lib: Library, family: str) -> list[dict[str, float]]:
+    """Every cell's check points of ``family`` (centre, edge middles), as a certificate checks them."""
+    from gaitlib.library.certificates import cells, check_points
+
+    axes = lib.axes(family)
+    values = [a.values for a in axes]
+    return [{a.name: float(x) for a, x in zip(axes, pt)}
+            for cell in cells([len(v) for v in values]) for _, pt in check_points(cell, values)]
+
+
 def lookup_times(lib: Library, family: str, pts: list[dict[str, float]], method: str,
                  repeats: int = 5) -> list[tuple[float, float]]:
     """(wall s, CPU s of this process) of each lookup (without any check), ``repeats`` per point
@@ -185,6 +198,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--walk", type=int, default=0,
                     help="walk the first N served answers of each family in the simulation (default 0)")
     ap.add_argument("--strides", type=int, default=10, help="strides each walk (default 10)")
+    ap.add_argument("--cells", action="store_true",
+                    help="judge every cell's certificate check points instead of random points")
     a = ap.parse_args(argv)
     if a.points < 1:
         ap.error(f"--points = {a.points} must be >= 1")
@@ -195,10 +210,10 @@ def main(argv: list[str] | None = None) -> int:
     rows, times = [], {"mode-aligned": [], "global-phase": []}
     with Library(a.library) as lib:
         for fam in families_asked(ap, lib, a.family):
-            pts = points(lib, fam, a.points, rng)
+            pts = cell_points(lib, fam) if a.cells else points(lib, fam, a.points, rng)
             if not a.lookup_only:
                 rows.append(measure(lib, fam, pts, method, a.allow_uncertified, a.walk, a.strides))
-            for m in times:
+            for m in times if not a.cells else ():
                 times[m] += lookup_times(lib, fam, pts, m)
     report(rows, times)
     dump_json(a.json, {"rows": rows, "lookup_s": times, "seed": a.seed})

@@ -319,3 +319,14 @@ def test_the_blend_benchmark_judges_and_walks_served_answers(real_library, tmp_p
     assert row["walked"] + len(row["falls"]) == 1
     with pytest.raises(SystemExit):
         blend_bench.main([str(real_library), "--walk", "-1"])
+
+
+def test_the_blend_benchmark_judges_every_cells_check_points(real_library, tmp_path):
+    from gaitlib.generator import blend_bench
+
+    out = tmp_path / "cells.json"
+    assert blend_bench.main([str(real_library), "--cells", "--family", "flat", "--allow-uncertified",
+                             "--json", str(out)]) == 0
+    (row,) = json.loads(out.read_text())["rows"]
+    assert row["points"] == 1 and row["refused"] == 0  # flat 0.50-0.55: one cell, its centre
+    assert json.loads(out.read_text())["lookup_s"] == {"mode-aligned": [], "global-phase": []}
