@@ -327,3 +327,30 @@ def test_the_blends_trajectory_keeps_its_guarantees_at_any_time(mode_library):
             assert np.all(s.forces[i, off] == 0.0)
     v = judge(tr.at(1000.0), Flat())
     assert v["stance_drift"].value < 1e-9 and v["stance_speed"].value < 1e-9 and v["swing_force"].value == 0.0
+
+
+def test_the_projection_computes_what_its_first_implementation_did():
+    """``StanceModel`` (mass matrix, constraint, ``Jdot v``, stance acceleration, touchdown change,
+    projection with and without a target acceleration) against arrays frozen from its first numpy
+    implementation (commit 6fa701a) at 12 states a few millimetres off both feet's footholds, as
+    blends are: a faster rewrite must compute the same numbers (to rounding)."""
+    from pathlib import Path
+
+    from gaitlib.library.projection import StanceModel
+
+    ref = np.load(Path(__file__).parent / "data" / "projection_reference.npz")
+    robot = default_robot()
+    contacts = tuple(n for s in SIDES for n in robot.cfg["contacts"][s])
+    m = StanceModel(robot.cfg["urdf_text"], tuple(robot.q_names), tuple(robot.u_names), contacts)
+    q, v, a, side, hold = (ref[k] for k in ("q", "v", "vdot", "side", "hold"))
+    close = lambda x, key, atol=1e-11: np.testing.assert_allclose(x, ref[key], rtol=1e-10, atol=atol, err_msg=key)
+    close(m.mass_matrix(q), "M")
+    for x, key in zip(m.constraint(q, side, hold, v), ("c_err", "c_J", "c_bias")):
+        close(x, key)
+    close(m.stance_accel(q, v, a, side), "stance_accel")
+    close(m.touchdown_change(q, side, hold, ref["landing"], ref["target"]), "touchdown")
+    for accel, tag in ((ref["accel"], "p"), (None, "p0")):
+        q1, v1, a1 = q.copy(), v.copy(), a.copy()
+        m.project(q1, v1, a1, side, hold, accel=accel)
+        for x, key in zip((q1, v1, a1), ("q", "v", "vdot")):
+            close(x, f"{tag}_{key}", 1e-9)
