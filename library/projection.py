@@ -25,9 +25,10 @@ projects its mode-aligned blends with these.  Imports only numpy and the standar
 from __future__ import annotations
 
 import functools
+import itertools
 
 import numpy as np
-from gaitlib.library.kinematics import ModelError, PlanarChain, parse_urdf, segment_kinematics
+from gaitlib.library.kinematics import ModelError, PlanarChain, parse_urdf
 from gaitlib.library.trajectory import SIDES
 
 __all__ = ["StanceModel", "stance_model"]
@@ -40,11 +41,51 @@ def _stack_padded(arrays: list[np.ndarray]) -> np.ndarray:
     return np.stack([np.pad(a, ((0, k - len(a)), (0, 0))) for a in arrays])
 
 
+def _trig_mass(bodies: list[tuple[float, np.ndarray, np.ndarray]], slides: list[tuple[int, int]],
+               nq: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The planar chain's mass matrix as a trigonometric sum: ``M(q) = M0 + sum_p cos(D_p q) C_p +
+    sin(D_p q) S_p``; returns ``D`` (P, nq), ``[C; S]`` (2P, nq * nq) and ``M0`` (nq, nq), from each
+    body's (mass, segment rows (K, nq), segment offsets (K, 2)) and the root's ``slides``.
+
+    A body's centre of mass moves with ``dc/dq = sum_t a_t b_t^T`` over its terms ``t``: a segment
+    (angle row ``r``, offset ``o``) has ``a = R(r q) perp(o)`` and ``b = r`` (``Segments``), a root
+    slide a constant unit ``a`` and ``b`` its coordinate's unit row (angle row 0).  Then
+    ``m dc^T dc = m sum_{t, t'} (a_t . a_t') b_t b_t'^T`` and ``a_t . a_t' = cos(d q) (p . p') +
+    sin(d q) (p x p')`` with ``p = perp(o)`` and ``d = r' - r``: the distinct ``d`` (up to sign)
+    are the P frequencies, and the whole matrix is two small matrix products per batch."""
+    coef: dict[tuple[float, ...], list[np.ndarray]] = {}
+    M0 = np.zeros((nq, nq))
+    for mass, rows, offsets in bodies:
+        terms = [(r, np.array([o[1], -o[0]]), r) for r, o in zip(rows, offsets) if np.any(o != 0.0)]
+        terms += [(np.zeros(nq), np.eye(2)[axis], np.eye(nq)[i]) for i, axis in slides]
+        for (r, p, b), (r2, p2, b2) in itertools.product(terms, terms):
+            d = r2 - r
+            outer = mass * np.outer(b, b2)
+            dot, cross = p @ p2, p[0] * p2[1] - p[1] * p2[0]
+            if not d.any():
+                M0 += dot * outer
+                continue
+            sign = 1.0 if d[np.flatnonzero(d)[0]] > 0 else -1.0  # sin(-x) = -sin(x): one frequency per +-d
+            cs = coef.setdefault(tuple(sign * d), [np.zeros((nq, nq)), np.zeros((nq, nq))])
+            cs[0] += dot * outer
+            cs[1] += sign * cross * outer
+    D = np.array(list(coef)).reshape(-1, nq)
+    CS = np.concatenate([np.array([c for c, _ in coef.values()]).reshape(-1, nq * nq),
+                         np.array([s for _, s in coef.values()]).reshape(-1, nq * nq)])
+    return D, CS, M0
+
+
 class StanceModel:
     """The robot's geometry and inertia the projection needs, from the library's URDF: the
     floating base (prismatic x and z at the root, then one revolute pitch), per side the centre
     of the foot's two contact points (as chain segments) and the foot angle at which they are
-    level, and every link's mass, centre of mass and pitch inertia."""
+    level, and the mass matrix as a trigonometric sum over the links' masses, centres of mass
+    and pitch inertias (``_trig_mass``).
+
+    Both feet's segments (``kinematics.Segments``, the ones of zero length left out) sit side by
+    side in one table, and each sample reads its own foot's through its offsets (zero in the other
+    foot's columns): a batch's foot positions, Jacobians and ``Jdot v`` are a few array operations
+    whatever its samples' stance sides."""
 
     def __init__(self, urdf: str, q_names: tuple[str, ...], u_names: tuple[str, ...],
                  contact_names: tuple[str, ...]) -> None:
@@ -72,9 +113,20 @@ class StanceModel:
             segs.append(seg)
             rows.append(row)
             flat.append(c.flat_angle(la, a, b))
-        self.seg_rows = _stack_padded([sg.rows for sg in segs])  # (2, K, nq): pad the shorter leg
-        self.seg_offsets = _stack_padded([sg.offsets for sg in segs])
+        self.nq = nq
         self.foot_row, self.flat = np.stack(rows), np.array(flat)  # per side (SIDES order): angle = foot_row @ q
+        # both feet's segments side by side: their angles q @ _foot_angle (N, K); a sample's own foot
+        # through its offsets _foot_offset[side] (2, K, 2: zero in the other foot's columns)
+        keep = [sg.offsets.any(axis=1) for sg in segs]  # a segment of zero length moves nothing
+        seg_rows = np.concatenate([sg.rows[k] for sg, k in zip(segs, keep)])  # (K, nq)
+        self._foot_angle = np.ascontiguousarray(seg_rows.T)
+        self._foot_rows = seg_rows
+        self._foot_offset = np.zeros((2, len(seg_rows), 2))
+        k0 = int(keep[0].sum())
+        for s, (sg, k, cols) in enumerate(zip(segs, keep, (slice(0, k0), slice(k0, None)))):
+            self._foot_offset[s, cols] = sg.offsets[k]
+        self._slides = np.zeros((2, nq))  # the root's x and z rows of a foot's Jacobian
+        self._slides[0, self.ix] = self._slides[1, self.iz] = 1.0
         links, _ = parse_urdf(urdf)
         bodies = [(lk, c.segments(lk.name, lk.com), c.angle_row(lk.name)) for lk in links.values() if lk.mass > 0.0]
         if not bodies:
@@ -82,64 +134,71 @@ class StanceModel:
         for lk, sg, _ in bodies:
             if sorted(sg.slides) != root:
                 raise ModelError(f"link {lk.name} does not hang from the base's x and z at the root")
-        self.body_rows = _stack_padded([sg.rows for _, sg, _ in bodies])  # (L, K, nq)
-        self.body_offsets = _stack_padded([sg.offsets for _, sg, _ in bodies])
-        self.body_angle = np.stack([r for _, _, r in bodies])  # (L, nq)
-        self.body_mass = np.array([lk.mass for lk, _, _ in bodies])
-        self.body_iyy = np.array([lk.iyy for lk, _, _ in bodies])
-        self.nq = nq
-        self._sqrt_mass = np.sqrt(self.body_mass)
-        self._rotational = np.einsum("l,li,lj->ij", self.body_iyy, self.body_angle, self.body_angle)  # constant
+        self._mass_freq, self._mass_coef, M0 = _trig_mass([(lk.mass, sg.rows, sg.offsets) for lk, sg, _ in bodies],
+                                                          root, nq)
+        self._mass_const = M0 + sum(lk.iyy * np.outer(r, r) for lk, _, r in bodies)  # + the pitch inertias
+        self._mass_freq_t = np.ascontiguousarray(self._mass_freq.T)
 
     # ------------------------------------------------------------------ the pieces
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """(N, nq, nq) the mass matrix at a batch ``q`` (N, nq): ``sum_l m_l Jc_l^T Jc_l + I_l r_l r_l^T``
-        over the links (``Jc``: the Jacobian of the centre of mass, ``r``: the angle row)."""
-        n, L = len(q), len(self.body_mass)
-        qq = np.repeat(q, L, axis=0)
-        rows = np.broadcast_to(self.body_rows, (n, *self.body_rows.shape)).reshape(n * L, *self.body_rows.shape[1:])
-        offs = np.broadcast_to(self.body_offsets, (n, *self.body_offsets.shape)).reshape(n * L, -1, 2)
-        _, J, _ = segment_kinematics(rows, offs, qq, None)
-        J = J.reshape(n, L, 2, self.nq)
-        J[:, :, 0, self.ix] += 1.0
-        J[:, :, 1, self.iz] += 1.0
-        Jm = (J * self._sqrt_mass[None, :, None, None]).reshape(n, 2 * L, self.nq)
-        return Jm.transpose(0, 2, 1) @ Jm + self._rotational
+        over the links (``Jc``: the Jacobian of the centre of mass, ``r``: the angle row), summed as
+        ``_trig_mass`` says."""
+        ang = q @ self._mass_freq_t
+        M = np.concatenate([np.cos(ang), np.sin(ang)], axis=1) @ self._mass_coef
+        return M.reshape(len(q), self.nq, self.nq) + self._mass_const
 
     def constraint(self, q: np.ndarray, side: np.ndarray, foothold: np.ndarray,
                    v: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """The stance foot's constraint at a batch ``q`` (``side``: index in ``SIDES`` of each
         sample's stance foot): (N, 3) its error (centre of its points minus ``foothold`` (N, 2), m;
         its angle minus flat, rad), (N, 3, nq) the Jacobian, and with ``v`` (N, 3) ``Jdot v``."""
-        return self._constraint(q, self._of_side(side), foothold, v)
+        feet = self._of_side(side)
+        err, J, r = self._constraint(q, feet, foothold)
+        return err, J, None if v is None else self._bias(r, v, 3)
 
     def _of_side(self, side: np.ndarray) -> tuple[np.ndarray, ...]:
-        """Each sample's foot segments, foot angle row and flat angle (what ``_constraint`` reads)."""
-        return self.seg_rows[side], self.seg_offsets[side], self.foot_row[side], self.flat[side]
+        """Each sample's foot offsets x and z (N, K: ``_foot_offset``), angle row and flat angle
+        (what ``_constraint`` reads)."""
+        o = self._foot_offset[side]
+        return o[..., 0], o[..., 1], self.foot_row[side], self.flat[side]
 
-    def _constraint(self, q, feet, foothold, v=None):
-        rows, offsets, row, flat = feet
+    def _constraint(self, q, feet, foothold):
+        """(N, 3) error, (N, 3, nq) Jacobian, and the (N, K) x and z of the rotated segments
+        (``_bias`` reads them): ``r = R(phi) o`` with ``phi = rows q``, ``p = sum r``, ``dp/dq =
+        perp(r) rows`` (``kinematics.Segments``)."""
+        ox, oz, row, flat = feet
         n = len(q)
-        p, Jp, bias = segment_kinematics(rows, offsets, q, v)
+        phi = q @ self._foot_angle
+        c, s = np.cos(phi), np.sin(phi)
+        rx, rz = c * ox + s * oz, c * oz - s * ox  # kinematics.rotate
         err = np.empty((n, 3))
-        err[:, 0] = p[:, 0] + q[:, self.ix] - foothold[:, 0]
-        err[:, 1] = p[:, 1] + q[:, self.iz] - foothold[:, 1]
-        err[:, 2] = (q * row).sum(axis=1) - flat
+        err[:, 0] = rx.sum(axis=1) + q[:, self.ix] - foothold[:, 0]
+        err[:, 1] = rz.sum(axis=1) + q[:, self.iz] - foothold[:, 1]
+        err[:, 2] = np.einsum("nj,nj->n", q, row) - flat
         J = np.empty((n, 3, self.nq))
-        J[:, :2] = Jp
-        J[:, 0, self.ix] += 1.0
-        J[:, 1, self.iz] += 1.0
+        J[:, 0] = rz @ self._foot_rows
+        J[:, 1] = -rx @ self._foot_rows
+        J[:, :2] += self._slides
         J[:, 2] = row
-        if bias is not None:
-            bias = np.concatenate([bias, np.zeros((n, 1))], axis=1)
-        return err, J, bias
+        return err, J, (rx, rz)
+
+    def _bias(self, r: tuple[np.ndarray, np.ndarray], v: np.ndarray, rows: int) -> np.ndarray:
+        """(N, rows) ``Jdot v`` of the foot whose rotated segments are ``r`` (``_constraint``): its
+        centre's ``-sum_k r_k (rows_k v)^2``, then zeros (the foot angle is linear in q)."""
+        w = v @ self._foot_angle
+        w *= w
+        out = np.zeros((len(v), rows))
+        out[:, 0] = -np.einsum("nk,nk->n", r[0], w)
+        out[:, 1] = -np.einsum("nk,nk->n", r[1], w)
+        return out
 
     @staticmethod
-    def _along(Minv: np.ndarray, J: np.ndarray) -> np.ndarray:
-        """(N, nq, k) ``M^-1 J^T (J M^-1 J^T)^-1``: the least change (kinetic-energy metric) per unit
-        of constraint error."""
+    def _step(Minv: np.ndarray, J: np.ndarray, e: np.ndarray) -> np.ndarray:
+        """(N, nq) ``M^-1 J^T (J M^-1 J^T)^-1 e``: the least change (kinetic-energy metric) that
+        moves the constraint by ``e`` (N, k)."""
         MJ = Minv @ J.transpose(0, 2, 1)
-        return MJ @ np.linalg.inv(J @ MJ)
+        return (MJ @ np.linalg.solve(J @ MJ, e[:, :, None]))[:, :, 0]
 
     def _onto(self, q: np.ndarray, Minv: np.ndarray, errors) -> np.ndarray:
         """In place: Newton steps along the metric until ``errors(q) -> (err, J)`` is ~0; returns
@@ -148,7 +207,7 @@ class StanceModel:
             err, J = errors(q)
             if np.max(np.abs(err), initial=0.0) < 1e-12:
                 break
-            q -= (self._along(Minv, J) @ err[:, :, None])[:, :, 0]
+            q -= self._step(Minv, J, err)
         return J
 
     # ------------------------------------------------------------------ what the blend uses
@@ -160,12 +219,18 @@ class StanceModel:
         ``M(q)`` of the configuration asked."""
         Minv = np.linalg.inv(self.mass_matrix(q))  # the metric at the configuration asked (it moves millimetres)
         feet = self._of_side(side)
-        J = self._onto(q, Minv, lambda x: self._constraint(x, feet, foothold)[:2])
-        P = self._along(Minv, J)
+        last = []
+
+        def errors(x):
+            err, J, r = self._constraint(x, feet, foothold)
+            last[:] = [r]
+            return err, J
+
+        J = self._onto(q, Minv, errors)
+        MJ = Minv @ J.transpose(0, 2, 1)
+        P = MJ @ np.linalg.inv(J @ MJ)  # (N, nq, 3): the least change per unit of constraint error
         v -= (P @ (J @ v[:, :, None]))[:, :, 0]
-        _, _, bias = segment_kinematics(feet[0], feet[1], q, v, False)
-        e = (J @ vdot[:, :, None])[:, :, 0]
-        e[:, :2] += bias
+        e = (J @ vdot[:, :, None])[:, :, 0] + self._bias(last[0], v, 3)  # r at the final q (J's)
         if accel is not None:
             e -= accel
         vdot -= (P @ e[:, :, None])[:, :, 0]
@@ -173,8 +238,8 @@ class StanceModel:
     def stance_accel(self, q: np.ndarray, v: np.ndarray, vdot: np.ndarray, side: np.ndarray) -> np.ndarray:
         """(N, 3) ``J vdot + Jdot v`` of the stance foot (its centre's acceleration, and its angular
         one) of a batch of states: zero on a solved gait at its knots, not quite between them."""
-        _, J, bias = self.constraint(q, side, np.zeros((len(q), 2)), v)
-        return np.einsum("nkj,nj->nk", J, vdot) + bias
+        _, J, r = self._constraint(q, self._of_side(side), np.zeros((len(q), 2)))
+        return np.einsum("nkj,nj->nk", J, vdot) + self._bias(r, v, 3)
 
     def touchdown_change(self, q: np.ndarray, stance: np.ndarray, hold: np.ndarray, landing: np.ndarray,
                          target: np.ndarray) -> np.ndarray:
@@ -182,13 +247,11 @@ class StanceModel:
         puts its stance foot (``stance``: index in ``SIDES``) flat on ``hold`` (B, 2) and its
         landing foot flat on ``target`` (B, 2)."""
         Minv = np.linalg.inv(self.mass_matrix(q))
+        feet = self._of_side(stance), self._of_side(landing)
 
-        n = len(q)
-        feet, at = self._of_side(np.concatenate([stance, landing])), np.concatenate([hold, target])
-
-        def errors(x):  # both feet in one evaluation
-            e, J, _ = self._constraint(np.concatenate([x, x]), feet, at)
-            return np.concatenate([e[:n], e[n:]], axis=1), np.concatenate([J[:n], J[n:]], axis=1)
+        def errors(x):  # both feet: six constraint rows
+            (e0, J0, _), (e1, J1, _) = (self._constraint(x, f, at) for f, at in zip(feet, (hold, target)))
+            return np.concatenate([e0, e1], axis=1), np.concatenate([J0, J1], axis=1)
 
         out = q.copy()
         self._onto(out, Minv, errors)
