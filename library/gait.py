@@ -161,6 +161,14 @@ class Gait:
         return GaitInfo(self.gait_id, self.family, dict(self.grid), self.status, self.reason, walked, why)
 
 
+def array_bytes(gait: Gait) -> int:
+    """The bytes of a gait's arrays (knots, samples, multipliers): what ``Library.get_shared``'s
+    cache charges it (the exact trajectory a blend builds from it is not counted)."""
+    holders = [gait] + ([gait.samples] if gait.samples is not None else [])
+    total = sum(v.nbytes for h in holders for v in vars(h).values() if isinstance(v, np.ndarray))
+    return total + sum(v.nbytes for v in (gait.duals or {}).values() if isinstance(v, np.ndarray))
+
+
 def freeze(gait: Gait) -> None:
     """Make every array of a gait read-only (it is shared through the cache)."""
     holders = [gait] + ([gait.samples] if gait.samples is not None else [])

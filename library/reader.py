@@ -32,7 +32,7 @@ import h5py
 import numpy as np
 from gaitlib.library import certificates, integrity
 from gaitlib.library import schema as S
-from gaitlib.library.gait import Gait, GaitInfo, TransitionInfo, freeze, walk_of
+from gaitlib.library.gait import Gait, GaitInfo, TransitionInfo, array_bytes, freeze, walk_of
 from gaitlib.library.trajectory import Trajectory, touchdowns_from_knots
 
 __all__ = ["Axis", "ConsistencyError", "GaitNotFound", "IntegrityError", "Library", "LibraryError"]
@@ -146,9 +146,16 @@ def _walk_counts(infos: Any) -> dict[str, int]:
 class Library:
     """A gait library file opened read-only (see the module docstring)."""
 
-    CACHE_SIZE = 64  # gaits kept by get_shared()
+    CACHE_BYTES = 256 * 2**20  # the default bound of get_shared()'s cache: the bytes of the gaits' arrays it keeps
 
-    def __init__(self, path: str | os.PathLike) -> None:
+    def __init__(self, path: str | os.PathLike, cache_bytes: int | None = None) -> None:
+        """``cache_bytes``: how many bytes of gait arrays ``get_shared`` keeps (default
+        ``CACHE_BYTES``; 0 keeps none); ValueError when negative or not an integer."""
+        if cache_bytes is None:
+            cache_bytes = self.CACHE_BYTES
+        if isinstance(cache_bytes, bool) or not isinstance(cache_bytes, (int, np.integer)) or cache_bytes < 0:
+            raise ValueError(f"cache_bytes must be an integer >= 0 (bytes of gait arrays), got {cache_bytes!r}")
+        self.cache_bytes = int(cache_bytes)
         self.path = Path(path)
         self._f = self._open(self.path)
         try:
@@ -161,7 +168,8 @@ class Library:
         self._index: dict[str, GaitInfo] | None = None
         self._grid_index: dict[str, dict[tuple[int, ...], list[str]]] | None = None
         self._off_grid: dict[str, list[str]] = {}
-        self._cache: OrderedDict[str, Gait] = OrderedDict()
+        self._cache: OrderedDict[str, tuple[Gait, int]] = OrderedDict()  # gait id -> (gait, its array bytes)
+        self._cached = 0  # bytes held by _cache
         self._lock = threading.Lock()
         self._digests: dict[str, str] = {}  # gait id -> its stored digest (v2; pinned by the index digest)
         self._verified: set[str] = set()  # gaits whose digest matched (checked once, on first read)
@@ -542,22 +550,38 @@ class Library:
             raise self._damaged(gait_id, g, e) from None
 
     def get_shared(self, gait_id: str) -> Gait:
-        """Like ``get`` but cached (the last ``CACHE_SIZE`` gaits) and with read-only arrays.
+        """Like ``get`` but cached and with read-only arrays: the least recently used gaits are
+        dropped once their arrays (``gait.array_bytes``) pass ``cache_bytes``; a gait larger
+        than that alone is returned uncached.  Thread-safe: concurrent readers of one gait may
+        both read it, and the first one stored is the one shared.
 
         For hot paths that only read (interpolated queries); do not modify the result.
         """
         with self._lock:
-            gait = self._cache.get(gait_id)
-            if gait is not None:
+            hit = self._cache.get(gait_id)
+            if hit is not None:
                 self._cache.move_to_end(gait_id)
-                return gait
+                return hit[0]
         gait = self.get(gait_id)
         freeze(gait)
+        size = array_bytes(gait)
+        if size > self.cache_bytes:
+            return gait
         with self._lock:
-            self._cache[gait_id] = gait
-            while len(self._cache) > self.CACHE_SIZE:
-                self._cache.popitem(last=False)
+            hit = self._cache.get(gait_id)
+            if hit is not None:  # another thread stored it meanwhile: share that one
+                return hit[0]
+            self._cache[gait_id] = (gait, size)
+            self._cached += size
+            while self._cached > self.cache_bytes:
+                _, (_, dropped) = self._cache.popitem(last=False)
+                self._cached -= dropped
         return gait
+
+    def cache_usage(self) -> tuple[int, int]:
+        """(gaits, bytes of their arrays) in ``get_shared``'s cache now."""
+        with self._lock:
+            return len(self._cache), self._cached
 
     def _read_gait(self, gait_id: str, g: h5py.Group, arrays: bool = True) -> Gait:
         a = g.attrs

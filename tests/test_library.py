@@ -429,6 +429,52 @@ def test_shared_gaits_are_read_only(lib):
     lib.get(gid(0.0, 0.5)).q[0, 0] = 1.0  # get() returns a private copy
 
 
+def test_the_shared_cache_is_bounded_by_bytes_least_recently_used_first(lib_path):
+    from gaitlib.library.gait import array_bytes
+
+    ids = [gid(r, 0.5) for r in RISES]
+    with Library(lib_path) as full:
+        sizes = [array_bytes(full.get(i)) for i in ids]
+        assert full.cache_bytes == Library.CACHE_BYTES
+    assert min(sizes) > 0
+    bound = sizes[0] + sizes[1] + sizes[2] // 2  # room for two of the first three, not three
+    with Library(lib_path, cache_bytes=bound) as L:
+        a, b = L.get_shared(ids[0]), L.get_shared(ids[1])
+        assert L.cache_usage() == (2, sizes[0] + sizes[1])
+        assert L.get_shared(ids[0]) is a  # a hit makes ids[0] the most recently used
+        c = L.get_shared(ids[2])  # so ids[1] goes
+        assert L.cache_usage() == (2, sizes[0] + sizes[2])
+        assert L.get_shared(ids[0]) is a and L.get_shared(ids[2]) is c
+        assert L.get_shared(ids[1]) is not b  # read again
+        assert L.cache_usage()[1] <= bound
+    with Library(lib_path, cache_bytes=0) as L:  # keeps nothing, still shares read-only gaits
+        g = L.get_shared(ids[0])
+        assert L.cache_usage() == (0, 0) and not g.samples.q.flags.writeable
+        assert L.get_shared(ids[0]) is not g
+    for bad in (-1, 1.5, True, "256M"):
+        with pytest.raises(ValueError, match="cache_bytes must be an integer >= 0"):
+            Library(lib_path, cache_bytes=bad)
+
+
+def test_the_shared_cache_stays_consistent_under_threads(lib_path):
+    from concurrent.futures import ThreadPoolExecutor
+
+    from gaitlib.library.gait import array_bytes
+
+    ids = [gid(r, s) for r in RISES for s in SPEEDS if (r, s) != (0.06, 0.7)]
+    with Library(lib_path) as full:
+        one = max(array_bytes(full.get(i)) for i in ids)
+    with Library(lib_path, cache_bytes=3 * one) as L:
+        order = [ids[(7 * k) % len(ids)] for k in range(400)]
+        with ThreadPoolExecutor(4) as pool:
+            got = list(pool.map(L.get_shared, order))
+        assert all(g.gait_id == i for g, i in zip(got, order))
+        n, used = L.cache_usage()
+        kept = [g for g, _ in L._cache.values()]
+        assert n == len(kept) >= 1 and used == sum(array_bytes(g) for g in kept) <= 3 * one
+        assert all(L.get_shared(g.gait_id) is g for g in kept[-1:])
+
+
 def test_refuses_wrong_schema_and_foreign_hdf5(tmp_path, lib_path):
     with h5py.File(tmp_path / "foreign.h5", "w") as f:
         f["x"] = np.arange(3)
