@@ -247,11 +247,13 @@ class StanceModel:
         puts its stance foot (``stance``: index in ``SIDES``) flat on ``hold`` (B, 2) and its
         landing foot flat on ``target`` (B, 2)."""
         Minv = np.linalg.inv(self.mass_matrix(q))
-        feet = self._of_side(stance), self._of_side(landing)
+        n = len(q)
+        feet, at = self._of_side(np.concatenate([stance, landing])), np.concatenate([hold, target])
 
-        def errors(x):  # both feet: six constraint rows
-            (e0, J0, _), (e1, J1, _) = (self._constraint(x, f, at) for f, at in zip(feet, (hold, target)))
-            return np.concatenate([e0, e1], axis=1), np.concatenate([J0, J1], axis=1)
+        def errors(x):  # both feet in one evaluation: six constraint rows per sample
+            e, J, _ = self._constraint(np.concatenate([x, x]), feet, at)
+            return (e.reshape(2, n, 3).transpose(1, 0, 2).reshape(n, 6),
+                    J.reshape(2, n, 3, self.nq).transpose(1, 0, 2, 3).reshape(n, 6, self.nq))
 
         out = q.copy()
         self._onto(out, Minv, errors)

@@ -19,6 +19,8 @@ Imports only numpy, h5py and the standard library.
 
 from __future__ import annotations
 
+import bisect
+import functools
 import json
 import os
 import re
@@ -70,14 +72,15 @@ class Axis:
     def range(self) -> tuple[float, float]:
         return self.values[0], self.values[-1]
 
-    @property
+    @functools.cached_property
     def tol(self) -> float:
         """How close a value must be to a grid value to count as on it."""
         return 1e-9 * max(1.0, max(abs(v) for v in self.values))
 
     def index_of(self, value: float) -> int | None:
         """Index of the grid value equal to ``value`` (within ``tol``), else None."""
-        i = int(np.argmin([abs(value - v) for v in self.values]))
+        j = bisect.bisect_left(self.values, value)  # the nearest value is at j - 1 or j (the lower on a tie)
+        i = j - 1 if j == len(self.values) or (j > 0 and value - self.values[j - 1] <= self.values[j] - value) else j
         return i if abs(value - self.values[i]) <= self.tol else None
 
     def to_dict(self) -> dict[str, Any]:
