@@ -155,7 +155,7 @@ class StanceModel:
         its angle minus flat, rad), (N, 3, nq) the Jacobian, and with ``v`` (N, 3) ``Jdot v``."""
         feet = self._of_side(side)
         err, J, r = self._constraint(q, feet, foothold)
-        return err, J, None if v is None else self._bias(r, v, 3)
+        return err, J, None if v is None else self._bias(r, v)
 
     def _of_side(self, side: np.ndarray) -> tuple[np.ndarray, ...]:
         """Each sample's foot offsets x and z (N, K: ``_foot_offset``), angle row and flat angle
@@ -169,9 +169,7 @@ class StanceModel:
         perp(r) rows`` (``kinematics.Segments``)."""
         ox, oz, row, flat = feet
         n = len(q)
-        phi = q @ self._foot_angle
-        c, s = np.cos(phi), np.sin(phi)
-        rx, rz = c * ox + s * oz, c * oz - s * ox  # kinematics.rotate
+        rx, rz = self._rotated(q, ox, oz)
         err = np.empty((n, 3))
         err[:, 0] = rx.sum(axis=1) + q[:, self.ix] - foothold[:, 0]
         err[:, 1] = rz.sum(axis=1) + q[:, self.iz] - foothold[:, 1]
@@ -183,12 +181,19 @@ class StanceModel:
         J[:, 2] = row
         return err, J, (rx, rz)
 
-    def _bias(self, r: tuple[np.ndarray, np.ndarray], v: np.ndarray, rows: int) -> np.ndarray:
-        """(N, rows) ``Jdot v`` of the foot whose rotated segments are ``r`` (``_constraint``): its
-        centre's ``-sum_k r_k (rows_k v)^2``, then zeros (the foot angle is linear in q)."""
+    def _rotated(self, q: np.ndarray, ox: np.ndarray, oz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(N, K) x and z of each sample's foot segments turned by their angles ``rows q``
+        (``kinematics.rotate``)."""
+        phi = q @ self._foot_angle
+        c, s = np.cos(phi), np.sin(phi)
+        return c * ox + s * oz, c * oz - s * ox
+
+    def _bias(self, r: tuple[np.ndarray, np.ndarray], v: np.ndarray) -> np.ndarray:
+        """(N, 3) ``Jdot v`` of the foot whose rotated segments are ``r`` (``_constraint``): its
+        centre's ``-sum_k r_k (rows_k v)^2``, then zero (the foot angle is linear in q)."""
         w = v @ self._foot_angle
         w *= w
-        out = np.zeros((len(v), rows))
+        out = np.zeros((len(v), 3))
         out[:, 0] = -np.einsum("nk,nk->n", r[0], w)
         out[:, 1] = -np.einsum("nk,nk->n", r[1], w)
         return out
@@ -227,19 +232,26 @@ class StanceModel:
             return err, J
 
         J = self._onto(q, Minv, errors)
-        MJ = Minv @ J.transpose(0, 2, 1)
-        P = MJ @ np.linalg.inv(J @ MJ)  # (N, nq, 3): the least change per unit of constraint error
-        v -= (P @ (J @ v[:, :, None]))[:, :, 0]
-        e = (J @ vdot[:, :, None])[:, :, 0] + self._bias(last[0], v, 3)  # r at the final q (J's)
+        MJ = Minv @ J.transpose(0, 2, 1)  # the least change per unit of constraint error is MJ S^-1
+        S = J @ MJ
+        v -= (MJ @ np.linalg.solve(S, J @ v[:, :, None]))[:, :, 0]
+        e = (J @ vdot[:, :, None])[:, :, 0] + self._bias(last[0], v)  # r at the final q (J's)
         if accel is not None:
             e -= accel
-        vdot -= (P @ e[:, :, None])[:, :, 0]
+        vdot -= (MJ @ np.linalg.solve(S, e[:, :, None]))[:, :, 0]
 
     def stance_accel(self, q: np.ndarray, v: np.ndarray, vdot: np.ndarray, side: np.ndarray) -> np.ndarray:
         """(N, 3) ``J vdot + Jdot v`` of the stance foot (its centre's acceleration, and its angular
         one) of a batch of states: zero on a solved gait at its knots, not quite between them."""
-        _, J, r = self._constraint(q, self._of_side(side), np.zeros((len(q), 2)))
-        return np.einsum("nkj,nj->nk", J, vdot) + self._bias(r, v, 3)
+        ox, oz, row, _ = self._of_side(side)
+        rx, rz = self._rotated(q, ox, oz)
+        w, wd = v @ self._foot_angle, vdot @ self._foot_angle  # the segments' angular rates and accelerations
+        w *= w
+        out = np.empty((len(q), 3))  # J vdot + Jdot v without J: J's rows are perp(r) rows, the slides, row
+        out[:, 0] = np.einsum("nk,nk->n", rz, wd) - np.einsum("nk,nk->n", rx, w) + vdot[:, self.ix]
+        out[:, 1] = -np.einsum("nk,nk->n", rx, wd) - np.einsum("nk,nk->n", rz, w) + vdot[:, self.iz]
+        out[:, 2] = np.einsum("nj,nj->n", vdot, row)
+        return out
 
     def touchdown_change(self, q: np.ndarray, stance: np.ndarray, hold: np.ndarray, landing: np.ndarray,
                          target: np.ndarray) -> np.ndarray:
