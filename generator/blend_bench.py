@@ -2,7 +2,7 @@
 
     python -m gaitlib.generator.blend_bench LIB.h5 [--points N] [--seed S] [--family F ...]
                                                    [--old] [--allow-uncertified] [--lookup-only]
-                                                   [--walk N] [--strides N] [--cells] [--json OUT]
+                                                   [--walk N] [--strides N] [--cells] [--cold] [--json OUT]
 
 For each family, ``--points`` seeded random points inside the grid and off every grid value
 are looked up (``library.interpolate.query`` at 100 Hz) and judged by
@@ -14,7 +14,9 @@ is a failure.  ``--old`` judges the pre-issue-16 blend in one global phase inste
 per family the pass count, the refusals, how often each figure failed and its worst value
 (where: point, time, which); then the in-process lookup time (p50, p90) of the mode-aligned
 and of the global-phase blend over the same points (``--lookup-only``: only these times, no
-judge).  ``--walk N``: the first N served answers of each family also walk ``--strides``
+judge; ``--cold``: each point asked once, on the Library this run opened with its default
+cache, so the first reads of the cells' gaits from the file count: the cost of random lookups
+over a whole family).  ``--walk N``: the first N served answers of each family also walk ``--strides``
 strides (default 10) in the Drake simulation under the default controller, as a cell
 certificate's centre does (``generator.certify``); printed as walked / walked-for, with the
 reasons of the falls.  ``--cells``: instead of random points, every cell's certificate check
@@ -154,6 +156,20 @@ def lookup_times(lib: Library, family: str, pts: list[dict[str, float]], method:
     return out
 
 
+def cold_times(lib: Library, family: str, pts: list[dict[str, float]]) -> list[tuple[float, float]]:
+    """(wall s, CPU s) of each point's one mode-aligned lookup (no warm-up: ``--cold``); refused
+    points are left out."""
+    out = []
+    for pt in pts:
+        t0, c0 = time.perf_counter(), time.process_time()
+        try:
+            _lookup(lib, family, pt, "mode-aligned", True)
+        except QueryError:
+            continue
+        out.append((time.perf_counter() - t0, time.process_time() - c0))
+    return out
+
+
 def _fmt_point(pt: dict[str, float]) -> str:
     return " ".join(f"{k} {v:.4g}" for k, v in pt.items())
 
@@ -200,19 +216,26 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--strides", type=int, default=10, help="strides each walk (default 10)")
     ap.add_argument("--cells", action="store_true",
                     help="judge every cell's certificate check points instead of random points")
+    ap.add_argument("--cold", action="store_true",
+                    help="with --lookup-only: time each point's one lookup on this run's fresh Library (no warm-up)")
     a = ap.parse_args(argv)
     if a.points < 1:
         ap.error(f"--points = {a.points} must be >= 1")
+    if a.cold and (not a.lookup_only or a.cells):
+        ap.error("--cold times lookups only: give it with --lookup-only and without --cells")
     if a.walk < 0 or a.strides < 1:
         ap.error(f"--walk = {a.walk} must be >= 0 and --strides = {a.strides} >= 1")
     method = "global-phase" if a.old else "mode-aligned"
     rng = np.random.default_rng(a.seed)
-    rows, times = [], {"mode-aligned": [], "global-phase": []}
+    rows, times = [], {"mode-aligned, cold" if a.cold else "mode-aligned": [], "global-phase": []}
     with Library(a.library) as lib:
         for fam in families_asked(ap, lib, a.family):
             pts = cell_points(lib, fam) if a.cells else points(lib, fam, a.points, rng)
             if not a.lookup_only:
                 rows.append(measure(lib, fam, pts, method, a.allow_uncertified, a.walk, a.strides))
+            if a.cold:
+                times["mode-aligned, cold"] += cold_times(lib, fam, pts)
+                continue
             for m in times if not a.cells else ():
                 times[m] += lookup_times(lib, fam, pts, m)
     report(rows, times)

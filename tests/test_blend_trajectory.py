@@ -321,6 +321,20 @@ def test_the_blend_benchmark_judges_and_walks_served_answers(real_library, tmp_p
         blend_bench.main([str(real_library), "--walk", "-1"])
 
 
+def test_the_blend_benchmark_times_cold_lookups(real_library, tmp_path, capsys):
+    """``blend_bench --lookup-only --cold``: each point's one lookup on a fresh Library, timed."""
+    from gaitlib.generator import blend_bench
+
+    out = tmp_path / "cold.json"
+    assert blend_bench.main([str(real_library), "--points", "3", "--family", "flat", "--allow-uncertified",
+                             "--lookup-only", "--cold", "--json", str(out)]) == 0
+    times = json.loads(out.read_text())["lookup_s"]
+    assert len(times["mode-aligned, cold"]) == 3 and times["global-phase"] == []
+    assert "lookup (mode-aligned, cold, 100 Hz, no check)" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        blend_bench.main([str(real_library), "--cold"])  # not without --lookup-only
+
+
 def test_the_blend_benchmark_judges_every_cells_check_points(real_library, tmp_path):
     from gaitlib.generator import blend_bench
 
