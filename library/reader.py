@@ -24,8 +24,6 @@ import functools
 import json
 import os
 import re
-import threading
-from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -34,6 +32,7 @@ import h5py
 import numpy as np
 from gaitlib.library import certificates, integrity
 from gaitlib.library import schema as S
+from gaitlib.library.cache import ByteLRU
 from gaitlib.library.gait import Gait, GaitInfo, TransitionInfo, array_bytes, freeze, walk_of
 from gaitlib.library.trajectory import Trajectory, touchdowns_from_knots
 
@@ -171,9 +170,7 @@ class Library:
         self._index: dict[str, GaitInfo] | None = None
         self._grid_index: dict[str, dict[tuple[int, ...], list[str]]] | None = None
         self._off_grid: dict[str, list[str]] = {}
-        self._cache: OrderedDict[str, tuple[Gait, int]] = OrderedDict()  # gait id -> (gait, its array bytes)
-        self._cached = 0  # bytes held by _cache
-        self._lock = threading.Lock()
+        self._cache: ByteLRU[Gait] = ByteLRU(self.cache_bytes, array_bytes)  # get_shared's, by gait id
         self._digests: dict[str, str] = {}  # gait id -> its stored digest (v2; pinned by the index digest)
         self._verified: set[str] = set()  # gaits whose digest matched (checked once, on first read)
         self._certs: dict[str, dict | None] = {}  # family -> its cell certificates (read on first use)
@@ -554,37 +551,22 @@ class Library:
 
     def get_shared(self, gait_id: str) -> Gait:
         """Like ``get`` but cached and with read-only arrays: the least recently used gaits are
-        dropped once their arrays (``gait.array_bytes``) pass ``cache_bytes``; a gait larger
-        than that alone is returned uncached.  Thread-safe: concurrent readers of one gait may
-        both read it, and the first one stored is the one shared.
+        dropped once their arrays (``gait.array_bytes``) pass ``cache_bytes`` (``cache.ByteLRU``;
+        a gait larger than that alone is returned uncached).  Thread-safe: concurrent readers of
+        one gait may both read it, and the first one stored is the one shared.
 
         For hot paths that only read (interpolated queries); do not modify the result.
         """
-        with self._lock:
-            hit = self._cache.get(gait_id)
-            if hit is not None:
-                self._cache.move_to_end(gait_id)
-                return hit[0]
-        gait = self.get(gait_id)
-        freeze(gait)
-        size = array_bytes(gait)
-        if size > self.cache_bytes:
-            return gait
-        with self._lock:
-            hit = self._cache.get(gait_id)
-            if hit is not None:  # another thread stored it meanwhile: share that one
-                return hit[0]
-            self._cache[gait_id] = (gait, size)
-            self._cached += size
-            while self._cached > self.cache_bytes:
-                _, (_, dropped) = self._cache.popitem(last=False)
-                self._cached -= dropped
+        gait = self._cache.get(gait_id)
+        if gait is None:
+            gait = self.get(gait_id)
+            freeze(gait)
+            gait = self._cache.put(gait_id, gait)
         return gait
 
     def cache_usage(self) -> tuple[int, int]:
         """(gaits, bytes of their arrays) in ``get_shared``'s cache now."""
-        with self._lock:
-            return len(self._cache), self._cached
+        return self._cache.usage()
 
     def _read_gait(self, gait_id: str, g: h5py.Group, arrays: bool = True) -> Gait:
         a = g.attrs

@@ -470,7 +470,7 @@ def test_the_shared_cache_stays_consistent_under_threads(lib_path):
             got = list(pool.map(L.get_shared, order))
         assert all(g.gait_id == i for g, i in zip(got, order))
         n, used = L.cache_usage()
-        kept = [g for g, _ in L._cache.values()]
+        kept = L._cache.values()
         assert n == len(kept) >= 1 and used == sum(array_bytes(g) for g in kept) <= 3 * one
         assert all(L.get_shared(g.gait_id) is g for g in kept[-1:])
 
