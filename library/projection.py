@@ -18,7 +18,9 @@ residual 9.9e-3 -> 3.9e-3 and 9.3e-3 -> 3.5e-3 m g.
 
 ``StanceModel.touchdown_change`` is the least change (same metric) that puts both feet flat on
 their footholds at a touchdown; ``mass_matrix`` is the planar chain's ``M(q)`` from the URDF's
-inertias (tests/test_interpolate_modes.py compares it with Drake's).  ``library.interpolate``
+inertias, a sum of cosines and sines of a few angle differences built once per robot
+(``_trig_mass``; tests/test_interpolate_modes.py compares it with Drake's).  A lookup projects all
+its samples at once, so every step is one batched array operation over them.  ``library.interpolate``
 projects its mode-aligned blends with these.  Imports only numpy and the standard library.
 """
 
@@ -34,11 +36,6 @@ from gaitlib.library.trajectory import SIDES
 __all__ = ["StanceModel", "stance_model"]
 
 NEWTON = 8  # at most this many Newton steps put q on the constraint (millimetres: two or three leave < 1e-12 m)
-
-
-def _stack_padded(arrays: list[np.ndarray]) -> np.ndarray:
-    k = max(len(a) for a in arrays)
-    return np.stack([np.pad(a, ((0, k - len(a)), (0, 0))) for a in arrays])
 
 
 def _trig_mass(bodies: list[tuple[float, np.ndarray, np.ndarray]], slides: list[tuple[int, int]],

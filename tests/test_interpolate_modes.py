@@ -329,6 +329,32 @@ def test_the_blends_trajectory_keeps_its_guarantees_at_any_time(mode_library):
     assert v["stance_drift"].value < 1e-9 and v["stance_speed"].value < 1e-9 and v["swing_force"].value == 0.0
 
 
+def test_the_projections_constraint_and_stance_acceleration_match_finite_differences():
+    """``StanceModel.constraint``'s Jacobian is the derivative of its error, its ``Jdot v`` the time
+    derivative of ``J v`` along ``v``, ``stance_accel`` (written without J) is ``J vdot + Jdot v``,
+    and ``mass_matrix`` (a trigonometric sum; the test above compares it with Drake's) is symmetric
+    positive definite: at random states, both feet, by central differences."""
+    from gaitlib.library.projection import StanceModel
+
+    robot = default_robot()
+    contacts = tuple(n for s in SIDES for n in robot.cfg["contacts"][s])
+    m = StanceModel(robot.cfg["urdf_text"], tuple(robot.q_names), tuple(robot.u_names), contacts)
+    rng = np.random.default_rng(17)
+    n, eps = 6, 1e-6
+    q, v, a = rng.normal(size=(n, m.nq)) * 0.4, rng.normal(size=(n, m.nq)), rng.normal(size=(n, m.nq))
+    side, hold = np.arange(n) % 2, rng.normal(size=(n, 2))
+    err, J, bias = m.constraint(q, side, hold, v)
+    Jn = np.stack([(m.constraint(q + eps * e, side, hold)[0] - m.constraint(q - eps * e, side, hold)[0]) / (2 * eps)
+                   for e in np.eye(m.nq)], axis=-1)
+    np.testing.assert_allclose(J, Jn, atol=1e-8)
+    Jdot = (m.constraint(q + eps * v, side, hold)[1] - m.constraint(q - eps * v, side, hold)[1]) / (2 * eps)
+    np.testing.assert_allclose(bias, np.einsum("nij,nj->ni", Jdot, v), atol=1e-7)
+    np.testing.assert_allclose(m.stance_accel(q, v, a, side), np.einsum("nij,nj->ni", J, a) + bias, atol=1e-12)
+    M = m.mass_matrix(q)
+    np.testing.assert_allclose(M, M.transpose(0, 2, 1), atol=1e-14)
+    assert np.all(np.linalg.eigvalsh(M) > 0)
+
+
 def test_the_projection_computes_what_its_first_implementation_did():
     """``StanceModel`` (mass matrix, constraint, ``Jdot v``, stance acceleration, touchdown change,
     projection with and without a target acceleration) against arrays frozen from its first numpy
