@@ -20,6 +20,8 @@ TOML layout (every key but the families optional)::
                                 # false: no retry; a table ({foothold_margin = 0.04}) overrides those margins
     certify = true              # after assembly, certify every cell (generator.certify; walk_strides strides)
     refine_budget = 0.3         # adaptive refinement: at most this fraction more gaits (0: none; needs certify)
+    outlier_tolerance = 0.1     # re-solve a gait costing more than this fraction above the line through its
+                                # neighbours, warm from them (generator.build.outliers; 0: never)
     [families.flat]
     speed = [0.4, 0.5, 0.6]     # or {start = 0.3, stop = 0.8, step = 0.05} / {start, stop, num}
     [families.stairs]
@@ -72,12 +74,14 @@ MAX_POINTS = 100000
 DEFAULT_TIME_LIMIT_S = 600.0
 WARM_GUESSES = ("predict", "copy")
 _TOP_KEYS = {"name", "knots", "duration", "time_limit_s", "warm_guess", "solver", "weights", "limits", "families",
-             "walk_strides", "walk_retry", "certify", "refine_budget", "transitions"}
+             "walk_strides", "walk_retry", "certify", "refine_budget", "outlier_tolerance", "transitions"}
 _TRANSITION_KEYS = ("from", "to", "steps")
 DEFAULT_WALK_STRIDES = 10
 WALK_STRIDES_RANGE = (1, 100)
 DEFAULT_REFINE_BUDGET = 0.3  # refinement may add this fraction of the grid's gaits (generator.build.refine)
 REFINE_BUDGET_RANGE = (0.0, 10.0)
+DEFAULT_OUTLIER_TOLERANCE = 0.1  # generator.build.outliers: a gait this far above its neighbours' line is re-solved
+OUTLIER_TOLERANCE_RANGE = (0.0, 10.0)
 # the keys of a family's table besides its terrain axis and fixed parameter
 _FAMILY_KEYS = {"speed", "knots", "duration", "time_limit_s", "speed_mode", "warm_guess", "solver", "weights", "limits"}
 _SHAPING = (("weights", Weights), ("limits", Limits))
@@ -150,6 +154,7 @@ class Sweep:
     retry: tuple[tuple[str, float], ...] | None = tuple(sorted(ROBUST_LIMITS.items()))
     certify: bool = True  # certify every cell after assembly (generator.certify)
     refine_budget: float = DEFAULT_REFINE_BUDGET  # refinement's budget, a fraction of the grid's gaits
+    outlier_tolerance: float = DEFAULT_OUTLIER_TOLERANCE  # generator.build.outliers (0: no re-solves)
     # the grid values refinement added (generator.build.refine): ((family, axis, values), ...)
     refined: tuple[tuple[str, str, tuple[float, ...]], ...] = ()
     # the transitions it builds after the gaits, in the order listed (not in ``hash``: a
@@ -386,9 +391,20 @@ def _refine_budget(d: dict) -> float:
     return float(b)
 
 
+def _outlier_tolerance(d: dict) -> float:
+    """``outlier_tolerance``: how far above its neighbours' line a gait's cost may lie before it is re-solved."""
+    x = d.get("outlier_tolerance", DEFAULT_OUTLIER_TOLERANCE)
+    lo, hi = OUTLIER_TOLERANCE_RANGE
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or not lo <= x <= hi:
+        raise SweepError(f"outlier_tolerance: {x!r} must be a number in [{lo:g}, {hi:g}] (the fraction a gait's "
+                         "cost may lie above the line through its neighbours before it is re-solved from them; "
+                         "0: never)")
+    return float(x)
+
+
 def _walk(d: dict) -> dict[str, Any]:
-    """``walk_strides``, ``walk_retry``, ``certify`` and ``refine_budget`` (see the module docstring)
-    as Sweep fields."""
+    """``walk_strides``, ``walk_retry``, ``certify``, ``refine_budget`` and ``outlier_tolerance`` (see
+    the module docstring) as Sweep fields."""
     n = d.get("walk_strides", DEFAULT_WALK_STRIDES)
     lo, hi = WALK_STRIDES_RANGE
     if isinstance(n, bool) or not isinstance(n, int) or not lo <= n <= hi:
@@ -396,7 +412,8 @@ def _walk(d: dict) -> dict[str, Any]:
     certify = d.get("certify", True)
     if not isinstance(certify, bool):
         raise SweepError(f"certify: {certify!r} must be true or false")
-    base = {"walk_strides": n, "certify": certify, "refine_budget": _refine_budget(d)}
+    base = {"walk_strides": n, "certify": certify, "refine_budget": _refine_budget(d),
+            "outlier_tolerance": _outlier_tolerance(d)}
     r = d.get("walk_retry", True)
     if r is False:
         return {**base, "retry": None}

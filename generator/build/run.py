@@ -43,6 +43,8 @@ from gaitlib.generator.build.checkpoints import (
 )
 from gaitlib.generator.build.definition import GridPoint, Sweep, SweepError, TransitionPair
 from gaitlib.generator.build.executors import Executor, SchedulerUnreachable, make_executor
+from gaitlib.generator.build.outliers import ROUNDS as ROUNDS_OF_OUTLIERS
+from gaitlib.generator.build.outliers import FixedPlanner, OutlierState, better, cost_of, find
 from gaitlib.generator.build.planner import WARM_STARTS, Planner
 from gaitlib.generator.build.records import Record, failure_record, is_cold, is_solved, solve_time
 from gaitlib.generator.build.refine import RefineState, budget_gaits, choose, library_attr, propose
@@ -105,6 +107,7 @@ class BuildReport:
     certified: dict | None = None  # generator.certify's report (None: not certified)
     refined: dict | None = None  # the refinement: values added, rounds, budget, used, why it stopped
     transitions: dict | None = None  # the sweep's transitions (``_transition_summary``; None: it has none)
+    outliers: dict | None = None  # the cost outliers re-solved (``OutlierState.summary``; None: none looked for)
 
     @property
     def unfinished(self) -> int:
@@ -153,13 +156,18 @@ class BuildReport:
                              for a, vs in axes.items())
             rows.append(f"refined: {vals or 'nothing added'}; {r['used']}/{r['budget']} gaits of the budget, "
                         f"{r['rounds']} rounds; stopped: {r['stopped']}")
+        if self.outliers is not None and self.outliers["tried"]:
+            o = self.outliers
+            rows.append(f"cost outliers: {o['tried']} re-solved from their neighbours, {o['replaced']} replaced "
+                        "(cheaper, and walked)")
         return "\n".join(rows)
 
     def to_dict(self) -> dict:
         return {"out": str(self.out), "total": self.total, "solved": self.solved, "failed": self.failed,
                 "walked": self.walked, "fell": self.fell, "resumed": self.resumed, "solved_now": self.solved_now, "wall_s": self.wall_s,
                 "families": self.families, "interrupted": self.interrupted, "unfinished": self.unfinished,
-                "certified": self.certified, "refined": self.refined, "transitions": self.transitions}
+                "certified": self.certified, "refined": self.refined, "transitions": self.transitions,
+                "outliers": self.outliers}
 
 
 def _retry(r: Record) -> dict | None:
@@ -252,6 +260,8 @@ class _Run:
         self.piddir = self.pdir / ".running"
         self.prov = gait_provenance(sweep.text)
         self.state = RefineState.load(self.pdir)  # what a refinement killed before had added
+        self.outliers = OutlierState.load(self.pdir)  # the cost outliers re-solved before a kill
+        self.resolving: dict[str, Any] | None = None  # while re-solving outliers: their records before
         self.refining = False  # set by build(): write the families' ``refined`` attribute
         self.records: dict[str, Record] = {}
         self.extend(self.state.added)  # the points, refined ones included
@@ -309,6 +319,10 @@ class _Run:
             self.bar.update(1)
 
     def _failed(self, fl: _Flight, status: str, reason: str, wall: float) -> None:
+        if self.resolving is not None and not fl.transition:  # the stored gait stays
+            self._tried(fl.gid, None, False, f"{status}: {reason}")
+            self.finished(fl.gid, False)
+            return
         if fl.transition:
             t = self.pairs[fl.gid]
             self.persist_transition(t, failure_record(t.spec_dict(), status, reason, "default", wall), None)
@@ -378,6 +392,8 @@ class _Run:
                 lost = True
             elif kind == "ok" and fl.transition:
                 self.persist_transition(self.pairs[fl.gid], val["result"], val["samples"])
+            elif kind == "ok" and self.resolving is not None:
+                self.keep_if_better(fl.gid, val["result"], val["samples"])
             elif kind == "ok":
                 self.persist(self.by_id[fl.gid], val["result"], val["samples"])
                 solved = is_solved(self.records[fl.gid])  # as stored (the writer may refuse it)
@@ -422,8 +438,10 @@ class _Run:
         if self.progress:
             from tqdm import tqdm
 
-            self.bar = tqdm(total=len(self.points) + len(self.pairs), initial=len(self.records) + len(self.t_records),
-                            unit="gait", dynamic_ncols=True, file=sys.stderr)
+            total, done = ((len(self.planner.pending), 0) if self.resolving is not None else
+                           (len(self.points) + len(self.pairs), len(self.records) + len(self.t_records)))
+            self.bar = tqdm(total=total, initial=done, unit="gait", dynamic_ncols=True, file=sys.stderr,
+                            desc="cost outliers" if self.resolving is not None else None)
         self.counts()
         self.ex = make_executor(workers, scheduler) if self.planner.pending or self.t_pending else None
         interrupted = False
@@ -486,6 +504,66 @@ class _Run:
         shutil.rmtree(self.pdir, ignore_errors=True)  # the library holds every gait now
         partial_path(self.out).unlink(missing_ok=True)  # and every gait an interrupted run left there
 
+    # -------------------------------------------------------------- cost outliers
+    def resolve_outliers(self, workers: int, scheduler: str | None) -> bool:
+        """Re-solve the cost outliers of the solved grid from their neighbours, keeping the cheaper
+        gaits that walk (``generator.build.outliers``); True if interrupted.  The ends of the sweep's
+        transitions are left as they are (a transition starts from its end's stored state)."""
+        tol = self.base.outlier_tolerance
+        ends = {p.gait_id for t in self.pairs.values() for p in (t.source, t.target)}
+        interrupted = False
+        while tol > 0 and self.outliers.rounds < ROUNDS_OF_OUTLIERS:
+            todo = find(self.sweep, self.points, self.records, tol, set(self.outliers.tried) | ends)
+            if not todo:
+                break
+            self.outliers.rounds += 1
+            self.outliers.save(self.pdir)
+            self.log(f"cost outliers, round {self.outliers.rounds}: {len(todo)} re-solved from their neighbours")
+            self.resolving = {o.gait_id: o for o in todo}
+            self.planner = FixedPlanner(todo)
+            try:
+                interrupted = self.solve_all(workers, scheduler)
+            finally:
+                self.resolving = None
+                self.extend(self.state.added)  # the grid's planner again
+            if interrupted:
+                break
+        return interrupted
+
+    def keep_if_better(self, gid: str, result: Any, samples: Any) -> None:
+        """A re-solve of outlier ``gid``: its checkpoint replaces the stored gait if ``better`` (the
+        certificates of the cells it is a corner of are forgotten: they are judged again)."""
+        old, o, p = self.records[gid], self.resolving[gid], self.by_id[gid]
+        keep, why = better(old, result)
+        if keep:
+            result.solver["replaced"] = {"cost": cost_of(old), "warm_start": old.warm_start, "why": o.why()}
+            try:  # atomic: a result the writer refuses leaves the stored gait as it was
+                write_checkpoint(self.pdir / f"{gid}.h5", result, samples, self.prov, gait_id=gid,
+                                 family=p.family, grid=p.grid_dict())
+            except ValueError as e:
+                keep, why = False, f"the re-solve could not be stored: {e}"
+            else:
+                self.records[gid] = result
+                self._forget_cells(p)
+        self._tried(gid, cost_of(result), keep, why or o.why())
+        self.finished(gid, keep)
+
+    def _forget_cells(self, p: GridPoint) -> None:
+        """Drop the known certificates of every cell with ``p`` at a corner."""
+        known = self.state.certs.get(p.family, {})
+        at = [v for _, v in p.grid]
+        stale = [k for k in known if all(any(abs(v - e) <= 1e-9 * max(1.0, abs(v)) for e in lh) for v, lh in zip(at, k))]
+        for k in stale:
+            del known[k]
+        if stale:
+            self.state.save_certs(self.pdir)
+
+    def _tried(self, gid: str, new_cost: float | None, kept: bool, why: str) -> None:
+        o = self.resolving[gid]
+        self.outliers.tried[gid] = {"cost": o.cost, "new_cost": new_cost, "kept": kept, "why": why,
+                                    "from": list(o.neighbours)}
+        self.outliers.save(self.pdir)
+
     # -------------------------------------------------------------- certification and refinement
     def certify_and_refine(self, workers: int, scheduler: str | None, job) -> tuple[Path, dict, dict | None, bool]:
         """Certify the library, then refine (``generator.build.refine``) while cells fail and the
@@ -519,7 +597,7 @@ class _Run:
                 f"{t.family} {t.axis} {t.value:g}" for t in taken) + f" ({self.state.gaits_added(self.base)}/"
                 f"{budget} gaits of the budget)")
             self.extend(added)
-            if self.solve_all(workers, scheduler):
+            if self.solve_all(workers, scheduler) or self.resolve_outliers(workers, scheduler):
                 return self.assemble(True), rep.to_dict(), None, True
         move_into_place(work, self.out)
         self.clear_parts()
@@ -587,7 +665,7 @@ def build(
     fresh = not parts_dir(out).exists()
     run = _Run(sweep, out, resume=resume, progress=progress, rate_hz=rate_hz, log=log, solver=solver)
     try:
-        interrupted = run.solve_all(workers, scheduler)
+        interrupted = run.solve_all(workers, scheduler) or run.resolve_outliers(workers, scheduler)
     except SchedulerUnreachable:  # failed before any work: leave nothing behind
         if fresh:
             shutil.rmtree(run.pdir, ignore_errors=True)
@@ -604,4 +682,4 @@ def build(
     return BuildReport(out=written, total=len(run.points), solved=solved, failed=len(run.records) - solved,
                        resumed=run.resumed, solved_now=run.solved_now, wall_s=time.perf_counter() - t_start,
                        families=fams, interrupted=interrupted, certified=certified, refined=refined,
-                       transitions=trans)
+                       transitions=trans, outliers=run.outliers.summary() if sweep.outlier_tolerance > 0 else None)

@@ -1,0 +1,186 @@
+"""Cost outliers: a gait stuck in a costlier local optimum than its neighbours, re-solved from them.
+
+Continuation carries each gait's optimum from the neighbour it warm-started from, and the
+program is not convex: now and then a gait lands in a costlier local optimum than the gaits
+around it (on the s16 nightly's fast stairs down, ``stairs-rise-0.080-speed0.750`` cost 0.958
+where its neighbours cost 0.31-0.42; warm from either of them it solves at 0.371 and walks).
+Such a gait is a bad answer at its grid point and spoils every blend it takes part in: its
+neighbours are on another branch, so a blend between them is no gait (the cells around it
+fail their certificates).
+
+After the grid is solved (and after each refinement round), every solved gait whose cost lies
+more than ``tolerance`` above the line through its two neighbours along some axis (both solved,
+in its continuation regime, ``generator.families.Family.regime``) is solved again, warm from
+those neighbours, cheaper first (``generator.build.task.solve_task``, with the walk and the
+walk retry as any grid point).  The new solve replaces the stored gait only when it solved,
+walked and costs at least ``IMPROVEMENT`` less; its ``solver["replaced"]`` then records what it
+replaced.  Each gait is tried at most once per build; after a round whose replacements make new
+outliers, another round, up to ``ROUNDS``.
+
+State, in the build's checkpoint folder: ``outliers.json`` (every gait tried: its cost, the
+new cost, whether it was kept), written after each result (atomic, fsynced), so a killed build
+resumes without trying a gait twice; a replacement is the gait's own checkpoint, rewritten.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from gaitlib.generator.build.checkpoints import write_synced
+from gaitlib.generator.build.definition import GridPoint, Sweep, SweepError
+from gaitlib.generator.build.records import Record, is_solved
+from gaitlib.generator.families import family
+from gaitlib.library.gait import walk_of
+
+OUTLIERS_FILE = "outliers.json"
+IMPROVEMENT = 0.01  # a re-solve is kept when it costs at least this fraction less
+ROUNDS = 2  # at most this many rounds of re-solves per solved grid
+
+
+def cost_of(r: Record | None) -> float | None:
+    """The objective a solved record states (None: not solved, or no finite cost)."""
+    if r is None or not is_solved(r):
+        return None
+    c = (r.solver or {}).get("cost")
+    return float(c) if isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c) else None
+
+
+@dataclass(frozen=True)
+class Outlier:
+    """A gait to solve again: how far its cost lies above the line through ``neighbours`` (the two
+    along ``axis``, cheaper first), as a fraction."""
+
+    gait_id: str
+    neighbours: tuple[str, str]
+    axis: str
+    cost: float
+    line: float
+
+    @property
+    def excess(self) -> float:
+        return self.cost / self.line - 1.0
+
+    def why(self) -> str:
+        return (f"cost {self.cost:.4g}, {100 * self.excess:.0f} % above the line through its {self.axis} "
+                f"neighbours {self.neighbours[0]} and {self.neighbours[1]} ({self.line:.4g})")
+
+
+def find(sweep: Sweep, points: list[GridPoint], records: Mapping[str, Record], tolerance: float,
+         skip: set[str] | frozenset = frozenset()) -> list[Outlier]:
+    """The solved gaits of ``points`` whose cost lies more than ``tolerance`` above the line through
+    their two neighbours along some axis (the axis where it lies furthest above), worst first;
+    gaits in ``skip`` are left out."""
+    by_index = {(p.family, p.index): p for p in points}
+    out = []
+    for p in points:
+        c = cost_of(records.get(p.gait_id))
+        if p.gait_id in skip or c is None or c <= 0.0:
+            continue
+        fam = family(p.family)
+        regime = fam.regime(p.grid_dict())
+        best: Outlier | None = None
+        for k, (name, _) in enumerate(p.grid):
+            around = []
+            for step in (-1, 1):
+                idx = list(p.index)
+                idx[k] += step
+                q = by_index.get((p.family, tuple(idx)))
+                cq = None if q is None or fam.regime(q.grid_dict()) != regime else cost_of(records.get(q.gait_id))
+                if cq is None:
+                    break
+                around.append((q, cq))
+            if len(around) < 2:
+                continue
+            (lo, c_lo), (hi, c_hi) = around
+            x, x_lo, x_hi = p.grid[k][1], lo.grid[k][1], hi.grid[k][1]
+            line = c_lo + (c_hi - c_lo) * (x - x_lo) / (x_hi - x_lo)
+            if line <= 0.0 or c / line - 1.0 <= tolerance:
+                continue
+            nbs = tuple(g.gait_id for g, _ in sorted(around, key=lambda a: (a[1], a[0].gait_id)))
+            cand = Outlier(p.gait_id, nbs, name, c, line)
+            if best is None or cand.excess > best.excess:
+                best = cand
+        if best is not None:
+            out.append(best)
+    return sorted(out, key=lambda o: (-o.excess, o.gait_id))
+
+
+def better(old: Record, new: Record) -> tuple[bool, str]:
+    """Whether ``new`` replaces ``old``: it solved, walked and costs at least ``IMPROVEMENT`` less;
+    and why not, when it does not."""
+    c_old, c_new = cost_of(old), cost_of(new)
+    if c_new is None:
+        return False, f"the re-solve is {new.status}" + (f": {new.reason}" if new.reason else "")
+    if walk_of(new.simulation)[0] is not True:
+        return False, f"the re-solve (cost {c_new:.4g}) did not walk: {walk_of(new.simulation)[1] or 'not simulated'}"
+    if c_old is not None and c_new > (1.0 - IMPROVEMENT) * c_old:
+        return False, f"the re-solve costs {c_new:.4g}, not less than {c_old:.4g}"
+    return True, ""
+
+
+@dataclass
+class OutlierState:
+    """Every gait re-solved so far ({gait_id: {"cost", "new_cost", "kept", "why", "from"}}) and the
+    rounds run."""
+
+    tried: dict[str, dict[str, Any]] = field(default_factory=dict)
+    rounds: int = 0
+
+    @classmethod
+    def load(cls, pdir: Path) -> OutlierState:
+        f = pdir / OUTLIERS_FILE
+        if not f.exists():
+            return cls()
+        try:
+            d = json.loads(f.read_text(encoding="utf-8"))
+            return cls(tried={str(k): dict(v) for k, v in d["tried"].items()}, rounds=int(d["rounds"]))
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
+            raise SweepError(f"{pdir} holds an unreadable outlier state ({e}); delete {pdir} to start afresh") \
+                from None
+
+    def save(self, pdir: Path) -> None:
+        write_synced(pdir / OUTLIERS_FILE, json.dumps({"tried": self.tried, "rounds": self.rounds}, sort_keys=True))
+
+    def summary(self) -> dict[str, Any]:
+        """For the build report: gaits tried, replaced, and each replacement's costs."""
+        kept = {g: t for g, t in self.tried.items() if t.get("kept")}
+        return {"rounds": self.rounds, "tried": len(self.tried), "replaced": len(kept),
+                "replacements": {g: {"cost": t["cost"], "new_cost": t["new_cost"], "from": t["from"]}
+                                 for g, t in sorted(kept.items())}}
+
+
+class FixedPlanner:
+    """The planner interface ``generator.build.run`` dispatches from, over a fixed list of outliers:
+    each is dispatched once, warm from its two neighbours in turn."""
+
+    def __init__(self, outliers: list[Outlier]) -> None:
+        self.by_id = {o.gait_id: o for o in outliers}
+        self.order = [o.gait_id for o in outliers]
+        self.pending = set(self.order)
+        self.running: set[str] = set()
+
+    def next(self) -> tuple[str, str] | None:
+        for gid in self.order:
+            if gid in self.pending:
+                return gid, self.by_id[gid].neighbours[0]
+        return None
+
+    def neighbours(self, gid: str, n: int) -> list[str]:
+        return list(self.by_id[gid].neighbours[:n])
+
+    def start(self, gid: str) -> None:
+        self.pending.discard(gid)
+        self.running.add(gid)
+
+    def finish(self, gid: str, solved: bool) -> None:
+        self.running.discard(gid)
+        self.pending.discard(gid)
+
+    def requeue(self, gid: str) -> None:
+        self.running.discard(gid)
+        self.pending.add(gid)
