@@ -49,6 +49,24 @@ def test_an_outlier_lies_above_the_line_through_its_neighbours_of_its_regime():
     assert find(sw, pts, recs, 0.1) == []
 
 
+def test_a_gait_that_fell_is_solved_again_from_its_neighbours_that_walked():
+    sw = parse_sweep(STAIRS)
+    pts = sw.points()
+    recs = {p.gait_id: _rec(1.0 + p.grid_dict()["speed"]) for p in pts}
+    recs["stairs-rise+0.040-speed0.500"] = _rec(1.5, walked=False)  # on its lines, but it fell
+    recs["stairs-rise+0.040-speed0.400"] = _rec(1.4, walked=False)  # a neighbour that fell is no warm start
+    slow, o = find(sw, pts, recs, 0.1)  # both fell: worst first, then by id
+    assert o.gait_id == "stairs-rise+0.040-speed0.500" and o.line is None and o.excess == float("inf")
+    assert o.neighbours == ("stairs-rise+0.020-speed0.500", "stairs-rise+0.060-speed0.500")  # cheapest that walked
+    assert "it fell (a foot overhangs a tread)" in o.why()
+    assert slow.gait_id == "stairs-rise+0.040-speed0.400"
+    assert slow.neighbours == ("stairs-rise+0.020-speed0.400", "stairs-rise+0.060-speed0.400")  # not 0.5: it fell
+    assert [x.gait_id for x in find(sw, pts, recs, 0.1, skip={o.gait_id})] == [slow.gait_id]
+    # a fallen gait is replaced by any re-solve that walks, whatever its cost
+    assert better(_rec(1.0, walked=False), _rec(3.0)) == (True, "")
+    assert not better(_rec(1.0, walked=False), _rec(0.5, walked=False))[0]
+
+
 def test_a_resolve_replaces_only_a_cheaper_gait_that_walked():
     old = _rec(2.0)
     assert better(old, _rec(1.5)) == (True, "")

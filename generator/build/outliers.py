@@ -14,8 +14,10 @@ in its continuation regime, ``generator.families.Family.regime``) is solved agai
 those neighbours, cheaper first (``generator.build.task.solve_task``, with the walk and the
 walk retry as any grid point).  The new solve replaces the stored gait only when it solved,
 walked and costs at least ``IMPROVEMENT`` less; its ``solver["replaced"]`` then records what it
-replaced.  Each gait is tried at most once per build; after a round whose replacements make new
-outliers, another round, up to ``ROUNDS``.
+replaced.  A gait that solved but fell (after the walk retry) is likewise solved again, warm
+from its neighbours that walked (up to two, cheaper first); the new solve replaces it when it
+walked, whatever its cost.  Each gait is tried at most once per build; after a round whose
+replacements make new outliers, another round, up to ``ROUNDS``.
 
 State, in the build's checkpoint folder: ``outliers.json`` (every gait tried: its cost, the
 new cost, whether it was kept), written after each result (atomic, fsynced), so a killed build
@@ -52,72 +54,83 @@ def cost_of(r: Record | None) -> float | None:
 
 @dataclass(frozen=True)
 class Outlier:
-    """A gait to solve again: how far its cost lies above the line through ``neighbours`` (the two
-    along ``axis``, cheaper first), as a fraction."""
+    """A gait to solve again, warm from ``neighbours`` (cheaper first): its cost lies ``excess`` (a
+    fraction) above the line through its two neighbours along ``axis``, or it fell (``fell``:
+    then ``neighbours`` are its neighbours that walked, and ``line`` is None)."""
 
     gait_id: str
-    neighbours: tuple[str, str]
+    neighbours: tuple[str, ...]
     axis: str
     cost: float
-    line: float
+    line: float | None
+    fell: str = ""  # why it fell
 
     @property
     def excess(self) -> float:
-        return self.cost / self.line - 1.0
+        return math.inf if self.line is None else self.cost / self.line - 1.0
 
     def why(self) -> str:
+        if self.line is None:
+            return f"it fell ({self.fell}); solved again from its neighbours that walked, {', '.join(self.neighbours)}"
         return (f"cost {self.cost:.4g}, {100 * self.excess:.0f} % above the line through its {self.axis} "
                 f"neighbours {self.neighbours[0]} and {self.neighbours[1]} ({self.line:.4g})")
 
 
 def find(sweep: Sweep, points: list[GridPoint], records: Mapping[str, Record], tolerance: float,
          skip: set[str] | frozenset = frozenset()) -> list[Outlier]:
-    """The solved gaits of ``points`` whose cost lies more than ``tolerance`` above the line through
-    their two neighbours along some axis (the axis where it lies furthest above), worst first;
-    gaits in ``skip`` are left out."""
+    """The solved gaits of ``points`` to solve again: those that fell and have a neighbour that
+    walked, then those whose cost lies more than ``tolerance`` above the line through their two
+    neighbours along some axis (the axis where it lies furthest above), worst first; gaits in
+    ``skip`` are left out."""
     by_index = {(p.family, p.index): p for p in points}
     out = []
     for p in points:
-        c = cost_of(records.get(p.gait_id))
+        r = records.get(p.gait_id)
+        c = cost_of(r)
         if p.gait_id in skip or c is None or c <= 0.0:
             continue
         fam = family(p.family)
         regime = fam.regime(p.grid_dict())
-        best: Outlier | None = None
+        lines: list[Outlier] = []
+        walked: list[tuple[float, str]] = []
         for k, (name, _) in enumerate(p.grid):
             around = []
             for step in (-1, 1):
                 idx = list(p.index)
                 idx[k] += step
                 q = by_index.get((p.family, tuple(idx)))
-                cq = None if q is None or fam.regime(q.grid_dict()) != regime else cost_of(records.get(q.gait_id))
-                if cq is None:
-                    break
-                around.append((q, cq))
+                rq = None if q is None or fam.regime(q.grid_dict()) != regime else records.get(q.gait_id)
+                cq = cost_of(rq)
+                if cq is not None:
+                    around.append((q, cq))
+                    if walk_of(rq.simulation)[0] is True:
+                        walked.append((cq, q.gait_id))
             if len(around) < 2:
                 continue
             (lo, c_lo), (hi, c_hi) = around
             x, x_lo, x_hi = p.grid[k][1], lo.grid[k][1], hi.grid[k][1]
             line = c_lo + (c_hi - c_lo) * (x - x_lo) / (x_hi - x_lo)
-            if line <= 0.0 or c / line - 1.0 <= tolerance:
-                continue
-            nbs = tuple(g.gait_id for g, _ in sorted(around, key=lambda a: (a[1], a[0].gait_id)))
-            cand = Outlier(p.gait_id, nbs, name, c, line)
-            if best is None or cand.excess > best.excess:
-                best = cand
-        if best is not None:
-            out.append(best)
+            if line > 0.0 and c / line - 1.0 > tolerance:
+                nbs = tuple(g.gait_id for g, _ in sorted(around, key=lambda a: (a[1], a[0].gait_id)))
+                lines.append(Outlier(p.gait_id, nbs, name, c, line))
+        fell, why = walk_of(r.simulation)
+        if fell is False and walked:
+            out.append(Outlier(p.gait_id, tuple(g for _, g in sorted(walked)[:2]), "", c, None, why))
+        elif lines:
+            out.append(max(lines, key=lambda o: o.excess))
     return sorted(out, key=lambda o: (-o.excess, o.gait_id))
 
 
 def better(old: Record, new: Record) -> tuple[bool, str]:
-    """Whether ``new`` replaces ``old``: it solved, walked and costs at least ``IMPROVEMENT`` less;
-    and why not, when it does not."""
+    """Whether ``new`` replaces ``old``: it solved and walked, and ``old`` fell or ``new`` costs at
+    least ``IMPROVEMENT`` less; and why not, when it does not."""
     c_old, c_new = cost_of(old), cost_of(new)
     if c_new is None:
         return False, f"the re-solve is {new.status}" + (f": {new.reason}" if new.reason else "")
     if walk_of(new.simulation)[0] is not True:
         return False, f"the re-solve (cost {c_new:.4g}) did not walk: {walk_of(new.simulation)[1] or 'not simulated'}"
+    if walk_of(old.simulation)[0] is False:
+        return True, ""
     if c_old is not None and c_new > (1.0 - IMPROVEMENT) * c_old:
         return False, f"the re-solve costs {c_new:.4g}, not less than {c_old:.4g}"
     return True, ""
