@@ -37,13 +37,24 @@ def test_an_outlier_lies_above_the_line_through_its_neighbours_of_its_regime():
     assert o.excess == pytest.approx(2.0 / 1.58 - 1.0)
     assert "27 % above the line" in o.why()
     assert find(sw, pts, recs, 0.3) == []  # within the tolerance
-    assert find(sw, pts, recs, 0.1, skip={o.gait_id}) == []  # tried already
+    assert find(sw, pts, recs, 0.1, tried={o.gait_id}) == []  # tried already
     # the level gait is another regime: +2 cm has no line along rise (level and +4 cm), only along speed
     recs = {g: _rec(c) for g, c in cost.items()}
     recs["stairs-rise+0.000-speed0.500"] = _rec(0.1)  # the level gait far cheaper: not a neighbour of +2 cm
     recs["stairs-rise+0.020-speed0.500"] = _rec(1.8)  # 1.54 on its speed line: 17 % above it
     (o,) = find(sw, pts, recs, 0.1)
     assert o.gait_id == "stairs-rise+0.020-speed0.500" and o.axis == "speed"
+    # a gait replaced by a cheaper one: its neighbours (in its regime) are solved again from it, once
+    recs["stairs-rise+0.020-speed0.500"] = _rec(1.2)
+    spread = find(sw, pts, recs, 0.1, {}, {"stairs-rise+0.020-speed0.500": (1.8, 1.2)})
+    assert [(x.gait_id, x.neighbours, x.axis) for x in spread] == [
+        ("stairs-rise+0.020-speed0.400", ("stairs-rise+0.020-speed0.500",), "speed"),
+        ("stairs-rise+0.020-speed0.600", ("stairs-rise+0.020-speed0.500",), "speed"),
+        ("stairs-rise+0.040-speed0.500", ("stairs-rise+0.020-speed0.500",), "rise")]  # not the level gait
+    assert "was replaced by a cheaper gait (cost 1.8 -> 1.2)" in spread[0].why()
+    tried = {"stairs-rise+0.020-speed0.400": {"from": ["stairs-rise+0.020-speed0.500"]}}
+    assert len(find(sw, pts, recs, 0.1, tried, {"stairs-rise+0.020-speed0.500": (1.8, 1.2)})) == 2
+    recs["stairs-rise+0.020-speed0.500"] = _rec(1.8)
     # an unsolved neighbour (or one without a cost) gives no line
     recs["stairs-rise+0.020-speed0.600"] = _rec(None, status="failed")
     assert find(sw, pts, recs, 0.1) == []
@@ -61,7 +72,7 @@ def test_a_gait_that_fell_is_solved_again_from_its_neighbours_that_walked():
     assert "it fell (a foot overhangs a tread)" in o.why()
     assert slow.gait_id == "stairs-rise+0.040-speed0.400"
     assert slow.neighbours == ("stairs-rise+0.020-speed0.400", "stairs-rise+0.060-speed0.400")  # not 0.5: it fell
-    assert [x.gait_id for x in find(sw, pts, recs, 0.1, skip={o.gait_id})] == [slow.gait_id]
+    assert [x.gait_id for x in find(sw, pts, recs, 0.1, tried={o.gait_id})] == [slow.gait_id]
     # a fallen gait is replaced by any re-solve that walks, whatever its cost
     assert better(_rec(1.0, walked=False), _rec(3.0)) == (True, "")
     assert not better(_rec(1.0, walked=False), _rec(0.5, walked=False))[0]
@@ -89,8 +100,9 @@ def test_outlier_tolerance_is_validated():
 # ------------------------------------------------------------------ a build
 FLAT = "certify = false\nwalk_retry = false\n[families.flat]\nspeed = [0.4, 0.45, 0.5, 0.55, 0.6]\n"
 # the cost of each solve of a speed, in the order they run: 0.55 lands in a costlier optimum first, and
-# 0.45 too, but its re-solve finds nothing cheaper
-SCRIPT = {0.4: [0.8], 0.45: [1.6, 1.6], 0.5: [1.0], 0.55: [2.0, 1.1], 0.6: [1.2]}
+# 0.45 too, but its re-solve finds nothing cheaper; 0.5 and 0.6, solved again from the new 0.55,
+# find nothing cheaper either
+SCRIPT = {0.4: [0.8], 0.45: [1.6, 1.6], 0.5: [1.0, 1.05], 0.55: [2.0, 1.1], 0.6: [1.2, 1.3]}
 
 
 class CostScript:
@@ -126,12 +138,12 @@ def test_a_build_resolves_its_outliers_and_keeps_the_cheaper_gaits(small_flat, t
     marks.mkdir()
     rep = build(parse_sweep(FLAT), tmp_path / "lib.h5", workers=1, progress=False, log=lambda m: None,
                 solver=CostScript(small_flat, str(marks)))
-    assert rep.outliers["tried"] == 2 and rep.outliers["replaced"] == 1
+    assert rep.outliers["tried"] == 4 and rep.outliers["replaced"] == 1 and rep.outliers["rounds"] == 2
     assert rep.outliers["replacements"] == {"flat-speed0.550": {"cost": 2.0, "new_cost": 1.1,
                                                                 "from": ["flat-speed0.500", "flat-speed0.600"]}}
-    assert "cost outliers: 2 re-solved from their neighbours, 1 replaced" in rep.table()
-    assert sorted(f.name for f in marks.iterdir()) == ["0.400.0", "0.450.0", "0.450.1", "0.500.0", "0.550.0",
-                                                       "0.550.1", "0.600.0"]
+    assert "cost outliers: 4 re-solved from their neighbours, 1 replaced" in rep.table()
+    assert sorted(f.name for f in marks.iterdir()) == ["0.400.0", "0.450.0", "0.450.1", "0.500.0", "0.500.1",
+                                                       "0.550.0", "0.550.1", "0.600.0", "0.600.1"]
     with Library(tmp_path / "lib.h5") as lib:
         g = lib.get("flat-speed0.550", arrays=False)
         assert g.solver["cost"] == 1.1 and g.warm_start == "flat-speed0.500"
@@ -167,7 +179,8 @@ def test_a_resumed_build_does_not_try_an_outlier_twice(small_flat, tmp_path):
     finally:
         run_mod._Run.clear_parts = orig
     state = json.loads((parts_dir(out) / OUTLIERS_FILE).read_text())
-    assert sorted(state["tried"]) == ["flat-speed0.450", "flat-speed0.550"] and state["rounds"] == 1
+    assert sorted(state["tried"]) == ["flat-speed0.450", "flat-speed0.500", "flat-speed0.550", "flat-speed0.600"]
+    assert state["rounds"] == 2 and state["tried"]["flat-speed0.500"]["from"] == ["flat-speed0.550"]
     n = len(list(marks.iterdir()))
     rep = build(parse_sweep(FLAT), out, resume=True, **run_kw)
     assert len(list(marks.iterdir())) == n and rep.resumed == 5  # nothing solved again

@@ -16,8 +16,12 @@ walk retry as any grid point).  The new solve replaces the stored gait only when
 walked and costs at least ``IMPROVEMENT`` less; its ``solver["replaced"]`` then records what it
 replaced.  A gait that solved but fell (after the walk retry) is likewise solved again, warm
 from its neighbours that walked (up to two, cheaper first); the new solve replaces it when it
-walked, whatever its cost.  Each gait is tried at most once per build; after a round whose
-replacements make new outliers, another round, up to ``ROUNDS``.
+walked, whatever its cost.  A replacement is on a cheaper branch than its neighbours were, and a
+blend between branches is no gait: so in the next round each neighbour of a gait replaced (in its
+regime, along every axis) is solved again warm from it, and replaced in turn when that is cheaper;
+the cheaper branch spreads until no neighbour gains (measured on the e71f507 nightly: without the
+spread, the replacements made 2 cells pass and 2 fail).  A gait is tried at most once from each
+warm start; rounds go on while they replace anything, up to ``ROUNDS``.
 
 State, in the build's checkpoint folder: ``outliers.json`` (every gait tried: its cost, the
 new cost, whether it was kept), written after each result (atomic, fsynced), so a killed build
@@ -41,7 +45,7 @@ from gaitlib.library.gait import walk_of
 
 OUTLIERS_FILE = "outliers.json"
 IMPROVEMENT = 0.01  # a re-solve is kept when it costs at least this fraction less
-ROUNDS = 2  # at most this many rounds of re-solves per solved grid
+ROUNDS = 8  # at most this many rounds of re-solves per solved grid
 
 
 def cost_of(r: Record | None) -> float | None:
@@ -55,8 +59,10 @@ def cost_of(r: Record | None) -> float | None:
 @dataclass(frozen=True)
 class Outlier:
     """A gait to solve again, warm from ``neighbours`` (cheaper first): its cost lies ``excess`` (a
-    fraction) above the line through its two neighbours along ``axis``, or it fell (``fell``:
-    then ``neighbours`` are its neighbours that walked, and ``line`` is None)."""
+    fraction) above the line through its two neighbours along ``axis``; or it fell (``fell``: then
+    ``neighbours`` are its neighbours that walked, and ``line`` is None); or its neighbour
+    ``neighbours[0]`` was just replaced by a cheaper gait (``spread``: that neighbour's old and new
+    cost; ``line`` None)."""
 
     gait_id: str
     neighbours: tuple[str, ...]
@@ -64,12 +70,19 @@ class Outlier:
     cost: float
     line: float | None
     fell: str = ""  # why it fell
+    spread: tuple[float, float] | None = None
 
     @property
     def excess(self) -> float:
+        if self.spread is not None:
+            return 0.0
         return math.inf if self.line is None else self.cost / self.line - 1.0
 
     def why(self) -> str:
+        if self.spread is not None:
+            a, b = self.spread
+            return (f"its {self.axis} neighbour {self.neighbours[0]} was replaced by a cheaper gait (cost {a:.4g} -> "
+                    f"{b:.4g}); solved again from it")
         if self.line is None:
             return f"it fell ({self.fell}); solved again from its neighbours that walked, {', '.join(self.neighbours)}"
         return (f"cost {self.cost:.4g}, {100 * self.excess:.0f} % above the line through its {self.axis} "
@@ -77,17 +90,23 @@ class Outlier:
 
 
 def find(sweep: Sweep, points: list[GridPoint], records: Mapping[str, Record], tolerance: float,
-         skip: set[str] | frozenset = frozenset()) -> list[Outlier]:
+         tried: Mapping[str, Mapping[str, Any]] | set[str] | frozenset = frozenset(),
+         replaced: Mapping[str, tuple[float, float]] | None = None) -> list[Outlier]:
     """The solved gaits of ``points`` to solve again: those that fell and have a neighbour that
     walked, then those whose cost lies more than ``tolerance`` above the line through their two
-    neighbours along some axis (the axis where it lies furthest above), worst first; gaits in
-    ``skip`` are left out."""
+    neighbours along some axis (the axis where it lies furthest above), worst first, then the
+    neighbours of the gaits just ``replaced`` ({gait_id: (old cost, new cost)}), warm from them.
+    ``tried``: the gaits tried before (``OutlierState.tried``: each with the warm starts ``from``
+    it was tried from); they are not found again as outliers, nor from a warm start they were
+    tried from."""
     by_index = {(p.family, p.index): p for p in points}
-    out = []
+    by_id = {p.gait_id: p for p in points}
+    out = _spread(by_index, by_id, records, tried, replaced or {})
+    spreading = {o.gait_id for o in out}
     for p in points:
         r = records.get(p.gait_id)
         c = cost_of(r)
-        if p.gait_id in skip or c is None or c <= 0.0:
+        if p.gait_id in tried or p.gait_id in spreading or c is None or c <= 0.0:
             continue
         fam = family(p.family)
         regime = fam.regime(p.grid_dict())
@@ -121,6 +140,38 @@ def find(sweep: Sweep, points: list[GridPoint], records: Mapping[str, Record], t
     return sorted(out, key=lambda o: (-o.excess, o.gait_id))
 
 
+def _tried_from(tried: Mapping[str, Any] | set[str] | frozenset, gid: str) -> set[str]:
+    t = tried.get(gid) if isinstance(tried, Mapping) else None
+    return set(t.get("from", ())) if isinstance(t, Mapping) else set()
+
+
+def _spread(by_index: dict, by_id: dict, records: Mapping[str, Record], tried: Any,
+            replaced: Mapping[str, tuple[float, float]]) -> list[Outlier]:
+    """The regime neighbours of each gait in ``replaced`` to solve again warm from it (one candidate
+    per neighbour: from its cheapest replaced neighbour); not the replaced gaits themselves."""
+    best: dict[str, Outlier] = {}
+    for sid, costs in sorted(replaced.items()):
+        s = by_id.get(sid)
+        if s is None or walk_of(getattr(records.get(sid), "simulation", None))[0] is not True:
+            continue
+        fam = family(s.family)
+        regime = fam.regime(s.grid_dict())
+        for k, (name, _) in enumerate(s.grid):
+            for step in (-1, 1):
+                idx = list(s.index)
+                idx[k] += step
+                q = by_index.get((s.family, tuple(idx)))
+                if q is None or q.gait_id in replaced or fam.regime(q.grid_dict()) != regime:
+                    continue
+                c = cost_of(records.get(q.gait_id))
+                if c is None or sid in _tried_from(tried, q.gait_id):
+                    continue
+                cand = Outlier(q.gait_id, (sid,), name, c, None, spread=tuple(costs))
+                if q.gait_id not in best or costs[1] < best[q.gait_id].spread[1]:
+                    best[q.gait_id] = cand
+    return list(best.values())
+
+
 def better(old: Record, new: Record) -> tuple[bool, str]:
     """Whether ``new`` replaces ``old``: it solved and walked, and ``old`` fell or ``new`` costs at
     least ``IMPROVEMENT`` less; and why not, when it does not."""
@@ -138,7 +189,9 @@ def better(old: Record, new: Record) -> tuple[bool, str]:
 
 @dataclass
 class OutlierState:
-    """Every gait re-solved so far ({gait_id: {"cost", "new_cost", "kept", "why", "from"}}) and the
+    """Every gait re-solved so far, by id: ``cost`` (before its first re-solve), ``new_cost`` (its
+    last re-solve's), ``from`` (every warm start it was re-solved from), ``why``, ``kept`` (it was
+    replaced), and when it was: ``replaced_in`` (the round), ``before`` and ``kept_cost``; and the
     rounds run."""
 
     tried: dict[str, dict[str, Any]] = field(default_factory=dict)
@@ -159,11 +212,24 @@ class OutlierState:
     def save(self, pdir: Path) -> None:
         write_synced(pdir / OUTLIERS_FILE, json.dumps({"tried": self.tried, "rounds": self.rounds}, sort_keys=True))
 
+    def record(self, gid: str, o: Outlier, new_cost: float | None, kept: bool, why: str) -> None:
+        """The re-solve of ``o`` in this round: its cost ``new_cost``, replaced (``kept``) or not, why."""
+        t = self.tried.setdefault(gid, {"cost": o.cost, "from": [], "kept": False})
+        t["from"] = sorted(set(t["from"]) | set(o.neighbours))
+        t["new_cost"], t["why"] = new_cost, why
+        if kept:
+            t.update(kept=True, replaced_in=self.rounds, before=o.cost, kept_cost=new_cost)
+
+    def last_replaced(self) -> dict[str, tuple[float, float]]:
+        """{gait_id: (cost before, cost after)} of the gaits replaced in the last round run."""
+        return {g: (t["before"], t["kept_cost"]) for g, t in self.tried.items()
+                if t.get("kept") and t.get("replaced_in") == self.rounds}
+
     def summary(self) -> dict[str, Any]:
         """For the build report: gaits tried, replaced, and each replacement's costs."""
         kept = {g: t for g, t in self.tried.items() if t.get("kept")}
         return {"rounds": self.rounds, "tried": len(self.tried), "replaced": len(kept),
-                "replacements": {g: {"cost": t["cost"], "new_cost": t["new_cost"], "from": t["from"]}
+                "replacements": {g: {"cost": t["cost"], "new_cost": t["kept_cost"], "from": t["from"]}
                                  for g, t in sorted(kept.items())}}
 
 

@@ -513,7 +513,8 @@ class _Run:
         ends = {p.gait_id for t in self.pairs.values() for p in (t.source, t.target)}
         interrupted = False
         while tol > 0 and self.outliers.rounds < ROUNDS_OF_OUTLIERS:
-            todo = find(self.sweep, self.points, self.records, tol, set(self.outliers.tried) | ends)
+            todo = [o for o in find(self.sweep, self.points, self.records, tol, self.outliers.tried,
+                                    self.outliers.last_replaced()) if o.gait_id not in ends]
             if not todo:
                 break
             self.outliers.rounds += 1
@@ -559,9 +560,7 @@ class _Run:
             self.state.save_certs(self.pdir)
 
     def _tried(self, gid: str, new_cost: float | None, kept: bool, why: str) -> None:
-        o = self.resolving[gid]
-        self.outliers.tried[gid] = {"cost": o.cost, "new_cost": new_cost, "kept": kept, "why": why,
-                                    "from": list(o.neighbours)}
+        self.outliers.record(gid, self.resolving[gid], new_cost, kept, why)
         self.outliers.save(self.pdir)
 
     # -------------------------------------------------------------- certification and refinement
