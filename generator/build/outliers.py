@@ -39,6 +39,7 @@ from typing import Any
 
 from gaitlib.generator.build.checkpoints import write_synced
 from gaitlib.generator.build.definition import GridPoint, Sweep, SweepError
+from gaitlib.generator.build.planner import Dispatch
 from gaitlib.generator.build.records import Record, is_solved
 from gaitlib.generator.families import family
 from gaitlib.library.gait import walk_of
@@ -233,7 +234,7 @@ class OutlierState:
                                  for g, t in sorted(kept.items())}}
 
 
-class FixedPlanner:
+class FixedPlanner(Dispatch):
     """The planner interface ``generator.build.run`` dispatches from, over a fixed list of outliers:
     each is dispatched once, warm from its two neighbours in turn."""
 
@@ -252,14 +253,3 @@ class FixedPlanner:
     def neighbours(self, gid: str, n: int) -> list[str]:
         return list(self.by_id[gid].neighbours[:n])
 
-    def start(self, gid: str) -> None:
-        self.pending.discard(gid)
-        self.running.add(gid)
-
-    def finish(self, gid: str, solved: bool) -> None:
-        self.running.discard(gid)
-        self.pending.discard(gid)
-
-    def requeue(self, gid: str) -> None:
-        self.running.discard(gid)
-        self.pending.add(gid)

@@ -45,7 +45,26 @@ def _dist(a: tuple[float, ...], b: tuple[float, ...]) -> float:
     return math.sqrt(sum((x - y) ** 2 for x, y in zip(a, b)))
 
 
-class Planner:
+class Dispatch:
+    """What the build's dispatcher keeps per planner: the points ``pending`` and ``running``."""
+
+    pending: set[str]
+    running: set[str]
+
+    def start(self, gid: str) -> None:
+        self.pending.discard(gid)
+        self.running.add(gid)
+
+    def finish(self, gid: str, solved: bool) -> None:
+        self.running.discard(gid)
+        self.pending.discard(gid)
+
+    def requeue(self, gid: str) -> None:
+        self.running.discard(gid)
+        self.pending.add(gid)
+
+
+class Planner(Dispatch):
     """Chooses the next point and its warm start: nearest pending point to a solved one.
 
     ``next()`` picks the pending point nearest a solved one of its regime (family, and for
@@ -152,21 +171,11 @@ class Planner:
         cands = [g for g in self.pending if self.regime[g] == reg]
         return min(cands, key=lambda g: (_dist(self.x[g], anchor), g))
 
-    def start(self, gid: str) -> None:
-        self.pending.discard(gid)
-        self.running.add(gid)
-
     def finish(self, gid: str, solved: bool) -> None:
-        self.running.discard(gid)
-        self.pending.discard(gid)
+        super().finish(gid, solved)
         self.done.add(gid)
         if solved:
             self.solved.add(gid)
-
-    def requeue(self, gid: str) -> None:
-        self.running.discard(gid)
-        self.pending.add(gid)
-
 
 def continuation_order(points: list[GridPoint]) -> list[tuple[GridPoint, GridPoint | None]]:
     """The one-worker order (assuming every gait solves): (point, warm-start neighbour or None)."""
