@@ -44,7 +44,7 @@ from gaitlib.generator.build.checkpoints import (
 from gaitlib.generator.build.definition import GridPoint, Sweep, SweepError, TransitionPair
 from gaitlib.generator.build.executors import Executor, SchedulerUnreachable, make_executor
 from gaitlib.generator.build.outliers import ROUNDS as ROUNDS_OF_OUTLIERS
-from gaitlib.generator.build.outliers import FixedPlanner, OutlierState, better, cost_of, find
+from gaitlib.generator.build.outliers import FixedPlanner, Outlier, OutlierState, better, cost_of, find
 from gaitlib.generator.build.planner import WARM_STARTS, Planner
 from gaitlib.generator.build.records import Record, failure_record, is_cold, is_solved, solve_time
 from gaitlib.generator.build.refine import RefineState, budget_gaits, choose, library_attr, propose
@@ -261,7 +261,7 @@ class _Run:
         self.prov = gait_provenance(sweep.text)
         self.state = RefineState.load(self.pdir)  # what a refinement killed before had added
         self.outliers = OutlierState.load(self.pdir)  # the cost outliers re-solved before a kill
-        self.resolving: dict[str, Any] | None = None  # while re-solving outliers: their records before
+        self.resolving: dict[str, Outlier] | None = None  # while re-solving outliers: them, by gait id
         self.refining = False  # set by build(): write the families' ``refined`` attribute
         self.records: dict[str, Record] = {}
         self.extend(self.state.added)  # the points, refined ones included
