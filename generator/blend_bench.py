@@ -140,33 +140,24 @@ def cell_points(lib: Library, family: str) -> list[dict[str, float]]:
 
 
 def lookup_times(lib: Library, family: str, pts: list[dict[str, float]], method: str,
-                 repeats: int = 5) -> list[tuple[float, float]]:
+                 repeats: int = 5, warm: bool = True) -> list[tuple[float, float]]:
     """(wall s, CPU s of this process) of each lookup (without any check), ``repeats`` per point
-    after one warm-up lookup (the CPU time is the steadier figure on a busy machine)."""
+    after one warm-up lookup (the CPU time is the steadier figure on a busy machine); without
+    ``warm`` (``--cold``), each point's one lookup, no warm-up.  Refused points are left out."""
     out = []
     for pt in pts:
-        try:
-            _lookup(lib, family, pt, method, True)
-        except QueryError:
-            continue
-        for _ in range(repeats):
+        if warm:
+            try:
+                _lookup(lib, family, pt, method, True)
+            except QueryError:
+                continue
+        for _ in range(repeats if warm else 1):
             t0, c0 = time.perf_counter(), time.process_time()
-            _lookup(lib, family, pt, method, True)
+            try:
+                _lookup(lib, family, pt, method, True)
+            except QueryError:
+                break
             out.append((time.perf_counter() - t0, time.process_time() - c0))
-    return out
-
-
-def cold_times(lib: Library, family: str, pts: list[dict[str, float]]) -> list[tuple[float, float]]:
-    """(wall s, CPU s) of each point's one mode-aligned lookup (no warm-up: ``--cold``); refused
-    points are left out."""
-    out = []
-    for pt in pts:
-        t0, c0 = time.perf_counter(), time.process_time()
-        try:
-            _lookup(lib, family, pt, "mode-aligned", True)
-        except QueryError:
-            continue
-        out.append((time.perf_counter() - t0, time.process_time() - c0))
     return out
 
 
@@ -234,7 +225,7 @@ def main(argv: list[str] | None = None) -> int:
             if not a.lookup_only:
                 rows.append(measure(lib, fam, pts, method, a.allow_uncertified, a.walk, a.strides))
             if a.cold:
-                times["mode-aligned, cold"] += cold_times(lib, fam, pts)
+                times["mode-aligned, cold"] += lookup_times(lib, fam, pts, "mode-aligned", warm=False)
                 continue
             for m in times if not a.cells else ():
                 times[m] += lookup_times(lib, fam, pts, m)
