@@ -66,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     from gaitlib.generator.certify import certify_library
     from gaitlib.generator.pipeline import gait_provenance
     from gaitlib.library.certificates import cell_corners, cell_key
-    from gaitlib.library.reader import Library
+    from gaitlib.library.reader import Library, LibraryError
     from gaitlib.library.writer import LibraryWriter
 
     ap = argparse.ArgumentParser(prog="outlier_bench", description=__doc__.split("\n")[0])
@@ -75,8 +75,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--tolerance", type=float, default=0.1)
     a = ap.parse_args(argv)
+    if a.workers < 1:
+        ap.error(f"--workers = {a.workers} must be >= 1")
+    if not 0.0 < a.tolerance <= 10.0:
+        ap.error(f"--tolerance = {a.tolerance:g} must be in (0, 10] (the fraction above the neighbours' line)")
     t0 = time.perf_counter()
-    with Library(a.library) as lib:
+    try:
+        lib = Library(a.library)
+    except LibraryError as e:
+        ap.error(str(e))
+    with lib:
         recs, samples, st = resolve(lib, a.workers, a.tolerance)
         wall = time.perf_counter() - t0
         with LibraryWriter(a.out, gait_provenance(lib.provenance["sweep"])) as w:
