@@ -465,7 +465,10 @@ def test_viewer_iframe_connects_and_plays(browser, live_server, api):
         frame_el = page.locator("iframe#viser")
         assert frame_el.is_visible()
         player = url.replace("//127.0.0.1:", "//localhost:")  # its own site, so its own renderer process
-        assert frame_el.get_attribute("src").startswith(player + "?websocket=ws://localhost:")  # with the tab's token
+        src = frame_el.get_attribute("src")
+        assert src.startswith(player + "?websocket=ws://localhost:")  # with the tab's token
+        # headless Chromium without a GPU draws WebGL in software: half resolution, and no shadow maps
+        assert src.endswith(f"/tab/{page.locator('body').get_attribute('data-tab')}/software&fixedDpr=0.5"), src
         assert urlparse(url).hostname in LOCAL_HOSTS
         frame = page.frame_locator("iframe#viser")
         frame_el.scroll_into_view_if_needed()

@@ -107,15 +107,44 @@ def test_a_tab_token_reaches_only_its_client_and_a_request_waits_for_it(lib_path
 
 
 @contextlib.contextmanager
-def _one_tab(lib_path: Path, token: str):  # noqa: F811
+def _one_tab(lib_path: Path, token: str, suffix: str = ""):  # noqa: F811
     """A viewer on ``lib_path`` with one fake browser in page tab ``token``: ``(viewer, its session)``."""
     pytest.importorskip("yourdfpy", reason="viser.extras.ViserUrdf needs yourdfpy (viser[urdf])")
     with Library(lib_path) as lib:
         v = Viewer(lambda: lib, port=free_port())
         v.start()
-        c = _Browser(v.port, f"/tab/{token}")
+        c = _Browser(v.port, f"/tab/{token}{suffix}")
         try:
             yield v, wait_for(lambda: v.tab(token))
+        finally:
+            c.close()
+            v.stop()
+
+
+@pytest.mark.parametrize("suffix, software", [("", False), ("/software", True)])
+def test_a_tab_that_renders_in_software_gets_no_shadow_maps(lib_path, monkeypatch, suffix, software):  # noqa: F811
+    """The page appends /software to its tab's path when its WebGL has no GPU: that player's lights cast
+    no shadows (one render pass a frame instead of two); the token is the same either way."""
+    from viser._scene_api import SceneApi
+
+    calls = []
+    real = SceneApi.configure_default_lights
+    monkeypatch.setattr(SceneApi, "configure_default_lights",
+                        lambda self, *a, **k: (calls.append(k), real(self, *a, **k))[1])
+    with _one_tab(lib_path, "tabSOFT001", suffix) as (v, s):
+        assert s.token == "tabSOFT001" and s.software is software
+        assert calls == ([{"enabled": True, "cast_shadow": False}] if software else [])
+        assert v.tab_request("tabSOFT001", {"action": "step", "frames": 1})["connected"]
+
+
+def test_a_tab_path_with_anything_else_after_the_token_is_no_tab(lib_path):  # noqa: F811
+    with Library(lib_path) as lib:
+        v = Viewer(lambda: lib, port=free_port())
+        v.start()
+        c = _Browser(v.port, "/tab/tabWRONG01/gpu")
+        try:
+            wait_for(lambda: v._sessions)
+            assert v.tab("tabWRONG01") is None and [s.token for s in v._sessions.values()] == [None]
         finally:
             c.close()
             v.stop()

@@ -40,11 +40,13 @@ function softwareWebGL() {
 }
 
 /** The iframe's address: the player's page, told to connect on this tab's websocket path (and, with
- * software WebGL, to draw at half resolution: a quarter of the pixels, so it keeps up with playback). */
+ * software WebGL, to draw at half resolution, a quarter of the pixels, and without shadow maps, one
+ * render pass instead of two: so it keeps up with playback). */
 export function viewerFrameUrl(url, token) {
   const base = playerUrl(url);
-  const ws = base.replace(/^http/, "ws").replace(/\/$/, "") + "/tab/" + token;
-  return `${base}?websocket=${ws}` + (softwareWebGL() ? "&fixedDpr=0.5" : "");
+  const software = softwareWebGL();
+  const ws = base.replace(/^http/, "ws").replace(/\/$/, "") + "/tab/" + token + (software ? "/software" : "");
+  return `${base}?websocket=${ws}` + (software ? "&fixedDpr=0.5" : "");
 }
 
 export function renderViewer(url) {

@@ -73,8 +73,9 @@ class Session:
     """
 
     def __init__(self, get_library: Callable[[], Library], client: Any, token: str | None = None,
-                 initial: dict[str, Any] | None = None) -> None:
+                 initial: dict[str, Any] | None = None, software: bool = False) -> None:
         self._get_library = get_library
+        self.software = software  # the tab renders WebGL in software: no shadow maps
         self.client = client
         self.token = token  # the page tab this client sits in (its iframe's token), None if opened alone
         self.lock = threading.RLock()
@@ -118,6 +119,8 @@ class Session:
         from viser.extras import ViserUrdf
 
         scene = self.client.scene
+        if self.software:  # a shadow map is one more render pass per frame, on the CPU without a GPU
+            scene.configure_default_lights(enabled=True, cast_shadow=False)
         self.robot_frame = scene.add_frame("/robot", show_axes=False)
         self.urdf = ViserUrdf(self.client, urdf_path(), root_node_name="/robot")
         self.urdf_joints = list(self.urdf.get_actuated_joint_names())

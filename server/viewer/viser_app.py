@@ -24,7 +24,7 @@ from typing import Any
 
 from gaitlib.library.reader import Library
 from gaitlib.server.viewer.sessions import Session
-from gaitlib.server.viewer.tabs import TOKEN_RE, tab_token
+from gaitlib.server.viewer.tabs import TOKEN_RE, tab_software, tab_token
 
 __all__ = ["Viewer"]
 
@@ -134,7 +134,8 @@ class Viewer:
         with self._lock:
             initial = self._wanted.get(token) if token else None
         try:
-            session = Session(self.library, client, token=token, initial=initial)
+            session = Session(self.library, client, token=token, initial=initial,
+                              software=tab_software(client))
         except Exception as e:  # e.g. yourdfpy (needed by ViserUrdf) is not installed
             log.exception("viewer: building the state of client %s failed", client.client_id)
             try:
