@@ -21,11 +21,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from gaitlib.generator.families import FAMILIES, FamilyError, family
+from gaitlib.generator.families import FAMILIES
 from gaitlib.generator.modes import FixedStates, Mode, ModeSequence
 from gaitlib.generator.rows import IMPULSE_SCALE, N_ROWS
 from gaitlib.generator.spec import GaitSpec
 from gaitlib.generator.terrain import Flat, Joined, Piles, Stairs, Terrain, terrain_from_dict
+from gaitlib.library import points
 from gaitlib.library.piecewise import PiecewiseTrajectory
 
 STEPS_RANGE = (2, 4)
@@ -54,37 +55,14 @@ class Point:
 
 
 def parse_point(text: str, option: str) -> Point:
-    """``FAMILY:AXIS=V[,AXIS=V...]`` -> a ``Point`` (every axis of the family, in range)."""
-    name, sep, rest = str(text).partition(":")
+    """``FAMILY:AXIS=V[,AXIS=V...]`` -> a ``Point`` (every axis of the family, in range): the
+    syntax of ``library.points``, against the family registry."""
+    ranges = {f.name: [(a.name, *a.range) for a in f.axes] for f in FAMILIES.values()}
     try:
-        fam = family(name.strip())
-    except FamilyError as e:
+        name, grid = points.parse_point(text, ranges)
+    except points.PointError as e:
         raise TransitionError(f"{option} {text!r}: {e}") from None
-    if not sep or not rest.strip():
-        raise TransitionError(f"{option} {text!r}: give the point as {fam.name}:"
-                              + ",".join(f"{a.name}=V" for a in fam.axes))
-    given: dict[str, float] = {}
-    for part in rest.split(","):
-        key, eq, value = part.partition("=")
-        key = key.strip()
-        try:
-            axis = fam.axis_named(key)
-        except FamilyError as e:
-            raise TransitionError(f"{option} {text!r}: {e}") from None
-        try:
-            v = float(value) if eq else float("nan")
-        except ValueError:
-            v = float("nan")
-        if not np.isfinite(v):
-            raise TransitionError(f"{option} {text!r}: {key} must be a number, got {value!r}")
-        lo, hi = axis.range
-        if not lo <= v <= hi:
-            raise TransitionError(f"{option} {text!r}: {key} = {v:g} is outside the valid range [{lo:g}, {hi:g}]")
-        given[key] = v
-    missing = [a.name for a in fam.axes if a.name not in given]
-    if missing:
-        raise TransitionError(f"{option} {text!r}: missing axis {missing} of family {fam.name!r}")
-    return Point(fam.name, {a.name: given[a.name] for a in fam.axes})
+    return Point(name, grid)
 
 
 def point_spec(p: Point) -> GaitSpec:
