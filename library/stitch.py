@@ -1,0 +1,280 @@
+"""Walks stitched from pieces: stretches of gaits and transitions, one after another, as one trajectory.
+
+A ``Piece`` is a stretch ``[a, b]`` (s, from its trajectory's start) of one continuous trajectory:
+a stored gait's exact trajectory (``Gait.trajectory()``), a blend's (``interpolate.BlendTrajectory``)
+or a transition's.  A periodic piece (one with a ``stride``) runs past its trajectory's end into
+the next strides, each moved by the stride: ``[0, 2 T]`` are two strides.  ``stitch`` places the
+pieces one after another in time and space and samples them as one ``Walk`` (a ``Trajectory``):
+
+* placement: a piece's base (``base_x``, ``base_z``) is moved by its ``shift``.  Unless it is given,
+  the shift puts the stance foot of the piece's first mode on the foothold of the previous piece's
+  last mode (the first piece is not moved): the foot that stands at the seam stays where it stands.
+* seams: pieces meet at mid-stance (a stride boundary, a transition's ends), never at a touchdown,
+  so the stance across a seam is one mode (``StitchError`` when the two sides disagree), and so is
+  the stance across a periodic piece's stride boundary.  Modes are numbered along the whole walk;
+  ``stance`` and ``footholds`` give each mode's side and foothold, ``touchdowns`` every touchdown.
+* samples: uniform at ``rate_hz`` from 0, the end instant included (``piecewise.uniform_times``); a
+  sample at a seam is the later piece's, one on a touchdown instant the post-impact state (as in
+  every ``Trajectory``).  Each sample is its piece's exact trajectory at that time.
+* junctions: at every seam and stride boundary, the state at the end of the earlier side and at the
+  start of the later one, evaluated exactly (not from the samples): the largest jumps of q and v
+  (with the coordinate), and of the standing foot's foothold.  A junction is not a touchdown: a
+  continuous walk has jumps near zero there (a transition meets its gaits within its boundary
+  tolerance, a blend's stride meets the next within what its projection leaves).
+
+``generator.transition_sim`` walks A, T, B with this; ``library.route`` a whole route.
+Imports only numpy and the standard library.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from gaitlib.library.piecewise import CallableTrajectory, uniform_times
+from gaitlib.library.trajectory import Trajectory
+
+__all__ = ["Junction", "Piece", "StitchError", "Walk", "stitch"]
+
+FIELDS = ("q", "v", "vdot", "u", "forces")
+SNAP_S = 1e-9  # s: a sample this close to a touchdown is put on it (post-impact, as its piece evaluates it)
+
+
+class StitchError(ValueError):
+    """Pieces that cannot follow one another (the stance at a seam differs, a span is empty or past a
+    transition's ends); the message names the pieces."""
+
+
+@dataclass
+class Piece:
+    """A stretch ``[a, b]`` of ``traj`` (see the module docstring).  ``footholds`` (M, 2): the stance
+    foot's (x, z) in each mode of ``traj``; ``stride`` (dx, dz): periodic, else the piece must lie
+    within the trajectory; ``shift`` (dx, dz) of its base, None: placed by ``stitch``."""
+
+    traj: CallableTrajectory
+    footholds: np.ndarray
+    a: float
+    b: float
+    stride: np.ndarray | None = None
+    shift: np.ndarray | None = None
+    label: str = ""
+
+    def __post_init__(self) -> None:
+        self.footholds = np.asarray(self.footholds, dtype=float).reshape(-1, 2)
+        self.stride = None if self.stride is None else np.asarray(self.stride, dtype=float).reshape(2)
+        if len(self.footholds) != len(self.traj.stance):
+            raise StitchError(f"piece {self.label!r}: {len(self.footholds)} footholds for "
+                              f"{len(self.traj.stance)} modes")
+        if not self.b > self.a:
+            raise StitchError(f"piece {self.label!r} spans [{self.a:g}, {self.b:g}] s: it must last > 0 s")
+        if self.stride is None and (self.a < -SNAP_S or self.b > self.period + SNAP_S):
+            raise StitchError(f"piece {self.label!r} spans [{self.a:g}, {self.b:g}] s, beyond its "
+                              f"{self.period:g} s (only a periodic piece runs on)")
+
+    @property
+    def period(self) -> float:
+        return float(self.traj.end - self.traj.start)
+
+    @property
+    def duration(self) -> float:
+        return float(self.b - self.a)
+
+    def _stride_of(self, u: np.ndarray) -> np.ndarray:
+        """The stride index of each time ``u`` (0 for a non-periodic piece)."""
+        if self.stride is None:
+            return np.zeros(np.shape(u), dtype=int)
+        return np.floor(np.asarray(u, dtype=float) / self.period + 1e-12).astype(int)
+
+    def touchdowns(self) -> list[tuple[float, int, float]]:
+        """(u, stride index, the trajectory's own touchdown time) of each touchdown strictly inside ``[a, b]``."""
+        td = np.asarray(self.traj.touchdowns, dtype=float)
+        strides = range(int(self._stride_of(self.a)), int(self._stride_of(self.b)) + 1)
+        out = []
+        for j in strides:
+            for tau in td:
+                u = j * self.period + (tau - self.traj.start)
+                if self.a + SNAP_S < u < self.b - SNAP_S:
+                    out.append((float(u), j, float(tau)))
+        return out
+
+    def evaluate(self, j: np.ndarray, tau: np.ndarray) -> dict[str, np.ndarray]:
+        """The arrays at the trajectory's times ``tau`` of strides ``j``, base moved by ``j`` strides
+        and the shift."""
+        tau = np.asarray(tau, dtype=float)
+        order = np.argsort(tau, kind="stable")  # strides wrap around: a trajectory is sampled in time order
+        s = self.traj.sample(tau[order])
+        back = np.empty_like(order)
+        back[order] = np.arange(len(order))
+        x = {k: np.array(getattr(s, k), dtype=float)[back] for k in FIELDS}
+        ix, iz = base_indices(self.traj.q_names)
+        move = np.zeros((len(x["q"]), 2)) if self.stride is None else np.asarray(j)[:, None] * self.stride
+        if self.shift is not None:
+            move = move + self.shift
+        x["q"][:, ix] += move[:, 0]
+        x["q"][:, iz] += move[:, 1]
+        return x
+
+    def at(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(stride index, trajectory time) of each ``u``."""
+        u = np.asarray(u, dtype=float)
+        j = self._stride_of(u)
+        tau = np.clip(self.traj.start + u - j * self.period, self.traj.start, self.traj.end)
+        return j, tau
+
+    def end(self) -> tuple[np.ndarray, np.ndarray]:
+        """(stride index, trajectory time) of ``b`` seen from before it: at a stride boundary, the end of
+        the stride that ends there (not the start of the next)."""
+        if self.stride is None:
+            return np.array([0]), np.array([min(self.traj.start + self.b, self.traj.end)])
+        j = math.ceil(self.b / self.period - 1e-12) - 1
+        return np.array([j]), np.array([min(self.traj.start + self.b - j * self.period, self.traj.end)])
+
+    def modes(self) -> tuple[list[str], np.ndarray]:
+        """The stance side and the foothold (the piece's frame, strides counted, without ``shift``) of
+        each mode within ``[a, b]``, in order."""
+        bounds = [self.a, *(u for u, _, _ in self.touchdowns()), self.b]
+        mids = 0.5 * (np.array(bounds[:-1]) + np.array(bounds[1:]))
+        j, tau = self.at(mids)
+        m = self.traj.mode_of(tau)
+        fh = self.footholds[m] + (0.0 if self.stride is None else j[:, None] * self.stride)
+        return [self.traj.stance[i] for i in m], fh
+
+
+def base_indices(q_names: list[str]) -> tuple[int, int]:
+    """The columns of ``base_x`` and ``base_z`` (by name, SCHEMA.md ``names/q``)."""
+    try:
+        return q_names.index("base_x"), q_names.index("base_z")
+    except ValueError:
+        raise StitchError(f"the coordinates {q_names} have no base_x and base_z: a piece cannot be moved") from None
+
+
+@dataclass(frozen=True)
+class Junction:
+    """Where two sides meet (a seam between pieces, or a stride boundary inside a periodic piece): its
+    time, the pieces, and the largest jumps of q (m or rad), v (m/s or rad/s) and of the foothold (m)."""
+
+    t: float
+    kind: str  # "piece": between pieces ``pieces[0]`` and ``pieces[1]``; "stride": inside piece ``pieces[0]``
+    pieces: tuple[int, ...]
+    dq: float
+    dq_name: str
+    dv: float
+    dv_name: str
+    dfoothold: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"t": self.t, "kind": self.kind, "pieces": list(self.pieces), "dq_max": self.dq, "dq_name": self.dq_name,
+                "dv_max": self.dv, "dv_name": self.dv_name, "dfoothold_m": self.dfoothold}
+
+
+@dataclass(kw_only=True)
+class Walk(Trajectory):
+    """Pieces stitched into one trajectory (module docstring): the samples, with ``footholds`` (M, 2)
+    per mode, ``starts`` (P + 1,) the time each piece starts (and the end), ``shifts`` (P, 2) where each
+    was moved, ``junctions``."""
+
+    footholds: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    starts: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    shifts: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    junctions: list[Junction] = field(default_factory=list)
+
+    @property
+    def max_jump(self) -> tuple[float, float]:
+        """(largest |dq|, largest |dv|) over every junction (0, 0 without one)."""
+        return (max((j.dq for j in self.junctions), default=0.0), max((j.dv for j in self.junctions), default=0.0))
+
+
+def _place(pieces: list[Piece]) -> list[tuple[list[str], np.ndarray]]:
+    """Set each piece's shift (foothold on foothold, unless given) and return its modes in the walk's frame."""
+    out: list[tuple[list[str], np.ndarray]] = []
+    for k, p in enumerate(pieces):
+        stance, fh = p.modes()
+        if p.shift is None:
+            p.shift = np.zeros(2) if k == 0 else out[-1][1][-1] - fh[0]
+        p.shift = np.asarray(p.shift, dtype=float).reshape(2)
+        if k and out[-1][0][-1] != stance[0]:
+            raise StitchError(f"piece {k - 1} ({pieces[k - 1].label}) ends in {out[-1][0][-1]} stance but piece {k} "
+                              f"({p.label}) starts in {stance[0]} stance: pieces meet at mid-stance of one foot")
+        out.append((stance, fh + p.shift))
+    return out
+
+
+def _jump(a: dict[str, np.ndarray], b: dict[str, np.ndarray], key: str, names: list[str]) -> tuple[float, str]:
+    d = np.abs(b[key][0] - a[key][0])
+    i = int(np.argmax(d))
+    return float(d[i]), names[i]
+
+
+def _junctions(pieces: list[Piece], starts: np.ndarray, modes: list[tuple[list[str], np.ndarray]]) -> list[Junction]:
+    """Every seam between pieces and every stride boundary inside one, evaluated exactly on both sides."""
+    names = pieces[0].traj.q_names
+    out = []
+    for k, p in enumerate(pieces):
+        if p.stride is not None:
+            for j in range(int(p._stride_of(p.a)) + 1, int(p._stride_of(p.b)) + 1):
+                u = j * p.period
+                if p.a + SNAP_S < u < p.b - SNAP_S:
+                    left = p.evaluate(np.array([j - 1]), np.array([p.traj.end]))
+                    right = p.evaluate(np.array([j]), np.array([p.traj.start]))
+                    out.append(_junction(starts[k] + u - p.a, "stride", (k,), left, right, 0.0, names))
+        if k + 1 < len(pieces):
+            nxt = pieces[k + 1]
+            left = p.evaluate(*p.end())
+            right = nxt.evaluate(*(np.atleast_1d(x) for x in nxt.at(nxt.a)))
+            dfh = float(np.max(np.abs(modes[k + 1][1][0] - modes[k][1][-1])))
+            out.append(_junction(starts[k + 1], "piece", (k, k + 1), left, right, dfh, names))
+    return sorted(out, key=lambda j: j.t)
+
+
+def _junction(t: float, kind: str, pieces: tuple[int, ...], left: dict, right: dict, dfh: float,
+              names: list[str]) -> Junction:
+    dq, qn = _jump(left, right, "q", names)
+    dv, vn = _jump(left, right, "v", names)
+    return Junction(float(t), kind, pieces, dq, qn, dv, vn, dfh)
+
+
+def _samples(pieces: list[Piece], starts: np.ndarray, rate_hz: float) -> tuple[np.ndarray, dict, np.ndarray]:
+    """(times, arrays, touchdown instants) of the walk sampled at ``rate_hz``."""
+    t = uniform_times(0.0, float(starts[-1]), rate_hz)
+    which = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(pieces) - 1)
+    out = {k: [] for k in FIELDS}
+    tds = []
+    for k, p in enumerate(pieces):
+        sel = np.flatnonzero(which == k)
+        u = p.a + (t[sel] - starts[k])
+        j, tau = p.at(u)
+        for u_td, j_td, tau_td in p.touchdowns():
+            t_td = starts[k] + (u_td - p.a)
+            tds.append(t_td)
+            hit = np.abs(t[sel] - t_td) <= SNAP_S  # on the touchdown: exactly it, post-impact
+            t[sel[hit]], j[hit], tau[hit] = t_td, j_td, tau_td
+        if len(sel):  # a piece shorter than a sample step may have none
+            x = p.evaluate(j, tau)
+            for f in FIELDS:
+                out[f].append(x[f])
+    return t, {f: np.concatenate(v) for f, v in out.items()}, np.array(sorted(tds), dtype=float)
+
+
+def stitch(pieces: list[Piece], rate_hz: float) -> Walk:
+    """The pieces one after another as one ``Walk`` sampled at ``rate_hz`` (module docstring); the
+    pieces' shifts are set on them.  StitchError when they cannot follow one another."""
+    if not pieces:
+        raise StitchError("nothing to stitch: no pieces")
+    names = pieces[0].traj
+    for p in pieces[1:]:
+        if (p.traj.q_names, p.traj.u_names, p.traj.contact_names) != (names.q_names, names.u_names,
+                                                                       names.contact_names):
+            raise StitchError(f"piece {p.label!r} names its coordinates, joints or contacts otherwise than the first")
+    modes = _place(pieces)
+    starts = np.concatenate([[0.0], np.cumsum([p.duration for p in pieces])])
+    t, x, touchdowns = _samples(pieces, starts, rate_hz)
+    stance = list(modes[0][0]) + [s for st, _ in modes[1:] for s in st[1:]]
+    footholds = np.concatenate([modes[0][1]] + [fh[1:] for _, fh in modes[1:]])
+    if len(touchdowns) != len(stance) - 1 or not math.isfinite(float(starts[-1])):
+        raise StitchError(f"the pieces have {len(touchdowns)} touchdowns for {len(stance)} modes")
+    return Walk(t=t, **x, q_names=list(names.q_names), u_names=list(names.u_names),
+                contact_names=list(names.contact_names), stance=stance, touchdowns=touchdowns, rate_hz=float(rate_hz),
+                footholds=footholds, starts=starts, shifts=np.array([p.shift for p in pieces]),
+                junctions=_junctions(pieces, starts, modes))
