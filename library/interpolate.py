@@ -445,6 +445,16 @@ class BlendTrajectory(CallableTrajectory):
         return bool(self._info["exact"])
 
     @property
+    def stride(self) -> np.ndarray:
+        """(dx, dz) m: the blended stride (a periodic blend's next stride starts moved by it)."""
+        return self._info["stride"].copy()
+
+    @property
+    def answer(self) -> dict[str, Any]:
+        """Where the blend comes from (as a ``Blend`` says): family, point, sources, uncertified, certificate."""
+        return {k: self._info[k] for k in ("family", "point", "sources", "uncertified", "certificate")}
+
+    @property
     def breaks(self) -> np.ndarray:
         """The instants where the corners' pieces meet, in blend time (see the class docstring)."""
         if self.method == "restored":

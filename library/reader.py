@@ -174,6 +174,7 @@ class Library:
         self._digests: dict[str, str] = {}  # gait id -> its stored digest (v2; pinned by the index digest)
         self._verified: set[str] = set()  # gaits whose digest matched (checked once, on first read)
         self._certs: dict[str, dict | None] = {}  # family -> its cell certificates (read on first use)
+        self._transitions: list[TransitionInfo] | None = None  # transitions(), read once (the file does not change)
         try:
             self._check_index()
             self._check_consistency()
@@ -461,6 +462,8 @@ class Library:
         """The stored transitions, sorted by id, each with the gait ids of its ends (its ``from``
         and ``to`` attributes, read with the gait's digest checked); ConsistencyError when one
         lacks them or names a gait the file does not hold."""
+        if self._transitions is not None:
+            return list(self._transitions)
         out = []
         for info in self.list(S.TRANSITION_FAMILY) if S.TRANSITION_FAMILY in self._axes else []:
             g = self._f[S.GAITS][info.gait_id]
@@ -471,7 +474,8 @@ class Library:
                 raise ConsistencyError(f"{self.path}: transition {info.gait_id!r}: {', '.join(bad)} is not a gait "
                                        "of the file")
             out.append(TransitionInfo(info, *ends))
-        return out
+        self._transitions = out
+        return list(out)
 
     def at(self, family: str, index: tuple[int, ...]) -> GaitInfo | None:
         """The gait at a grid point (by axis indices): the solved one if several, else the first by id."""
