@@ -1,4 +1,4 @@
-"""The ``gaitlib`` command: solve, simulate, transition, build, info, query, export, verify, serve.
+"""The ``gaitlib`` command: solve, simulate, transition, plan, build, info, query, export, verify, serve.
 
 Every subcommand validates its options and exits with status 2 and a message naming
 the bad option and the valid values; a failed solve exits 1 and leaves no file; a query
@@ -27,6 +27,7 @@ from gaitlib.cli_common import (
     writable_path,
 )
 from gaitlib.cli_library import cmd_certify, cmd_export, cmd_info, cmd_query, cmd_verify
+from gaitlib.cli_plan import add_plan_command
 from gaitlib.cli_transition import add_transition_command, simulate_transition_file, transition_to_walk
 from gaitlib.generator.families import FAMILIES, SPEED, Axis, family, names, terrain_axes
 
@@ -430,6 +431,7 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--json", action="store_true", help="print one JSON object")
     m.set_defaults(func=cmd_simulate)
     add_transition_command(sub)
+    add_plan_command(sub)
     _add_library_commands(sub)
     return p
 

@@ -65,7 +65,7 @@ def _strings(g: h5py.Group, name: str, values: list[str]) -> None:
 def write_plan(path: str | os.PathLike, library: Library, route: Route) -> Path:
     """Write ``route`` (made from ``library``) to ``path`` atomically, as the module docstring says."""
     ids = route_gait_ids(library, route)
-    prov = {k: v for k, v in library.provenance.items() if k in S.ROOT_ATTRS[1:]}
+    prov = {k: v for k, v in library.provenance.items() if k in S.ROOT_ATTRS[2:]}  # "created": now
     with LibraryWriter(path, prov) as w:
         index = {i.gait_id: i for i in library.list()}
         fams = {index[g].family for g in ids}
