@@ -190,6 +190,13 @@ def _wrapped(leg: Leg, e: QueryError) -> QueryError:
     return RouteError(msg, leg.index)
 
 
+def _grid_gait(library: Library, leg: Leg) -> str | None:
+    """The id of the gait stored at the leg's point when it is a grid point (solved or not), else None."""
+    idx = tuple(a.index_of(leg.point[a.name]) for a in library.axes(leg.family))
+    info = None if None in idx else library.at(leg.family, idx)
+    return None if info is None else info.gait_id
+
+
 def _leg_source(library: Library, leg: Leg, allow_uncertified: bool) -> _Source:
     """The leg's gait: the grid point's stored gait, else the blend around it (its certificate checked)."""
     try:
@@ -321,10 +328,11 @@ def _transition_row(a: Leg, b: Leg, t: TransitionInfo, g: Any) -> dict[str, Any]
 
 def _pieces(library: Library, legs: list[Leg], allow_uncertified: bool):
     """The pieces of the route in order, their table rows and terrains, and what is uncertified."""
-    sources = [_leg_source(library, leg, allow_uncertified) for leg in legs]
+    ids = [_grid_gait(library, leg) for leg in legs]
     links = [None if (a.family, a.point) == (b.family, b.point) else
-             _transition(library, a, b, sa.gait_id, sb.gait_id, allow_uncertified)
-             for a, b, sa, sb in zip(legs, legs[1:], sources, sources[1:])]
+             _transition(library, a, b, ia, ib, allow_uncertified)
+             for a, b, ia, ib in zip(legs, legs[1:], ids, ids[1:])]
+    sources = [_leg_source(library, leg, allow_uncertified) for leg in legs]
     pieces, rows, terrains, uncertified = [], [], [], []
     u0 = 0.0
     for i, (leg, src) in enumerate(zip(legs, sources)):

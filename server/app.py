@@ -41,7 +41,7 @@ from gaitlib.server.errors import install_error_handlers
 from gaitlib.server.guards import HeadAsGet, HostGuard, allowed_hosts
 from gaitlib.server.holder import LibraryHolder
 from gaitlib.server.reads import Reads
-from gaitlib.server.routes import gaits, health, library, query, viewer
+from gaitlib.server.routes import gaits, health, library, plan, query, viewer
 from gaitlib.server.routes.page import mount_page
 from gaitlib.server.state import AppState
 
@@ -79,18 +79,20 @@ def _lifespan(state: AppState, viewer_port: int | None,
 
 def strict_openapi(app: FastAPI) -> None:
     """Mark in the OpenAPI schema what the routes check themselves (to name the field and the valid
-    values in their 422s): ``family`` and ``speed`` are required by the interpolated lookups."""
+    values in their 422s): ``family`` and ``speed`` are required by the interpolated lookups, ``route``
+    by /api/plan."""
     default = app.openapi
 
     def openapi() -> dict:
         if app.openapi_schema is None:
             schema = default()
-            for path in ("/api/query", "/api/query.csv"):
+            for path, names in (("/api/query", ("family", "speed")), ("/api/query.csv", ("family", "speed")),
+                                ("/api/plan", ("route",))):
                 for prm in schema["paths"][path]["get"]["parameters"]:
-                    if prm["name"] in ("family", "speed"):
+                    if prm["name"] in names:
                         prm["required"] = True
                         prm["schema"].pop("anyOf", None)
-                        prm["schema"].update({"type": "string" if prm["name"] == "family" else "number"})
+                        prm["schema"].update({"type": "number" if prm["name"] == "speed" else "string"})
                         prm["schema"].pop("default", None)
         return app.openapi_schema
 
@@ -114,7 +116,7 @@ def create_app(path: str | os.PathLike, viewer_port: int | None = 8080, host: st
     )
     app.state.gaitlib = state
     install_error_handlers(app)
-    for part in (health, library, gaits, query, viewer):
+    for part in (health, library, gaits, query, plan, viewer):
         app.include_router(part.router)
     mount_page(app, Path(web_dir))
     app.add_middleware(HeadAsGet)

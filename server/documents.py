@@ -18,10 +18,11 @@ from gaitlib.generator import families
 from gaitlib.library.gait import Gait, GaitInfo
 from gaitlib.library.interpolate import Blend
 from gaitlib.library.reader import LibraryError
+from gaitlib.library.route import Route
 from gaitlib.server import models as M
 from gaitlib.server.holder import LoadedLibrary, public_text
 
-__all__ = ["ROW_FIELDS", "axis_unit", "blend_doc", "csv_response", "encode", "gait_doc", "gait_row", "json_response",
+__all__ = ["ROW_FIELDS", "axis_unit", "blend_doc", "route_doc", "csv_response", "encode", "gait_doc", "gait_row", "json_response",
            "library_doc", "preload", "rows"]
 
 ROW_FIELDS = tuple(M.GaitRow.model_fields)
@@ -170,3 +171,10 @@ def blend_doc(b: Blend) -> dict[str, Any]:
             "footholds": b.footholds,
             "certificate": None if b.certificate is None else b.certificate.to_dict(),
             "t": b.t, "q": b.q, "v": b.v, "vdot": b.vdot, "u": b.u, "forces": b.forces, "check": None, "polish": None}
+
+
+def route_doc(r: Route) -> dict[str, Any]:
+    """A route's answer (``M.PlanOut``): its summary and the sample arrays with their names."""
+    return {**r.summary(), "q_names": r.q_names, "u_names": r.u_names, "contact_names": r.contact_names,
+            "stance": r.stance, "touchdowns": r.touchdowns, "mode": r.mode, "footholds": r.footholds,
+            "t": r.t, "q": r.q, "v": r.v, "vdot": r.vdot, "u": r.u, "forces": r.forces}

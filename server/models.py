@@ -190,3 +190,65 @@ class QueryOut(TrajectoryOut):
 
 class ViewerOut(BaseModel):
     url: str | None
+
+
+class PlanLegOut(BaseModel):
+    """One piece of a route: a leg (its steady walking) or the transition between two legs."""
+
+    model_config = ConfigDict(extra="allow")
+
+    piece: int
+    kind: Literal["leg", "transition"]
+    leg: int = Field(description="The leg's index (a transition: the leg it leaves)")
+    text: str
+    gait_id: str | None = Field(description="The grid point's gait or the transition (null: a leg between grid points)")
+    method: str = Field(description="restored (a grid point's gait), mode-aligned (a blend) or transition")
+    t0: float = Field(description="Where the piece starts in the route, s")
+    t1: float
+    span: list[float] = Field(description="The piece's own times it walks [from, to], s (a leg's run past one stride)")
+    shift: list[float] = Field(description="(dx, dz) m its base was moved by")
+    certificate: dict[str, Any] | None = Field(description="A leg's certificate (as /api/query's); null for a transition")
+
+
+class PlanEventOut(BaseModel):
+    t: float = Field(description="The touchdown instant, s")
+    mode: int = Field(description="The mode it starts")
+    stance: str = Field(description="The side that lands (the new stance)")
+    foothold: list[float] = Field(description="Its foothold (x, z), m")
+
+
+class JunctionOut(BaseModel):
+    t: float
+    kind: Literal["piece", "stride"] = Field(description="piece: a seam between two pieces; stride: a stride boundary "
+                                                         "inside a leg")
+    pieces: list[int]
+    dq_max: float = Field(description="The largest jump of q across it (m or rad)")
+    dq_name: str
+    dv_max: float = Field(description="The largest jump of v across it (m/s or rad/s): not a touchdown, so near 0")
+    dv_name: str
+    dfoothold_m: float
+
+
+class PlanOut(TrajectoryOut):
+    route: str = Field(description="The route as read (legs separated by ';')")
+    rate_hz: float
+    duration_s: float
+    samples: int
+    distance_m: float
+    q_names: list[str]
+    u_names: list[str]
+    contact_names: list[str]
+    stance: list[str] = Field(description="Stance side of each mode, along the whole route")
+    touchdowns: list[float] = Field(description="The start time of every mode after the first, s")
+    mode: list[int] = Field(description="Mode of each sample (post-impact at a touchdown)")
+    footholds: list[list[float]] = Field(description="Stance-foot centre (x, z) of each mode, m")
+    legs: list[PlanLegOut] = Field(description="The pieces in order: legs and the transitions between them")
+    events: list[PlanEventOut] = Field(description="Every touchdown")
+    junctions: list[JunctionOut] = Field(description="Every seam and stride boundary with its jumps of q and v")
+    max_dq: float
+    max_dv: float
+    terrain: list[dict[str, Any]] = Field(
+        description="Each piece's terrain (its spec dict) moved by (dx, dz), for x from x0 to x1 (null: unbounded)")
+    certified: bool = Field(description="Every piece usable and every leg's certificate passed")
+    uncertified: list[UncertifiedOut] = Field(
+        description="Corners and transitions used that did not walk (only with allow_uncertified=true)")

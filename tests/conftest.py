@@ -92,3 +92,63 @@ def build_until_marked(sweep: str, out, marks, solver: str, extra: str = "", ses
         time.sleep(0.2)
     assert list(Path(marks).iterdir()), proc.stderr.read().decode() if proc.poll() is not None else waiting_for
     return proc
+
+
+def stand_in_transition(a, b):
+    """A two-step "transition" from gait ``a`` to gait ``b`` for tests of the stitching, not of the solver:
+    ``a``'s modes 0 and 1, then ``b``'s mode 2 moved to stand where ``a``'s would (time and place).  It
+    starts exactly in ``a``'s state at its stride boundary and ends exactly in ``b``'s (its stride's end,
+    relative to its foothold), as a solved transition does within its tolerance; inside, its second
+    touchdown joins ``a``'s pose to ``b``'s.  Stored as not simulated (it never walked): a (record, samples)."""
+    import numpy as np
+    from gaitlib.library.piecewise import PiecewiseTrajectory
+    from gaitlib.library.record import PlainRecord
+
+    ka, kb = np.flatnonzero(np.asarray(a.mode) <= 1), np.flatnonzero(np.asarray(b.mode) == 2)
+    move = np.asarray(a.footholds[2]) - np.asarray(b.footholds[2])
+    qb = np.array(b.q[kb])
+    qb[:, :2] += move
+
+    def cat(name):
+        return np.concatenate([np.asarray(getattr(a, name))[ka], np.asarray(getattr(b, name))[kb]])
+
+    ia = np.flatnonzero(np.asarray(a.mode)[a.interval_knot] <= 1)
+    ib = np.flatnonzero(np.asarray(b.mode)[b.interval_knot] == 2)
+    spec = {"kind": "transition", "steps": 2, "terrain": a.spec["terrain"],
+            "from": {"family": a.family, "grid": a.grid, "spec": a.spec},
+            "to": {"family": b.family, "grid": b.grid, "spec": b.spec, "time_s": 0.0},
+            "stand_in": "tests.conftest.stand_in_transition: a's modes 0-1, b's mode 2"}
+    q = np.concatenate([np.asarray(a.q)[ka], qb])
+    rec = PlainRecord(
+        spec=spec, status="solved", warm_start="stand-in", q_names=list(a.q_names), u_names=list(a.u_names),
+        contact_names=list(a.contact_names), stance=["left", "right", "left"],
+        t=np.concatenate([np.asarray(a.t)[ka], np.asarray(b.t)[kb] - b.t[kb[0]] + a.t[ka[-1]]]),
+        mode=cat("mode"), virtual=cat("virtual"), q=q, v=cat("v"), vdot=cat("vdot"), u=cat("u"), forces=cat("forces"),
+        interval_knot=np.concatenate([np.asarray(a.interval_knot)[ia], np.asarray(b.interval_knot)[ib] - kb[0] + len(ka)]),
+        forces_c=np.concatenate([np.asarray(a.forces_c)[ia], np.asarray(b.forces_c)[ib]]),
+        gamma_c=np.concatenate([np.asarray(a.gamma_c)[ia], np.asarray(b.gamma_c)[ib]]),
+        impact_knot=np.array([a.impact_knot[0], len(ka) - 1]), impulses=np.stack([a.impulses[0], b.impulses[1]]),
+        footholds=np.asarray(a.footholds, dtype=float), stride=q[-1, :2] - q[0, :2], check={"passed": True})
+    return rec, PiecewiseTrajectory.from_record(rec).at(100.0)
+
+
+@pytest.fixture(scope="session")
+def route_library(real_library, tmp_path_factory):
+    """``real_library`` (flat 0.50 and 0.55 m/s, walked; a failed stairs gait) plus the stand-in
+    transitions 0.50 -> 0.55 and 0.55 -> 0.50 (``stand_in_transition``, not simulated)."""
+    from gaitlib.library.reader import Library
+    from gaitlib.library.writer import LibraryWriter
+
+    out = tmp_path_factory.mktemp("route") / "route.h5"
+    with Library(real_library) as lib:
+        prov = {k: v for k, v in lib.provenance.items() if k not in ("schema_version", "created")}
+        fams = {f: {a.name: list(a.values) for a in lib.axes(f)} for f in lib.families()}
+        a, b = lib.get("flat-speed0.500"), lib.get("flat-speed0.550")
+    with LibraryWriter(out, prov) as w:
+        for f, axes in fams.items():
+            w.add_family(f, axes)
+        w.add_from_file(real_library)
+        for x, y in ((a, b), (b, a)):
+            w.add_transition(f"transition-{x.gait_id}-to-{y.gait_id}-steps2", *stand_in_transition(x, y),
+                             x.gait_id, y.gait_id)
+    return out

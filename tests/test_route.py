@@ -1,0 +1,258 @@
+"""Routes (issue 18, item 4): a route string parsed against a library with named errors per leg, its
+legs and stored transitions assembled into one continuous trajectory (``library.route``, stitched by
+``library.stitch``), ``gaitlib plan`` writing PLAN.h5 (``library.plan_file``).
+
+Two libraries: a synthetic one (``tests.test_library.make`` gaits and transitions, no solve) for the
+errors and the bookkeeping, and ``route_library`` (conftest: the real flat gaits of ``real_library`` and
+stand-in transitions whose ends are exactly their gaits' states) for continuity.  The slow test solves
+real transitions and checks the junctions are continuous within the transitions' boundary tolerance."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from gaitlib.library.reader import IntegrityError, Library
+from gaitlib.library.route import RouteError, RouteNotCertified, RouteNotServed, parse_route, plan_route
+
+from gaitlib.cli import main
+from tests.test_library import PROV, certify_all, make
+
+SPEEDS = [0.3, 0.5, 0.7]
+
+
+def _tid(a: float, b: float) -> str:
+    return f"transition-flat-v{a:.2f}-to-flat-v{b:.2f}-steps2"
+
+
+def _transition(a: float, b: float, walked: bool | None = True, status: str = "solved"):
+    rec, samples = make(0.0, 0.4, status=status, reason="" if status == "solved" else "IPOPT: restoration failed",
+                        arrays=status == "solved")
+    rec.spec = {"kind": "transition", "steps": 2, "terrain": {"kind": "stairs", "rise": 0.0, "run": 0.22},
+                "to": {"time_s": 0.0}}
+    rec.simulation = None if walked is None else {"success": walked, "failure_reason": "" if walked else "fell"}
+    return rec, samples
+
+
+@pytest.fixture(scope="module")
+def synthetic(tmp_path_factory) -> Path:
+    """Flat at 0.3, 0.5, 0.7 m/s and stairs (rise 0, 0.03 at 0.5 m/s), synthetic; transitions 0.3 -> 0.5
+    and 0.5 -> 0.3 (walked), 0.5 -> 0.7 (not simulated), 0.7 -> 0.5 (failed)."""
+    path = tmp_path_factory.mktemp("route") / "synthetic.h5"
+    from gaitlib.library.writer import LibraryWriter
+
+    with LibraryWriter(path, PROV) as w:
+        w.add_family("flat", {"speed": SPEEDS})
+        w.add_family("stairs", {"rise": [0.0, 0.03], "speed": [0.5]})
+        certify_all(w, "flat", [3])
+        for s in SPEEDS:
+            w.add_gait(f"flat-v{s:.2f}", *make(0.0, s), "flat", {"speed": s})
+        for r in (0.0, 0.03):
+            w.add_gait(f"stairs-r{r:.3f}", *make(r, 0.5), "stairs", {"rise": r, "speed": 0.5})
+        for a, b, kw in ((0.3, 0.5, {}), (0.5, 0.3, {}), (0.5, 0.7, {"walked": None}), (0.7, 0.5, {"status": "failed"})):
+            w.add_transition(_tid(a, b), *_transition(a, b, **kw), f"flat-v{a:.2f}", f"flat-v{b:.2f}")
+    return path
+
+
+@pytest.fixture(scope="module")
+def lib(synthetic):
+    with Library(synthetic) as lib:
+        yield lib
+
+
+# ------------------------------------------------------------------ parsing
+@pytest.mark.parametrize("route, words", [
+    ("", ["the route is empty", "strides=N"]),
+    ("  ", ["the route is empty"]),
+    ("hill:speed=0.5:strides=2", ["leg 0 'hill:speed=0.5:strides=2'", "unknown family 'hill'", "['flat', 'stairs']"]),
+    ("flat:sped=0.5:strides=2", ["leg 0", "no axis 'sped'", "['speed']"]),
+    ("stairs:speed=0.5:strides=2", ["leg 0", "missing axis ['rise']"]),
+    ("flat:speed=0.9:strides=2", ["speed = 0.9 is outside the valid range [0.3, 0.7]"]),
+    ("flat:speed=fast:strides=2", ["speed must be a number"]),
+    ("flat:speed=0.5", ["leg 0 'flat:speed=0.5'", "end the leg with :strides=N or :steps=N"]),
+    ("flat:speed=0.5:strides=0", ["strides must be a positive integer of at most 50, got '0'"]),
+    ("flat:speed=0.5:steps=2.5", ["steps must be a positive integer", "'2.5'"]),
+    ("flat:speed=0.5:strides=-1", ["strides must be a positive integer"]),
+    ("flat:speed=0.5:strides=51", ["at most 50"]),
+    ("flat:speed=0.5:paces=2", ["end the leg with :strides=N or :steps=N"]),
+    ("flat:speed=0.5:strides=2;", ["leg 1 '' is empty"]),
+    ("flat:speed=0.5:strides=1;stairs:rise=0.03,speed=0.5,speed=0.5:strides=1", ["leg 1", "speed is given twice"]),
+    (";".join(["flat:speed=0.5:strides=1"] * 51), ["51 legs, more than 50"]),
+])
+def test_bad_routes_are_named(lib, route, words):
+    with pytest.raises(RouteError) as e:
+        plan_route(lib, route)
+    assert all(w in str(e.value) for w in words), str(e.value)
+    assert e.value.field == "route"
+
+
+def test_a_route_parses_into_legs_in_axis_order(lib):
+    legs = parse_route(" flat:speed=0.3:strides=2 ; stairs:speed=0.5,rise=0.03:steps=4", lib)
+    assert [(x.index, x.family, x.point, x.unit, x.count, x.steps) for x in legs] == [
+        (0, "flat", {"speed": 0.3}, "strides", 2, 4), (1, "stairs", {"rise": 0.03, "speed": 0.5}, "steps", 4, 4)]
+    assert legs[1].text == "stairs:speed=0.5,rise=0.03:steps=4"
+
+
+# ------------------------------------------------------------------ what the library cannot serve
+@pytest.mark.parametrize("route, error, words", [
+    ("flat:speed=0.3:strides=1;flat:speed=0.7:strides=1", RouteNotServed,
+     ["between leg 0 'flat:speed=0.3:strides=1' and leg 1 'flat:speed=0.7:strides=1'", "no solved transition from "
+      "flat-v0.30 to flat-v0.70", "it has: ['flat-v0.50']", "[[transitions]] from = \"flat:speed=0.3\", to = "
+      "\"flat:speed=0.7\"", "gaitlib transition"]),
+    ("flat:speed=0.7:strides=1;flat:speed=0.5:strides=1", RouteNotServed,
+     ["between leg 0", "and leg 1", "no stored transition solved", _tid(0.7, 0.5), "failed (IPOPT: restoration failed)"]),
+    ("flat:speed=0.4:strides=1;flat:speed=0.5:strides=1", RouteNotServed,
+     ["leg 0 'flat:speed=0.4:strides=1' lies between grid points", "transitions between grid gaits only"]),
+    ("flat:speed=0.5:strides=1;flat:speed=0.7:strides=1", RouteNotCertified,
+     [f"transition {_tid(0.5, 0.7)!r} not simulated", "allow_uncertified=true"]),
+    ("flat:speed=0.3:steps=3;flat:speed=0.5:strides=1", RouteError,
+     ["leg 0 'flat:speed=0.3:steps=3': 3 steps from where it starts end mid-stride", "valid steps here are 2, 4, 6"]),
+])
+def test_a_route_the_library_cannot_serve_is_named(lib, route, error, words):
+    with pytest.raises(error) as e:
+        plan_route(lib, route)
+    assert type(e.value) is error and all(w in str(e.value) for w in words), str(e.value)
+
+
+def test_an_uncertified_transition_is_used_when_allowed_and_listed(lib):
+    r = plan_route(lib, "flat:speed=0.5:strides=1;flat:speed=0.7:strides=1", allow_uncertified=True)
+    assert r.uncertified == [(_tid(0.5, 0.7), "not simulated")] and not r.certified
+    assert [x["kind"] for x in r.legs] == ["leg", "transition", "leg"] and r.legs[1]["usable"] is False
+
+
+# ------------------------------------------------------------------ the answer's structure
+def test_legs_and_transitions_follow_one_another_with_every_touchdown(lib):
+    r = plan_route(lib, "flat:speed=0.3:strides=2;flat:speed=0.5:steps=2;flat:speed=0.5:strides=1;"
+                        "flat:speed=0.3:steps=3", rate_hz=200)
+    kinds = [(x["kind"], x["gait_id"]) for x in r.legs]
+    assert kinds == [("leg", "flat-v0.30"), ("transition", _tid(0.3, 0.5)), ("leg", "flat-v0.50"),
+                     ("leg", "flat-v0.50"), ("transition", _tid(0.5, 0.3)), ("leg", "flat-v0.30")]
+    assert [x["t1"] for x in r.legs[:-1]] == [x["t0"] for x in r.legs[1:]] and r.legs[0]["t0"] == 0.0
+    assert r.t[-1] == pytest.approx(r.legs[-1]["t1"]) and r.rate_hz == 200 and np.all(np.diff(r.t) > 0)
+    # steps: 4 + transition 2 + 2 + 2 + transition 2 + 3
+    assert len(r.touchdowns) == len(r.events()) == 15 and len(r.stance) == 16
+    assert all(a != b for a, b in zip(r.stance, r.stance[1:]))  # every touchdown changes the stance foot
+    assert r.mode[0] == 0 and r.mode[-1] == 15 and np.all(np.diff(r.mode) >= 0)
+    assert [e["stance"] for e in r.events()] == r.stance[1:]
+    assert [j.kind for j in r.junctions].count("piece") == 5
+    assert [s["piece"] for s in r.terrain] == list(range(6)) and r.terrain[0]["x0"] is None
+    assert r.terrain[-1]["x1"] is None and r.terrain[1]["terrain"]["kind"] == "stairs"
+
+
+# ------------------------------------------------------------------ continuity (real gaits)
+ROUTE3 = "flat:speed=0.5:strides=2;flat:speed=0.55:strides=2;flat:speed=0.5:steps=3"
+
+
+def test_a_three_leg_route_is_continuous_at_every_junction(route_library):
+    with Library(route_library) as lib:
+        with pytest.raises(RouteNotCertified, match="not simulated"):  # the stand-ins never walked
+            plan_route(lib, ROUTE3)
+        r = plan_route(lib, ROUTE3, allow_uncertified=True)
+    assert [x["kind"] for x in r.legs] == ["leg", "transition", "leg", "transition", "leg"]
+    seams = [j for j in r.junctions if j.kind == "piece"]
+    assert len(seams) == 4 and len([j for j in r.junctions if j.kind == "stride"]) == 2
+    for j in r.junctions:  # the stand-ins meet their gaits exactly; stored strides are periodic
+        assert j.dq < 1e-9 and j.dv < 1e-9 and j.dfoothold < 1e-9, j
+    dt = np.diff(r.t)
+    for j in seams:  # the samples around a seam move as the velocity says (no jump in the samples)
+        i = int(np.searchsorted(r.t, j.t))
+        step = np.abs(r.q[i] - r.q[i - 1])
+        assert np.all(step <= 1.5 * np.abs(r.v[i - 1 : i + 1]).max(axis=0) * dt[i - 1] + 1e-9), (j, step)
+    assert r.q[-1, 0] - r.q[0, 0] > 3.0
+
+
+def test_a_blend_leg_walks_its_strides_continuously(route_library):
+    with Library(route_library) as lib:
+        r = plan_route(lib, "flat:speed=0.52:strides=3", allow_uncertified=True)  # real_library has no certificates
+        with pytest.raises(RouteNotServed, match="lies between grid points"):
+            plan_route(lib, "flat:speed=0.52:strides=1;flat:speed=0.55:strides=1", allow_uncertified=True)
+    (row,) = r.legs
+    assert row["method"] == "mode-aligned" and row["gait_id"] is None and len(row["sources"]) == 2
+    assert len(r.junctions) == 2 and r.max_jump[0] < 1e-6 and r.max_jump[1] < 1e-4, r.junctions
+    assert len(r.touchdowns) == 6
+
+
+# ------------------------------------------------------------------ gaitlib plan
+def test_plan_writes_a_plan_file_that_reads_back(route_library, tmp_path, capsys):
+    from gaitlib.library.plan_file import read_plan
+
+    out = tmp_path / "plan.h5"
+    argv = ["plan", str(route_library), "--route", ROUTE3, "--out", str(out), "--json", "--allow-uncertified"]
+    assert main(argv) == 0, capsys.readouterr().err
+    s = json.loads(capsys.readouterr().out)
+    assert s["route"] == ROUTE3 and len(s["legs"]) == 5 and s["max_dq"] < 1e-9 and s["out"] == str(out)
+    with Library(route_library) as lib:
+        direct = plan_route(lib, ROUTE3, allow_uncertified=True)
+    back = read_plan(out)
+    assert np.array_equal(back.q, direct.q) and back.stance == direct.stance and back.legs == json.loads(
+        json.dumps(direct.legs)) and back.junctions == direct.junctions
+    with Library(out) as plan:  # a library file: its gaits and transitions, readable as any
+        assert plan.verify()["intact"] and len(plan.transitions()) == 2
+    assert main(["info", str(out)]) == 0 and "transitions: 2/2 solved" in capsys.readouterr().out
+    with h5py.File(out, "r+") as f:  # a changed sample is caught by the route's digest
+        f["route/q"][3, 0] += 1e-6
+    with pytest.raises(IntegrityError, match="/route does not match its digest"):
+        read_plan(out)
+
+
+@pytest.mark.parametrize("route, code, words", [
+    ("flat:speed=0.5", 2, ["gaitlib plan: error: --route: leg 0 'flat:speed=0.5'", "strides=N"]),
+    ("flat:speed=0.3:strides=1;flat:speed=0.7:strides=1", 1, ["no solved transition from flat-v0.30 to flat-v0.70"]),
+    ("flat:speed=0.5:strides=1;flat:speed=0.7:strides=1", 1, ["not simulated", "--allow-uncertified"]),
+])
+def test_plan_errors_are_one_line_and_leave_no_file(synthetic, tmp_path, capsys, route, code, words):
+    out = tmp_path / "plan.h5"
+    assert main(["plan", str(synthetic), "--route", route, "--out", str(out)]) == code
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1 and all(w in err for w in words), err
+    assert not list(tmp_path.iterdir())
+
+
+def test_plan_of_a_missing_library_and_a_bad_rate_exit_2(synthetic, tmp_path, capsys):
+    assert main(["plan", str(tmp_path / "no.h5"), "--route", "flat:speed=0.5:strides=1", "--out",
+                 str(tmp_path / "p.h5")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert main(["plan", str(synthetic), "--route", "flat:speed=0.5:strides=1", "--rate", "0", "--out",
+                 str(tmp_path / "p.h5")]) == 2
+    assert "--rate: rate_hz = 0.0 is outside the valid range [1, 2000] Hz" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ real transitions
+@pytest.mark.slow
+def test_a_route_through_solved_transitions_is_continuous(real_library, tmp_path, capsys):
+    """Flat 0.50 -> 0.55 in 2 steps and 0.55 -> 0.50 in 3 (handing over at B's mid-stride), solved and
+    checked (``gaitlib transition``), stored beside the gaits: the route's junctions meet within the
+    transitions' boundary tolerance (generator.transition.BOUNDARY_TOL)."""
+    from gaitlib.generator.transition import BOUNDARY_TOL
+    from gaitlib.library.writer import LibraryWriter
+
+    files = []
+    for steps, (a, b) in ((2, ("0.5", "0.55")), (3, ("0.55", "0.5"))):
+        files.append(tmp_path / f"t{steps}.h5")
+        assert main(["transition", "--from", f"flat:speed={a}", "--to", f"flat:speed={b}", "--steps", str(steps),
+                     "--library", str(real_library), "--out", str(files[-1])]) == 0, capsys.readouterr().err
+    out = tmp_path / "lib.h5"
+    with Library(real_library) as lib:
+        prov = {k: v for k, v in lib.provenance.items() if k not in ("schema_version", "created")}
+        fams = {f: {x.name: list(x.values) for x in lib.axes(f)} for f in lib.families()}
+    with LibraryWriter(out, prov) as w:
+        for f, axes in fams.items():
+            w.add_family(f, axes)
+        w.add_family("transition", {})
+        w.add_from_file(real_library)
+        for f in files:
+            with Library(f) as t:
+                ids = [x.info.gait_id for x in t.transitions()]
+            w.add_from_file(f, ids)  # with its from and to attributes: the gaits of real_library
+    route = "flat:speed=0.5:strides=2;flat:speed=0.55:strides=2;flat:speed=0.5:steps=3"
+    with Library(out) as lib:
+        r = plan_route(lib, route, allow_uncertified=True)
+    assert [x["kind"] for x in r.legs] == ["leg", "transition", "leg", "transition", "leg"]
+    assert r.legs[3]["steps"] == 3 and r.legs[4]["span"][0] > 0  # B starts at its mid-stride
+    for j in r.junctions:
+        assert j.dq <= 2 * BOUNDARY_TOL["q"] and j.dv <= 2 * BOUNDARY_TOL["v"], j
+    print("\nsolved transitions, junctions:", [(j.kind, f"{j.dq:.2e} {j.dq_name}", f"{j.dv:.2e} {j.dv_name}")
+                                              for j in r.junctions if j.kind == "piece"])
