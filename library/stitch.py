@@ -207,24 +207,39 @@ def _jump(a: dict[str, np.ndarray], b: dict[str, np.ndarray], key: str, names: l
     return float(d[i]), names[i]
 
 
+def _edges(p: Piece) -> tuple[dict[str, np.ndarray], list[float]]:
+    """The piece at its start, its end and both sides of each stride boundary inside it, in one
+    evaluation (rows: start, end, then a left/right pair per boundary), and those boundaries' times."""
+    (j0,), (t0,) = p.at(np.array([p.a]))
+    (j1,), (t1,) = p.end()
+    js, taus, us = [j0, j1], [t0, t1], []
+    if p.stride is not None:
+        for j in range(int(p._stride_of(p.a)) + 1, int(p._stride_of(p.b)) + 1):
+            u = j * p.period
+            if p.a + SNAP_S < u < p.b - SNAP_S:
+                js += [j - 1, j]
+                taus += [p.traj.end, p.traj.start]
+                us.append(u)
+    return p.evaluate(np.array(js), np.array(taus)), us
+
+
+def _row(x: dict[str, np.ndarray], i: int) -> dict[str, np.ndarray]:
+    return {k: v[i:i + 1] for k, v in x.items()}
+
+
 def _junctions(pieces: list[Piece], starts: np.ndarray, modes: list[tuple[list[str], np.ndarray]]) -> list[Junction]:
     """Every seam between pieces and every stride boundary inside one, evaluated exactly on both sides."""
     names = pieces[0].traj.q_names
+    edges = [_edges(p) for p in pieces]
     out = []
-    for k, p in enumerate(pieces):
-        if p.stride is not None:
-            for j in range(int(p._stride_of(p.a)) + 1, int(p._stride_of(p.b)) + 1):
-                u = j * p.period
-                if p.a + SNAP_S < u < p.b - SNAP_S:
-                    left = p.evaluate(np.array([j - 1]), np.array([p.traj.end]))
-                    right = p.evaluate(np.array([j]), np.array([p.traj.start]))
-                    out.append(_junction(starts[k] + u - p.a, "stride", (k,), left, right, 0.0, names))
+    for k, (p, (x, us)) in enumerate(zip(pieces, edges)):
+        for n, u in enumerate(us):
+            out.append(_junction(starts[k] + u - p.a, "stride", (k,), _row(x, 2 + 2 * n), _row(x, 3 + 2 * n), 0.0,
+                                 names))
         if k + 1 < len(pieces):
-            nxt = pieces[k + 1]
-            left = p.evaluate(*p.end())
-            right = nxt.evaluate(*(np.atleast_1d(x) for x in nxt.at(nxt.a)))
             dfh = float(np.max(np.abs(modes[k + 1][1][0] - modes[k][1][-1])))
-            out.append(_junction(starts[k + 1], "piece", (k, k + 1), left, right, dfh, names))
+            out.append(_junction(starts[k + 1], "piece", (k, k + 1), _row(x, 1), _row(edges[k + 1][0], 0), dfh,
+                                 names))
     return sorted(out, key=lambda j: j.t)
 
 
