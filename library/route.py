@@ -55,7 +55,8 @@ __all__ = ["COUNTS", "LIMITS", "Leg", "Route", "RouteError", "RouteNotCertified"
            "plan_route"]
 
 COUNTS = ("strides", "steps")  # how a leg says how long it walks
-LIMITS = {"legs": 50, "strides": 50, "steps": 100}  # the most legs, and strides or steps of one leg
+LIMITS = {"legs": 50, "strides": 50, "steps": 100,  # the most legs, and strides or steps of one leg
+          "samples": 50_000}  # the most samples of an answer (its duration times rate_hz)
 SYNTAX = "FAMILY:AXIS=V[,AXIS=V...]:strides=N (or :steps=N), legs separated by ';'"
 TIME_TOL = 1e-6  # s: a leg's start or end this close to a mid-stance instant of its gait is on it
 
@@ -362,6 +363,10 @@ def plan_route(library: Library, route: Any, rate_hz: float = 100.0, *, allow_un
     rate = _rate(rate_hz)
     legs = parse_route(route, library)
     pieces, rows, terrains, uncertified = _pieces(library, legs, bool(allow_uncertified))
+    duration = sum(p.duration for p in pieces)
+    if duration * rate > LIMITS["samples"]:
+        raise RouteError(f"the route lasts {duration:.1f} s: at rate_hz {rate:g} that is {duration * rate:.0f} samples, "
+                         f"more than {LIMITS['samples']}; lower rate_hz or walk fewer strides")
     try:
         walk = stitch(pieces, rate)
     except StitchError as e:
