@@ -27,7 +27,7 @@ from gaitlib.cli_common import (
     writable_path,
 )
 from gaitlib.cli_library import cmd_certify, cmd_export, cmd_info, cmd_query, cmd_verify
-from gaitlib.cli_plan import add_plan_command
+from gaitlib.cli_plan import add_plan_command, plan_to_walk, simulate_plan_file
 from gaitlib.cli_transition import add_transition_command, simulate_transition_file, transition_to_walk
 from gaitlib.generator.families import FAMILIES, SPEED, Axis, family, names, terrain_axes
 
@@ -163,6 +163,8 @@ def cmd_simulate(args) -> int:
     if args.strides < 1 or args.strides > 100:
         raise UsageError(f"--strides {args.strides} is outside the valid range [1, 100]")
     perturbation = _perturbation(args)
+    if args.gait is None and plan_to_walk(args.gait_file):  # the route, end to end
+        return simulate_plan_file(args, perturbation)
     transition = transition_to_walk(args.gait_file, args.gait)
     if transition is not None:  # A, then T, then B
         return simulate_transition_file(args, perturbation, transition)

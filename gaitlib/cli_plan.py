@@ -62,3 +62,38 @@ def cmd_plan(args) -> int:
     summary = {**route.summary(), "out": str(out)}
     print(json.dumps(summary, default=_jsonable) if args.json else _human(summary))
     return 0
+
+
+def plan_to_walk(path: str) -> bool:
+    """Whether ``path`` is a plan file (``gaitlib simulate`` then walks its route end to end)."""
+    import h5py
+
+    from gaitlib.library.plan_file import ROUTE_DIGEST_ATTR, ROUTE_GROUP
+
+    try:
+        with h5py.File(path, "r") as f:
+            return ROUTE_DIGEST_ATTR in f.attrs and ROUTE_GROUP in f
+    except OSError:
+        return False
+
+
+def simulate_plan_file(args, perturbation) -> int:
+    """``gaitlib simulate PLAN.h5``: the route once, end to end, on its terrain (its pieces' chained)."""
+    from gaitlib.cli_transition import print_walk
+    from gaitlib.generator.simulate import SimulationError
+    from gaitlib.generator.terrain import TerrainError
+    from gaitlib.generator.transition_sim import simulate_route
+    from gaitlib.library.plan_file import read_plan
+    from gaitlib.library.reader import LibraryError
+
+    try:
+        route = read_plan(args.gait_file)
+    except LibraryError as e:
+        raise UsageError(f"PLAN {args.gait_file!r}: {e}") from None
+    try:
+        rep = simulate_route(route, controller=args.controller, perturbation=perturbation)
+    except (SimulationError, TerrainError) as e:
+        raise UsageError(str(e)) from None
+    return print_walk(args, rep, {"route": route.route, "legs": len([r for r in route.legs if r["kind"] == "leg"]),
+                                  "transitions": len([r for r in route.legs if r["kind"] == "transition"]),
+                                  "duration_s": route.duration})

@@ -128,12 +128,19 @@ def simulate_transition_file(args, perturbation, gait_id: str) -> int:
                                   controller=args.controller, perturbation=perturbation)
     except SimulationError as e:
         raise UsageError(str(e)) from None
+    return print_walk(args, rep, {"gait_id": t.gait_id, "from": ids[0], "to": ids[1]})
+
+
+def print_walk(args, rep, head: dict) -> int:
+    """Print a stitched walk's simulation (a transition's A -> T -> B, a route's): ``head``, then its
+    figures; the exit code (1: it fell)."""
     out = rep.to_dict()
-    summary = {"gait_id": t.gait_id, "from": ids[0], "to": ids[1], "success": out["success"],
-               "distance_m": out["distance_m"], "planned_distance_m": out["planned_distance_m"],
-               "peak_torque_nm": out["peak_torque_nm"], "failure_reason": out["failure_reason"],
-               "max_foothold_error_m": out["max_foothold_error_m"], "controller": out["controller"],
-               "wall_time_s": out["wall_time_s"]}
+    summary = {**head, "success": out["success"], "distance_m": out["distance_m"],
+               "planned_distance_m": out["planned_distance_m"], "peak_torque_nm": out["peak_torque_nm"],
+               "failure_reason": out["failure_reason"], "max_foothold_error_m": out["max_foothold_error_m"],
+               "touchdowns_ok": sum(bool(d.get("ok")) for d in out.get("touchdowns") or []),
+               "touchdowns_planned": out.get("touchdowns_planned"),
+               "controller": out["controller"], "wall_time_s": out["wall_time_s"]}
     print(json.dumps(summary, default=_jsonable) if args.json else _human(summary))
     return 0 if rep.success else EXIT_FAILED
 

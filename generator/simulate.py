@@ -57,7 +57,17 @@ from gaitlib.generator.sim_model import (
     _tread_index,
 )
 from gaitlib.generator.sim_plant import Sim
-from gaitlib.generator.terrain import INFINITE, Flat, Joined, Piles, Stairs, Terrain, TerrainError, terrain_from_dict
+from gaitlib.generator.terrain import (
+    INFINITE,
+    Chain,
+    Flat,
+    Joined,
+    Piles,
+    Stairs,
+    Terrain,
+    TerrainError,
+    terrain_from_dict,
+)
 
 DEFAULT_CONTROLLER = CONTROLLERS[0]
 
@@ -124,8 +134,9 @@ def _check_terrain(terrain) -> Terrain:
             return terrain_from_dict(terrain)
         except TerrainError as e:
             raise SimulationError(f"terrain: {e}") from None
-    if not isinstance(terrain, (Flat, Stairs, Piles, Joined)):
-        raise SimulationError(f"terrain must be a Flat, Stairs, Piles or Joined (or its dict), got {type(terrain).__name__}")
+    if not isinstance(terrain, (Flat, Stairs, Piles, Joined, Chain)):
+        raise SimulationError(f"terrain must be a Flat, Stairs, Piles, Joined or Chain (or its dict), got "
+                              f"{type(terrain).__name__}")
     return terrain
 
 
@@ -206,6 +217,11 @@ def terrain_boxes(terrain: Terrain, x_lo: float, x_hi: float, min_count: int = M
     terrain = _check_terrain(terrain)
     if isinstance(terrain, Flat):
         return [(-INFINITE, INFINITE, 0.0, -1.0)]
+    if isinstance(terrain, Chain):  # a route's: a box per tread, the ground of each gap between them
+        gaps = [(a.x1, b.x0, terrain.height_at(0.5 * (a.x1 + b.x0))) for a, b in zip(terrain.treads, terrain.treads[1:])
+                if b.x0 - a.x1 > 1e-9]
+        bottom = min([t.z for t in terrain.treads] + [z for *_, z in gaps]) - 1.0
+        return [(t.x0, t.x1, t.z, bottom) for t in terrain.treads] + [(x0, x1, z, bottom) for x0, x1, z in gaps]
     if isinstance(terrain, Joined):  # each part's boxes on its side of the join (a transition's terrain)
         xj, dx, dz = terrain.x_join, terrain.dx, terrain.dz
         first = [(x0, min(x1, xj), zt, zb) for x0, x1, zt, zb in terrain_boxes(terrain.first, min(x_lo, xj - 1), xj)
@@ -276,6 +292,8 @@ def _perturbed_boxes(terrain: Terrain, x_lo: float, x_hi: float, error: float, r
     boxes = terrain_boxes(terrain, x_lo, x_hi)
     if not error:
         return boxes, None
+    if isinstance(terrain, Chain):
+        raise SimulationError("--terrain-error is not offered on a route's terrain (a chain of terrains)")
     if isinstance(terrain, Flat):
         i0, i1 = math.floor(x_lo / FLAT_TILE), math.ceil(x_hi / FLAT_TILE)
         dz = rng.uniform(-error, error, i1 - i0 + 1)

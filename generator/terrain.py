@@ -16,6 +16,7 @@ and names the field and the valid range when one is wrong.
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import asdict, dataclass
 from typing import Literal, Union
@@ -365,8 +366,108 @@ class Joined:
                 "join": self.join, "offset": self.offset, "dx": self.dx, "dz": self.dz}
 
 
-Terrain = Union[Flat, Stairs, Piles, Joined]
-KINDS = {"flat": Flat, "stairs": Stairs, "piles": Piles, "joined": Joined}
+@dataclass(frozen=True)
+class Chain:
+    """Terrains one after another along x, each moved: part ``k`` (flat, stairs, piles or joined) moved
+    by ``shifts[k]`` holds for ``bounds[k] <= x < bounds[k + 1]``.  The terrain a route walks on
+    (``library.route``: each piece's terrain, from the foothold its first stance stands on).  Built
+    over that span only: ``treads`` are the parts' treads there, clipped to their part, moved, and
+    merged where two touch at one height (the tread a seam's stance foot stands on, described by both
+    pieces, is one tread); tread ``i`` is ``treads[i]`` (the first and last reach 5 m further)."""
+
+    parts: tuple[Terrain, ...]
+    shifts: tuple[tuple[float, float], ...]
+    bounds: tuple[float, ...]
+    kind: Literal["chain"] = "chain"
+
+    def __post_init__(self) -> None:
+        parts = tuple(terrain_from_dict(p) if isinstance(p, dict) else p for p in self.parts)
+        object.__setattr__(self, "parts", parts)
+        object.__setattr__(self, "shifts", tuple((float(dx), float(dz)) for dx, dz in self.shifts))
+        object.__setattr__(self, "bounds", tuple(float(b) for b in self.bounds))
+        if not parts or len(self.shifts) != len(parts) or len(self.bounds) != len(parts) + 1:
+            raise TerrainError(f"chain: {len(parts)} parts need as many shifts and one bound more "
+                               f"(got {len(self.shifts)} shifts, {len(self.bounds)} bounds)")
+        if any(b1 < b0 for b0, b1 in zip(self.bounds, self.bounds[1:])):
+            raise TerrainError(f"chain.bounds must be non-decreasing, got {list(self.bounds)}")
+        object.__setattr__(self, "treads", self._build())
+
+    def _build(self) -> tuple[Tread, ...]:
+        out: list[Tread] = []
+        for part, (dx, dz), a, b in zip(self.parts, self.shifts, self.bounds, self.bounds[1:]):
+            lo, hi = _local_index(part, a - dx), _local_index(part, b - dx)
+            for i in range(lo - 1, hi + 2):
+                t = part.tread(i)
+                x0, x1 = max(t.x0 + dx, a), min(t.x1 + dx, b)
+                if x1 > x0:
+                    out.append(Tread(x0, x1, t.z + dz))
+        out.sort(key=lambda t: t.x0)
+        merged = [out[0]]
+        for t in out[1:]:
+            last = merged[-1]
+            if abs(t.x0 - last.x1) < 1e-9 and abs(t.z - last.z) < LEVEL_TOL:
+                merged[-1] = Tread(last.x0, t.x1, last.z)
+            else:
+                merged.append(t)
+        merged[0] = Tread(merged[0].x0 - 5.0, merged[0].x1, merged[0].z)
+        merged[-1] = Tread(merged[-1].x0, merged[-1].x1 + 5.0, merged[-1].z)
+        return tuple(merged)
+
+    def tread(self, i: int) -> Tread:
+        return self.treads[min(max(i, 0), len(self.treads) - 1)]
+
+    def period(self) -> tuple[float, float] | None:
+        return None
+
+    def support(self, i: int) -> tuple[float, float]:
+        t = self.tread(i)
+        return (t.x0, t.x1)
+
+    def risers_around(self, i: int) -> list[Riser]:
+        raise TerrainError("a chain (a route's terrain) is walked, not planned on: it has no swing-foot rows")
+
+    def tread_index(self, x: float) -> int:
+        """The tread under (or nearest to) ``x``."""
+        return min(range(len(self.treads)), key=lambda i: max(self.treads[i].x0 - x, x - self.treads[i].x1, 0.0))
+
+    def _part(self, x: float) -> int:
+        return min(max(bisect.bisect_right(self.bounds, x) - 1, 0), len(self.parts) - 1)
+
+    def height_at(self, x: float) -> float:
+        t = self.treads[self.tread_index(x)]
+        if t.x0 <= x <= t.x1:
+            return t.z
+        k = self._part(x)  # between treads (a gap between piles): the part's own ground
+        return self.parts[k].height_at(x - self.shifts[k][0]) + self.shifts[k][1]
+
+    def edges(self, x0: float, x1: float) -> list[tuple[float, float]]:
+        """The corners (x, z_top) of every tread end in [x0, x1] where the ground beside it is lower or higher."""
+        out = []
+        for t in self.treads:
+            for xe in (t.x0, t.x1):
+                if x0 <= xe <= x1 and abs(self.height_at(xe + (1e-9 if xe == t.x1 else -1e-9)) - t.z) > LEVEL_TOL:
+                    out.append((xe, max(t.z, self.height_at(xe + (1e-9 if xe == t.x1 else -1e-9)))))
+        return sorted(out)
+
+    def validate_foot(self, foot_length: float) -> None:
+        for p in self.parts:
+            p.validate_foot(foot_length)
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind, "parts": [p.to_dict() for p in self.parts], "shifts": [list(s) for s in self.shifts],
+                "bounds": list(self.bounds)}
+
+
+def _local_index(part: Terrain, x: float) -> int:
+    """The index of ``part``'s tread nearest ``x`` (its own frame)."""
+    if isinstance(part, Joined):
+        return part.tread_index(x)
+    p = part.period()
+    return 0 if p is None else math.floor(x / p[0] + 0.5)
+
+
+Terrain = Union[Flat, Stairs, Piles, Joined, Chain]
+KINDS = {"flat": Flat, "stairs": Stairs, "piles": Piles, "joined": Joined, "chain": Chain}
 
 
 def terrain_from_dict(d: dict) -> Terrain:

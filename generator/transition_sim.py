@@ -11,6 +11,7 @@ the stance side and the planned foothold of every mode with them.
 from __future__ import annotations
 
 import numpy as np
+from gaitlib.generator.terrain import Chain
 from gaitlib.library.piecewise import PiecewiseTrajectory
 from gaitlib.library.stitch import Piece, Walk, stitch
 
@@ -45,3 +46,17 @@ def simulate_walk(w: Walk, terrain, **options):
     stride = (float(w.q[-1, 0] - w.q[0, 0]), float(w.q[-1, 1] - w.q[0, 1]))
     samples = {"t": w.t, "q": w.q, "v": w.v, "u": w.u, "forces": w.forces, "mode": w.mode}
     return simulate(samples, terrain, stride, strides=1, footholds=w.footholds, stance=w.stance, **options)
+
+
+def route_terrain(route) -> Chain:
+    """A route's terrain (``library.route.Route.terrain``: each piece's, moved, from the foothold where it
+    starts) as one ``terrain.Chain`` over the walk (2 m beyond both ends)."""
+    segs = route.terrain
+    x = np.asarray(route.q)[:, 0]
+    bounds = [float(x.min()) - 2.0] + [float(s["x0"]) for s in segs[1:]] + [float(x.max()) + 2.0]
+    return Chain(tuple(s["terrain"] for s in segs), tuple((s["dx"], s["dz"]) for s in segs), tuple(bounds))
+
+
+def simulate_route(route, **options):
+    """Walk a route (a ``library.route.Route``, e.g. read from PLAN.h5) once, end to end, on its terrain."""
+    return simulate_walk(route, route_terrain(route), **options)
