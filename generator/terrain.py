@@ -401,7 +401,7 @@ class Chain:
                 x0, x1 = max(t.x0 + dx, a), min(t.x1 + dx, b)
                 if x1 > x0:
                     out.append(Tread(x0, x1, t.z + dz))
-        out.sort(key=lambda t: t.x0)
+        out = sorted(set(out), key=lambda t: (t.x0, t.x1))  # a flat part gives its one tread for every index
         merged = [out[0]]
         for t in out[1:]:
             last = merged[-1]
@@ -441,13 +441,14 @@ class Chain:
         return self.parts[k].height_at(x - self.shifts[k][0]) + self.shifts[k][1]
 
     def edges(self, x0: float, x1: float) -> list[tuple[float, float]]:
-        """The corners (x, z_top) of every tread end in [x0, x1] where the ground beside it is lower or higher."""
+        """Corners (x, z_top) in [x0, x1]: where two treads meet at different heights, and both ends of a gap."""
         out = []
-        for t in self.treads:
-            for xe in (t.x0, t.x1):
-                if x0 <= xe <= x1 and abs(self.height_at(xe + (1e-9 if xe == t.x1 else -1e-9)) - t.z) > LEVEL_TOL:
-                    out.append((xe, max(t.z, self.height_at(xe + (1e-9 if xe == t.x1 else -1e-9)))))
-        return sorted(out)
+        for a, b in zip(self.treads, self.treads[1:]):
+            if b.x0 - a.x1 < 1e-9:
+                out += [(a.x1, max(a.z, b.z))] if abs(a.z - b.z) > LEVEL_TOL else []
+            else:
+                out += [(a.x1, a.z), (b.x0, b.z)]
+        return [e for e in out if x0 <= e[0] <= x1]
 
     def validate_foot(self, foot_length: float) -> None:
         for p in self.parts:
