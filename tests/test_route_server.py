@@ -12,7 +12,7 @@ from gaitlib.library.route import plan_route
 from gaitlib.server import models as M
 from gaitlib.server.run import BackgroundServer
 
-from tests.test_route import ROUTE3
+from tests.test_route import ROUTE3, synthetic  # noqa: F401 (a fixture)
 from tests.test_server import error_of
 
 
@@ -64,3 +64,12 @@ def test_the_plan_route_is_documented_strictly(http):
     prm = {p["name"]: p for p in op["parameters"]}
     assert prm["route"]["required"] and prm["route"]["schema"]["type"] == "string"
     assert prm["rate_hz"]["schema"]["maximum"] == 2000 and set(op["responses"]) >= {"200", "409", "422", "503"}
+
+
+def test_the_benchmark_walks_through_stored_usable_transitions(synthetic):  # noqa: F811
+    from gaitlib.server.plan_bench import route_through_transitions
+
+    with Library(synthetic) as lib:
+        route, usable = route_through_transitions(lib, 4, 1)
+        assert usable and route == ";".join(f"flat:speed={s}:strides=1" for s in (0.3, 0.5, 0.3, 0.5))
+        assert plan_route(lib, route).certified  # served as it is
