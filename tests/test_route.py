@@ -175,6 +175,25 @@ def test_a_blend_leg_walks_its_strides_continuously(route_library):
     assert len(r.touchdowns) == 6
 
 
+def test_a_routes_terrain_chains_its_pieces_terrains(route_library):
+    """``transition_sim.route_terrain``: the pieces' terrains as one ``terrain.Chain`` for the simulation;
+    the tread a seam's foot stands on (described by both pieces) is one tread, every foothold on one."""
+    from gaitlib.generator.simulate import terrain_boxes
+    from gaitlib.generator.terrain import Chain, Flat, Stairs, terrain_from_dict
+    from gaitlib.generator.transition_sim import route_terrain
+
+    with Library(route_library) as lib:
+        r = plan_route(lib, ROUTE3, allow_uncertified=True)
+    chain = route_terrain(r)
+    assert len(chain.parts) == 5 and len(chain.treads) == 1 and chain.height_at(1.0) == 0.0  # flat all along
+    assert terrain_from_dict(chain.to_dict()) == chain and len(terrain_boxes(chain, -1, 5)) == 1
+    stairs = Chain((Flat(), Stairs(0.04, 0.22)), ((0.0, 0.0), (0.61, 0.0)), (-1.0, 0.5, 2.0))  # flat, stairs up
+    assert [t.z for t in stairs.treads[:3]] == pytest.approx([0.0, 0.04, 0.08])
+    assert stairs.treads[0].x1 == pytest.approx(0.72)  # stair 0, level with the flat, joins it
+    assert stairs.edges(0, 1) == [(pytest.approx(0.72), pytest.approx(0.04)), (pytest.approx(0.94), pytest.approx(0.08))]
+    assert stairs.tread_index(0.8) == 1 and stairs.support(1) == pytest.approx((0.72, 0.94))
+
+
 # ------------------------------------------------------------------ gaitlib plan
 def test_plan_writes_a_plan_file_that_reads_back(route_library, tmp_path, capsys):
     from gaitlib.library.plan_file import read_plan
@@ -256,3 +275,10 @@ def test_a_route_through_solved_transitions_is_continuous(real_library, tmp_path
         assert j.dq <= 2 * BOUNDARY_TOL["q"] and j.dv <= 2 * BOUNDARY_TOL["v"], j
     print("\nsolved transitions, junctions:", [(j.kind, f"{j.dq:.2e} {j.dq_name}", f"{j.dv:.2e} {j.dv_name}")
                                               for j in r.junctions if j.kind == "piece"])
+    plan = tmp_path / "plan.h5"
+    capsys.readouterr()
+    assert main(["plan", str(out), "--route", route, "--out", str(plan), "--allow-uncertified"]) == 0
+    code = main(["simulate", str(plan), "--json"])  # the route end to end in the Drake simulation
+    walk = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    print("route walked:", walk)
+    assert code == 0 and walk["success"] and walk["transitions"] == 2, walk
