@@ -27,6 +27,12 @@ class PointError(ValueError):
     each value a number in its range; the message names the part and what is valid."""
 
 
+def shown(v: float) -> str:
+    """``v`` as short as it reads back exactly (``3``, ``0.55``; ``0.5500001``, never rounded)."""
+    short = f"{v:g}"
+    return short if float(short) == v else repr(float(v))
+
+
 def _number(key: str, value: str, has_value: bool) -> float:
     try:
         v = float(value) if has_value else float("nan")
@@ -58,7 +64,7 @@ def parse_point(text: str, families: Mapping[str, Sequence[AxisRange]]) -> tuple
         v = _number(key, value.strip(), bool(eq))
         lo, hi = axes[key]
         if not lo <= v <= hi:
-            raise PointError(f"{key} = {v:g} is outside the valid range [{lo:g}, {hi:g}]")
+            raise PointError(f"{key} = {shown(v)} is outside the valid range [{shown(lo)}, {shown(hi)}]")
         given[key] = v
     missing = [a for a in axes if a not in given]
     if missing:
