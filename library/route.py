@@ -266,7 +266,7 @@ def _leg_span(leg: Leg, src: _Source, u0: float, to_boundary: bool) -> float:
     end = j * T + (k // len(mids)) * T + mids[k % len(mids)]
     if to_boundary and k % len(mids):
         n = len(mids)
-        valid = [x for x in range(1, leg.steps + n + 1) if (int(hit[0]) + x) % n == 0][:3]
+        valid = [x for x in range(1, leg.steps + 3 * n + 1) if (int(hit[0]) + x) % n == 0][:3]
         raise RouteError(f"{leg.where}: {leg.steps} steps from where it starts end mid-stride, but the transition "
                          f"to the next leg starts at its gait's stride boundary: valid steps here are "
                          f"{', '.join(map(str, valid))}, ... (or strides=N)", leg.index)

@@ -153,7 +153,7 @@ def test_a_three_leg_route_is_continuous_at_every_junction(route_library):
         r = plan_route(lib, ROUTE3, allow_uncertified=True)
     assert [x["kind"] for x in r.legs] == ["leg", "transition", "leg", "transition", "leg"]
     seams = [j for j in r.junctions if j.kind == "piece"]
-    assert len(seams) == 4 and len([j for j in r.junctions if j.kind == "stride"]) == 2
+    assert len(seams) == 4 and len([j for j in r.junctions if j.kind == "stride"]) == 3  # 2 + 2 strides, 3 steps
     for j in r.junctions:  # the stand-ins meet their gaits exactly; stored strides are periodic
         assert j.dq < 1e-9 and j.dv < 1e-9 and j.dfoothold < 1e-9, j
     dt = np.diff(r.t)
