@@ -273,12 +273,11 @@ def test_a_route_through_solved_transitions_is_continuous(real_library, tmp_path
     assert r.legs[3]["steps"] == 3 and r.legs[4]["span"][0] > 0  # B starts at its mid-stride
     for j in r.junctions:
         assert j.dq <= 2 * BOUNDARY_TOL["q"] and j.dv <= 2 * BOUNDARY_TOL["v"], j
-    print("\nsolved transitions, junctions:", [(j.kind, f"{j.dq:.2e} {j.dq_name}", f"{j.dv:.2e} {j.dv_name}")
-                                              for j in r.junctions if j.kind == "piece"])
+    seams = [(f"{j.dq:.2e} {j.dq_name}", f"{j.dv:.2e} {j.dv_name}") for j in r.junctions if j.kind == "piece"]
     plan = tmp_path / "plan.h5"
     capsys.readouterr()
     assert main(["plan", str(out), "--route", route, "--out", str(plan), "--allow-uncertified"]) == 0
     code = main(["simulate", str(plan), "--json"])  # the route end to end in the Drake simulation
     walk = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    print("route walked:", walk)
+    print("\nsolved transitions, junctions (dq, dv):", seams, "\nroute walked:", walk)
     assert code == 0 and walk["success"] and walk["transitions"] == 2, walk
