@@ -102,12 +102,11 @@ class Piece:
     def evaluate(self, j: np.ndarray, tau: np.ndarray) -> dict[str, np.ndarray]:
         """The arrays at the trajectory's times ``tau`` of strides ``j``, base moved by ``j`` strides
         and the shift."""
-        tau = np.asarray(tau, dtype=float)
-        order = np.argsort(tau, kind="stable")  # strides wrap around: a trajectory is sampled in time order
-        s = self.traj.sample(tau[order])
-        back = np.empty_like(order)
-        back[order] = np.arange(len(order))
-        x = {k: np.array(getattr(s, k), dtype=float)[back] for k in FIELDS}
+        return self.move(_raw(self.traj, tau), j)
+
+    def move(self, x: dict[str, np.ndarray], j: np.ndarray) -> dict[str, np.ndarray]:
+        """``x`` (the trajectory's arrays, of strides ``j``) with its base moved by ``j`` strides and the
+        shift, in place."""
         ix, iz = base_indices(self.traj.q_names)
         move = np.zeros((len(x["q"]), 2)) if self.stride is None else np.asarray(j)[:, None] * self.stride
         if self.shift is not None:
@@ -140,6 +139,17 @@ class Piece:
         m = self.traj.mode_of(tau)
         fh = self.footholds[m] + (0.0 if self.stride is None else j[:, None] * self.stride)
         return [self.traj.stance[i] for i in m], fh
+
+
+def _raw(traj: CallableTrajectory, tau: np.ndarray) -> dict[str, np.ndarray]:
+    """``traj``'s arrays at its times ``tau`` (in any order: strides wrap around, a trajectory is
+    sampled in time order)."""
+    tau = np.asarray(tau, dtype=float)
+    order = np.argsort(tau, kind="stable")
+    s = traj.sample(tau[order])
+    back = np.empty_like(order)
+    back[order] = np.arange(len(order))
+    return {k: np.array(getattr(s, k), dtype=float)[back] for k in FIELDS}
 
 
 def base_indices(q_names: list[str]) -> tuple[int, int]:
@@ -207,9 +217,10 @@ def _jump(a: dict[str, np.ndarray], b: dict[str, np.ndarray], key: str, names: l
     return float(d[i]), names[i]
 
 
-def _edges(p: Piece) -> tuple[dict[str, np.ndarray], list[float]]:
-    """The piece at its start, its end and both sides of each stride boundary inside it, in one
-    evaluation (rows: start, end, then a left/right pair per boundary), and those boundaries' times."""
+def _edges(p: Piece) -> tuple[np.ndarray, np.ndarray, list[float]]:
+    """Where a piece is evaluated for its junctions: its start, its end and both sides of each stride
+    boundary inside it (strides, trajectory times: start, end, then a left/right pair per boundary),
+    and those boundaries' times."""
     (j0,), (t0,) = p.at(np.array([p.a]))
     (j1,), (t1,) = p.end()
     js, taus, us = [j0, j1], [t0, t1], []
@@ -220,17 +231,18 @@ def _edges(p: Piece) -> tuple[dict[str, np.ndarray], list[float]]:
                 js += [j - 1, j]
                 taus += [p.traj.end, p.traj.start]
                 us.append(u)
-    return p.evaluate(np.array(js), np.array(taus)), us
+    return np.array(js, dtype=int), np.array(taus, dtype=float), us
 
 
 def _row(x: dict[str, np.ndarray], i: int) -> dict[str, np.ndarray]:
     return {k: v[i:i + 1] for k, v in x.items()}
 
 
-def _junctions(pieces: list[Piece], starts: np.ndarray, modes: list[tuple[list[str], np.ndarray]]) -> list[Junction]:
-    """Every seam between pieces and every stride boundary inside one, evaluated exactly on both sides."""
+def _junctions(pieces: list[Piece], starts: np.ndarray, modes: list[tuple[list[str], np.ndarray]],
+               edges: list[tuple[dict[str, np.ndarray], list[float]]]) -> list[Junction]:
+    """Every seam between pieces and every stride boundary inside one, from their ``edges`` (each
+    piece's arrays at its ``_edges`` and the boundaries' times)."""
     names = pieces[0].traj.q_names
-    edges = [_edges(p) for p in pieces]
     out = []
     for k, (p, (x, us)) in enumerate(zip(pieces, edges)):
         for n, u in enumerate(us):
@@ -250,26 +262,39 @@ def _junction(t: float, kind: str, pieces: tuple[int, ...], left: dict, right: d
     return Junction(float(t), kind, pieces, dq, qn, dv, vn, dfh)
 
 
-def _samples(pieces: list[Piece], starts: np.ndarray, rate_hz: float) -> tuple[np.ndarray, dict, np.ndarray]:
-    """(times, arrays, touchdown instants) of the walk sampled at ``rate_hz``."""
+def _sample_times(pieces: list[Piece], starts: np.ndarray, rate_hz: float):
+    """The walk's times at ``rate_hz`` (a sample on a touchdown put exactly on it), each piece's
+    (strides, trajectory times) of its samples, and the touchdown instants."""
     t = uniform_times(0.0, float(starts[-1]), rate_hz)
     which = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(pieces) - 1)
-    out = {k: [] for k in FIELDS}
-    tds = []
+    per_piece, tds = [], []
     for k, p in enumerate(pieces):
-        sel = np.flatnonzero(which == k)
-        u = p.a + (t[sel] - starts[k])
-        j, tau = p.at(u)
+        sel = np.flatnonzero(which == k)  # a piece shorter than a sample step may have none
+        j, tau = p.at(p.a + (t[sel] - starts[k]))
         for u_td, j_td, tau_td in p.touchdowns():
             t_td = starts[k] + (u_td - p.a)
             tds.append(t_td)
             hit = np.abs(t[sel] - t_td) <= SNAP_S  # on the touchdown: exactly it, post-impact
             t[sel[hit]], j[hit], tau[hit] = t_td, j_td, tau_td
-        if len(sel):  # a piece shorter than a sample step may have none
-            x = p.evaluate(j, tau)
-            for f in FIELDS:
-                out[f].append(x[f])
-    return t, {f: np.concatenate(v) for f, v in out.items()}, np.array(sorted(tds), dtype=float)
+        per_piece.append((j, tau))
+    return t, per_piece, np.array(sorted(tds), dtype=float)
+
+
+def _evaluate(pieces: list[Piece], asks: list[tuple[np.ndarray, np.ndarray]]) -> list[dict[str, np.ndarray]]:
+    """Each piece's arrays at its (strides, trajectory times) ``asks``, moved: the pieces of one
+    trajectory (a gait walked in several legs) in one evaluation."""
+    groups: dict[int, list[int]] = {}
+    for k, p in enumerate(pieces):
+        groups.setdefault(id(p.traj), []).append(k)
+    out: list[dict[str, np.ndarray]] = [{} for _ in pieces]
+    for ks in groups.values():
+        x = _raw(pieces[ks[0]].traj, np.concatenate([asks[k][1] for k in ks]))
+        n0 = 0
+        for k in ks:
+            n = len(asks[k][1])
+            out[k] = pieces[k].move({f: a[n0:n0 + n] for f, a in x.items()}, asks[k][0])
+            n0 += n
+    return out
 
 
 def stitch(pieces: list[Piece], rate_hz: float) -> Walk:
@@ -284,7 +309,13 @@ def stitch(pieces: list[Piece], rate_hz: float) -> Walk:
             raise StitchError(f"piece {p.label!r} names its coordinates, joints or contacts otherwise than the first")
     modes = _place(pieces)
     starts = np.concatenate([[0.0], np.cumsum([p.duration for p in pieces])])
-    t, x, touchdowns = _samples(pieces, starts, rate_hz)
+    t, asks, touchdowns = _sample_times(pieces, starts, rate_hz)
+    ends = [_edges(p) for p in pieces]  # evaluated with the samples: one call per trajectory
+    xs = _evaluate(pieces, [(np.concatenate([j, je]), np.concatenate([tau, te]))
+                            for (j, tau), (je, te, _) in zip(asks, ends)])
+    n = [len(tau) for _, tau in asks]
+    x = {f: np.concatenate([xk[f][:nk] for xk, nk in zip(xs, n)]) for f in FIELDS}
+    edges = [({f: xk[f][nk:] for f in FIELDS}, us) for xk, nk, (_, _, us) in zip(xs, n, ends)]
     stance = list(modes[0][0]) + [s for st, _ in modes[1:] for s in st[1:]]
     footholds = np.concatenate([modes[0][1]] + [fh[1:] for _, fh in modes[1:]])
     if len(touchdowns) != len(stance) - 1 or not math.isfinite(float(starts[-1])):
@@ -292,4 +323,4 @@ def stitch(pieces: list[Piece], rate_hz: float) -> Walk:
     return Walk(t=t, **x, q_names=list(names.q_names), u_names=list(names.u_names),
                 contact_names=list(names.contact_names), stance=stance, touchdowns=touchdowns, rate_hz=float(rate_hz),
                 footholds=footholds, starts=starts, shifts=np.array([p.shift for p in pieces]),
-                junctions=_junctions(pieces, starts, modes))
+                junctions=_junctions(pieces, starts, modes, edges))
