@@ -121,7 +121,7 @@ def _count(where: str, text: str, index: int) -> tuple[str, int]:
         raise RouteError(f"{where}: end the leg with :strides=N or :steps=N (N a positive integer), got {text!r}",
                          index)
     n_text = n_text.strip()
-    if not n_text.isdigit() or not 1 <= int(n_text) <= LIMITS[unit]:
+    if not (n_text.isascii() and n_text.isdigit()) or not 1 <= int(n_text) <= LIMITS[unit]:
         raise RouteError(f"{where}: {unit} must be a positive integer of at most {LIMITS[unit]}, got {n_text!r}",
                          index)
     return unit, int(n_text)

@@ -76,6 +76,7 @@ def lib(synthetic):
     ("flat:speed=0.5:strides=0", ["strides must be a positive integer of at most 50, got '0'"]),
     ("flat:speed=0.5:steps=2.5", ["steps must be a positive integer", "'2.5'"]),
     ("flat:speed=0.5:strides=-1", ["strides must be a positive integer"]),
+    ("flat:speed=0.5:strides=\u00b2", ["strides must be a positive integer"]),
     ("flat:speed=0.5:strides=51", ["at most 50"]),
     ("flat:speed=0.5:paces=2", ["end the leg with :strides=N or :steps=N"]),
     ("flat:speed=0.5:strides=2;", ["leg 1 '' is empty"]),
