@@ -10,10 +10,14 @@ jump, a leg between grid points next to another leg, a gait or transition that d
 
 from __future__ import annotations
 
+import contextlib
 import json
 import sys
 
 from gaitlib.cli_common import EXIT_FAILED, UsageError, _jsonable, _open_library, writable_path
+
+SOLVE_STEPS = 2  # --solve: the touchdowns of each transition it solves (the transitions preset's)
+SOLVE_WALK_STRIDES = 10  # --solve: strides of B it walks after A (2 strides) and T, as a build's walk_strides
 
 
 def add_plan_command(sub) -> None:
@@ -27,6 +31,10 @@ def add_plan_command(sub) -> None:
     p.add_argument("--rate", type=float, default=100.0, help="sample rate, Hz (default 100)")
     p.add_argument("--allow-uncertified", action="store_true",
                    help="use legs and transitions that did not walk (or whose cell certificate failed), listed")
+    p.add_argument("--solve", action="store_true",
+                   help="solve each transition between two grid gaits the route needs and LIB does not store (2 steps, "
+                        f"warm from both gaits, checked and walked A, T, B for {SOLVE_WALK_STRIDES} strides of B; "
+                        "tens of seconds each): PLAN.h5 holds them, LIB is not changed")
     p.add_argument("--json", action="store_true", help="print one JSON object (without the sample arrays)")
     p.set_defaults(func=cmd_plan)
 
@@ -39,6 +47,8 @@ def _human(s: dict) -> str:
     for r in s["legs"]:
         what = r["gait_id"] or "blend of " + ", ".join(f"{x['gait_id']} x{x['weight']:.3f}" for x in r["sources"])
         lines.append(f"  piece {r['piece']}: {r['kind']:<10} {r['text']:<40} {r['t0']:8.3f} .. {r['t1']:8.3f} s  {what}")
+    if s.get("solved_transitions"):
+        lines.append(f"  solved now (--solve): {', '.join(s['solved_transitions'])}")
     if "out" in s:
         lines.append(f"  written to {s['out']}")
     return "\n".join(lines)
@@ -46,22 +56,61 @@ def _human(s: dict) -> str:
 
 def cmd_plan(args) -> int:
     from gaitlib.library.plan_file import write_plan
-    from gaitlib.library.route import RouteError, RouteNotCertified, RouteNotServed, plan_route
+    from gaitlib.library.reader import Library
+    from gaitlib.library.route import RouteError, RouteNotCertified, RouteNotServed, missing_transitions, plan_route
 
     out = writable_path("--out", args.out)
+    solved_now: list[str] = []
+    missing, tmp = [], None
     with _open_library(args.library) as lib:
         try:
-            route = plan_route(lib, args.route, args.rate, allow_uncertified=args.allow_uncertified)
+            missing = missing_transitions(lib, args.route) if args.solve else []
+            tmp = _solve(lib, missing, out, solved_now) if missing else None
+            with Library(tmp) if tmp is not None else contextlib.nullcontext(lib) as source:
+                route = plan_route(source, args.route, args.rate, allow_uncertified=args.allow_uncertified)
+                write_plan(out, source, route)
         except RouteError as e:
             raise UsageError(f"--route: {e}" if e.field == "route" else f"--rate: {e}") from None
         except (RouteNotServed, RouteNotCertified) as e:
             print(f"gaitlib plan: error: {e}".replace("allow_uncertified=true", "--allow-uncertified"),
                   file=sys.stderr)
             return EXIT_FAILED
-        write_plan(out, lib, route)
-    summary = {**route.summary(), "out": str(out)}
+        finally:
+            if tmp is not None:
+                tmp.unlink(missing_ok=True)
+    summary = {**route.summary(), "solved_transitions": solved_now, "out": str(out)}
     print(json.dumps(summary, default=_jsonable) if args.json else _human(summary))
     return 0
+
+
+def _solve(lib, missing: list, out, solved_now: list[str]):
+    """``--solve``: each missing transition solved (warm from its two gaits), checked and walked, in a copy
+    of LIB beside ``out`` (its path); RouteNotServed naming the junction when one does not solve."""
+    import os
+
+    from gaitlib.generator.restore import sample
+    from gaitlib.generator.transition import Point, TransitionError, solve_transition, transition_id
+    from gaitlib.generator.transition_sim import simulate_transition
+    from gaitlib.library.plan_file import with_transitions
+    from gaitlib.library.route import RouteNotServed
+
+    made = []
+    for a_leg, b_leg, ia, ib in missing:
+        a, b = lib.get(ia), lib.get(ib)
+        try:
+            result, _ = solve_transition(a, b, Point(a.family, dict(a.grid)), Point(b.family, dict(b.grid)),
+                                         SOLVE_STEPS)
+        except TransitionError as e:  # e.g. two terrains no transition joins
+            raise RouteNotServed(f"between {a_leg.where} and {b_leg.where}: --solve: {e}", b_leg.index) from None
+        if not result.solved:
+            raise RouteNotServed(f"between {a_leg.where} and {b_leg.where}: --solve: the transition from {ia} to {ib} "
+                                 f"did not solve: {result.status} ({result.reason})", b_leg.index)
+        rep = simulate_transition(a, result, b, result.spec.terrain, strides_a=2, strides_b=SOLVE_WALK_STRIDES,
+                                  t_b=result.spec.time_b)
+        result.simulation = rep.to_dict()
+        made.append((transition_id(ia, ib, SOLVE_STEPS), result, sample(result), ia, ib))
+        solved_now.append(made[-1][0])
+    return with_transitions(out.with_name(f".{out.name}.solve.{os.getpid()}.h5"), lib, made)
 
 
 def plan_to_walk(path: str) -> bool:

@@ -27,7 +27,7 @@ from gaitlib.library.route import Route
 from gaitlib.library.stitch import Junction
 from gaitlib.library.writer import LibraryWriter
 
-__all__ = ["ROUTE_DIGEST_ATTR", "ROUTE_GROUP", "read_plan", "route_gait_ids", "write_plan"]
+__all__ = ["ROUTE_DIGEST_ATTR", "ROUTE_GROUP", "read_plan", "route_gait_ids", "with_transitions", "write_plan"]
 
 ROUTE_GROUP = "route"
 ROUTE_DIGEST_ATTR = "route_digest"  # root attribute: the /route group's digest (in the index digest)
@@ -56,6 +56,18 @@ def _copy_families(w: LibraryWriter, library: Library, families: set[str]) -> No
             for k in g.attrs:
                 if k != S.AXES:
                     w.file[S.FAMILIES][name].attrs[k] = g.attrs[k]
+
+
+def with_transitions(path: str | os.PathLike, library: Library, transitions: list[tuple[str, Any, Any, str, str]]) -> Path:
+    """A copy of ``library`` at ``path`` (atomically) with ``transitions`` added: (gait id, record, samples,
+    from gait id, to gait id) each (``gaitlib plan --solve``: the transitions a route needs, solved)."""
+    prov = {k: v for k, v in library.provenance.items() if k in S.ROOT_ATTRS[2:]}
+    with LibraryWriter(path, prov) as w:
+        _copy_families(w, library, set(library.families()))
+        w.add_from_file(library.path)
+        for gait_id, record, samples, source, target in transitions:
+            w.add_transition(gait_id, record, samples, source, target)
+    return Path(path)
 
 
 def _strings(g: h5py.Group, name: str, values: list[str]) -> None:

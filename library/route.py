@@ -51,8 +51,8 @@ from gaitlib.library.piecewise import CallableTrajectory, shared_trajectory
 from gaitlib.library.reader import Library
 from gaitlib.library.stitch import Piece, Walk, stitch
 
-__all__ = ["COUNTS", "LIMITS", "Leg", "Route", "RouteError", "RouteNotCertified", "RouteNotServed", "parse_route",
-           "plan_route"]
+__all__ = ["COUNTS", "LIMITS", "Leg", "Route", "RouteError", "RouteNotCertified", "RouteNotServed",
+           "missing_transitions", "parse_route", "plan_route"]
 
 COUNTS = ("strides", "steps")  # how a leg says how long it walks
 LIMITS = {"legs": 50, "strides": 50, "steps": 100,  # the most legs, and strides or steps of one leg
@@ -227,7 +227,8 @@ def _missing(a: Leg, b: Leg, source: str | None, target: str | None, known: list
         have = sorted(t.target for t in known if t.source == source)
         why = (f"the library stores no solved transition from {source} to {target} (from {source} it has: "
                f"{have or 'none'}); add it to the sweep as [[transitions]] from = \"{a.text.rpartition(':')[0]}\", "
-               f"to = \"{b.text.rpartition(':')[0]}\" and build, or solve it with gaitlib transition")
+               f"to = \"{b.text.rpartition(':')[0]}\" and build, or solve it with gaitlib transition (or gaitlib "
+               "plan --solve)")
     return RouteNotServed(f"between {a.where} and {b.where}: {why}", b.index)
 
 
@@ -248,6 +249,20 @@ def _transition(library: Library, a: Leg, b: Leg, source: str | None, target: st
                                 f"{t.info.why_unusable} (allow_uncertified=true uses it anyway and lists it)",
                                 [(t.info.gait_id, t.info.why_unusable)], b.index)
     return t, library.get_shared(t.info.gait_id)
+
+
+def missing_transitions(library: Library, route: Any) -> list[tuple[Leg, Leg, str, str]]:
+    """(leg, next leg, gait id, next gait id) of each junction of ``route`` between two grid gaits that
+    the library holds no solved transition for, each pair once (what ``gaitlib plan --solve`` solves);
+    ``RouteError`` as ``parse_route``."""
+    legs = parse_route(route, library)
+    ids = [_grid_gait(library, leg) for leg in legs]
+    solved = {(t.source, t.target) for t in library.transitions() if t.info.status == "solved"}
+    out: dict[tuple[str, str], tuple[Leg, Leg, str, str]] = {}
+    for a, b, ia, ib in zip(legs, legs[1:], ids, ids[1:]):
+        if ia is not None and ib is not None and ia != ib and (ia, ib) not in solved:
+            out.setdefault((ia, ib), (a, b, ia, ib))
+    return list(out.values())
 
 
 def _leg_span(leg: Leg, src: _Source, u0: float, to_boundary: bool) -> float:

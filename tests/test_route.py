@@ -282,3 +282,25 @@ def test_a_route_through_solved_transitions_is_continuous(real_library, tmp_path
     walk = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     print("\nsolved transitions, junctions (dq, dv):", seams, "\nroute walked:", walk)
     assert code == 0 and walk["success"] and walk["transitions"] == 2, walk
+
+
+@pytest.mark.slow
+def test_plan_solve_makes_the_missing_transition(real_library, tmp_path, capsys):
+    """``real_library`` stores no transition: ``plan`` names the missing one (exit 1); ``--solve`` solves
+    it (2 steps), checks and walks it, and PLAN.h5 holds it; LIB is not changed."""
+    route = "flat:speed=0.5:strides=1;flat:speed=0.55:strides=2"
+    out = tmp_path / "plan.h5"
+    assert main(["plan", str(real_library), "--route", route, "--out", str(out)]) == 1
+    assert "no solved transition from flat-speed0.500 to flat-speed0.550" in capsys.readouterr().err
+    assert main(["plan", str(real_library), "--route", route, "--out", str(out), "--solve", "--json"]) == 0, \
+        capsys.readouterr().err
+    s = json.loads(capsys.readouterr().out)
+    tid = "transition-flat-speed0.500-to-flat-speed0.550-steps2"
+    assert s["solved_transitions"] == [tid] and [x["kind"] for x in s["legs"]] == ["leg", "transition", "leg"]
+    with Library(out) as plan:
+        (t,) = plan.transitions()
+        assert t.info.gait_id == tid and t.info.status == "solved"
+    with Library(real_library) as lib:
+        assert lib.transitions() == []
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # the solve's copy is gone
+    print(f"\n--solve: {tid} walked {t.info.walked}; junctions max dq {s['max_dq']:.2e}, dv {s['max_dv']:.2e}")
