@@ -123,17 +123,21 @@ def _one_tab(lib_path: Path, token: str, suffix: str = ""):  # noqa: F811
 
 @pytest.mark.parametrize("suffix, software", [("", False), ("/software", True)])
 def test_a_tab_that_renders_in_software_gets_no_shadow_maps(lib_path, monkeypatch, suffix, software):  # noqa: F811
-    """The page appends /software to its tab's path when its WebGL has no GPU: that player's lights cast
-    no shadows (one render pass a frame instead of two); the token is the same either way."""
+    """The page appends /software to its tab's path when its WebGL has no GPU: that player draws without
+    shadow maps and without image-based lighting; the token is the same either way."""
     from viser._scene_api import SceneApi
 
     calls = []
-    real = SceneApi.configure_default_lights
-    monkeypatch.setattr(SceneApi, "configure_default_lights",
-                        lambda self, *a, **k: (calls.append(k), real(self, *a, **k))[1])
+    for name in ("configure_default_lights", "configure_environment_map", "add_light_hemisphere"):
+        real = getattr(SceneApi, name)
+        monkeypatch.setattr(SceneApi, name, lambda self, *a, _n=name, _r=real, **k: (calls.append((_n, a, k)),
+                                                                                   _r(self, *a, **k))[1])
     with _one_tab(lib_path, "tabSOFT001", suffix) as (v, s):
         assert s.token == "tabSOFT001" and s.software is software
-        assert calls == ([{"enabled": True, "cast_shadow": False}] if software else [])
+        # no shadow map and no environment map (its prefiltering froze the player 4-5 s), a sky light instead
+        assert [c[:2] for c in calls] == ([("configure_default_lights", ()), ("configure_environment_map", (None,)),
+                                          ("add_light_hemisphere", ("/software_light",))] if software else [])
+        assert not software or calls[0][2] == {"enabled": True, "cast_shadow": False}
         assert v.tab_request("tabSOFT001", {"action": "step", "frames": 1})["connected"]
 
 
@@ -251,3 +255,21 @@ def test_arrows_hang_on_the_foot_links_so_their_base_is_the_marker(lib_path):  #
                     along = T[:3, :3] @ _rotate(np.asarray(frame.wxyz, float), np.array([0.0, 0.0, 1.0]))
                     assert np.allclose(along, f3 / np.linalg.norm(f3), atol=1e-6)
                     assert np.allclose(tip - base, f3 * s.force_scale.value * 1e-3)
+
+
+def test_the_robot_is_drawn_matte_in_its_urdf_colours():
+    """Colour-only meshes export without a material, which glTF reads as fully metallic: black wherever the
+    player has no environment map.  The viewer gives each link its URDF colour as a non-metallic material."""
+    pytest.importorskip("yourdfpy", reason="viser.extras.ViserUrdf needs yourdfpy (viser[urdf])")
+    import yourdfpy
+    from gaitlib.server.viewer.kinematics import urdf_path
+    from gaitlib.server.viewer.scene import robot_urdf
+
+    plain = yourdfpy.URDF.load(urdf_path(), build_scene_graph=True).scene.geometry
+    drawn = robot_urdf().scene.geometry
+    assert drawn.keys() == plain.keys() and len(drawn) >= 7
+    for name, mesh in drawn.items():
+        m = mesh.visual.material
+        assert m.metallicFactor == 0.0 and 0.0 < m.roughnessFactor <= 1.0
+        assert np.allclose(np.asarray(m.baseColorFactor, float), np.asarray(plain[name].visual.main_color, float),
+                           atol=1.0), name  # 0-255 either way in trimesh

@@ -18,7 +18,7 @@ import numpy as np
 from gaitlib.server.viewer.ghost import GHOST_COLOR, GHOST_ROOT, ghost_q
 from gaitlib.server.viewer.kinematics import FORCE_SCALE, contact_points, urdf_path
 from gaitlib.server.viewer.playback import Clip, frame_at
-from gaitlib.server.viewer.scene import ContactScene
+from gaitlib.server.viewer.scene import ContactScene, robot_urdf
 from gaitlib.server.viewer.terrain import add_terrain
 
 __all__ = ["RECORD_FPS", "record_html"]
@@ -41,7 +41,7 @@ def record_html(clip: Clip, strides: int = 3, speed: float = 1.0, ghost: Clip | 
         scene = server.scene
         names = [f for side in ("left", "right") for f in default_robot().contact_frames[side]]
         scene.add_frame("/robot", show_axes=False)
-        urdf = ViserUrdf(server, urdf_path(), root_node_name="/robot")
+        urdf = ViserUrdf(server, robot_urdf(), root_node_name="/robot")
         tr = clip.trajectory
         index = [tr.q_names.index(n) for n in urdf.get_actuated_joint_names()]
         urdf.update_cfg(np.zeros(len(index)))

@@ -22,7 +22,28 @@ import numpy as np
 from gaitlib.server.viewer.kinematics import MIN_FORCE
 
 __all__ = ["DRAW_Y", "FORCE_COLORS", "MARKER_COLORS", "MARKER_RADIUS", "SIDE_COLORS", "ContactScene", "add_ground_grid",
-           "quat_z_to", "sides_of"]
+           "quat_z_to", "robot_urdf", "sides_of"]
+
+ROBOT_ROUGHNESS = 0.6  # the links' surface: a matte plastic (metallic 0)
+
+
+def robot_urdf() -> Any:
+    """The robot's URDF (``yourdfpy.URDF``, for ``ViserUrdf``), each link mesh with its URDF colour as a
+    matte, non-metallic PBR material.  The meshes carry only colours, which trimesh exports without a
+    material, and glTF reads a missing material as fully metallic: a metal reflects only its
+    environment, so the robot drew black where the player has no environment map (software WebGL).
+    One per caller: ``ViserUrdf`` poses the URDF object it is given."""
+    import trimesh
+    import yourdfpy
+    from gaitlib.server.viewer.kinematics import urdf_path
+
+    urdf = yourdfpy.URDF.load(urdf_path(), build_scene_graph=True)
+    for mesh in urdf.scene.geometry.values():
+        color = np.asarray(mesh.visual.main_color, float) / 255.0
+        mesh.visual = trimesh.visual.TextureVisuals(material=trimesh.visual.material.PBRMaterial(
+            baseColorFactor=color, metallicFactor=0.0, roughnessFactor=ROBOT_ROUGHNESS))
+    return urdf
+
 
 # per side: the contact points on the robot's feet (magenta, cyan) and their force arrows (red, violet); the
 # browser test tells them apart by colour

@@ -32,7 +32,7 @@ from gaitlib.library.reader import Library
 from gaitlib.server.viewer.camera import Camera
 from gaitlib.server.viewer.downloads import DOWNLOAD_FORMATS, file_stem, trajectory_file
 from gaitlib.server.viewer.ghost import Ghost
-from gaitlib.server.viewer.kinematics import FORCE_SCALE, contact_points, urdf_path
+from gaitlib.server.viewer.kinematics import FORCE_SCALE, contact_points
 from gaitlib.server.viewer.panels import add_plots
 from gaitlib.server.viewer.picker import axis_box, refusal
 from gaitlib.server.viewer.playback import (
@@ -44,7 +44,7 @@ from gaitlib.server.viewer.playback import (
     frame_at,
 )
 from gaitlib.server.viewer.recording import record_html
-from gaitlib.server.viewer.scene import ContactScene
+from gaitlib.server.viewer.scene import ContactScene, robot_urdf
 from gaitlib.server.viewer.tabs import CAMERA_PRESETS
 from gaitlib.server.viewer.terrain import add_terrain
 
@@ -59,6 +59,7 @@ LIBRARY_POLL_S = 2.0  # how often a session looks for a reloaded library
 MAX_STRIDES = 10
 NONE_OPTION = "(no solved gait)"
 NO_GHOST = "(none)"
+SOFTWARE_SKY_LIGHT = 2.0  # hemisphere light intensity where a software renderer draws without the environment map
 
 LEGEND = ("**Left** foot: blue line, **L**, contact points magenta, forces red. **Right** foot: orange line, **R**, "
           "contact points cyan, forces violet (drawn in front of the robot); "
@@ -119,10 +120,16 @@ class Session:
         from viser.extras import ViserUrdf
 
         scene = self.client.scene
-        if self.software:  # a shadow map is one more render pass per frame, on the CPU without a GPU
+        if self.software:  # without a GPU every pass is CPU work: no shadow map (one more render pass a frame),
+            # no image-based lighting (viser's client else loads its default HDRI; prefiltering it and recompiling
+            # every material for it froze the player for 4-5 s a few seconds after it started)
             scene.configure_default_lights(enabled=True, cast_shadow=False)
+            scene.configure_environment_map(None)
+            # the light the environment map gave, from a sky/ground hemisphere: computed per pixel, no pass
+            scene.add_light_hemisphere("/software_light", sky_color=(255, 255, 255), ground_color=(140, 140, 140),
+                                       intensity=SOFTWARE_SKY_LIGHT)
         self.robot_frame = scene.add_frame("/robot", show_axes=False)
-        self.urdf = ViserUrdf(self.client, urdf_path(), root_node_name="/robot")
+        self.urdf = ViserUrdf(self.client, robot_urdf(), root_node_name="/robot")
         self.urdf_joints = list(self.urdf.get_actuated_joint_names())
         robot = default_robot()
         names = [f for side in ("left", "right") for f in robot.contact_frames[side]]
