@@ -9,6 +9,9 @@ start:
   /api/viewer/tabs/{token}`` says so; polled every 10 ms);
 * first frame: the player's panel shows "Playing:" (its first frame is drawn in that update);
 * click to playing: a click on another table row until the player's panel names that gait;
+* longest frame: the longest gap between two animation frames of the player from its first frame until
+  ``WATCH_S`` after the navigation's start (a frozen player: e.g. an environment map prefiltered in
+  software WebGL held one frame 4-5 s);
 
 and counts console errors.  Prints one JSON line per run and the medians, with the load average.
 """
@@ -23,6 +26,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+WATCH_S = 10.0  # s after the navigation's start over which the player's longest frame is taken
+# in every frame of the page: the animation frames' times (the player's iframe is one of them)
+RAF_JS = """(() => { const t = []; window.__gaitlibFrames = t; const R = window.requestAnimationFrame.bind(window);
+  const tick = () => { t.push(performance.timeOrigin + performance.now()); if (t.length > 20000) t.shift(); R(tick); }; R(tick); })();"""
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
         "--disable-component-update", "--disable-sync", "--no-first-run"]
 
@@ -31,12 +38,14 @@ def _run_once(browser: Any, url: str, gaits: list[str]) -> dict[str, Any]:
     import httpx
 
     ctx = browser.new_context(viewport={"width": 1440, "height": 900})
+    ctx.add_init_script(RAF_JS)
     errors: list[str] = []
     try:
         page = ctx.new_page()
         page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
         page.on("pageerror", lambda e: errors.append(str(e)))
         t0 = time.perf_counter()
+        wall0 = time.time() * 1000.0  # the frames' clock (ms since the epoch)
         page.goto(url + "/")
         page.wait_for_selector("body[data-loaded=true]", timeout=60_000)
         loaded = time.perf_counter() - t0
@@ -55,8 +64,14 @@ def _run_once(browser: Any, url: str, gaits: list[str]) -> dict[str, Any]:
         page.locator(f"#gaits-table tbody tr[data-gait-id='{target}']").click()
         frame.get_by_text(target).first.wait_for(timeout=60_000)
         click = time.perf_counter() - t1
+        time.sleep(max(0.0, WATCH_S - (time.perf_counter() - t0)))
+        player = next(f for f in page.frames if "websocket=" in f.url)
+        frames = [t for t in player.evaluate("window.__gaitlibFrames") if t <= wall0 + 1000.0 * WATCH_S]
+        start = next((i for i, t in enumerate(frames) if t >= wall0 + 1000.0 * first), len(frames))
+        gaps = [b - a for a, b in zip(frames[max(0, start - 1):], frames[start:])]
         return {"page_loaded_s": round(loaded, 3), "connected_s": round(connected, 3),
                 "first_frame_s": round(first, 3), "click_to_playing_s": round(click, 3),
+                "longest_frame_s": round(max(gaps, default=float("nan")) / 1000.0, 3),
                 "console_errors": len(errors)}
     finally:
         ctx.close()
