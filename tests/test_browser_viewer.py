@@ -199,6 +199,31 @@ def test_the_page_says_what_it_is_in_plain_words_and_keeps_the_last_plots(browse
         ctx.close()
 
 
+def test_the_player_has_a_legend_and_a_frame_that_resizes(browser, live_server):  # noqa: F811
+    """The left/right legend in the player; its frame is taller than the old 560 px and the user can drag it
+    taller (the iframe follows).  (The grid's metre labels are drawn into the canvas: test_viewer checks
+    them in the scene.)"""
+    ctx, s, token, frame = _open_playing(browser, live_server, FLAT[0], viewport=(1440, 900))
+    try:
+        page = s.page
+        assert "Left" in frame.get_by_text("foot: blue line").first.inner_text()
+        wrap = page.locator(".viewer-wrap")
+        wrap.scroll_into_view_if_needed()
+        before = page.locator("iframe#viser").bounding_box()
+        assert before["height"] > 560, before
+        assert page.evaluate("getComputedStyle(document.querySelector('.viewer-wrap')).resize") == "vertical"
+        box = wrap.bounding_box()  # drag its resize handle (the bottom-right corner) 150 px down
+        page.mouse.move(box["x"] + box["width"] - 3, box["y"] + box["height"] - 3)
+        page.mouse.down()
+        page.mouse.move(box["x"] + box["width"] - 3, box["y"] + box["height"] + 147, steps=5)
+        page.mouse.up()
+        after = page.locator("iframe#viser").bounding_box()
+        assert after["height"] >= before["height"] + 100, (before, after)
+        assert not s.page_errors and not s.console_errors, (s.page_errors, s.console_errors)
+    finally:
+        ctx.close()
+
+
 def test_phone_layout_keeps_the_player_in_view(browser, live_server):  # noqa: F811
     ctx, s = _open(browser, live_server, viewport=(390, 844))
     try:

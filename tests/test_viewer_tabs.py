@@ -273,3 +273,15 @@ def test_the_robot_is_drawn_matte_in_its_urdf_colours():
         assert m.metallicFactor == 0.0 and 0.0 < m.roughnessFactor <= 1.0
         assert np.allclose(np.asarray(m.baseColorFactor, float), np.asarray(plain[name].visual.main_color, float),
                            atol=1.0), name  # 0-255 either way in trimesh
+
+
+def test_the_ground_grid_has_a_label_at_every_metre_under_the_strides_played(lib_path):  # noqa: F811
+    with _one_tab(lib_path, "tabGRID001") as (v, s):
+        handles = s._terrain_handles
+        grid = [h for h in handles if h.name == "/grid"]
+        labels = {float(h.text.removesuffix(" m")): h for h in handles if h.name.startswith("/scale/m")}
+        assert len(grid) == 1 and grid[0].cell_size == pytest.approx(0.1) and grid[0].section_size == pytest.approx(1.0)
+        assert sorted(labels) == list(np.arange(min(labels), max(labels) + 0.5)) and len(labels) >= 3
+        x = s.clip.trajectory.q[:, s.clip.trajectory.q_names.index("base_x")]
+        assert min(labels) <= x.min() and max(labels) >= x.max()  # the labels span where the robot walks
+        assert all(labels[k].position[0] == pytest.approx(k) for k in labels)
