@@ -1,8 +1,9 @@
-"""A thread-safe least-recently-used map bounded by the bytes of what it holds.
+"""A thread-safe least-recently-used map bounded by the bytes of what it holds (and, if asked, its count).
 
 ``Library.get_shared`` keeps the gaits that interpolated lookups read in one: a nightly's gaits
 differ in size, and random lookups over a whole family touch all of them, so the bound is the
-memory they take, not their count.  Imports only the standard library.
+memory they take, not their count.  The server keeps each library version's encoded answers (and
+the recipes that remake them) in one too (``server/holder.py``).  Imports only the standard library.
 """
 
 from __future__ import annotations
@@ -18,11 +19,12 @@ V = TypeVar("V")
 
 
 class ByteLRU(Generic[V]):
-    """At most ``limit`` bytes of values (``size(value)`` each, taken once when stored); the least
-    recently used go first.  Every method holds one lock, so threads may share it."""
+    """At most ``limit`` bytes of values (``size(value)`` each, taken once when stored) and, with
+    ``max_items``, at most that many values; the least recently used go first.  Every method holds
+    one lock, so threads may share it."""
 
-    def __init__(self, limit: int, size: Callable[[V], int]) -> None:
-        self.limit, self._size = int(limit), size
+    def __init__(self, limit: int, size: Callable[[V], int], max_items: int | None = None) -> None:
+        self.limit, self._size, self.max_items = int(limit), size, max_items
         self._items: OrderedDict[Hashable, tuple[V, int]] = OrderedDict()
         self._bytes = 0
         self._lock = threading.Lock()
@@ -50,7 +52,7 @@ class ByteLRU(Generic[V]):
                 return value
             self._items[key] = (value, n)
             self._bytes += n
-            while self._bytes > self.limit:
+            while self._bytes > self.limit or (self.max_items is not None and len(self._items) > self.max_items):
                 _, (_, dropped) = self._items.popitem(last=False)
                 self._bytes -= dropped
             return value
@@ -64,3 +66,16 @@ class ByteLRU(Generic[V]):
         """The values held, least recently used first."""
         with self._lock:
             return [v for v, _ in self._items.values()]
+
+    def items(self) -> list[tuple[Hashable, V]]:
+        """The entries, most recently used first."""
+        with self._lock:
+            return [(k, v) for k, (v, _) in reversed(self._items.items())]
+
+    def __contains__(self, key: Hashable) -> bool:
+        with self._lock:
+            return key in self._items
+
+    def __len__(self) -> int:
+        with self._lock:
+            return len(self._items)

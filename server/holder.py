@@ -40,7 +40,6 @@ import os
 import pickle
 import threading
 import time
-from collections import OrderedDict
 from collections.abc import Callable, Hashable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -48,10 +47,11 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, TypeVar
 
+from gaitlib.library.cache import ByteLRU
 from gaitlib.library.reader import Library, LibraryError
 from gaitlib.server.checker import Checker, CheckFailed, check_and_warm, shared_checker
 
-__all__ = ["FileChanged", "LibraryHolder", "LoadedLibrary", "LruCache", "Signature", "public_text"]
+__all__ = ["FileChanged", "LibraryHolder", "LoadedLibrary", "Signature", "answer_cache", "public_text"]
 
 Signature = tuple[int, int, int, int]  # device, inode, size, mtime_ns
 T = TypeVar("T")
@@ -91,57 +91,18 @@ def _fd_stat(fd: int) -> os.stat_result | None:
         return None
 
 
-class LruCache:
-    """A small thread-safe LRU map (``get_or_make(key, make)``), bounded in entries and in bytes
-    (values of type ``bytes`` count their length; others count 0)."""
+ANSWERS_KEPT = 512  # per library version: encoded answers (and their recipes), least recently used go first
+ANSWER_BYTES = 64 * 2**20  # ... and at most this many bytes of them
 
-    def __init__(self, size: int, max_bytes: int = 64 * 2**20) -> None:
-        self.size = size
-        self.max_bytes = max_bytes
-        self.nbytes = 0
-        self._d: OrderedDict[Hashable, Any] = OrderedDict()
-        self._lock = threading.Lock()
 
-    def get(self, key: Hashable) -> Any:
-        """The value under ``key`` (None if absent)."""
-        with self._lock:
-            if key in self._d:
-                self._d.move_to_end(key)
-                return self._d[key]
-        return None
+def answer_cache() -> ByteLRU[bytes]:
+    """A version's encoded answers: at most ``ANSWERS_KEPT`` of them and ``ANSWER_BYTES`` bytes."""
+    return ByteLRU(ANSWER_BYTES, len, max_items=ANSWERS_KEPT)
 
-    def get_or_make(self, key: Hashable, make: Callable[[], Any]) -> Any:
-        value = self.get(key)
-        if value is None:
-            value = make()  # outside the lock: two threads may both make it; the values are equal
-            self.put(key, value)
-        return value
 
-    def put(self, key: Hashable, value: Any) -> None:
-        """Keep ``value`` under ``key`` (a value larger than ``max_bytes`` is not kept)."""
-        size = len(value) if isinstance(value, bytes) else 0
-        if size > self.max_bytes:
-            return
-        with self._lock:
-            if key in self._d:
-                self.nbytes -= self._bytes(self._d[key])
-            self._d[key] = value
-            self.nbytes += size
-            while len(self._d) > self.size or self.nbytes > self.max_bytes:
-                _, old = self._d.popitem(last=False)
-                self.nbytes -= self._bytes(old)
-
-    @staticmethod
-    def _bytes(value: Any) -> int:
-        return len(value) if isinstance(value, bytes) else 0
-
-    def items(self) -> list[tuple[Hashable, Any]]:
-        """The entries, most recently used first."""
-        with self._lock:
-            return list(reversed(self._d.items()))
-
-    def __len__(self) -> int:
-        return len(self._d)
+def recipe_cache() -> ByteLRU[Callable[[Any], bytes]]:
+    """The recipe (``make(version)``) of each cached answer, as many as answers are kept."""
+    return ByteLRU(ANSWER_BYTES, lambda _make: 0, max_items=ANSWERS_KEPT)
 
 
 @dataclass
@@ -158,8 +119,8 @@ class LoadedLibrary:
     retired_at: float | None = None  # time.monotonic() when a newer version replaced it
     closed: bool = False
     tainted: bool = False  # its file changed in place: never read from it again
-    cache: LruCache = field(default_factory=lambda: LruCache(512))
-    recipes: LruCache = field(default_factory=lambda: LruCache(512))  # key -> make(version) of each cached answer
+    cache: ByteLRU[bytes] = field(default_factory=answer_cache)
+    recipes: ByteLRU[Callable[[Any], bytes]] = field(default_factory=recipe_cache)  # key -> make(version) of each answer
     memo: dict[str, Any] = field(default_factory=dict)  # whole-library values (rows, summary)
 
 

@@ -420,14 +420,19 @@ def test_holder_refuses_a_library_with_a_damaged_index(holder, real_library, tmp
     assert "gait index" in holder.reload_error
 
 
-def test_response_cache_is_bounded_in_bytes():
-    from gaitlib.server.holder import LruCache
+def test_response_cache_is_bounded_in_bytes_and_entries():
+    from gaitlib.server.holder import ANSWERS_KEPT, answer_cache
 
-    c = LruCache(100, max_bytes=1000)
+    c = answer_cache()
+    c.limit = 1000  # bytes, for the test
     for i in range(10):
-        c.get_or_make(i, lambda: b"x" * 300)
-    assert c.nbytes <= 1000 and len(c) == 3
-    assert c.get_or_make("big", lambda: b"y" * 5000) == b"y" * 5000 and "big" not in c._d
+        c.put(i, b"x" * 300)
+    assert c.usage() == (3, 900) and [k for k, _ in c.items()] == [9, 8, 7]  # most recent first
+    assert c.put("big", b"y" * 5000) == b"y" * 5000 and "big" not in c
+    c.limit = 10**9
+    for i in range(ANSWERS_KEPT + 5):
+        c.put(("n", i), b"z")
+    assert len(c) == ANSWERS_KEPT and ("n", 0) not in c and ("n", ANSWERS_KEPT + 4) in c
 
 
 def test_shutdown_waits_for_the_solver_warm_up(real_library):
