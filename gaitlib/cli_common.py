@@ -22,21 +22,12 @@ class UsageError(Exception):
 def writable_path(opt: str, path: str) -> Path:
     """``path`` for an output option: its folder made if missing, and proven writable by creating a
     file there (a UsageError naming ``opt`` and why otherwise, before any work)."""
-    import tempfile
+    from gaitlib.library.writer import output_problem
 
-    p = Path(path)
-    if p.is_dir():
-        raise UsageError(f"{opt} {path!r} is a directory; give a file name")
-    try:
-        p.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise UsageError(f"{opt} {path!r}: cannot make the folder {str(p.parent)!r}: {e.strerror or e}") from None
-    try:
-        with tempfile.NamedTemporaryFile(dir=p.parent, prefix=f".{p.name}.probe."):
-            pass
-    except OSError as e:
-        raise UsageError(f"{opt} {path!r}: the folder {str(p.parent)!r} is not writable: {e.strerror or e}") from None
-    return p
+    problem = output_problem(path)
+    if problem is not None:
+        raise UsageError(f"{opt} {path!r}{'' if problem.startswith('is ') else ':'} {problem}")
+    return Path(path)
 
 
 def _dest(p: Axis | Param) -> str:

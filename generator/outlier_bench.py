@@ -67,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
     from gaitlib.generator.pipeline import gait_provenance
     from gaitlib.library.certificates import cell_corners, cell_key
     from gaitlib.library.reader import Library, LibraryError
-    from gaitlib.library.writer import LibraryWriter
+    from gaitlib.library.writer import LibraryWriter, output_problem
 
     ap = argparse.ArgumentParser(prog="outlier_bench", description=__doc__.split("\n")[0])
     ap.add_argument("library")
@@ -79,6 +79,9 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--workers = {a.workers} must be >= 1")
     if not 0.0 < a.tolerance <= 10.0:
         ap.error(f"--tolerance = {a.tolerance:g} must be in (0, 10] (the fraction above the neighbours' line)")
+    problem = output_problem(a.out)  # before the half hour of solving that fills it
+    if problem is not None:
+        ap.error(f"OUT {a.out!r}{'' if problem.startswith('is ') else ':'} {problem}")
     t0 = time.perf_counter()
     try:
         lib = Library(a.library)

@@ -43,6 +43,7 @@ from gaitlib.library.units import dataset_attrs
 
 __all__ = [
     "LibraryWriter",
+    "output_problem",
     "write_family",
     "write_gait",
     "write_root_attrs",
@@ -384,6 +385,27 @@ def write_gait(
 
 
 # ------------------------------------------------------------------ atomic files
+def output_problem(path: str | os.PathLike) -> str | None:
+    """Why a file cannot be written at ``path`` (a directory; a folder that cannot be made or is not
+    writable, proven by creating a file there), or None; the folder is made if missing.  For checking
+    an output before the work that fills it."""
+    import tempfile
+
+    p = Path(path)
+    if p.is_dir():
+        return "is a directory; give a file name"
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        return f"cannot make the folder {str(p.parent)!r}: {e.strerror or e}"
+    try:
+        with tempfile.NamedTemporaryFile(dir=p.parent, prefix=f".{p.name}.probe."):
+            pass
+    except OSError as e:
+        return f"the folder {str(p.parent)!r} is not writable: {e.strerror or e}"
+    return None
+
+
 def _tmp_path(target: Path) -> Path:
     """A fresh hidden name beside ``target`` (same filesystem, so os.replace is atomic)."""
     return target.parent / f".{target.name}.tmp.{os.getpid()}.{secrets.token_hex(4)}"

@@ -185,3 +185,15 @@ def test_a_resumed_build_does_not_try_an_outlier_twice(small_flat, tmp_path):
     rep = build(parse_sweep(FLAT), out, resume=True, **run_kw)
     assert len(list(marks.iterdir())) == n and rep.resumed == 5  # nothing solved again
     assert rep.outliers["replaced"] == 1
+
+
+def test_outlier_bench_names_an_output_it_cannot_write_before_any_work(tmp_path, capsys):
+    from gaitlib.generator import outlier_bench
+
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    with pytest.raises(SystemExit) as e:
+        outlier_bench.main([str(tmp_path / "no_library.h5"), str(blocker / "out.h5")])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert "OUT" in err and "cannot make the folder" in err and "Traceback" not in err
