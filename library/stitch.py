@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from gaitlib.library.piecewise import CallableTrajectory, uniform_times
+from gaitlib.library.piecewise import CallableTrajectory, PiecewiseTrajectory, evaluate, uniform_times
 from gaitlib.library.trajectory import Trajectory
 
 __all__ = ["Junction", "Piece", "StitchError", "Walk", "stitch"]
@@ -280,19 +280,44 @@ def _sample_times(pieces: list[Piece], starts: np.ndarray, rate_hz: float):
     return t, per_piece, np.array(sorted(tds), dtype=float)
 
 
+def _exact_batch(trajs: list[PiecewiseTrajectory], taus: list[np.ndarray]) -> list[dict[str, np.ndarray]]:
+    """Exact trajectories of as many modes each at their times, in one ``piecewise.evaluate`` (as each
+    one's ``sample`` would: post-impact at a touchdown, clamped to its mode)."""
+    n = max(len(x) for x in taus)
+    mode = np.zeros((len(trajs), n), dtype=np.int64)
+    tau = np.zeros((len(trajs), n))
+    for c, (tr, x) in enumerate(zip(trajs, taus)):
+        x = np.r_[x, np.full(n - len(x), x[0])]  # padded with its first time (dropped below)
+        mode[c] = tr.mode_of(x)
+        tau[c] = np.clip(x, tr.mode_starts[mode[c]], tr.mode_ends[mode[c]])
+    out = evaluate([tr.layout for tr in trajs], mode, tau)
+    return [{k: out[k][c, :len(x)] for k in FIELDS} for c, x in enumerate(taus)]
+
+
 def _evaluate(pieces: list[Piece], asks: list[tuple[np.ndarray, np.ndarray]]) -> list[dict[str, np.ndarray]]:
     """Each piece's arrays at its (strides, trajectory times) ``asks``, moved: the pieces of one
-    trajectory (a gait walked in several legs) in one evaluation."""
+    trajectory (a gait walked in several legs) together, and the exact trajectories of as many modes
+    (the gaits and transitions of a route) in one evaluation."""
     groups: dict[int, list[int]] = {}
     for k, p in enumerate(pieces):
         groups.setdefault(id(p.traj), []).append(k)
+    taus = {g: np.concatenate([asks[k][1] for k in ks]) for g, ks in groups.items()}
+    raw: dict[int, dict[str, np.ndarray]] = {}
+    batches: dict[int, list[int]] = {}
+    for g, ks in groups.items():
+        traj = pieces[ks[0]].traj
+        if isinstance(traj, PiecewiseTrajectory):
+            batches.setdefault(len(traj.stance), []).append(g)
+        else:  # a blend: its own sampling
+            raw[g] = _raw(traj, taus[g])
+    for gs in batches.values():
+        raw.update(zip(gs, _exact_batch([pieces[groups[g][0]].traj for g in gs], [taus[g] for g in gs])))
     out: list[dict[str, np.ndarray]] = [{} for _ in pieces]
-    for ks in groups.values():
-        x = _raw(pieces[ks[0]].traj, np.concatenate([asks[k][1] for k in ks]))
+    for g, ks in groups.items():
         n0 = 0
         for k in ks:
             n = len(asks[k][1])
-            out[k] = pieces[k].move({f: a[n0:n0 + n] for f, a in x.items()}, asks[k][0])
+            out[k] = pieces[k].move({f: np.array(a[n0:n0 + n]) for f, a in raw[g].items()}, asks[k][0])
             n0 += n
     return out
 
