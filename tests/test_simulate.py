@@ -191,7 +191,7 @@ def _bad(stand, **changes):
         ({"strides": 0}, ["strides", "[1, 1000]"]),
         ({"strides": 2.5}, ["strides", "integer"]),
         ({"stride": (math.nan, 0.0)}, ["stride", "finite"]),
-        ({"terrain": "mars"}, ["terrain", "Flat, Stairs, Piles or Joined"]),
+        ({"terrain": "mars"}, ["terrain", "Flat, Stairs, Piles, Joined or Chain"]),
         ({"terrain": {"kind": "lava"}}, ["terrain", "kind"]),
         ({"gains": {"kp": 1}}, ["gains", "Gains"]),
         ({"footholds": np.zeros((3, 2))}, ["footholds", "stance"]),
