@@ -218,6 +218,20 @@ def test_plan_writes_a_plan_file_that_reads_back(route_library, tmp_path, capsys
         read_plan(out)
 
 
+def test_simulate_knows_a_plan_file_and_refuses_a_damaged_one(route_library, tmp_path, capsys):
+    from gaitlib.cli_plan import plan_to_walk
+
+    out = tmp_path / "plan.h5"
+    assert main(["plan", str(route_library), "--route", ROUTE3, "--out", str(out), "--allow-uncertified"]) == 0
+    assert plan_to_walk(str(out)) and not plan_to_walk(str(route_library)) and not plan_to_walk(str(tmp_path / "no"))
+    with h5py.File(out, "r+") as f:
+        f["route/v"][0, 0] += 1.0
+    capsys.readouterr()
+    assert main(["simulate", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "/route does not match its digest" in err, err
+
+
 @pytest.mark.parametrize("route, code, words", [
     ("flat:speed=0.5", 2, ["gaitlib plan: error: --route: leg 0 'flat:speed=0.5'", "strides=N"]),
     ("flat:speed=0.3:strides=1;flat:speed=0.7:strides=1", 1, ["no solved transition from flat-v0.30 to flat-v0.70"]),
