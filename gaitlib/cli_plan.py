@@ -5,7 +5,9 @@ a library file of the gaits it uses plus ``/route``).
 Exit 2 when the route is wrong (syntax, family, axis, a value off the grid, a count, a leg that cannot
 end where the next transition starts), 1 when the library cannot serve it (no stored transition for a
 jump, a leg between grid points next to another leg, a gait or transition that did not walk without
-``--allow-uncertified``); each names the leg.
+``--allow-uncertified``); each names the leg.  ``--solve`` solves the missing transitions between grid
+gaits first (into PLAN.h5, not LIB).  ``gaitlib simulate PLAN.h5`` walks the route once, end to end
+(``simulate_plan_file``).
 """
 
 from __future__ import annotations
