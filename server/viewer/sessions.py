@@ -76,7 +76,7 @@ class Session:
     def __init__(self, get_library: Callable[[], Library], client: Any, token: str | None = None,
                  initial: dict[str, Any] | None = None, software: bool = False) -> None:
         self._get_library = get_library
-        self.software = software  # the tab renders WebGL in software: no shadow maps
+        self.software = software  # the tab renders WebGL in software: no shadow map, no environment map
         self.client = client
         self.token = token  # the page tab this client sits in (its iframe's token), None if opened alone
         self.lock = threading.RLock()

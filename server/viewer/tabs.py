@@ -3,8 +3,9 @@
 The page gives its iframe a random token in the websocket address viser's client connects to
 (``?websocket=ws://HOST:PORT/tab/TOKEN``; viser accepts a websocket on any path), so the
 server can tell the clients of two tabs apart and drive the one a page asks for.  A page whose
-WebGL renders in software (no GPU) appends ``/software``: its player then draws without shadow
-maps (a second render pass per frame, all on the CPU there).  No viser import here: the REST
+WebGL renders in software (no GPU) appends ``/software``: its player then draws without a shadow
+map (a second render pass per frame) and without an environment map (prefiltered in software, it
+froze the player for seconds), all of it CPU work there.  No viser import here: the REST
 routes check tokens without loading the viewer.
 """
 
