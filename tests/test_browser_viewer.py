@@ -500,3 +500,44 @@ def test_no_rendered_frame_has_an_arrow_off_its_contact_point(browser, live_serv
         assert worst <= 5.0 + pixel, f"an arrow {worst:.1f} mm off its contact point (1 px = {pixel:.1f} mm): {judged}"
     finally:
         ctx.close()
+
+
+ROUTE = "flat:speed=0.5:strides=2;flat:speed=0.55:strides=2"
+
+
+def test_a_planned_route_plays_in_the_player_and_its_link_reopens_it(browser, route_library):  # noqa: F811
+    """The page's route form plans a route (its pieces and junction jumps shown), the player plays it once
+    over its terrain, the URL names it and opens it again in a fresh tab; a bad route is refused naming its leg."""
+    from gaitlib.server.run import BackgroundServer
+
+    with BackgroundServer(route_library, viewer=True) as srv:
+        ctx, s = _open(browser, srv, viewer=True, viewport=(1280, 900))
+        try:
+            page = s.page
+            page.wait_for_selector("body[data-loaded=true]", timeout=TIMEOUT_MS)
+            page.fill("#route-text", "flat:speed=0.5:strides=2;flat:speed=7:strides=2")
+            page.click("#route-submit")
+            page.locator("#route-error").wait_for(timeout=TIMEOUT_MS)
+            assert "leg 1" in page.locator("#route-error").inner_text()
+            page.fill("#route-text", ROUTE)
+            page.click("#route-submit")
+            page.locator("#route-result").wait_for(timeout=TIMEOUT_MS)
+            assert "2 legs, 1 transitions" in page.locator("#route-summary").inner_text()
+            assert page.locator("#route-legs tbody tr").count() == 3
+            assert "Uncertified" in page.locator("#route-warning").inner_text()  # the stand-in transition never walked
+            token = _tab(page)
+            doc = _wait_label(srv, token, lambda d: d["source"] == {"route": ROUTE})
+            assert doc["strides"] == 1 and not doc["error"]
+            _player_shows(page, "route of 2 legs")
+            assert parse_qs(urlparse(page.url).query)["route"] == [ROUTE]
+            link = page.url
+        finally:
+            ctx.close()
+        ctx, s = _open(browser, srv, path=link[len(srv.url):], viewer=True)
+        try:
+            token = _tab(s.page)
+            _wait_label(srv, token, lambda d: d["source"] == {"route": ROUTE})
+            assert s.page.locator("#route-text").input_value() == ROUTE
+            assert not s.page_errors, s.page_errors
+        finally:
+            ctx.close()

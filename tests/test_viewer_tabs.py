@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from gaitlib.library import Library
 from gaitlib.server.run import free_port
-from gaitlib.server.viewer.playback import clip_from_gait, contact_events
+from gaitlib.server.viewer.playback import clip_from_gait, contact_events, frame_at
 from gaitlib.server.viewer.scene import quat_z_to
 from gaitlib.server.viewer.viser_app import Viewer
 
@@ -285,3 +285,33 @@ def test_the_ground_grid_has_a_label_at_every_metre_under_the_strides_played(lib
         x = s.clip.trajectory.q[:, s.clip.trajectory.q_names.index("base_x")]
         assert min(labels) <= x.min() and max(labels) >= x.max()  # the labels span where the robot walks
         assert all(labels[k].position[0] == pytest.approx(k) for k in labels)
+
+
+ROUTE = "flat:speed=0.5:strides=2;flat:speed=0.55:strides=2"
+
+
+def test_a_route_plays_once_over_its_whole_terrain_and_a_bad_one_is_refused_naming_its_leg(route_library):
+    pytest.importorskip("yourdfpy", reason="viser.extras.ViserUrdf needs yourdfpy (viser[urdf])")
+    from gaitlib.library.route import plan_route
+
+    with _one_tab(route_library, "tabROUTE01") as (v, s):
+        before = s.clip.label
+        doc = v.tab_request("tabROUTE01", {"route": "flat:speed=0.5:strides=2;flat:speed=9:strides=2"})
+        assert doc["ok"] is False and "leg 1" in doc["error"] and "speed" in doc["error"]
+        assert s.clip.label == before and "Not played" in s.route_msg.content
+        doc = v.tab_request("tabROUTE01", {"route": ROUTE})
+        assert doc["ok"] and doc["source"] == {"route": ROUTE} and doc["strides"] == 1
+        with Library(route_library) as lib:
+            planned = plan_route(lib, ROUTE, allow_uncertified=True)
+        assert doc["duration"] == pytest.approx(planned.duration) and s.total_time() == pytest.approx(planned.duration)
+        assert "did not walk" in doc["warning"] or "uncertified" in doc["warning"]  # the stand-in transitions
+        s.strides_slider.value = 5  # a route is never repeated by its stride
+        assert s.strides == 1 and s.total_time() == pytest.approx(planned.duration)
+        x = planned.q[:, planned.q_names.index("base_x")]
+        boxes = [h for h in s._terrain_handles if h.name.startswith("/terrain/box_")]
+        lo = min(h.position[0] - h.dimensions[0] / 2 for h in boxes)
+        hi = max(h.position[0] + h.dimensions[0] / 2 for h in boxes)
+        assert lo <= x.min() and hi >= x.max()  # the terrain under the whole route
+        s.seek(planned.duration)  # its end: the robot where the route ends, not shifted by a stride
+        q, *_ = frame_at(s.clip, s.t_play, s.strides)
+        assert q[planned.q_names.index("base_x")] == pytest.approx(x[-1], abs=1e-9)

@@ -10,6 +10,7 @@ import { renderCoverage, renderLegend } from "./coverage.js";
 import { renderHeader, renderHealth } from "./header.js";
 import { startPlayhead } from "./playhead.js";
 import { fillQueryFamilies, renderAxisInputs, runQuery, setQueryListener } from "./query.js";
+import { installRouteForm } from "./route.js";
 import { restoreFromUrl, selectPoint } from "./selection.js";
 import { fillFilters, renderTable, renderTableHead } from "./table.js";
 import { fillGhostOptions, installGhostPicker, installViewerKeys, renderViewer } from "./viewer.js";
@@ -76,6 +77,7 @@ function init() {
   setQueryListener(selectPoint);
   installViewerKeys();
   installGhostPicker();
+  installRouteForm();
   renderLegend();
   renderTableHead();
   $("#q-family").addEventListener("change", (ev) => renderAxisInputs(ev.target.value, null));

@@ -3,12 +3,13 @@
  * ?gait=ID selects a stored gait (a table row or a coverage cell): its row and cell are
  * highlighted, the query form is set to its grid point and queried, and the player plays it.
  * ?family=F&speed=..&rise=.. selects a query point: the form is filled and queried, and the
- * player plays the interpolated gait.  The URL is updated on every selection (so it can be
+ * player plays the interpolated gait.  ?route=... plans a route and plays it (route.js).  The URL is updated on every selection (so it can be
  * shared; ?poll stays), and a URL opened in a fresh tab restores it.
  */
 
 import { $, state } from "./common.js";
 import { runQuery, setQueryForm } from "./query.js";
+import { restoreRoute } from "./route.js";
 import { driveViewer } from "./viewer.js";
 
 const KEEP = ["poll"]; // page options that are not part of the selection
@@ -58,6 +59,7 @@ export function selectPoint(family, point, { push = true } = {}) {
 /** Restore the selection of the URL (after the data loaded, and on back/forward). */
 export function restoreFromUrl() {
   const p = new URLSearchParams(location.search);
+  if (restoreRoute(p)) return true; // ?route=...: a planned route, played in the player
   if (p.get("gait")) return selectGait(p.get("gait"), { push: false }); // a shared link shows its player
   const family = p.get("family");
   if (family && (state.library.families || {})[family]) {

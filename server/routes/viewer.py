@@ -18,7 +18,7 @@ from starlette.concurrency import run_in_threadpool
 router = APIRouter()
 
 ACTIONS = ("toggle", "play", "pause", "step")
-REQUEST_KEYS = ("gait_id", "family", "point", "action", "frames", "camera", "ghost")
+REQUEST_KEYS = ("gait_id", "family", "point", "route", "action", "frames", "camera", "ghost")
 
 
 @router.get("/api/viewer", response_model=M.ViewerOut, tags=["viewer"])
@@ -46,6 +46,11 @@ def _check_request(body: Any) -> dict[str, Any]:
         raise ApiError(422, f"unknown field(s) {extra}; valid: {list(REQUEST_KEYS)}", extra[0])
     if "gait_id" in body and not isinstance(body["gait_id"], str):
         raise ApiError(422, "gait_id must be a string", "gait_id")
+    if "route" in body and not isinstance(body["route"], str):
+        raise ApiError(422, "route must be a string of legs, e.g. \"flat:speed=0.5:strides=2;flat:speed=0.55:strides=2\"",
+                       "route")
+    if sum(k in body for k in ("gait_id", "family", "route")) > 1:
+        raise ApiError(422, "ask for one of gait_id, family (with point) and route", "route" if "route" in body else "family")
     if "family" in body:
         _check_point(body, "")
     ghost = body.get("ghost")
@@ -89,7 +94,8 @@ async def viewer_tab(request: Request, token: str) -> Response:
 @router.post("/api/viewer/tabs/{token}", responses=ERRORS, tags=["viewer"])
 async def drive_viewer_tab(request: Request, token: str) -> Response:
     """Drive the viewer in page tab ``token``: ``{"gait_id"}`` plays a stored gait, ``{"family",
-    "point"}`` an interpolated one (uncertified blends allowed, with a warning), ``{"action",
+    "point"}`` an interpolated one (uncertified blends allowed, with a warning), ``{"route"}`` a route once over
+    its terrain (``GET /api/plan``'s; uncertified pieces allowed, with a warning), ``{"action",
     "frames"}`` plays, pauses or steps, ``{"camera"}`` sets the camera preset, ``{"ghost": {"gait_id"} |
     {"family", "point"} | null}`` draws a second gait as a see-through robot on the same clock.  A play request
     is kept for the tab's viewer if it has not connected yet."""

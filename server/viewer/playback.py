@@ -45,7 +45,8 @@ class Clip:
     terrain: dict[str, Any]
     info: str = ""
     warning: str = ""  # why it is not usable / not certified ("" when it is)
-    source: dict[str, Any] | None = None  # what plays: {"gait_id"} or {"family", "point"} (the page matches it)
+    source: dict[str, Any] | None = None  # what plays: {"gait_id"}, {"family", "point"} or {"route"} (the page matches it)
+    once: bool = False  # a route: played once over its whole terrain, never repeated by its stride
 
     def __post_init__(self) -> None:
         if self.trajectory.n < 2:
@@ -77,6 +78,25 @@ def clip_from_blend(blend: Blend, terrain: dict[str, Any]) -> Clip:
     info = f"interpolated from {src}; {blend.duration:.3f} s per stride, {blend.speed:.3f} m/s"
     return Clip(label=f"{blend.family} [{point}]", trajectory=blend, stride=blend.stride, terrain=dict(terrain),
                 info=info, warning=blend_warning(blend), source={"family": blend.family, "point": dict(blend.point)})
+
+
+def route_clip(lib: Any, route: str, rate_hz: float = INTERP_RATE_HZ) -> Clip:
+    """A :class:`Clip` of a route (``library.route.plan_route``; transitions and corners that did not walk
+    or are uncertified allowed, named in its warning), once over its chained terrain; the route's
+    QueryError (the leg and what is wrong or missing) otherwise."""
+    from gaitlib.generator.transition_sim import route_terrain
+    from gaitlib.library.route import plan_route
+
+    r = plan_route(lib, route, rate_hz, allow_uncertified=True)
+    legs = [row for row in r.legs if row["kind"] == "leg"]
+    info = (f"route of {len(legs)} legs and {len(r.legs) - len(legs)} transitions, {r.duration:.2f} s, "
+            f"{float(r.q[-1, 0] - r.q[0, 0]):.2f} m; largest junction jumps |dq| {r.max_jump[0]:.1e}, "
+            f"|dv| {r.max_jump[1]:.1e}")
+    warning = ("uncertified route: " + "; ".join(f"{g}: {why}" for g, why in r.uncertified)) if not r.certified else ""
+    if not r.certified and not r.uncertified:
+        warning = "uncertified route: a leg's cell certificate failed"
+    return Clip(label=f"route {r.route}", trajectory=r, stride=np.zeros(2), terrain=route_terrain(r).to_dict(),
+                info=info, warning=warning, source={"route": r.route}, once=True)
 
 
 def blend_clip(lib: Any, family: str, point: dict[str, float], rate_hz: float = INTERP_RATE_HZ) -> Clip:

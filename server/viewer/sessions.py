@@ -30,9 +30,10 @@ from gaitlib.generator.robot import default_robot
 from gaitlib.library.interpolate import QueryError
 from gaitlib.library.reader import Library
 from gaitlib.server.viewer.camera import Camera
-from gaitlib.server.viewer.downloads import DOWNLOAD_FORMATS, file_stem, trajectory_file
+from gaitlib.server.viewer.controls import NO_GHOST, NONE_OPTION, build_controls
+from gaitlib.server.viewer.downloads import file_stem, trajectory_file
 from gaitlib.server.viewer.ghost import Ghost
-from gaitlib.server.viewer.kinematics import FORCE_SCALE, contact_points
+from gaitlib.server.viewer.kinematics import contact_points
 from gaitlib.server.viewer.panels import add_plots
 from gaitlib.server.viewer.picker import axis_box, refusal
 from gaitlib.server.viewer.playback import (
@@ -42,6 +43,7 @@ from gaitlib.server.viewer.playback import (
     clip_from_gait,
     contact_events,
     frame_at,
+    route_clip,
 )
 from gaitlib.server.viewer.recording import record_html
 from gaitlib.server.viewer.scene import ContactScene, robot_urdf
@@ -56,14 +58,8 @@ FPS = 30.0  # playback frames per second
 SLIDER_HZ = 4.0  # how often the time slider follows playback (a GUI update re-renders the panel)
 FOLLOW_HZ = 10.0  # how often the camera follows the robot
 LIBRARY_POLL_S = 2.0  # how often a session looks for a reloaded library
-MAX_STRIDES = 10
-NONE_OPTION = "(no solved gait)"
-NO_GHOST = "(none)"
 SOFTWARE_SKY_LIGHT = 2.0  # hemisphere light intensity where a software renderer draws without the environment map
 
-LEGEND = ("**Left** foot: blue line, **L**, contact points magenta, forces red. **Right** foot: orange line, **R**, "
-          "contact points cyan, forces violet (drawn in front of the robot); "
-          "grid: 10 cm cells, 1 m lines. Keys: Space play/pause, \u2190/\u2192 one frame.")
 
 
 class Session:
@@ -104,7 +100,7 @@ class Session:
         self.u_plot: Any = None
 
         self._build_scene()
-        self._build_gui()
+        build_controls(self)
         self._connect_callbacks()
         self.refresh_library(force=True)
         choices = [o for o in self.gait_dd.options if o != NONE_OPTION]
@@ -137,56 +133,6 @@ class Session:
         self.contacts = ContactScene(scene, self.urdf, names, contact_points(np.zeros(len(robot.q_names)), None, names))
         self.ghost = Ghost(self.client)  # its URDF is built the first time a ghost is chosen
 
-    def _build_gui(self) -> None:
-        """The status line, the legend and the folders: stored gaits, interpolated gait, playback, plots."""
-        gui = self.client.gui
-        self.status = gui.add_markdown("**Loading...**")
-        with gui.add_folder("Stored gaits", expand_by_default=False):
-            self.gait_dd = gui.add_dropdown("Gait", (NONE_OPTION,), disabled=True)
-            self.play_stored_btn = gui.add_button("Play stored gait", disabled=True)
-            self.refresh_btn = gui.add_button("Refresh list")
-        with gui.add_folder("Interpolated gait", expand_by_default=False):
-            self.family_dd = gui.add_dropdown("Family", ("(none)",), disabled=True)
-            self.axes_folder = gui.add_folder("Parameters")
-            self.play_interp_btn = gui.add_button("Play interpolated", disabled=True)
-            self.interp_msg = gui.add_markdown("")
-        self._build_playback_gui()
-        with gui.add_folder("Compare (ghost)", expand_by_default=False):
-            self.ghost_dd = gui.add_dropdown("Ghost", (NO_GHOST,), hint="a second stored gait drawn as a light "
-                                             "blue, see-through robot on the same clock")
-            self.ghost_point_btn = gui.add_button("Ghost the interpolated point", disabled=True)
-            self.ghost_msg = gui.add_markdown("")
-        with gui.add_folder("Download", expand_by_default=False):
-            self.download_btns = {fmt: gui.add_button(f"Download {label}") for fmt, label in DOWNLOAD_FORMATS.items()}
-            self.record_btn = gui.add_button("Save recording (HTML, opens without a server)",
-                                             hint="the strides shown, at the speed shown, with the ghost")
-            self.download_msg = gui.add_markdown("")
-        with gui.add_folder("Plots", expand_by_default=False):
-            self.plot_folder = gui.add_folder("Joint angles and torques")
-        self.legend = gui.add_markdown(LEGEND)
-
-    def _build_playback_gui(self) -> None:
-        """Play/pause, frame stepping (also Space and the arrow keys), the timeline, camera and forces."""
-        gui = self.client.gui
-        with gui.add_folder("Playback"):
-            self.play_btn = gui.add_button("Pause")
-            self.step_btns = gui.add_button_group("Frame", ("\u25c0 -1", "+1 \u25b6"))
-            self.time_slider = gui.add_slider("Time (s)", min=0.0, max=1.0, step=0.005, initial_value=0.0,
-                                              hint="marks: touchdown (TD) and lift-off (LO) of the left (L) and "
-                                                   "right (R) foot")
-            self.speed_slider = gui.add_slider("Speed (x)", min=0.1, max=2.0, step=0.05, initial_value=1.0)
-            self.strides_slider = gui.add_slider("Strides", min=1, max=MAX_STRIDES, step=1, initial_value=3)
-            self.camera_dd = gui.add_dropdown("Camera", CAMERA_PRESETS, initial_value="follow",
-                                              hint="side: a fixed side view; follow: moves with the robot; feet: a "
-                                                   "close view of the feet; free: stays where you put it")
-            self.loop_cb = gui.add_checkbox("Loop", initial_value=True)
-            self.forces_cb = gui.add_checkbox("Contact forces", initial_value=True)
-            self.force_scale = gui.add_slider("Force scale (mm/N)", min=0.2, max=5.0, step=0.1,
-                                              initial_value=FORCE_SCALE * 1e3)
-        self.commands = [gui.add_command("Play / pause", hotkey="space"),
-                         gui.add_command("Previous frame", hotkey="arrowleft"),
-                         gui.add_command("Next frame", hotkey="arrowright")]
-
     @property
     def follow(self) -> bool:
         """The camera follows the robot (presets "follow" and "feet")."""
@@ -198,6 +144,7 @@ class Session:
         self.refresh_btn.on_click(lambda _: self.refresh_library(force=True))
         self.family_dd.on_update(lambda _: self._build_axis_inputs())
         self.play_interp_btn.on_click(lambda _: self.play_interpolated(self.interp_point()))
+        self.play_route_btn.on_click(lambda _: self.play_route(str(self.route_box.value)))
         self.play_btn.on_click(lambda _: self.set_playing(not self.playing))
         self.ghost_dd.on_update(self._on_ghost_dropdown)
         for fmt, btn in self.download_btns.items():
@@ -385,6 +332,27 @@ class Session:
         self.set_clip(clip)
         return True
 
+    def play_route(self, route: str) -> bool:
+        """Plan a route (``library.route``) and play it once over its terrain; its refusal (the leg and what
+        is wrong or missing) is shown under the route box, not raised, and what played before keeps playing."""
+        lib = self._library()
+        if lib is None:
+            return False
+        try:
+            clip = route_clip(lib, route)
+        except QueryError as e:
+            with self.lock:
+                self.route_msg.content = f"**Not played:** {e}" + (
+                    f"\n\nStill playing `{self.clip.label}`." if self.clip else "")
+            self.last_error = str(e)
+            return False
+        with self.lock:
+            if self.route_box.value != route:
+                self.route_box.value = route
+            self.route_msg.content = clip.info + (f"\n\n**\u26a0 Warning:** {clip.warning}" if clip.warning else "")
+        self.set_clip(clip)
+        return True
+
     def _show_point(self, family: str, point: dict[str, float]) -> None:
         """Put a played point into the interpolated picker (it lies on the grid's axes, so no slider clamps it)."""
         with self.lock:
@@ -396,11 +364,13 @@ class Session:
 
     def play_request(self, what: dict[str, Any]) -> dict[str, Any]:
         """Do what the page asks (``POST /api/viewer/tabs/{token}``): ``{"gait_id"}`` plays a stored gait,
-        ``{"family", "point"}`` an interpolated one, ``{"action": "toggle" | "play" | "pause" | "step",
+        ``{"family", "point"}`` an interpolated one, ``{"route"}`` a route, ``{"action": "toggle" | "play" | "pause" | "step",
         "frames"}`` drives playback, ``{"camera": preset}`` sets the camera, ``{"ghost": {"gait_id"} | {"family", "point"} | None}`` the ghost.
         Returns :meth:`describe`."""
         if "gait_id" in what:
             ok = self.play_stored(str(what["gait_id"]))
+        elif "route" in what:
+            ok = self.play_route(str(what["route"]))
         elif "family" in what:
             ok = self.play_interpolated((str(what["family"]), {k: float(v) for k, v in dict(what["point"]).items()}))
         else:
@@ -466,7 +436,7 @@ class Session:
         plays without a server (``recording.record_html``); its text."""
         with self.lock:
             clip, ghost = self.clip, self.ghost.clip
-            strides, speed = int(self.strides_slider.value), float(self.speed_slider.value)
+            strides, speed = self.strides, float(self.speed_slider.value)
             scale = float(self.force_scale.value) * 1e-3
         if clip is None:
             self.download_msg.content = "**Nothing to record:** nothing plays."
@@ -496,7 +466,7 @@ class Session:
             return {"label": clip.label if clip else None, "warning": clip.warning if clip else "",
                     "source": clip.source if clip else None, "duration": clip.duration if clip else None,
                     "playing": self.playing, "t_play": self.t_play, "speed": float(self.speed_slider.value),
-                    "strides": int(self.strides_slider.value), "loop": bool(self.loop_cb.value),
+                    "strides": self.strides, "loop": bool(self.loop_cb.value),
                     "frames": self.frames, "error": self.last_error, "camera": self.camera_dd.value,
                     "ghost": self.ghost.label, "ghost_warning": self.ghost.clip.warning if self.ghost.clip else ""}
 
@@ -526,8 +496,13 @@ class Session:
             self.render()
 
     # ------------------------------------------------------------------ timeline
+    @property
+    def strides(self) -> int:
+        """The periods played: the strides slider's, or 1 for a clip played once (a route)."""
+        return 1 if self.clip is not None and self.clip.once else int(self.strides_slider.value)
+
     def total_time(self) -> float:
-        return self.clip.duration * int(self.strides_slider.value) if self.clip is not None else 0.0
+        return self.clip.duration * self.strides if self.clip is not None else 0.0
 
     def set_playing(self, playing: bool) -> None:
         with self.lock:
@@ -599,7 +574,7 @@ class Session:
         if clip is None:
             return
         events = contact_events(clip.trajectory)
-        self.events = [(round(k * clip.duration + t, 3), label) for k in range(int(self.strides_slider.value))
+        self.events = [(round(k * clip.duration + t, 3), label) for k in range(self.strides)
                        for t, label in events]
         short = {"TD": "\u2193", "LO": "\u2191"}
         marks = [GuiSliderMark(value=t, label=f"{label[-1]}{short[label[:2]]}" if t < clip.duration else None)
@@ -616,7 +591,7 @@ class Session:
             clip = self.clip
             if clip is None or self._urdf_index is None or self._connection_closed():
                 return
-            strides = int(self.strides_slider.value)
+            strides = self.strides
             q, _, forces, _ = frame_at(clip, self.t_play, strides)
             now = time.monotonic() if now is None else now
             with self.client.atomic():  # pose, contact frames, arrows and feet from one sample, in one update
@@ -643,7 +618,7 @@ class Session:
     def _aim_camera(self) -> None:
         """The preset's view of the robot at the current play time."""
         if self.clip is not None:
-            q, *_ = frame_at(self.clip, self.t_play, int(self.strides_slider.value))
+            q, *_ = frame_at(self.clip, self.t_play, self.strides)
             self.camera.aim(self.camera_dd.value, self._robot_target(q, self.clip))
 
     def _build_terrain(self) -> None:
@@ -654,7 +629,7 @@ class Session:
         if clip is None:
             return
         try:
-            self._terrain_handles = add_terrain(self.client.scene, clip, int(self.strides_slider.value))
+            self._terrain_handles = add_terrain(self.client.scene, clip, self.strides)
         except Exception as e:
             self._error(f"{clip.label}: cannot draw terrain {clip.terrain}: {e}")
 

@@ -166,9 +166,9 @@ class Viewer:
         for a client that connects later.  Returns ``{"connected", ...Session.describe()}``."""
         if not TOKEN_RE.match(token):
             raise ValueError(f"tab token {token!r} must be 8-64 letters, digits, '-' or '_'")
-        if "gait_id" in what or "family" in what:
+        if "gait_id" in what or "family" in what or "route" in what:
             with self._lock:
-                self._wanted[token] = {k: v for k, v in what.items() if k in ("gait_id", "family", "point")}
+                self._wanted[token] = {k: v for k, v in what.items() if k in ("gait_id", "family", "point", "route")}
                 self._wanted.move_to_end(token)
                 while len(self._wanted) > MAX_TABS:
                     self._wanted.popitem(last=False)
