@@ -343,13 +343,18 @@ def simulate(
     settings: SimSettings | None = None,
     phase: PhaseSettings | None = None,
     perturbation: Perturbation | None = None,
+    periodic: bool | None = None,
 ) -> SimReport:
     """Track ``samples`` (one periodic gait: t (N,), q (N, 9), v (N, 9), u (N, 6); optionally mode
     (N,) or forces (N, 4, 2), which say the stance side of each sample) for ``strides`` strides on
     ``terrain`` with one of ``CONTROLLERS`` (module docstring), starting from q[0], v[0].
     ``footholds`` (modes, 2) and ``stance`` (side per mode), when given, say which tread each
     touchdown must land on; without them a touchdown must land wholly on whatever tread its contact
-    hit.  Raises ``SimulationError`` (a ``ValueError``) naming the bad field."""
+    hit.  ``periodic``: whether the samples are one period of a gait (walked on ``settle_strides`` past
+    its strides, and judged there); None: told from whether they close up to ``stride``.  A walk that is
+    not a gait (a transition's A, T, B, a route) passes False: it ends where its reference ends, and is
+    never repeated because its ends happen to look alike.  Raises ``SimulationError`` (a ``ValueError``)
+    naming the bad field."""
     wall0 = time.perf_counter()
     robot = _robot()
     s = _check_samples(samples, robot)
@@ -363,7 +368,7 @@ def simulate(
     s["side"] = sample_sides(s, stance)
     # A periodic walking gait is walked settle_strides past its last stride (and judged there too): a robot
     # that ends its strides falling, or thrown ahead of its plan, has not walked them.
-    extend = s["side"] is not None and (strides > 1 or _periodic(s, stride, robot))
+    extend = s["side"] is not None and (strides > 1 or (_periodic(s, stride, robot) if periodic is None else periodic))
     plan = make_plan(s, stride, strides + (1 if extend else 0), robot, phase.min_progress_m)
     t_stop = (strides + (settings.settle_strides if extend else 0.0)) * plan.T
     push_time = _push_time(plan, strides) if perturbation.push_n else None

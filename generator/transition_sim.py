@@ -45,7 +45,9 @@ def simulate_walk(w: Walk, terrain, **options):
 
     stride = (float(w.q[-1, 0] - w.q[0, 0]), float(w.q[-1, 1] - w.q[0, 1]))
     samples = {"t": w.t, "q": w.q, "v": w.v, "u": w.u, "forces": w.forces, "mode": w.mode}
-    return simulate(samples, terrain, stride, strides=1, footholds=w.footholds, stance=w.stance, **options)
+    # not a gait: walked once to its end (its ends may look alike: a periodic reference would be walked again)
+    return simulate(samples, terrain, stride, strides=1, footholds=w.footholds, stance=w.stance, periodic=False,
+                    **options)
 
 
 def route_terrain(route) -> Chain:

@@ -318,3 +318,19 @@ def test_plan_solve_makes_the_missing_transition(real_library, tmp_path, capsys)
         assert lib.transitions() == []
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # the solve's copy is gone
     print(f"\n--solve: {tid} walked {t.info.walked}; junctions max dq {s['max_dq']:.2e}, dv {s['max_dv']:.2e}")
+
+
+def test_a_route_is_walked_once_to_its_end_not_repeated_because_its_ends_look_alike(route_library):
+    """A route whose first and last states match up to its displacement looked periodic to the simulation,
+    which then walked it again for half its length (a 9.3 m route "fell" 3.9 s after its end; a
+    transition's A, T, B walk showed 39 touchdowns for 26 planned).  A walk is walked once, to its end."""
+    from gaitlib.generator.transition_sim import simulate_route
+    from gaitlib.library import Library
+    from gaitlib.library.route import plan_route
+
+    with Library(route_library) as lib:
+        route = plan_route(lib, "flat:speed=0.5:strides=2;flat:speed=0.55:strides=2", allow_uncertified=True)
+    rep = simulate_route(route).to_dict()
+    assert rep["planned_time_s"] == pytest.approx(route.duration, abs=0.02)  # not the route twice over
+    assert rep["touchdowns_planned"] == len(route.touchdowns)
+    assert rep["reference_time_s"] <= rep["planned_time_s"] + 1e-6
