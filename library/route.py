@@ -232,10 +232,10 @@ def _missing(a: Leg, b: Leg, source: str | None, target: str | None, known: list
     return RouteNotServed(f"between {a.where} and {b.where}: {why}", b.index)
 
 
-def _transition(library: Library, a: Leg, b: Leg, source: str | None, target: str | None,
-                allow_uncertified: bool) -> tuple[TransitionInfo, Any]:
-    """The stored transition from leg ``a``'s gait to leg ``b``'s (usable first, then fewest steps)."""
-    known = library.transitions()
+def _transition(library: Library, known: list[TransitionInfo], a: Leg, b: Leg, source: str | None,
+                target: str | None, allow_uncertified: bool) -> tuple[TransitionInfo, Any]:
+    """The stored transition (of ``known``, the library's) from leg ``a``'s gait to leg ``b``'s (usable
+    first, then fewest steps)."""
     found = [t for t in known if source is not None and (t.source, t.target) == (source, target)]
     solved = [t for t in found if t.info.status == "solved"]
     if not solved:
@@ -345,8 +345,9 @@ def _transition_row(a: Leg, b: Leg, t: TransitionInfo, g: Any) -> dict[str, Any]
 def _pieces(library: Library, legs: list[Leg], allow_uncertified: bool):
     """The pieces of the route in order, their table rows and terrains, and what is uncertified."""
     ids = [_grid_gait(library, leg) for leg in legs]
+    known = library.transitions() if len(legs) > 1 else []  # read (and their digests checked) once per route
     links = [None if (a.family, a.point) == (b.family, b.point) else
-             _transition(library, a, b, ia, ib, allow_uncertified)
+             _transition(library, known, a, b, ia, ib, allow_uncertified)
              for a, b, ia, ib in zip(legs, legs[1:], ids, ids[1:])]
     sources = [_leg_source(library, leg, allow_uncertified) for leg in legs]
     pieces, rows, terrains, uncertified = [], [], [], []

@@ -92,9 +92,8 @@ def route_clip(lib: Any, route: str, rate_hz: float = INTERP_RATE_HZ) -> Clip:
     info = (f"route of {len(legs)} legs and {len(r.legs) - len(legs)} transitions, {r.duration:.2f} s, "
             f"{float(r.q[-1, 0] - r.q[0, 0]):.2f} m; largest junction jumps |dq| {r.max_jump[0]:.1e}, "
             f"|dv| {r.max_jump[1]:.1e}")
-    warning = ("uncertified route: " + "; ".join(f"{g}: {why}" for g, why in r.uncertified)) if not r.certified else ""
-    if not r.certified and not r.uncertified:
-        warning = "uncertified route: a leg's cell certificate failed"
+    why = "; ".join(f"{g}: {w}" for g, w in r.uncertified) or "a leg's cell certificate failed"
+    warning = "" if r.certified else f"uncertified route: {why}"
     return Clip(label=f"route {r.route}", trajectory=r, stride=np.zeros(2), terrain=route_terrain(r).to_dict(),
                 info=info, warning=warning, source={"route": r.route}, once=True)
 

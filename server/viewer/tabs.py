@@ -36,14 +36,19 @@ def _tab_segments(client: Any) -> list[str]:
     return [p for p in path[len(TAB_PATH):].split("/") if p]
 
 
-def tab_token(client: Any) -> str | None:
-    """The page-tab token in the websocket path this viser client connected on (None: none)."""
+def _tab(client: Any) -> tuple[str | None, bool]:
+    """(the page-tab token of this client's websocket path or None, whether it ends in ``/software``)."""
     parts = _tab_segments(client)
     if not parts or not TOKEN_RE.match(parts[0]) or parts[1:] not in ([], [SOFTWARE]):
-        return None
-    return parts[0]
+        return None, False
+    return parts[0], parts[1:] == [SOFTWARE]
+
+
+def tab_token(client: Any) -> str | None:
+    """The page-tab token in the websocket path this viser client connected on (None: none)."""
+    return _tab(client)[0]
 
 
 def tab_software(client: Any) -> bool:
     """True when this client's page said its WebGL renders in software (``/tab/TOKEN/software``)."""
-    return tab_token(client) is not None and _tab_segments(client)[1:] == [SOFTWARE]
+    return _tab(client)[1]
