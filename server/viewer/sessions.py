@@ -346,6 +346,10 @@ class Session:
                     f"\n\nStill playing `{self.clip.label}`." if self.clip else "")
             self.last_error = str(e)
             return False
+        except Exception as e:  # as for a blend: shown in the panel, never a 500 of the page's request
+            self.route_msg.content = f"**Error:** {type(e).__name__}: {e}"
+            self.last_error = str(e)
+            return False
         with self.lock:
             if self.route_box.value != route:
                 self.route_box.value = route
