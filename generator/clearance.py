@@ -7,12 +7,21 @@ stairs +6 cm).  :func:`dense_riser_rows` adds the same rows, on the same slack a
 safe height d* (riser top + ``limits.edge_margin``, the margin the tracking error has to stay
 within), at ``DENSE_FRACTIONS`` of every interior interval, on the Hermite-Simpson cubic the
 solver enforces (the restored trajectory is exactly that cubic).  Only risers stepped up get
-them; flat ground, piles and steps down are unchanged.
+them.
+
+:func:`landing_corner_rows` guards the corner of a riser stepped *down* in the interval that ends
+in the touchdown beyond it, where the complementarity rows are off (the touchdown knot cannot
+hold them: the heel lands closer to the edge than the slack).  A flat -> stairs-down transition
+swung its heel through that corner there, 4-7 cm deep (``min_terrain_clearance_m``).
 """
 
 from __future__ import annotations
 
 DENSE_FRACTIONS = (0.25, 0.75)  # of each interval, besides its knots (0, 1) and midpoint (0.5)
+LANDING_FRACTIONS = tuple(i / 8 for i in range(1, 8))  # of the landing interval
+# z >= d* - CORNER_SLOPE (x - e): a line through (e, d*) falling forward, steep enough that a heel
+# landing foothold_margin past the edge is above it on the deepest tread (10 cm below; 1 cm margin)
+CORNER_SLOPE = 10.0
 
 
 def hermite_q(q0, v0, q1, v1, h, s: float):
@@ -35,4 +44,21 @@ def dense_riser_rows(builder, shape: tuple, p, q0, v0, q1, v1, h, slacks, interi
         for i in range(2):
             x, z = pts[2 * i], pts[2 * i + 1]
             out += [scale * (x - e + slacks[j]) * (z - dstar) for j, ((e, dstar), up) in enumerate(zip(rows, ups)) if up]
+    return out
+
+
+def landing_corner_rows(builder, shape: tuple, p, q0, v0, q1, v1, h) -> list:
+    """Rows >= 0: for the riser stepped down before touchdown (a down row that is not the lift-off
+    one), z - d* + ``CORNER_SLOPE`` (x - e) of the swing toe and heel at each of
+    ``LANDING_FRACTIONS`` of the landing interval.  Linear in the point, so the sole between toe
+    and heel stays above the corner (d*: its top + ``limits.edge_margin_down``) as well."""
+    ups, liftoffs = shape[2], shape[4]
+    rows = builder._unpack(p, shape)[4]
+    corners = [row for row, up, liftoff in zip(rows, ups, liftoffs) if not up and not liftoff]
+    out = []
+    for frac in LANDING_FRACTIONS if corners else ():
+        pts = builder.swing_fun[shape[1]](hermite_q(q0, v0, q1, v1, h, frac))
+        for i in range(2):
+            x, z = pts[2 * i], pts[2 * i + 1]
+            out += [z - dstar + CORNER_SLOPE * (x - e) for e, dstar in corners]
     return out

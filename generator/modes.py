@@ -61,7 +61,7 @@ class FixedStates:
     """The start state (absolute) and the end state: base x and z relative to the last mode's
     foothold, everything else absolute; each within its tolerance (m, rad, m/s, rad/s).
     ``u_start``/``u_end`` (optional) hold the inputs at the ends within ``tol_u`` (N m);
-    ``speed`` (optional) bounds the mean speed."""
+    ``speed`` (optional) bounds the mean speed; ``foothold_end`` (optional) pins the last foothold."""
 
     q_start: np.ndarray
     v_start: np.ndarray
@@ -73,6 +73,9 @@ class FixedStates:
     u_end: np.ndarray | None = None
     tol_u: float = 1.0
     speed: tuple[float, float] | None = None  # m/s: bounds of the mean speed (base advance / duration)
+    # m: the last foothold's x (within tol_q), when where the end stands on its tread matters: gait B
+    # walks on from there on stairs or piles laid out as its own, so it must stand where B stands
+    foothold_end: float | None = None
 
 
 @dataclass(frozen=True)

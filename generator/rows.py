@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
-from gaitlib.generator.clearance import dense_riser_rows
+from gaitlib.generator.clearance import dense_riser_rows, landing_corner_rows
 from gaitlib.generator.modes import ModePlan
 from gaitlib.generator.robot import Robot
 from gaitlib.generator.spec import GaitSpec
@@ -176,14 +176,15 @@ class RowBuilder:
         ub = np.r_[np.zeros(eq.shape[0]), np.full(ineq.shape[0], np.inf)]
         return f, lb, ub
 
-    def interval(self, plan: ModePlan, interior: bool, clear: bool, lifting: bool = False):
-        """(f, lb, ub, p): f(z, p) for z = [q0, v0, vd0, q1, v1, vd1, u0, u1, lam_c, gamma, h, slacks]."""
+    def interval(self, plan: ModePlan, interior: bool, clear: bool, lifting: bool = False, landing: bool = False):
+        """(f, lb, ub, p): f(z, p) for z = [q0, v0, vd0, q1, v1, vd1, u0, u1, lam_c, gamma, h, slacks].
+        ``landing``: the interval that ends in a touchdown (``clearance.landing_corner_rows``)."""
         shape = _plan_shape(plan)
-        f, lb, ub = self._cached(("interval", shape, interior, clear, lifting),
-                                 lambda: self._interval(shape, interior, clear, lifting))
+        f, lb, ub = self._cached(("interval", shape, interior, clear, lifting, landing),
+                                 lambda: self._interval(shape, interior, clear, lifting, landing))
         return f, lb.copy(), ub.copy(), plan_params(plan, self.lim)
 
-    def _interval(self, shape, interior, clear, lifting=False):
+    def _interval(self, shape, interior, clear, lifting=False, landing=False):
         r, lim = self.r, self.lim
         nq, nu, ns = r.nq, r.nu, len(shape[2])
         q0, v0, a0 = (ca.SX.sym(n, nq) for n in ("q0", "v0", "a0"))
@@ -206,7 +207,8 @@ class RowBuilder:
         box_lb = np.r_[-vmax, qlo[joints], -lim.pitch_band]
         box_ub = np.r_[vmax, qhi[joints], lim.pitch_band]
         ineq = ca.vertcat(*self._swing_rows(shape, p, qc, s, interior, apex=False, clear=clear, lifting=lifting),
-                          *dense_riser_rows(self, shape, p, q0, v0, q1, v1, h, s, interior, COMPLEMENTARITY_SCALE))
+                          *dense_riser_rows(self, shape, p, q0, v0, q1, v1, h, s, interior, COMPLEMENTARITY_SCALE),
+                          *(landing_corner_rows(self, shape, p, q0, v0, q1, v1, h) if landing else ()))
         z = ca.vertcat(q0, v0, a0, q1, v1, a1, u0, u1, lam, gam, h, s)
         g = ca.vertcat(eq, box, ineq)
         f = ca.Function("interval", [z, p], [g, ca.densify(ca.jacobian(g, z))])

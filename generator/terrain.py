@@ -395,7 +395,7 @@ class Chain:
     def _build(self) -> tuple[Tread, ...]:
         out: list[Tread] = []
         for part, (dx, dz), a, b in zip(self.parts, self.shifts, self.bounds, self.bounds[1:]):
-            lo, hi = _local_index(part, a - dx), _local_index(part, b - dx)
+            lo, hi = nearest_tread(part, a - dx), nearest_tread(part, b - dx)
             for i in range(lo - 1, hi + 2):
                 t = part.tread(i)
                 x0, x1 = max(t.x0 + dx, a), min(t.x1 + dx, b)
@@ -459,7 +459,7 @@ class Chain:
                 "bounds": list(self.bounds)}
 
 
-def _local_index(part: Terrain, x: float) -> int:
+def nearest_tread(part: Terrain, x: float) -> int:
     """The index of ``part``'s tread nearest ``x`` (its own frame)."""
     if isinstance(part, Joined):
         return part.tread_index(x)

@@ -308,7 +308,7 @@ class Dircon:
 
     def _fixed_states(self, bd: FixedStates) -> None:
         """The start state in boxes; the end state's base x and z relative to the last foothold
-        (x, tread z), the rest in boxes; the inputs at the ends when given."""
+        (x, tread z), the rest in boxes; the inputs at the ends and the last foothold when given."""
         prog = self.prog
         qs, qe, last = self.q[0], self.q[-1], self.plans[-1]
         prog.AddBoundingBoxConstraint(bd.q_start - bd.tol_q, bd.q_start + bd.tol_q, qs)
@@ -317,6 +317,8 @@ class Dircon:
         prog.AddLinearConstraint(rel, [bd.q_end[0] - bd.tol_q], [bd.q_end[0] + bd.tol_q], [qe[0], self.xf[last.index]])
         z_end = bd.q_end[1] + last.tread_z
         prog.AddBoundingBoxConstraint(z_end - bd.tol_q, z_end + bd.tol_q, qe[1])
+        if bd.foothold_end is not None:
+            prog.AddBoundingBoxConstraint(bd.foothold_end - bd.tol_q, bd.foothold_end + bd.tol_q, self.xf[last.index])
         prog.AddBoundingBoxConstraint(bd.q_end[2:] - bd.tol_q, bd.q_end[2:] + bd.tol_q, qe[2:])
         prog.AddBoundingBoxConstraint(bd.v_end - bd.tol_v, bd.v_end + bd.tol_v, self.v[-1])
         for u, k in ((bd.u_start, 0), (bd.u_end, -1)):
@@ -360,7 +362,9 @@ class Dircon:
             p = self.plans[self.mode_of[k0]]
             interior = swing_knots[k0][0] and swing_knots[k1][0]
             clear = swing_knots[k0][2] and swing_knots[k1][2]
-            f, lb, ub, par = self.rows.interval(p, interior, clear, lifting=swing_knots[k0][3])
+            # landing: the interval ends in a touchdown (its first knot is the last before it)
+            f, lb, ub, par = self.rows.interval(p, interior, clear, lifting=swing_knots[k0][3],
+                                                landing=swing_knots[k0][4])
             z = np.r_[
                 self.q[k0], self.v[k0], self.vd[k0], self.q[k1], self.v[k1], self.vd[k1],
                 self.u[k0], self.u[k1], self.lam_c[c], self.gam[c], self.h[p.index], self.slack[p.index],
@@ -396,6 +400,10 @@ class Dircon:
             apex = (m == 0 and j == 0) or (0 < m < last and j == (p.knots - 1) // 2)
             interior = since_liftoff > 0 and to_touchdown > 0
             clear = since_liftoff > 1 and to_touchdown > 1
+            if k == 0 and not self.sequence.periodic:
+                # A sequence pinned to a given state (a transition from gait A): its first knot is
+                # A's, whose swing foot cleared A's terrain, not the tread this step lands on.
+                apex = interior = False
             out.append((interior, apex, clear, since_liftoff == 1, to_touchdown == 1))
         return out
 

@@ -25,7 +25,7 @@ from gaitlib.generator.families import FAMILIES
 from gaitlib.generator.modes import FixedStates, Mode, ModeSequence
 from gaitlib.generator.rows import IMPULSE_SCALE, N_ROWS
 from gaitlib.generator.spec import GaitSpec
-from gaitlib.generator.terrain import Flat, Joined, Piles, Stairs, Terrain, terrain_from_dict
+from gaitlib.generator.terrain import Flat, Joined, Piles, Stairs, Terrain, nearest_tread, terrain_from_dict
 from gaitlib.library import points
 from gaitlib.library.piecewise import PiecewiseTrajectory
 
@@ -191,6 +191,18 @@ def end_state(b, odd: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndar
     return s.q[0], s.v[0], s.u[0], np.asarray(b.footholds)[1], float(tm)
 
 
+def end_foothold(tb: Terrain, x_b: float, terrain: Terrain, steps: int) -> float | None:
+    """Where the transition's last foothold must stand (x on its tread ``steps`` of ``terrain``) for
+    B to walk on from it: as far from its tread's centre as B's foothold ``x_b`` is from its own
+    on B's terrain ``tb`` (B's later treads lie where B's own do).  None on flat ground, where B
+    may start anywhere."""
+    if tb.period() is None:
+        return None
+    own = tb.tread(nearest_tread(tb, x_b))
+    last = terrain.tread(steps)
+    return 0.5 * (last.x0 + last.x1) + (x_b - 0.5 * (own.x0 + own.x1))
+
+
 def _rows(points: np.ndarray, side: str, scale: float) -> np.ndarray:
     """Per-point (tangential, normal) of one foot -> the stance rows (t, n_toe, n_heel) / scale."""
     i = 0 if side == "left" else 2
@@ -246,7 +258,8 @@ def plan_transition(a, b, steps: int, terrain: Terrain, robot) -> Plan:
     q_rel[0] -= fh_end[0]
     q_rel[1] -= fh_end[1]
     boundary = FixedStates(np.asarray(a.q)[0], np.asarray(a.v)[0], q_rel, np.array(v_end, dtype=float),
-                           tol_q=BOUNDARY_TOL["q"], tol_v=BOUNDARY_TOL["v"], speed=_speeds(a, b))
+                           tol_q=BOUNDARY_TOL["q"], tol_v=BOUNDARY_TOL["v"], speed=_speeds(a, b),
+                           foothold_end=end_foothold(terrain_of(b), float(fh_end[0]), terrain, steps))
     return Plan(ModeSequence(tuple(modes), terrain, boundary), pieces, t_end_b)
 
 
@@ -258,6 +271,8 @@ def transition_guess(d, plan: Plan) -> dict[str, np.ndarray]:
     xf = [float(plan.pieces[0].foothold[0])]
     for p, mode_plan in zip(plan.pieces[1:], d.plans[1:]):
         xf.append(float(np.clip(xf[-1] + p.step, *mode_plan.safe)))
+    if plan.sequence.boundary.foothold_end is not None:
+        xf[-1] = plan.sequence.boundary.foothold_end
     q, v, vd, u, lam, h, Lam = [], [], [], [], [], [], []
     for i, (p, plan_i) in enumerate(zip(plan.pieces, d.plans)):
         qi = p.q.copy()

@@ -118,3 +118,40 @@ def test_stairs_start_from_a_solved_stepping_stone():
     dg = res.solver["default_guess"]
     assert res.status != "solved" and not dg["used"] and dg["stepping_stone"]["rise"] == 0.03
     assert dg["status"] != "solved" and dg["time_s"] > 0 and res.solver["time_s"] > dg["time_s"]
+
+
+def test_the_landing_interval_keeps_the_heel_off_the_corner_stepped_down():
+    """``clearance.landing_corner_rows``: in the interval that ends in the touchdown beyond a riser
+    stepped down, a swing point behind the edge must be above the corner (d* = its top + the
+    margin), and may drop only as it passes it (z >= d* - CORNER_SLOPE (x - e)); a flat ->
+    stairs-down transition swung its heel 4-7 cm through that corner, where no row held."""
+    import casadi as ca
+    from gaitlib.generator.clearance import CORNER_SLOPE, LANDING_FRACTIONS, landing_corner_rows
+    from gaitlib.generator.modes import plan_modes
+    from gaitlib.generator.rows import RowBuilder, _plan_shape, plan_params
+    from gaitlib.generator.solve import robot
+    from gaitlib.generator.spec import EXPERIMENTS
+
+    r, spec = robot(), EXPERIMENTS["stairs_down"]
+    builder = RowBuilder(r, spec)
+    plan = plan_modes(spec, r)[0]
+    shape = _plan_shape(plan)
+    (j,) = [i for i, row in enumerate(plan.rows) if not row.up and not row.liftoff]  # the corner ahead
+    q = np.zeros(r.nq)
+    q[1] = 0.8
+    x_heel, z_heel = np.array(builder.swing_fun[plan.swing](q)).ravel()[2:4]
+    zero = np.zeros(r.nq)
+
+    def rows(edge_x, dstar):
+        p = plan_params(plan, spec.limits)
+        p[5 + 2 * j], p[6 + 2 * j] = edge_x, dstar
+        out = landing_corner_rows(builder, shape, ca.DM(p), q, zero, q, zero, 0.05)
+        return np.array([float(v) for v in out]).reshape(len(LANDING_FRACTIONS), 2)[:, 1]  # the heel's
+
+    behind_below = rows(x_heel + 0.02, z_heel + 0.005)
+    assert behind_below == pytest.approx(-0.005 - CORNER_SLOPE * 0.02) and np.all(behind_below < 0)
+    assert np.all(rows(x_heel - 0.02, z_heel + 0.005) > 0)  # past the edge: it may go down
+    assert np.all(rows(x_heel + 0.002, z_heel - 0.03) > 0)  # behind it, but above the corner
+    flat = plan_modes(EXPERIMENTS["flat"], r)[0]
+    assert landing_corner_rows(builder, _plan_shape(flat), ca.DM(plan_params(flat, spec.limits)),
+                               q, zero, q, zero, 0.05) == []

@@ -11,7 +11,7 @@ from gaitlib.generator.solve import robot
 from gaitlib.generator.spec import EXPERIMENTS
 from gaitlib.generator.terrain import Flat, Joined, Piles, Stairs, terrain_from_dict
 from gaitlib.generator.transcription import Dircon
-from gaitlib.generator.transition import TransitionError, join_terrain, parse_point
+from gaitlib.generator.transition import TransitionError, end_foothold, join_terrain, parse_point
 
 from gaitlib.cli import main
 
@@ -135,6 +135,42 @@ def test_bad_transitions_exit_2_naming_the_option(argv, words, tmp_path, capsys)
     err = capsys.readouterr().err
     assert all(w in err for w in words), err
     assert not (tmp_path / "t.h5").exists()
+
+
+def test_the_last_foothold_stands_on_its_tread_where_b_stands_on_its_own():
+    """B walks on from the transition's last foothold over treads laid out as its own: that foothold
+    stands as far from its tread's centre as B's does from its own (a stairs-up transition that
+    ended 1 cm further forward made every later toe of B strike the next riser at lift-off)."""
+    stairs = Stairs(rise=0.04, run=0.22)
+    t = join_terrain(Flat(), stairs, 2, 0.2)
+    last = t.tread(2)
+    for x_b in (0.02, 0.44 - 0.015, -0.22 + 0.03):  # B's foothold on tread 0, 2 and -1
+        own = stairs.tread(round(x_b / 0.22))
+        assert end_foothold(stairs, x_b, t, 2) - 0.5 * (last.x0 + last.x1) == pytest.approx(x_b - 0.5 * (own.x0 + own.x1))
+    piles = Piles(length=0.25, gap=0.1)
+    tp = join_terrain(Flat(), piles, 3, 0.2)
+    assert end_foothold(piles, 0.35 + 0.01, tp, 3) == pytest.approx(0.5 * (tp.tread(3).x0 + tp.tread(3).x1) + 0.01)
+    assert end_foothold(Flat(), 0.3, join_terrain(stairs, Flat(), 2, 0.2), 2) is None  # B may start anywhere
+
+
+def test_a_pinned_last_foothold_and_a_pinned_first_knot():
+    """``FixedStates.foothold_end`` boxes the last foothold; the first knot of a sequence pinned to
+    A's state carries no apex or riser rows (A's swing foot cleared A's terrain, not the stair ahead:
+    every flat -> stairs-up transition was infeasible on that row), while a periodic gait's does."""
+    r = robot()
+    q0 = np.zeros(r.nq)
+    terrain = join_terrain(Flat(), Stairs(rise=0.04, run=0.22), 2, 0.2)
+    modes = tuple(Mode("left" if i % 2 == 0 else "right", i, 4, (0.1, 0.6)) for i in range(3))
+    seq = ModeSequence(modes, terrain, FixedStates(q0, q0, q0, q0, foothold_end=0.45))
+    d = Dircon(EXPERIMENTS["flat"], r, seq)
+    assert _box(d, d.xf[2]) == pytest.approx((0.45 - 1e-3, 0.45 + 1e-3))
+    interior, apex = d._swing_interior()[0][:2]
+    assert not interior and not apex
+    assert d._swing_interior()[1][0]  # the next knot's riser rows stay
+    periodic = Dircon(EXPERIMENTS["stairs"], r)
+    assert periodic._swing_interior()[0][:2] == (True, True)
+    no_pin = Dircon(EXPERIMENTS["flat"], r, ModeSequence(modes, terrain, FixedStates(q0, q0, q0, q0)))
+    assert _box(no_pin, no_pin.xf[2])[1] - _box(no_pin, no_pin.xf[2])[0] > 0.05  # the tread's safe interval
 
 
 @pytest.mark.slow
