@@ -9,19 +9,20 @@ within), at ``DENSE_FRACTIONS`` of every interior interval, on the Hermite-Simps
 solver enforces (the restored trajectory is exactly that cubic).  Only risers stepped up get
 them.
 
-:func:`landing_corner_rows` guards the corner of a riser stepped *down* in the interval that ends
-in the touchdown beyond it, where the complementarity rows are off (the touchdown knot cannot
-hold them: the heel lands closer to the edge than the slack).  A flat -> stairs-down transition
-swung its heel through that corner there, 4-7 cm deep (``min_terrain_clearance_m``).
+:func:`corner_down_rows` guards the corner of a riser stepped *down* in the two intervals before
+the touchdown beyond it, where the knots' complementarity rows leave the foot free between knots
+(and the touchdown knot cannot hold them: the heel lands closer to the edge than the slack).  A
+flat -> stairs-down transition swung its heel through that corner there, 4-7 cm deep, and with a
+line through the corner 3 mm past it (the simulation's heel struck it).
 """
 
 from __future__ import annotations
 
 DENSE_FRACTIONS = (0.25, 0.75)  # of each interval, besides its knots (0, 1) and midpoint (0.5)
-LANDING_FRACTIONS = tuple(i / 8 for i in range(1, 8))  # of the landing interval
-# z >= d* - CORNER_SLOPE (x - e): a line through (e, d*) falling forward, steep enough that a heel
-# landing foothold_margin past the edge is above it on the deepest tread (10 cm below; 1 cm margin)
-CORNER_SLOPE = 10.0
+LANDING_FRACTIONS = tuple(i / 8 for i in range(1, 8))  # of the two intervals before a touchdown
+# m: below d*, the swing toe and heel stay this much further past the corner stepped down than the
+# slack (the simulation's contact spheres are 5 mm; the tracking error a few mm)
+CORNER_LEAD = 0.015
 
 
 def hermite_q(q0, v0, q1, v1, h, s: float):
@@ -47,18 +48,19 @@ def dense_riser_rows(builder, shape: tuple, p, q0, v0, q1, v1, h, slacks, interi
     return out
 
 
-def landing_corner_rows(builder, shape: tuple, p, q0, v0, q1, v1, h) -> list:
+def corner_down_rows(builder, shape: tuple, p, q0, v0, q1, v1, h, slacks, scale: float) -> list:
     """Rows >= 0: for the riser stepped down before touchdown (a down row that is not the lift-off
-    one), z - d* + ``CORNER_SLOPE`` (x - e) of the swing toe and heel at each of
-    ``LANDING_FRACTIONS`` of the landing interval.  Linear in the point, so the sole between toe
-    and heel stays above the corner (d*: its top + ``limits.edge_margin_down``) as well."""
+    one), -(x - (e + s + ``CORNER_LEAD``))(z - d*) * ``scale`` of the swing toe and heel at each of
+    ``LANDING_FRACTIONS`` of the interval: below d*, a point is ``CORNER_LEAD`` past the slacked edge."""
     ups, liftoffs = shape[2], shape[4]
     rows = builder._unpack(p, shape)[4]
-    corners = [row for row, up, liftoff in zip(rows, ups, liftoffs) if not up and not liftoff]
+    corners = [j for j, (up, liftoff) in enumerate(zip(ups, liftoffs)) if not up and not liftoff]
     out = []
     for frac in LANDING_FRACTIONS if corners else ():
         pts = builder.swing_fun[shape[1]](hermite_q(q0, v0, q1, v1, h, frac))
         for i in range(2):
             x, z = pts[2 * i], pts[2 * i + 1]
-            out += [z - dstar + CORNER_SLOPE * (x - e) for e, dstar in corners]
+            for j in corners:
+                e, dstar = rows[j]
+                out.append(-scale * (x - (e + slacks[j] + CORNER_LEAD)) * (z - dstar))
     return out

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
-from gaitlib.generator.clearance import dense_riser_rows, landing_corner_rows
+from gaitlib.generator.clearance import corner_down_rows, dense_riser_rows
 from gaitlib.generator.modes import ModePlan
 from gaitlib.generator.robot import Robot
 from gaitlib.generator.spec import GaitSpec
@@ -178,7 +178,7 @@ class RowBuilder:
 
     def interval(self, plan: ModePlan, interior: bool, clear: bool, lifting: bool = False, landing: bool = False):
         """(f, lb, ub, p): f(z, p) for z = [q0, v0, vd0, q1, v1, vd1, u0, u1, lam_c, gamma, h, slacks].
-        ``landing``: the interval that ends in a touchdown (``clearance.landing_corner_rows``)."""
+        ``landing``: one of the two intervals before a touchdown (``clearance.corner_down_rows``)."""
         shape = _plan_shape(plan)
         f, lb, ub = self._cached(("interval", shape, interior, clear, lifting, landing),
                                  lambda: self._interval(shape, interior, clear, lifting, landing))
@@ -208,7 +208,7 @@ class RowBuilder:
         box_ub = np.r_[vmax, qhi[joints], lim.pitch_band]
         ineq = ca.vertcat(*self._swing_rows(shape, p, qc, s, interior, apex=False, clear=clear, lifting=lifting),
                           *dense_riser_rows(self, shape, p, q0, v0, q1, v1, h, s, interior, COMPLEMENTARITY_SCALE),
-                          *(landing_corner_rows(self, shape, p, q0, v0, q1, v1, h) if landing else ()))
+                          *(corner_down_rows(self, shape, p, q0, v0, q1, v1, h, s, COMPLEMENTARITY_SCALE) if landing else ()))
         z = ca.vertcat(q0, v0, a0, q1, v1, a1, u0, u1, lam, gam, h, s)
         g = ca.vertcat(eq, box, ineq)
         f = ca.Function("interval", [z, p], [g, ca.densify(ca.jacobian(g, z))])

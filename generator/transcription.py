@@ -362,9 +362,9 @@ class Dircon:
             p = self.plans[self.mode_of[k0]]
             interior = swing_knots[k0][0] and swing_knots[k1][0]
             clear = swing_knots[k0][2] and swing_knots[k1][2]
-            # landing: the interval ends in a touchdown (its first knot is the last before it)
+            # landing: one of the two intervals before a touchdown (one of its knots is the last before it)
             f, lb, ub, par = self.rows.interval(p, interior, clear, lifting=swing_knots[k0][3],
-                                                landing=swing_knots[k0][4])
+                                                landing=swing_knots[k0][4] or swing_knots[k1][4])
             z = np.r_[
                 self.q[k0], self.v[k0], self.vd[k0], self.q[k1], self.v[k1], self.vd[k1],
                 self.u[k0], self.u[k1], self.lam_c[c], self.gam[c], self.h[p.index], self.slack[p.index],

@@ -120,13 +120,13 @@ def test_stairs_start_from_a_solved_stepping_stone():
     assert dg["status"] != "solved" and dg["time_s"] > 0 and res.solver["time_s"] > dg["time_s"]
 
 
-def test_the_landing_interval_keeps_the_heel_off_the_corner_stepped_down():
-    """``clearance.landing_corner_rows``: in the interval that ends in the touchdown beyond a riser
-    stepped down, a swing point behind the edge must be above the corner (d* = its top + the
-    margin), and may drop only as it passes it (z >= d* - CORNER_SLOPE (x - e)); a flat ->
-    stairs-down transition swung its heel 4-7 cm through that corner, where no row held."""
+def test_the_intervals_before_touchdown_keep_the_heel_off_the_corner_stepped_down():
+    """``clearance.corner_down_rows``: in the two intervals before the touchdown beyond a riser
+    stepped down, a swing point below d* (the corner's top + the margin) must be ``CORNER_LEAD``
+    past the slacked edge; a flat -> stairs-down transition swung its heel 4-7 cm through that
+    corner, where no row held, and then 3 mm past it (the simulation's heel struck it)."""
     import casadi as ca
-    from gaitlib.generator.clearance import CORNER_SLOPE, LANDING_FRACTIONS, landing_corner_rows
+    from gaitlib.generator.clearance import CORNER_LEAD, LANDING_FRACTIONS, corner_down_rows
     from gaitlib.generator.modes import plan_modes
     from gaitlib.generator.rows import RowBuilder, _plan_shape, plan_params
     from gaitlib.generator.solve import robot
@@ -141,17 +141,22 @@ def test_the_landing_interval_keeps_the_heel_off_the_corner_stepped_down():
     q[1] = 0.8
     x_heel, z_heel = np.array(builder.swing_fun[plan.swing](q)).ravel()[2:4]
     zero = np.zeros(r.nq)
+    slacks = np.zeros(len(plan.rows))
 
-    def rows(edge_x, dstar):
+    def rows(edge_x, dstar, slack=0.0):
         p = plan_params(plan, spec.limits)
         p[5 + 2 * j], p[6 + 2 * j] = edge_x, dstar
-        out = landing_corner_rows(builder, shape, ca.DM(p), q, zero, q, zero, 0.05)
+        slacks[j] = slack
+        out = corner_down_rows(builder, shape, ca.DM(p), q, zero, q, zero, 0.05, ca.DM(slacks), 1.0)
         return np.array([float(v) for v in out]).reshape(len(LANDING_FRACTIONS), 2)[:, 1]  # the heel's
 
-    behind_below = rows(x_heel + 0.02, z_heel + 0.005)
-    assert behind_below == pytest.approx(-0.005 - CORNER_SLOPE * 0.02) and np.all(behind_below < 0)
-    assert np.all(rows(x_heel - 0.02, z_heel + 0.005) > 0)  # past the edge: it may go down
-    assert np.all(rows(x_heel + 0.002, z_heel - 0.03) > 0)  # behind it, but above the corner
+    assert np.all(rows(x_heel + 0.02, z_heel + 0.005) < 0)  # behind the edge, below d*
+    # 1 cm past the edge, 5 mm below d*: too close (the lead is 1.5 cm): -(x - e - lead)(z - d*)
+    assert rows(x_heel - 0.01, z_heel + 0.005) == pytest.approx(-(0.01 - CORNER_LEAD) * -0.005)
+    assert np.all(rows(x_heel - 0.01, z_heel + 0.005) < 0)
+    assert np.all(rows(x_heel - 0.02, z_heel + 0.005) > 0)  # 2 cm past it: it may go down
+    assert np.all(rows(x_heel - 0.02, z_heel + 0.005, slack=0.01) < 0)  # the slack moves the edge forward
+    assert np.all(rows(x_heel + 0.02, z_heel - 0.01) > 0)  # behind it, above d*
     flat = plan_modes(EXPERIMENTS["flat"], r)[0]
-    assert landing_corner_rows(builder, _plan_shape(flat), ca.DM(plan_params(flat, spec.limits)),
-                               q, zero, q, zero, 0.05) == []
+    assert corner_down_rows(builder, _plan_shape(flat), ca.DM(plan_params(flat, spec.limits)),
+                            q, zero, q, zero, 0.05, ca.DM(np.zeros(len(flat.rows))), 1.0) == []

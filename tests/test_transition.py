@@ -204,6 +204,24 @@ def test_a_transition_solves_checks_and_walks_a_t_b(real_library, tmp_path, caps
         assert json.loads(capsys.readouterr().out)["success"]
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("rise", ["0.04", "-0.08"])
+def test_flat_onto_stairs_up_and_down_solves_checks_and_walks_on(rise, tmp_path, capsys):
+    """flat 0.4 m/s -> stairs 0.4 m/s in 2 steps, A and B solved first: the transition stands
+    its last foot on its tread where B stands (else B's toe struck the next riser at lift-off,
+    +4 cm), keeps its heel off the corner stepped down (-8 cm: it struck it), passes the check
+    and walks A -> T -> B for 4 strides of B."""
+    out = tmp_path / "t.h5"
+    argv = ["transition", "--from", "flat:speed=0.4", "--to", f"stairs:rise={rise},speed=0.4",
+            "--out", str(out), "--json"]
+    assert main(argv) == 0, capsys.readouterr().err
+    s = json.loads(capsys.readouterr().out)
+    assert s["status"] == "solved" and s["check_passed"], s
+    assert main(["simulate", str(out), "--strides", "4", "--json"]) == 0, capsys.readouterr().err
+    walk = json.loads(capsys.readouterr().out)
+    assert walk["success"] and walk["touchdowns_ok"] == walk["touchdowns_planned"], walk["failure_reason"]
+
+
 def test_transitions_are_stored_with_their_ends_and_counted(tmp_path, capsys):
     """Schema v2's added fields: several transitions in one file (family ``transition``, no grid),
     each with ``from`` and ``to`` gait ids; ``gaitlib info`` counts them apart from the gaits."""
