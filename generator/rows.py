@@ -180,6 +180,8 @@ class RowBuilder:
         """(f, lb, ub, p): f(z, p) for z = [q0, v0, vd0, q1, v1, vd1, u0, u1, lam_c, gamma, h, slacks].
         ``landing``: one of the two intervals before a touchdown (``clearance.corner_down_rows``)."""
         shape = _plan_shape(plan)
+        # only a mode stepping down a corner has these rows: else the same function as without
+        landing = landing and any(not up and not liftoff for up, liftoff in zip(shape[2], shape[4]))
         f, lb, ub = self._cached(("interval", shape, interior, clear, lifting, landing),
                                  lambda: self._interval(shape, interior, clear, lifting, landing))
         return f, lb.copy(), ub.copy(), plan_params(plan, self.lim)
