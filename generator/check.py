@@ -126,14 +126,29 @@ def _rows_jac(ev: _Eval, side: str) -> np.ndarray:
 
 
 def swing_clearance(terrain, toe: np.ndarray, heel: np.ndarray) -> float:
-    """Lowest clearance of a foot (its two points and its sole) against the terrain."""
-    c = min(toe[1] - terrain.height_at(toe[0]), heel[1] - terrain.height_at(heel[0]))
+    """Lowest clearance of a foot (its two points and its sole) against the terrain: a point's
+    height above the tread under it, or its distance to a riser's corner (or face) when nearer: a
+    heel just past a corner stepped down is high above its tread and millimetres from the corner."""
+    c = min(_point_clearance(terrain, toe), _point_clearance(terrain, heel))
     x0, x1 = sorted((heel[0], toe[0]))
     for xe, ze in terrain.edges(x0, x1):
         if x1 - x0 > 1e-9:
             s = (xe - heel[0]) / (toe[0] - heel[0])
             c = min(c, heel[1] + s * (toe[1] - heel[1]) - ze)
     return float(c)
+
+
+def _point_clearance(terrain, p: np.ndarray) -> float:
+    """A point's distance to the terrain: its height above its tread, or (when smaller) its
+    distance to a corner within that reach: Euclidean above the corner's top, horizontal beside its
+    riser's face; negative inside."""
+    x, z = float(p[0]), float(p[1])
+    c = z - terrain.height_at(x)
+    if c <= 0.0:
+        return c
+    for xe, ze in terrain.edges(x - c, x + c):
+        c = min(c, float(np.hypot(x - xe, z - ze)) if z >= ze else abs(x - xe))
+    return c
 
 
 def check(result, terrain=None) -> dict:

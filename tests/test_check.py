@@ -80,8 +80,14 @@ def test_swing_clearance_geometry():
     assert swing_clearance(stairs, np.array([0.2, 0.04]), np.array([0.06, 0.04])) == pytest.approx(-0.01)
     assert swing_clearance(Flat(), np.array([0.1, 0.02]), np.array([-0.04, 0.03])) == pytest.approx(0.02)
     piles = Piles(length=0.25, gap=0.11)
-    # Down in a gap the foot clears the gap floor; straddling a pile edge, the sole hits its corner.
-    assert swing_clearance(piles, np.array([0.18, -0.01]), np.array([0.17, -0.01])) == pytest.approx(0.29)
+    # Down in a gap the foot is 29 cm above the gap floor but 4.5 cm from the pile's face (x = 0.125);
+    # straddling a pile edge, the sole hits its corner.
+    assert swing_clearance(piles, np.array([0.18, -0.01]), np.array([0.17, -0.01])) == pytest.approx(0.045)
+    # Just past a corner stepped down (x = 0.1, top 0): 8 cm above the tread, 5 mm from the corner
+    # (a flat -> stairs transition's heel passed so; the simulation's heel struck it).
+    down = Stairs(rise=-0.08, run=0.22)
+    heel = np.array([0.11 + 0.003, 0.004])
+    assert swing_clearance(down, heel + [0.14, 0.0], heel) == pytest.approx(0.005)
     assert swing_clearance(piles, np.array([0.19, -0.01]), np.array([0.05, -0.01])) == pytest.approx(-0.01)
 
 
