@@ -10,6 +10,8 @@ import hashlib
 
 import numpy as np
 import pytest
+from gaitlib.generator import rows
+from gaitlib.generator.clearance import LANDING_FRACTIONS
 from gaitlib.generator.guess import default_guess, set_guess
 from gaitlib.generator.modes import FixedStates, Mode, ModeError, ModeSequence, Periodic, periodic_sequence
 from gaitlib.generator.solve import robot, solve
@@ -59,8 +61,14 @@ def _same(got: tuple, want: tuple) -> None:
 
 
 @pytest.mark.parametrize("name", sorted(SMALL))
-def test_the_periodic_sequence_builds_the_program_of_before(name):
+def test_the_periodic_sequence_builds_the_program_of_before(name, monkeypatch):
     spec = EXPERIMENTS[name].with_(knots=(4, 6, 4))
+    if name == "stairs_down":  # de38365's program plus the corner rows added since (clearance.corner_down_rows)
+        extra = 2 * 2 * len(LANDING_FRACTIONS) * 2  # 2 modes land beyond a corner: 2 intervals, 7 fractions, toe and heel
+        got = fingerprint(Dircon(spec, robot()))
+        assert got[:2] == SMALL[name][:2] and got[2] == SMALL[name][2] + extra and got[3] == SMALL[name][3]
+        monkeypatch.setattr(rows, "corner_down_rows", lambda *a, **k: [])  # without them: row for row the same
+        monkeypatch.setattr(rows, "_FUNCTIONS", {})
     _same(fingerprint(Dircon(spec, robot())), SMALL[name])
     explicit = Dircon(spec, robot(), periodic_sequence(spec))  # the sequence given as data
     _same(fingerprint(explicit), SMALL[name])
