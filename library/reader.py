@@ -460,14 +460,16 @@ class Library:
 
     def transitions(self) -> list[TransitionInfo]:
         """The stored transitions, sorted by id, each with the gait ids of its ends (its ``from``
-        and ``to`` attributes, read with the gait's digest checked); ConsistencyError when one
-        lacks them or names a gait the file does not hold."""
+        and ``to`` attributes); ConsistencyError when one lacks them or names a gait the file does
+        not hold.  The listing does not check each transition's digest (76 of them took 2.1 s, and a
+        first route request on a loaded server past its 5 s deadline): the digest covers those
+        attributes and is checked when a transition is read (``get``, ``get_shared``), so a damaged
+        end is refused where it would be used."""
         if self._transitions is not None:
             return list(self._transitions)
         out = []
         for info in self.list(S.TRANSITION_FAMILY) if S.TRANSITION_FAMILY in self._axes else []:
             g = self._f[S.GAITS][info.gait_id]
-            self._verify_gait(info.gait_id, g)
             ends = [str(g.attrs[a]) if a in g.attrs else None for a in S.TRANSITION_ATTRS]
             bad = [f"{a} = {e!r}" for a, e in zip(S.TRANSITION_ATTRS, ends) if e not in self._gait_index()]
             if bad:

@@ -345,7 +345,7 @@ def _transition_row(a: Leg, b: Leg, t: TransitionInfo, g: Any) -> dict[str, Any]
 def _pieces(library: Library, legs: list[Leg], allow_uncertified: bool):
     """The pieces of the route in order, their table rows and terrains, and what is uncertified."""
     ids = [_grid_gait(library, leg) for leg in legs]
-    known = library.transitions() if len(legs) > 1 else []  # read (and their digests checked) once per route
+    known = library.transitions() if len(legs) > 1 else []  # read once per route; the used ones verified
     links = [None if (a.family, a.point) == (b.family, b.point) else
              _transition(library, known, a, b, ia, ib, allow_uncertified)
              for a, b, ia, ib in zip(legs, legs[1:], ids, ids[1:])]

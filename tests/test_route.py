@@ -165,6 +165,26 @@ def test_a_three_leg_route_is_continuous_at_every_junction(route_library):
     assert r.q[-1, 0] - r.q[0, 0] > 3.0
 
 
+def test_a_transitions_changed_ends_are_refused_where_the_route_uses_them(route_library, tmp_path):
+    """``Library.transitions()`` lists the ends without checking each transition's digest (the cost of
+    a first route request); the digest covers them, so a route that would use a transition whose
+    ends were changed on disk is refused, not served."""
+    import shutil
+
+    damaged = tmp_path / "damaged.h5"
+    shutil.copy(route_library, damaged)
+    with Library(damaged) as lib:
+        (back,) = [x for x in lib.transitions() if x.source == "flat-speed0.550"]
+    with h5py.File(damaged, "r+") as f:  # the 0.55 -> 0.5 transition now claims to go 0.5 -> 0.55
+        f["gaits"][back.info.gait_id].attrs["from"] = back.target
+        f["gaits"][back.info.gait_id].attrs["to"] = back.source
+    with Library(damaged) as lib:
+        claims = [x.info.gait_id for x in lib.transitions() if (x.source, x.target) == (back.target, back.source)]
+        assert len(claims) == 2 and back.info.gait_id in claims  # listed as it reads
+        with pytest.raises(IntegrityError, match=back.info.gait_id):
+            plan_route(lib, "flat:speed=0.5:strides=2;flat:speed=0.55:strides=2", allow_uncertified=True)
+
+
 def test_a_blend_leg_walks_its_strides_continuously(route_library):
     with Library(route_library) as lib:
         r = plan_route(lib, "flat:speed=0.52:strides=3", allow_uncertified=True)  # real_library has no certificates
