@@ -24,9 +24,9 @@ def writable_path(opt: str, path: str) -> Path:
     file there (a UsageError naming ``opt`` and why otherwise, before any work)."""
     from gaitlib.library.writer import output_problem
 
-    problem = output_problem(path)
+    problem = output_problem(path, opt)
     if problem is not None:
-        raise UsageError(f"{opt} {path!r}{'' if problem.startswith('is ') else ':'} {problem}")
+        raise UsageError(problem)
     return Path(path)
 
 

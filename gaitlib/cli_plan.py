@@ -92,7 +92,7 @@ def _solve(lib, missing: list, out, solved_now: list[str]):
 
     from gaitlib.generator.restore import sample
     from gaitlib.generator.transition import Point, TransitionError, solve_transition, transition_id
-    from gaitlib.generator.transition_sim import simulate_transition
+    from gaitlib.generator.transition_sim import walk_solved_transition
     from gaitlib.library.plan_file import with_transitions
     from gaitlib.library.route import RouteNotServed
 
@@ -107,9 +107,7 @@ def _solve(lib, missing: list, out, solved_now: list[str]):
         if not result.solved:
             raise RouteNotServed(f"between {a_leg.where} and {b_leg.where}: --solve: the transition from {ia} to {ib} "
                                  f"did not solve: {result.status} ({result.reason})", b_leg.index)
-        rep = simulate_transition(a, result, b, result.spec.terrain, strides_a=2, strides_b=SOLVE_WALK_STRIDES,
-                                  t_b=result.spec.time_b)
-        result.simulation = rep.to_dict()
+        walk_solved_transition(a, result, b, SOLVE_WALK_STRIDES)
         made.append((transition_id(ia, ib, SOLVE_STEPS), result, sample(result), ia, ib))
         solved_now.append(made[-1][0])
     return with_transitions(out.with_name(f".{out.name}.solve.{os.getpid()}.h5"), lib, made)

@@ -48,13 +48,18 @@ def dense_riser_rows(builder, shape: tuple, p, q0, v0, q1, v1, h, slacks, interi
     return out
 
 
+def corners_down(shape: tuple) -> list[int]:
+    """The rows of a mode's shape (``rows._plan_shape``) that guard a riser stepped down before the
+    touchdown: down, and not the one crossed right after lift-off."""
+    return [j for j, (up, liftoff) in enumerate(zip(shape[2], shape[4])) if not up and not liftoff]
+
+
 def corner_down_rows(builder, shape: tuple, p, q0, v0, q1, v1, h, slacks, scale: float) -> list:
     """Rows >= 0: for the riser stepped down before touchdown (a down row that is not the lift-off
     one), -(x - (e + s + ``CORNER_LEAD``))(z - d*) * ``scale`` of the swing toe and heel at each of
     ``LANDING_FRACTIONS`` of the interval: below d*, a point is ``CORNER_LEAD`` past the slacked edge."""
-    ups, liftoffs = shape[2], shape[4]
     rows = builder._unpack(p, shape)[4]
-    corners = [j for j, (up, liftoff) in enumerate(zip(ups, liftoffs)) if not up and not liftoff]
+    corners = corners_down(shape)
     out = []
     for frac in LANDING_FRACTIONS if corners else ():
         pts = builder.swing_fun[shape[1]](hermite_q(q0, v0, q1, v1, h, frac))

@@ -79,9 +79,9 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--workers = {a.workers} must be >= 1")
     if not 0.0 < a.tolerance <= 10.0:
         ap.error(f"--tolerance = {a.tolerance:g} must be in (0, 10] (the fraction above the neighbours' line)")
-    problem = output_problem(a.out)  # before the half hour of solving that fills it
+    problem = output_problem(a.out, "OUT")  # before the half hour of solving that fills it
     if problem is not None:
-        ap.error(f"OUT {a.out!r}{'' if problem.startswith('is ') else ':'} {problem}")
+        ap.error(problem)
     t0 = time.perf_counter()
     try:
         lib = Library(a.library)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
-from gaitlib.generator.clearance import corner_down_rows, dense_riser_rows
+from gaitlib.generator.clearance import corner_down_rows, corners_down, dense_riser_rows
 from gaitlib.generator.modes import ModePlan
 from gaitlib.generator.robot import Robot
 from gaitlib.generator.spec import GaitSpec
@@ -181,7 +181,7 @@ class RowBuilder:
         ``landing``: one of the two intervals before a touchdown (``clearance.corner_down_rows``)."""
         shape = _plan_shape(plan)
         # only a mode stepping down a corner has these rows: else the same function as without
-        landing = landing and any(not up and not liftoff for up, liftoff in zip(shape[2], shape[4]))
+        landing = landing and bool(corners_down(shape))
         f, lb, ub = self._cached(("interval", shape, interior, clear, lifting, landing),
                                  lambda: self._interval(shape, interior, clear, lifting, landing))
         return f, lb.copy(), ub.copy(), plan_params(plan, self.lim)

@@ -39,6 +39,14 @@ def simulate_transition(a, t, b, terrain, strides_a: int = 2, strides_b: int = 4
     return simulate_walk(transition_walk(a, t, b, strides_a, strides_b, t_b), terrain, **options)
 
 
+def walk_solved_transition(a, t, b, strides_b: int) -> None:
+    """Walk A (2 strides), the solved transition ``t`` (a ``GaitResult`` with its ``TransitionSpec``)
+    and B (``strides_b`` strides) on ``t``'s joined terrain, and store the figures as ``t.simulation``
+    (as a build's transitions and ``gaitlib plan --solve``'s are stored)."""
+    rep = simulate_transition(a, t, b, t.spec.terrain, strides_a=2, strides_b=strides_b, t_b=t.spec.time_b)
+    t.simulation = rep.to_dict()
+
+
 def simulate_walk(w: Walk, terrain, **options):
     """Walk a stitched ``Walk`` (a transition's, a route's) once on ``terrain`` in the Drake simulation."""
     from gaitlib.generator.simulate import simulate

@@ -37,7 +37,7 @@ import numpy as np
 from gaitlib.library.trajectory import Trajectory, modes_at
 
 __all__ = ["RATE_RANGE", "CallableTrajectory", "Layout", "ModePieces", "PiecewiseTrajectory", "evaluate", "mode_pieces",
-           "shared_trajectory", "uniform_times"]
+           "modes_and_times", "shared_trajectory", "uniform_times"]
 
 RATE_RANGE = (1.0, 10000.0)  # Hz: the rates ``at`` samples at
 
@@ -316,12 +316,19 @@ class PiecewiseTrajectory(CallableTrajectory):
     def sample(self, times: Any, rate_hz: float | None = None) -> Trajectory:
         """The trajectory at ``times`` (post-impact at a touchdown), as a ``Trajectory``."""
         times = np.atleast_1d(np.asarray(times, dtype=float))
-        modes = self.mode_of(times)
-        tau = np.clip(times, self._starts[modes], self._ends[modes])
+        modes, tau = modes_and_times(self, times)
         x = {k: a[0] for k, a in evaluate([self.layout], modes, tau[None]).items()}
         return Trajectory(times, x["q"], x["v"], x["vdot"], x["u"], x["forces"], q_names=self.q_names,
                           u_names=self.u_names, contact_names=self.contact_names, stance=self.stance,
                           touchdowns=self.touchdowns, mode=modes, rate_hz=rate_hz)
+
+
+def modes_and_times(traj: PiecewiseTrajectory, times: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(the mode of each of ``times``, post-impact at a touchdown; each time clamped to its mode's
+    knots): what ``evaluate`` takes for ``traj`` (its ``sample``; a batch of several, ``library.stitch``)."""
+    times = np.atleast_1d(np.asarray(times, dtype=float))
+    modes = traj.mode_of(times)
+    return modes, np.clip(times, traj.mode_starts[modes], traj.mode_ends[modes])
 
 
 _SHARED: dict[int, tuple[weakref.ref, PiecewiseTrajectory]] = {}

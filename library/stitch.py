@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from gaitlib.library.piecewise import CallableTrajectory, PiecewiseTrajectory, evaluate, uniform_times
+from gaitlib.library.piecewise import CallableTrajectory, PiecewiseTrajectory, evaluate, modes_and_times, uniform_times
 from gaitlib.library.trajectory import Trajectory
 
 __all__ = ["Junction", "Piece", "StitchError", "Walk", "stitch"]
@@ -98,11 +98,6 @@ class Piece:
                 if self.a + SNAP_S < u < self.b - SNAP_S:
                     out.append((float(u), j, float(tau)))
         return out
-
-    def evaluate(self, j: np.ndarray, tau: np.ndarray) -> dict[str, np.ndarray]:
-        """The arrays at the trajectory's times ``tau`` of strides ``j``, base moved by ``j`` strides
-        and the shift."""
-        return self.move(_raw(self.traj, tau), j)
 
     def move(self, x: dict[str, np.ndarray], j: np.ndarray) -> dict[str, np.ndarray]:
         """``x`` (the trajectory's arrays, of strides ``j``) with its base moved by ``j`` strides and the
@@ -281,15 +276,13 @@ def _sample_times(pieces: list[Piece], starts: np.ndarray, rate_hz: float):
 
 
 def _exact_batch(trajs: list[PiecewiseTrajectory], taus: list[np.ndarray]) -> list[dict[str, np.ndarray]]:
-    """Exact trajectories of as many modes each at their times, in one ``piecewise.evaluate`` (as each
-    one's ``sample`` would: post-impact at a touchdown, clamped to its mode)."""
+    """Exact trajectories of as many modes each at their times, in one ``piecewise.evaluate`` (each
+    one's modes and clamped times as its ``sample`` takes them: ``modes_and_times``; padding dropped)."""
     n = max(len(x) for x in taus)
     mode = np.zeros((len(trajs), n), dtype=np.int64)
     tau = np.zeros((len(trajs), n))
     for c, (tr, x) in enumerate(zip(trajs, taus)):
-        x = np.r_[x, np.full(n - len(x), x[0])]  # padded with its first time (dropped below)
-        mode[c] = tr.mode_of(x)
-        tau[c] = np.clip(x, tr.mode_starts[mode[c]], tr.mode_ends[mode[c]])
+        mode[c], tau[c] = modes_and_times(tr, np.r_[x, np.full(n - len(x), x[0])])  # padded with its first time
     out = evaluate([tr.layout for tr in trajs], mode, tau)
     return [{k: out[k][c, :len(x)] for k in FIELDS} for c, x in enumerate(taus)]
 

@@ -385,24 +385,24 @@ def write_gait(
 
 
 # ------------------------------------------------------------------ atomic files
-def output_problem(path: str | os.PathLike) -> str | None:
+def output_problem(path: str | os.PathLike, name: str) -> str | None:
     """Why a file cannot be written at ``path`` (a directory; a folder that cannot be made or is not
-    writable, proven by creating a file there), or None; the folder is made if missing.  For checking
-    an output before the work that fills it."""
+    writable, proven by creating a file there), as a message naming the option ``name`` and the
+    path, or None; the folder is made if missing.  For checking an output before the work that fills it."""
     import tempfile
 
     p = Path(path)
     if p.is_dir():
-        return "is a directory; give a file name"
+        return f"{name} {str(path)!r} is a directory; give a file name"
     try:
         p.parent.mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        return f"cannot make the folder {str(p.parent)!r}: {e.strerror or e}"
+        return f"{name} {str(path)!r}: cannot make the folder {str(p.parent)!r}: {e.strerror or e}"
     try:
         with tempfile.NamedTemporaryFile(dir=p.parent, prefix=f".{p.name}.probe."):
             pass
     except OSError as e:
-        return f"the folder {str(p.parent)!r} is not writable: {e.strerror or e}"
+        return f"{name} {str(path)!r}: the folder {str(p.parent)!r} is not writable: {e.strerror or e}"
     return None
 
 

@@ -91,10 +91,9 @@ class DirconSolver:
         return result, sample(result, rate_hz) if result.status == "solved" else None
 
     def walk_transition(self, a: Record, t: Any, b: Record, *, strides: int) -> None:
-        from gaitlib.generator.transition_sim import simulate_transition
+        from gaitlib.generator.transition_sim import walk_solved_transition
 
-        rep = simulate_transition(a, t, b, t.spec.terrain, strides_a=2, strides_b=strides, t_b=t.spec.time_b)
-        t.simulation = rep.to_dict()
+        walk_solved_transition(a, t, b, strides)
 
 
 def _cold_repeats_a_warm_start(spec: GaitSpec, neighbours: list[tuple[str, Record]]) -> bool:

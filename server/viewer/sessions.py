@@ -314,16 +314,10 @@ class Session:
         lib = self._library()
         if lib is None:
             return False
-        try:
-            clip = blend_clip(lib, family, point)
-        except QueryError as e:  # e.g. outside the grid: refused, naming the valid range; nothing else plays
-            with self.lock:
-                self.interp_msg.content = refusal(e, self.clip.label if self.clip else None)
-            self.last_error = str(e)
-            return False
-        except Exception as e:
-            self.interp_msg.content = f"**Error:** {type(e).__name__}: {e}"
-            self.last_error = str(e)
+        # e.g. outside the grid: refused, naming the valid range; nothing else plays
+        clip = self._clip_or_why(lambda: blend_clip(lib, family, point), self.interp_msg,
+                                 lambda e: refusal(e, self.clip.label if self.clip else None))
+        if clip is None:
             return False
         blend = clip.trajectory
         self.interp_msg.content = f"Blend of {', '.join(f'`{g}` ({w:.2f})' for g, w in blend.sources)}" + (
@@ -332,23 +326,29 @@ class Session:
         self.set_clip(clip)
         return True
 
+    def _clip_or_why(self, make: Callable[[], Clip], msg: Any, refused: Callable[[QueryError], str]) -> Clip | None:
+        """``make()``'s clip, or None with why in the panel's ``msg``: a QueryError as ``refused`` words it,
+        any other error by its type (shown, never a 500 of the page's request)."""
+        try:
+            return make()
+        except QueryError as e:
+            with self.lock:
+                msg.content = refused(e)
+            self.last_error = str(e)
+        except Exception as e:
+            msg.content = f"**Error:** {type(e).__name__}: {e}"
+            self.last_error = str(e)
+        return None
+
     def play_route(self, route: str) -> bool:
         """Plan a route (``library.route``) and play it once over its terrain; its refusal (the leg and what
         is wrong or missing) is shown under the route box, not raised, and what played before keeps playing."""
         lib = self._library()
         if lib is None:
             return False
-        try:
-            clip = route_clip(lib, route)
-        except QueryError as e:
-            with self.lock:
-                self.route_msg.content = f"**Not played:** {e}" + (
-                    f"\n\nStill playing `{self.clip.label}`." if self.clip else "")
-            self.last_error = str(e)
-            return False
-        except Exception as e:  # as for a blend: shown in the panel, never a 500 of the page's request
-            self.route_msg.content = f"**Error:** {type(e).__name__}: {e}"
-            self.last_error = str(e)
+        clip = self._clip_or_why(lambda: route_clip(lib, route), self.route_msg, lambda e: f"**Not played:** {e}" + (
+            f"\n\nStill playing `{self.clip.label}`." if self.clip else ""))
+        if clip is None:
             return False
         with self.lock:
             if self.route_box.value != route:
