@@ -27,7 +27,11 @@ They differ in the *reference instant* tau, the plan time whose q, v and u are t
   over the plan's d(foot x)/d(hip), its ankle back by as much, blended in over the step).  Without
   it small tracking lags add up (2-3 mm short per step on stairs -6 cm, a foot on a riser corner
   after 4 strides).  tau advances at most ``max_rate`` times as fast as the clock (a robot thrown
-  forward cannot skip through its plan).  ``PhaseSettings(variable="clock")`` indexes every step by
+  forward cannot skip through its plan), and at least ``min_rate`` times as fast: a hip that stalls
+  short of its stance foot (a slow gait whose new stance foot stands on a tile a few mm higher has
+  too little kinetic energy to vault over it) does not freeze the reference with it, so the stance
+  leg's joints, tracking a posture that goes on, carry the hip over the foot (hip progress alone
+  held every joint still until the robot toppled back or stood: BENCHMARKS, session 20).  ``PhaseSettings(variable="clock")`` indexes every step by
   the time since its detected touchdown instead (the mode's own clock), for comparison.
   ``PhaseSettings(early_contact_m=...)`` (off by default) treats a swing contact that far short
   of its target foothold as early (a tread higher than planned caught the descending foot): the
@@ -74,6 +78,7 @@ class PhaseSettings:
     max_late_s: float = 0.1  # s, how far the swing is extrapolated past its planned touchdown
     min_progress_m: float = 0.02  # m, a step whose planned hip progress is below this runs on its clock
     max_rate: float = 2.0  # the reference instant advances at most this much faster than the clock
+    min_rate: float = 0.7  # and at least this fraction of the clock's rate (a stalled hip still drives the joints on)
     foothold_gain: float = 0.4  # stride-to-stride foothold correction: fraction of the stance foot's error undone
     max_correction_m: float = 0.05  # m, bound on that correction
     early_contact_m: float = 0.0  # m, a swing contact this far short of its target foothold is early and lifted (0: off)
@@ -343,7 +348,7 @@ class PhaseReference(LeafSystem):
                 tau_new = float(np.interp(q[self.ix] - fx, th[0], th[1]))
                 if tau >= tb - 1e-12:
                     tau_new = max(tau_new, tau + self.dt)  # past the planned touchdown: the clock goes on
-            tau = min(max(tau, tau_new), tau + st.max_rate * self.dt)
+            tau = min(max(tau + st.min_rate * self.dt, tau_new), tau + st.max_rate * self.dt)
             if last:
                 new = [min(tau, p.t[-1]), j, t0, fx, corr, dh, dk, t_lift, da]
             elif tau > tb + st.max_late_s:  # no touchdown: the next step starts anyway

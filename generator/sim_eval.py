@@ -52,6 +52,7 @@ class SimReport:
     terrain: dict[str, Any]
     reference_time_s: float = 0.0  # plan time the reference reached (the clock's for "pd"/"pd+ff")
     perturbation: dict[str, Any] = field(default_factory=dict)  # push, mass, terrain errors of the run
+    phase: dict[str, Any] = field(default_factory=dict)  # the "phase" controller's PhaseSettings ({} for the others)
     logs: dict[str, Any] = field(default_factory=dict, repr=False)
 
     def to_dict(self) -> dict[str, Any]:

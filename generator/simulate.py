@@ -36,6 +36,8 @@ Public API: :func:`simulate`, :func:`simulate_result`, :func:`standing_samples`,
 
 from __future__ import annotations
 
+from dataclasses import asdict
+
 import math
 import time
 from collections.abc import Mapping
@@ -385,6 +387,7 @@ def simulate(
         footholds, stance, sim.contact_radius, offsets, t_stop,
     )
     report.perturbation = {**perturbation.__dict__, "push_time_s": push_time, "mass_factors": sim.mass_factors}
+    report.phase = asdict(phase) if controller == "phase" else {}
     report.sim_wall_time_s = sim_wall
     report.wall_time_s = time.perf_counter() - wall0
     return report

@@ -384,6 +384,37 @@ def test_early_contact_lift_settings():
         PhaseSettings(max_lift_m=-0.01)
 
 
+@pytest.fixture(scope="module")
+def slow_flat():
+    """The flat experiment at 0.3 m/s with coarse knots (5+9+5): a real solve of a few seconds."""
+    from gaitlib.generator.pipeline import solve_gait
+    from gaitlib.generator.spec import EXPERIMENTS
+
+    result, samples = solve_gait(EXPERIMENTS["flat"].with_(knots=(5, 9, 5), speed=0.3))
+    assert result.status == "solved", result.reason
+    return result, samples
+
+
+def test_a_stalled_hip_still_drives_the_reference(slow_flat):
+    """A slow gait on tiles of +-5 mm (seed 0): a tile higher under the new stance foot stops the hip
+    short of the foot.  Indexed by hip progress alone (``min_rate=0``) the reference stops with it,
+    every joint holds, and the robot stands until it fails as "fell behind its plan"; with the default
+    ``min_rate`` the reference goes on at that fraction of the clock, the stance leg's joints carry
+    the hip over the foot and the robot walks its 6 strides."""
+    from gaitlib.generator.control import PhaseSettings
+
+    result, samples = slow_flat
+    bumpy = Perturbation(terrain_error_m=0.005, seed=0)
+    kw = dict(strides=6, footholds=result.footholds, stance=result.stance, perturbation=bumpy)
+    hip_only = simulate(samples, result.spec.terrain, result.stride, phase=PhaseSettings(min_rate=0.0), **kw)
+    assert not hip_only.success and "fell behind its plan" in hip_only.failure_reason
+    driven = simulate(samples, result.spec.terrain, result.stride, **kw)
+    assert PhaseSettings().min_rate > 0
+    assert driven.success, driven.failure_reason
+    assert driven.to_dict()["phase"]["min_rate"] == PhaseSettings().min_rate  # stored with the walk
+    assert driven.reference_time_s > 2 * hip_only.reference_time_s
+
+
 def _tile_step_seed(robot, s, lo: float, hi: float) -> int:
     """A terrain seed whose 25 cm tile under ``hi`` is 4-5 mm above the one under ``lo``."""
     from gaitlib.generator.simulate import _perturbed_boxes
