@@ -33,7 +33,9 @@ def regime(family: str, grid: dict) -> str:
     return registry_family(family).regime_label(grid)
 
 
-def _run_one(path: str, gait_id: str, controller: str, strides: int, perturbation: dict) -> dict:
+def _run_one(path: str, gait_id: str, controller: str, strides: int, perturbation: dict,
+             phase: dict | None = None) -> dict:
+    from gaitlib.generator.control import PhaseSettings
     from gaitlib.generator.sim_model import Perturbation
     from gaitlib.generator.simulate import simulate
     from gaitlib.generator.terrain import terrain_from_dict
@@ -45,13 +47,14 @@ def _run_one(path: str, gait_id: str, controller: str, strides: int, perturbatio
     try:
         rep = simulate(g.samples, terrain_from_dict(g.spec["terrain"]), tuple(g.stride), strides=strides,
                        controller=controller, footholds=g.footholds, stance=g.stance,
-                       perturbation=Perturbation(**perturbation))
+                       perturbation=Perturbation(**perturbation),
+                       phase=PhaseSettings(**phase) if phase and controller == "phase" else None)
         out = {"success": rep.success, "reason": rep.failure_reason, "strides_completed": rep.strides_completed,
                "max_foothold_error_m": rep.max_foothold_error_m, "sim_wall_s": rep.sim_wall_time_s}
     except Exception as e:  # a benchmark row, not a crash
         out = {"success": False, "reason": f"error: {type(e).__name__}: {e}", "strides_completed": 0}
     out.update(library=path, gait_id=gait_id, regime=regime(g.family, g.grid), grid=g.grid, controller=controller,
-               strides=strides, perturbation=perturbation, wall_s=time.perf_counter() - w0)
+               strides=strides, perturbation=perturbation, phase=phase or {}, wall_s=time.perf_counter() - w0)
     return out
 
 
@@ -69,6 +72,29 @@ def condition(text: str, seed: int) -> dict:
             raise ValueError(f"condition {text!r}: {part!r} must be nominal or one of "
                              f"{sorted(_CONDITION_KEYS)}=VALUE joined with '+'")
         out[_CONDITION_KEYS[key]] = float(val)
+    return out
+
+
+def phase_overrides(text: str | None) -> dict:
+    """A ``--phase`` value (``key=value,...`` of ``PhaseSettings`` fields, e.g. ``min_rate=0``) as
+    keyword arguments, checked by ``PhaseSettings`` itself (ValueError naming what is wrong)."""
+    from dataclasses import fields
+
+    from gaitlib.generator.control import PhaseSettings
+
+    if not text:
+        return {}
+    known = {f.name: f.type for f in fields(PhaseSettings)}
+    out = {}
+    for part in text.split(","):
+        key, _, val = part.partition("=")
+        if key not in known or not val:
+            raise ValueError(f"--phase {part!r} must be KEY=VALUE with KEY one of {sorted(known)}")
+        try:
+            out[key] = val if key == "variable" else float(val)
+        except ValueError:
+            raise ValueError(f"--phase {part!r}: {val!r} is not a number") from None
+    PhaseSettings(**out)
     return out
 
 
@@ -137,17 +163,23 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--mass-error", type=float, default=0.0)
     p.add_argument("--terrain-error", type=float, default=0.0)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--phase", help="PhaseSettings overrides of the phase controller, KEY=VALUE,... "
+                                   "(e.g. min_rate=0: the reference indexed by hip progress alone)")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--json", help="write every run here")
     p.add_argument("--progress", help="append every run to this file as a JSON line when it finishes")
     a = p.parse_args(argv)
+    try:
+        phase = phase_overrides(a.phase)
+    except ValueError as e:
+        p.error(str(e))
     gaits = _gaits(a.library, a.gaits, a.sample, a.sample_seed)
     if a.conditions:
         conds = [(c, condition(c, a.seed)) for c in a.conditions.split(",")]
     else:
         conds = [("as given", {"push_n": a.push, "mass_error": a.mass_error, "terrain_error_m": a.terrain_error,
                                "seed": a.seed})]
-    jobs = [(path, gid, c, int(n), pert) for _, pert in conds for path, gid in gaits
+    jobs = [(path, gid, c, int(n), pert, phase) for _, pert in conds for path, gid in gaits
             for c in a.controllers.split(",") for n in a.strides.split(",")]
     w0 = time.perf_counter()
     rows = _run_all(jobs, a.workers, a.progress)

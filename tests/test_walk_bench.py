@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from gaitlib.generator.walk_bench import condition, sample
+from gaitlib.generator.walk_bench import condition, phase_overrides, sample
 
 
 def test_sample_is_seeded_and_even_over_regimes():
@@ -23,3 +23,15 @@ def test_conditions_parse_into_perturbations():
     for bad in ("shove=20", "push", "push="):
         with pytest.raises(ValueError, match="must be nominal or one of"):
             condition(bad, 0)
+
+
+def test_phase_overrides_parse_and_name_what_is_wrong():
+    assert phase_overrides(None) == {}
+    assert phase_overrides("min_rate=0,max_rate=1.5") == {"min_rate": 0.0, "max_rate": 1.5}
+    assert phase_overrides("variable=clock") == {"variable": "clock"}
+    with pytest.raises(ValueError, match=r"'speed=1' must be KEY=VALUE with KEY one of \[.*'min_rate'"):
+        phase_overrides("speed=1")
+    with pytest.raises(ValueError, match=r"'min_rate=fast'.*not a number"):
+        phase_overrides("min_rate=fast")
+    with pytest.raises(ValueError, match=r"phase.min_rate = -1.0 must be a finite number >= 0"):
+        phase_overrides("min_rate=-1")
