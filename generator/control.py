@@ -31,8 +31,9 @@ They differ in the *reference instant* tau, the plan time whose q, v and u are t
   short of its stance foot (a slow gait whose new stance foot stands on a tile a few mm higher has
   too little kinetic energy to vault over it) does not freeze the reference with it, so the stance
   leg's joints, tracking a posture that goes on, carry the hip over the foot (hip progress alone
-  held every joint still until the robot toppled back or stood: BENCHMARKS, session 20).  ``PhaseSettings(variable="clock")`` indexes every step by
-  the time since its detected touchdown instead (the mode's own clock), for comparison.
+  held every joint still until the robot toppled back or stood: BENCHMARKS, session 20).
+  ``PhaseSettings(variable="clock")`` indexes every step by the time since its detected touchdown
+  instead (the mode's own clock), for comparison.
   ``PhaseSettings(early_contact_m=...)`` (off by default) treats a swing contact that far short
   of its target foothold as early (a tread higher than planned caught the descending foot): the
   swing hip/knee lift the foot, its x and pitch kept, over the tread's measured height and the

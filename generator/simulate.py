@@ -36,11 +36,10 @@ Public API: :func:`simulate`, :func:`simulate_result`, :func:`standing_samples`,
 
 from __future__ import annotations
 
-from dataclasses import asdict
-
 import math
 import time
 from collections.abc import Mapping
+from dataclasses import asdict
 
 import numpy as np
 from gaitlib.generator.control import CONTROLLERS, PhaseSettings, make_plan, sample_sides

@@ -84,7 +84,7 @@ def phase_overrides(text: str | None) -> dict:
 
     if not text:
         return {}
-    known = {f.name: f.type for f in fields(PhaseSettings)}
+    known = {f.name for f in fields(PhaseSettings)}
     out = {}
     for part in text.split(","):
         key, _, val = part.partition("=")
