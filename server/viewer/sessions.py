@@ -332,12 +332,12 @@ class Session:
         try:
             return make()
         except QueryError as e:
-            with self.lock:
-                msg.content = refused(e)
-            self.last_error = str(e)
+            why, err = refused(e), e
         except Exception as e:
-            msg.content = f"**Error:** {type(e).__name__}: {e}"
-            self.last_error = str(e)
+            why, err = f"**Error:** {type(e).__name__}: {e}", e
+        with self.lock:  # a panel's message is written under the session's lock, whatever the error
+            msg.content = why
+        self.last_error = str(err)
         return None
 
     def play_route(self, route: str) -> bool:
