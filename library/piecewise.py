@@ -279,6 +279,7 @@ class PiecewiseTrajectory(CallableTrajectory):
         self.layout = Layout.of(modes)
         self._starts = np.array([p.start for p in modes])
         self._ends = np.array([p.end for p in modes])
+        self._start, self._end = float(self._starts[0]), float(self._ends[-1])  # read at every stitch step
         # (M - 1, nq) the configuration at each touchdown (the end of every mode but the last)
         self.touchdown_q = np.array([p.q[-1] for p in modes[:-1]]).reshape(len(modes) - 1, modes[0].q.shape[1])
 
@@ -292,11 +293,11 @@ class PiecewiseTrajectory(CallableTrajectory):
 
     @property
     def start(self) -> float:
-        return self.modes[0].start
+        return self._start
 
     @property
     def end(self) -> float:
-        return self.modes[-1].end
+        return self._end
 
     @property
     def mode_starts(self) -> np.ndarray:

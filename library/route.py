@@ -33,12 +33,16 @@ and what is valid or missing.  Imports only numpy and the standard library.
 
 from __future__ import annotations
 
+import functools
+import threading
+import weakref
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from gaitlib.library import points
 from gaitlib.library import schema as S
+from gaitlib.library.cache import ByteLRU
 from gaitlib.library.gait import TransitionInfo
 from gaitlib.library.interpolate import (
     RATE_RANGE,
@@ -59,6 +63,9 @@ LIMITS = {"legs": 50, "strides": 50, "steps": 100,  # the most legs, and strides
           "samples": 50_000}  # the most samples of an answer (its duration times rate_hz)
 SYNTAX = "FAMILY:AXIS=V[,AXIS=V...]:strides=N (or :steps=N), legs separated by ';'"
 TIME_TOL = 1e-6  # s: a leg's start or end this close to a mid-stance instant of its gait is on it
+SOURCES_KEPT = 256  # per library: the legs' gaits (``_leg_source``) kept, least recently used go first
+_SOURCES: weakref.WeakKeyDictionary[Library, ByteLRU[Any]] = weakref.WeakKeyDictionary()  # library -> its legs
+_SOURCES_LOCK = threading.Lock()
 
 
 class RouteError(QueryError):
@@ -156,9 +163,10 @@ def parse_route(text: Any, library: Library) -> list[Leg]:
 
 
 # ------------------------------------------------------------------ the pieces of a route
-@dataclass
+@dataclass(frozen=True)
 class _Source:
-    """A leg's gait as a periodic trajectory, with where it comes from."""
+    """A leg's gait as a periodic trajectory, with where it comes from (shared by the routes of one
+    library that walk that leg: ``_leg_source``; read only)."""
 
     traj: CallableTrajectory
     footholds: np.ndarray
@@ -172,12 +180,14 @@ class _Source:
     def period(self) -> float:
         return float(self.traj.end - self.traj.start)
 
-    def mid_stances(self) -> np.ndarray:
+    @functools.cached_property
+    def mids(self) -> np.ndarray:
         """The mid-stance instants of one stride, from its start: the stride boundary (the middle of
         its split first/last stance) and the middle of every mode in between."""
-        starts = np.r_[self.traj.start, self.traj.touchdowns] - self.traj.start
-        ends = np.r_[self.traj.touchdowns, self.traj.end] - self.traj.start
-        return np.r_[0.0, 0.5 * (starts[1:-1] + ends[1:-1])]
+        td = np.asarray(self.traj.touchdowns, dtype=float)
+        starts = np.concatenate([[self.traj.start], td]) - self.traj.start
+        ends = np.concatenate([td, [self.traj.end]]) - self.traj.start
+        return np.concatenate([[0.0], 0.5 * (starts[1:-1] + ends[1:-1])])
 
 
 
@@ -199,7 +209,21 @@ def _grid_gait(library: Library, leg: Leg) -> str | None:
 
 
 def _leg_source(library: Library, leg: Leg, allow_uncertified: bool) -> _Source:
-    """The leg's gait: the grid point's stored gait, else the blend around it (its certificate checked)."""
+    """The leg's gait: the grid point's stored gait, else the blend around it (its certificate checked);
+    kept per library (``SOURCES_KEPT``, the most recently used), as the gaits themselves are
+    (``Library.get_shared``), so a route that walks a leg already walked does not build it again."""
+    with _SOURCES_LOCK:
+        kept = _SOURCES.get(library)
+        if kept is None:
+            kept = _SOURCES[library] = ByteLRU(SOURCES_KEPT, lambda _: 1)
+    key = (leg.family, tuple(sorted(leg.point.items())), bool(allow_uncertified))
+    src = kept.get(key)
+    if src is None:
+        src = kept.put(key, _new_source(library, leg, allow_uncertified))
+    return src
+
+
+def _new_source(library: Library, leg: Leg, allow_uncertified: bool) -> _Source:
     try:
         bt = blend_trajectory(library, leg.family, leg.point, allow_uncertified=allow_uncertified)
     except QueryError as e:
@@ -268,7 +292,7 @@ def missing_transitions(library: Library, route: Any) -> list[tuple[Leg, Leg, st
 def _leg_span(leg: Leg, src: _Source, u0: float, to_boundary: bool) -> float:
     """Where the leg ends (its gait's time): ``leg.steps`` mid-stance instants after ``u0`` (which must
     be one); at a stride boundary when a transition follows (``RouteError`` otherwise)."""
-    T, mids = src.period, src.mid_stances()
+    T, mids = src.period, src.mids
     j, r = divmod(u0, T)
     hit = np.flatnonzero(np.abs(mids - r) <= TIME_TOL)
     if not len(hit) and abs(r - T) <= TIME_TOL:
@@ -357,7 +381,7 @@ def _pieces(library: Library, legs: list[Leg], allow_uncertified: bool):
         u1 = _leg_span(leg, src, u0, to_boundary=link is not None)
         pieces.append(Piece(src.traj, src.footholds, u0, u1, stride=src.stride, label=leg.where))
         rows.append({**_leg_row(leg, src), "span": [u0, u1]})
-        terrains.append(src.terrain)
+        terrains.append(dict(src.terrain))  # the route's own (the source is shared)
         uncertified += src.answer["uncertified"]
         u0 = u1
         if link is not None:

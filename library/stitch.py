@@ -62,6 +62,8 @@ class Piece:
     label: str = ""
 
     def __post_init__(self) -> None:
+        self._period = float(self.traj.end - self.traj.start)  # the trajectory does not change
+        self._touchdowns: tuple[tuple[float, float], list[tuple[float, int, float]]] | None = None
         self.footholds = np.asarray(self.footholds, dtype=float).reshape(-1, 2)
         self.stride = None if self.stride is None else np.asarray(self.stride, dtype=float).reshape(2)
         if len(self.footholds) != len(self.traj.stance):
@@ -75,7 +77,7 @@ class Piece:
 
     @property
     def period(self) -> float:
-        return float(self.traj.end - self.traj.start)
+        return self._period
 
     @property
     def duration(self) -> float:
@@ -87,16 +89,24 @@ class Piece:
             return np.zeros(np.shape(u), dtype=int)
         return np.floor(np.asarray(u, dtype=float) / self.period + 1e-12).astype(int)
 
+    def _stride_at(self, u: float) -> int:
+        """``_stride_of`` one time."""
+        return 0 if self.stride is None else math.floor(float(u) / self.period + 1e-12)
+
     def touchdowns(self) -> list[tuple[float, int, float]]:
-        """(u, stride index, the trajectory's own touchdown time) of each touchdown strictly inside ``[a, b]``."""
-        td = np.asarray(self.traj.touchdowns, dtype=float)
-        strides = range(int(self._stride_of(self.a)), int(self._stride_of(self.b)) + 1)
+        """(u, stride index, the trajectory's own touchdown time) of each touchdown strictly inside ``[a, b]``
+        (in order; kept while ``a`` and ``b`` stay as they are)."""
+        if self._touchdowns is not None and self._touchdowns[0] == (self.a, self.b):
+            return self._touchdowns[1]
+        td = np.asarray(self.traj.touchdowns, dtype=float).tolist()
+        T, start, lo, hi = self.period, float(self.traj.start), float(self.a) + SNAP_S, float(self.b) - SNAP_S
         out = []
-        for j in strides:
+        for j in range(self._stride_at(self.a), self._stride_at(self.b) + 1):  # a few: Python floats, not numpy
             for tau in td:
-                u = j * self.period + (tau - self.traj.start)
-                if self.a + SNAP_S < u < self.b - SNAP_S:
-                    out.append((float(u), j, float(tau)))
+                u = j * T + (tau - start)
+                if lo < u < hi:
+                    out.append((u, j, tau))
+        self._touchdowns = ((self.a, self.b), out)
         return out
 
     def move(self, x: dict[str, np.ndarray], j: np.ndarray) -> dict[str, np.ndarray]:
@@ -206,12 +216,6 @@ def _place(pieces: list[Piece]) -> list[tuple[list[str], np.ndarray]]:
     return out
 
 
-def _jump(a: dict[str, np.ndarray], b: dict[str, np.ndarray], key: str, names: list[str]) -> tuple[float, str]:
-    d = np.abs(b[key][0] - a[key][0])
-    i = int(np.argmax(d))
-    return float(d[i]), names[i]
-
-
 def _edges(p: Piece) -> tuple[np.ndarray, np.ndarray, list[float]]:
     """Where a piece is evaluated for its junctions: its start, its end and both sides of each stride
     boundary inside it (strides, trajectory times: start, end, then a left/right pair per boundary),
@@ -220,7 +224,7 @@ def _edges(p: Piece) -> tuple[np.ndarray, np.ndarray, list[float]]:
     (j1,), (t1,) = p.end()
     js, taus, us = [j0, j1], [t0, t1], []
     if p.stride is not None:
-        for j in range(int(p._stride_of(p.a)) + 1, int(p._stride_of(p.b)) + 1):
+        for j in range(p._stride_at(p.a) + 1, p._stride_at(p.b) + 1):
             u = j * p.period
             if p.a + SNAP_S < u < p.b - SNAP_S:
                 js += [j - 1, j]
@@ -229,50 +233,58 @@ def _edges(p: Piece) -> tuple[np.ndarray, np.ndarray, list[float]]:
     return np.array(js, dtype=int), np.array(taus, dtype=float), us
 
 
-def _row(x: dict[str, np.ndarray], i: int) -> dict[str, np.ndarray]:
-    return {k: v[i:i + 1] for k, v in x.items()}
-
-
 def _junctions(pieces: list[Piece], starts: np.ndarray, modes: list[tuple[list[str], np.ndarray]],
                edges: list[tuple[dict[str, np.ndarray], list[float]]]) -> list[Junction]:
     """Every seam between pieces and every stride boundary inside one, from their ``edges`` (each
-    piece's arrays at its ``_edges`` and the boundaries' times)."""
+    piece's arrays at its ``_edges`` and the boundaries' times): the largest |jump| of q and of v
+    (and its coordinate) between the left and the right side of each."""
     names = pieces[0].traj.q_names
-    out = []
-    for k, (p, (x, us)) in enumerate(zip(pieces, edges)):
+    found = []  # (t, kind, pieces, (edges index, row) of the left side, and of the right side, foothold jump)
+    for k, (p, (_, us)) in enumerate(zip(pieces, edges)):
         for n, u in enumerate(us):
-            out.append(_junction(starts[k] + u - p.a, "stride", (k,), _row(x, 2 + 2 * n), _row(x, 3 + 2 * n), 0.0,
-                                 names))
+            found.append((starts[k] + u - p.a, "stride", (k,), (k, 2 + 2 * n), (k, 3 + 2 * n), 0.0))
         if k + 1 < len(pieces):
             dfh = float(np.max(np.abs(modes[k + 1][1][0] - modes[k][1][-1])))
-            out.append(_junction(starts[k + 1], "piece", (k, k + 1), _row(x, 1), _row(edges[k + 1][0], 0), dfh,
-                                 names))
+            found.append((starts[k + 1], "piece", (k, k + 1), (k, 1), (k + 1, 0), dfh))
+    if not found:
+        return []
+    jumps = {}
+    for key in ("q", "v"):
+        left = np.array([edges[e][0][key][i] for _, _, _, (e, i), _, _ in found])
+        right = np.array([edges[e][0][key][i] for _, _, _, _, (e, i), _ in found])
+        d = np.abs(right - left)
+        i = np.argmax(d, axis=1)
+        jumps[key] = (d[np.arange(len(d)), i].tolist(), [names[x] for x in i.tolist()])
+    out = [Junction(float(t), kind, pk, jumps["q"][0][n], jumps["q"][1][n], jumps["v"][0][n], jumps["v"][1][n], dfh)
+           for n, (t, kind, pk, _, _, dfh) in enumerate(found)]
     return sorted(out, key=lambda j: j.t)
-
-
-def _junction(t: float, kind: str, pieces: tuple[int, ...], left: dict, right: dict, dfh: float,
-              names: list[str]) -> Junction:
-    dq, qn = _jump(left, right, "q", names)
-    dv, vn = _jump(left, right, "v", names)
-    return Junction(float(t), kind, pieces, dq, qn, dv, vn, dfh)
 
 
 def _sample_times(pieces: list[Piece], starts: np.ndarray, rate_hz: float):
     """The walk's times at ``rate_hz`` (a sample on a touchdown put exactly on it), each piece's
     (strides, trajectory times) of its samples, and the touchdown instants."""
     t = uniform_times(0.0, float(starts[-1]), rate_hz)
-    which = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(pieces) - 1)
+    # the samples of piece k are t[bounds[k]:bounds[k + 1]] (t is sorted; a piece shorter than a
+    # sample step may have none; a sample before 0 or past the end goes to the first or last piece)
+    bounds = np.searchsorted(t, starts[1:-1], side="left")
+    bounds = np.concatenate([[0], bounds, [len(t)]])
     per_piece, tds = [], []
     for k, p in enumerate(pieces):
-        sel = np.flatnonzero(which == k)  # a piece shorter than a sample step may have none
-        j, tau = p.at(p.a + (t[sel] - starts[k]))
-        for u_td, j_td, tau_td in p.touchdowns():
+        lo, hi = int(bounds[k]), int(bounds[k + 1])
+        tk = t[lo:hi]  # a view: snapping a sample below changes t
+        j, tau = p.at(p.a + (tk - starts[k]))
+        td = p.touchdowns()
+        if td:
+            u_td, j_td, tau_td = (np.array(c) for c in zip(*td))
             t_td = starts[k] + (u_td - p.a)
             tds.append(t_td)
-            hit = np.abs(t[sel] - t_td) <= SNAP_S  # on the touchdown: exactly it, post-impact
-            t[sel[hit]], j[hit], tau[hit] = t_td, j_td, tau_td
+            near = np.searchsorted(tk, np.stack([t_td - 2 * SNAP_S, t_td + 2 * SNAP_S]))  # the samples near each
+            for n in np.flatnonzero(near[1] > near[0]):  # (rarely any: one on a touchdown)
+                i0, i1 = near[:, n]
+                hit = np.flatnonzero(np.abs(tk[i0:i1] - t_td[n]) <= SNAP_S) + i0  # on it: exactly it, post-impact
+                tk[hit], j[hit], tau[hit] = t_td[n], j_td[n], tau_td[n]
         per_piece.append((j, tau))
-    return t, per_piece, np.array(sorted(tds), dtype=float)
+    return t, per_piece, np.sort(np.concatenate(tds)) if tds else np.zeros(0)
 
 
 def _exact_batch(trajs: list[PiecewiseTrajectory], taus: list[np.ndarray]) -> list[dict[str, np.ndarray]]:
@@ -282,7 +294,7 @@ def _exact_batch(trajs: list[PiecewiseTrajectory], taus: list[np.ndarray]) -> li
     mode = np.zeros((len(trajs), n), dtype=np.int64)
     tau = np.zeros((len(trajs), n))
     for c, (tr, x) in enumerate(zip(trajs, taus)):
-        mode[c], tau[c] = modes_and_times(tr, np.r_[x, np.full(n - len(x), x[0])])  # padded with its first time
+        mode[c], tau[c] = modes_and_times(tr, np.concatenate([x, np.full(n - len(x), x[0])]))  # padded: its first time
     out = evaluate([tr.layout for tr in trajs], mode, tau)
     return [{k: out[k][c, :len(x)] for k in FIELDS} for c, x in enumerate(taus)]
 
@@ -308,9 +320,9 @@ def _evaluate(pieces: list[Piece], asks: list[tuple[np.ndarray, np.ndarray]]) ->
     out: list[dict[str, np.ndarray]] = [{} for _ in pieces]
     for g, ks in groups.items():
         n0 = 0
-        for k in ks:
+        for k in ks:  # each piece's rows of its trajectory's evaluation (views: no piece shares a row)
             n = len(asks[k][1])
-            out[k] = pieces[k].move({f: np.array(a[n0:n0 + n]) for f, a in raw[g].items()}, asks[k][0])
+            out[k] = pieces[k].move({f: a[n0:n0 + n] for f, a in raw[g].items()}, asks[k][0])
             n0 += n
     return out
 
