@@ -36,7 +36,8 @@ from typing import Any
 import numpy as np
 from gaitlib.library.trajectory import Trajectory, modes_at
 
-__all__ = ["RATE_RANGE", "CallableTrajectory", "Layout", "ModePieces", "PiecewiseTrajectory", "evaluate", "mode_pieces",
+__all__ = ["RATE_RANGE", "CallableTrajectory", "Layout", "ModePieces", "PiecewiseTrajectory", "evaluate", "evaluate_each",
+           "mode_pieces",
            "modes_and_times", "shared_trajectory", "uniform_times"]
 
 RATE_RANGE = (1.0, 10000.0)  # Hz: the rates ``at`` samples at
@@ -190,29 +191,62 @@ def evaluate(layouts: list[Layout], mode: np.ndarray, tau: np.ndarray) -> dict[s
     mode-aligned blend (``library.interpolate``: every corner in its own time at once) use it.
     ``tau`` must lie in its mode's span (``PiecewiseTrajectory.sample`` clamps it)."""
     n_c, n = tau.shape
-    nq = layouts[0].nq
     lay = _join(tuple(layouts)) if n_c == 1 else _joined(tuple(layouts))
-    t, x, ft, fv = lay.t, lay.x, lay.force_t, lay.forces
     if mode.ndim == 1:
         bounds = lay.bounds[:, :, mode]  # (C, 4, N)
     else:  # each trajectory in its own mode
         bounds = lay.bounds[np.arange(n_c)[:, None], :, mode].transpose(0, 2, 1)
     j = _interval(lay.knot_t, tau, lay.kof, bounds[:, 0], bounds[:, 1])
     jf = _interval(lay.force_ts, tau, lay.fof, bounds[:, 2], bounds[:, 3])
-    tau = tau.reshape(-1)
-    x0, x1 = x[j], x[j + 1]  # (q, v, vdot, u) at the interval's ends
-    h = (t[j + 1] - t[j])[:, None]
-    s = ((tau - t[j]) / h[:, 0])[:, None]
+    out = _pieces_at(lay, layouts[0].nq, j, jf, tau.reshape(-1))
+    return {k: a.reshape(n_c, n, *((-1, 2) if k == "forces" else (-1,))) for k, a in out.items()}
+
+
+def evaluate_each(layouts: list[Layout], modes: list[np.ndarray], taus: list[np.ndarray]) -> list[dict[str, np.ndarray]]:
+    """``evaluate`` of trajectories asked at as many times each (``taus[c]`` (N_c,) within the modes
+    ``modes[c]``): the same pieces in one evaluation, no time padded; arrays (N_c, ...) per trajectory,
+    forces (N_c, contacts, 2).  ``library.stitch`` samples a route's gaits and transitions with it."""
+    lay = _join(tuple(layouts)) if len(layouts) == 1 else _joined(tuple(layouts))
+    sizes = [len(x) for x in taus]
+    tau = np.concatenate(taus)
+    bounds = np.concatenate([lay.bounds[c][:, m] for c, m in enumerate(modes)], axis=1)  # (4, sum N_c)
+    j = np.concatenate([np.searchsorted(tc, x, side="right") for tc, x in zip(lay.knot_t, taus)])
+    jf = np.concatenate([np.searchsorted(tc, x, side="right") for tc, x in zip(lay.force_ts, taus)])
+    for idx, offset, lo, hi in ((j, lay.kof, bounds[0], bounds[1]), (jf, lay.fof, bounds[2], bounds[3])):
+        idx += np.repeat(offset, sizes) - 1  # as ``_interval``
+        np.maximum(idx, lo, out=idx)
+        np.minimum(idx, hi - 1, out=idx)
+    out = _pieces_at(lay, layouts[0].nq, j, jf, tau)
+    ends = np.cumsum([0] + sizes)
+    return [{k: a[i0:i1] if k != "forces" else a[i0:i1].reshape(i1 - i0, -1, 2) for k, a in out.items()}
+            for i0, i1 in zip(ends[:-1].tolist(), ends[1:].tolist())]
+
+
+def _pieces_at(lay: _Joined, nq: int, j: np.ndarray, jf: np.ndarray, tau: np.ndarray) -> dict[str, np.ndarray]:
+    """The joined pieces at times ``tau`` (N,) in their knot intervals ``j`` and force intervals ``jf``
+    (left breaks, indices into ``lay``): q, v, vdot, u (N, ...) and forces (N, contacts x 2)."""
+    t, x, ft, fv = lay.t, lay.x, lay.force_t, lay.forces
+    j1 = j + 1
+    x0, x1 = x.take(j, axis=0), x.take(j1, axis=0)  # (q, v, vdot, u) at the interval's ends
+    tj = t.take(j)
+    h = (t.take(j1) - tj)[:, None]
+    s = ((tau - tj) / h[:, 0])[:, None]
     s2 = s * s
     s3 = s2 * s
-    qv = ((2 * s3 - 3 * s2 + 1) * x0[:, :2 * nq] + (s3 - 2 * s2 + s) * h * x0[:, nq:3 * nq]
-          + (3 * s2 - 2 * s3) * x1[:, :2 * nq] + (s3 - s2) * h * x1[:, nq:3 * nq])
-    vdot = ((6 * s2 - 6 * s) / h * (x0[:, nq:2 * nq] - x1[:, nq:2 * nq]) + (3 * s2 - 4 * s + 1) * x0[:, 2 * nq:3 * nq]
-            + (3 * s2 - 2 * s) * x1[:, 2 * nq:3 * nq])
-    sf = ((tau - ft[jf]) / (ft[jf + 1] - ft[jf]))[:, None]
-    out = {"q": qv[:, :nq], "v": qv[:, nq:], "vdot": vdot, "u": (1.0 - s) * x0[:, 3 * nq:] + s * x1[:, 3 * nq:],
-           "forces": (1.0 - sf) * fv[jf] + sf * fv[jf + 1]}
-    return {k: a.reshape(n_c, n, *((-1, 2) if k == "forces" else (-1,))) for k, a in out.items()}
+    qv = (2 * s3 - 3 * s2 + 1) * x0[:, :2 * nq]  # the terms summed in place, left to right
+    qv += (s3 - 2 * s2 + s) * h * x0[:, nq:3 * nq]
+    qv += (3 * s2 - 2 * s3) * x1[:, :2 * nq]
+    qv += (s3 - s2) * h * x1[:, nq:3 * nq]
+    vdot = (6 * s2 - 6 * s) / h * (x0[:, nq:2 * nq] - x1[:, nq:2 * nq])
+    vdot += (3 * s2 - 4 * s + 1) * x0[:, 2 * nq:3 * nq]
+    vdot += (3 * s2 - 2 * s) * x1[:, 2 * nq:3 * nq]
+    u = (1.0 - s) * x0[:, 3 * nq:]
+    u += s * x1[:, 3 * nq:]
+    ftj = ft.take(jf)
+    sf = ((tau - ftj) / (ft.take(jf + 1) - ftj))[:, None]
+    forces = (1.0 - sf) * fv.take(jf, axis=0)
+    forces += sf * fv.take(jf + 1, axis=0)
+    return {"q": qv[:, :nq], "v": qv[:, nq:], "vdot": vdot, "u": u, "forces": forces}
 
 
 class CallableTrajectory:

@@ -33,7 +33,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from gaitlib.library.piecewise import CallableTrajectory, PiecewiseTrajectory, evaluate, modes_and_times, uniform_times
+from gaitlib.library.piecewise import (
+    CallableTrajectory,
+    PiecewiseTrajectory,
+    evaluate_each,
+    modes_and_times,
+    uniform_times,
+)
 from gaitlib.library.trajectory import Trajectory
 
 __all__ = ["Junction", "Piece", "StitchError", "Walk", "stitch"]
@@ -288,15 +294,10 @@ def _sample_times(pieces: list[Piece], starts: np.ndarray, rate_hz: float):
 
 
 def _exact_batch(trajs: list[PiecewiseTrajectory], taus: list[np.ndarray]) -> list[dict[str, np.ndarray]]:
-    """Exact trajectories of as many modes each at their times, in one ``piecewise.evaluate`` (each
-    one's modes and clamped times as its ``sample`` takes them: ``modes_and_times``; padding dropped)."""
-    n = max(len(x) for x in taus)
-    mode = np.zeros((len(trajs), n), dtype=np.int64)
-    tau = np.zeros((len(trajs), n))
-    for c, (tr, x) in enumerate(zip(trajs, taus)):
-        mode[c], tau[c] = modes_and_times(tr, np.concatenate([x, np.full(n - len(x), x[0])]))  # padded: its first time
-    out = evaluate([tr.layout for tr in trajs], mode, tau)
-    return [{k: out[k][c, :len(x)] for k in FIELDS} for c, x in enumerate(taus)]
+    """Exact trajectories each at their times, in one ``piecewise.evaluate_each`` (each one's modes and
+    clamped times as its ``sample`` takes them: ``modes_and_times``)."""
+    asked = [modes_and_times(tr, x) for tr, x in zip(trajs, taus)]
+    return evaluate_each([tr.layout for tr in trajs], [m for m, _ in asked], [x for _, x in asked])
 
 
 def _evaluate(pieces: list[Piece], asks: list[tuple[np.ndarray, np.ndarray]]) -> list[dict[str, np.ndarray]]:
