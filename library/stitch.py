@@ -89,14 +89,8 @@ class Piece:
     def duration(self) -> float:
         return float(self.b - self.a)
 
-    def _stride_of(self, u: np.ndarray) -> np.ndarray:
-        """The stride index of each time ``u`` (0 for a non-periodic piece)."""
-        if self.stride is None:
-            return np.zeros(np.shape(u), dtype=int)
-        return np.floor(np.asarray(u, dtype=float) / self.period + 1e-12).astype(int)
-
     def _stride_at(self, u: float) -> int:
-        """``_stride_of`` one time."""
+        """The stride index of the time ``u`` (0 for a non-periodic piece), as ``_times``."""
         return 0 if self.stride is None else math.floor(float(u) / self.period + 1e-12)
 
     def touchdowns(self) -> list[tuple[float, int, float]]:
@@ -115,23 +109,9 @@ class Piece:
         self._touchdowns = ((self.a, self.b), out)
         return out
 
-    def move(self, x: dict[str, np.ndarray], j: np.ndarray) -> dict[str, np.ndarray]:
-        """``x`` (the trajectory's arrays, of strides ``j``) with its base moved by ``j`` strides and the
-        shift, in place."""
-        ix, iz = base_indices(self.traj.q_names)
-        move = np.zeros((len(x["q"]), 2)) if self.stride is None else np.asarray(j)[:, None] * self.stride
-        if self.shift is not None:
-            move = move + self.shift
-        x["q"][:, ix] += move[:, 0]
-        x["q"][:, iz] += move[:, 1]
-        return x
-
     def at(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(stride index, trajectory time) of each ``u``."""
-        u = np.asarray(u, dtype=float)
-        j = self._stride_of(u)
-        tau = np.clip(self.traj.start + u - j * self.period, self.traj.start, self.traj.end)
-        return j, tau
+        return _times(np.asarray(u, dtype=float), self.period, self.traj.start, self.traj.end, self.stride is not None)
 
     def end(self) -> tuple[np.ndarray, np.ndarray]:
         """(stride index, trajectory time) of ``b`` seen from before it: at a stride boundary, the end of
@@ -150,6 +130,14 @@ class Piece:
         m = self.traj.mode_of(tau)
         fh = self.footholds[m] + (0.0 if self.stride is None else j[:, None] * self.stride)
         return [self.traj.stance[i] for i in m], fh
+
+
+def _times(u: np.ndarray, period: Any, start: Any, end: Any, periodic: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(stride index, trajectory time) of pieces' times ``u``: a periodic piece's time past its
+    trajectory's end is in a later stride; the time is clamped to the trajectory.  The arguments
+    broadcast (one piece's numbers, or each sample's piece's: ``_sample_times``)."""
+    j = np.where(periodic, np.floor(u / period + 1e-12), 0.0).astype(int)
+    return j, np.clip(start + u - j * period, start, end)
 
 
 def _raw(traj: CallableTrajectory, tau: np.ndarray) -> dict[str, np.ndarray]:
@@ -222,12 +210,12 @@ def _place(pieces: list[Piece]) -> list[tuple[list[str], np.ndarray]]:
     return out
 
 
-def _edges(p: Piece) -> tuple[np.ndarray, np.ndarray, list[float]]:
+def _edges(p: Piece) -> tuple[list[int], list[float], list[float]]:
     """Where a piece is evaluated for its junctions: its start, its end and both sides of each stride
     boundary inside it (strides, trajectory times: start, end, then a left/right pair per boundary),
     and those boundaries' times."""
-    (j0,), (t0,) = p.at(np.array([p.a]))
-    (j1,), (t1,) = p.end()
+    (j0,), (t0,) = (x.tolist() for x in p.at(np.array([p.a])))
+    (j1,), (t1,) = (x.tolist() for x in p.end())
     js, taus, us = [j0, j1], [t0, t1], []
     if p.stride is not None:
         for j in range(p._stride_at(p.a) + 1, p._stride_at(p.b) + 1):
@@ -236,29 +224,30 @@ def _edges(p: Piece) -> tuple[np.ndarray, np.ndarray, list[float]]:
                 js += [j - 1, j]
                 taus += [p.traj.end, p.traj.start]
                 us.append(u)
-    return np.array(js, dtype=int), np.array(taus, dtype=float), us
+    return js, taus, us
 
 
 def _junctions(pieces: list[Piece], starts: np.ndarray, modes: list[tuple[list[str], np.ndarray]],
-               edges: list[tuple[dict[str, np.ndarray], list[float]]]) -> list[Junction]:
-    """Every seam between pieces and every stride boundary inside one, from their ``edges`` (each
-    piece's arrays at its ``_edges`` and the boundaries' times): the largest |jump| of q and of v
-    (and its coordinate) between the left and the right side of each."""
+               x: dict[str, np.ndarray], rows: np.ndarray, us: list[list[float]]) -> list[Junction]:
+    """Every seam between pieces and every stride boundary inside one, from the arrays ``x`` of their
+    edges (piece k's ``_edges`` are rows ``rows[k]:rows[k + 1]``; ``us[k]`` its stride boundaries'
+    times): the largest |jump| of q and of v (and its coordinate) between the left and the right side
+    of each."""
     names = pieces[0].traj.q_names
-    found = []  # (t, kind, pieces, (edges index, row) of the left side, and of the right side, foothold jump)
-    for k, (p, (_, us)) in enumerate(zip(pieces, edges)):
-        for n, u in enumerate(us):
-            found.append((starts[k] + u - p.a, "stride", (k,), (k, 2 + 2 * n), (k, 3 + 2 * n), 0.0))
+    found = []  # (t, kind, pieces, the row of the left side, of the right side, foothold jump)
+    for k, p in enumerate(pieces):
+        r = int(rows[k])
+        for n, u in enumerate(us[k]):
+            found.append((starts[k] + u - p.a, "stride", (k,), r + 2 + 2 * n, r + 3 + 2 * n, 0.0))
         if k + 1 < len(pieces):
             dfh = float(np.max(np.abs(modes[k + 1][1][0] - modes[k][1][-1])))
-            found.append((starts[k + 1], "piece", (k, k + 1), (k, 1), (k + 1, 0), dfh))
+            found.append((starts[k + 1], "piece", (k, k + 1), r + 1, int(rows[k + 1]), dfh))
     if not found:
         return []
+    left, right = (np.array([f[i] for f in found]) for i in (3, 4))
     jumps = {}
     for key in ("q", "v"):
-        left = np.array([edges[e][0][key][i] for _, _, _, (e, i), _, _ in found])
-        right = np.array([edges[e][0][key][i] for _, _, _, _, (e, i), _ in found])
-        d = np.abs(right - left)
+        d = np.abs(x[key][right] - x[key][left])
         i = np.argmax(d, axis=1)
         jumps[key] = (d[np.arange(len(d)), i].tolist(), [names[x] for x in i.tolist()])
     out = [Junction(float(t), kind, pk, jumps["q"][0][n], jumps["q"][1][n], jumps["v"][0][n], jumps["v"][1][n], dfh)
@@ -267,30 +256,29 @@ def _junctions(pieces: list[Piece], starts: np.ndarray, modes: list[tuple[list[s
 
 
 def _sample_times(pieces: list[Piece], starts: np.ndarray, rate_hz: float):
-    """The walk's times at ``rate_hz`` (a sample on a touchdown put exactly on it), each piece's
-    (strides, trajectory times) of its samples, and the touchdown instants."""
+    """The walk's times at ``rate_hz`` (a sample on a touchdown put exactly on it), where each piece's
+    samples start (``bounds``: piece k has ``t[bounds[k]:bounds[k + 1]]``), each sample's stride and
+    trajectory time, and the touchdown instants."""
     t = uniform_times(0.0, float(starts[-1]), rate_hz)
-    # the samples of piece k are t[bounds[k]:bounds[k + 1]] (t is sorted; a piece shorter than a
-    # sample step may have none; a sample before 0 or past the end goes to the first or last piece)
-    bounds = np.searchsorted(t, starts[1:-1], side="left")
-    bounds = np.concatenate([[0], bounds, [len(t)]])
-    per_piece, tds = [], []
-    for k, p in enumerate(pieces):
-        lo, hi = int(bounds[k]), int(bounds[k + 1])
-        tk = t[lo:hi]  # a view: snapping a sample below changes t
-        j, tau = p.at(p.a + (tk - starts[k]))
-        td = p.touchdowns()
-        if td:
-            u_td, j_td, tau_td = (np.array(c) for c in zip(*td))
-            t_td = starts[k] + (u_td - p.a)
-            tds.append(t_td)
-            near = np.searchsorted(tk, np.stack([t_td - 2 * SNAP_S, t_td + 2 * SNAP_S]))  # the samples near each
-            for n in np.flatnonzero(near[1] > near[0]):  # (rarely any: one on a touchdown)
-                i0, i1 = near[:, n]
-                hit = np.flatnonzero(np.abs(tk[i0:i1] - t_td[n]) <= SNAP_S) + i0  # on it: exactly it, post-impact
-                tk[hit], j[hit], tau[hit] = t_td[n], j_td[n], tau_td[n]
-        per_piece.append((j, tau))
-    return t, per_piece, np.sort(np.concatenate(tds)) if tds else np.zeros(0)
+    # t is sorted: a piece's samples are a slice (a piece shorter than a sample step may have none)
+    bounds = np.concatenate([[0], np.searchsorted(t, starts[1:-1], side="left"), [len(t)]])
+    k = np.repeat(np.arange(len(pieces)), np.diff(bounds))
+    col = lambda f: np.array([f(p) for p in pieces], dtype=float)
+    a, period = col(lambda p: p.a), col(lambda p: p.period)
+    j, tau = _times(a[k] + (t - starts[k]), period[k], col(lambda p: p.traj.start)[k], col(lambda p: p.traj.end)[k],
+                    np.array([p.stride is not None for p in pieces])[k])
+    tds = [(starts[i] + (u_td - p.a), j_td, tau_td, i) for i, p in enumerate(pieces) for u_td, j_td, tau_td in
+           p.touchdowns()]
+    if not tds:
+        return t, bounds, j, tau, np.zeros(0)
+    t_td, j_td, tau_td, k_td = (np.array(c) for c in zip(*tds))
+    near = np.searchsorted(t, np.stack([t_td - 2 * SNAP_S, t_td + 2 * SNAP_S]))  # its piece's samples near each
+    near = np.clip(near, bounds[k_td], bounds[k_td + 1])
+    for n in np.flatnonzero(near[1] > near[0]):  # (rarely any: one on a touchdown)
+        i0, i1 = near[:, n]
+        hit = np.flatnonzero(np.abs(t[i0:i1] - t_td[n]) <= SNAP_S) + i0  # on the touchdown: exactly it, post-impact
+        t[hit], j[hit], tau[hit] = t_td[n], j_td[n], tau_td[n]
+    return t, bounds, j, tau, np.sort(t_td)
 
 
 def _exact_batch(trajs: list[PiecewiseTrajectory], taus: list[np.ndarray]) -> list[dict[str, np.ndarray]]:
@@ -300,14 +288,23 @@ def _exact_batch(trajs: list[PiecewiseTrajectory], taus: list[np.ndarray]) -> li
     return evaluate_each([tr.layout for tr in trajs], [m for m, _ in asked], [x for _, x in asked])
 
 
-def _evaluate(pieces: list[Piece], asks: list[tuple[np.ndarray, np.ndarray]]) -> list[dict[str, np.ndarray]]:
-    """Each piece's arrays at its (strides, trajectory times) ``asks``, moved: the pieces of one
-    trajectory (a gait walked in several legs) together, and the exact trajectories of as many modes
-    (the gaits and transitions of a route) in one evaluation."""
+def _evaluate(pieces: list[Piece], bounds: np.ndarray, j: np.ndarray, tau: np.ndarray,
+              edges: list[tuple[list[int], list[float], list[float]]]) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """The arrays of every sample (rows ``bounds[k]:bounds[k + 1]`` piece k's, at strides ``j`` and
+    trajectory times ``tau``) and then of every piece's ``edges`` (in piece order), moved (its strides
+    and its shift), and where each piece's edges start among the edge rows.  The pieces of one trajectory
+    (a gait walked in several legs) are evaluated together (each piece's samples, then its edges), and
+    the exact trajectories of as many modes (the gaits and transitions of a route) in one evaluation."""
+    n, sizes = len(tau), [len(e[0]) for e in edges]
+    ebounds = np.cumsum([0] + sizes)
+    j = np.concatenate([j, np.array([x for e in edges for x in e[0]], dtype=int)])
+    tau = np.concatenate([tau, np.array([x for e in edges for x in e[1]], dtype=float)])
     groups: dict[int, list[int]] = {}
     for k, p in enumerate(pieces):
         groups.setdefault(id(p.traj), []).append(k)
-    taus = {g: np.concatenate([asks[k][1] for k in ks]) for g, ks in groups.items()}
+    rows = {g: np.concatenate([r for k in ks for r in (np.arange(bounds[k], bounds[k + 1]),  # each piece's samples,
+                                                       n + np.arange(ebounds[k], ebounds[k + 1]))])  # then its edges
+            for g, ks in groups.items()}
     raw: dict[int, dict[str, np.ndarray]] = {}
     batches: dict[int, list[int]] = {}
     for g, ks in groups.items():
@@ -315,17 +312,21 @@ def _evaluate(pieces: list[Piece], asks: list[tuple[np.ndarray, np.ndarray]]) ->
         if isinstance(traj, PiecewiseTrajectory):
             batches.setdefault(len(traj.stance), []).append(g)
         else:  # a blend: its own sampling
-            raw[g] = _raw(traj, taus[g])
+            raw[g] = _raw(traj, tau[rows[g]])
     for gs in batches.values():
-        raw.update(zip(gs, _exact_batch([pieces[groups[g][0]].traj for g in gs], [taus[g] for g in gs])))
-    out: list[dict[str, np.ndarray]] = [{} for _ in pieces]
-    for g, ks in groups.items():
-        n0 = 0
-        for k in ks:  # each piece's rows of its trajectory's evaluation (views: no piece shares a row)
-            n = len(asks[k][1])
-            out[k] = pieces[k].move({f: a[n0:n0 + n] for f, a in raw[g].items()}, asks[k][0])
-            n0 += n
-    return out
+        raw.update(zip(gs, _exact_batch([pieces[groups[g][0]].traj for g in gs], [tau[rows[g]] for g in gs])))
+    order = np.concatenate([rows[g] for g in raw])  # the rows as evaluated, back in their order
+    back = np.empty_like(order)
+    back[order] = np.arange(len(order))
+    x = {f: np.concatenate([raw[g][f] for g in raw]).take(back, axis=0) for f in FIELDS}
+    piece = np.concatenate([np.repeat(np.arange(len(pieces)), np.diff(bounds)),
+                            np.repeat(np.arange(len(pieces)), sizes)])
+    stride = np.array([np.zeros(2) if p.stride is None else p.stride for p in pieces])
+    move = j[:, None] * stride[piece] + np.array([p.shift for p in pieces])[piece]  # a non-periodic piece: j = 0
+    ix, iz = base_indices(pieces[0].traj.q_names)
+    x["q"][:, ix] += move[:, 0]
+    x["q"][:, iz] += move[:, 1]
+    return x, ebounds
 
 
 def stitch(pieces: list[Piece], rate_hz: float) -> Walk:
@@ -340,13 +341,11 @@ def stitch(pieces: list[Piece], rate_hz: float) -> Walk:
             raise StitchError(f"piece {p.label!r} names its coordinates, joints or contacts otherwise than the first")
     modes = _place(pieces)
     starts = np.concatenate([[0.0], np.cumsum([p.duration for p in pieces])])
-    t, asks, touchdowns = _sample_times(pieces, starts, rate_hz)
-    ends = [_edges(p) for p in pieces]  # evaluated with the samples: one call per trajectory
-    xs = _evaluate(pieces, [(np.concatenate([j, je]), np.concatenate([tau, te]))
-                            for (j, tau), (je, te, _) in zip(asks, ends)])
-    n = [len(tau) for _, tau in asks]
-    x = {f: np.concatenate([xk[f][:nk] for xk, nk in zip(xs, n)]) for f in FIELDS}
-    edges = [({f: xk[f][nk:] for f in FIELDS}, us) for xk, nk, (_, _, us) in zip(xs, n, ends)]
+    t, bounds, j, tau, touchdowns = _sample_times(pieces, starts, rate_hz)
+    edges = [_edges(p) for p in pieces]  # evaluated with the samples: one call per trajectory
+    xa, rows = _evaluate(pieces, bounds, j, tau, edges)
+    x = {f: xa[f][:len(t)] for f in FIELDS}
+    ex = {f: xa[f][len(t):] for f in ("q", "v")}
     stance = list(modes[0][0]) + [s for st, _ in modes[1:] for s in st[1:]]
     footholds = np.concatenate([modes[0][1]] + [fh[1:] for _, fh in modes[1:]])
     if len(touchdowns) != len(stance) - 1 or not math.isfinite(float(starts[-1])):
@@ -354,4 +353,4 @@ def stitch(pieces: list[Piece], rate_hz: float) -> Walk:
     return Walk(t=t, **x, q_names=list(names.q_names), u_names=list(names.u_names),
                 contact_names=list(names.contact_names), stance=stance, touchdowns=touchdowns, rate_hz=float(rate_hz),
                 footholds=footholds, starts=starts, shifts=np.array([p.shift for p in pieces]),
-                junctions=_junctions(pieces, starts, modes, edges))
+                junctions=_junctions(pieces, starts, modes, ex, rows, [us for _, _, us in edges]))
