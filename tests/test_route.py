@@ -143,6 +143,91 @@ def test_legs_and_transitions_follow_one_another_with_every_touchdown(lib):
     assert r.terrain[-1]["x1"] is None and r.terrain[1]["terrain"]["kind"] == "stairs"
 
 
+# ------------------------------------------------------------------ the answers themselves
+GOLDEN_ROUTE = "flat:speed=0.3:strides=2;flat:speed=0.5:steps=2;flat:speed=0.5:strides=1;flat:speed=0.3:steps=3"
+GOLDEN = [(GOLDEN_ROUTE, 10.0), ("stairs:rise=0.03,speed=0.5:strides=2", 10.0)]  # each a sample on a touchdown
+GOLDEN_FILE = Path(__file__).parent / "data" / "route_golden.json.gz"  # their answers, made at f921f35
+
+
+def _same(got, want, where: str = "") -> None:
+    """``got`` is ``want`` (decoded JSON): the same keys in order, lengths and values, floats to 1e-12."""
+    assert type(got) is type(want), (where, got, want)
+    if isinstance(want, dict):
+        assert list(got) == list(want), where
+        for k in want:
+            _same(got[k], want[k], f"{where}.{k}")
+    elif isinstance(want, list):
+        assert len(got) == len(want), where
+        for i, (g, w) in enumerate(zip(got, want)):
+            _same(g, w, f"{where}[{i}]")
+    elif isinstance(want, float):
+        assert got == pytest.approx(want, rel=1e-12, abs=1e-300), where
+    else:
+        assert got == want, where
+
+
+def test_route_answers_are_unchanged(lib):
+    """The JSON of /api/plan (``documents.route_doc``, encoded) of routes with legs, transitions, a leg
+    after a leg at its point, stairs and samples on touchdowns: as before the route was made faster."""
+    import gzip
+
+    from gaitlib.server.documents import encode, route_doc
+
+    golden = json.loads(gzip.decompress(GOLDEN_FILE.read_bytes()))
+    assert list(golden) == [f"{route}@{rate!r}" for route, rate in GOLDEN]
+    for route, rate in GOLDEN:
+        _same(json.loads(encode(route_doc(plan_route(lib, route, rate)))), golden[f"{route}@{rate!r}"], route)
+
+
+def test_each_sample_is_its_piece_at_that_time(lib):
+    """Every sample of a route is its piece's own trajectory at the piece's time (a leg's strides
+    counted, the base moved by them and by the piece's shift), a sample on a touchdown post-impact."""
+    from gaitlib.library.piecewise import shared_trajectory
+
+    r = plan_route(lib, GOLDEN_ROUTE, 10.0)
+    on = np.isin(r.t, r.touchdowns)
+    assert on.sum() == 1 and np.all(r.mode[on] == np.searchsorted(r.touchdowns, r.t[on], side="right"))
+    checked = 0
+    for row in r.legs:
+        g = lib.get_shared(row["gait_id"])
+        traj, (u0, _) = shared_trajectory(g), row["span"]
+        stride = np.asarray(g.stride, float) if row["kind"] == "leg" else np.zeros(2)
+        period = traj.end - traj.start
+        last = row is r.legs[-1]
+        for i in np.flatnonzero((r.t >= row["t0"]) & ((r.t <= row["t1"]) if last else (r.t < row["t1"]))):
+            u = u0 + (r.t[i] - row["t0"])
+            j = np.floor(u / period + 1e-12) if row["kind"] == "leg" else 0.0
+            tau = traj.start + u - j * period
+            if on[i]:  # on a touchdown: exactly the trajectory's (its own time may round to either side)
+                tau = traj.touchdowns[np.argmin(np.abs(traj.touchdowns - tau))]
+            x = traj.sample([tau])  # post-impact on a touchdown
+            q = x.q[0].copy()
+            q[[0, 1]] += j * stride + np.asarray(row["shift"])
+            assert np.allclose(r.q[i], q, rtol=0, atol=1e-12), (i, row["piece"])
+            for k in ("v", "vdot", "u", "forces"):
+                assert np.allclose(getattr(r, k)[i], getattr(x, k)[0], rtol=0, atol=1e-12), (i, k)
+            checked += 1
+    assert checked == r.n
+
+
+
+
+def test_a_legs_gait_is_kept_per_library_and_not_changed_by_a_route(lib, synthetic):
+    """``route._leg_source`` keeps each leg's gait per library: a second route walking the same leg
+    uses it again; what a route's caller changes in its answer does not reach the next route."""
+    from gaitlib.library import route as R
+
+    a = plan_route(lib, "flat:speed=0.3:strides=1")
+    kept = R._SOURCES[lib]
+    before = len(kept)
+    a.terrain[0]["terrain"]["rise"] = 99.0
+    b = plan_route(lib, "flat:speed=0.3:strides=2")
+    assert len(kept) == before and b.terrain[0]["terrain"]["rise"] == 0.0
+    with Library(synthetic) as other:  # another open file: its own
+        plan_route(other, "flat:speed=0.3:strides=1")
+        assert R._SOURCES[other] is not kept
+
+
 # ------------------------------------------------------------------ continuity (real gaits)
 ROUTE3 = "flat:speed=0.5:strides=2;flat:speed=0.55:strides=2;flat:speed=0.5:steps=3"
 
