@@ -1,6 +1,7 @@
 """Latency of GET /api/plan: one client, one request at a time, a route of N legs from stored transitions.
 
-    python -m gaitlib.server.plan_bench LIB.h5 [--legs 10] [--strides 2] [--requests 200] [--json]
+    python -m gaitlib.server.plan_bench LIB.h5 [--legs 10] [--strides 2] [--requests 200] [--no-settle]
+                                              [--against PYTHON] [--json]
 
 Starts ``gaitlib serve LIB --no-viewer`` in its own process (``server.bench.start_server``) and asks it
 for a route of ``--legs`` legs whose every junction is a solved transition stored in LIB: a walk
@@ -9,6 +10,14 @@ gait.  ``uncached``: every request at another ``rate_hz`` (100 Hz plus a million
 answer cache never hits: the route is assembled, stitched and encoded each time); ``cached``: the same
 request again (the per-version answer cache).  Prints p50 / p90 / max latency (ms), the answer's
 size and its samples; ``--json`` for one JSON object.
+
+The requests start once the server has settled: a freshly started server spends its first seconds
+building the gait table (``documents.preload``, every gait's digest checked: 4.3 s of one core on
+the 114 gaits of the transitions preset), and requests meanwhile share the interpreter with it
+(``--no-settle`` measures from the first answer of /api/health, as before).  ``--against PYTHON``
+serves LIB a second time with another checkout's interpreter (its venv's python) and asks both in
+turn, ``--block`` requests at a time, so both see the same load; the ratio is this checkout's p50
+over the other's.
 """
 
 from __future__ import annotations
@@ -16,6 +25,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import os
 import statistics
 import sys
 import time
@@ -62,6 +72,36 @@ def _walk(edges: dict[str, list[str]], start: str, legs: int) -> list[str] | Non
     return path if step() else None
 
 
+def settle(pid: int, quiet: float = 0.05, window_s: float = 0.5, timeout_s: float = 120.0) -> float:
+    """Wait until process ``pid`` has used under ``quiet`` of a core for ``window_s`` (its start-up work
+    done); the seconds waited (Linux: /proc; elsewhere a fixed 10 s)."""
+    t0 = time.monotonic()
+    if not os.path.isdir(f"/proc/{pid}/task"):
+        time.sleep(10.0)
+        return time.monotonic() - t0
+
+    def ticks() -> int:
+        total = 0
+        for task in os.listdir(f"/proc/{pid}/task"):
+            try:
+                with open(f"/proc/{pid}/task/{task}/stat") as f:
+                    fields = f.read().rsplit(")", 1)[1].split()
+            except OSError:  # a thread that ended
+                continue
+            total += int(fields[11]) + int(fields[12])  # utime, stime
+        return total
+
+    hz = os.sysconf("SC_CLK_TCK")
+    last = ticks()
+    while time.monotonic() - t0 < timeout_s:
+        time.sleep(window_s)
+        now = ticks()
+        if 0 <= now - last <= quiet * window_s * hz:  # (a thread's ticks leave with it: negative is busy)
+            break
+        last = now
+    return time.monotonic() - t0
+
+
 async def _latencies(host: str, port: int, paths: list[str]) -> tuple[list[float], int]:
     reader, writer = await asyncio.open_connection(host, port)
     out, size = [], 0
@@ -84,38 +124,76 @@ def _figures(lat: list[float]) -> dict[str, float]:
             "max_ms": lat[-1] * 1e3, "requests": len(lat)}
 
 
+def _run(servers: list[tuple[str, int]], path, requests: int, block: int) -> list[dict]:
+    """Each server's uncached and cached latencies, asked in turn ``block`` requests at a time."""
+    for host, port in servers:
+        asyncio.run(_latencies(host, port, [path(100.0 + 1e-6 * k) for k in range(1, 11)]))  # warm-up
+    fresh: list[list[float]] = [[] for _ in servers]
+    hit: list[list[float]] = [[] for _ in servers]
+    size = 0
+    for k0 in range(11, 11 + requests, block):
+        ks = range(k0, min(k0 + block, 11 + requests))
+        for i, (host, port) in enumerate(servers):  # the same rates for each: the same answers
+            lat, size = asyncio.run(_latencies(host, port, [path(100.0 + 1e-6 * k) for k in ks]))
+            fresh[i] += lat
+    for k0 in range(0, requests + 1, block):
+        n = min(block, requests + 1 - k0)
+        for i, (host, port) in enumerate(servers):
+            lat, _ = asyncio.run(_latencies(host, port, [path(100.0)] * n))
+            hit[i] += lat
+    return [{"answer_bytes": size, "uncached": _figures(f), "cached": _figures(h[1:])} for f, h in zip(fresh, hit)]
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m gaitlib.server.plan_bench", description=__doc__.splitlines()[0])
     ap.add_argument("library", metavar="LIB.h5")
     ap.add_argument("--legs", type=int, default=10)
     ap.add_argument("--strides", type=int, default=2)
     ap.add_argument("--requests", type=int, default=200)
+    ap.add_argument("--no-settle", action="store_true", help="time from the server's first answer (its start-up "
+                                                                "work still running)")
+    ap.add_argument("--against", metavar="PYTHON", help="also serve with this interpreter, asked in turn")
+    ap.add_argument("--block", type=int, default=20, help="requests to one server before the other's (--against)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     with Library(args.library) as lib:
         route, usable = route_through_transitions(lib, args.legs, args.strides)
-    host, port = "127.0.0.1", free_port()
-    proc = start_server(Path(args.library), host, port)
-    try:
-        def path(rate: float) -> str:
-            return "/api/plan?" + urlencode({"route": route, "rate_hz": rate, "allow_uncertified": str(not usable)})
 
-        asyncio.run(_latencies(host, port, [path(100.0 + 1e-6 * k) for k in range(1, 11)]))  # warm-up
-        fresh, size = asyncio.run(_latencies(host, port, [path(100.0 + 1e-6 * k) for k in range(11, 11 + args.requests)]))
-        hit, _ = asyncio.run(_latencies(host, port, [path(100.0)] * (args.requests + 1)))
+    def path(rate: float) -> str:
+        return "/api/plan?" + urlencode({"route": route, "rate_hz": rate, "allow_uncertified": str(not usable)})
+
+    pythons = [sys.executable] + ([args.against] if args.against else [])
+    host, procs, servers, waited = "127.0.0.1", [], [], []
+    try:
+        for py in pythons:
+            port = free_port()
+            procs.append(start_server(Path(args.library), host, port, python=py))
+            servers.append((host, port))
+        for proc in procs:
+            waited.append(0.0 if args.no_settle else settle(proc.pid))
+        runs = _run(servers, path, args.requests, args.block)
     finally:
-        proc.terminate()
-        proc.wait(timeout=30)
+        for proc in procs:
+            proc.terminate()
+            proc.wait(timeout=30)
     out = {"library": str(args.library), "route": route, "legs": args.legs, "transitions_usable": usable,
-           "answer_bytes": size, "uncached": _figures(fresh), "cached": _figures(hit[1:])}
+           "settled_s": waited[0], **runs[0]}
+    if args.against:
+        out["against"] = {"python": args.against, "settled_s": waited[1], **runs[1],
+                          "ratio_p50": {k: runs[0][k]["p50_ms"] / runs[1][k]["p50_ms"] for k in ("uncached", "cached")}}
     if args.json:
         print(json.dumps(out))
     else:
-        print(f"route of {args.legs} legs ({size / 1e6:.2f} MB answer): {route}")
-        for k in ("uncached", "cached"):
-            f = out[k]
-            print(f"  {k:<9} p50 {f['p50_ms']:7.2f} ms  p90 {f['p90_ms']:7.2f} ms  max {f['max_ms']:7.2f} ms  "
-                  f"({f['requests']} requests)")
+        print(f"route of {args.legs} legs ({out['answer_bytes'] / 1e6:.2f} MB answer): {route}")
+        for who, r, w in [(sys.executable, runs[0], waited[0])] + ([(args.against, runs[1], waited[1])]
+                                                                     if args.against else []):
+            print(f"{who} (settled {w:.1f} s after its first answer)" if args.against or not args.no_settle else who)
+            for k in ("uncached", "cached"):
+                f = r[k]
+                print(f"  {k:<9} p50 {f['p50_ms']:7.2f} ms  p90 {f['p90_ms']:7.2f} ms  max {f['max_ms']:7.2f} ms  "
+                      f"({f['requests']} requests)")
+        if args.against:
+            print("  p50 ratio (this / the other): " + ", ".join(f"{k} {v:.2f}" for k, v in out["against"]["ratio_p50"].items()))
     return 0
 
 
