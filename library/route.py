@@ -43,7 +43,7 @@ import numpy as np
 from gaitlib.library import points
 from gaitlib.library import schema as S
 from gaitlib.library.cache import ByteLRU
-from gaitlib.library.gait import TransitionInfo
+from gaitlib.library.gait import TransitionInfo, array_bytes
 from gaitlib.library.interpolate import (
     RATE_RANGE,
     CellNotSolved,
@@ -63,7 +63,7 @@ LIMITS = {"legs": 50, "strides": 50, "steps": 100,  # the most legs, and strides
           "samples": 50_000}  # the most samples of an answer (its duration times rate_hz)
 SYNTAX = "FAMILY:AXIS=V[,AXIS=V...]:strides=N (or :steps=N), legs separated by ';'"
 TIME_TOL = 1e-6  # s: a leg's start or end this close to a mid-stance instant of its gait is on it
-SOURCES_KEPT = 256  # per library: the legs' gaits (``_leg_source``) kept, least recently used go first
+SOURCES_KEPT = 256  # per library: the most legs' gaits (``_leg_source``) kept, least recently used go first
 _SOURCES: weakref.WeakKeyDictionary[Library, ByteLRU[Any]] = weakref.WeakKeyDictionary()  # library -> its legs
 _SOURCES_LOCK = threading.Lock()
 
@@ -175,6 +175,7 @@ class _Source:
     answer: dict[str, Any]
     method: str
     terrain: dict[str, Any]
+    nbytes: int  # the bytes of the arrays of the gaits it comes from (``gait.array_bytes``)
 
     @property
     def period(self) -> float:
@@ -210,12 +211,13 @@ def _grid_gait(library: Library, leg: Leg) -> str | None:
 
 def _leg_source(library: Library, leg: Leg, allow_uncertified: bool) -> _Source:
     """The leg's gait: the grid point's stored gait, else the blend around it (its certificate checked);
-    kept per library (``SOURCES_KEPT``, the most recently used), as the gaits themselves are
-    (``Library.get_shared``), so a route that walks a leg already walked does not build it again."""
+    kept per library, as the gaits themselves are (``Library.get_shared``), so a route that walks a
+    leg already walked does not build it again: at most ``SOURCES_KEPT`` of them, holding at most the
+    library's ``cache_bytes`` of gait arrays (a kept leg keeps its gaits), least recently used first."""
     with _SOURCES_LOCK:
         kept = _SOURCES.get(library)
-        if kept is None:
-            kept = _SOURCES[library] = ByteLRU(SOURCES_KEPT, lambda _: 1)
+        if kept is None:  # (nothing in it may refer to the library: it would never be dropped)
+            kept = _SOURCES[library] = ByteLRU(library.cache_bytes, lambda src: src.nbytes, max_items=SOURCES_KEPT)
     key = (leg.family, tuple(sorted(leg.point.items())), bool(allow_uncertified))
     src = kept.get(key)
     if src is None:
@@ -224,21 +226,23 @@ def _leg_source(library: Library, leg: Leg, allow_uncertified: bool) -> _Source:
 
 
 def _new_source(library: Library, leg: Leg, allow_uncertified: bool) -> _Source:
+    """``_leg_source``, built."""
     try:
         bt = blend_trajectory(library, leg.family, leg.point, allow_uncertified=allow_uncertified)
     except QueryError as e:
         raise _wrapped(leg, e) from None
     answer = bt.answer
     ref = library.get_shared(answer["sources"][0][0])
+    nbytes = sum(array_bytes(library.get_shared(g)) for g, _ in answer["sources"])
     terrain = {**ref.spec.get("terrain", {})} if isinstance(ref.spec, dict) else {}
     terrain.update({k: v for k, v in leg.point.items() if k in terrain})  # a family's terrain axes are its fields
     if bt.exact:  # the gait itself (its exact trajectory), whatever the blend's method
         return _Source(shared_trajectory(ref), np.asarray(ref.footholds, float), np.asarray(ref.stride, float),
-                       ref.gait_id, answer, "restored", terrain)
+                       ref.gait_id, answer, "restored", terrain, nbytes)
     if bt.footholds is None:
         raise RouteNotServed(f"{leg.where}: the blend there ({bt.method}) has no footholds to place it by "
                              "(a library without a robot model)", leg.index)
-    return _Source(bt, bt.footholds, bt.stride, None, answer, bt.method, terrain)
+    return _Source(bt, bt.footholds, bt.stride, None, answer, bt.method, terrain, nbytes)
 
 
 def _missing(a: Leg, b: Leg, source: str | None, target: str | None, known: list[TransitionInfo]) -> RouteNotServed:

@@ -215,6 +215,9 @@ def test_each_sample_is_its_piece_at_that_time(lib):
 def test_a_legs_gait_is_kept_per_library_and_not_changed_by_a_route(lib, synthetic):
     """``route._leg_source`` keeps each leg's gait per library: a second route walking the same leg
     uses it again; what a route's caller changes in its answer does not reach the next route."""
+    import gc
+    import weakref
+
     from gaitlib.library import route as R
 
     a = plan_route(lib, "flat:speed=0.3:strides=1")
@@ -223,9 +226,13 @@ def test_a_legs_gait_is_kept_per_library_and_not_changed_by_a_route(lib, synthet
     a.terrain[0]["terrain"]["rise"] = 99.0
     b = plan_route(lib, "flat:speed=0.3:strides=2")
     assert len(kept) == before and b.terrain[0]["terrain"]["rise"] == 0.0
-    with Library(synthetic) as other:  # another open file: its own
+    with Library(synthetic) as other:  # another open file: its own, dropped with it
         plan_route(other, "flat:speed=0.3:strides=1")
         assert R._SOURCES[other] is not kept
+    gone = weakref.ref(other)
+    del other
+    gc.collect()
+    assert gone() is None and len(R._SOURCES) >= 1
 
 
 # ------------------------------------------------------------------ continuity (real gaits)
