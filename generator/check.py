@@ -229,7 +229,7 @@ def _dense_figures(result, ev: _Eval, terrain, dense: Trajectory, foot: float, m
 
 def _impact_figures(result, ev: _Eval, mg: float) -> dict:
     """4: the impact equations ``M (v+ - v-) = J^T Lambda`` and the new stance foot at rest."""
-    imp_res, imp_vel = [0.0], [0.0]
+    imp_res, imp_vel, slope = [0.0], [0.0], [0.0]
     for i, k in enumerate(result.impact_knot):
         q, vm, vp = result.q[k], result.v[k], result.v[k + 1]
         ev.set(q)
@@ -239,10 +239,14 @@ def _impact_figures(result, ev: _Eval, mg: float) -> dict:
             r -= ev.jac(name).T @ result.impulses[i, j]
         imp_res.append(np.max(np.abs(r)) / mg)
         new = result.stance[int(result.mode[k + 1])]
-        for name in ev.names:
-            if name.startswith(new):
-                imp_vel.append(float(np.max(np.abs(ev.jac(name) @ vp))))
-    return {"max_impact_residual": float(max(imp_res)), "max_impact_velocity": float(max(imp_vel))}
+        landing = [name for name in ev.names if name.startswith(new)]
+        for name in landing:
+            imp_vel.append(float(np.max(np.abs(ev.jac(name) @ vp))))
+        vx, vz = np.mean([ev.jac(name) @ vm for name in landing], axis=0)  # the foot centre, pre-impact
+        slope.append(abs(vx) / max(-vz, 1e-9))  # a foot that does not descend: a huge slope
+    # max_landing_slope: |vx| / -vz of the landing foot's centre before each impact (limits.landing_slope)
+    return {"max_impact_residual": float(max(imp_res)), "max_impact_velocity": float(max(imp_vel)),
+            "max_landing_slope": float(max(slope))}
 
 
 def _friction_figures(result, ev: _Eval, mg: float) -> dict:

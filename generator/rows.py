@@ -138,20 +138,34 @@ class RowBuilder:
         return out
 
     def knot(self, plan: ModePlan, virtual: bool, interior: bool, apex: bool, clear: bool,
-             lifting: bool = False, landing: bool = False, periodic_end: bool = False):
+             lifting: bool = False, landing: bool = False, periodic_end: bool = False, touchdown: bool = False):
         """(f, lb, ub, p): f(z, p) for z = [q, v, vd, u, lam, foothold_x, slacks].
 
         ``periodic_end``: the last knot of a periodic gait, whose stance point position and
         velocity rows are implied by the first knot's and the periodicity rows (dropped:
-        IPOPT's factorizations need a full-rank Jacobian)."""
+        IPOPT's factorizations need a full-rank Jacobian).  ``touchdown``: the knot of a
+        touchdown (its v the pre-impact velocity), where ``limits.landing_slope`` bounds the
+        swing foot's approach (``_landing_rows``)."""
         shape = _plan_shape(plan)
         landing = landing and self.lim.landing_margin != self.lim.edge_margin  # else the same rows
-        f, lb, ub = self._cached(("knot", shape, virtual, interior, apex, clear, lifting, landing, periodic_end),
+        touchdown = touchdown and self.lim.landing_slope > 0
+        f, lb, ub = self._cached(("knot", shape, virtual, interior, apex, clear, lifting, landing, periodic_end,
+                                  touchdown),
                                  lambda: self._knot(shape, virtual, interior, apex, clear, lifting, landing,
-                                                    periodic_end))
+                                                    periodic_end, touchdown))
         return f, lb.copy(), ub.copy(), plan_params(plan, self.lim)
 
-    def _knot(self, shape, virtual, interior, apex, clear, lifting=False, landing=False, periodic_end=False):
+    def _landing_rows(self, swing: str, q, v) -> list:
+        """Rows >= 0: the swing foot centre's pre-impact velocity (vx, vz) descends at least as
+        steeply as ``limits.landing_slope`` allows, slope * (-vz) >= |vx|."""
+        pts = self.swing_fun[swing](q)
+        centre = ca.vertcat(pts[0] + pts[2], pts[1] + pts[3]) / 2
+        vel = ca.jtimes(centre, q, v)
+        k = self.lim.landing_slope
+        return [-k * vel[1] - vel[0], -k * vel[1] + vel[0]]
+
+    def _knot(self, shape, virtual, interior, apex, clear, lifting=False, landing=False, periodic_end=False,
+              touchdown=False):
         r = self.r
         nq, nu, ns = r.nq, r.nu, len(shape[2])
         stance = shape[0]
@@ -168,7 +182,8 @@ class RowBuilder:
         Jv = ca.mtimes(J, v)
         rows_eq.append(ca.mtimes(J, vd) + ca.jtimes(Jv, q, v))
         eq = ca.vertcat(*rows_eq)
-        ineq = ca.vertcat(*self._swing_rows(shape, p, q, s, interior, apex, clear, lifting, landing))
+        ineq = ca.vertcat(*self._swing_rows(shape, p, q, s, interior, apex, clear, lifting, landing),
+                          *(self._landing_rows(shape[1], q, v) if touchdown else ()))
         z = ca.vertcat(q, v, vd, u, lam, xf, s)
         g = ca.vertcat(eq, ineq)
         f = ca.Function("knot", [z, p], [g, ca.densify(ca.jacobian(g, z))])

@@ -55,6 +55,11 @@ class Limits:
     speed_margin: float = 0.9  # joint speeds bounded by this fraction of the limit at knots and midpoints
     torque_margin: float = 1.0  # inputs bounded by this fraction of the rated torque
     force_max: float = 3.0  # contact normal force per point, in units of m g
+    # the landing foot's centre, just before its impact, moves at most this many times as fast
+    # forward (or back) as down: a tread a few mm off its planned height then moves the foothold by
+    # at most about this many times as much (0: off; the soft-landing cost alone lands 5-8x as flat
+    # on piles and flat ground, 2.5 cm short on a tread 5 mm high: BENCHMARKS.md, session 21)
+    landing_slope: float = 2.0
 
 
 @dataclass(frozen=True)
@@ -210,6 +215,7 @@ def _validate(s: GaitSpec) -> None:
     _num("limits.speed_margin", lim.speed_margin, 0.1, 1.0)
     _num("limits.torque_margin", lim.torque_margin, 0.1, 1.0)
     _num("limits.force_max", lim.force_max, 0.5, 20.0)
+    _num("limits.landing_slope", lim.landing_slope, 0.0, 100.0)
     _validate_bounds(s.bounds)
 
 

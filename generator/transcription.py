@@ -350,7 +350,9 @@ class Dircon:
             interior, apex, clear, lifting, landing = swing_knots[k]
             # SNOPT keeps the redundant rows of the last knot: its paths were measured with them
             end = k == self.K - 1 and self.spec.solver == "ipopt" and self.sequence.periodic
-            f, lb, ub, par = self.rows.knot(p, bool(self.virtual[k]), interior, apex, clear, lifting, landing, end)
+            touchdown = k in self.impacts
+            f, lb, ub, par = self.rows.knot(p, bool(self.virtual[k]), interior, apex, clear, lifting, landing, end,
+                                            touchdown)
             z = np.r_[self.q[k], self.v[k], self.vd[k], self.u[k], self.lam[k], self.xf[p.index], self.slack[p.index]]
             self._add_rows(f, lb, ub, par, z, f"knot{k}", self.evaluations if k == 0 else None)
 

@@ -166,3 +166,22 @@ def test_the_intervals_before_touchdown_keep_the_heel_off_the_corner_stepped_dow
     flat = plan_modes(EXPERIMENTS["flat"], r)[0]
     assert corner_down_rows(builder, _plan_shape(flat), ca.DM(plan_params(flat, spec.limits)),
                             q, zero, q, zero, 0.05, ca.DM(np.zeros(len(flat.rows))), 1.0) == []
+
+
+def test_the_landing_slope_bounds_the_touchdown_approach(small_flat):
+    """``limits.landing_slope``: the landing foot's centre descends at least that steeply before
+    each impact (|vx| <= slope * -vz), measured by the check with Drake's Jacobians; without the
+    row the same gait lands 2-4 times flatter, so a tread a few mm off its height moves the
+    foothold by several times that (the robustness benchmark's pile gaits: BENCHMARKS.md)."""
+    from dataclasses import replace
+
+    from gaitlib.generator.pipeline import solve_gait
+
+    result, _ = small_flat
+    slope = result.spec.limits.landing_slope
+    assert slope > 0  # the default
+    assert result.check["max_landing_slope"] <= slope + 1e-3
+    free = result.spec.with_(limits=replace(result.spec.limits, landing_slope=0.0))
+    res, _ = solve_gait(free)
+    assert res.status == "solved", res.reason
+    assert res.check["max_landing_slope"] > 1.5 * slope

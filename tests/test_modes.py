@@ -4,9 +4,12 @@
 The reference figures were computed at de38365 (main before the mode sequence existed), with
 ``fingerprint`` below run on the unchanged ``generator.transcription.Dircon`` (the script is this
 file's ``fingerprint``; the optimum by ``generator.solve.solve`` from the default guess, IPOPT).
+Rows added to the planner since (``limits.landing_slope``) are switched off for the comparison
+(``_before``) and counted on their own.
 """
 
 import hashlib
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -55,6 +58,19 @@ def fingerprint(d: Dircon) -> tuple:
             gsum, cost)
 
 
+def _before(spec):
+    """``spec`` without the rows added since de38365: the landing slope (2 rows per touchdown)."""
+    return spec.with_(limits=replace(spec.limits, landing_slope=0.0))
+
+
+def test_the_landing_slope_adds_two_rows_per_touchdown():
+    spec = EXPERIMENTS["flat"].with_(knots=(4, 6, 4))
+    with_rows, without = fingerprint(Dircon(spec, robot())), fingerprint(Dircon(_before(spec), robot()))
+    assert spec.limits.landing_slope > 0
+    assert with_rows[:2] == without[:2] and with_rows[3] == without[3]  # same variables, bindings, costs
+    assert with_rows[2] == without[2] + 2 * 2  # two touchdowns
+
+
 def _same(got: tuple, want: tuple) -> None:
     assert got[:5] == want[:5]
     assert got[5:] == pytest.approx(want[5:], rel=1e-9)
@@ -62,7 +78,7 @@ def _same(got: tuple, want: tuple) -> None:
 
 @pytest.mark.parametrize("name", sorted(SMALL))
 def test_the_periodic_sequence_builds_the_program_of_before(name, monkeypatch):
-    spec = EXPERIMENTS[name].with_(knots=(4, 6, 4))
+    spec = _before(EXPERIMENTS[name].with_(knots=(4, 6, 4)))
     if name == "stairs_down":  # de38365's program plus the corner rows added since (clearance.corner_down_rows)
         extra = 2 * 2 * len(LANDING_FRACTIONS) * 2  # 2 modes land beyond a corner: 2 intervals, 7 fractions, toe and heel
         got = fingerprint(Dircon(spec, robot()))
@@ -76,13 +92,13 @@ def test_the_periodic_sequence_builds_the_program_of_before(name, monkeypatch):
 
 @pytest.mark.parametrize("name", sorted(FULL))
 def test_the_paper_knots_build_the_program_of_before(name):
-    _same(fingerprint(Dircon(EXPERIMENTS[name], robot())), FULL[name][0])
+    _same(fingerprint(Dircon(_before(EXPERIMENTS[name]), robot())), FULL[name][0])
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(FULL))
 def test_the_periodic_sequence_reaches_the_optimum_of_before(name):
-    r = solve(EXPERIMENTS[name])
+    r = solve(_before(EXPERIMENTS[name]))
     cost, iterations, peak = FULL[name][1]
     assert r.status == "solved", r.reason
     assert r.solver["cost"] == pytest.approx(cost, rel=1e-6)
