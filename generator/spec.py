@@ -55,10 +55,10 @@ class Limits:
     speed_margin: float = 0.9  # joint speeds bounded by this fraction of the limit at knots and midpoints
     torque_margin: float = 1.0  # inputs bounded by this fraction of the rated torque
     force_max: float = 3.0  # contact normal force per point, in units of m g
-    # the landing foot's centre, just before its impact, moves at most this many times as fast
-    # forward (or back) as down: a tread a few mm off its planned height then moves the foothold by
-    # at most about this many times as much (0: off; the soft-landing cost alone lands 5-8x as flat
-    # on piles and flat ground, 2.5 cm short on a tread 5 mm high: BENCHMARKS.md, session 21)
+    # on a bounded tread or pile, the landing foot's centre, just before its impact, moves at most
+    # this many times as fast forward (or back) as down: a tread a few mm off its planned height then
+    # moves the foothold by at most about this many times as much (0: off; the soft-landing cost alone
+    # lands piles gaits 3-4x as flat, 2.5 cm short on a pile 8 mm higher: BENCHMARKS.md, session 21)
     landing_slope: float = 2.0
 
 

@@ -350,7 +350,9 @@ class Dircon:
             interior, apex, clear, lifting, landing = swing_knots[k]
             # SNOPT keeps the redundant rows of the last knot: its paths were measured with them
             end = k == self.K - 1 and self.spec.solver == "ipopt" and self.sequence.periodic
-            touchdown = k in self.impacts
+            # the landing slope where the foot lands on a bounded tread or pile (not on flat ground,
+            # where a foothold a few cm off costs nothing and a steeper landing a harder impact)
+            touchdown = k in self.impacts and _bounded(self.plans[self.mode_of[k + 1]])
             f, lb, ub, par = self.rows.knot(p, bool(self.virtual[k]), interior, apex, clear, lifting, landing, end,
                                             touchdown)
             z = np.r_[self.q[k], self.v[k], self.vd[k], self.u[k], self.lam[k], self.xf[p.index], self.slack[p.index]]
@@ -441,7 +443,7 @@ class Dircon:
                     D = np.hstack([np.diag(s), -np.diag(s)])
                     prog.AddQuadraticCost(2 * w.smooth * D.T @ D, np.zeros(2 * nx), np.r_[x0, x1], is_convex=True)
         if w.centre > 0:
-            for p in (p for p in self.plans if p.safe[1] - p.safe[0] < INFINITE):  # treads, not flat ground
+            for p in (p for p in self.plans if _bounded(p)):  # treads, not flat ground
                 c = 0.5 * (p.safe[0] + p.safe[1])
                 prog.AddQuadraticErrorCost(np.array([[w.centre]]), [c], [self.xf[p.index]])
         if w.impact > 0:
@@ -451,3 +453,8 @@ class Dircon:
             for j, row in enumerate(p.rows):
                 if row.s_target is not None and w.slack > 0:
                     prog.AddQuadraticErrorCost(np.array([[w.slack]]), [row.s_target], [s[j]])
+
+
+def _bounded(plan) -> bool:
+    """Whether a mode's foothold is bounded (a tread or pile), not flat ground."""
+    return plan.safe[1] - plan.safe[0] < INFINITE

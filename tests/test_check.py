@@ -168,20 +168,25 @@ def test_the_intervals_before_touchdown_keep_the_heel_off_the_corner_stepped_dow
                             q, zero, q, zero, 0.05, ca.DM(np.zeros(len(flat.rows))), 1.0) == []
 
 
-def test_the_landing_slope_bounds_the_touchdown_approach(small_flat):
-    """``limits.landing_slope``: the landing foot's centre descends at least that steeply before
-    each impact (|vx| <= slope * -vz), measured by the check with Drake's Jacobians; without the
-    row the same gait lands 2-4 times flatter, so a tread a few mm off its height moves the
-    foothold by several times that (the robustness benchmark's pile gaits: BENCHMARKS.md)."""
+def test_the_landing_slope_bounds_the_touchdown_approach_on_bounded_footholds(small_flat):
+    """``limits.landing_slope``: on piles and treads the landing foot's centre descends at least
+    that steeply before each impact (|vx| <= slope * -vz), measured by the check with Drake's
+    Jacobians; without the row the same piles gait lands almost twice as flat, so a pile a few mm
+    higher than planned catches the foot several times that short (BENCHMARKS.md, session 21).
+    Flat ground, where a foothold a few cm off costs nothing, has no such row."""
     from dataclasses import replace
 
     from gaitlib.generator.pipeline import solve_gait
+    from gaitlib.generator.spec import EXPERIMENTS
 
-    result, _ = small_flat
-    slope = result.spec.limits.landing_slope
+    flat, _ = small_flat
+    slope = flat.spec.limits.landing_slope
     assert slope > 0  # the default
-    assert result.check["max_landing_slope"] <= slope + 1e-3
-    free = result.spec.with_(limits=replace(result.spec.limits, landing_slope=0.0))
-    res, _ = solve_gait(free)
-    assert res.status == "solved", res.reason
-    assert res.check["max_landing_slope"] > 1.5 * slope
+    assert flat.check["max_landing_slope"] > 1.5 * slope  # no row on flat ground
+    piles = EXPERIMENTS["piles"].with_(knots=(5, 9, 5))
+    res, _ = solve_gait(piles)
+    assert res.status == "solved" and res.check["passed"], res.reason
+    assert res.check["max_landing_slope"] <= slope + 1e-3
+    free, _ = solve_gait(piles.with_(limits=replace(piles.limits, landing_slope=0.0)))
+    assert free.status == "solved", free.reason
+    assert free.check["max_landing_slope"] > 1.5 * slope

@@ -59,16 +59,18 @@ def fingerprint(d: Dircon) -> tuple:
 
 
 def _before(spec):
-    """``spec`` without the rows added since de38365: the landing slope (2 rows per touchdown)."""
+    """``spec`` without the rows added since de38365: the landing slope (2 rows per touchdown on a
+    tread or pile)."""
     return spec.with_(limits=replace(spec.limits, landing_slope=0.0))
 
 
-def test_the_landing_slope_adds_two_rows_per_touchdown():
-    spec = EXPERIMENTS["flat"].with_(knots=(4, 6, 4))
+@pytest.mark.parametrize("name, touchdowns", [("piles", 2), ("stairs", 2), ("flat", 0)])
+def test_the_landing_slope_adds_two_rows_per_touchdown_on_a_bounded_foothold(name, touchdowns):
+    spec = EXPERIMENTS[name].with_(knots=(4, 6, 4))
     with_rows, without = fingerprint(Dircon(spec, robot())), fingerprint(Dircon(_before(spec), robot()))
     assert spec.limits.landing_slope > 0
     assert with_rows[:2] == without[:2] and with_rows[3] == without[3]  # same variables, bindings, costs
-    assert with_rows[2] == without[2] + 2 * 2  # two touchdowns
+    assert with_rows[2] == without[2] + 2 * touchdowns  # none on flat ground
 
 
 def _same(got: tuple, want: tuple) -> None:
