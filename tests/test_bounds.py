@@ -10,9 +10,12 @@ from gaitlib.generator.solve import robot
 from gaitlib.generator.spec import EXPERIMENTS, Bounds, GaitSpec, SpecError
 from gaitlib.generator.transcription import Dircon
 
-# GaitSpec.key() of the paper's cases before Bounds existed: libraries are reused by these.
-KEYS = {"flat": "72fba285b044ea92", "stairs": "e41824eb902aa536", "stairs_down": "381b5552504c216f",
-        "piles": "89581349a1116f13"}
+# GaitSpec.key() of the paper's cases: libraries are reused by these.  Bounds at their defaults
+# leave them as they were before Bounds existed; a new limit changes them (a new row is a new
+# program): they were 72fba285b044ea92, e41824eb902aa536, 381b5552504c216f, 89581349a1116f13
+# before ``limits.landing_slope`` (session 21).
+KEYS = {"flat": "2bd6ee05ca31d526", "stairs": "079b9f54d988a410", "stairs_down": "153e40e460d640e2",
+        "piles": "4cd3ec969d32ec4c"}
 
 
 def test_keys_and_stored_specs_of_default_bounds_are_unchanged():
