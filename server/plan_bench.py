@@ -156,6 +156,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--block", type=int, default=20, help="requests to one server before the other's (--against)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
+    for opt, val in (("--legs", args.legs), ("--strides", args.strides), ("--requests", args.requests),
+                     ("--block", args.block)):
+        if val < 1:
+            ap.error(f"{opt} {val} must be an integer >= 1")
+    if args.against and not (os.path.isfile(args.against) and os.access(args.against, os.X_OK)):
+        ap.error(f"--against {args.against!r} is not an executable file (another checkout's .venv/bin/python)")
     with Library(args.library) as lib:
         route, usable = route_through_transitions(lib, args.legs, args.strides)
 

@@ -73,3 +73,14 @@ def test_the_benchmark_walks_through_stored_usable_transitions(synthetic):  # no
         route, usable = route_through_transitions(lib, 4, 1)
         assert usable and route == ";".join(f"flat:speed={s}:strides=1" for s in (0.3, 0.5, 0.3, 0.5))
         assert plan_route(lib, route).certified  # served as it is
+
+
+@pytest.mark.parametrize("argv, words", [(["--block", "0"], "--block 0 must be an integer >= 1"),
+                                         (["--requests", "-1"], "--requests -1 must be"),
+                                         (["--against", "/nonexistent/python"], "not an executable file")])
+def test_plan_bench_names_a_bad_option(argv, words, capsys, tmp_path):
+    from gaitlib.server.plan_bench import main
+
+    with pytest.raises(SystemExit) as e:
+        main([str(tmp_path / "none.h5"), *argv])
+    assert e.value.code == 2 and words in capsys.readouterr().err
